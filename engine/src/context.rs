@@ -1,0 +1,223 @@
+//! The logical device and everything shared by buffers, pipelines and command graphs.
+
+use std::sync::{Arc, Mutex, MutexGuard};
+
+use ash::vk;
+use gpu_allocator::vulkan::{Allocator, AllocatorCreateDesc};
+use gpu_allocator::{AllocationSizes, AllocatorDebugSettings};
+
+use crate::config::EngineConfig;
+use crate::device::{self, DeviceInfo};
+use crate::error::{Error, Result, VkContext};
+use crate::instance::Instance;
+use crate::memory::{Buffer, DType, Location, Tensor};
+use crate::pipeline::PipelineCache;
+
+/// Device state shared (through `Arc`) by every object created from a [`Context`]. It is
+/// destroyed only after the last buffer, pipeline user and command graph is gone.
+pub struct DeviceShared {
+    pub(crate) device: ash::Device,
+    /// For attaching to host devices and feature queries (C ABI).
+    #[allow(dead_code)]
+    pub(crate) physical: vk::PhysicalDevice,
+    pub(crate) queue: Mutex<vk::Queue>,
+    pub(crate) queue_family: u32,
+    pub(crate) info: DeviceInfo,
+    allocator: Mutex<Option<Allocator>>,
+    pub(crate) pipelines: PipelineCache,
+    /// Declared last: dropped after the device.
+    pub(crate) instance: Instance,
+}
+
+impl DeviceShared {
+    pub(crate) fn allocator(&self) -> AllocatorGuard<'_> {
+        AllocatorGuard(self.allocator.lock().unwrap_or_else(|p| p.into_inner()))
+    }
+}
+
+/// Locked access to the allocator.
+pub(crate) struct AllocatorGuard<'a>(MutexGuard<'a, Option<Allocator>>);
+
+impl std::ops::Deref for AllocatorGuard<'_> {
+    type Target = Allocator;
+    fn deref(&self) -> &Allocator {
+        self.0.as_ref().expect("allocator lives until DeviceShared drops")
+    }
+}
+impl std::ops::DerefMut for AllocatorGuard<'_> {
+    fn deref_mut(&mut self) -> &mut Allocator {
+        self.0.as_mut().expect("allocator lives until DeviceShared drops")
+    }
+}
+
+impl Drop for DeviceShared {
+    fn drop(&mut self) {
+        // SAFETY: last owner: every buffer, pipeline user and command graph is gone, and the
+        // device is idle after the wait, so nothing the GPU uses is destroyed.
+        unsafe {
+            let _ = self.device.device_wait_idle();
+            self.pipelines.destroy(&self.device);
+            self.allocator.lock().unwrap_or_else(|p| p.into_inner()).take();
+            self.device.destroy_device(None);
+        }
+    }
+}
+
+/// Entry point of the engine: one logical device with one compute queue.
+#[derive(Clone)]
+pub struct Context {
+    pub(crate) shared: Arc<DeviceShared>,
+}
+
+/// The devices Vulkan reports and which one las-vk would choose (for `las-vk devices`).
+pub struct DeviceListing {
+    pub devices: Vec<DeviceInfo>,
+    /// Position in `devices` of the one `Context::new` would pick, or why none.
+    pub chosen: Result<usize>,
+}
+
+/// Lists the physical devices without creating a logical device.
+pub fn list_devices(config: &EngineConfig) -> Result<DeviceListing> {
+    let instance = Instance::new(config.validation)?;
+    let devices: Vec<DeviceInfo> = device::enumerate(&instance)?.into_iter().map(|(_, i)| i).collect();
+    let chosen = device::choose(&devices, config.device.as_ref());
+    Ok(DeviceListing { devices, chosen })
+}
+
+impl Context {
+    /// Creates the instance and device chosen by `config`.
+    pub fn new(config: &EngineConfig) -> Result<Context> {
+        let instance = Instance::new(config.validation)?;
+        let devices = device::enumerate(&instance)?;
+        let infos: Vec<DeviceInfo> = devices.iter().map(|(_, i)| i.clone()).collect();
+        let chosen = device::choose(&infos, config.device.as_ref())?;
+        let (physical, info) = devices.into_iter().nth(chosen).expect("chosen index is valid");
+        let queue_family = info.compute_queue_family.expect("usable device has a compute queue");
+
+        let priorities = [1.0f32];
+        let queues = [vk::DeviceQueueCreateInfo::default().queue_family_index(queue_family).queue_priorities(&priorities)];
+        // Features las-vk uses when present.
+        let mut f11 = vk::PhysicalDeviceVulkan11Features::default().storage_buffer16_bit_access(info.storage_f16);
+        let mut f12 = vk::PhysicalDeviceVulkan12Features::default()
+            .shader_float16(info.shader_f16)
+            .shader_int8(info.shader_int8)
+            .storage_buffer8_bit_access(info.storage_int8);
+        let mut f16_storage =
+            vk::PhysicalDevice16BitStorageFeatures::default().storage_buffer16_bit_access(info.storage_f16);
+        let mut create = vk::DeviceCreateInfo::default().queue_create_infos(&queues);
+        if info.api_version >= vk::API_VERSION_1_2 && instance.api_version >= vk::API_VERSION_1_2 {
+            create = create.push_next(&mut f11).push_next(&mut f12);
+        } else {
+            create = create.push_next(&mut f16_storage);
+        }
+        // SAFETY: `physical` belongs to `instance`; the create info points at live locals.
+        let device = unsafe { instance.raw.create_device(physical, &create, None) }.call("vkCreateDevice")?;
+        // SAFETY: family and index were requested above.
+        let queue = unsafe { device.get_device_queue(queue_family, 0) };
+
+        let allocator = Allocator::new(&AllocatorCreateDesc {
+            instance: instance.raw.clone(),
+            device: device.clone(),
+            physical_device: physical,
+            debug_settings: {
+                let mut d = AllocatorDebugSettings::default();
+                d.log_leaks_on_shutdown = false;
+                d
+            },
+            buffer_device_address: false,
+            allocation_sizes: AllocationSizes::default(),
+        });
+        let allocator = match allocator {
+            Ok(a) => a,
+            Err(e) => {
+                // SAFETY: nothing was created on the device yet.
+                unsafe { device.destroy_device(None) };
+                return Err(Error::Alloc(e.to_string()));
+            }
+        };
+        let pipelines = match PipelineCache::new(&device, config.pipeline_cache.clone()) {
+            Ok(p) => p,
+            Err(e) => {
+                drop(allocator);
+                // SAFETY: nothing else was created on the device.
+                unsafe { device.destroy_device(None) };
+                return Err(e);
+            }
+        };
+        let shared = DeviceShared {
+            device,
+            physical,
+            queue: Mutex::new(queue),
+            queue_family,
+            info,
+            allocator: Mutex::new(Some(allocator)),
+            pipelines,
+            instance,
+        };
+        Ok(Context { shared: Arc::new(shared) })
+    }
+
+    /// The chosen device.
+    pub fn info(&self) -> &DeviceInfo {
+        &self.shared.info
+    }
+
+    /// Validation messages reported since the last call (empty without validation).
+    pub fn take_validation_messages(&self) -> Vec<String> {
+        self.shared.instance.take_messages()
+    }
+
+    /// Whether the validation layer is on.
+    pub fn validation(&self) -> bool {
+        self.shared.instance.validation()
+    }
+
+    /// A raw buffer.
+    pub fn buffer(&self, size: u64, location: Location, label: &str) -> Result<Buffer> {
+        Buffer::new(&self.shared, size, location, label)
+    }
+
+    /// An uninitialised device-local tensor.
+    pub fn tensor(&self, shape: &[usize], dtype: DType, label: &str) -> Result<Tensor> {
+        if dtype == DType::F16 && !self.shared.info.storage_f16 {
+            return Err(Error::Unsupported(format!(
+                "tensor `{label}`: {} has no 16-bit storage buffers",
+                self.shared.info.name
+            )));
+        }
+        let len: usize = shape.iter().product();
+        let bytes = (len as u64 * dtype.size()).max(4).next_multiple_of(4);
+        let buffer = self.buffer(bytes, Location::Device, label)?;
+        Ok(Tensor { view: buffer.view(), shape: shape.to_vec(), dtype })
+    }
+
+    /// Bytes currently allocated from the device, and names of the live allocations.
+    pub fn memory_report(&self) -> (u64, Vec<String>) {
+        let report = self.shared.allocator().generate_report();
+        let names = report.allocations.iter().map(|a| format!("`{}` ({} bytes)", a.name, a.size)).collect();
+        (report.total_allocated_bytes, names)
+    }
+
+    /// Ends the context: waits for the device, saves the pipeline cache, and fails if any
+    /// validation message is pending or any buffer or command graph is still alive (their
+    /// memory is then only freed when they drop).
+    pub fn shutdown(self) -> Result<()> {
+        // SAFETY: plain wait on a valid device.
+        unsafe { self.shared.device.device_wait_idle() }.call("vkDeviceWaitIdle")?;
+        self.shared.pipelines.save(&self.shared.device);
+        let messages = self.take_validation_messages();
+        if !messages.is_empty() {
+            return Err(Error::Validation(messages));
+        }
+        let (_, live) = self.memory_report();
+        let holders = Arc::strong_count(&self.shared) - 1;
+        if !live.is_empty() || holders > 0 {
+            let mut what = live;
+            if what.is_empty() {
+                what.push(format!("{holders} object(s) holding the device"));
+            }
+            return Err(Error::Leak(what));
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,218 @@
+//! GPU buffers through gpu-allocator, and tensors (a buffer range with a shape and dtype).
+
+use std::sync::{Arc, Mutex};
+
+use ash::vk;
+use gpu_allocator::vulkan::{Allocation, AllocationCreateDesc, AllocationScheme};
+use gpu_allocator::MemoryLocation;
+
+use crate::context::DeviceShared;
+use crate::error::{invalid, Error, Result, VkContext};
+
+/// Where a buffer lives.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Location {
+    /// Device-local; reached by the host only through staging copies.
+    Device,
+    /// Host-visible, written by the host, read by the GPU (staging uploads).
+    Upload,
+    /// Host-visible, written by the GPU, read by the host (staging readback).
+    Readback,
+}
+
+impl Location {
+    fn to_allocator(self) -> MemoryLocation {
+        match self {
+            Location::Device => MemoryLocation::GpuOnly,
+            Location::Upload => MemoryLocation::CpuToGpu,
+            Location::Readback => MemoryLocation::GpuToCpu,
+        }
+    }
+}
+
+pub(crate) struct BufferInner {
+    pub(crate) shared: Arc<DeviceShared>,
+    pub(crate) raw: vk::Buffer,
+    allocation: Mutex<Option<Allocation>>,
+    pub(crate) size: u64,
+    pub(crate) location: Location,
+    pub(crate) label: String,
+}
+
+/// A Vulkan buffer with its memory. Cloning shares it; the memory is freed when the last clone
+/// (including those held by recorded command graphs) is dropped.
+#[derive(Clone)]
+pub struct Buffer(pub(crate) Arc<BufferInner>);
+
+impl std::fmt::Debug for Buffer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Buffer({:?}, {} bytes, {:?})", self.0.label, self.0.size, self.0.location)
+    }
+}
+
+impl Buffer {
+    pub(crate) fn new(shared: &Arc<DeviceShared>, size: u64, location: Location, label: &str) -> Result<Buffer> {
+        if size == 0 {
+            return Err(invalid!("buffer `{label}`: size must be > 0"));
+        }
+        let usage = vk::BufferUsageFlags::STORAGE_BUFFER
+            | vk::BufferUsageFlags::UNIFORM_BUFFER
+            | vk::BufferUsageFlags::TRANSFER_SRC
+            | vk::BufferUsageFlags::TRANSFER_DST;
+        let info = vk::BufferCreateInfo::default().size(size).usage(usage).sharing_mode(vk::SharingMode::EXCLUSIVE);
+        let device = &shared.device;
+        // SAFETY: valid device and create info.
+        let raw = unsafe { device.create_buffer(&info, None) }.call("vkCreateBuffer")?;
+        // SAFETY: `raw` was just created on this device.
+        let requirements = unsafe { device.get_buffer_memory_requirements(raw) };
+        let allocation = shared.allocator().allocate(&AllocationCreateDesc {
+            name: label,
+            requirements,
+            location: location.to_allocator(),
+            linear: true,
+            allocation_scheme: AllocationScheme::GpuAllocatorManaged,
+        });
+        let allocation = match allocation {
+            Ok(a) => a,
+            Err(e) => {
+                // SAFETY: the buffer is unused and unbound.
+                unsafe { device.destroy_buffer(raw, None) };
+                return Err(Error::Alloc(format!("`{label}` ({size} bytes, {location:?}): {e}")));
+            }
+        };
+        // SAFETY: the allocation satisfies `requirements` and is not bound elsewhere.
+        if let Err(result) = unsafe { device.bind_buffer_memory(raw, allocation.memory(), allocation.offset()) } {
+            // SAFETY: unused buffer; allocation returned to the allocator.
+            unsafe { device.destroy_buffer(raw, None) };
+            let _ = shared.allocator().free(allocation);
+            return Err(Error::Vulkan { call: "vkBindBufferMemory", result });
+        }
+        Ok(Buffer(Arc::new(BufferInner {
+            shared: shared.clone(),
+            raw,
+            allocation: Mutex::new(Some(allocation)),
+            size,
+            location,
+            label: label.to_string(),
+        })))
+    }
+
+    pub fn size(&self) -> u64 {
+        self.0.size
+    }
+
+    pub fn label(&self) -> &str {
+        &self.0.label
+    }
+
+    pub fn location(&self) -> Location {
+        self.0.location
+    }
+
+    /// The whole buffer as a view.
+    pub fn view(&self) -> BufferView {
+        BufferView { buffer: self.clone(), offset: 0, size: self.0.size }
+    }
+
+    /// Runs `f` on the mapped bytes of a host-visible buffer. The caller must make sure the
+    /// GPU is not using the buffer (every `Context::run` waits for completion).
+    pub(crate) fn with_mapped<R>(&self, f: impl FnOnce(&mut [u8]) -> R) -> Result<R> {
+        let mut guard = self.0.allocation.lock().unwrap_or_else(|p| p.into_inner());
+        let alloc = guard.as_mut().expect("live buffer has its allocation");
+        let slice = alloc
+            .mapped_slice_mut()
+            .ok_or_else(|| invalid!("buffer `{}` is not host-visible", self.0.label))?;
+        Ok(f(&mut slice[..self.0.size as usize]))
+    }
+}
+
+impl Drop for BufferInner {
+    fn drop(&mut self) {
+        // Every command graph that used this buffer holds a clone and waits for its fence
+        // before it drops, so the GPU is done with it here.
+        // SAFETY: the buffer is no longer referenced by any pending GPU work (see above).
+        unsafe { self.shared.device.destroy_buffer(self.raw, None) };
+        if let Some(a) = self.allocation.lock().unwrap_or_else(|p| p.into_inner()).take() {
+            let _ = self.shared.allocator().free(a);
+        }
+    }
+}
+
+/// A byte range of a buffer, as bound to a kernel or copied.
+#[derive(Clone, Debug)]
+pub struct BufferView {
+    pub buffer: Buffer,
+    pub offset: u64,
+    pub size: u64,
+}
+
+impl BufferView {
+    pub(crate) fn raw(&self) -> vk::Buffer {
+        self.buffer.0.raw
+    }
+    pub(crate) fn range(&self) -> std::ops::Range<u64> {
+        self.offset..self.offset + self.size
+    }
+}
+
+/// Element type of a tensor.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DType {
+    F32,
+    /// Storage-only f16 (needs `storageBuffer16BitAccess`).
+    F16,
+}
+
+impl DType {
+    pub fn size(self) -> u64 {
+        match self {
+            DType::F32 => 4,
+            DType::F16 => 2,
+        }
+    }
+}
+
+/// A dense, row-major tensor stored in a buffer range.
+#[derive(Clone, Debug)]
+pub struct Tensor {
+    pub view: BufferView,
+    pub shape: Vec<usize>,
+    pub dtype: DType,
+}
+
+impl Tensor {
+    /// Number of elements.
+    pub fn len(&self) -> usize {
+        self.shape.iter().product()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    pub fn label(&self) -> &str {
+        self.view.buffer.label()
+    }
+
+    /// Fails unless the tensor has exactly this shape; names the tensor.
+    pub fn expect_shape(&self, shape: &[usize]) -> Result<()> {
+        if self.shape != shape {
+            return Err(invalid!("tensor `{}`: expected shape {:?}, found {:?}", self.label(), shape, self.shape));
+        }
+        Ok(())
+    }
+
+    /// Fails unless the tensor has `n` elements of type f32.
+    pub fn expect_f32_len(&self, n: usize) -> Result<()> {
+        if self.dtype != DType::F32 || self.len() != n {
+            return Err(invalid!(
+                "tensor `{}`: expected {n} f32 elements, found {} {:?} (shape {:?})",
+                self.label(),
+                self.len(),
+                self.dtype,
+                self.shape
+            ));
+        }
+        Ok(())
+    }
+}

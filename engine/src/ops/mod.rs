@@ -1,0 +1,21 @@
+//! One module per op: parameter checks, variant choice, spec constants, workgroup counts.
+
+pub mod elementwise;
+pub mod gemm;
+pub mod peak;
+
+/// Ceiling division.
+pub(crate) fn div_up(a: usize, b: usize) -> usize {
+    a.div_ceil(b)
+}
+
+/// Groups for a grid-stride loop of `n` items in workgroups of `wg`, capped at the 65535
+/// guaranteed minimum of `maxComputeWorkGroupCount`.
+pub(crate) fn grid_stride_groups(n: usize, wg: u32) -> u32 {
+    div_up(n.max(1), wg as usize).min(65535) as u32
+}
+
+/// A spec-constant value that must fit in 32 bits.
+pub(crate) fn spec_u32(v: usize, what: &str) -> crate::Result<u32> {
+    u32::try_from(v).map_err(|_| crate::error::invalid!("{what} = {v} does not fit in 32 bits"))
+}

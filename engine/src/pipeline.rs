@@ -1,0 +1,185 @@
+//! Compute pipelines: one descriptor-set and pipeline layout per kernel (from the reflected
+//! tables), one pipeline per (kernel, specialization values), and a Vulkan pipeline cache that
+//! can persist across runs.
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
+
+use ash::vk;
+
+use crate::error::{invalid, Result, VkContext};
+use crate::kernels::{KernelId, KernelInfo};
+
+/// Descriptor-set layout and pipeline layout of one kernel.
+pub(crate) struct KernelLayout {
+    pub(crate) set_layout: vk::DescriptorSetLayout,
+    pub(crate) pipeline_layout: vk::PipelineLayout,
+}
+
+/// A compute pipeline specialised with fixed constant values.
+pub(crate) struct Pipeline {
+    pub(crate) raw: vk::Pipeline,
+    pub(crate) layout: Arc<KernelLayout>,
+}
+
+type PipelineKey = (KernelId, Vec<u32>);
+
+/// Owns every pipeline and layout; destroyed explicitly by the device owner.
+pub(crate) struct PipelineCache {
+    cache: vk::PipelineCache,
+    path: Option<PathBuf>,
+    layouts: Mutex<HashMap<KernelId, Arc<KernelLayout>>>,
+    pipelines: Mutex<HashMap<PipelineKey, Arc<Pipeline>>>,
+}
+
+impl PipelineCache {
+    pub(crate) fn new(device: &ash::Device, path: Option<PathBuf>) -> Result<Self> {
+        let data = path.as_ref().and_then(|p| std::fs::read(p).ok()).unwrap_or_default();
+        let info = vk::PipelineCacheCreateInfo::default().initial_data(&data);
+        // SAFETY: valid device; the driver checks the header of `data` and ignores a mismatch.
+        let cache = match unsafe { device.create_pipeline_cache(&info, None) } {
+            Ok(c) => c,
+            // A corrupt file must not stop the engine: start empty.
+            // SAFETY: as above, with no initial data.
+            Err(_) => unsafe { device.create_pipeline_cache(&vk::PipelineCacheCreateInfo::default(), None) }
+                .call("vkCreatePipelineCache")?,
+        };
+        Ok(PipelineCache { cache, path, layouts: Mutex::default(), pipelines: Mutex::default() })
+    }
+
+    fn layout(&self, device: &ash::Device, kernel: KernelId) -> Result<Arc<KernelLayout>> {
+        let mut layouts = self.layouts.lock().unwrap_or_else(|p| p.into_inner());
+        if let Some(l) = layouts.get(&kernel) {
+            return Ok(l.clone());
+        }
+        let info = kernel.info();
+        let bindings: Vec<vk::DescriptorSetLayoutBinding> = info
+            .bindings
+            .iter()
+            .map(|b| {
+                vk::DescriptorSetLayoutBinding::default()
+                    .binding(b.binding)
+                    .descriptor_type(descriptor_type(b.uniform))
+                    .descriptor_count(1)
+                    .stage_flags(vk::ShaderStageFlags::COMPUTE)
+            })
+            .collect();
+        // SAFETY: valid device; `bindings` outlives the call.
+        let set_layout = unsafe {
+            device.create_descriptor_set_layout(&vk::DescriptorSetLayoutCreateInfo::default().bindings(&bindings), None)
+        }
+        .call("vkCreateDescriptorSetLayout")?;
+        let ranges = [vk::PushConstantRange::default()
+            .stage_flags(vk::ShaderStageFlags::COMPUTE)
+            .offset(0)
+            .size(info.push_constant_size)];
+        let set_layouts = [set_layout];
+        let mut pl_info = vk::PipelineLayoutCreateInfo::default().set_layouts(&set_layouts);
+        if info.push_constant_size > 0 {
+            pl_info = pl_info.push_constant_ranges(&ranges);
+        }
+        // SAFETY: valid device and set layout.
+        let pipeline_layout = match unsafe { device.create_pipeline_layout(&pl_info, None) } {
+            Ok(l) => l,
+            Err(result) => {
+                // SAFETY: unused layout.
+                unsafe { device.destroy_descriptor_set_layout(set_layout, None) };
+                return Err(crate::Error::Vulkan { call: "vkCreatePipelineLayout", result });
+            }
+        };
+        let layout = Arc::new(KernelLayout { set_layout, pipeline_layout });
+        layouts.insert(kernel, layout.clone());
+        Ok(layout)
+    }
+
+    /// The pipeline of `kernel` with `spec` values (one per reflected spec constant).
+    pub(crate) fn get(&self, device: &ash::Device, kernel: KernelId, spec: &[u32]) -> Result<Arc<Pipeline>> {
+        let info: &KernelInfo = kernel.info();
+        if spec.len() != info.spec_constants.len() {
+            return Err(invalid!(
+                "kernel {}: {} specialization values given, {} declared",
+                info.name,
+                spec.len(),
+                info.spec_constants.len()
+            ));
+        }
+        let key = (kernel, spec.to_vec());
+        if let Some(p) = self.pipelines.lock().unwrap_or_else(|p| p.into_inner()).get(&key) {
+            return Ok(p.clone());
+        }
+        let layout = self.layout(device, kernel)?;
+        let code = ash::util::read_spv(&mut std::io::Cursor::new(info.spirv))
+            .map_err(|e| invalid!("kernel {}: bad embedded SPIR-V: {e}", info.name))?;
+        // SAFETY: `code` is SPIR-V validated by spirv-val at build time.
+        let module = unsafe { device.create_shader_module(&vk::ShaderModuleCreateInfo::default().code(&code), None) }
+            .call("vkCreateShaderModule")?;
+        let entries: Vec<vk::SpecializationMapEntry> = info
+            .spec_constants
+            .iter()
+            .enumerate()
+            .map(|(i, s)| vk::SpecializationMapEntry::default().constant_id(s.id.0).offset(4 * i as u32).size(4))
+            .collect();
+        let data: Vec<u8> = spec.iter().flat_map(|v| v.to_ne_bytes()).collect();
+        let spec_info = vk::SpecializationInfo::default().map_entries(&entries).data(&data);
+        let stage = vk::PipelineShaderStageCreateInfo::default()
+            .stage(vk::ShaderStageFlags::COMPUTE)
+            .module(module)
+            .name(c"main")
+            .specialization_info(&spec_info);
+        let create = [vk::ComputePipelineCreateInfo::default().stage(stage).layout(layout.pipeline_layout)];
+        // SAFETY: module, layout and cache are valid; the create info points at live locals.
+        let result = unsafe { device.create_compute_pipelines(self.cache, &create, None) };
+        // SAFETY: the module is no longer needed once the pipeline exists (or failed).
+        unsafe { device.destroy_shader_module(module, None) };
+        let raw = result.map_err(|(_, result)| crate::Error::Vulkan { call: "vkCreateComputePipelines", result })?[0];
+        let pipeline = Arc::new(Pipeline { raw, layout });
+        self.pipelines.lock().unwrap_or_else(|p| p.into_inner()).insert(key, pipeline.clone());
+        Ok(pipeline)
+    }
+
+    /// Number of distinct pipelines created so far.
+    pub(crate) fn len(&self) -> usize {
+        self.pipelines.lock().unwrap_or_else(|p| p.into_inner()).len()
+    }
+
+    /// Writes the pipeline cache to its file (temporary file, then rename); best effort.
+    pub(crate) fn save(&self, device: &ash::Device) {
+        let Some(path) = &self.path else { return };
+        // SAFETY: valid cache on this device.
+        let Ok(data) = (unsafe { device.get_pipeline_cache_data(self.cache) }) else { return };
+        if let Some(dir) = path.parent() {
+            let _ = std::fs::create_dir_all(dir);
+        }
+        let tmp = path.with_extension("tmp");
+        if std::fs::write(&tmp, &data).is_ok() {
+            let _ = std::fs::rename(&tmp, path);
+        }
+    }
+
+    /// # Safety
+    /// The device must be idle and no command buffer using these pipelines may be executed
+    /// again.
+    pub(crate) unsafe fn destroy(&self, device: &ash::Device) {
+        self.save(device);
+        // SAFETY: guaranteed by the caller.
+        unsafe {
+            for (_, p) in self.pipelines.lock().unwrap_or_else(|p| p.into_inner()).drain() {
+                device.destroy_pipeline(p.raw, None);
+            }
+            for (_, l) in self.layouts.lock().unwrap_or_else(|p| p.into_inner()).drain() {
+                device.destroy_pipeline_layout(l.pipeline_layout, None);
+                device.destroy_descriptor_set_layout(l.set_layout, None);
+            }
+            device.destroy_pipeline_cache(self.cache, None);
+        }
+    }
+}
+
+pub(crate) fn descriptor_type(uniform: bool) -> vk::DescriptorType {
+    if uniform {
+        vk::DescriptorType::UNIFORM_BUFFER
+    } else {
+        vk::DescriptorType::STORAGE_BUFFER
+    }
+}

@@ -1,0 +1,37 @@
+//! Plain-Rust CPU references for every kernel, used by tests and benchmarks. They favour
+//! clarity and accumulate in f64.
+
+/// C = A * B (+ bias), row-major, f64 accumulation.
+pub fn gemm(a: &[f32], b: &[f32], bias: Option<&[f32]>, m: usize, n: usize, k: usize) -> Vec<f32> {
+    assert_eq!(a.len(), m * k);
+    assert_eq!(b.len(), k * n);
+    let mut acc = vec![0f64; m * n];
+    for i in 0..m {
+        let row = &mut acc[i * n..(i + 1) * n];
+        for p in 0..k {
+            let av = f64::from(a[i * k + p]);
+            for (r, &bv) in row.iter_mut().zip(&b[p * n..(p + 1) * n]) {
+                *r += av * f64::from(bv);
+            }
+        }
+        if let Some(bias) = bias {
+            for (r, &bv) in row.iter_mut().zip(bias) {
+                *r += f64::from(bv);
+            }
+        }
+    }
+    acc.into_iter().map(|v| v as f32).collect()
+}
+
+pub fn add(x: &[f32], y: &[f32]) -> Vec<f32> {
+    x.iter().zip(y).map(|(a, b)| a + b).collect()
+}
+
+pub fn mul(x: &[f32], y: &[f32]) -> Vec<f32> {
+    x.iter().zip(y).map(|(a, b)| a * b).collect()
+}
+
+/// SiLU in f64: x * sigmoid(x).
+pub fn silu(x: &[f32]) -> Vec<f32> {
+    x.iter().map(|&v| { let v = f64::from(v); (v / (1.0 + (-v).exp())) as f32 }).collect()
+}

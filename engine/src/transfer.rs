@@ -1,0 +1,69 @@
+//! Host <-> device transfers through staging buffers, and poisoning of outputs.
+
+use crate::context::Context;
+use crate::error::{invalid, Result};
+use crate::memory::{DType, Location, Tensor};
+
+/// NaN bit pattern written over outputs before a kernel runs, so unwritten elements fail.
+pub const POISON_F32: u32 = 0x7FC0_DEAD;
+
+impl Context {
+    /// Uploads f32 data into a new device-local tensor.
+    pub fn upload(&self, data: &[f32], shape: &[usize], label: &str) -> Result<Tensor> {
+        let n: usize = shape.iter().product();
+        if n != data.len() {
+            return Err(invalid!("upload `{label}`: {} values for shape {shape:?} ({n} elements)", data.len()));
+        }
+        let t = self.tensor(shape, DType::F32, label)?;
+        self.write(&t, data)?;
+        Ok(t)
+    }
+
+    /// Overwrites an f32 tensor with host data.
+    pub fn write(&self, t: &Tensor, data: &[f32]) -> Result<()> {
+        t.expect_f32_len(data.len())?;
+        if data.is_empty() {
+            return Ok(());
+        }
+        let staging = self.buffer(t.view.size, Location::Upload, &format!("{} (upload)", t.label()))?;
+        staging.with_mapped(|bytes| {
+            for (chunk, v) in bytes.chunks_exact_mut(4).zip(data) {
+                chunk.copy_from_slice(&v.to_ne_bytes());
+            }
+        })?;
+        let mut rec = self.recorder("upload");
+        let mut src = staging.view();
+        src.size = (data.len() * 4) as u64;
+        let mut dst = t.view.clone();
+        dst.size = src.size;
+        rec.copy(&src, &dst)?;
+        rec.finish()?.run()
+    }
+
+    /// Reads an f32 tensor back to the host.
+    pub fn read(&self, t: &Tensor) -> Result<Vec<f32>> {
+        if t.dtype != DType::F32 {
+            return Err(invalid!("read `{}`: only f32 tensors can be read back", t.label()));
+        }
+        let n = t.len();
+        if n == 0 {
+            return Ok(Vec::new());
+        }
+        let staging = self.buffer((n * 4) as u64, Location::Readback, &format!("{} (readback)", t.label()))?;
+        let mut rec = self.recorder("readback");
+        let mut src = t.view.clone();
+        src.size = (n * 4) as u64;
+        rec.copy(&src, &staging.view())?;
+        rec.finish()?.run()?;
+        staging.with_mapped(|bytes| {
+            bytes.chunks_exact(4).map(|c| f32::from_ne_bytes([c[0], c[1], c[2], c[3]])).collect()
+        })
+    }
+
+    /// Fills a tensor with [`POISON_F32`] (NaN).
+    pub fn poison(&self, t: &Tensor) -> Result<()> {
+        let mut rec = self.recorder("poison");
+        rec.fill(&t.view, POISON_F32)?;
+        rec.finish()?.run()
+    }
+}

@@ -1,0 +1,138 @@
+//! Test harness shared by every kernel and runtime test: a validated GPU context that fails
+//! the test on any validation message or leaked GPU object, fresh random inputs with a
+//! printed seed, and comparisons with explicit tolerances.
+
+use lasvk_engine::{Context, DeviceSelector, EngineConfig, Tensor};
+
+/// A context with validation on. `finish` (or drop) fails the test on validation messages.
+pub struct Gpu {
+    ctx: Option<Context>,
+}
+
+impl Gpu {
+    /// Creates the context. `LASVK_TEST_DEVICE` (index or name substring) overrides the device.
+    pub fn new() -> Gpu {
+        let device = std::env::var("LASVK_TEST_DEVICE").ok().map(|s| s.parse::<DeviceSelector>().unwrap());
+        let config = EngineConfig { validation: true, device, pipeline_cache: None };
+        let ctx = Context::new(&config).unwrap_or_else(|e| panic!("cannot create a Vulkan context: {e}"));
+        assert!(ctx.validation(), "tests must run with the validation layer");
+        Gpu { ctx: Some(ctx) }
+    }
+
+    pub fn ctx(&self) -> &Context {
+        self.ctx.as_ref().unwrap()
+    }
+
+    /// Fails on any pending validation message.
+    pub fn assert_clean(&self) {
+        let msgs = self.ctx().take_validation_messages();
+        assert!(msgs.is_empty(), "validation messages:\n{}", msgs.join("\n"));
+    }
+
+    /// Ends the test: no validation messages, no GPU object left alive.
+    pub fn finish(mut self) {
+        let ctx = self.ctx.take().unwrap();
+        if let Err(e) = ctx.shutdown() {
+            panic!("teardown: {e}");
+        }
+    }
+
+    /// Uploads, with a label.
+    pub fn upload(&self, data: &[f32], shape: &[usize], label: &str) -> Tensor {
+        self.ctx().upload(data, shape, label).unwrap()
+    }
+
+    /// A device tensor filled with NaN poison, so unwritten elements fail comparisons.
+    pub fn poisoned(&self, shape: &[usize], label: &str) -> Tensor {
+        let t = self.ctx().tensor(shape, lasvk_engine::DType::F32, label).unwrap();
+        self.ctx().poison(&t).unwrap();
+        t
+    }
+
+    pub fn read(&self, t: &Tensor) -> Vec<f32> {
+        self.ctx().read(t).unwrap()
+    }
+}
+
+impl Default for Gpu {
+    fn default() -> Self {
+        Gpu::new()
+    }
+}
+
+impl Drop for Gpu {
+    fn drop(&mut self) {
+        if let Some(ctx) = &self.ctx {
+            let msgs = ctx.take_validation_messages();
+            if !msgs.is_empty() && !std::thread::panicking() {
+                panic!("validation messages:\n{}", msgs.join("\n"));
+            }
+        }
+    }
+}
+
+/// SplitMix64: small, fast, reproducible.
+pub struct Rng(u64);
+
+impl Rng {
+    /// Seeded from `LASVK_TEST_SEED` or the clock; the seed is printed so a failure can be
+    /// replayed (`cargo test` shows it for failing tests).
+    pub fn fresh(test: &str) -> Rng {
+        let seed = std::env::var("LASVK_TEST_SEED").ok().and_then(|s| s.parse().ok()).unwrap_or_else(|| {
+            std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_nanos() as u64
+        });
+        println!("{test}: LASVK_TEST_SEED={seed}");
+        Rng(seed)
+    }
+
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in [-1, 1).
+    pub fn uniform(&mut self) -> f32 {
+        ((self.next_u64() >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
+    }
+
+    pub fn vec(&mut self, n: usize, scale: f32) -> Vec<f32> {
+        (0..n).map(|_| self.uniform() * scale).collect()
+    }
+}
+
+/// Fails unless max |got - want| / max |want| <= tol (NaN anywhere fails).
+pub fn assert_close_global(what: &str, got: &[f32], want: &[f32], tol: f64) {
+    assert_eq!(got.len(), want.len(), "{what}: length");
+    let max_ref = want.iter().fold(0f64, |m, &v| m.max(f64::from(v).abs()));
+    let mut worst = (0f64, 0usize);
+    for (i, (&g, &w)) in got.iter().zip(want).enumerate() {
+        assert!(g.is_finite(), "{what}: element {i} is {g} (unwritten or invalid), expected {w}");
+        let e = (f64::from(g) - f64::from(w)).abs();
+        if e > worst.0 {
+            worst = (e, i);
+        }
+    }
+    let rel = if max_ref > 0.0 { worst.0 / max_ref } else { worst.0 };
+    assert!(
+        rel <= tol,
+        "{what}: max |out-ref| / max |ref| = {rel:.3e} > {tol:.0e} (element {}: got {}, want {})",
+        worst.1,
+        got[worst.1],
+        want[worst.1]
+    );
+}
+
+/// Fails unless every |got - want| <= atol + rtol * |want| (NaN fails).
+pub fn assert_close_each(what: &str, got: &[f32], want: &[f32], atol: f64, rtol: f64) {
+    assert_eq!(got.len(), want.len(), "{what}: length");
+    for (i, (&g, &w)) in got.iter().zip(want).enumerate() {
+        let e = (f64::from(g) - f64::from(w)).abs();
+        assert!(
+            g.is_finite() && e <= atol + rtol * f64::from(w).abs(),
+            "{what}: element {i}: got {g}, want {w} (|err| {e:.3e} > {atol:.0e} + {rtol:.0e} * |want|)"
+        );
+    }
+}
