@@ -1,1 +1,80 @@
+//! Shared benchmark helpers: context creation from the environment (benchmarks are
+//! executables, so they parse it here and pass a config down), best-of-N GPU timing, and the
+//! JSON summary in `target/perf/`.
 
+use lasvk_engine::{CommandGraph, Context, DeviceSelector, EngineConfig, Result};
+
+/// Context for a benchmark: `LASVK_DEVICE` picks the device; validation off (it costs time).
+pub fn context() -> Context {
+    let device = std::env::var("LASVK_DEVICE")
+        .ok()
+        .map(|s| s.parse::<DeviceSelector>().unwrap());
+    let config = EngineConfig {
+        validation: false,
+        device,
+        pipeline_cache: None,
+    };
+    match Context::new(&config) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("error: {e}");
+            std::process::exit(1);
+        }
+    }
+}
+
+/// Runs the graph once to warm up (CPU drivers compile pipelines at the first dispatch), then
+/// `runs` times; returns the smallest total GPU time in ms (sum over its dispatches).
+pub fn best_gpu_ms(graph: &CommandGraph, runs: usize) -> Result<f64> {
+    graph.run()?;
+    let mut best = f64::INFINITY;
+    for _ in 0..runs {
+        graph.run()?;
+        let ns: f64 = graph.timings()?.iter().map(|t| t.ns).sum();
+        best = best.min(ns);
+    }
+    Ok(best / 1e6)
+}
+
+/// A line of `target/perf/summary.json`.
+pub struct SummaryRow {
+    pub name: String,
+    pub las_vk_ms: f64,
+    pub reference_ms: Option<f64>,
+    pub device: String,
+    pub gflops: Option<f64>,
+}
+
+/// Merges rows into `target/perf/summary.json` (rows with the same name are replaced).
+pub fn write_summary(rows: &[SummaryRow]) {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/perf");
+    let _ = std::fs::create_dir_all(&dir);
+    let path = dir.join("summary.json");
+    let mut lines: Vec<String> = std::fs::read_to_string(&path)
+        .map(|s| {
+            s.lines()
+                .filter(|l| l.trim_start().starts_with('{'))
+                .map(|l| l.trim().trim_end_matches(',').to_string())
+                .collect()
+        })
+        .unwrap_or_default();
+    for r in rows {
+        let key = format!("\"name\": {:?}", r.name);
+        lines.retain(|l| !l.contains(&key));
+        let num = |v: Option<f64>| v.map_or("null".to_string(), |v| format!("{v:.4}"));
+        let ratio = r.reference_ms.map(|rm| rm / r.las_vk_ms);
+        lines.push(format!(
+            "{{{key}, \"las_vk_ms\": {:.4}, \"reference_ms\": {}, \"ratio\": {}, \"gflops\": {}, \"device\": {:?}}}",
+            r.las_vk_ms,
+            num(r.reference_ms),
+            num(ratio),
+            num(r.gflops),
+            r.device
+        ));
+    }
+    let body = format!("[\n  {}\n]\n", lines.join(",\n  "));
+    let tmp = path.with_extension("json.tmp");
+    if std::fs::write(&tmp, body).is_ok() {
+        let _ = std::fs::rename(&tmp, &path);
+    }
+}

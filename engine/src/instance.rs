@@ -38,7 +38,9 @@ unsafe extern "system" fn on_message(
         let text = if data.is_null() || (*data).p_message.is_null() {
             "(no message)".to_string()
         } else {
-            CStr::from_ptr((*data).p_message).to_string_lossy().into_owned()
+            CStr::from_ptr((*data).p_message)
+                .to_string_lossy()
+                .into_owned()
         };
         if let Ok(mut log) = log.lock() {
             log.push(format!("[{severity:?}] {text}"));
@@ -118,7 +120,10 @@ impl Instance {
                  ERROR_INCOMPATIBLE_DRIVER); install mesa-vulkan-drivers for the CPU driver"
                     .into(),
             ),
-            result => Error::Vulkan { call: "vkCreateInstance", result },
+            result => Error::Vulkan {
+                call: "vkCreateInstance",
+                result,
+            },
         })?;
 
         let debug = if validation {
@@ -129,13 +134,22 @@ impl Instance {
                 Err(result) => {
                     // SAFETY: nothing else was created from this instance yet.
                     unsafe { raw.destroy_instance(None) };
-                    return Err(Error::Vulkan { call: "vkCreateDebugUtilsMessengerEXT", result });
+                    return Err(Error::Vulkan {
+                        call: "vkCreateDebugUtilsMessengerEXT",
+                        result,
+                    });
                 }
             }
         } else {
             None
         };
-        Ok(Instance { _entry: entry, raw, debug, messages, api_version })
+        Ok(Instance {
+            _entry: entry,
+            raw,
+            debug,
+            messages,
+            api_version,
+        })
     }
 
     /// Takes every validation message reported so far.

@@ -16,10 +16,18 @@ pub struct DispatchTiming {
 
 impl DispatchTiming {
     pub fn gflops(&self) -> f64 {
-        if self.ns > 0.0 { self.flops as f64 / self.ns } else { 0.0 }
+        if self.ns > 0.0 {
+            self.flops as f64 / self.ns
+        } else {
+            0.0
+        }
     }
     pub fn gbytes_per_s(&self) -> f64 {
-        if self.ns > 0.0 { self.bytes as f64 / self.ns } else { 0.0 }
+        if self.ns > 0.0 {
+            self.bytes as f64 / self.ns
+        } else {
+            0.0
+        }
     }
 }
 
@@ -44,7 +52,13 @@ pub fn per_kernel(timings: &[DispatchTiming]) -> Vec<KernelTotal> {
                 k.flops += t.flops;
                 k.bytes += t.bytes;
             }
-            None => totals.push(KernelTotal { kernel: t.kernel, calls: 1, ns: t.ns, flops: t.flops, bytes: t.bytes }),
+            None => totals.push(KernelTotal {
+                kernel: t.kernel,
+                calls: 1,
+                ns: t.ns,
+                flops: t.flops,
+                bytes: t.bytes,
+            }),
         }
     }
     totals.sort_by(|a, b| b.ns.total_cmp(&a.ns));

@@ -6,6 +6,7 @@
 // workgroup (a broadcast instead of a gather on a SIMD-across-invocations driver).
 #extension GL_GOOGLE_include_directive : require
 #include "common.glsl"
+#extension GL_EXT_control_flow_attributes : require
 
 layout(constant_id = 0) const uint WG = 64;
 layout(constant_id = 1) const uint M = 1;
@@ -29,34 +30,34 @@ void main() {
     }
     float acc[TM][TN];
     uint arow[TM];
-    for (uint i = 0; i < TM; ++i) {
+    [[unroll]] for (uint i = 0; i < TM; ++i) {
         arow[i] = min(m0 + i, M - 1) * K;  // clamped: rows past M are computed, not stored
-        for (uint j = 0; j < TN; ++j) {
+        [[unroll]] for (uint j = 0; j < TN; ++j) {
             acc[i][j] = 0.0;
         }
     }
     uint bcol[TN];
-    for (uint j = 0; j < TN; ++j) {
+    [[unroll]] for (uint j = 0; j < TN; ++j) {
         bcol[j] = min(n0 + j, N - 1);
     }
     for (uint k = 0; k < K; ++k) {
         float bv[TN];
-        for (uint j = 0; j < TN; ++j) {
+        [[unroll]] for (uint j = 0; j < TN; ++j) {
             bv[j] = b.data[k * N + bcol[j]];
         }
-        for (uint i = 0; i < TM; ++i) {
+        [[unroll]] for (uint i = 0; i < TM; ++i) {
             const float av = a.data[arow[i] + k];
-            for (uint j = 0; j < TN; ++j) {
+            [[unroll]] for (uint j = 0; j < TN; ++j) {
                 acc[i][j] = fma(av, bv[j], acc[i][j]);
             }
         }
     }
-    for (uint i = 0; i < TM; ++i) {
+    [[unroll]] for (uint i = 0; i < TM; ++i) {
         const uint m = m0 + i;
         if (m >= M) {
             break;
         }
-        for (uint j = 0; j < TN; ++j) {
+        [[unroll]] for (uint j = 0; j < TN; ++j) {
             const uint n = n0 + j;
             if (n < N) {
                 c.data[m * N + n] = acc[i][j] + (HAS_BIAS ? bias.data[n] : 0.0);

@@ -15,15 +15,41 @@ pub enum GemmKernel {
     /// by the whole workgroup (broadcast loads on SIMD-across-invocations CPU drivers).
     RegTile { wg: u32, tm: u32, tn: u32 },
     /// Shared-memory tiles of (wg_y*tm) x (wg_x*tn), `bk` deep.
-    Tiled { wg_x: u32, wg_y: u32, tm: u32, tn: u32, bk: u32 },
+    Tiled {
+        wg_x: u32,
+        wg_y: u32,
+        tm: u32,
+        tn: u32,
+        bk: u32,
+    },
+    /// Subgroup-shuffle register tile: a subgroup owns `tm` rows x (subgroup size * `tj`)
+    /// columns; needs subgroup shuffles and a fixed subgroup size.
+    Subgroup { wg: u32, tm: u32, tj: u32 },
 }
 
 impl GemmKernel {
     /// The variant measured fastest for the device kind (see docs/PERFORMANCE.md).
     pub fn for_device(info: &DeviceInfo) -> Self {
         match info.kind {
-            DeviceKind::Cpu => GemmKernel::RegTile { wg: 64, tm: 4, tn: 8 },
-            _ => GemmKernel::Tiled { wg_x: 16, wg_y: 16, tm: 4, tn: 4, bk: 16 },
+            DeviceKind::Cpu if info.subgroup_shuffle && info.subgroup_size <= 64 => {
+                GemmKernel::Subgroup {
+                    wg: 8 * info.subgroup_size,
+                    tm: 16,
+                    tj: 2,
+                }
+            }
+            DeviceKind::Cpu => GemmKernel::RegTile {
+                wg: 64,
+                tm: 8,
+                tn: 8,
+            },
+            _ => GemmKernel::Tiled {
+                wg_x: 16,
+                wg_y: 16,
+                tm: 4,
+                tn: 4,
+                bk: 16,
+            },
         }
     }
 
@@ -31,7 +57,16 @@ impl GemmKernel {
     pub fn describe(&self) -> String {
         match *self {
             GemmKernel::RegTile { wg, tm, tn } => format!("gemm_regtile wg={wg} tile={tm}x{tn}"),
-            GemmKernel::Tiled { wg_x, wg_y, tm, tn, bk } => {
+            GemmKernel::Subgroup { wg, tm, tj } => {
+                format!("gemm_subgroup wg={wg} tile={tm}x(sg*{tj})")
+            }
+            GemmKernel::Tiled {
+                wg_x,
+                wg_y,
+                tm,
+                tn,
+                bk,
+            } => {
                 format!("gemm_tiled wg={wg_x}x{wg_y} tile={tm}x{tn} bk={bk}")
             }
         }
@@ -39,14 +74,33 @@ impl GemmKernel {
 }
 
 /// Records C = A * B (+ bias). Shapes are taken from the tensors.
-pub fn gemm(rec: &mut Recorder, a: &Tensor, b: &Tensor, bias: Option<&Tensor>, c: &Tensor, kernel: GemmKernel) -> Result<()> {
+pub fn gemm(
+    rec: &mut Recorder,
+    a: &Tensor,
+    b: &Tensor,
+    bias: Option<&Tensor>,
+    c: &Tensor,
+    kernel: GemmKernel,
+) -> Result<()> {
     let (m, k) = match a.shape[..] {
         [m, k] => (m, k),
-        _ => return Err(invalid!("gemm: A `{}` must be 2-D (M x K), found {:?}", a.label(), a.shape)),
+        _ => {
+            return Err(invalid!(
+                "gemm: A `{}` must be 2-D (M x K), found {:?}",
+                a.label(),
+                a.shape
+            ))
+        }
     };
     let n = match b.shape[..] {
         [kb, n] if kb == k => n,
-        _ => return Err(invalid!("gemm: B `{}` must be {k} x N, found {:?}", b.label(), b.shape)),
+        _ => {
+            return Err(invalid!(
+                "gemm: B `{}` must be {k} x N, found {:?}",
+                b.label(),
+                b.shape
+            ))
+        }
     };
     if m == 0 || n == 0 || k == 0 {
         return Err(invalid!("gemm: empty shape M={m} N={n} K={k}"));
@@ -78,8 +132,49 @@ pub fn gemm(rec: &mut Recorder, a: &Tensor, b: &Tensor, bias: Option<&Tensor>, c
             .bind(slots::gemm_regtile::B, &b.view)
             .bind(slots::gemm_regtile::BIAS, bias_view)
             .bind(slots::gemm_regtile::C, &c.view)
-            .groups(div_up(m, (wg * tm) as usize) as u32, div_up(n, tn as usize) as u32, 1),
-        GemmKernel::Tiled { wg_x, wg_y, tm, tn, bk } => {
+            .groups(
+                div_up(m, (wg * tm) as usize) as u32,
+                div_up(n, tn as usize) as u32,
+                1,
+            ),
+        GemmKernel::Subgroup { wg, tm, tj } => {
+            let sg = rec.context().info().subgroup_size;
+            if !rec.context().info().subgroup_shuffle {
+                return Err(invalid!(
+                    "gemm: gemm_subgroup needs subgroup shuffles, which the device lacks"
+                ));
+            }
+            if wg % sg != 0 {
+                return Err(invalid!(
+                    "gemm: workgroup {wg} is not a multiple of the subgroup size {sg}"
+                ));
+            }
+            Dispatch::new(KernelId::GemmSubgroup)
+                .spec(slots::gemm_subgroup::WG, wg)
+                .spec(slots::gemm_subgroup::M, m32)
+                .spec(slots::gemm_subgroup::N, n32)
+                .spec(slots::gemm_subgroup::K, k32)
+                .spec(slots::gemm_subgroup::HAS_BIAS, u32::from(bias.is_some()))
+                .spec(slots::gemm_subgroup::TM, tm)
+                .spec(slots::gemm_subgroup::TJ, tj)
+                .spec(slots::gemm_subgroup::SG, sg)
+                .bind(slots::gemm_subgroup::A, &a.view)
+                .bind(slots::gemm_subgroup::B, &b.view)
+                .bind(slots::gemm_subgroup::BIAS, bias_view)
+                .bind(slots::gemm_subgroup::C, &c.view)
+                .groups(
+                    div_up(m, (wg / sg * tm) as usize) as u32,
+                    div_up(n, (sg * tj) as usize) as u32,
+                    1,
+                )
+        }
+        GemmKernel::Tiled {
+            wg_x,
+            wg_y,
+            tm,
+            tn,
+            bk,
+        } => {
             let shared = 4 * bk * (wg_y * tm + wg_x * tn);
             let limit = rec.context().info().max_shared_memory;
             if shared > limit {
@@ -99,7 +194,11 @@ pub fn gemm(rec: &mut Recorder, a: &Tensor, b: &Tensor, bias: Option<&Tensor>, c
                 .bind(slots::gemm_tiled::B, &b.view)
                 .bind(slots::gemm_tiled::BIAS, bias_view)
                 .bind(slots::gemm_tiled::C, &c.view)
-                .groups(div_up(n, (wg_x * tn) as usize) as u32, div_up(m, (wg_y * tm) as usize) as u32, 1)
+                .groups(
+                    div_up(n, (wg_x * tn) as usize) as u32,
+                    div_up(m, (wg_y * tm) as usize) as u32,
+                    1,
+                )
         }
     };
     rec.dispatch(d.label(label).cost(flops, bytes))

@@ -33,5 +33,10 @@ pub fn mul(x: &[f32], y: &[f32]) -> Vec<f32> {
 
 /// SiLU in f64: x * sigmoid(x).
 pub fn silu(x: &[f32]) -> Vec<f32> {
-    x.iter().map(|&v| { let v = f64::from(v); (v / (1.0 + (-v).exp())) as f32 }).collect()
+    x.iter()
+        .map(|&v| {
+            let v = f64::from(v);
+            (v / (1.0 + (-v).exp())) as f32
+        })
+        .collect()
 }

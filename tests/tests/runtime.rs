@@ -1,0 +1,167 @@
+//! Runtime behaviour: validation capture, leak detection, barriers from declared accesses,
+//! replay, timestamps, the kernel registry.
+
+use ash::vk;
+use lasvk_engine::kernels::slots;
+use lasvk_engine::ops::elementwise::{binary, BinaryOp};
+use lasvk_engine::{Dispatch, KernelId};
+use lasvk_tests::{assert_close_each, assert_close_global, Gpu, Rng};
+
+#[test]
+fn validation_messages_are_collected() {
+    let gpu = Gpu::new();
+    // A zero-sized buffer violates VUID-VkBufferCreateInfo-size-00912.
+    // SAFETY: the buffer is destroyed right away and never used.
+    unsafe {
+        let device = gpu.ctx().raw_device();
+        let info = vk::BufferCreateInfo::default()
+            .size(0)
+            .usage(vk::BufferUsageFlags::STORAGE_BUFFER);
+        if let Ok(b) = device.create_buffer(&info, None) {
+            device.destroy_buffer(b, None);
+        }
+    }
+    let msgs = gpu.ctx().take_validation_messages();
+    assert!(
+        msgs.iter().any(|m| m.contains("00912")),
+        "expected a size-0 validation error, got {msgs:?}"
+    );
+    gpu.finish();
+}
+
+#[test]
+fn live_buffers_fail_teardown() {
+    let gpu = Gpu::new();
+    let ctx = gpu.ctx().clone();
+    let t = ctx.upload(&[1.0, 2.0], &[2], "kept alive").unwrap();
+    let err = ctx.shutdown().unwrap_err().to_string();
+    assert!(err.contains("kept alive"), "{err}");
+    drop(t);
+    gpu.finish();
+}
+
+#[test]
+fn barriers_follow_declared_accesses() {
+    let gpu = Gpu::new();
+    let mut rng = Rng::fresh("barriers_follow_declared_accesses");
+    let x = rng.vec(1000, 1.0);
+    let y = rng.vec(1000, 1.0);
+    let tx = gpu.upload(&x, &[1000], "x");
+    let ty = gpu.upload(&y, &[1000], "y");
+    let s = gpu.poisoned(&[1000], "s");
+    let p = gpu.poisoned(&[1000], "p");
+    let out = gpu.poisoned(&[1000], "out");
+    let mut rec = gpu.ctx().recorder("chain");
+    binary(&mut rec, BinaryOp::Add, &tx, &ty, &s).unwrap(); // s = x + y
+    binary(&mut rec, BinaryOp::Mul, &tx, &ty, &p).unwrap(); // p = x * y (independent)
+    binary(&mut rec, BinaryOp::Mul, &s, &p, &out).unwrap(); // needs both: one barrier
+    binary(&mut rec, BinaryOp::Add, &out, &tx, &s).unwrap(); // reads out, overwrites s: one barrier
+    let graph = rec.finish().unwrap();
+    assert_eq!(graph.dispatch_count(), 4);
+    assert_eq!(
+        graph.barrier_count(),
+        2,
+        "x+y and x*y are independent; the rest are hazards"
+    );
+    for _ in 0..3 {
+        graph.run().unwrap(); // replay
+    }
+    let want_out: Vec<f32> = x.iter().zip(&y).map(|(a, b)| (a + b) * (a * b)).collect();
+    let want_s: Vec<f32> = want_out.iter().zip(&x).map(|(o, a)| o + a).collect();
+    assert_close_each("out", &gpu.read(&out), &want_out, 0.0, 0.0);
+    assert_close_each("s", &gpu.read(&s), &want_s, 0.0, 0.0);
+    let timings = graph.timings().unwrap();
+    assert_eq!(timings.len(), 4);
+    assert!(
+        timings
+            .iter()
+            .all(|t| t.ns >= 0.0 && t.kernel == KernelId::BinaryAdd
+                || t.kernel == KernelId::BinaryMul)
+    );
+    drop(graph);
+    drop((tx, ty, s, p, out));
+    gpu.finish();
+}
+
+#[test]
+fn every_kernel_builds_a_pipeline() {
+    let gpu = Gpu::new();
+    let ctx = gpu.ctx();
+    let scratch = ctx
+        .buffer(1 << 16, lasvk_engine::Location::Device, "scratch")
+        .unwrap();
+    for &k in KernelId::ALL {
+        let info = k.info();
+        assert!(
+            !info.bindings.is_empty(),
+            "{}: no bindings reflected",
+            info.name
+        );
+        let mut d = Dispatch::new(k);
+        for b in info.bindings {
+            d = d.bind(lasvk_engine::kernels::Slot(b.binding), &scratch.view());
+        }
+        let mut rec = ctx.recorder("registry");
+        rec.dispatch(d)
+            .unwrap_or_else(|e| panic!("{}: {e}", info.name));
+        drop(rec);
+    }
+    assert!(ctx.pipeline_count() >= KernelId::ALL.len());
+    drop(scratch);
+    gpu.finish();
+}
+
+#[test]
+fn dispatch_checks_layout() {
+    let gpu = Gpu::new();
+    let ctx = gpu.ctx();
+    let buf = ctx
+        .buffer(256, lasvk_engine::Location::Device, "buf")
+        .unwrap();
+    let mut rec = ctx.recorder("bad");
+    // Missing binding.
+    let err = rec
+        .dispatch(Dispatch::new(KernelId::BinaryAdd).bind(slots::binary::X, &buf.view()))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("binary.add") && err.contains("declares [0, 1, 2]"),
+        "{err}"
+    );
+    // Too many workgroups.
+    let d = Dispatch::new(KernelId::BinaryAdd)
+        .bind(slots::binary::X, &buf.view())
+        .bind(slots::binary::Y, &buf.view())
+        .bind(slots::binary::DST, &buf.view())
+        .groups(u32::MAX, 1, 1);
+    assert!(rec
+        .dispatch(d)
+        .unwrap_err()
+        .to_string()
+        .contains("workgroups"));
+    // Range outside the buffer.
+    let mut view = buf.view();
+    view.offset = 128;
+    let err = rec
+        .dispatch(
+            Dispatch::new(KernelId::UnarySilu)
+                .bind(slots::unary::X, &view)
+                .bind(slots::unary::DST, &buf.view()),
+        )
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("outside buffer `buf`"), "{err}");
+    drop(rec);
+    drop((buf, view));
+    gpu.finish();
+}
+
+#[test]
+#[should_panic(expected = "unwritten or invalid")]
+fn poison_is_caught() {
+    // The comparison must fail on NaN poison left in an output.
+    let gpu = Gpu::new();
+    let t = gpu.poisoned(&[4], "never written");
+    let got = gpu.read(&t);
+    assert_close_global("poison", &got, &[0.0; 4], 1.0);
+}
