@@ -77,16 +77,11 @@ fn main() {
 
     let spv_dir = out.join("spv");
     std::fs::create_dir_all(&spv_dir).unwrap();
-    let jobs: Vec<(usize, usize)> = sources
-        .iter()
-        .enumerate()
-        .flat_map(|(s, src)| (0..src.variants.len()).map(move |v| (s, v)))
-        .collect();
+    let jobs: Vec<(usize, usize)> =
+        sources.iter().enumerate().flat_map(|(s, src)| (0..src.variants.len()).map(move |v| (s, v))).collect();
 
     // Compile in parallel: glslc is single-threaded and the kernel count grows.
-    let threads = std::thread::available_parallelism()
-        .map_or(2, |n| n.get())
-        .min(8);
+    let threads = std::thread::available_parallelism().map_or(2, |n| n.get()).min(8);
     let next = std::sync::atomic::AtomicUsize::new(0);
     let errors = std::sync::Mutex::new(Vec::<String>::new());
     std::thread::scope(|scope| {
@@ -137,8 +132,7 @@ fn parse_source(root: &Path, path: &Path) -> Source {
     let text = std::fs::read_to_string(path).unwrap();
     let stem = path.file_stem().unwrap().to_str().unwrap().to_string();
     assert!(
-        stem.chars()
-            .all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '_'),
+        stem.chars().all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '_'),
         "{}: kernel file names must be snake_case",
         path.display()
     );
@@ -147,30 +141,14 @@ fn parse_source(root: &Path, path: &Path) -> Source {
         if let Some(rest) = line.trim().strip_prefix("// @variant ") {
             let mut words = rest.split_whitespace();
             let name = words.next().expect("@variant needs a name").to_string();
-            variants.push(Variant {
-                name,
-                defines: words.map(str::to_string).collect(),
-            });
+            variants.push(Variant { name, defines: words.map(str::to_string).collect() });
         }
     }
     if variants.is_empty() {
-        variants.push(Variant {
-            name: String::new(),
-            defines: Vec::new(),
-        });
+        variants.push(Variant { name: String::new(), defines: Vec::new() });
     }
-    let rel = path
-        .strip_prefix(root)
-        .unwrap()
-        .to_str()
-        .unwrap()
-        .replace('\\', "/");
-    Source {
-        path: path.to_path_buf(),
-        rel,
-        stem,
-        variants,
-    }
+    let rel = path.strip_prefix(root).unwrap().to_str().unwrap().replace('\\', "/");
+    Source { path: path.to_path_buf(), rel, stem, variants }
 }
 
 fn check_unique_stems(sources: &[Source]) {
@@ -186,14 +164,7 @@ fn spv_name(src: &Source, v: &Variant) -> String {
     format!("{}__{}.spv", src.stem, v.name)
 }
 
-fn compile(
-    glslc: &Path,
-    spirv_val: &Path,
-    root: &Path,
-    src: &Source,
-    v: &Variant,
-    spv: &Path,
-) -> Result<(), String> {
+fn compile(glslc: &Path, spirv_val: &Path, root: &Path, src: &Source, v: &Variant, spv: &Path) -> Result<(), String> {
     let mut cmd = Command::new(glslc);
     cmd.arg("-fshader-stage=compute")
         .arg(format!("--target-env={TARGET_ENV}"))
@@ -208,9 +179,7 @@ fn compile(
         cmd.arg(format!("-D{d}"));
     }
     cmd.arg(&src.path).arg("-o").arg(spv);
-    let o = cmd
-        .output()
-        .map_err(|e| format!("{}: cannot run glslc: {e}", src.rel))?;
+    let o = cmd.output().map_err(|e| format!("{}: cannot run glslc: {e}", src.rel))?;
     if !o.status.success() {
         return Err(format!(
             "{} (variant `{}`): glslc failed:\n{}",
@@ -262,15 +231,10 @@ fn reflect(spirv: &[u8], what: &str) -> Reflected {
         let members: Vec<_> = module
             .annotations
             .iter()
-            .filter(|i| {
-                i.class.opcode == Op::MemberDecorate && i.operands[0] == Operand::IdRef(struct_id)
-            })
+            .filter(|i| i.class.opcode == Op::MemberDecorate && i.operands[0] == Operand::IdRef(struct_id))
             .collect();
-        let count = module
-            .types_global_values
-            .iter()
-            .find(|i| i.result_id == Some(struct_id))
-            .map_or(0, |i| i.operands.len());
+        let count =
+            module.types_global_values.iter().find(|i| i.result_id == Some(struct_id)).map_or(0, |i| i.operands.len());
         let with = members
             .iter()
             .filter(|i| i.operands[2] == Operand::Decoration(deco))
@@ -282,15 +246,10 @@ fn reflect(spirv: &[u8], what: &str) -> Reflected {
         count > 0 && with.len() == count
     };
 
-    let sets = r
-        .get_descriptor_sets()
-        .unwrap_or_else(|e| panic!("{what}: {e:?}"));
+    let sets = r.get_descriptor_sets().unwrap_or_else(|e| panic!("{what}: {e:?}"));
     let mut bindings = Vec::new();
     for (set, map) in &sets {
-        assert_eq!(
-            *set, 0,
-            "{what}: only descriptor set 0 is used by las-vk kernels"
-        );
+        assert_eq!(*set, 0, "{what}: only descriptor set 0 is used by las-vk kernels");
         for (binding, info) in map {
             let uniform = match info.ty {
                 rspirv_reflect::DescriptorType::STORAGE_BUFFER => false,
@@ -306,8 +265,7 @@ fn reflect(spirv: &[u8], what: &str) -> Reflected {
                         && i.result_id.is_some_and(|id| {
                             module.annotations.iter().any(|a| {
                                 a.operands.first() == Some(&Operand::IdRef(id))
-                                    && a.operands.get(1)
-                                        == Some(&Operand::Decoration(Decoration::Binding))
+                                    && a.operands.get(1) == Some(&Operand::Decoration(Decoration::Binding))
                                     && a.operands.get(2) == Some(&Operand::LiteralBit32(*binding))
                             })
                         })
@@ -324,10 +282,8 @@ fn reflect(spirv: &[u8], what: &str) -> Reflected {
                     _ => None,
                 })
                 .unwrap();
-            let ro = decorated(var_id, Decoration::NonWritable)
-                || all_members(pointee, Decoration::NonWritable);
-            let wo = decorated(var_id, Decoration::NonReadable)
-                || all_members(pointee, Decoration::NonReadable);
+            let ro = decorated(var_id, Decoration::NonWritable) || all_members(pointee, Decoration::NonWritable);
+            let wo = decorated(var_id, Decoration::NonReadable) || all_members(pointee, Decoration::NonReadable);
             let access = match (uniform || ro, wo) {
                 (true, false) => "Read",
                 (false, true) => "Write",
@@ -339,28 +295,16 @@ fn reflect(spirv: &[u8], what: &str) -> Reflected {
                 !name.is_empty() && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_'),
                 "{what}: binding {binding} needs an instance name (`buffer Block {{ .. }} name;`)"
             );
-            bindings.push(Binding {
-                binding: *binding,
-                name,
-                uniform,
-                access,
-            });
+            bindings.push(Binding { binding: *binding, name, uniform, access });
         }
     }
 
-    let push_size = r
-        .get_push_constant_range()
-        .unwrap_or_else(|e| panic!("{what}: {e:?}"))
-        .map_or(0, |p| p.size);
+    let push_size = r.get_push_constant_range().unwrap_or_else(|e| panic!("{what}: {e:?}")).map_or(0, |p| p.size);
 
     let mut specs = Vec::new();
     for a in &module.annotations {
-        if a.class.opcode == Op::Decorate
-            && a.operands[1] == Operand::Decoration(Decoration::SpecId)
-        {
-            let (Operand::IdRef(target), Operand::LiteralBit32(id)) =
-                (&a.operands[0], &a.operands[2])
-            else {
+        if a.class.opcode == Op::Decorate && a.operands[1] == Operand::Decoration(Decoration::SpecId) {
+            let (Operand::IdRef(target), Operand::LiteralBit32(id)) = (&a.operands[0], &a.operands[2]) else {
                 continue;
             };
             let def = module
@@ -375,19 +319,12 @@ fn reflect(spirv: &[u8], what: &str) -> Reflected {
                 },
                 Op::SpecConstantTrue => 1,
                 Op::SpecConstantFalse => 0,
-                _ => panic!(
-                    "{what}: spec constant {id}: unexpected {:?}",
-                    def.class.opcode
-                ),
+                _ => panic!("{what}: spec constant {id}: unexpected {:?}", def.class.opcode),
             };
             // `local_size_x_id = N` adds a second, unnamed constant with the same id; the
             // named declaration carries the name and default.
             let name = names.get(target).cloned().unwrap_or_default();
-            specs.push(SpecConst {
-                id: *id,
-                name,
-                default,
-            });
+            specs.push(SpecConst { id: *id, name, default });
         }
     }
     specs.sort_by(|a, b| a.id.cmp(&b.id).then(b.name.len().cmp(&a.name.len())));
@@ -407,11 +344,7 @@ fn reflect(spirv: &[u8], what: &str) -> Reflected {
         if let Some(s) = spec_of(id) {
             return LocalDim::Spec(s);
         }
-        let def = module
-            .types_global_values
-            .iter()
-            .find(|i| i.result_id == Some(id))
-            .unwrap();
+        let def = module.types_global_values.iter().find(|i| i.result_id == Some(id)).unwrap();
         match def.operands[0] {
             Operand::LiteralBit32(v) => LocalDim::Fixed(v),
             _ => panic!("{what}: unexpected workgroup size operand"),
@@ -425,14 +358,8 @@ fn reflect(spirv: &[u8], what: &str) -> Reflected {
             && a.operands[2] == Operand::BuiltIn(rspirv::spirv::BuiltIn::WorkgroupSize)
     });
     let local = if let Some(b) = builtin {
-        let Operand::IdRef(comp) = b.operands[0] else {
-            unreachable!()
-        };
-        let def = module
-            .types_global_values
-            .iter()
-            .find(|i| i.result_id == Some(comp))
-            .unwrap();
+        let Operand::IdRef(comp) = b.operands[0] else { unreachable!() };
+        let def = module.types_global_values.iter().find(|i| i.result_id == Some(comp)).unwrap();
         let ids: Vec<u32> = def
             .operands
             .iter()
@@ -441,23 +368,14 @@ fn reflect(spirv: &[u8], what: &str) -> Reflected {
                 _ => panic!("{what}: bad WorkgroupSize"),
             })
             .collect();
-        [
-            constant_value(ids[0]),
-            constant_value(ids[1]),
-            constant_value(ids[2]),
-        ]
+        [constant_value(ids[0]), constant_value(ids[1]), constant_value(ids[2])]
     } else {
-        let (x, y, z) = r
-            .get_compute_group_size()
-            .unwrap_or_else(|| panic!("{what}: no local size"));
+        let (x, y, z) = r.get_compute_group_size().unwrap_or_else(|| panic!("{what}: no local size"));
         [LocalDim::Fixed(x), LocalDim::Fixed(y), LocalDim::Fixed(z)]
     };
     // A workgroup-size constant that the code never reads is only declared by
     // `local_size_*_id`, without a name: name it after its dimension.
-    for (dim, axis) in local
-        .iter()
-        .zip(["LOCAL_SIZE_X", "LOCAL_SIZE_Y", "LOCAL_SIZE_Z"])
-    {
+    for (dim, axis) in local.iter().zip(["LOCAL_SIZE_X", "LOCAL_SIZE_Y", "LOCAL_SIZE_Z"]) {
         if let LocalDim::Spec(id) = dim {
             if let Some(s) = specs.iter_mut().find(|s| s.id == *id && s.name.is_empty()) {
                 s.name = axis.to_string();
@@ -465,19 +383,10 @@ fn reflect(spirv: &[u8], what: &str) -> Reflected {
         }
     }
     for s in &specs {
-        assert!(
-            !s.name.is_empty(),
-            "{what}: spec constant {} has no named declaration",
-            s.id
-        );
+        assert!(!s.name.is_empty(), "{what}: spec constant {} has no named declaration", s.id);
     }
     let _ = StorageClass::StorageBuffer;
-    Reflected {
-        bindings,
-        push_size,
-        specs,
-        local,
-    }
+    Reflected { bindings, push_size, specs, local }
 }
 
 fn camel(s: &str) -> String {
@@ -492,11 +401,7 @@ fn camel(s: &str) -> String {
 }
 
 fn generate(sources: &[Source], spv_dir: &Path, code: &mut String) {
-    writeln!(
-        code,
-        "// @generated by engine/build.rs from glsl/**/*.comp. Do not edit.\n"
-    )
-    .unwrap();
+    writeln!(code, "// @generated by engine/build.rs from glsl/**/*.comp. Do not edit.\n").unwrap();
     let mut ids = Vec::new();
     let mut statics = String::new();
     let mut modules = String::new();
@@ -507,16 +412,9 @@ fn generate(sources: &[Source], spv_dir: &Path, code: &mut String) {
             let bytes = std::fs::read(&spv).unwrap();
             let what = format!("{} (variant `{}`)", src.rel, v.name);
             let r = reflect(&bytes, &what);
-            let id = if v.name.is_empty() {
-                camel(&src.stem)
-            } else {
-                format!("{}{}", camel(&src.stem), camel(&v.name))
-            };
-            let label = if v.name.is_empty() {
-                src.stem.clone()
-            } else {
-                format!("{}.{}", src.stem, v.name)
-            };
+            let id =
+                if v.name.is_empty() { camel(&src.stem) } else { format!("{}{}", camel(&src.stem), camel(&v.name)) };
+            let label = if v.name.is_empty() { src.stem.clone() } else { format!("{}.{}", src.stem, v.name) };
             let stat = format!("K_{}", id.to_ascii_uppercase());
             let bindings: String = r
                 .bindings
@@ -532,10 +430,7 @@ fn generate(sources: &[Source], spv_dir: &Path, code: &mut String) {
                 .specs
                 .iter()
                 .map(|s| {
-                    format!(
-                        "SpecConstInfo {{ id: SpecId({}), name: {:?}, default: {} }}, ",
-                        s.id, s.name, s.default
-                    )
+                    format!("SpecConstInfo {{ id: SpecId({}), name: {:?}, default: {} }}, ", s.id, s.name, s.default)
                 })
                 .collect();
             let local: Vec<String> = r
@@ -561,7 +456,8 @@ fn generate(sources: &[Source], spv_dir: &Path, code: &mut String) {
                 None => first = Some(r),
                 Some(f) => {
                     assert!(
-                        f.bindings == r.bindings && f.specs.iter().map(|s| (&s.name, s.id)).eq(r.specs.iter().map(|s| (&s.name, s.id))),
+                        f.bindings == r.bindings
+                            && f.specs.iter().map(|s| (&s.name, s.id)).eq(r.specs.iter().map(|s| (&s.name, s.id))),
                         "{what}: every variant of a kernel must have the same bindings and spec constants"
                     );
                 }
@@ -582,20 +478,21 @@ fn generate(sources: &[Source], spv_dir: &Path, code: &mut String) {
             .unwrap();
         }
         for s in &r.specs {
-            writeln!(modules, "    /// specialization constant {} (default {})\n    pub const {}: SpecId = SpecId({});", s.id, s.default, s.name.to_ascii_uppercase(), s.id).unwrap();
+            writeln!(
+                modules,
+                "    /// specialization constant {} (default {})\n    pub const {}: SpecId = SpecId({});",
+                s.id,
+                s.default,
+                s.name.to_ascii_uppercase(),
+                s.id
+            )
+            .unwrap();
         }
         writeln!(modules, "}}\n").unwrap();
     }
-    writeln!(
-        code,
-        "/// Every compiled kernel variant: one per `glsl/<file>.comp` x `@variant`."
-    )
-    .unwrap();
-    writeln!(
-        code,
-        "#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]\npub enum KernelId {{"
-    )
-    .unwrap();
+    writeln!(code, "/// Every compiled kernel variant: one per `glsl/<file>.comp` x `@variant`.").unwrap();
+    writeln!(code, "#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]\npub enum KernelId {{")
+        .unwrap();
     for (id, _, label) in &ids {
         writeln!(code, "    /// `{label}`\n    {id},").unwrap();
     }
@@ -604,5 +501,9 @@ fn generate(sources: &[Source], spv_dir: &Path, code: &mut String) {
     for (id, stat, _) in &ids {
         writeln!(code, "            KernelId::{id} => &{stat},").unwrap();
     }
-    writeln!(code, "        }}\n    }}\n}}\n\n{statics}\n/// Typed slots per kernel source file.\npub mod slots {{\n{modules}}}").unwrap();
+    writeln!(
+        code,
+        "        }}\n    }}\n}}\n\n{statics}\n/// Typed slots per kernel source file.\npub mod slots {{\n{modules}}}"
+    )
+    .unwrap();
 }

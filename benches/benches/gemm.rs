@@ -20,14 +20,7 @@ const UNET_SHAPES: &[(&str, usize, usize, usize)] = &[
     ("up 64^3 64->32", 262_144, 32, 1_728),
 ];
 
-fn time_gemm(
-    ctx: &Context,
-    m: usize,
-    n: usize,
-    k: usize,
-    kernel: GemmKernel,
-    runs: usize,
-) -> Result<f64> {
+fn time_gemm(ctx: &Context, m: usize, n: usize, k: usize, kernel: GemmKernel, runs: usize) -> Result<f64> {
     let a = ctx.tensor(&[m, k], DType::F32, "A")?;
     let b = ctx.tensor(&[k, n], DType::F32, "B")?;
     let bias = ctx.tensor(&[n], DType::F32, "bias")?;
@@ -57,12 +50,7 @@ fn run() -> Result<()> {
     let cpu = info.kind == lasvk_engine::DeviceKind::Cpu;
     let peak = lasvk_engine::ops::peak::fma(&ctx, if cpu { 300.0 } else { 20.0 })?;
     let chosen = GemmKernel::for_device(&info);
-    println!(
-        "device: {} ({}), driver {}",
-        info.name,
-        info.kind.name(),
-        info.driver_info
-    );
+    println!("device: {} ({}), driver {}", info.name, info.kind.name(), info.driver_info);
     println!("measured FMA peak: {peak:.1} GFLOP/s (best of 3 runs; GEMM % below is against it)");
     println!("chosen variant: {}", chosen.describe());
     let runs = if cpu { 5 } else { 20 };
@@ -74,44 +62,20 @@ fn run() -> Result<()> {
             candidates.push(GemmKernel::RegTile { wg: 64, tm, tn });
         }
         let sg = info.subgroup_size;
-        for (wg, tm, tj) in [
-            (8, 8, 2),
-            (8, 16, 1),
-            (8, 16, 2),
-            (4, 16, 2),
-            (16, 16, 2),
-            (8, 8, 4),
-            (8, 16, 3),
-            (8, 24, 2),
-        ] {
-            candidates.push(GemmKernel::Subgroup {
-                wg: wg * sg,
-                tm,
-                tj,
-            });
+        for (wg, tm, tj) in
+            [(8, 8, 1), (8, 16, 1), (8, 8, 2), (8, 16, 2), (8, 16, 3), (8, 16, 4), (8, 32, 2), (16, 16, 2), (4, 16, 2)]
+        {
+            candidates.push(GemmKernel::Subgroup { wg: wg * sg, tm, tj });
         }
         for (tm, tn) in [(4, 4), (8, 8)] {
-            candidates.push(GemmKernel::Tiled {
-                wg_x: 16,
-                wg_y: 16,
-                tm,
-                tn,
-                bk: 16,
-            });
+            candidates.push(GemmKernel::Tiled { wg_x: 16, wg_y: 16, tm, tn, bk: 16 });
         }
     }
-    println!(
-        "\n{:<44} {:>10} {:>10} {:>8}",
-        "1024^3 variant", "ms", "GFLOP/s", "% peak"
-    );
+    println!("\n{:<44} {:>10} {:>10} {:>8}", "1024^3 variant", "ms", "GFLOP/s", "% peak");
     for &kernel in &candidates {
         let ms = time_gemm(&ctx, 1024, 1024, 1024, kernel, runs)?;
         let gflops = 2.0 * 1024f64.powi(3) / (ms * 1e6);
-        println!(
-            "{:<44} {ms:>10.2} {gflops:>10.1} {:>7.1}%",
-            kernel.describe(),
-            100.0 * gflops / peak
-        );
+        println!("{:<44} {ms:>10.2} {gflops:>10.1} {:>7.1}%", kernel.describe(), 100.0 * gflops / peak);
         if kernel == chosen {
             rows.push(lasvk_benches::SummaryRow {
                 name: "gemm 1024^3".into(),
@@ -131,22 +95,11 @@ fn run() -> Result<()> {
         // drivers (128 MiB on lavapipe); the rate is measured on as many rows as fit. The real
         // convolution reads its input in place (implicit GEMM) and has no such limit.
         let max_rows = (info.max_storage_buffer_range as usize / 4 / k).min(m_full);
-        let m = if max_rows < m_full {
-            max_rows / 256 * 256
-        } else {
-            m_full
-        };
+        let m = if max_rows < m_full { max_rows / 256 * 256 } else { m_full };
         let ms = time_gemm(&ctx, m, n, k, chosen, runs)?;
-        let label = if m < m_full {
-            format!("{label} (M capped)")
-        } else {
-            label.to_string()
-        };
+        let label = if m < m_full { format!("{label} (M capped)") } else { label.to_string() };
         let gflops = 2.0 * (m * n * k) as f64 / (ms * 1e6);
-        println!(
-            "{label:<26} {m:>8} {n:>5} {k:>6} {ms:>10.2} {gflops:>10.1} {:>7.1}%",
-            100.0 * gflops / peak
-        );
+        println!("{label:<26} {m:>8} {n:>5} {k:>6} {ms:>10.2} {gflops:>10.1} {:>7.1}%", 100.0 * gflops / peak);
         rows.push(lasvk_benches::SummaryRow {
             name: format!("gemm {label}"),
             las_vk_ms: ms,

@@ -6,14 +6,8 @@ use lasvk_engine::{CommandGraph, Context, DeviceSelector, EngineConfig, Result};
 
 /// Context for a benchmark: `LASVK_DEVICE` picks the device; validation off (it costs time).
 pub fn context() -> Context {
-    let device = std::env::var("LASVK_DEVICE")
-        .ok()
-        .map(|s| s.parse::<DeviceSelector>().unwrap());
-    let config = EngineConfig {
-        validation: false,
-        device,
-        pipeline_cache: None,
-    };
+    let device = std::env::var("LASVK_DEVICE").ok().map(|s| s.parse::<DeviceSelector>().unwrap());
+    let config = EngineConfig { validation: false, device, pipeline_cache: None };
     match Context::new(&config) {
         Ok(c) => c,
         Err(e) => {
@@ -23,9 +17,11 @@ pub fn context() -> Context {
     }
 }
 
-/// Runs the graph once to warm up (CPU drivers compile pipelines at the first dispatch), then
+/// Warms the graph up (CPU drivers compile pipelines at the first dispatch), then
 /// `runs` times; returns the smallest total GPU time in ms (sum over its dispatches).
 pub fn best_gpu_ms(graph: &CommandGraph, runs: usize) -> Result<f64> {
+    // Two warm-up runs: the first compiles, the second touches every page of the buffers.
+    graph.run()?;
     graph.run()?;
     let mut best = f64::INFINITY;
     for _ in 0..runs {

@@ -41,16 +41,12 @@ pub(crate) struct AllocatorGuard<'a>(MutexGuard<'a, Option<Allocator>>);
 impl std::ops::Deref for AllocatorGuard<'_> {
     type Target = Allocator;
     fn deref(&self) -> &Allocator {
-        self.0
-            .as_ref()
-            .expect("allocator lives until DeviceShared drops")
+        self.0.as_ref().expect("allocator lives until DeviceShared drops")
     }
 }
 impl std::ops::DerefMut for AllocatorGuard<'_> {
     fn deref_mut(&mut self) -> &mut Allocator {
-        self.0
-            .as_mut()
-            .expect("allocator lives until DeviceShared drops")
+        self.0.as_mut().expect("allocator lives until DeviceShared drops")
     }
 }
 
@@ -61,10 +57,7 @@ impl Drop for DeviceShared {
         unsafe {
             let _ = self.device.device_wait_idle();
             self.pipelines.destroy(&self.device);
-            self.allocator
-                .lock()
-                .unwrap_or_else(|p| p.into_inner())
-                .take();
+            self.allocator.lock().unwrap_or_else(|p| p.into_inner()).take();
             self.device.destroy_device(None);
         }
     }
@@ -86,10 +79,7 @@ pub struct DeviceListing {
 /// Lists the physical devices without creating a logical device.
 pub fn list_devices(config: &EngineConfig) -> Result<DeviceListing> {
     let instance = Instance::new(config.validation)?;
-    let devices: Vec<DeviceInfo> = device::enumerate(&instance)?
-        .into_iter()
-        .map(|(_, i)| i)
-        .collect();
+    let devices: Vec<DeviceInfo> = device::enumerate(&instance)?.into_iter().map(|(_, i)| i).collect();
     let chosen = device::choose(&devices, config.device.as_ref());
     Ok(DeviceListing { devices, chosen })
 }
@@ -101,27 +91,20 @@ impl Context {
         let devices = device::enumerate(&instance)?;
         let infos: Vec<DeviceInfo> = devices.iter().map(|(_, i)| i.clone()).collect();
         let chosen = device::choose(&infos, config.device.as_ref())?;
-        let (physical, info) = devices
-            .into_iter()
-            .nth(chosen)
-            .expect("chosen index is valid");
-        let queue_family = info
-            .compute_queue_family
-            .expect("usable device has a compute queue");
+        let (physical, info) = devices.into_iter().nth(chosen).expect("chosen index is valid");
+        let queue_family = info.compute_queue_family.expect("usable device has a compute queue");
 
         let priorities = [1.0f32];
-        let queues = [vk::DeviceQueueCreateInfo::default()
-            .queue_family_index(queue_family)
-            .queue_priorities(&priorities)];
+        let queues =
+            [vk::DeviceQueueCreateInfo::default().queue_family_index(queue_family).queue_priorities(&priorities)];
         // Features las-vk uses when present.
-        let mut f11 = vk::PhysicalDeviceVulkan11Features::default()
-            .storage_buffer16_bit_access(info.storage_f16);
+        let mut f11 = vk::PhysicalDeviceVulkan11Features::default().storage_buffer16_bit_access(info.storage_f16);
         let mut f12 = vk::PhysicalDeviceVulkan12Features::default()
             .shader_float16(info.shader_f16)
             .shader_int8(info.shader_int8)
             .storage_buffer8_bit_access(info.storage_int8);
-        let mut f16_storage = vk::PhysicalDevice16BitStorageFeatures::default()
-            .storage_buffer16_bit_access(info.storage_f16);
+        let mut f16_storage =
+            vk::PhysicalDevice16BitStorageFeatures::default().storage_buffer16_bit_access(info.storage_f16);
         let mut create = vk::DeviceCreateInfo::default().queue_create_infos(&queues);
         if info.api_version >= vk::API_VERSION_1_2 && instance.api_version >= vk::API_VERSION_1_2 {
             create = create.push_next(&mut f11).push_next(&mut f12);
@@ -129,8 +112,7 @@ impl Context {
             create = create.push_next(&mut f16_storage);
         }
         // SAFETY: `physical` belongs to `instance`; the create info points at live locals.
-        let device = unsafe { instance.raw.create_device(physical, &create, None) }
-            .call("vkCreateDevice")?;
+        let device = unsafe { instance.raw.create_device(physical, &create, None) }.call("vkCreateDevice")?;
         // SAFETY: family and index were requested above.
         let queue = unsafe { device.get_device_queue(queue_family, 0) };
 
@@ -173,9 +155,7 @@ impl Context {
             pipelines,
             instance,
         };
-        Ok(Context {
-            shared: Arc::new(shared),
-        })
+        Ok(Context { shared: Arc::new(shared) })
     }
 
     /// The chosen device.
@@ -209,21 +189,13 @@ impl Context {
         let len: usize = shape.iter().product();
         let bytes = (len as u64 * dtype.size()).max(4).next_multiple_of(4);
         let buffer = self.buffer(bytes, Location::Device, label)?;
-        Ok(Tensor {
-            view: buffer.view(),
-            shape: shape.to_vec(),
-            dtype,
-        })
+        Ok(Tensor { view: buffer.view(), shape: shape.to_vec(), dtype })
     }
 
     /// Bytes currently allocated from the device, and names of the live allocations.
     pub fn memory_report(&self) -> (u64, Vec<String>) {
         let report = self.shared.allocator().generate_report();
-        let names = report
-            .allocations
-            .iter()
-            .map(|a| format!("`{}` ({} bytes)", a.name, a.size))
-            .collect();
+        let names = report.allocations.iter().map(|a| format!("`{}` ({} bytes)", a.name, a.size)).collect();
         (report.total_allocated_bytes, names)
     }
 
@@ -248,5 +220,17 @@ impl Context {
             return Err(Error::Leak(what));
         }
         Ok(())
+    }
+}
+
+impl Context {
+    /// The raw `ash` device, for interop (the C ABI) and tests that provoke the validation
+    /// layer directly.
+    ///
+    /// # Safety
+    /// The caller must not destroy the device or objects owned by the engine, and must
+    /// destroy what it creates before the context's last owner drops.
+    pub unsafe fn raw_device(&self) -> &ash::Device {
+        &self.shared.device
     }
 }

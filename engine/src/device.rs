@@ -89,22 +89,14 @@ pub struct DeviceInfo {
 
 /// `major.minor.patch` of a Vulkan version number.
 pub fn version_string(v: u32) -> String {
-    format!(
-        "{}.{}.{}",
-        vk::api_version_major(v),
-        vk::api_version_minor(v),
-        vk::api_version_patch(v)
-    )
+    format!("{}.{}.{}", vk::api_version_major(v), vk::api_version_minor(v), vk::api_version_patch(v))
 }
 
 impl DeviceInfo {
     /// Why the device cannot run las-vk, if it cannot.
     pub fn unusable_reason(&self) -> Option<String> {
         if self.api_version < vk::API_VERSION_1_1 {
-            return Some(format!(
-                "Vulkan {} (needs 1.1)",
-                version_string(self.api_version)
-            ));
+            return Some(format!("Vulkan {} (needs 1.1)", version_string(self.api_version)));
         }
         if self.compute_queue_family.is_none() {
             return Some("no compute queue".into());
@@ -119,20 +111,12 @@ impl DeviceInfo {
 
     /// Total size of the device-local heaps.
     pub fn device_local_bytes(&self) -> u64 {
-        self.heaps
-            .iter()
-            .filter(|h| h.device_local)
-            .map(|h| h.size)
-            .sum()
+        self.heaps.iter().filter(|h| h.device_local).map(|h| h.size).sum()
     }
 }
 
 fn c_chars(chars: &[std::ffi::c_char]) -> String {
-    let bytes: Vec<u8> = chars
-        .iter()
-        .take_while(|&&c| c != 0)
-        .map(|&c| c as u8)
-        .collect();
+    let bytes: Vec<u8> = chars.iter().take_while(|&&c| c != 0).map(|&c| c as u8).collect();
     String::from_utf8_lossy(&bytes).into_owned()
 }
 
@@ -140,8 +124,7 @@ fn c_chars(chars: &[std::ffi::c_char]) -> String {
 pub fn enumerate(instance: &Instance) -> Result<Vec<(vk::PhysicalDevice, DeviceInfo)>> {
     let inst = &instance.raw;
     // SAFETY: valid instance.
-    let devices =
-        unsafe { inst.enumerate_physical_devices() }.call("vkEnumeratePhysicalDevices")?;
+    let devices = unsafe { inst.enumerate_physical_devices() }.call("vkEnumeratePhysicalDevices")?;
     let mut out = Vec::new();
     for (index, &pd) in devices.iter().enumerate() {
         // SAFETY: `pd` comes from this instance; the chained structs live through each call.
@@ -175,24 +158,13 @@ pub fn enumerate(instance: &Instance) -> Result<Vec<(vk::PhysicalDevice, DeviceI
             let mem = inst.get_physical_device_memory_properties(pd);
             let heaps = mem.memory_heaps[..mem.memory_heap_count as usize]
                 .iter()
-                .map(|h| MemoryHeap {
-                    size: h.size,
-                    device_local: h.flags.contains(vk::MemoryHeapFlags::DEVICE_LOCAL),
-                })
+                .map(|h| MemoryHeap { size: h.size, device_local: h.flags.contains(vk::MemoryHeapFlags::DEVICE_LOCAL) })
                 .collect();
             let families = inst.get_physical_device_queue_family_properties(pd);
             let family = choose_queue_family(&families);
             let limits = base.limits;
-            let driver_name = if api >= vk::API_VERSION_1_2 {
-                c_chars(&driver.driver_name)
-            } else {
-                String::new()
-            };
-            let driver_info = if api >= vk::API_VERSION_1_2 {
-                c_chars(&driver.driver_info)
-            } else {
-                String::new()
-            };
+            let driver_name = if api >= vk::API_VERSION_1_2 { c_chars(&driver.driver_name) } else { String::new() };
+            let driver_info = if api >= vk::API_VERSION_1_2 { c_chars(&driver.driver_info) } else { String::new() };
             DeviceInfo {
                 index,
                 name: c_chars(&base.device_name),
@@ -204,18 +176,10 @@ pub fn enumerate(instance: &Instance) -> Result<Vec<(vk::PhysicalDevice, DeviceI
                 vendor_id: base.vendor_id,
                 device_id: base.device_id,
                 subgroup_size: subgroup.subgroup_size,
-                subgroup_arithmetic: subgroup
-                    .supported_operations
-                    .contains(vk::SubgroupFeatureFlags::ARITHMETIC)
-                    && subgroup
-                        .supported_stages
-                        .contains(vk::ShaderStageFlags::COMPUTE),
-                subgroup_shuffle: subgroup
-                    .supported_operations
-                    .contains(vk::SubgroupFeatureFlags::SHUFFLE)
-                    && subgroup
-                        .supported_stages
-                        .contains(vk::ShaderStageFlags::COMPUTE),
+                subgroup_arithmetic: subgroup.supported_operations.contains(vk::SubgroupFeatureFlags::ARITHMETIC)
+                    && subgroup.supported_stages.contains(vk::ShaderStageFlags::COMPUTE),
+                subgroup_shuffle: subgroup.supported_operations.contains(vk::SubgroupFeatureFlags::SHUFFLE)
+                    && subgroup.supported_stages.contains(vk::ShaderStageFlags::COMPUTE),
                 shader_f16: f12.shader_float16 == vk::TRUE,
                 storage_f16,
                 shader_int8: f12.shader_int8 == vk::TRUE,
@@ -230,8 +194,7 @@ pub fn enumerate(instance: &Instance) -> Result<Vec<(vk::PhysicalDevice, DeviceI
                 timestamp_period: limits.timestamp_period,
                 heaps,
                 compute_queue_family: family,
-                timestamp_valid_bits: family
-                    .map_or(0, |f| families[f as usize].timestamp_valid_bits),
+                timestamp_valid_bits: family.map_or(0, |f| families[f as usize].timestamp_valid_bits),
             }
         };
         out.push((pd, info));
@@ -241,9 +204,7 @@ pub fn enumerate(instance: &Instance) -> Result<Vec<(vk::PhysicalDevice, DeviceI
 
 /// Prefers a compute family with timestamps; any compute family otherwise.
 fn choose_queue_family(families: &[vk::QueueFamilyProperties]) -> Option<u32> {
-    let compute = |f: &vk::QueueFamilyProperties| {
-        f.queue_flags.contains(vk::QueueFlags::COMPUTE) && f.queue_count > 0
-    };
+    let compute = |f: &vk::QueueFamilyProperties| f.queue_flags.contains(vk::QueueFlags::COMPUTE) && f.queue_count > 0;
     families
         .iter()
         .position(|f| compute(f) && f.timestamp_valid_bits > 0)
@@ -260,51 +221,37 @@ pub fn choose(devices: &[DeviceInfo], selector: Option<&DeviceSelector>) -> Resu
         ));
     }
     let listing = || devices.iter().map(DeviceInfo::summary).collect::<Vec<_>>();
-    let chosen =
-        match selector {
-            Some(DeviceSelector::Index(i)) => devices
+    let chosen = match selector {
+        Some(DeviceSelector::Index(i)) => devices
+            .iter()
+            .position(|d| d.index == *i)
+            .ok_or_else(|| Error::DeviceNotFound { query: i.to_string(), available: listing() })?,
+        Some(DeviceSelector::Name(n)) => {
+            let needle = n.to_lowercase();
+            devices
                 .iter()
-                .position(|d| d.index == *i)
-                .ok_or_else(|| Error::DeviceNotFound {
-                    query: i.to_string(),
-                    available: listing(),
-                })?,
-            Some(DeviceSelector::Name(n)) => {
-                let needle = n.to_lowercase();
-                devices
-                    .iter()
-                    .position(|d| d.name.to_lowercase().contains(&needle))
-                    .ok_or_else(|| Error::DeviceNotFound {
-                        query: n.clone(),
-                        available: listing(),
-                    })?
-            }
-            None => devices
-                .iter()
-                .enumerate()
-                .filter(|(_, d)| d.unusable_reason().is_none())
-                .min_by_key(|(_, d)| (d.kind, d.index))
-                .map(|(i, _)| i)
-                .ok_or_else(|| {
-                    Error::NoDevice(format!(
-                        "no device can run las-vk: {}",
-                        devices
-                            .iter()
-                            .map(|d| format!(
-                                "{}: {}",
-                                d.summary(),
-                                d.unusable_reason().unwrap_or_default()
-                            ))
-                            .collect::<Vec<_>>()
-                            .join("; ")
-                    ))
-                })?,
-        };
+                .position(|d| d.name.to_lowercase().contains(&needle))
+                .ok_or_else(|| Error::DeviceNotFound { query: n.clone(), available: listing() })?
+        }
+        None => devices
+            .iter()
+            .enumerate()
+            .filter(|(_, d)| d.unusable_reason().is_none())
+            .min_by_key(|(_, d)| (d.kind, d.index))
+            .map(|(i, _)| i)
+            .ok_or_else(|| {
+                Error::NoDevice(format!(
+                    "no device can run las-vk: {}",
+                    devices
+                        .iter()
+                        .map(|d| format!("{}: {}", d.summary(), d.unusable_reason().unwrap_or_default()))
+                        .collect::<Vec<_>>()
+                        .join("; ")
+                ))
+            })?,
+    };
     if let Some(why) = devices[chosen].unusable_reason() {
-        return Err(Error::Unsupported(format!(
-            "{}: {why}",
-            devices[chosen].summary()
-        )));
+        return Err(Error::Unsupported(format!("{}: {why}", devices[chosen].summary())));
     }
     Ok(chosen)
 }
@@ -359,27 +306,13 @@ mod tests {
 
     #[test]
     fn selector_by_index_and_name() {
-        let devs = [
-            dev(0, "llvmpipe (LLVM 15)", DeviceKind::Cpu),
-            dev(1, "NVIDIA H100", DeviceKind::Discrete),
-        ];
+        let devs = [dev(0, "llvmpipe (LLVM 15)", DeviceKind::Cpu), dev(1, "NVIDIA H100", DeviceKind::Discrete)];
         assert_eq!(choose(&devs, Some(&"0".parse().unwrap())).unwrap(), 0);
-        assert_eq!(
-            choose(&devs, Some(&"LLVMPIPE".parse().unwrap())).unwrap(),
-            0
-        );
-        let err = choose(&devs, Some(&"radeon".parse().unwrap()))
-            .unwrap_err()
-            .to_string();
-        assert!(
-            err.contains("radeon") && err.contains("llvmpipe") && err.contains("H100"),
-            "{err}"
-        );
+        assert_eq!(choose(&devs, Some(&"LLVMPIPE".parse().unwrap())).unwrap(), 0);
+        let err = choose(&devs, Some(&"radeon".parse().unwrap())).unwrap_err().to_string();
+        assert!(err.contains("radeon") && err.contains("llvmpipe") && err.contains("H100"), "{err}");
         assert!(choose(&devs, Some(&"7".parse().unwrap())).is_err());
-        assert!(choose(&[], None)
-            .unwrap_err()
-            .to_string()
-            .contains("no physical device"));
+        assert!(choose(&[], None).unwrap_err().to_string().contains("no physical device"));
     }
 
     #[test]
@@ -388,9 +321,6 @@ mod tests {
         old.api_version = vk::API_VERSION_1_0;
         let devs = [old, dev(1, "llvmpipe", DeviceKind::Cpu)];
         assert_eq!(choose(&devs, None).unwrap(), 1);
-        assert!(choose(&devs, Some(&DeviceSelector::Index(0)))
-            .unwrap_err()
-            .to_string()
-            .contains("needs 1.1"));
+        assert!(choose(&devs, Some(&DeviceSelector::Index(0))).unwrap_err().to_string().contains("needs 1.1"));
     }
 }

@@ -14,17 +14,11 @@ pub enum Error {
     /// No usable Vulkan driver (ICD) or physical device.
     NoDevice(String),
     /// `--device` matched nothing; lists what exists.
-    DeviceNotFound {
-        query: String,
-        available: Vec<String>,
-    },
+    DeviceNotFound { query: String, available: Vec<String> },
     /// The chosen device lacks something las-vk needs.
     Unsupported(String),
     /// A Vulkan call failed.
-    Vulkan {
-        call: &'static str,
-        result: vk::Result,
-    },
+    Vulkan { call: &'static str, result: vk::Result },
     /// GPU memory allocation failed.
     Alloc(String),
     /// Bad arguments from the caller: shapes, bindings, sizes.

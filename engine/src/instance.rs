@@ -38,9 +38,7 @@ unsafe extern "system" fn on_message(
         let text = if data.is_null() || (*data).p_message.is_null() {
             "(no message)".to_string()
         } else {
-            CStr::from_ptr((*data).p_message)
-                .to_string_lossy()
-                .into_owned()
+            CStr::from_ptr((*data).p_message).to_string_lossy().into_owned()
         };
         if let Ok(mut log) = log.lock() {
             log.push(format!("[{severity:?}] {text}"));
@@ -71,11 +69,9 @@ impl Instance {
         let mut extensions = Vec::new();
         if validation {
             // SAFETY: plain query on a loaded entry.
-            let available = unsafe { entry.enumerate_instance_layer_properties() }
-                .call("vkEnumerateInstanceLayerProperties")?;
-            let found = available
-                .iter()
-                .any(|l| l.layer_name_as_c_str().is_ok_and(|n| n == VALIDATION_LAYER));
+            let available =
+                unsafe { entry.enumerate_instance_layer_properties() }.call("vkEnumerateInstanceLayerProperties")?;
+            let found = available.iter().any(|l| l.layer_name_as_c_str().is_ok_and(|n| n == VALIDATION_LAYER));
             if !found {
                 return Err(Error::Unsupported(
                     "validation was requested but VK_LAYER_KHRONOS_validation is not installed \
@@ -90,8 +86,7 @@ impl Instance {
         let messages: MessageLog = Arc::new(Mutex::new(Vec::new()));
         let mut messenger_info = vk::DebugUtilsMessengerCreateInfoEXT::default()
             .message_severity(
-                vk::DebugUtilsMessageSeverityFlagsEXT::WARNING
-                    | vk::DebugUtilsMessageSeverityFlagsEXT::ERROR,
+                vk::DebugUtilsMessageSeverityFlagsEXT::WARNING | vk::DebugUtilsMessageSeverityFlagsEXT::ERROR,
             )
             .message_type(
                 vk::DebugUtilsMessageTypeFlagsEXT::GENERAL
@@ -101,10 +96,8 @@ impl Instance {
             .pfn_user_callback(Some(on_message))
             .user_data(Arc::as_ptr(&messages) as *mut c_void);
 
-        let app = vk::ApplicationInfo::default()
-            .application_name(c"las-vk")
-            .engine_name(c"las-vk")
-            .api_version(api_version);
+        let app =
+            vk::ApplicationInfo::default().application_name(c"las-vk").engine_name(c"las-vk").api_version(api_version);
         let mut info = vk::InstanceCreateInfo::default()
             .application_info(&app)
             .enabled_layer_names(&layers)
@@ -120,10 +113,7 @@ impl Instance {
                  ERROR_INCOMPATIBLE_DRIVER); install mesa-vulkan-drivers for the CPU driver"
                     .into(),
             ),
-            result => Error::Vulkan {
-                call: "vkCreateInstance",
-                result,
-            },
+            result => Error::Vulkan { call: "vkCreateInstance", result },
         })?;
 
         let debug = if validation {
@@ -134,22 +124,13 @@ impl Instance {
                 Err(result) => {
                     // SAFETY: nothing else was created from this instance yet.
                     unsafe { raw.destroy_instance(None) };
-                    return Err(Error::Vulkan {
-                        call: "vkCreateDebugUtilsMessengerEXT",
-                        result,
-                    });
+                    return Err(Error::Vulkan { call: "vkCreateDebugUtilsMessengerEXT", result });
                 }
             }
         } else {
             None
         };
-        Ok(Instance {
-            _entry: entry,
-            raw,
-            debug,
-            messages,
-            api_version,
-        })
+        Ok(Instance { _entry: entry, raw, debug, messages, api_version })
     }
 
     /// Takes every validation message reported so far.

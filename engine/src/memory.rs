@@ -46,21 +46,12 @@ pub struct Buffer(pub(crate) Arc<BufferInner>);
 
 impl std::fmt::Debug for Buffer {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "Buffer({:?}, {} bytes, {:?})",
-            self.0.label, self.0.size, self.0.location
-        )
+        write!(f, "Buffer({:?}, {} bytes, {:?})", self.0.label, self.0.size, self.0.location)
     }
 }
 
 impl Buffer {
-    pub(crate) fn new(
-        shared: &Arc<DeviceShared>,
-        size: u64,
-        location: Location,
-        label: &str,
-    ) -> Result<Buffer> {
+    pub(crate) fn new(shared: &Arc<DeviceShared>, size: u64, location: Location, label: &str) -> Result<Buffer> {
         if size == 0 {
             return Err(invalid!("buffer `{label}`: size must be > 0"));
         }
@@ -68,10 +59,7 @@ impl Buffer {
             | vk::BufferUsageFlags::UNIFORM_BUFFER
             | vk::BufferUsageFlags::TRANSFER_SRC
             | vk::BufferUsageFlags::TRANSFER_DST;
-        let info = vk::BufferCreateInfo::default()
-            .size(size)
-            .usage(usage)
-            .sharing_mode(vk::SharingMode::EXCLUSIVE);
+        let info = vk::BufferCreateInfo::default().size(size).usage(usage).sharing_mode(vk::SharingMode::EXCLUSIVE);
         let device = &shared.device;
         // SAFETY: valid device and create info.
         let raw = unsafe { device.create_buffer(&info, None) }.call("vkCreateBuffer")?;
@@ -89,22 +77,15 @@ impl Buffer {
             Err(e) => {
                 // SAFETY: the buffer is unused and unbound.
                 unsafe { device.destroy_buffer(raw, None) };
-                return Err(Error::Alloc(format!(
-                    "`{label}` ({size} bytes, {location:?}): {e}"
-                )));
+                return Err(Error::Alloc(format!("`{label}` ({size} bytes, {location:?}): {e}")));
             }
         };
         // SAFETY: the allocation satisfies `requirements` and is not bound elsewhere.
-        if let Err(result) =
-            unsafe { device.bind_buffer_memory(raw, allocation.memory(), allocation.offset()) }
-        {
+        if let Err(result) = unsafe { device.bind_buffer_memory(raw, allocation.memory(), allocation.offset()) } {
             // SAFETY: unused buffer; allocation returned to the allocator.
             unsafe { device.destroy_buffer(raw, None) };
             let _ = shared.allocator().free(allocation);
-            return Err(Error::Vulkan {
-                call: "vkBindBufferMemory",
-                result,
-            });
+            return Err(Error::Vulkan { call: "vkBindBufferMemory", result });
         }
         Ok(Buffer(Arc::new(BufferInner {
             shared: shared.clone(),
@@ -130,11 +111,7 @@ impl Buffer {
 
     /// The whole buffer as a view.
     pub fn view(&self) -> BufferView {
-        BufferView {
-            buffer: self.clone(),
-            offset: 0,
-            size: self.0.size,
-        }
+        BufferView { buffer: self.clone(), offset: 0, size: self.0.size }
     }
 
     /// Runs `f` on the mapped bytes of a host-visible buffer. The caller must make sure the
@@ -142,9 +119,8 @@ impl Buffer {
     pub(crate) fn with_mapped<R>(&self, f: impl FnOnce(&mut [u8]) -> R) -> Result<R> {
         let mut guard = self.0.allocation.lock().unwrap_or_else(|p| p.into_inner());
         let alloc = guard.as_mut().expect("live buffer has its allocation");
-        let slice = alloc
-            .mapped_slice_mut()
-            .ok_or_else(|| invalid!("buffer `{}` is not host-visible", self.0.label))?;
+        let slice =
+            alloc.mapped_slice_mut().ok_or_else(|| invalid!("buffer `{}` is not host-visible", self.0.label))?;
         Ok(f(&mut slice[..self.0.size as usize]))
     }
 }
@@ -155,12 +131,7 @@ impl Drop for BufferInner {
         // before it drops, so the GPU is done with it here.
         // SAFETY: the buffer is no longer referenced by any pending GPU work (see above).
         unsafe { self.shared.device.destroy_buffer(self.raw, None) };
-        if let Some(a) = self
-            .allocation
-            .lock()
-            .unwrap_or_else(|p| p.into_inner())
-            .take()
-        {
+        if let Some(a) = self.allocation.lock().unwrap_or_else(|p| p.into_inner()).take() {
             let _ = self.shared.allocator().free(a);
         }
     }
@@ -225,12 +196,7 @@ impl Tensor {
     /// Fails unless the tensor has exactly this shape; names the tensor.
     pub fn expect_shape(&self, shape: &[usize]) -> Result<()> {
         if self.shape != shape {
-            return Err(invalid!(
-                "tensor `{}`: expected shape {:?}, found {:?}",
-                self.label(),
-                shape,
-                self.shape
-            ));
+            return Err(invalid!("tensor `{}`: expected shape {:?}, found {:?}", self.label(), shape, self.shape));
         }
         Ok(())
     }

@@ -35,27 +35,17 @@ pub(crate) struct PipelineCache {
 
 impl PipelineCache {
     pub(crate) fn new(device: &ash::Device, path: Option<PathBuf>) -> Result<Self> {
-        let data = path
-            .as_ref()
-            .and_then(|p| std::fs::read(p).ok())
-            .unwrap_or_default();
+        let data = path.as_ref().and_then(|p| std::fs::read(p).ok()).unwrap_or_default();
         let info = vk::PipelineCacheCreateInfo::default().initial_data(&data);
         // SAFETY: valid device; the driver checks the header of `data` and ignores a mismatch.
         let cache = match unsafe { device.create_pipeline_cache(&info, None) } {
             Ok(c) => c,
             // A corrupt file must not stop the engine: start empty.
             // SAFETY: as above, with no initial data.
-            Err(_) => unsafe {
-                device.create_pipeline_cache(&vk::PipelineCacheCreateInfo::default(), None)
-            }
-            .call("vkCreatePipelineCache")?,
+            Err(_) => unsafe { device.create_pipeline_cache(&vk::PipelineCacheCreateInfo::default(), None) }
+                .call("vkCreatePipelineCache")?,
         };
-        Ok(PipelineCache {
-            cache,
-            path,
-            layouts: Mutex::default(),
-            pipelines: Mutex::default(),
-        })
+        Ok(PipelineCache { cache, path, layouts: Mutex::default(), pipelines: Mutex::default() })
     }
 
     fn layout(&self, device: &ash::Device, kernel: KernelId) -> Result<Arc<KernelLayout>> {
@@ -77,10 +67,7 @@ impl PipelineCache {
             .collect();
         // SAFETY: valid device; `bindings` outlives the call.
         let set_layout = unsafe {
-            device.create_descriptor_set_layout(
-                &vk::DescriptorSetLayoutCreateInfo::default().bindings(&bindings),
-                None,
-            )
+            device.create_descriptor_set_layout(&vk::DescriptorSetLayoutCreateInfo::default().bindings(&bindings), None)
         }
         .call("vkCreateDescriptorSetLayout")?;
         let ranges = [vk::PushConstantRange::default()
@@ -98,27 +85,16 @@ impl PipelineCache {
             Err(result) => {
                 // SAFETY: unused layout.
                 unsafe { device.destroy_descriptor_set_layout(set_layout, None) };
-                return Err(crate::Error::Vulkan {
-                    call: "vkCreatePipelineLayout",
-                    result,
-                });
+                return Err(crate::Error::Vulkan { call: "vkCreatePipelineLayout", result });
             }
         };
-        let layout = Arc::new(KernelLayout {
-            set_layout,
-            pipeline_layout,
-        });
+        let layout = Arc::new(KernelLayout { set_layout, pipeline_layout });
         layouts.insert(kernel, layout.clone());
         Ok(layout)
     }
 
     /// The pipeline of `kernel` with `spec` values (one per reflected spec constant).
-    pub(crate) fn get(
-        &self,
-        device: &ash::Device,
-        kernel: KernelId,
-        spec: &[u32],
-    ) -> Result<Arc<Pipeline>> {
+    pub(crate) fn get(&self, device: &ash::Device, kernel: KernelId, spec: &[u32]) -> Result<Arc<Pipeline>> {
         let info: &KernelInfo = kernel.info();
         if spec.len() != info.spec_constants.len() {
             return Err(invalid!(
@@ -129,67 +105,42 @@ impl PipelineCache {
             ));
         }
         let key = (kernel, spec.to_vec());
-        if let Some(p) = self
-            .pipelines
-            .lock()
-            .unwrap_or_else(|p| p.into_inner())
-            .get(&key)
-        {
+        if let Some(p) = self.pipelines.lock().unwrap_or_else(|p| p.into_inner()).get(&key) {
             return Ok(p.clone());
         }
         let layout = self.layout(device, kernel)?;
         let code = ash::util::read_spv(&mut std::io::Cursor::new(info.spirv))
             .map_err(|e| invalid!("kernel {}: bad embedded SPIR-V: {e}", info.name))?;
         // SAFETY: `code` is SPIR-V validated by spirv-val at build time.
-        let module = unsafe {
-            device.create_shader_module(&vk::ShaderModuleCreateInfo::default().code(&code), None)
-        }
-        .call("vkCreateShaderModule")?;
+        let module = unsafe { device.create_shader_module(&vk::ShaderModuleCreateInfo::default().code(&code), None) }
+            .call("vkCreateShaderModule")?;
         let entries: Vec<vk::SpecializationMapEntry> = info
             .spec_constants
             .iter()
             .enumerate()
-            .map(|(i, s)| {
-                vk::SpecializationMapEntry::default()
-                    .constant_id(s.id.0)
-                    .offset(4 * i as u32)
-                    .size(4)
-            })
+            .map(|(i, s)| vk::SpecializationMapEntry::default().constant_id(s.id.0).offset(4 * i as u32).size(4))
             .collect();
         let data: Vec<u8> = spec.iter().flat_map(|v| v.to_ne_bytes()).collect();
-        let spec_info = vk::SpecializationInfo::default()
-            .map_entries(&entries)
-            .data(&data);
+        let spec_info = vk::SpecializationInfo::default().map_entries(&entries).data(&data);
         let stage = vk::PipelineShaderStageCreateInfo::default()
             .stage(vk::ShaderStageFlags::COMPUTE)
             .module(module)
             .name(c"main")
             .specialization_info(&spec_info);
-        let create = [vk::ComputePipelineCreateInfo::default()
-            .stage(stage)
-            .layout(layout.pipeline_layout)];
+        let create = [vk::ComputePipelineCreateInfo::default().stage(stage).layout(layout.pipeline_layout)];
         // SAFETY: module, layout and cache are valid; the create info points at live locals.
         let result = unsafe { device.create_compute_pipelines(self.cache, &create, None) };
         // SAFETY: the module is no longer needed once the pipeline exists (or failed).
         unsafe { device.destroy_shader_module(module, None) };
-        let raw = result.map_err(|(_, result)| crate::Error::Vulkan {
-            call: "vkCreateComputePipelines",
-            result,
-        })?[0];
+        let raw = result.map_err(|(_, result)| crate::Error::Vulkan { call: "vkCreateComputePipelines", result })?[0];
         let pipeline = Arc::new(Pipeline { raw, layout });
-        self.pipelines
-            .lock()
-            .unwrap_or_else(|p| p.into_inner())
-            .insert(key, pipeline.clone());
+        self.pipelines.lock().unwrap_or_else(|p| p.into_inner()).insert(key, pipeline.clone());
         Ok(pipeline)
     }
 
     /// Number of distinct pipelines created so far.
     pub(crate) fn len(&self) -> usize {
-        self.pipelines
-            .lock()
-            .unwrap_or_else(|p| p.into_inner())
-            .len()
+        self.pipelines.lock().unwrap_or_else(|p| p.into_inner()).len()
     }
 
     /// Writes the pipeline cache to its file (temporary file, then rename); best effort.
@@ -215,20 +166,10 @@ impl PipelineCache {
         self.save(device);
         // SAFETY: guaranteed by the caller.
         unsafe {
-            for (_, p) in self
-                .pipelines
-                .lock()
-                .unwrap_or_else(|p| p.into_inner())
-                .drain()
-            {
+            for (_, p) in self.pipelines.lock().unwrap_or_else(|p| p.into_inner()).drain() {
                 device.destroy_pipeline(p.raw, None);
             }
-            for (_, l) in self
-                .layouts
-                .lock()
-                .unwrap_or_else(|p| p.into_inner())
-                .drain()
-            {
+            for (_, l) in self.layouts.lock().unwrap_or_else(|p| p.into_inner()).drain() {
                 device.destroy_pipeline_layout(l.pipeline_layout, None);
                 device.destroy_descriptor_set_layout(l.set_layout, None);
             }

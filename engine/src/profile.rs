@@ -52,13 +52,7 @@ pub fn per_kernel(timings: &[DispatchTiming]) -> Vec<KernelTotal> {
                 k.flops += t.flops;
                 k.bytes += t.bytes;
             }
-            None => totals.push(KernelTotal {
-                kernel: t.kernel,
-                calls: 1,
-                ns: t.ns,
-                flops: t.flops,
-                bytes: t.bytes,
-            }),
+            None => totals.push(KernelTotal { kernel: t.kernel, calls: 1, ns: t.ns, flops: t.flops, bytes: t.bytes }),
         }
     }
     totals.sort_by(|a, b| b.ns.total_cmp(&a.ns));

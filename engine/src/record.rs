@@ -71,9 +71,7 @@ impl Dispatch {
     /// from the generated `slots` modules, so a mismatch is a programming error.
     pub fn spec(mut self, id: SpecId, value: u32) -> Self {
         let info = self.kernel.info();
-        let i = info
-            .spec_index(id)
-            .unwrap_or_else(|| panic!("kernel {} has no spec constant {id:?}", info.name));
+        let i = info.spec_index(id).unwrap_or_else(|| panic!("kernel {} has no spec constant {id:?}", info.name));
         self.spec[i] = value;
         self
     }
@@ -120,18 +118,9 @@ impl Dispatch {
 }
 
 enum Command {
-    Dispatch {
-        d: Dispatch,
-        pipeline: Arc<Pipeline>,
-    },
-    Copy {
-        src: BufferView,
-        dst: BufferView,
-    },
-    Fill {
-        dst: BufferView,
-        value: u32,
-    },
+    Dispatch { d: Dispatch, pipeline: Arc<Pipeline> },
+    Copy { src: BufferView, dst: BufferView },
+    Fill { dst: BufferView, value: u32 },
 }
 
 /// Collects commands for one command graph.
@@ -145,12 +134,7 @@ pub struct Recorder {
 impl Context {
     /// Starts recording a command graph.
     pub fn recorder(&self, label: &str) -> Recorder {
-        Recorder {
-            ctx: self.clone(),
-            label: label.to_string(),
-            commands: Vec::new(),
-            timestamps: true,
-        }
+        Recorder { ctx: self.clone(), label: label.to_string(), commands: Vec::new(), timestamps: true }
     }
 }
 
@@ -167,10 +151,7 @@ impl Recorder {
 
     fn check_view(&self, v: &BufferView, what: &str) -> Result<()> {
         if !Arc::ptr_eq(&v.buffer.0.shared, &self.ctx.shared) {
-            return Err(invalid!(
-                "{what}: buffer `{}` belongs to another context",
-                v.buffer.label()
-            ));
+            return Err(invalid!("{what}: buffer `{}` belongs to another context", v.buffer.label()));
         }
         if v.size == 0 || v.offset + v.size > v.buffer.size() {
             return Err(invalid!(
@@ -193,9 +174,7 @@ impl Recorder {
         let bound: Vec<u32> = d.bindings.iter().map(|(s, _)| s.0).collect();
         let declared: Vec<u32> = info.bindings.iter().map(|b| b.binding).collect();
         if bound != declared {
-            return Err(invalid!(
-                "{what}: bindings {bound:?} bound, kernel declares {declared:?}"
-            ));
+            return Err(invalid!("{what}: bindings {bound:?} bound, kernel declares {declared:?}"));
         }
         for (slot, view) in &d.bindings {
             self.check_view(view, &what)?;
@@ -208,11 +187,7 @@ impl Recorder {
                 ));
             }
             if view.size > u64::from(dev.max_storage_buffer_range) {
-                return Err(invalid!(
-                    "{what}: binding {} range {} exceeds the device limit",
-                    slot.0,
-                    view.size
-                ));
+                return Err(invalid!("{what}: binding {} range {} exceeds the device limit", slot.0, view.size));
             }
         }
         if d.push.len() != info.push_constant_size as usize {
@@ -234,20 +209,11 @@ impl Recorder {
         let invocations: u64 = local.iter().map(|&v| u64::from(v)).product();
         if invocations == 0
             || invocations > u64::from(dev.max_workgroup_invocations)
-            || local
-                .iter()
-                .zip(dev.max_workgroup_size)
-                .any(|(&l, m)| l > m)
+            || local.iter().zip(dev.max_workgroup_size).any(|(&l, m)| l > m)
         {
-            return Err(invalid!(
-                "{what}: workgroup size {local:?} exceeds the device limits"
-            ));
+            return Err(invalid!("{what}: workgroup size {local:?} exceeds the device limits"));
         }
-        let pipeline = self
-            .ctx
-            .shared
-            .pipelines
-            .get(&self.ctx.shared.device, d.kernel, &d.spec)?;
+        let pipeline = self.ctx.shared.pipelines.get(&self.ctx.shared.device, d.kernel, &d.spec)?;
         self.commands.push(Command::Dispatch { d, pipeline });
         Ok(())
     }
@@ -259,10 +225,7 @@ impl Recorder {
         if src.size != dst.size {
             return Err(invalid!("copy: {} bytes into {} bytes", src.size, dst.size));
         }
-        self.commands.push(Command::Copy {
-            src: src.clone(),
-            dst: dst.clone(),
-        });
+        self.commands.push(Command::Copy { src: src.clone(), dst: dst.clone() });
         Ok(())
     }
 
@@ -270,15 +233,9 @@ impl Recorder {
     pub fn fill(&mut self, dst: &BufferView, value: u32) -> Result<()> {
         self.check_view(dst, "fill")?;
         if dst.offset % 4 != 0 || dst.size % 4 != 0 {
-            return Err(invalid!(
-                "fill `{}`: offset and size must be multiples of 4",
-                dst.buffer.label()
-            ));
+            return Err(invalid!("fill `{}`: offset and size must be multiples of 4", dst.buffer.label()));
         }
-        self.commands.push(Command::Fill {
-            dst: dst.clone(),
-            value,
-        });
+        self.commands.push(Command::Fill { dst: dst.clone(), value });
         Ok(())
     }
 
@@ -335,30 +292,15 @@ pub struct CommandGraph {
 }
 
 fn memory_barrier(device: &ash::Device, cmd: vk::CommandBuffer, b: Barrier) {
-    let mb = [vk::MemoryBarrier::default()
-        .src_access_mask(b.src_access)
-        .dst_access_mask(b.dst_access)];
+    let mb = [vk::MemoryBarrier::default().src_access_mask(b.src_access).dst_access_mask(b.dst_access)];
     // SAFETY: `cmd` is in the recording state.
-    unsafe {
-        device.cmd_pipeline_barrier(
-            cmd,
-            b.src_stage,
-            b.dst_stage,
-            vk::DependencyFlags::empty(),
-            &mb,
-            &[],
-            &[],
-        )
-    };
+    unsafe { device.cmd_pipeline_barrier(cmd, b.src_stage, b.dst_stage, vk::DependencyFlags::empty(), &mb, &[], &[]) };
 }
 
 impl CommandGraph {
     fn build(&mut self, commands: Vec<Command>, timestamps: bool) -> Result<()> {
         let device = &self.shared.device.clone();
-        let n_dispatch = commands
-            .iter()
-            .filter(|c| matches!(c, Command::Dispatch { .. }))
-            .count() as u32;
+        let n_dispatch = commands.iter().filter(|c| matches!(c, Command::Dispatch { .. })).count() as u32;
         let timestamps = timestamps && n_dispatch > 0 && self.shared.info.timestamp_valid_bits > 0;
 
         // SAFETY (whole function): every handle is created on `device` and owned by `self`,
@@ -366,8 +308,7 @@ impl CommandGraph {
         unsafe {
             self.pool = device
                 .create_command_pool(
-                    &vk::CommandPoolCreateInfo::default()
-                        .queue_family_index(self.shared.queue_family),
+                    &vk::CommandPoolCreateInfo::default().queue_family_index(self.shared.queue_family),
                     None,
                 )
                 .call("vkCreateCommandPool")?;
@@ -379,9 +320,7 @@ impl CommandGraph {
                         .command_buffer_count(1),
                 )
                 .call("vkAllocateCommandBuffers")?[0];
-            self.fence = device
-                .create_fence(&vk::FenceCreateInfo::default(), None)
-                .call("vkCreateFence")?;
+            self.fence = device.create_fence(&vk::FenceCreateInfo::default(), None).call("vkCreateFence")?;
 
             let (mut storage, mut uniform) = (0u32, 0u32);
             for c in &commands {
@@ -412,9 +351,7 @@ impl CommandGraph {
                 }
                 self.desc_pool = device
                     .create_descriptor_pool(
-                        &vk::DescriptorPoolCreateInfo::default()
-                            .max_sets(n_dispatch)
-                            .pool_sizes(&sizes),
+                        &vk::DescriptorPoolCreateInfo::default().max_sets(n_dispatch).pool_sizes(&sizes),
                         None,
                     )
                     .call("vkCreateDescriptorPool")?;
@@ -427,9 +364,7 @@ impl CommandGraph {
                     .collect();
                 sets = device
                     .allocate_descriptor_sets(
-                        &vk::DescriptorSetAllocateInfo::default()
-                            .descriptor_pool(self.desc_pool)
-                            .set_layouts(&layouts),
+                        &vk::DescriptorSetAllocateInfo::default().descriptor_pool(self.desc_pool).set_layouts(&layouts),
                     )
                     .call("vkAllocateDescriptorSets")?;
                 let mut infos = Vec::new();
@@ -480,9 +415,7 @@ impl CommandGraph {
             }
 
             let cmd = self.cmd;
-            device
-                .begin_command_buffer(cmd, &vk::CommandBufferBeginInfo::default())
-                .call("vkBeginCommandBuffer")?;
+            device.begin_command_buffer(cmd, &vk::CommandBufferBeginInfo::default()).call("vkBeginCommandBuffer")?;
             if timestamps {
                 device.cmd_reset_query_pool(cmd, self.query_pool, 0, 2 * n_dispatch);
             }
@@ -507,16 +440,9 @@ impl CommandGraph {
                             .bindings
                             .iter()
                             .map(|(slot, view)| {
-                                let b = info
-                                    .bindings
-                                    .iter()
-                                    .find(|b| b.binding == slot.0)
-                                    .expect("checked in dispatch");
-                                BufferAccess {
-                                    buffer: view.raw(),
-                                    range: view.range(),
-                                    write: b.access.writes(),
-                                }
+                                let b =
+                                    info.bindings.iter().find(|b| b.binding == slot.0).expect("checked in dispatch");
+                                BufferAccess { buffer: view.raw(), range: view.range(), write: b.access.writes() }
                             })
                             .collect();
                         if let Some(b) = tracker.command(&accesses, Stage::Compute) {
@@ -559,8 +485,7 @@ impl CommandGraph {
                             );
                         }
                         dispatch_index += 1;
-                        self.keep_buffers
-                            .extend(d.bindings.iter().map(|(_, v)| v.buffer.clone()));
+                        self.keep_buffers.extend(d.bindings.iter().map(|(_, v)| v.buffer.clone()));
                         self.keep_pipelines.push(pipeline);
                         self.dispatches.push(DispatchRecord {
                             label: d.label,
@@ -571,36 +496,21 @@ impl CommandGraph {
                     }
                     Command::Copy { src, dst } => {
                         let acc = [
-                            BufferAccess {
-                                buffer: src.raw(),
-                                range: src.range(),
-                                write: false,
-                            },
-                            BufferAccess {
-                                buffer: dst.raw(),
-                                range: dst.range(),
-                                write: true,
-                            },
+                            BufferAccess { buffer: src.raw(), range: src.range(), write: false },
+                            BufferAccess { buffer: dst.raw(), range: dst.range(), write: true },
                         ];
                         if let Some(b) = tracker.command(&acc, Stage::Transfer) {
                             memory_barrier(device, cmd, b);
                             self.barriers += 1;
                         }
-                        let region = [vk::BufferCopy {
-                            src_offset: src.offset,
-                            dst_offset: dst.offset,
-                            size: src.size,
-                        }];
+                        let region =
+                            [vk::BufferCopy { src_offset: src.offset, dst_offset: dst.offset, size: src.size }];
                         device.cmd_copy_buffer(cmd, src.raw(), dst.raw(), &region);
                         self.keep_buffers.push(src.buffer);
                         self.keep_buffers.push(dst.buffer);
                     }
                     Command::Fill { dst, value } => {
-                        let acc = [BufferAccess {
-                            buffer: dst.raw(),
-                            range: dst.range(),
-                            write: true,
-                        }];
+                        let acc = [BufferAccess { buffer: dst.raw(), range: dst.range(), write: true }];
                         if let Some(b) = tracker.command(&acc, Stage::Transfer) {
                             memory_barrier(device, cmd, b);
                             self.barriers += 1;
@@ -623,10 +533,8 @@ impl CommandGraph {
             );
             device.end_command_buffer(cmd).call("vkEndCommandBuffer")?;
         }
-        self.keep_buffers
-            .sort_by_key(|b| Arc::as_ptr(&b.0) as usize);
-        self.keep_buffers
-            .dedup_by_key(|b| Arc::as_ptr(&b.0) as usize);
+        self.keep_buffers.sort_by_key(|b| Arc::as_ptr(&b.0) as usize);
+        self.keep_buffers.dedup_by_key(|b| Arc::as_ptr(&b.0) as usize);
         Ok(())
     }
 
@@ -640,18 +548,13 @@ impl CommandGraph {
         // buffer is not pending (runs are serialised by `run_lock` and each waits).
         unsafe {
             let queue = self.shared.queue.lock().unwrap_or_else(|p| p.into_inner());
-            device
-                .queue_submit(*queue, &submit, self.fence)
-                .call("vkQueueSubmit")?;
+            device.queue_submit(*queue, &submit, self.fence).call("vkQueueSubmit")?;
         }
         self.in_flight.store(true, Ordering::SeqCst);
         // SAFETY: waits on our own fence, then resets it for the next run.
         let waited = unsafe { device.wait_for_fences(&[self.fence], true, u64::MAX) };
         if let Err(result) = waited {
-            return Err(Error::Vulkan {
-                call: "vkWaitForFences",
-                result,
-            });
+            return Err(Error::Vulkan { call: "vkWaitForFences", result });
         }
         self.in_flight.store(false, Ordering::SeqCst);
         // SAFETY: the fence is signalled and not in use.
@@ -692,11 +595,7 @@ impl CommandGraph {
         }
         .call("vkGetQueryPoolResults")?;
         let bits = self.shared.info.timestamp_valid_bits;
-        let mask = if bits >= 64 {
-            u64::MAX
-        } else {
-            (1u64 << bits) - 1
-        };
+        let mask = if bits >= 64 { u64::MAX } else { (1u64 << bits) - 1 };
         let period = f64::from(self.shared.info.timestamp_period);
         Ok(self
             .dispatches

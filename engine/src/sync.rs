@@ -65,9 +65,9 @@ impl HazardTracker {
     /// Records a command's accesses; returns the barrier that must precede it, if any.
     pub(crate) fn command(&mut self, accesses: &[BufferAccess], stage: Stage) -> Option<Barrier> {
         let conflict = accesses.iter().any(|a| {
-            self.pending.iter().any(|(p, _)| {
-                p.buffer == a.buffer && (p.write || a.write) && overlaps(&p.range, &a.range)
-            })
+            self.pending
+                .iter()
+                .any(|(p, _)| p.buffer == a.buffer && (p.write || a.write) && overlaps(&p.range, &a.range))
         });
         let barrier = conflict.then(|| {
             let mut b = Barrier {
@@ -85,8 +85,7 @@ impl HazardTracker {
             self.pending.clear();
             b
         });
-        self.pending
-            .extend(accesses.iter().map(|a| (a.clone(), stage)));
+        self.pending.extend(accesses.iter().map(|a| (a.clone(), stage)));
         barrier
     }
 }
@@ -97,11 +96,7 @@ mod tests {
     use ash::vk::Handle;
 
     fn acc(buf: u64, r: Range<u64>, write: bool) -> BufferAccess {
-        BufferAccess {
-            buffer: vk::Buffer::from_raw(buf),
-            range: r,
-            write,
-        }
+        BufferAccess { buffer: vk::Buffer::from_raw(buf), range: r, write }
     }
 
     #[test]
@@ -109,46 +104,19 @@ mod tests {
         let mut t = HazardTracker::default();
         // c = a + b; d = a * b: independent, both read a and b.
         assert!(t
-            .command(
-                &[
-                    acc(1, 0..64, false),
-                    acc(2, 0..64, false),
-                    acc(3, 0..64, true)
-                ],
-                Stage::Compute
-            )
+            .command(&[acc(1, 0..64, false), acc(2, 0..64, false), acc(3, 0..64, true)], Stage::Compute)
             .is_none());
         assert!(t
-            .command(
-                &[
-                    acc(1, 0..64, false),
-                    acc(2, 0..64, false),
-                    acc(4, 0..64, true)
-                ],
-                Stage::Compute
-            )
+            .command(&[acc(1, 0..64, false), acc(2, 0..64, false), acc(4, 0..64, true)], Stage::Compute)
             .is_none());
         // e = c + d: read after write.
-        let b = t
-            .command(
-                &[
-                    acc(3, 0..64, false),
-                    acc(4, 0..64, false),
-                    acc(5, 0..64, true),
-                ],
-                Stage::Compute,
-            )
-            .unwrap();
+        let b = t.command(&[acc(3, 0..64, false), acc(4, 0..64, false), acc(5, 0..64, true)], Stage::Compute).unwrap();
         assert_eq!(b.src_access, vk::AccessFlags::SHADER_WRITE);
         // write after read of c.
         assert!(t.command(&[acc(3, 0..64, true)], Stage::Transfer).is_some());
         // disjoint ranges of the same buffer do not conflict.
-        assert!(t
-            .command(&[acc(3, 64..128, true)], Stage::Compute)
-            .is_none());
+        assert!(t.command(&[acc(3, 64..128, true)], Stage::Compute).is_none());
         // overlapping write after write does.
-        assert!(t
-            .command(&[acc(3, 100..101, true)], Stage::Compute)
-            .is_some());
+        assert!(t.command(&[acc(3, 100..101, true)], Stage::Compute).is_some());
     }
 }

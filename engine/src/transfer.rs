@@ -12,10 +12,7 @@ impl Context {
     pub fn upload(&self, data: &[f32], shape: &[usize], label: &str) -> Result<Tensor> {
         let n: usize = shape.iter().product();
         if n != data.len() {
-            return Err(invalid!(
-                "upload `{label}`: {} values for shape {shape:?} ({n} elements)",
-                data.len()
-            ));
+            return Err(invalid!("upload `{label}`: {} values for shape {shape:?} ({n} elements)", data.len()));
         }
         let t = self.tensor(shape, DType::F32, label)?;
         self.write(&t, data)?;
@@ -28,11 +25,7 @@ impl Context {
         if data.is_empty() {
             return Ok(());
         }
-        let staging = self.buffer(
-            t.view.size,
-            Location::Upload,
-            &format!("{} (upload)", t.label()),
-        )?;
+        let staging = self.buffer(t.view.size, Location::Upload, &format!("{} (upload)", t.label()))?;
         staging.with_mapped(|bytes| {
             for (chunk, v) in bytes.chunks_exact_mut(4).zip(data) {
                 chunk.copy_from_slice(&v.to_ne_bytes());
@@ -50,31 +43,20 @@ impl Context {
     /// Reads an f32 tensor back to the host.
     pub fn read(&self, t: &Tensor) -> Result<Vec<f32>> {
         if t.dtype != DType::F32 {
-            return Err(invalid!(
-                "read `{}`: only f32 tensors can be read back",
-                t.label()
-            ));
+            return Err(invalid!("read `{}`: only f32 tensors can be read back", t.label()));
         }
         let n = t.len();
         if n == 0 {
             return Ok(Vec::new());
         }
-        let staging = self.buffer(
-            (n * 4) as u64,
-            Location::Readback,
-            &format!("{} (readback)", t.label()),
-        )?;
+        let staging = self.buffer((n * 4) as u64, Location::Readback, &format!("{} (readback)", t.label()))?;
         let mut rec = self.recorder("readback");
         let mut src = t.view.clone();
         src.size = (n * 4) as u64;
         rec.copy(&src, &staging.view())?;
         rec.finish()?.run()?;
-        staging.with_mapped(|bytes| {
-            bytes
-                .chunks_exact(4)
-                .map(|c| f32::from_ne_bytes([c[0], c[1], c[2], c[3]]))
-                .collect()
-        })
+        staging
+            .with_mapped(|bytes| bytes.chunks_exact(4).map(|c| f32::from_ne_bytes([c[0], c[1], c[2], c[3]])).collect())
     }
 
     /// Fills a tensor with [`POISON_F32`] (NaN).

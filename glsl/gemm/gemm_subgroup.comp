@@ -5,6 +5,10 @@
 // lane l holds columns n0 + l + SG*j. Per SG-deep slice of K, lane l loads A[m0+i][k0+l] once
 // and the row values reach every lane by subgroupShuffle (a register permute), so A costs
 // TM/SG loads per k; B loads are contiguous across lanes.
+// Variant `vec4b` (N % 4 == 0): lane l holds 4 adjacent columns per TJ group, loaded as one
+// vec4, so each B load brings four values (one per-lane load either way on CPU drivers).
+// @variant scalar
+// @variant vec4b B_VEC4
 #extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_control_flow_attributes : require
 #extension GL_KHR_shader_subgroup_basic : require
@@ -22,7 +26,13 @@ layout(constant_id = 7) const uint SG = 8;   // must equal the device's subgroup
 layout(local_size_x_id = 0) in;
 
 layout(set = 0, binding = 0) readonly buffer A { float data[]; } a;
+#ifdef B_VEC4
+layout(set = 0, binding = 1) readonly buffer B { vec4 data[]; } b;
+#define CW 4u
+#else
 layout(set = 0, binding = 1) readonly buffer B { float data[]; } b;
+#define CW 1u
+#endif
 layout(set = 0, binding = 2) readonly buffer Bias { float data[]; } bias;
 layout(set = 0, binding = 3) writeonly buffer C { float data[]; } c;
 
@@ -30,19 +40,20 @@ void main() {
     const uint lane = gl_SubgroupInvocationID;
     const uint sub = gl_LocalInvocationID.x / SG;
     const uint m0 = (gl_WorkGroupID.x * (WG / SG) + sub) * TM;
-    const uint n0 = gl_WorkGroupID.y * (SG * TJ);
+    const uint n0 = gl_WorkGroupID.y * (SG * TJ * CW);
     // Whole subgroups stay active (no early return): shuffles need every lane.
-    float acc[TM][TJ];
+    float acc[TM][TJ * CW];
     uint arow[TM];
     [[unroll]] for (uint i = 0; i < TM; ++i) {
         arow[i] = min(m0 + i, M - 1) * K;
-        [[unroll]] for (uint j = 0; j < TJ; ++j) {
+        [[unroll]] for (uint j = 0; j < TJ * CW; ++j) {
             acc[i][j] = 0.0;
         }
     }
+    // Index (in B elements of CW floats) of this lane's column group j, clamped into B.
     uint bcol[TJ];
     [[unroll]] for (uint j = 0; j < TJ; ++j) {
-        bcol[j] = min(n0 + lane + SG * j, N - 1);
+        bcol[j] = min((n0 / CW) + lane + SG * j, N / CW - 1);
     }
     // Full SG-deep slices: no per-k guard, so the unrolled body has no masked branches.
     const uint k_full = K - K % SG;
@@ -52,14 +63,19 @@ void main() {
             areg[i] = a.data[arow[i] + k0 + lane];
         }
         [[unroll]] for (uint kk = 0; kk < SG; ++kk) {
-            const uint brow = (k0 + kk) * N;
-            float bv[TJ];
+            const uint brow = (k0 + kk) * (N / CW);
+            float bv[TJ * CW];
             [[unroll]] for (uint j = 0; j < TJ; ++j) {
+#ifdef B_VEC4
+                const vec4 v = b.data[brow + bcol[j]];
+                bv[4 * j] = v.x; bv[4 * j + 1] = v.y; bv[4 * j + 2] = v.z; bv[4 * j + 3] = v.w;
+#else
                 bv[j] = b.data[brow + bcol[j]];
+#endif
             }
             [[unroll]] for (uint i = 0; i < TM; ++i) {
                 const float av = subgroupShuffle(areg[i], kk);
-                [[unroll]] for (uint j = 0; j < TJ; ++j) {
+                [[unroll]] for (uint j = 0; j < TJ * CW; ++j) {
                     acc[i][j] = fma(av, bv[j], acc[i][j]);
                 }
             }
@@ -72,14 +88,19 @@ void main() {
             areg[i] = a.data[arow[i] + min(k_full + lane, K - 1)];
         }
         for (uint kk = 0; kk < K - k_full; ++kk) {
-            const uint brow = (k_full + kk) * N;
-            float bv[TJ];
+            const uint brow = (k_full + kk) * (N / CW);
+            float bv[TJ * CW];
             [[unroll]] for (uint j = 0; j < TJ; ++j) {
+#ifdef B_VEC4
+                const vec4 v = b.data[brow + bcol[j]];
+                bv[4 * j] = v.x; bv[4 * j + 1] = v.y; bv[4 * j + 2] = v.z; bv[4 * j + 3] = v.w;
+#else
                 bv[j] = b.data[brow + bcol[j]];
+#endif
             }
             [[unroll]] for (uint i = 0; i < TM; ++i) {
                 const float av = subgroupShuffle(areg[i], kk);
-                [[unroll]] for (uint j = 0; j < TJ; ++j) {
+                [[unroll]] for (uint j = 0; j < TJ * CW; ++j) {
                     acc[i][j] = fma(av, bv[j], acc[i][j]);
                 }
             }
@@ -87,8 +108,8 @@ void main() {
     }
     [[unroll]] for (uint i = 0; i < TM; ++i) {
         const uint m = m0 + i;
-        [[unroll]] for (uint j = 0; j < TJ; ++j) {
-            const uint n = n0 + lane + SG * j;
+        [[unroll]] for (uint j = 0; j < TJ * CW; ++j) {
+            const uint n = n0 + (lane + SG * (j / CW)) * CW + j % CW;
             if (m < M && n < N) {
                 c.data[m * N + n] = acc[i][j] + (HAS_BIAS ? bias.data[n] : 0.0);
             }

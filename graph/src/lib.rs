@@ -1,1 +1,6 @@
+//! las-vk graph layer: models, memory plans, static command graphs and samplers, built on
+//! `lasvk-engine`. At this stage it holds the sampler arithmetic (the noise schedules of the
+//! official release); the U-Nets, the graph IR and the memory planner arrive with the
+//! generation-pipeline work.
 
+pub mod schedule;

@@ -12,16 +12,9 @@ pub struct Gpu {
 impl Gpu {
     /// Creates the context. `LASVK_TEST_DEVICE` (index or name substring) overrides the device.
     pub fn new() -> Gpu {
-        let device = std::env::var("LASVK_TEST_DEVICE")
-            .ok()
-            .map(|s| s.parse::<DeviceSelector>().unwrap());
-        let config = EngineConfig {
-            validation: true,
-            device,
-            pipeline_cache: None,
-        };
-        let ctx =
-            Context::new(&config).unwrap_or_else(|e| panic!("cannot create a Vulkan context: {e}"));
+        let device = std::env::var("LASVK_TEST_DEVICE").ok().map(|s| s.parse::<DeviceSelector>().unwrap());
+        let config = EngineConfig { validation: true, device, pipeline_cache: None };
+        let ctx = Context::new(&config).unwrap_or_else(|e| panic!("cannot create a Vulkan context: {e}"));
         assert!(ctx.validation(), "tests must run with the validation layer");
         Gpu { ctx: Some(ctx) }
     }
@@ -51,10 +44,7 @@ impl Gpu {
 
     /// A device tensor filled with NaN poison, so unwritten elements fail comparisons.
     pub fn poisoned(&self, shape: &[usize], label: &str) -> Tensor {
-        let t = self
-            .ctx()
-            .tensor(shape, lasvk_engine::DType::F32, label)
-            .unwrap();
+        let t = self.ctx().tensor(shape, lasvk_engine::DType::F32, label).unwrap();
         self.ctx().poison(&t).unwrap();
         t
     }
@@ -88,15 +78,9 @@ impl Rng {
     /// Seeded from `LASVK_TEST_SEED` or the clock; the seed is printed so a failure can be
     /// replayed (`cargo test` shows it for failing tests).
     pub fn fresh(test: &str) -> Rng {
-        let seed = std::env::var("LASVK_TEST_SEED")
-            .ok()
-            .and_then(|s| s.parse().ok())
-            .unwrap_or_else(|| {
-                std::time::SystemTime::now()
-                    .duration_since(std::time::UNIX_EPOCH)
-                    .unwrap()
-                    .as_nanos() as u64
-            });
+        let seed = std::env::var("LASVK_TEST_SEED").ok().and_then(|s| s.parse().ok()).unwrap_or_else(|| {
+            std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_nanos() as u64
+        });
         println!("{test}: LASVK_TEST_SEED={seed}");
         Rng(seed)
     }
@@ -125,20 +109,13 @@ pub fn assert_close_global(what: &str, got: &[f32], want: &[f32], tol: f64) {
     let max_ref = want.iter().fold(0f64, |m, &v| m.max(f64::from(v).abs()));
     let mut worst = (0f64, 0usize);
     for (i, (&g, &w)) in got.iter().zip(want).enumerate() {
-        assert!(
-            g.is_finite(),
-            "{what}: element {i} is {g} (unwritten or invalid), expected {w}"
-        );
+        assert!(g.is_finite(), "{what}: element {i} is {g} (unwritten or invalid), expected {w}");
         let e = (f64::from(g) - f64::from(w)).abs();
         if e > worst.0 {
             worst = (e, i);
         }
     }
-    let rel = if max_ref > 0.0 {
-        worst.0 / max_ref
-    } else {
-        worst.0
-    };
+    let rel = if max_ref > 0.0 { worst.0 / max_ref } else { worst.0 };
     assert!(
         rel <= tol,
         "{what}: max |out-ref| / max |ref| = {rel:.3e} > {tol:.0e} (element {}: got {}, want {})",

@@ -18,22 +18,13 @@ fn add_and_mul_are_exact() {
         let y = rng.vec(n, 10.0);
         let tx = gpu.upload(&x, shape, "x");
         let ty = gpu.upload(&y, shape, "y");
-        for (op, want) in [
-            (BinaryOp::Add, reference::add(&x, &y)),
-            (BinaryOp::Mul, reference::mul(&x, &y)),
-        ] {
+        for (op, want) in [(BinaryOp::Add, reference::add(&x, &y)), (BinaryOp::Mul, reference::mul(&x, &y))] {
             let out = gpu.poisoned(shape, "out");
             let mut rec = gpu.ctx().recorder("binary");
             binary(&mut rec, op, &tx, &ty, &out).unwrap();
             rec.finish().unwrap().run().unwrap();
             // One f32 rounding on both sides: bit-exact.
-            assert_close_each(
-                &format!("{op:?} {shape:?}"),
-                &gpu.read(&out),
-                &want,
-                0.0,
-                0.0,
-            );
+            assert_close_each(&format!("{op:?} {shape:?}"), &gpu.read(&out), &want, 0.0, 0.0);
         }
     }
     gpu.finish();
@@ -47,10 +38,7 @@ fn silu_matches_f64_reference() {
         let n: usize = shape.iter().product();
         let mut x = rng.vec(n, 12.0);
         // Edges: large magnitudes where exp overflows or underflows.
-        for (i, v) in [0.0, -0.0, 88.0, -88.0, 100.0, -100.0, 1e-8]
-            .iter()
-            .enumerate()
-        {
+        for (i, v) in [0.0, -0.0, 88.0, -88.0, 100.0, -100.0, 1e-8].iter().enumerate() {
             if i < n {
                 x[i] = *v;
             }
@@ -61,13 +49,7 @@ fn silu_matches_f64_reference() {
         unary(&mut rec, UnaryOp::Silu, &tx, &out).unwrap();
         rec.finish().unwrap().run().unwrap();
         // f32 exp plus one division: a few ulp.
-        assert_close_each(
-            &format!("silu {shape:?}"),
-            &gpu.read(&out),
-            &reference::silu(&x),
-            1e-7,
-            2e-6,
-        );
+        assert_close_each(&format!("silu {shape:?}"), &gpu.read(&out), &reference::silu(&x), 1e-7, 2e-6);
     }
     gpu.finish();
 }
@@ -79,9 +61,7 @@ fn binary_rejects_mismatched_shapes() {
     let y = gpu.upload(&[1.0; 6], &[3, 2], "y");
     let out = gpu.poisoned(&[2, 3], "out");
     let mut rec = gpu.ctx().recorder("bad");
-    let err = binary(&mut rec, BinaryOp::Add, &x, &y, &out)
-        .unwrap_err()
-        .to_string();
+    let err = binary(&mut rec, BinaryOp::Add, &x, &y, &out).unwrap_err().to_string();
     assert!(err.contains("`y` [3, 2]"), "{err}");
     drop(rec);
     drop((x, y, out));

@@ -14,18 +14,13 @@ fn validation_messages_are_collected() {
     // SAFETY: the buffer is destroyed right away and never used.
     unsafe {
         let device = gpu.ctx().raw_device();
-        let info = vk::BufferCreateInfo::default()
-            .size(0)
-            .usage(vk::BufferUsageFlags::STORAGE_BUFFER);
+        let info = vk::BufferCreateInfo::default().size(0).usage(vk::BufferUsageFlags::STORAGE_BUFFER);
         if let Ok(b) = device.create_buffer(&info, None) {
             device.destroy_buffer(b, None);
         }
     }
     let msgs = gpu.ctx().take_validation_messages();
-    assert!(
-        msgs.iter().any(|m| m.contains("00912")),
-        "expected a size-0 validation error, got {msgs:?}"
-    );
+    assert!(msgs.iter().any(|m| m.contains("00912")), "expected a size-0 validation error, got {msgs:?}");
     gpu.finish();
 }
 
@@ -58,11 +53,7 @@ fn barriers_follow_declared_accesses() {
     binary(&mut rec, BinaryOp::Add, &out, &tx, &s).unwrap(); // reads out, overwrites s: one barrier
     let graph = rec.finish().unwrap();
     assert_eq!(graph.dispatch_count(), 4);
-    assert_eq!(
-        graph.barrier_count(),
-        2,
-        "x+y and x*y are independent; the rest are hazards"
-    );
+    assert_eq!(graph.barrier_count(), 2, "x+y and x*y are independent; the rest are hazards");
     for _ in 0..3 {
         graph.run().unwrap(); // replay
     }
@@ -72,12 +63,7 @@ fn barriers_follow_declared_accesses() {
     assert_close_each("s", &gpu.read(&s), &want_s, 0.0, 0.0);
     let timings = graph.timings().unwrap();
     assert_eq!(timings.len(), 4);
-    assert!(
-        timings
-            .iter()
-            .all(|t| t.ns >= 0.0 && t.kernel == KernelId::BinaryAdd
-                || t.kernel == KernelId::BinaryMul)
-    );
+    assert!(timings.iter().all(|t| t.ns >= 0.0 && t.kernel == KernelId::BinaryAdd || t.kernel == KernelId::BinaryMul));
     drop(graph);
     drop((tx, ty, s, p, out));
     gpu.finish();
@@ -87,23 +73,16 @@ fn barriers_follow_declared_accesses() {
 fn every_kernel_builds_a_pipeline() {
     let gpu = Gpu::new();
     let ctx = gpu.ctx();
-    let scratch = ctx
-        .buffer(1 << 16, lasvk_engine::Location::Device, "scratch")
-        .unwrap();
+    let scratch = ctx.buffer(1 << 16, lasvk_engine::Location::Device, "scratch").unwrap();
     for &k in KernelId::ALL {
         let info = k.info();
-        assert!(
-            !info.bindings.is_empty(),
-            "{}: no bindings reflected",
-            info.name
-        );
+        assert!(!info.bindings.is_empty(), "{}: no bindings reflected", info.name);
         let mut d = Dispatch::new(k);
         for b in info.bindings {
             d = d.bind(lasvk_engine::kernels::Slot(b.binding), &scratch.view());
         }
         let mut rec = ctx.recorder("registry");
-        rec.dispatch(d)
-            .unwrap_or_else(|e| panic!("{}: {e}", info.name));
+        rec.dispatch(d).unwrap_or_else(|e| panic!("{}: {e}", info.name));
         drop(rec);
     }
     assert!(ctx.pipeline_count() >= KernelId::ALL.len());
@@ -115,39 +94,24 @@ fn every_kernel_builds_a_pipeline() {
 fn dispatch_checks_layout() {
     let gpu = Gpu::new();
     let ctx = gpu.ctx();
-    let buf = ctx
-        .buffer(256, lasvk_engine::Location::Device, "buf")
-        .unwrap();
+    let buf = ctx.buffer(256, lasvk_engine::Location::Device, "buf").unwrap();
     let mut rec = ctx.recorder("bad");
     // Missing binding.
-    let err = rec
-        .dispatch(Dispatch::new(KernelId::BinaryAdd).bind(slots::binary::X, &buf.view()))
-        .unwrap_err()
-        .to_string();
-    assert!(
-        err.contains("binary.add") && err.contains("declares [0, 1, 2]"),
-        "{err}"
-    );
+    let err =
+        rec.dispatch(Dispatch::new(KernelId::BinaryAdd).bind(slots::binary::X, &buf.view())).unwrap_err().to_string();
+    assert!(err.contains("binary.add") && err.contains("declares [0, 1, 2]"), "{err}");
     // Too many workgroups.
     let d = Dispatch::new(KernelId::BinaryAdd)
         .bind(slots::binary::X, &buf.view())
         .bind(slots::binary::Y, &buf.view())
         .bind(slots::binary::DST, &buf.view())
         .groups(u32::MAX, 1, 1);
-    assert!(rec
-        .dispatch(d)
-        .unwrap_err()
-        .to_string()
-        .contains("workgroups"));
+    assert!(rec.dispatch(d).unwrap_err().to_string().contains("workgroups"));
     // Range outside the buffer.
     let mut view = buf.view();
     view.offset = 128;
     let err = rec
-        .dispatch(
-            Dispatch::new(KernelId::UnarySilu)
-                .bind(slots::unary::X, &view)
-                .bind(slots::unary::DST, &buf.view()),
-        )
+        .dispatch(Dispatch::new(KernelId::UnarySilu).bind(slots::unary::X, &view).bind(slots::unary::DST, &buf.view()))
         .unwrap_err()
         .to_string();
     assert!(err.contains("outside buffer `buf`"), "{err}");

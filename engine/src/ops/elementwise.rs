@@ -22,13 +22,7 @@ pub enum UnaryOp {
 }
 
 /// out = x (op) y, all of the same shape.
-pub fn binary(
-    rec: &mut Recorder,
-    op: BinaryOp,
-    x: &Tensor,
-    y: &Tensor,
-    out: &Tensor,
-) -> Result<()> {
+pub fn binary(rec: &mut Recorder, op: BinaryOp, x: &Tensor, y: &Tensor, out: &Tensor) -> Result<()> {
     let n = x.len();
     if y.shape != x.shape || out.shape != x.shape {
         return Err(invalid!(
@@ -64,13 +58,7 @@ pub fn binary(
 pub fn unary(rec: &mut Recorder, op: UnaryOp, x: &Tensor, out: &Tensor) -> Result<()> {
     let n = x.len();
     if out.shape != x.shape {
-        return Err(invalid!(
-            "{op:?}: `{}` {:?} into `{}` {:?}",
-            x.label(),
-            x.shape,
-            out.label(),
-            out.shape
-        ));
+        return Err(invalid!("{op:?}: `{}` {:?} into `{}` {:?}", x.label(), x.shape, out.label(), out.shape));
     }
     x.expect_f32_len(n)?;
     out.expect_f32_len(n)?;

@@ -15,13 +15,7 @@ pub enum GemmKernel {
     /// by the whole workgroup (broadcast loads on SIMD-across-invocations CPU drivers).
     RegTile { wg: u32, tm: u32, tn: u32 },
     /// Shared-memory tiles of (wg_y*tm) x (wg_x*tn), `bk` deep.
-    Tiled {
-        wg_x: u32,
-        wg_y: u32,
-        tm: u32,
-        tn: u32,
-        bk: u32,
-    },
+    Tiled { wg_x: u32, wg_y: u32, tm: u32, tn: u32, bk: u32 },
     /// Subgroup-shuffle register tile: a subgroup owns `tm` rows x (subgroup size * `tj`)
     /// columns; needs subgroup shuffles and a fixed subgroup size.
     Subgroup { wg: u32, tm: u32, tj: u32 },
@@ -32,24 +26,10 @@ impl GemmKernel {
     pub fn for_device(info: &DeviceInfo) -> Self {
         match info.kind {
             DeviceKind::Cpu if info.subgroup_shuffle && info.subgroup_size <= 64 => {
-                GemmKernel::Subgroup {
-                    wg: 8 * info.subgroup_size,
-                    tm: 16,
-                    tj: 2,
-                }
+                GemmKernel::Subgroup { wg: 8 * info.subgroup_size, tm: 16, tj: 2 }
             }
-            DeviceKind::Cpu => GemmKernel::RegTile {
-                wg: 64,
-                tm: 8,
-                tn: 8,
-            },
-            _ => GemmKernel::Tiled {
-                wg_x: 16,
-                wg_y: 16,
-                tm: 4,
-                tn: 4,
-                bk: 16,
-            },
+            DeviceKind::Cpu => GemmKernel::RegTile { wg: 64, tm: 8, tn: 8 },
+            _ => GemmKernel::Tiled { wg_x: 16, wg_y: 16, tm: 4, tn: 4, bk: 16 },
         }
     }
 
@@ -60,13 +40,7 @@ impl GemmKernel {
             GemmKernel::Subgroup { wg, tm, tj } => {
                 format!("gemm_subgroup wg={wg} tile={tm}x(sg*{tj})")
             }
-            GemmKernel::Tiled {
-                wg_x,
-                wg_y,
-                tm,
-                tn,
-                bk,
-            } => {
+            GemmKernel::Tiled { wg_x, wg_y, tm, tn, bk } => {
                 format!("gemm_tiled wg={wg_x}x{wg_y} tile={tm}x{tn} bk={bk}")
             }
         }
@@ -84,23 +58,11 @@ pub fn gemm(
 ) -> Result<()> {
     let (m, k) = match a.shape[..] {
         [m, k] => (m, k),
-        _ => {
-            return Err(invalid!(
-                "gemm: A `{}` must be 2-D (M x K), found {:?}",
-                a.label(),
-                a.shape
-            ))
-        }
+        _ => return Err(invalid!("gemm: A `{}` must be 2-D (M x K), found {:?}", a.label(), a.shape)),
     };
     let n = match b.shape[..] {
         [kb, n] if kb == k => n,
-        _ => {
-            return Err(invalid!(
-                "gemm: B `{}` must be {k} x N, found {:?}",
-                b.label(),
-                b.shape
-            ))
-        }
+        _ => return Err(invalid!("gemm: B `{}` must be {k} x N, found {:?}", b.label(), b.shape)),
     };
     if m == 0 || n == 0 || k == 0 {
         return Err(invalid!("gemm: empty shape M={m} N={n} K={k}"));
@@ -132,24 +94,20 @@ pub fn gemm(
             .bind(slots::gemm_regtile::B, &b.view)
             .bind(slots::gemm_regtile::BIAS, bias_view)
             .bind(slots::gemm_regtile::C, &c.view)
-            .groups(
-                div_up(m, (wg * tm) as usize) as u32,
-                div_up(n, tn as usize) as u32,
-                1,
-            ),
+            .groups(div_up(m, (wg * tm) as usize) as u32, div_up(n, tn as usize) as u32, 1),
         GemmKernel::Subgroup { wg, tm, tj } => {
             let sg = rec.context().info().subgroup_size;
             if !rec.context().info().subgroup_shuffle {
-                return Err(invalid!(
-                    "gemm: gemm_subgroup needs subgroup shuffles, which the device lacks"
-                ));
+                return Err(invalid!("gemm: gemm_subgroup needs subgroup shuffles, which the device lacks"));
             }
             if wg % sg != 0 {
-                return Err(invalid!(
-                    "gemm: workgroup {wg} is not a multiple of the subgroup size {sg}"
-                ));
+                return Err(invalid!("gemm: workgroup {wg} is not a multiple of the subgroup size {sg}"));
             }
-            Dispatch::new(KernelId::GemmSubgroup)
+            // Four columns per load when rows of B stay 16-byte aligned.
+            let vec4 = n % 4 == 0 && b.view.offset % 16 == 0;
+            let (kernel_id, cw) =
+                if vec4 { (KernelId::GemmSubgroupVec4b, 4) } else { (KernelId::GemmSubgroupScalar, 1) };
+            Dispatch::new(kernel_id)
                 .spec(slots::gemm_subgroup::WG, wg)
                 .spec(slots::gemm_subgroup::M, m32)
                 .spec(slots::gemm_subgroup::N, n32)
@@ -162,23 +120,15 @@ pub fn gemm(
                 .bind(slots::gemm_subgroup::B, &b.view)
                 .bind(slots::gemm_subgroup::BIAS, bias_view)
                 .bind(slots::gemm_subgroup::C, &c.view)
-                .groups(
-                    div_up(m, (wg / sg * tm) as usize) as u32,
-                    div_up(n, (sg * tj) as usize) as u32,
-                    1,
-                )
+                .groups(div_up(m, (wg / sg * tm) as usize) as u32, div_up(n, (sg * tj * cw) as usize) as u32, 1)
         }
-        GemmKernel::Tiled {
-            wg_x,
-            wg_y,
-            tm,
-            tn,
-            bk,
-        } => {
+        GemmKernel::Tiled { wg_x, wg_y, tm, tn, bk } => {
             let shared = 4 * bk * (wg_y * tm + wg_x * tn);
             let limit = rec.context().info().max_shared_memory;
             if shared > limit {
-                return Err(invalid!("gemm: tiling {kernel:?} needs {shared} bytes of shared memory, device has {limit}"));
+                return Err(invalid!(
+                    "gemm: tiling {kernel:?} needs {shared} bytes of shared memory, device has {limit}"
+                ));
             }
             Dispatch::new(KernelId::GemmTiled)
                 .spec(slots::gemm_tiled::WG_X, wg_x)
@@ -194,11 +144,7 @@ pub fn gemm(
                 .bind(slots::gemm_tiled::B, &b.view)
                 .bind(slots::gemm_tiled::BIAS, bias_view)
                 .bind(slots::gemm_tiled::C, &c.view)
-                .groups(
-                    div_up(n, (wg_x * tn) as usize) as u32,
-                    div_up(m, (wg_y * tm) as usize) as u32,
-                    1,
-                )
+                .groups(div_up(n, (wg_x * tn) as usize) as u32, div_up(m, (wg_y * tm) as usize) as u32, 1)
         }
     };
     rec.dispatch(d.label(label).cost(flops, bytes))

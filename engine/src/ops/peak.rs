@@ -82,8 +82,5 @@ pub fn measure(ctx: &Context) -> Result<Peak> {
     let cpu = ctx.info().kind == crate::DeviceKind::Cpu;
     let fma_gflops = fma(ctx, if cpu { 200.0 } else { 20.0 })?;
     let bandwidth_gbs = bandwidth(ctx, if cpu { 64 << 20 } else { 512 << 20 })?;
-    Ok(Peak {
-        fma_gflops,
-        bandwidth_gbs,
-    })
+    Ok(Peak { fma_gflops, bandwidth_gbs })
 }

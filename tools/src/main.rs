@@ -1,0 +1,99 @@
+//! `las-vk`: LAS-Diffusion 3D shape generation on any Vulkan GPU.
+//!
+//! The CLI is the only place that reads the environment: it turns flags and variables into an
+//! `EngineConfig` and passes it down.
+
+mod devices;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use lasvk_engine::{Context, DeviceSelector, EngineConfig};
+
+#[derive(Parser)]
+#[command(name = "las-vk", version, about = "LAS-Diffusion 3D shape generation on Vulkan")]
+struct Cli {
+    /// Vulkan device to use: an index or a case-insensitive name substring (see `las-vk devices`).
+    #[arg(long, global = true, env = "LAS_VK_DEVICE", value_name = "INDEX|NAME")]
+    device: Option<DeviceSelector>,
+    /// Enable the Vulkan validation layer; any message makes the command fail.
+    #[arg(long, global = true, env = "LAS_VK_VALIDATION")]
+    validation: bool,
+    /// Pipeline cache file (default: $XDG_CACHE_HOME/las-vk/pipelines.bin or ~/.cache/...).
+    #[arg(long, global = true, value_name = "FILE", conflicts_with = "no_pipeline_cache")]
+    pipeline_cache: Option<PathBuf>,
+    /// Do not read or write a pipeline cache file.
+    #[arg(long, global = true)]
+    no_pipeline_cache: bool,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// List every Vulkan device, its capabilities, and which one las-vk would use.
+    Devices,
+    /// Measure the device's f32 FMA throughput and memory bandwidth (the roofline).
+    BenchPeak,
+}
+
+impl Cli {
+    fn config(&self) -> EngineConfig {
+        let pipeline_cache =
+            if self.no_pipeline_cache { None } else { self.pipeline_cache.clone().or_else(default_cache_path) };
+        EngineConfig { validation: self.validation, device: self.device.clone(), pipeline_cache }
+    }
+}
+
+fn default_cache_path() -> Option<PathBuf> {
+    let base = std::env::var_os("XDG_CACHE_HOME")
+        .map(PathBuf::from)
+        .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cache")))?;
+    Some(base.join("las-vk").join("pipelines.bin"))
+}
+
+fn main() -> ExitCode {
+    // Bugs still get one line, not a backtrace.
+    std::panic::set_hook(Box::new(|info| {
+        eprintln!("error: internal error (please report): {info}");
+    }));
+    let cli = Cli::parse();
+    match run(&cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: &Cli) -> Result<(), String> {
+    let config = cli.config();
+    match cli.command {
+        Command::Devices => devices::print(&config).map_err(|e| e.to_string()),
+        Command::BenchPeak => {
+            let ctx = Context::new(&config).map_err(|e| e.to_string())?;
+            let info = ctx.info().clone();
+            println!("device: {} ({})", info.name, info.kind.name());
+            let peak = lasvk_engine::ops::peak::measure(&ctx).map_err(|e| e.to_string())?;
+            println!("f32 FMA throughput: {:.1} GFLOP/s", peak.fma_gflops);
+            println!("copy bandwidth:     {:.1} GB/s", peak.bandwidth_gbs);
+            finish(ctx)
+        }
+    }
+}
+
+/// Shuts the context down; with validation on, reports every message and fails.
+fn finish(ctx: Context) -> Result<(), String> {
+    let messages = ctx.take_validation_messages();
+    for m in &messages {
+        eprintln!("validation: {m}");
+    }
+    ctx.shutdown().map_err(|e| e.to_string())?;
+    if messages.is_empty() {
+        Ok(())
+    } else {
+        Err(format!("{} Vulkan validation message(s)", messages.len()))
+    }
+}
