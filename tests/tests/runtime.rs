@@ -129,3 +129,29 @@ fn poison_is_caught() {
     let got = gpu.read(&t);
     assert_close_global("poison", &got, &[0.0; 4], 1.0);
 }
+
+#[test]
+fn pipeline_cache_is_saved_and_reloaded() {
+    let dir = std::env::temp_dir().join(format!("lasvk-cache-test-{}", std::process::id()));
+    let path = dir.join("pipelines.bin");
+    let _ = std::fs::remove_dir_all(&dir);
+    for round in 0..2 {
+        let config = lasvk_engine::EngineConfig {
+            validation: true,
+            device: std::env::var("LASVK_TEST_DEVICE").ok().map(|s| s.parse().unwrap()),
+            pipeline_cache: Some(path.clone()),
+        };
+        let ctx = lasvk_engine::Context::new(&config).unwrap();
+        let x = ctx.upload(&[1.0, -2.0, 3.0], &[3], "x").unwrap();
+        let out = ctx.tensor(&[3], lasvk_engine::DType::F32, "out").unwrap();
+        let mut rec = ctx.recorder("silu");
+        lasvk_engine::ops::elementwise::unary(&mut rec, lasvk_engine::ops::elementwise::UnaryOp::Silu, &x, &out)
+            .unwrap();
+        rec.finish().unwrap().run().unwrap();
+        drop((x, out));
+        ctx.shutdown().unwrap();
+        let size = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
+        assert!(size > 0, "round {round}: pipeline cache not written to {}", path.display());
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
