@@ -86,20 +86,19 @@ fn run() -> Result<()> {
             });
         }
     }
-    println!(
-        "\n{:<26} {:>8} {:>5} {:>6} {:>10} {:>10} {:>8}",
-        "U-Net conv as GEMM", "M", "N", "K", "ms", "GFLOP/s", "% peak"
-    );
+    println!("\nU-Net 3x3x3 convs as GEMMs, variant per shape (GemmKernel::for_shape)");
+    println!("{:<34} {:>8} {:>5} {:>6} {:>10} {:>10} {:>8}", "layer", "M", "N", "K", "ms", "GFLOP/s", "% peak");
     for &(label, m_full, n, k) in UNET_SHAPES {
         // A materialised im2col of the largest layers exceeds maxStorageBufferRange on some
         // drivers (128 MiB on lavapipe); the rate is measured on as many rows as fit. The real
         // convolution reads its input in place (implicit GEMM) and has no such limit.
         let max_rows = (info.max_storage_buffer_range as usize / 4 / k).min(m_full);
         let m = if max_rows < m_full { max_rows / 256 * 256 } else { m_full };
-        let ms = time_gemm(&ctx, m, n, k, chosen, runs)?;
+        let kernel = GemmKernel::for_shape(&info, n);
+        let ms = time_gemm(&ctx, m, n, k, kernel, runs)?;
         let label = if m < m_full { format!("{label} (M capped)") } else { label.to_string() };
         let gflops = 2.0 * (m * n * k) as f64 / (ms * 1e6);
-        println!("{label:<26} {m:>8} {n:>5} {k:>6} {ms:>10.2} {gflops:>10.1} {:>7.1}%", 100.0 * gflops / peak);
+        println!("{label:<34} {m:>8} {n:>5} {k:>6} {ms:>10.2} {gflops:>10.1} {:>7.1}%", 100.0 * gflops / peak);
         rows.push(lasvk_benches::SummaryRow {
             name: format!("gemm {label}"),
             las_vk_ms: ms,

@@ -22,11 +22,18 @@ pub enum GemmKernel {
 }
 
 impl GemmKernel {
-    /// The variant measured fastest for the device kind (see docs/PERFORMANCE.md).
+    /// The variant measured fastest for the device kind at 1024^3 (see docs/PERFORMANCE.md).
     pub fn for_device(info: &DeviceInfo) -> Self {
+        Self::for_shape(info, usize::MAX)
+    }
+
+    /// The variant for a GEMM with `n` output columns: on CPU drivers the column tile of
+    /// `gemm_subgroup` (subgroup size x 4 x `tj`) is narrowed so narrow layers waste no lanes.
+    pub fn for_shape(info: &DeviceInfo, n: usize) -> Self {
         match info.kind {
             DeviceKind::Cpu if info.subgroup_shuffle && info.subgroup_size <= 64 => {
-                GemmKernel::Subgroup { wg: 8 * info.subgroup_size, tm: 16, tj: 2 }
+                let tj = if n <= 4 * info.subgroup_size as usize { 1 } else { 2 };
+                GemmKernel::Subgroup { wg: 8 * info.subgroup_size, tm: 16, tj }
             }
             DeviceKind::Cpu => GemmKernel::RegTile { wg: 64, tm: 8, tn: 8 },
             _ => GemmKernel::Tiled { wg_x: 16, wg_y: 16, tm: 4, tn: 4, bk: 16 },
