@@ -2,6 +2,7 @@
 
 pub mod elementwise;
 pub mod gemm;
+pub mod group_norm;
 pub mod peak;
 
 /// Ceiling division.

@@ -40,3 +40,39 @@ pub fn silu(x: &[f32]) -> Vec<f32> {
         })
         .collect()
 }
+
+/// GroupNorm over (B, C, S) with per-channel affine, optional SiLU; f64 statistics.
+#[allow(clippy::too_many_arguments)]
+pub fn group_norm(
+    x: &[f32],
+    b: usize,
+    c: usize,
+    s: usize,
+    groups: usize,
+    eps: f64,
+    gamma: &[f32],
+    beta: &[f32],
+    silu: bool,
+) -> Vec<f32> {
+    assert_eq!(x.len(), b * c * s);
+    let cg = c / groups;
+    let mut out = vec![0f32; x.len()];
+    for seg in 0..b * groups {
+        let range = seg * cg * s..(seg + 1) * cg * s;
+        let vals = &x[range.clone()];
+        let n = vals.len() as f64;
+        let mean = vals.iter().map(|&v| f64::from(v)).sum::<f64>() / n;
+        let var = vals.iter().map(|&v| (f64::from(v) - mean).powi(2)).sum::<f64>() / n;
+        let rstd = 1.0 / (var + eps).sqrt();
+        let c0 = (seg % groups) * cg;
+        for (i, o) in out[range].iter_mut().enumerate() {
+            let ch = c0 + i / s;
+            let mut v = (f64::from(vals[i]) - mean) * rstd * f64::from(gamma[ch]) + f64::from(beta[ch]);
+            if silu {
+                v /= 1.0 + (-v).exp();
+            }
+            *o = v as f32;
+        }
+    }
+    out
+}

@@ -1,0 +1,59 @@
+//! GroupNorm (+ SiLU) against the f64 CPU reference: official group counts, batch > 1, odd
+//! spatial sizes, a non-zero mean (cancellation check).
+
+use lasvk_engine::ops::group_norm::{group_norm, GroupNorm};
+use lasvk_engine::reference;
+use lasvk_tests::{assert_close_global, Gpu, Rng};
+
+/// f32 statistics and arithmetic against f64: max |out-ref| / max |ref| <= 1e-5.
+const TOL: f64 = 1e-5;
+
+#[test]
+fn group_norm_matches_reference() {
+    let gpu = Gpu::new();
+    let mut rng = Rng::fresh("group_norm_matches_reference");
+    // (B, C, spatial, groups)
+    let cases: &[(usize, usize, &[usize], usize)] = &[
+        (1, 1, &[1], 1),
+        (2, 32, &[5, 3, 7], 32),
+        (3, 64, &[4, 4, 4], 32),
+        (2, 6, &[9, 1, 2], 3),
+        (1, 32, &[32, 32, 32], 32),
+    ];
+    for &(b, c, spatial, groups) in cases {
+        let s: usize = spatial.iter().product();
+        let mut shape = vec![b, c];
+        shape.extend_from_slice(spatial);
+        // Offset 3.0: a naive E[x^2] - E[x]^2 in f32 would lose digits here.
+        let x: Vec<f32> = rng.vec(b * c * s, 2.0).into_iter().map(|v| v + 3.0).collect();
+        let gamma = rng.vec(c, 1.5);
+        let beta = rng.vec(c, 0.5);
+        let tx = gpu.upload(&x, &shape, "x");
+        let tg = gpu.upload(&gamma, &[c], "gamma");
+        let tb = gpu.upload(&beta, &[c], "beta");
+        for silu in [false, true] {
+            let out = gpu.poisoned(&shape, "out");
+            let mut rec = gpu.ctx().recorder("group_norm");
+            let p = GroupNorm { groups, eps: 1e-5, silu };
+            group_norm(&mut rec, p, &tx, &tg, &tb, &out).unwrap();
+            rec.finish().unwrap().run().unwrap();
+            let want = reference::group_norm(&x, b, c, s, groups, 1e-5, &gamma, &beta, silu);
+            assert_close_global(&format!("group_norm {shape:?} g={groups} silu={silu}"), &gpu.read(&out), &want, TOL);
+        }
+    }
+    gpu.finish();
+}
+
+#[test]
+fn group_norm_rejects_bad_groups() {
+    let gpu = Gpu::new();
+    let x = gpu.upload(&[0.0; 12], &[1, 6, 2], "x");
+    let g = gpu.upload(&[1.0; 6], &[6], "gamma");
+    let out = gpu.poisoned(&[1, 6, 2], "out");
+    let mut rec = gpu.ctx().recorder("bad");
+    let err = group_norm(&mut rec, GroupNorm { groups: 4, eps: 1e-5, silu: false }, &x, &g, &g, &out).unwrap_err();
+    assert!(err.to_string().contains("4 groups do not divide 6 channels of `x`"), "{err}");
+    drop(rec);
+    drop((x, g, out));
+    gpu.finish();
+}
