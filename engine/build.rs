@@ -464,6 +464,13 @@ fn generate(sources: &[Source], spv_dir: &Path, code: &mut String) {
             }
         }
         let r = first.unwrap();
+        let mut names: Vec<String> = r.bindings.iter().map(|b| b.name.to_ascii_uppercase()).collect();
+        names.extend(r.specs.iter().map(|s| s.name.to_ascii_uppercase()));
+        let mut sorted = names.clone();
+        sorted.sort();
+        if let Some(w) = sorted.windows(2).find(|w| w[0] == w[1]) {
+            panic!("{}: binding and spec-constant names must differ (case-insensitively): `{}`", src.rel, w[0]);
+        }
         writeln!(modules, "/// Binding slots and spec constants of `glsl/{}`.\npub mod {} {{\n    #[allow(unused_imports)]\n    use crate::kernels::{{Slot, SpecId}};", src.rel, src.stem).unwrap();
         for b in &r.bindings {
             writeln!(

@@ -76,3 +76,47 @@ pub fn group_norm(
     }
     out
 }
+
+/// 3D convolution, PyTorch semantics: x (B, Cin, D, H, W), w (Cout, Cin, k, k, k), zero
+/// padding; f64 accumulation. `dims` = (B, Cin, Cout, D, H, W), `geom` = (k, stride, pad).
+pub fn conv3d(x: &[f32], w: &[f32], bias: Option<&[f32]>, dims: [usize; 6], geom: [usize; 3]) -> Vec<f32> {
+    let [b, cin, cout, d, h, wd] = dims;
+    let [k, stride, pad] = geom;
+    let out = |n: usize| (n + 2 * pad - k) / stride + 1;
+    let (od, oh, ow) = (out(d), out(h), out(wd));
+    let mut y = vec![0f32; b * cout * od * oh * ow];
+    for bi in 0..b {
+        for co in 0..cout {
+            for z in 0..od {
+                for yy in 0..oh {
+                    for xx in 0..ow {
+                        let mut acc = bias.map_or(0.0, |bs| f64::from(bs[co]));
+                        for ci in 0..cin {
+                            for kd in 0..k {
+                                for kh in 0..k {
+                                    for kw in 0..k {
+                                        let (id, ih, iw) = (z * stride + kd, yy * stride + kh, xx * stride + kw);
+                                        if id < pad
+                                            || ih < pad
+                                            || iw < pad
+                                            || id - pad >= d
+                                            || ih - pad >= h
+                                            || iw - pad >= wd
+                                        {
+                                            continue;
+                                        }
+                                        let xv = x[(((bi * cin + ci) * d + id - pad) * h + ih - pad) * wd + iw - pad];
+                                        let wv = w[(((co * cin + ci) * k + kd) * k + kh) * k + kw];
+                                        acc += f64::from(xv) * f64::from(wv);
+                                    }
+                                }
+                            }
+                        }
+                        y[(((bi * cout + co) * od + z) * oh + yy) * ow + xx] = acc as f32;
+                    }
+                }
+            }
+        }
+    }
+    y
+}

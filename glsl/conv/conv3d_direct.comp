@@ -1,0 +1,72 @@
+#version 450
+// Direct 3D convolution, PyTorch semantics: x (B, CIN, D, H, W), weight (COUT, CIN, K, K, K),
+// bias (COUT), out (B, COUT, OD, OH, OW), zero padding PAD, stride STRIDE. Each invocation
+// computes one output voxel for COT consecutive output channels. The reference-grade kernel
+// for every shape; implicit-GEMM variants take over the large layers.
+#extension GL_GOOGLE_include_directive : require
+#extension GL_EXT_control_flow_attributes : require
+#include "common.glsl"
+
+layout(constant_id = 0) const uint WG = 64;
+layout(constant_id = 1) const uint CIN = 1;
+layout(constant_id = 2) const uint COUT = 1;
+layout(constant_id = 3) const uint D = 1;
+layout(constant_id = 4) const uint H = 1;
+layout(constant_id = 5) const uint W = 1;
+layout(constant_id = 6) const uint OD = 1;
+layout(constant_id = 7) const uint OH = 1;
+layout(constant_id = 8) const uint OW = 1;
+layout(constant_id = 9) const uint KS = 3;
+layout(constant_id = 10) const uint STRIDE = 1;
+layout(constant_id = 11) const uint PAD = 1;
+layout(constant_id = 12) const uint COT = 4;
+layout(constant_id = 13) const bool HAS_BIAS = false;
+layout(local_size_x_id = 0) in;
+
+layout(set = 0, binding = 0) readonly buffer X { float data[]; } x;
+layout(set = 0, binding = 1) readonly buffer Wt { float data[]; } weight;
+layout(set = 0, binding = 2) readonly buffer Bias { float data[]; } bias;
+layout(set = 0, binding = 3) writeonly buffer Dst { float data[]; } dst;
+
+void main() {
+    const uint osize = OD * OH * OW;
+    const uint o = gl_GlobalInvocationID.x;
+    const uint batch = gl_WorkGroupID.z;
+    const uint co0 = gl_WorkGroupID.y * COT;
+    if (o >= osize) {
+        return;
+    }
+    const uint od = o / (OH * OW), oh = (o / OW) % OH, ow = o % OW;
+    float acc[COT];
+    [[unroll]] for (uint j = 0; j < COT; ++j) {
+        acc[j] = 0.0;
+    }
+    const uint taps = KS * KS * KS;
+    for (uint ci = 0; ci < CIN; ++ci) {
+        const uint xbase = (batch * CIN + ci) * D * H * W;
+        for (uint kd = 0; kd < KS; ++kd) {
+            const int id = int(od * STRIDE + kd) - int(PAD);
+            if (id < 0 || id >= int(D)) continue;
+            for (uint kh = 0; kh < KS; ++kh) {
+                const int ih = int(oh * STRIDE + kh) - int(PAD);
+                if (ih < 0 || ih >= int(H)) continue;
+                for (uint kw = 0; kw < KS; ++kw) {
+                    const int iw = int(ow * STRIDE + kw) - int(PAD);
+                    if (iw < 0 || iw >= int(W)) continue;
+                    const float xv = x.data[xbase + (uint(id) * H + uint(ih)) * W + uint(iw)];
+                    const uint tap = (kd * KS + kh) * KS + kw;
+                    [[unroll]] for (uint j = 0; j < COT; ++j) {
+                        const uint co = min(co0 + j, COUT - 1);
+                        acc[j] = fma(xv, weight.data[(co * CIN + ci) * taps + tap], acc[j]);
+                    }
+                }
+            }
+        }
+    }
+    [[unroll]] for (uint j = 0; j < COT; ++j) {
+        const uint co = co0 + j;
+        if (co < COUT) {
+            dst.data[(batch * COUT + co) * osize + o] = acc[j] + (HAS_BIAS ? bias.data[co] : 0.0);
+        }
+    }
+}
