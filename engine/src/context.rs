@@ -199,13 +199,13 @@ impl Context {
         (report.total_allocated_bytes, names)
     }
 
-    /// Ends the context: waits for the device, saves the pipeline cache, and fails if any
+    /// Ends the context: waits for the device and fails if any
     /// validation message is pending or any buffer or command graph is still alive (their
-    /// memory is then only freed when they drop).
+    /// memory is then only freed when they drop). The pipeline cache is saved when the
+    /// device is destroyed, i.e. when the last holder drops.
     pub fn shutdown(self) -> Result<()> {
         // SAFETY: plain wait on a valid device.
         unsafe { self.shared.device.device_wait_idle() }.call("vkDeviceWaitIdle")?;
-        self.shared.pipelines.save(&self.shared.device);
         let messages = self.take_validation_messages();
         if !messages.is_empty() {
             return Err(Error::Validation(messages));
