@@ -36,6 +36,21 @@ layout(set = 0, binding = 1) readonly buffer B { float data[]; } b;
 layout(set = 0, binding = 2) readonly buffer Bias { float data[]; } bias;
 layout(set = 0, binding = 3) writeonly buffer C { float data[]; } c;
 
+// Loads B row `brow` for this lane's columns and adds A[., k] (lane `kk` of areg) times it.
+#ifdef B_VEC4
+#define LOAD_B(bv, brow, j) { const vec4 v = b.data[(brow) + bcol[j]]; \
+    bv[4 * (j)] = v.x; bv[4 * (j) + 1] = v.y; bv[4 * (j) + 2] = v.z; bv[4 * (j) + 3] = v.w; }
+#else
+#define LOAD_B(bv, brow, j) { bv[j] = b.data[(brow) + bcol[j]]; }
+#endif
+#define K_STEP(brow, kk) { \
+    float bv[TJ * CW]; \
+    [[unroll]] for (uint j = 0; j < TJ; ++j) LOAD_B(bv, brow, j) \
+    [[unroll]] for (uint i = 0; i < TM; ++i) { \
+        const float av = subgroupShuffle(areg[i], (kk)); \
+        [[unroll]] for (uint j = 0; j < TJ * CW; ++j) acc[i][j] = fma(av, bv[j], acc[i][j]); \
+    } }
+
 void main() {
     const uint lane = gl_SubgroupInvocationID;
     const uint sub = gl_LocalInvocationID.x / SG;
@@ -64,21 +79,7 @@ void main() {
         }
         [[unroll]] for (uint kk = 0; kk < SG; ++kk) {
             const uint brow = (k0 + kk) * (N / CW);
-            float bv[TJ * CW];
-            [[unroll]] for (uint j = 0; j < TJ; ++j) {
-#ifdef B_VEC4
-                const vec4 v = b.data[brow + bcol[j]];
-                bv[4 * j] = v.x; bv[4 * j + 1] = v.y; bv[4 * j + 2] = v.z; bv[4 * j + 3] = v.w;
-#else
-                bv[j] = b.data[brow + bcol[j]];
-#endif
-            }
-            [[unroll]] for (uint i = 0; i < TM; ++i) {
-                const float av = subgroupShuffle(areg[i], kk);
-                [[unroll]] for (uint j = 0; j < TJ * CW; ++j) {
-                    acc[i][j] = fma(av, bv[j], acc[i][j]);
-                }
-            }
+            K_STEP(brow, kk);
         }
     }
     // Remaining K % SG values of k, one at a time.
@@ -89,21 +90,7 @@ void main() {
         }
         for (uint kk = 0; kk < K - k_full; ++kk) {
             const uint brow = (k_full + kk) * (N / CW);
-            float bv[TJ * CW];
-            [[unroll]] for (uint j = 0; j < TJ; ++j) {
-#ifdef B_VEC4
-                const vec4 v = b.data[brow + bcol[j]];
-                bv[4 * j] = v.x; bv[4 * j + 1] = v.y; bv[4 * j + 2] = v.z; bv[4 * j + 3] = v.w;
-#else
-                bv[j] = b.data[brow + bcol[j]];
-#endif
-            }
-            [[unroll]] for (uint i = 0; i < TM; ++i) {
-                const float av = subgroupShuffle(areg[i], kk);
-                [[unroll]] for (uint j = 0; j < TJ * CW; ++j) {
-                    acc[i][j] = fma(av, bv[j], acc[i][j]);
-                }
-            }
+            K_STEP(brow, kk);
         }
     }
     [[unroll]] for (uint i = 0; i < TM; ++i) {
