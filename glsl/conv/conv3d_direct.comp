@@ -2,7 +2,9 @@
 // Direct 3D convolution, PyTorch semantics: x (B, CIN, D, H, W), weight (COUT, CIN, K, K, K),
 // bias (COUT), out (B, COUT, OD, OH, OW), zero padding PAD, stride STRIDE. Each invocation
 // computes one output voxel for COT consecutive output channels. The reference-grade kernel
-// for every shape; implicit-GEMM variants take over the large layers.
+// for every shape and device (no subgroup operations); conv3d_igemm takes over where subgroup
+// shuffles exist. Same fused stages as conv3d_igemm: skip concat (channels [CIN1, CIN) from
+// x2), nearest-2x UPSAMPLE of the input (D, H, W are the upsampled extents), residual add.
 #extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_control_flow_attributes : require
 #include "common.glsl"
@@ -21,12 +23,20 @@ layout(constant_id = 10) const uint STRIDE = 1;
 layout(constant_id = 11) const uint PAD = 1;
 layout(constant_id = 12) const uint COT = 4;
 layout(constant_id = 13) const bool HAS_BIAS = false;
+layout(constant_id = 14) const uint CIN1 = 1;
+layout(constant_id = 15) const bool UPSAMPLE = false;
+layout(constant_id = 16) const bool HAS_RESIDUAL = false;
 layout(local_size_x_id = 0) in;
 
 layout(set = 0, binding = 0) readonly buffer X { float data[]; } x;
-layout(set = 0, binding = 1) readonly buffer Wt { float data[]; } weight;
-layout(set = 0, binding = 2) readonly buffer Bias { float data[]; } bias;
-layout(set = 0, binding = 3) writeonly buffer Dst { float data[]; } dst;
+layout(set = 0, binding = 1) readonly buffer X2 { float data[]; } x2;
+layout(set = 0, binding = 2) readonly buffer Wt { float data[]; } weight;
+layout(set = 0, binding = 3) readonly buffer Bias { float data[]; } bias;
+layout(set = 0, binding = 4) readonly buffer Residual { float data[]; } residual;
+layout(set = 0, binding = 5) writeonly buffer Dst { float data[]; } dst;
+
+const uint SHIFT = UPSAMPLE ? 1 : 0;
+const uint PD = D >> SHIFT, PH = H >> SHIFT, PW = W >> SHIFT;
 
 void main() {
     const uint osize = OD * OH * OW;
@@ -43,7 +53,8 @@ void main() {
     }
     const uint taps = KS * KS * KS;
     for (uint ci = 0; ci < CIN; ++ci) {
-        const uint xbase = (batch * CIN + ci) * D * H * W;
+        const bool first = ci < CIN1;
+        const uint xbase = first ? (batch * CIN1 + ci) * PD * PH * PW : (batch * (CIN - CIN1) + ci - CIN1) * PD * PH * PW;
         for (uint kd = 0; kd < KS; ++kd) {
             const int id = int(od * STRIDE + kd) - int(PAD);
             if (id < 0 || id >= int(D)) continue;
@@ -53,7 +64,8 @@ void main() {
                 for (uint kw = 0; kw < KS; ++kw) {
                     const int iw = int(ow * STRIDE + kw) - int(PAD);
                     if (iw < 0 || iw >= int(W)) continue;
-                    const float xv = x.data[xbase + (uint(id) * H + uint(ih)) * W + uint(iw)];
+                    const uint src = xbase + ((uint(id) >> SHIFT) * PH + (uint(ih) >> SHIFT)) * PW + (uint(iw) >> SHIFT);
+                    const float xv = first ? x.data[src] : x2.data[src];
                     const uint tap = (kd * KS + kh) * KS + kw;
                     [[unroll]] for (uint j = 0; j < COT; ++j) {
                         const uint co = min(co0 + j, COUT - 1);
@@ -66,7 +78,11 @@ void main() {
     [[unroll]] for (uint j = 0; j < COT; ++j) {
         const uint co = co0 + j;
         if (co < COUT) {
-            dst.data[(batch * COUT + co) * osize + o] = acc[j] + (HAS_BIAS ? bias.data[co] : 0.0);
+            const uint idx = (batch * COUT + co) * osize + o;
+            float v = acc[j];
+            if (HAS_BIAS) v += bias.data[co];
+            if (HAS_RESIDUAL) v += residual.data[idx];
+            dst.data[idx] = v;
         }
     }
 }

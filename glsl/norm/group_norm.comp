@@ -1,24 +1,33 @@
 #version 450
 // GroupNorm over (B, C, S) tensors (S = D*H*W), groups G, eps 1e-5 by default, per-channel
-// affine, optionally followed by SiLU. One workgroup per (batch, group) segment, which is
-// contiguous in memory: C/G channels x S voxels. Statistics in f32, two passes (mean, then
-// the mean of squared deviations) so no E[x^2] - E[x]^2 cancellation.
+// affine, optionally followed by SiLU. One workgroup per (batch, group) segment. Statistics in
+// f32, two passes (mean, then the mean of squared deviations) so no E[x^2] - E[x]^2
+// cancellation.
+// Fused input stages, all fixed when a graph is built (spec constants):
+// - skip concat: channels [0, C1) come from x, [C1, C) from x2 (C2 = C - C1 > 0), no copy;
+// - ResnetBlock modulation before the statistics: MODULATE 1: h + shift[b, c];
+//   MODULATE 2: h * scale[b, c] + shift[b, c] (the text-conditioned block).
 // @variant plain
 // @variant silu APPLY_SILU
 #extension GL_GOOGLE_include_directive : require
 #include "common.glsl"
 
 layout(constant_id = 0) const uint WG = 256;  // power of two
-layout(constant_id = 1) const uint C = 1;
+layout(constant_id = 1) const uint C = 1;     // total channels
 layout(constant_id = 2) const uint S = 1;
 layout(constant_id = 3) const uint G = 1;
 layout(constant_id = 4) const float EPS = 1e-5;
+layout(constant_id = 5) const uint C1 = 1;    // channels of x; C - C1 come from x2
+layout(constant_id = 6) const uint MODULATE = 0;
 layout(local_size_x_id = 0) in;
 
 layout(set = 0, binding = 0) readonly buffer X { float data[]; } x;
-layout(set = 0, binding = 1) readonly buffer Gamma { float data[]; } gamma;
-layout(set = 0, binding = 2) readonly buffer Beta { float data[]; } beta;
-layout(set = 0, binding = 3) writeonly buffer Dst { float data[]; } dst;
+layout(set = 0, binding = 1) readonly buffer X2 { float data[]; } x2;
+layout(set = 0, binding = 2) readonly buffer Gamma { float data[]; } gamma;
+layout(set = 0, binding = 3) readonly buffer Beta { float data[]; } beta;
+layout(set = 0, binding = 4) readonly buffer Scale { float data[]; } scale;
+layout(set = 0, binding = 5) readonly buffer Shift { float data[]; } shift;
+layout(set = 0, binding = 6) writeonly buffer Dst { float data[]; } dst;
 
 shared float partial[WG];
 
@@ -38,32 +47,49 @@ float workgroup_sum(float v) {
     return total;
 }
 
+// Input value of channel c (of C), voxel s, after concat and modulation.
+float load(uint b, uint c, uint s) {
+    float v = c < C1 ? x.data[(b * C1 + c) * S + s] : x2.data[(b * (C - C1) + c - C1) * S + s];
+    if (MODULATE == 2) {
+        v = v * scale.data[b * C + c] + shift.data[b * C + c];
+    } else if (MODULATE == 1) {
+        v += shift.data[b * C + c];
+    }
+    return v;
+}
+
 void main() {
-    const uint segment = gl_WorkGroupID.x;  // b * G + g
+    const uint b = gl_WorkGroupID.x / G;
     const uint cg = C / G;
-    const uint len = cg * S;
-    const uint base = segment * len;
+    const uint c0 = (gl_WorkGroupID.x % G) * cg;
     const uint t = gl_LocalInvocationID.x;
+    const float len = float(cg * S);
 
     float s = 0.0;
-    for (uint i = t; i < len; i += WG) {
-        s += x.data[base + i];
+    for (uint c = c0; c < c0 + cg; ++c) {
+        for (uint i = t; i < S; i += WG) {
+            s += load(b, c, i);
+        }
     }
-    const float mean = workgroup_sum(s) / float(len);
+    const float mean = workgroup_sum(s) / len;
     float q = 0.0;
-    for (uint i = t; i < len; i += WG) {
-        const float d = x.data[base + i] - mean;
-        q += d * d;
+    for (uint c = c0; c < c0 + cg; ++c) {
+        for (uint i = t; i < S; i += WG) {
+            const float d = load(b, c, i) - mean;
+            q += d * d;
+        }
     }
-    const float rstd = inversesqrt(workgroup_sum(q) / float(len) + EPS);
+    const float rstd = inversesqrt(workgroup_sum(q) / len + EPS);
 
-    const uint c0 = (segment % G) * cg;
-    for (uint i = t; i < len; i += WG) {
-        const uint c = c0 + i / S;
-        float v = (x.data[base + i] - mean) * rstd * gamma.data[c] + beta.data[c];
+    for (uint c = c0; c < c0 + cg; ++c) {
+        const float a = rstd * gamma.data[c];
+        const float o = beta.data[c];
+        for (uint i = t; i < S; i += WG) {
+            float v = (load(b, c, i) - mean) * a + o;
 #ifdef APPLY_SILU
-        v = silu(v);
+            v = silu(v);
 #endif
-        dst.data[base + i] = v;
+            dst.data[(b * C + c) * S + i] = v;
+        }
     }
 }

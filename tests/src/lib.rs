@@ -2,6 +2,9 @@
 //! the test on any validation message or leaked GPU object, fresh random inputs with a
 //! printed seed, and comparisons with explicit tolerances.
 
+pub mod fixtures;
+
+pub use fixtures::{Case, Fixture};
 use lasvk_engine::{Context, DeviceSelector, EngineConfig, Tensor};
 
 /// A context with validation on. `finish` (or drop) fails the test on validation messages.

@@ -1,12 +1,53 @@
-//! Dense Conv3d against the f64 CPU reference: k3 s1 p1, k3 s2 p1, k1, with and without bias,
-//! C_in = 2 (input embedding), C_out = 1 (output), batch > 1, odd extents.
+//! Dense Conv3d, both kernels (`conv3d_direct`, `conv3d_igemm`): against the f64 CPU reference
+//! (k3 s1 p1, k3 s2 p1, k1, bias, C_in = 2, C_out = 1, batch > 1, odd extents, and the fused
+//! concat / upsample / residual composed on the CPU) and against PyTorch fixtures
+//! (nn.Conv3d after torch.cat and F.interpolate).
 
-use lasvk_engine::ops::conv3d::{conv3d, Conv3d};
+use lasvk_engine::ops::conv3d::{conv3d, conv3d_fused, Conv3d, ConvInput, ConvKernel};
 use lasvk_engine::reference;
-use lasvk_tests::{assert_close_global, Gpu, Rng};
+use lasvk_tests::{assert_close_global, Fixture, Gpu, Rng};
 
 /// f32 accumulation over up to 27 * C_in terms against f64.
 const TOL: f64 = 1e-5;
+
+/// Both kernels where the device has subgroup shuffles, else the direct one.
+fn kernels(gpu: &Gpu, cout: usize) -> Vec<ConvKernel> {
+    let mut ks = vec![ConvKernel::Direct];
+    match ConvKernel::for_shape(gpu.ctx().info(), cout) {
+        ConvKernel::Direct => {}
+        k @ ConvKernel::Igemm { wg, tm, .. } => {
+            ks.push(k);
+            // A second tiling: one column per lane, channel tile off the channel count.
+            ks.push(ConvKernel::Igemm { wg, tm: tm.min(3), tj: 1 });
+        }
+    }
+    ks
+}
+
+/// Nearest 2x upsample of (B, C, D, H, W) on the CPU.
+fn upsample(x: &[f32], [b, c, d, h, w]: [usize; 5]) -> Vec<f32> {
+    let mut out = Vec::with_capacity(x.len() * 8);
+    for bc in 0..b * c {
+        for i in 0..2 * d {
+            for j in 0..2 * h {
+                for k in 0..2 * w {
+                    out.push(x[((bc * d + i / 2) * h + j / 2) * w + k / 2]);
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Channel concat of two (B, C_i, S) tensors.
+fn concat(x: &[f32], c1: usize, x2: &[f32], c2: usize, b: usize, s: usize) -> Vec<f32> {
+    let mut out = Vec::with_capacity(x.len() + x2.len());
+    for n in 0..b {
+        out.extend_from_slice(&x[n * c1 * s..(n + 1) * c1 * s]);
+        out.extend_from_slice(&x2[n * c2 * s..(n + 1) * c2 * s]);
+    }
+    out
+}
 
 #[test]
 fn conv3d_matches_reference() {
@@ -20,6 +61,11 @@ fn conv3d_matches_reference() {
         (2, 5, 7, 9, 6, 5, 3, 2, 1),
         (3, 8, 8, 8, 8, 8, 3, 2, 1),
         (2, 6, 9, 4, 3, 5, 1, 1, 0),
+        (2, 19, 21, 5, 7, 6, 3, 1, 1),
+        // conv3d_row4: W % 4 == 0, rows shorter than a subgroup, a partial last subgroup.
+        (2, 19, 21, 5, 7, 4, 3, 1, 1),
+        (1, 9, 17, 3, 5, 12, 3, 1, 1),
+        (2, 16, 16, 8, 8, 8, 3, 1, 1),
     ];
     for (b, cin, cout, d, h, w, k, stride, pad) in cases {
         let x = rng.vec(b * cin * d * h * w, 1.0);
@@ -31,13 +77,94 @@ fn conv3d_matches_reference() {
         let tw = gpu.upload(&wt, &[cout, cin, k, k, k], "weight");
         let tb = gpu.upload(&bias, &[cout], "bias");
         for with_bias in [false, true] {
-            let out = gpu.poisoned(&out_shape, "out");
-            let mut rec = gpu.ctx().recorder("conv3d");
-            conv3d(&mut rec, p, &tx, &tw, with_bias.then_some(&tb), &out).unwrap();
-            rec.finish().unwrap().run().unwrap();
             let want =
                 reference::conv3d(&x, &wt, with_bias.then_some(&bias[..]), [b, cin, cout, d, h, w], [k, stride, pad]);
-            assert_close_global(&format!("conv3d {out_shape:?} {p:?} bias={with_bias}"), &gpu.read(&out), &want, TOL);
+            for kernel in kernels(&gpu, cout) {
+                let out = gpu.poisoned(&out_shape, "out");
+                let mut rec = gpu.ctx().recorder("conv3d");
+                let input = ConvInput::plain(&tx);
+                conv3d_fused(&mut rec, p, input, &tw, with_bias.then_some(&tb), None, &out, kernel).unwrap();
+                rec.finish().unwrap().run().unwrap();
+                let what = format!("conv3d {out_shape:?} {p:?} bias={with_bias} {kernel:?}");
+                assert_close_global(&what, &gpu.read(&out), &want, TOL);
+            }
+        }
+    }
+    gpu.finish();
+}
+
+/// Concat + upsample + residual, fused on the GPU, composed op by op on the CPU.
+#[test]
+fn conv3d_fused_stages_match_reference() {
+    let gpu = Gpu::new();
+    let mut rng = Rng::fresh("conv3d_fused_stages_match_reference");
+    // (B, C1, C2, Cout, d, h, w of the stored input, upsample, k)
+    let cases = [
+        (2, 8, 8, 12, 3, 4, 2, true, 3),
+        (1, 5, 11, 6, 4, 3, 5, false, 3),
+        (2, 16, 16, 8, 2, 3, 3, true, 1),
+        (2, 5, 11, 6, 3, 5, 8, false, 3),
+    ];
+    for (b, c1, c2, cout, d, h, w, up, k) in cases {
+        let s = d * h * w;
+        let x = rng.vec(b * c1 * s, 1.0);
+        let x2 = rng.vec(b * c2 * s, 1.0);
+        let cin = c1 + c2;
+        let wt = rng.vec(cout * cin * k * k * k, 0.5);
+        let p = Conv3d { kernel: k, stride: 1, pad: k / 2 };
+        let f = if up { 2 } else { 1 };
+        let (ld, lh, lw) = (d * f, h * f, w * f);
+        let out_shape = [b, cout, ld, lh, lw];
+        let res = rng.vec(out_shape.iter().product(), 1.0);
+        let mut cpu_in = concat(&x, c1, &x2, c2, b, s);
+        if up {
+            cpu_in = upsample(&cpu_in, [b, cin, d, h, w]);
+        }
+        let want: Vec<f32> = reference::conv3d(&cpu_in, &wt, None, [b, cin, cout, ld, lh, lw], [k, 1, k / 2])
+            .iter()
+            .zip(&res)
+            .map(|(a, r)| a + r)
+            .collect();
+        let tx = gpu.upload(&x, &[b, c1, d, h, w], "x");
+        let tx2 = gpu.upload(&x2, &[b, c2, d, h, w], "skip");
+        let tw = gpu.upload(&wt, &[cout, cin, k, k, k], "weight");
+        let tr = gpu.upload(&res, &out_shape, "residual");
+        for kernel in kernels(&gpu, cout) {
+            let out = gpu.poisoned(&out_shape, "out");
+            let mut rec = gpu.ctx().recorder("conv3d fused");
+            let input = ConvInput { x: &tx, x2: Some(&tx2), upsample: up };
+            conv3d_fused(&mut rec, p, input, &tw, None, Some(&tr), &out, kernel).unwrap();
+            rec.finish().unwrap().run().unwrap();
+            assert_close_global(&format!("fused {out_shape:?} up={up} {kernel:?}"), &gpu.read(&out), &want, TOL);
+        }
+    }
+    gpu.finish();
+}
+
+/// PyTorch parity: nn.Conv3d on torch.cat / F.interpolate(nearest) inputs, plus a residual.
+#[test]
+fn conv3d_matches_pytorch() {
+    let gpu = Gpu::new();
+    let fixture = Fixture::load("conv3d");
+    for case in fixture.cases() {
+        let load = |key: &str| {
+            let (v, s) = case.tensor(key);
+            gpu.upload(&v, &s, key)
+        };
+        let x = load("x");
+        let x2 = case.has("x2").then(|| load("x2"));
+        let weight = load("weight");
+        let bias = case.has("bias").then(|| load("bias"));
+        let residual = case.has("residual").then(|| load("residual"));
+        let (want, os) = case.tensor("out");
+        let p = Conv3d { kernel: case.usize("k"), stride: case.usize("stride"), pad: case.usize("pad") };
+        for kernel in kernels(&gpu, os[1]) {
+            let out = gpu.poisoned(&os, "out");
+            let mut rec = gpu.ctx().recorder("conv3d");
+            let input = ConvInput { x: &x, x2: x2.as_ref(), upsample: case.flag("upsample") };
+            conv3d_fused(&mut rec, p, input, &weight, bias.as_ref(), residual.as_ref(), &out, kernel).unwrap();
+            rec.finish().unwrap().run().unwrap();
+            assert_close_global(&format!("{} {kernel:?}", case.id()), &gpu.read(&out), &want, 1e-4);
         }
     }
     gpu.finish();
@@ -50,7 +177,7 @@ fn conv3d_rejects_wrong_weight_shape() {
     let w = gpu.upload(&[0.0; 27], &[1, 1, 3, 3, 3], "weight");
     let out = gpu.poisoned(&[1, 1, 3, 3, 3], "out");
     let mut rec = gpu.ctx().recorder("bad");
-    let err = conv3d(&mut rec, Conv3d { kernel: 3, stride: 1, pad: 1 }, &x, &w, None, &out).unwrap_err().to_string();
+    let err = conv3d(&mut rec, Conv3d::K3, &x, &w, None, &out).unwrap_err().to_string();
     assert!(err.contains("`weight`") && err.contains("[1, 2, 3, 3, 3]"), "{err}");
     drop(rec);
     drop((x, w, out));

@@ -57,3 +57,41 @@ fn group_norm_rejects_bad_groups() {
     drop((x, g, out));
     gpu.finish();
 }
+
+/// PyTorch parity: nn.GroupNorm (+ F.silu) on the concatenated, modulated input.
+#[test]
+fn group_norm_matches_pytorch() {
+    use lasvk_engine::ops::group_norm::{group_norm_fused, Modulation, NormInput};
+    let gpu = Gpu::new();
+    let fixture = lasvk_tests::Fixture::load("group_norm");
+    for case in fixture.cases() {
+        let (x, xs) = case.tensor("x");
+        let tx = gpu.upload(&x, &xs, "x");
+        let tx2 = case.has("x2").then(|| {
+            let (v, s) = case.tensor("x2");
+            gpu.upload(&v, &s, "x2")
+        });
+        let load = |key: &str| {
+            let (v, s) = case.tensor(key);
+            gpu.upload(&v, &s, key)
+        };
+        let (gamma, beta) = (load("gamma"), load("beta"));
+        let shift = case.has("shift").then(|| load("shift"));
+        let scale = case.has("scale").then(|| load("scale"));
+        let modulation = match (&scale, &shift) {
+            (Some(scale), Some(shift)) => Some(Modulation::ScaleShift { scale, shift }),
+            (None, Some(shift)) => Some(Modulation::Shift(shift)),
+            _ => None,
+        };
+        let (want, os) = case.tensor("out");
+        let out = gpu.poisoned(&os, "out");
+        let c = os[1];
+        let p = GroupNorm { groups: c.min(32), eps: 1e-5, silu: case.flag("silu") };
+        let mut rec = gpu.ctx().recorder("gn");
+        let input = NormInput { x: &tx, x2: tx2.as_ref(), modulation };
+        group_norm_fused(&mut rec, p, input, &gamma, &beta, &out).unwrap();
+        rec.finish().unwrap().run().unwrap();
+        assert_close_global(&case.id(), &gpu.read(&out), &want, 1e-4);
+    }
+    gpu.finish();
+}

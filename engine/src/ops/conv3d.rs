@@ -1,6 +1,10 @@
-//! Dense 3D convolution with PyTorch semantics (`glsl/conv/conv3d_direct.comp`):
-//! kernel 1 or 3, stride 1 or 2, zero padding, optional bias, any channel counts, batch >= 1.
+//! Dense 3D convolution with PyTorch semantics: kernel 1 or 3, stride 1 or 2, zero padding,
+//! optional bias, any channel counts, batch >= 1, with the U-Net's neighbours fused in: the
+//! skip concat (a second input), the nearest-2x upsample of the input and a residual add.
+//! Two kernels: `conv3d_igemm` (implicit GEMM with subgroup shuffles; the default wherever
+//! shuffles exist) and `conv3d_direct` (any device).
 
+use crate::device::{DeviceInfo, DeviceKind};
 use crate::error::{invalid, Result};
 use crate::kernels::{slots, KernelId};
 use crate::memory::Tensor;
@@ -16,9 +20,55 @@ pub struct Conv3d {
 }
 
 impl Conv3d {
+    /// Kernel 3, stride 1, pad 1: the U-Net's default conv.
+    pub const K3: Conv3d = Conv3d { kernel: 3, stride: 1, pad: 1 };
+    /// Kernel 3, stride 2, pad 1: the downsample.
+    pub const K3S2: Conv3d = Conv3d { kernel: 3, stride: 2, pad: 1 };
+    /// Kernel 1: res_conv, qkv and proj_out.
+    pub const K1: Conv3d = Conv3d { kernel: 1, stride: 1, pad: 0 };
+
     /// Output extent along one axis.
     pub fn out_size(&self, n: usize) -> usize {
         (n + 2 * self.pad - self.kernel) / self.stride + 1
+    }
+}
+
+/// What the convolution reads: `x`, optionally concatenated with `x2` along channels, optionally
+/// upsampled 2x (nearest) on the fly.
+#[derive(Clone, Copy, Debug)]
+pub struct ConvInput<'a> {
+    pub x: &'a Tensor,
+    pub x2: Option<&'a Tensor>,
+    pub upsample: bool,
+}
+
+impl<'a> ConvInput<'a> {
+    pub fn plain(x: &'a Tensor) -> Self {
+        ConvInput { x, x2: None, upsample: false }
+    }
+}
+
+/// Kernel and tiling of a convolution.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ConvKernel {
+    /// One voxel x 4 output channels per invocation; no subgroup operations.
+    Direct,
+    /// Implicit GEMM: a subgroup owns `tm` output channels x (subgroup size * `tj`) voxels.
+    Igemm { wg: u32, tm: u32, tj: u32 },
+}
+
+impl ConvKernel {
+    /// The kernel for a convolution with `cout` output channels on this device.
+    pub fn for_shape(info: &DeviceInfo, cout: usize) -> Self {
+        if !info.subgroup_shuffle || info.subgroup_size > 64 {
+            return ConvKernel::Direct;
+        }
+        // Narrow layers (the C_out = 1 output conv) get a channel tile that wastes no lanes.
+        let tm = (cout.next_power_of_two() as u32).min(16);
+        match info.kind {
+            DeviceKind::Cpu => ConvKernel::Igemm { wg: 8 * info.subgroup_size, tm, tj: 2 },
+            _ => ConvKernel::Igemm { wg: 4 * info.subgroup_size, tm, tj: 1 },
+        }
     }
 }
 
@@ -31,9 +81,44 @@ pub fn conv3d(
     bias: Option<&Tensor>,
     out: &Tensor,
 ) -> Result<()> {
-    let [b, cin, d, h, w] = x.shape[..] else {
+    let kernel = ConvKernel::for_shape(rec.context().info(), weight.shape.first().copied().unwrap_or(1));
+    conv3d_fused(rec, p, ConvInput::plain(x), weight, bias, None, out, kernel)
+}
+
+/// out = conv3d(upsample?(concat(x, x2)), weight) + bias + residual.
+#[allow(clippy::too_many_arguments)]
+pub fn conv3d_fused(
+    rec: &mut Recorder,
+    p: Conv3d,
+    input: ConvInput<'_>,
+    weight: &Tensor,
+    bias: Option<&Tensor>,
+    residual: Option<&Tensor>,
+    out: &Tensor,
+    kernel: ConvKernel,
+) -> Result<()> {
+    let x = input.x;
+    let [b, cin1, xd, xh, xw] = x.shape[..] else {
         return Err(invalid!("conv3d: `{}` must be (B, C, D, H, W), found {:?}", x.label(), x.shape));
     };
+    let cin2 = match input.x2 {
+        None => 0,
+        Some(x2) => match x2.shape[..] {
+            [b2, c2, d2, h2, w2] if b2 == b && [d2, h2, w2] == [xd, xh, xw] => c2,
+            _ => {
+                return Err(invalid!(
+                    "conv3d: skip `{}` {:?} does not match `{}` {:?} outside the channel axis",
+                    x2.label(),
+                    x2.shape,
+                    x.label(),
+                    x.shape
+                ))
+            }
+        },
+    };
+    let cin = cin1 + cin2;
+    let up = if input.upsample { 2 } else { 1 };
+    let (d, h, w) = (xd * up, xh * up, xw * up);
     let cout = weight.shape.first().copied().unwrap_or(0);
     let k = p.kernel;
     weight.expect_shape(&[cout, cin, k, k, k])?;
@@ -48,37 +133,113 @@ pub fn conv3d(
     if let Some(bias) = bias {
         bias.expect_shape(&[cout])?;
     }
-    let (wg, cot) = (64u32, 4u32);
+    if let Some(r) = residual {
+        r.expect_shape(&out.shape)?;
+    }
     let osize = od * oh * ow;
     let flops = 2 * (b * cout * osize * cin * k * k * k) as u64;
-    let bytes = 4 * (x.len() + weight.len() + out.len()) as u64;
+    let bytes = 4 * (b * cin * xd * xh * xw + weight.len() + out.len() * (1 + usize::from(residual.is_some()))) as u64;
     let u = |v: usize, what: &str| spec_u32(v, what);
-    rec.dispatch(
-        Dispatch::new(KernelId::Conv3dDirect)
-            .spec(slots::conv3d_direct::LOCAL_SIZE_X, wg)
-            .spec(slots::conv3d_direct::CIN, u(cin, "C_in")?)
-            .spec(slots::conv3d_direct::COUT, u(cout, "C_out")?)
-            .spec(slots::conv3d_direct::D, u(d, "D")?)
-            .spec(slots::conv3d_direct::H, u(h, "H")?)
-            .spec(slots::conv3d_direct::W, u(w, "W")?)
-            .spec(slots::conv3d_direct::OD, u(od, "OD")?)
-            .spec(slots::conv3d_direct::OH, u(oh, "OH")?)
-            .spec(slots::conv3d_direct::OW, u(ow, "OW")?)
-            .spec(slots::conv3d_direct::KS, u(k, "kernel")?)
-            .spec(slots::conv3d_direct::STRIDE, u(p.stride, "stride")?)
-            .spec(slots::conv3d_direct::PAD, u(p.pad, "pad")?)
-            .spec(slots::conv3d_direct::COT, cot)
-            .spec(slots::conv3d_direct::HAS_BIAS, u32::from(bias.is_some()))
-            .bind(slots::conv3d_direct::X, &x.view)
-            .bind(slots::conv3d_direct::WEIGHT, &weight.view)
-            .bind(slots::conv3d_direct::BIAS, bias.map_or(&x.view, |t| &t.view))
-            .bind(slots::conv3d_direct::DST, &out.view)
-            .groups(
-                u(div_up(osize, wg as usize), "output groups")?,
-                u(div_up(cout, cot as usize), "channel groups")?,
-                u(b, "batch")?,
-            )
-            .label(format!("conv3d k{k}s{} {cin}->{cout} {d}x{h}x{w}", p.stride))
-            .cost(flops, bytes),
-    )
+    let label = format!(
+        "conv3d k{k}s{} {cin}->{cout} {d}x{h}x{w}{}{}{}",
+        p.stride,
+        if cin2 > 0 { " concat" } else { "" },
+        if input.upsample { " up2" } else { "" },
+        if residual.is_some() { " +res" } else { "" }
+    );
+    let x2 = input.x2.unwrap_or(x);
+    let dispatch = match kernel {
+        ConvKernel::Direct => {
+            use slots::conv3d_direct as s;
+            let (wg, cot) = (64u32, 4u32);
+            Dispatch::new(KernelId::Conv3dDirect)
+                .spec(s::LOCAL_SIZE_X, wg)
+                .spec(s::CIN, u(cin, "C_in")?)
+                .spec(s::CIN1, u(cin1, "C_in")?)
+                .spec(s::COUT, u(cout, "C_out")?)
+                .spec(s::D, u(d, "D")?)
+                .spec(s::H, u(h, "H")?)
+                .spec(s::W, u(w, "W")?)
+                .spec(s::OD, u(od, "OD")?)
+                .spec(s::OH, u(oh, "OH")?)
+                .spec(s::OW, u(ow, "OW")?)
+                .spec(s::KS, u(k, "kernel")?)
+                .spec(s::STRIDE, u(p.stride, "stride")?)
+                .spec(s::PAD, u(p.pad, "pad")?)
+                .spec(s::COT, cot)
+                .spec(s::HAS_BIAS, u32::from(bias.is_some()))
+                .spec(s::UPSAMPLE, u32::from(input.upsample))
+                .spec(s::HAS_RESIDUAL, u32::from(residual.is_some()))
+                .bind(s::X, &x.view)
+                .bind(s::X2, &x2.view)
+                .bind(s::WEIGHT, &weight.view)
+                .bind(s::BIAS, bias.map_or(&x.view, |t| &t.view))
+                .bind(s::RESIDUAL, residual.map_or(&x.view, |t| &t.view))
+                .bind(s::DST, &out.view)
+                .groups(
+                    u(div_up(osize, wg as usize), "output groups")?,
+                    u(div_up(cout, cot as usize), "channel groups")?,
+                    u(b, "batch")?,
+                )
+        }
+        ConvKernel::Igemm { wg, tm, tj } => {
+            let info = rec.context().info();
+            let sg = info.subgroup_size;
+            if !info.subgroup_shuffle {
+                return Err(invalid!("conv3d: conv3d_igemm needs subgroup shuffles, which the device lacks"));
+            }
+            if wg % sg != 0 || tm == 0 || tj == 0 {
+                return Err(invalid!("conv3d: bad tiling {kernel:?} for subgroup size {sg}"));
+            }
+            // Vector rows: k3 s1 p1 straight from memory, rows of whole 16-byte vectors.
+            let row4 =
+                p == Conv3d::K3 && !input.upsample && w % 4 == 0 && x.view.offset % 16 == 0 && x2.view.offset % 16 == 0;
+            let (id, per_group) = if row4 { (KernelId::Conv3dRow4, wg * 4) } else { (KernelId::Conv3dIgemm, wg * tj) };
+            // The two kernels share their spec constants and bindings (glsl/include/conv3d_io.glsl);
+            // row4 has stride 1 and pad 1 built in.
+            macro_rules! igemm {
+                ($s:ident) => {{
+                    use slots::$s as s;
+                    Dispatch::new(id)
+                        .spec(s::WG, wg)
+                        .spec(s::CIN, u(cin, "C_in")?)
+                        .spec(s::CIN1, u(cin1, "C_in")?)
+                        .spec(s::COUT, u(cout, "C_out")?)
+                        .spec(s::D, u(d, "D")?)
+                        .spec(s::H, u(h, "H")?)
+                        .spec(s::W, u(w, "W")?)
+                        .spec(s::OD, u(od, "OD")?)
+                        .spec(s::OH, u(oh, "OH")?)
+                        .spec(s::OW, u(ow, "OW")?)
+                        .spec(s::KS, u(k, "kernel")?)
+                        .spec(s::UPSAMPLE, u32::from(input.upsample))
+                        .spec(s::HAS_BIAS, u32::from(bias.is_some()))
+                        .spec(s::HAS_RESIDUAL, u32::from(residual.is_some()))
+                        .spec(s::TM, tm)
+                        .spec(s::SG, sg)
+                        .bind(s::X, &x.view)
+                        .bind(s::X2, &x2.view)
+                        .bind(s::WEIGHT, &weight.view)
+                        .bind(s::BIAS, bias.map_or(&x.view, |t| &t.view))
+                        .bind(s::RESIDUAL, residual.map_or(&x.view, |t| &t.view))
+                        .bind(s::DST, &out.view)
+                        .groups(
+                            u(div_up(osize, per_group as usize), "output groups")?,
+                            u(div_up(cout, tm as usize), "channel groups")?,
+                            u(b, "batch")?,
+                        )
+                }};
+            }
+            if row4 {
+                igemm!(conv3d_row4)
+            } else {
+                use slots::conv3d_igemm as s;
+                igemm!(conv3d_igemm)
+                    .spec(s::TJ, tj)
+                    .spec(s::STRIDE, u(p.stride, "stride")?)
+                    .spec(s::PAD, u(p.pad, "pad")?)
+            }
+        }
+    };
+    rec.dispatch(dispatch.label(label).cost(flops, bytes))
 }

@@ -1,4 +1,5 @@
-//! GroupNorm (+ SiLU) over (B, C, spatial...) tensors: `glsl/norm/group_norm.comp`.
+//! GroupNorm (+ SiLU) over (B, C, spatial...) tensors: `glsl/norm/group_norm.comp`, with the
+//! skip concat and the ResnetBlock modulation fused into its input.
 
 use crate::error::{invalid, Result};
 use crate::kernels::{slots, KernelId};
@@ -27,6 +28,30 @@ impl GroupNorm {
     }
 }
 
+/// Per-sample, per-channel modulation applied to the input before the statistics.
+#[derive(Clone, Copy, Debug)]
+pub enum Modulation<'a> {
+    /// h + shift[b, c] (time embedding only).
+    Shift(&'a Tensor),
+    /// h * scale[b, c] + shift[b, c] (text-conditioned ResnetBlock).
+    ScaleShift { scale: &'a Tensor, shift: &'a Tensor },
+}
+
+/// Inputs of a GroupNorm: `x`, optionally concatenated with `x2` along channels, optionally
+/// modulated.
+#[derive(Clone, Copy, Debug)]
+pub struct NormInput<'a> {
+    pub x: &'a Tensor,
+    pub x2: Option<&'a Tensor>,
+    pub modulation: Option<Modulation<'a>>,
+}
+
+impl<'a> NormInput<'a> {
+    pub fn plain(x: &'a Tensor) -> Self {
+        NormInput { x, x2: None, modulation: None }
+    }
+}
+
 /// out = GN(x) * gamma + beta (then SiLU), x and out of shape (B, C, ...), gamma/beta (C).
 pub fn group_norm(
     rec: &mut Recorder,
@@ -36,19 +61,59 @@ pub fn group_norm(
     beta: &Tensor,
     out: &Tensor,
 ) -> Result<()> {
+    group_norm_fused(rec, p, NormInput::plain(x), gamma, beta, out)
+}
+
+/// out = GN(modulate(concat(x, x2))) * gamma + beta (then SiLU).
+pub fn group_norm_fused(
+    rec: &mut Recorder,
+    p: GroupNorm,
+    input: NormInput<'_>,
+    gamma: &Tensor,
+    beta: &Tensor,
+    out: &Tensor,
+) -> Result<()> {
+    let x = input.x;
     if x.shape.len() < 2 {
         return Err(invalid!("group_norm: `{}` must be (B, C, ...), found {:?}", x.label(), x.shape));
     }
-    let (b, c) = (x.shape[0], x.shape[1]);
-    let s: usize = x.shape[2..].iter().product();
+    let (b, c1) = (x.shape[0], x.shape[1]);
+    let spatial = &x.shape[2..];
+    let s: usize = spatial.iter().product();
+    let c2 = match input.x2 {
+        Some(x2) if x2.shape.len() == x.shape.len() && x2.shape[0] == b && &x2.shape[2..] == spatial => x2.shape[1],
+        Some(x2) => {
+            return Err(invalid!(
+                "group_norm: skip `{}` {:?} does not match `{}` {:?} outside the channel axis",
+                x2.label(),
+                x2.shape,
+                x.label(),
+                x.shape
+            ))
+        }
+        None => 0,
+    };
+    let c = c1 + c2;
     if p.groups == 0 || c % p.groups != 0 {
         return Err(invalid!("group_norm: {} groups do not divide {c} channels of `{}`", p.groups, x.label()));
     }
-    out.expect_shape(&x.shape)?;
+    let mut out_shape = x.shape.clone();
+    out_shape[1] = c;
+    out.expect_shape(&out_shape)?;
     gamma.expect_shape(&[c])?;
     beta.expect_shape(&[c])?;
-    for t in [x, out] {
-        t.expect_f32_len(b * c * s)?;
+    x.expect_f32_len(b * c1 * s)?;
+    out.expect_f32_len(b * c * s)?;
+    let (mode, scale, shift) = match input.modulation {
+        None => (0, x, x),
+        Some(Modulation::Shift(shift)) => (1, x, shift),
+        Some(Modulation::ScaleShift { scale, shift }) => (2, scale, shift),
+    };
+    if mode >= 1 {
+        shift.expect_shape(&[b, c])?;
+    }
+    if mode == 2 {
+        scale.expect_shape(&[b, c])?;
     }
     let segments = b * p.groups;
     let wg = 256;
@@ -61,12 +126,24 @@ pub fn group_norm(
             .spec(slots::group_norm::S, spec_u32(s, "spatial size")?)
             .spec(slots::group_norm::G, spec_u32(p.groups, "groups")?)
             .spec(slots::group_norm::EPS, p.eps.to_bits())
+            .spec(slots::group_norm::C1, spec_u32(c1, "channels")?)
+            .spec(slots::group_norm::MODULATE, mode)
             .bind(slots::group_norm::X, &x.view)
+            .bind(slots::group_norm::X2, &input.x2.unwrap_or(x).view)
             .bind(slots::group_norm::GAMMA, &gamma.view)
             .bind(slots::group_norm::BETA, &beta.view)
+            .bind(slots::group_norm::SCALE, &scale.view)
+            .bind(slots::group_norm::SHIFT, &shift.view)
             .bind(slots::group_norm::DST, &out.view)
             .groups(spec_u32(segments, "batch x groups")?, 1, 1)
-            .label(format!("group_norm{} {:?} g={}", if p.silu { "+silu" } else { "" }, x.shape, p.groups))
-            .cost(8 * n, 16 * n),
+            .label(format!(
+                "group_norm{}{} {:?}{} g={}",
+                ["", "+shift", "+scale_shift"][mode as usize],
+                if p.silu { "+silu" } else { "" },
+                x.shape,
+                if c2 > 0 { format!("+{c2}ch") } else { String::new() },
+                p.groups
+            ))
+            .cost(10 * n, 12 * n),
     )
 }

@@ -1,0 +1,134 @@
+//! Every dense kernel of the official 64^3 occupancy U-Net (b = 32, channels 32..256) at its
+//! exact shapes, batch 1 and 2: GPU time, GFLOP/s, GB/s and % of the measured FMA peak and
+//! copy bandwidth. `--quick` times batch 1 only; `--filter S` keeps rows whose name contains S.
+
+use lasvk_engine::ops::conv3d::{conv3d_fused, Conv3d, ConvInput, ConvKernel};
+
+use lasvk_engine::ops::peak::Peak;
+use lasvk_engine::{Context, DType, Recorder, Result, Tensor};
+
+struct Bench<'c> {
+    ctx: &'c Context,
+    peak: Peak,
+    runs: usize,
+    filter: Option<String>,
+    rows: Vec<lasvk_benches::SummaryRow>,
+}
+
+impl Bench<'_> {
+    /// A device tensor filled with small values (0.01): no denormals, no overflow.
+    fn tensor(&self, shape: &[usize], label: &str) -> Result<Tensor> {
+        let t = self.ctx.tensor(shape, DType::F32, label)?;
+        let mut init = self.ctx.recorder("init");
+        init.fill(&t.view, 0x3c23_d70a)?;
+        init.finish()?.run()?;
+        Ok(t)
+    }
+
+    /// Times what `record` records; prints one row.
+    fn time(&mut self, name: &str, record: impl FnOnce(&mut Recorder) -> Result<()>) -> Result<()> {
+        if self.filter.as_ref().is_some_and(|f| !name.contains(f.as_str())) {
+            return Ok(());
+        }
+        let mut rec = self.ctx.recorder(name);
+        record(&mut rec)?;
+        let graph = rec.finish()?;
+        let ms = lasvk_benches::best_gpu_ms(&graph, self.runs)?;
+        let (flops, bytes): (u64, u64) = graph.timings()?.iter().fold((0, 0), |(f, b), t| (f + t.flops, b + t.bytes));
+        let gflops = flops as f64 / (ms * 1e6);
+        let gbs = bytes as f64 / (ms * 1e6);
+        println!(
+            "{name:<46} {ms:>9.3} {gflops:>9.2} {:>6.1}% {gbs:>8.2} {:>6.1}%",
+            100.0 * gflops / self.peak.fma_gflops,
+            100.0 * gbs / self.peak.bandwidth_gbs
+        );
+        self.rows.push(lasvk_benches::SummaryRow {
+            name: format!("dense {name}"),
+            las_vk_ms: ms,
+            reference_ms: None,
+            device: self.ctx.info().name.clone(),
+            gflops: Some(gflops),
+        });
+        Ok(())
+    }
+}
+
+/// (label, C_in, C_in of the skip, C_out, grid of the conv input, geometry, upsample).
+const CONVS: &[(&str, usize, usize, usize, usize, Conv3d, bool)] = &[
+    ("input_emb 64^3 2->32", 2, 0, 32, 64, Conv3d::K3, false),
+    ("conv 64^3 32->32", 32, 0, 32, 64, Conv3d::K3, false),
+    ("down 64^3->32^3 32", 32, 0, 32, 64, Conv3d::K3S2, false),
+    ("conv 32^3 32->64", 32, 0, 64, 32, Conv3d::K3, false),
+    ("conv 32^3 64->64", 64, 0, 64, 32, Conv3d::K3, false),
+    ("res_conv 32^3 32->64", 32, 0, 64, 32, Conv3d::K1, false),
+    ("conv 16^3 128->128", 128, 0, 128, 16, Conv3d::K3, false),
+    ("conv 8^3 256->256", 256, 0, 256, 8, Conv3d::K3, false),
+    ("conv 4^3 256->256", 256, 0, 256, 4, Conv3d::K3, false),
+    ("up-block conv 8^3 256+256->256", 256, 256, 256, 8, Conv3d::K3, false),
+    ("res_conv 16^3 256+128->128 (1x1)", 256, 128, 128, 16, Conv3d::K1, false),
+    ("upsample conv 32^3->64^3 64", 64, 0, 64, 32, Conv3d::K3, true),
+    ("out 64^3 32->1", 32, 0, 1, 64, Conv3d::K3, false),
+];
+
+fn main() {
+    if let Err(e) = run() {
+        eprintln!("error: {e}");
+        std::process::exit(1);
+    }
+}
+
+fn run() -> Result<()> {
+    let args: Vec<String> = std::env::args().collect();
+    let quick = args.iter().any(|a| a == "--quick");
+    let sweep = args.iter().any(|a| a == "--sweep");
+    let filter = args.iter().position(|a| a == "--filter").and_then(|i| args.get(i + 1)).cloned();
+    let ctx = lasvk_benches::context();
+    let info = ctx.info().clone();
+    let cpu = info.kind == lasvk_engine::DeviceKind::Cpu;
+    let peak = lasvk_engine::ops::peak::measure(&ctx)?;
+    println!("device: {} ({}), driver {}", info.name, info.kind.name(), info.driver_info);
+    println!(
+        "measured peaks: FMA {:.1} GFLOP/s, copy {:.1} GB/s (percentages below are against these)",
+        peak.fma_gflops, peak.bandwidth_gbs
+    );
+    let mut bench = Bench { ctx: &ctx, peak, runs: if cpu { 3 } else { 20 }, filter, rows: Vec::new() };
+    println!("\n{:<46} {:>9} {:>9} {:>7} {:>8} {:>7}", "kernel", "ms", "GFLOP/s", "%FMA", "GB/s", "%BW");
+    let batches: &[usize] = if quick { &[1] } else { &[1, 2] };
+    for &b in batches {
+        for &(label, c1, c2, cout, r, geom, up) in CONVS {
+            let x = bench.tensor(&[b, c1, r, r, r], "x")?;
+            let x2 = if c2 > 0 { Some(bench.tensor(&[b, c2, r, r, r], "skip")?) } else { None };
+            let w = bench.tensor(&[cout, c1 + c2, geom.kernel, geom.kernel, geom.kernel], "weight")?;
+            let bias = bench.tensor(&[cout], "bias")?;
+            let lr = if up { 2 * r } else { r };
+            let o = geom.out_size(lr);
+            let out = bench.tensor(&[b, cout, o, o, o], "out")?;
+            let mut kernels = vec![ConvKernel::for_shape(&info, cout)];
+            if sweep && b == 1 && label.contains("32->32") {
+                let sg = info.subgroup_size;
+                for (wg, tm, tj) in [(8, 32, 1), (8, 32, 2), (8, 16, 4), (8, 8, 4), (4, 16, 2), (16, 16, 2), (8, 16, 3)]
+                {
+                    kernels.push(ConvKernel::Igemm { wg: wg * sg, tm, tj });
+                }
+            }
+            if b == 1 && kernels[0] != ConvKernel::Direct && (label.contains("32->32") || label.contains("->1")) {
+                kernels.push(ConvKernel::Direct);
+            }
+            for kernel in kernels {
+                let name = match kernel {
+                    ConvKernel::Direct => format!("{label} b{b} [direct]"),
+                    ConvKernel::Igemm { wg, tm, tj } if sweep => format!("{label} b{b} [wg{wg} tm{tm} tj{tj}]"),
+                    _ => format!("{label} b{b}"),
+                };
+                bench.time(&name, |rec| {
+                    let input = ConvInput { x: &x, x2: x2.as_ref(), upsample: up };
+                    conv3d_fused(rec, geom, input, &w, Some(&bias), None, &out, kernel)
+                })?;
+            }
+        }
+    }
+    lasvk_benches::write_summary(&bench.rows);
+    drop(bench);
+    drop(ctx);
+    Ok(())
+}

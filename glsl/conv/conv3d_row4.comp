@@ -1,0 +1,107 @@
+#version 450
+// 3D convolution k3, stride 1, pad 1, no upsample, W % 4 == 0, as an implicit GEMM: the fast
+// case of conv3d_igemm.comp (same semantics, spec constants and bindings, see
+// conv3d_io.glsl). Lane l holds 4 adjacent voxels of one row and loads them as one vec4 per
+// input channel and (kd, kh); the kw = 0 and kw = 2 taps are that vector shifted by one voxel,
+// completed by a shuffle from the neighbouring lane (and two edge loads per subgroup), so one
+// load serves 12 multiply-adds per output channel. A subgroup owns TM output channels x 4*SG
+// voxels; weights come by subgroupShuffle as in conv3d_igemm.
+#extension GL_GOOGLE_include_directive : require
+#extension GL_EXT_control_flow_attributes : require
+#extension GL_KHR_shader_subgroup_basic : require
+#extension GL_KHR_shader_subgroup_shuffle : require
+#include "common.glsl"
+#define X_TYPE vec4
+#include "conv3d_io.glsl"
+layout(local_size_x_id = 0) in;
+
+const uint W4 = W / 4;
+const uint PS4 = PS / 4;
+
+// Taps kw = 0, 1, 2 of one input channel: this lane's vec4 `c`, its left neighbour voxel `lo`
+// and right neighbour `hi` (already zero outside the volume).
+#define STEP4(c, lo, hi, kk) { \
+    const vec4 t0 = vec4(lo, c.x, c.y, c.z), t2 = vec4(c.y, c.z, c.w, hi); \
+    [[unroll]] for (uint i = 0; i < TM; ++i) { \
+        const float a0 = subgroupShuffle(w0[i], (kk)), a1 = subgroupShuffle(w1[i], (kk)), \
+                    a2 = subgroupShuffle(w2[i], (kk)); \
+        [[unroll]] for (uint e = 0; e < 4; ++e) \
+            acc[i][e] = fma(a0, t0[e], fma(a1, c[e], fma(a2, t2[e], acc[i][e]))); \
+    } }
+
+// One input channel at offset `cbase` (in vec4) of BUF: the lane's vector, and the voxels left
+// of lane 0 and right of the last lane (edge loads), exchanged by shuffles.
+#define LOAD4(BUF, cbase, kk) \
+    const vec4 c = row_ok ? BUF.data[(cbase) + idx4] : vec4(0.0); \
+    const float edge_lo = BUF.data[(cbase) + lo4].w, edge_hi = BUF.data[(cbase) + hi4].x; \
+    float lo = subgroupShuffle(c.w, lane == 0 ? 0 : lane - 1); \
+    float hi = subgroupShuffle(c.x, lane == SG - 1 ? lane : lane + 1); \
+    lo = lane == 0 ? edge_lo : lo; \
+    hi = lane == SG - 1 ? edge_hi : hi; \
+    lo = lo_ok ? lo : 0.0; \
+    hi = hi_ok ? hi : 0.0;
+
+#define ACCUMULATE4(BUF, NCH, WOFF) \
+    for (uint c0 = 0; c0 < (NCH); c0 += SG) { \
+        float w0[TM], w1[TM], w2[TM]; \
+        const uint wci = min((WOFF) + c0 + lane, CIN - 1); \
+        [[unroll]] for (uint i = 0; i < TM; ++i) { \
+            const uint wb = (wrow[i] + wci) * TAPS + tap0; \
+            w0[i] = weight.data[wb]; w1[i] = weight.data[wb + 1]; w2[i] = weight.data[wb + 2]; \
+        } \
+        const uint xb = (batch * (NCH) + c0) * PS4; \
+        if (c0 + SG <= (NCH)) { \
+            [[unroll]] for (uint kk = 0; kk < SG; ++kk) { LOAD4(BUF, xb + kk * PS4, kk) STEP4(c, lo, hi, kk) } \
+        } else { \
+            for (uint kk = 0; kk < (NCH) - c0; ++kk) { LOAD4(BUF, xb + kk * PS4, kk) STEP4(c, lo, hi, kk) } \
+        } \
+    }
+
+void main() {
+    const uint lane = gl_SubgroupInvocationID;
+    const uint sub = gl_LocalInvocationID.x / SG;
+    const uint v0 = (gl_WorkGroupID.x * (WG / SG) + sub) * (4 * SG);
+    const uint co0 = gl_WorkGroupID.y * TM;
+    const uint batch = gl_WorkGroupID.z;
+    float acc[TM][4];
+    uint wrow[TM];
+    [[unroll]] for (uint i = 0; i < TM; ++i) {
+        wrow[i] = min(co0 + i, COUT - 1) * CIN;
+        [[unroll]] for (uint e = 0; e < 4; ++e) acc[i][e] = 0.0;
+    }
+    const uint o = min(v0 + 4 * lane, OSIZE - 4);
+    const int od = int(o / (OH * OW)), oh = int((o / OW) % OH), ow0 = int(o % OW);
+    // The neighbour voxels exist unless this lane's vector starts / ends its row.
+    const bool first_in_row = ow0 == 0, last_in_row = ow0 + 4 == int(W);
+    for (uint kd = 0; kd < 3; ++kd) {
+        for (uint kh = 0; kh < 3; ++kh) {
+            const uint tap0 = (kd * 3 + kh) * 3;
+            const int id = od + int(kd) - 1, ih = oh + int(kh) - 1;
+            const bool row_ok = id >= 0 && id < int(D) && ih >= 0 && ih < int(H);
+            const uint idx4 = row_ok ? (uint(id) * H + uint(ih)) * W4 + uint(ow0) / 4 : 0;
+            // Lane 0's left and the last lane's right neighbour vectors (any lane's row works:
+            // the value is only used where it is in the same row and inside).
+            const uint lo4 = subgroupShuffle(idx4, 0) - (subgroupShuffle(idx4, 0) > 0 ? 1 : 0);
+            const uint hi4 = min(subgroupShuffle(idx4, SG - 1) + 1, PS4 - 1);
+            const bool lo_ok = row_ok && !first_in_row;
+            const bool hi_ok = row_ok && !last_in_row;
+            ACCUMULATE4(x, CIN1, 0)
+            if (CIN > CIN1) {
+                ACCUMULATE4(x2, CIN - CIN1, CIN1)
+            }
+        }
+    }
+    [[unroll]] for (uint i = 0; i < TM; ++i) {
+        const uint co = co0 + i;
+        [[unroll]] for (uint e = 0; e < 4; ++e) {
+            const uint ov = v0 + 4 * lane + e;
+            if (co < COUT && ov < OSIZE) {
+                const uint idx = (batch * COUT + co) * OSIZE + ov;
+                float v = acc[i][e];
+                if (HAS_BIAS) v += bias.data[co];
+                if (HAS_RESIDUAL) v += residual.data[idx];
+                dst.data[idx] = v;
+            }
+        }
+    }
+}
