@@ -2,8 +2,10 @@
 
 pub mod conv3d;
 pub mod elementwise;
+pub mod embedding;
 pub mod gemm;
 pub mod group_norm;
+pub mod linear;
 pub mod peak;
 
 /// Ceiling division.

@@ -120,3 +120,51 @@ pub fn conv3d(x: &[f32], w: &[f32], bias: Option<&[f32]>, dims: [usize; 6], geom
     }
     y
 }
+
+/// nn.Linear (+ SiLU on input / output), weight (OUT, IN).
+pub fn linear(x: &[f32], w: &[f32], bias: Option<&[f32]>, m: usize, fin: usize, silu_in: bool, silu_out: bool) -> Vec<f32> {
+    let fout = w.len() / fin;
+    let act = |v: f64| v / (1.0 + (-v).exp());
+    let mut y = Vec::with_capacity(m * fout);
+    for r in 0..m {
+        for o in 0..fout {
+            let mut acc = bias.map_or(0.0, |b| f64::from(b[o]));
+            for i in 0..fin {
+                let v = f64::from(x[r * fin + i]);
+                acc += if silu_in { act(v) } else { v } * f64::from(w[o * fin + i]);
+            }
+            y.push(if silu_out { act(acc) } else { acc } as f32);
+        }
+    }
+    y
+}
+
+/// LearnedSinusoidalPosEmb: [s, sin(2 pi s w), cos(2 pi s w)] per sample; the argument is
+/// rounded to f32 in PyTorch's order, then sin / cos are exact.
+pub fn time_embedding(log_snr: &[f32], weights: &[f32]) -> Vec<f32> {
+    let mut out = Vec::new();
+    for &s in log_snr {
+        let args: Vec<f64> = weights.iter().map(|&w| f64::from(s * w * 2.0 * std::f32::consts::PI)).collect();
+        out.push(s);
+        out.extend(args.iter().map(|a| a.sin() as f32));
+        out.extend(args.iter().map(|a| a.cos() as f32));
+    }
+    out
+}
+
+/// The cross-attention position encoding (LEN, C), f32 rounding of PyTorch's intermediates.
+pub fn position_encoding(len: usize, c: usize) -> Vec<f32> {
+    let step = (-(10000f64.ln()) / c as f64) as f32;
+    let mut out = vec![0.0; len * c];
+    for n in 0..len {
+        for i in (0..c).step_by(2) {
+            let d = f64::from(i as f32 * step).exp() as f32;
+            let arg = f64::from(n as f32 * d);
+            out[n * c + i] = arg.sin() as f32;
+            if i + 1 < c {
+                out[n * c + i + 1] = arg.cos() as f32;
+            }
+        }
+    }
+    out
+}
