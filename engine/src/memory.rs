@@ -160,6 +160,8 @@ pub enum DType {
     F32,
     /// Storage-only f16 (needs `storageBuffer16BitAccess`).
     F16,
+    /// Bit sets (attention masks).
+    U32,
 }
 
 impl DType {
@@ -167,6 +169,7 @@ impl DType {
         match self {
             DType::F32 => 4,
             DType::F16 => 2,
+            DType::U32 => 4,
         }
     }
 }
@@ -191,6 +194,31 @@ impl Tensor {
 
     pub fn label(&self) -> &str {
         self.view.buffer.label()
+    }
+
+    /// The same elements seen with another shape (same element count).
+    pub fn reshape(&self, shape: &[usize]) -> Result<Tensor> {
+        if shape.iter().product::<usize>() != self.len() {
+            return Err(invalid!("tensor `{}`: cannot view shape {:?} as {:?}", self.label(), self.shape, shape));
+        }
+        Ok(Tensor { view: self.view.clone(), shape: shape.to_vec(), dtype: self.dtype })
+    }
+
+    /// Rows [start, start + count) along the first axis, sharing the buffer.
+    pub fn rows(&self, start: usize, count: usize) -> Result<Tensor> {
+        let total = self.shape.first().copied().unwrap_or(0);
+        if count == 0 || start + count > total {
+            return Err(invalid!("tensor `{}`: rows {start}..{} out of {total}", self.label(), start + count));
+        }
+        let row = (self.len() / total) as u64 * self.dtype.size();
+        let mut shape = self.shape.clone();
+        shape[0] = count;
+        let view = BufferView {
+            buffer: self.view.buffer.clone(),
+            offset: self.view.offset + start as u64 * row,
+            size: count as u64 * row,
+        };
+        Ok(Tensor { view, shape, dtype: self.dtype })
     }
 
     /// Fails unless the tensor has exactly this shape; names the tensor.

@@ -1,5 +1,6 @@
 //! One module per op: parameter checks, variant choice, spec constants, workgroup counts.
 
+pub mod attention;
 pub mod conv3d;
 pub mod elementwise;
 pub mod embedding;

@@ -122,7 +122,15 @@ pub fn conv3d(x: &[f32], w: &[f32], bias: Option<&[f32]>, dims: [usize; 6], geom
 }
 
 /// nn.Linear (+ SiLU on input / output), weight (OUT, IN).
-pub fn linear(x: &[f32], w: &[f32], bias: Option<&[f32]>, m: usize, fin: usize, silu_in: bool, silu_out: bool) -> Vec<f32> {
+pub fn linear(
+    x: &[f32],
+    w: &[f32],
+    bias: Option<&[f32]>,
+    m: usize,
+    fin: usize,
+    silu_in: bool,
+    silu_out: bool,
+) -> Vec<f32> {
     let fout = w.len() / fin;
     let act = |v: f64| v / (1.0 + (-v).exp());
     let mut y = Vec::with_capacity(m * fout);

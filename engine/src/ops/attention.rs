@@ -1,0 +1,293 @@
+//! Attention (`glsl/attention/attention.comp`, online softmax, memory O(T)) in the two layouts
+//! the U-Net uses, the official self-attention unit, nn.MultiheadAttention with a boolean mask,
+//! and the sketch model's view mask (`view_mask.comp`).
+
+use crate::error::{invalid, Result};
+use crate::kernels::{slots, KernelId};
+use crate::memory::{DType, Tensor};
+use crate::ops::conv3d::{conv3d_fused, Conv3d, ConvInput, ConvKernel};
+use crate::ops::group_norm::{group_norm, GroupNorm};
+use crate::ops::linear::{linear, Linear};
+use crate::ops::{div_up, spec_u32};
+use crate::record::{Dispatch, Recorder};
+
+/// Kernel sizes at or below this can leave a voxel with no visible patch (a NaN row in the
+/// official code); the largest distance from a projected voxel to its nearest patch centre is
+/// 13 sqrt(2) / 28 = 0.6566 (vit-and-sketch.md, section 4).
+pub const MIN_KERNEL_SIZE: f32 = 0.657;
+
+/// Element strides of one operand: token, channel, head, batch, and a base offset.
+#[derive(Clone, Copy)]
+struct Layout {
+    tok: usize,
+    ch: usize,
+    head: usize,
+    batch: usize,
+    offset: usize,
+}
+
+struct Problem<'a> {
+    b: usize,
+    heads: usize,
+    d: usize,
+    nq: usize,
+    nk: usize,
+    scale_q: f32,
+    scale_k: f32,
+    q: (&'a Tensor, Layout),
+    k: (&'a Tensor, Layout),
+    v: (&'a Tensor, Layout),
+    out: (&'a Tensor, Layout),
+    mask: Option<&'a Tensor>,
+}
+
+fn attention(rec: &mut Recorder, p: Problem<'_>, label: String) -> Result<()> {
+    let info = rec.context().info();
+    let sg = info.subgroup_size;
+    if !info.subgroup_shuffle || sg > 64 {
+        return Err(invalid!("attention: needs subgroup shuffles with subgroups of at most 64 lanes"));
+    }
+    if p.k.1.tok != p.v.1.tok || p.k.1.ch != p.v.1.ch || p.k.1.head != p.v.1.head || p.k.1.batch != p.v.1.batch {
+        return Err(invalid!("attention: k and v must share their layout"));
+    }
+    let wg = (2 * sg).max(64);
+    let u = |v: usize, what: &str| spec_u32(v, what);
+    let s = |l: Layout| [l.tok, l.ch, l.head, l.batch];
+    let (q, k, o) = (s(p.q.1), s(p.k.1), s(p.out.1));
+    use slots::attention as a;
+    let flops = (4 * p.b * p.heads * p.nq * p.nk * p.d) as u64;
+    let bytes = 4 * (p.q.0.len() + p.k.0.len() + p.v.0.len() + p.out.0.len()) as u64;
+    rec.dispatch(
+        Dispatch::new(KernelId::Attention)
+            .spec(a::LOCAL_SIZE_X, wg)
+            .spec(a::SG, sg)
+            .spec(a::NQ, u(p.nq, "queries")?)
+            .spec(a::NK, u(p.nk, "keys")?)
+            .spec(a::D, u(p.d, "head channels")?)
+            .spec(a::SCALE_Q, p.scale_q.to_bits())
+            .spec(a::SCALE_K, p.scale_k.to_bits())
+            .spec(a::Q_TOK, u(q[0], "stride")?)
+            .spec(a::Q_CH, u(q[1], "stride")?)
+            .spec(a::Q_HEAD, u(q[2], "stride")?)
+            .spec(a::Q_BATCH, u(q[3], "stride")?)
+            .spec(a::K_TOK, u(k[0], "stride")?)
+            .spec(a::K_CH, u(k[1], "stride")?)
+            .spec(a::K_HEAD, u(k[2], "stride")?)
+            .spec(a::K_BATCH, u(k[3], "stride")?)
+            .spec(a::K_OFFSET, u(p.k.1.offset, "offset")?)
+            .spec(a::V_OFFSET, u(p.v.1.offset, "offset")?)
+            .spec(a::O_TOK, u(o[0], "stride")?)
+            .spec(a::O_CH, u(o[1], "stride")?)
+            .spec(a::O_HEAD, u(o[2], "stride")?)
+            .spec(a::O_BATCH, u(o[3], "stride")?)
+            .spec(a::HAS_MASK, u32::from(p.mask.is_some()))
+            .bind(a::Q, &p.q.0.view)
+            .bind(a::K, &p.k.0.view)
+            .bind(a::V, &p.v.0.view)
+            .bind(a::MASK, &p.mask.unwrap_or(p.q.0).view)
+            .bind(a::DST, &p.out.0.view)
+            .groups(u(div_up(p.nq, wg as usize), "query groups")?, u(p.heads, "heads")?, u(p.b, "batch")?)
+            .label(label)
+            .cost(flops, bytes),
+    )
+}
+
+/// The official legacy QKV attention: qkv (B, 3C, spatial...) with head h at channels
+/// [3hD, 3(h+1)D) = q | k | v, scale D^(-1/4) on q and on k; out (B, C, spatial...).
+pub fn qkv_attention(rec: &mut Recorder, heads: usize, qkv: &Tensor, out: &Tensor) -> Result<()> {
+    if qkv.shape.len() < 3 || heads == 0 || qkv.shape[1] % (3 * heads) != 0 {
+        return Err(invalid!(
+            "qkv_attention: `{}` must be (B, 3C, ...) with 3C divisible by 3 x {heads} heads, found {:?}",
+            qkv.label(),
+            qkv.shape
+        ));
+    }
+    let (b, c) = (qkv.shape[0], qkv.shape[1] / 3);
+    let t: usize = qkv.shape[2..].iter().product();
+    let mut out_shape = qkv.shape.clone();
+    out_shape[1] = c;
+    out.expect_shape(&out_shape)?;
+    qkv.expect_f32_len(qkv.len())?;
+    out.expect_f32_len(out.len())?;
+    let d = c / heads;
+    let rows = |offset| Layout { tok: 1, ch: t, head: 3 * d * t, batch: 3 * c * t, offset };
+    let scale = (d as f64).powf(-0.25) as f32;
+    let problem = Problem {
+        b,
+        heads,
+        d,
+        nq: t,
+        nk: t,
+        scale_q: scale,
+        scale_k: scale,
+        q: (qkv, rows(0)),
+        k: (qkv, rows(d * t)),
+        v: (qkv, rows(2 * d * t)),
+        out: (out, Layout { tok: 1, ch: t, head: d * t, batch: c * t, offset: 0 }),
+        mask: None,
+    };
+    attention(rec, problem, format!("self_attention T={t} C={c} heads={heads} b={b}"))
+}
+
+/// Weights of the official AttentionBlock (`norm`, `qkv` Conv1d, `proj_out` Conv1d).
+pub struct SelfAttentionWeights<'a> {
+    pub norm_weight: &'a Tensor,
+    pub norm_bias: &'a Tensor,
+    /// (3C, C) or (3C, C, 1).
+    pub qkv_weight: &'a Tensor,
+    pub qkv_bias: &'a Tensor,
+    /// (C, C) or (C, C, 1).
+    pub proj_weight: &'a Tensor,
+    pub proj_bias: &'a Tensor,
+}
+
+/// Intermediates of the block, shaped like x (normed, heads) and (B, 3C, ...) (qkv).
+pub struct SelfAttentionScratch<'a> {
+    pub normed: &'a Tensor,
+    pub qkv: &'a Tensor,
+    pub heads: &'a Tensor,
+}
+
+/// out = x + proj_out(qkv_attention(qkv(GN(x)))), x (B, C, D, H, W): the official
+/// AttentionBlock (the U-Net applies GN + SiLU before it; x is that result).
+pub fn self_attention_block(
+    rec: &mut Recorder,
+    heads: usize,
+    x: &Tensor,
+    w: &SelfAttentionWeights<'_>,
+    scratch: &SelfAttentionScratch<'_>,
+    out: &Tensor,
+) -> Result<()> {
+    let [_, c, _, _, _] = x.shape[..] else {
+        return Err(invalid!("self_attention_block: `{}` must be (B, C, D, H, W), found {:?}", x.label(), x.shape));
+    };
+    let point = |t: &Tensor, rows: usize| t.reshape(&[rows, c, 1, 1, 1]);
+    let (qkv_w, proj_w) = (point(w.qkv_weight, 3 * c)?, point(w.proj_weight, c)?);
+    group_norm(rec, GroupNorm::official(c, false), x, w.norm_weight, w.norm_bias, scratch.normed)?;
+    let info = rec.context().info().clone();
+    let input = ConvInput::plain(scratch.normed);
+    let k3c = ConvKernel::for_shape(&info, 3 * c);
+    conv3d_fused(rec, Conv3d::K1, input, &qkv_w, Some(w.qkv_bias), None, scratch.qkv, k3c)?;
+    qkv_attention(rec, heads, scratch.qkv, scratch.heads)?;
+    let input = ConvInput::plain(scratch.heads);
+    let kc = ConvKernel::for_shape(&info, c);
+    conv3d_fused(rec, Conv3d::K1, input, &proj_w, Some(w.proj_bias), Some(x), out, kc)?;
+    Ok(())
+}
+
+/// nn.MultiheadAttention parameters (batch_first, kdim = vdim = embed dim).
+pub struct MhaWeights<'a> {
+    /// (3C, C): q, k, v projection rows.
+    pub in_proj_weight: &'a Tensor,
+    /// (3C).
+    pub in_proj_bias: &'a Tensor,
+    pub out_proj_weight: &'a Tensor,
+    pub out_proj_bias: &'a Tensor,
+}
+
+/// Projected q (B, N, C), k and v (B, S, C), and the concatenated heads (B, N, C).
+pub struct MhaScratch<'a> {
+    pub q: &'a Tensor,
+    pub k: &'a Tensor,
+    pub v: &'a Tensor,
+    pub heads: &'a Tensor,
+}
+
+/// out (B, N, C) = nn.MultiheadAttention(q, k, v, attn_mask) in eval mode, q (B, N, C),
+/// k / v (B, S, C); `mask` (B, N, ceil(S/32)) u32 bits, set = blocked (the same mask for
+/// every head, as the official repeat_interleave builds it).
+#[allow(clippy::too_many_arguments)]
+pub fn multi_head_attention(
+    rec: &mut Recorder,
+    heads: usize,
+    q: &Tensor,
+    k: &Tensor,
+    v: &Tensor,
+    w: &MhaWeights<'_>,
+    mask: Option<&Tensor>,
+    scratch: &MhaScratch<'_>,
+    out: &Tensor,
+) -> Result<()> {
+    let [b, n, c] = q.shape[..] else {
+        return Err(invalid!("multi_head_attention: `{}` must be (B, N, C), found {:?}", q.label(), q.shape));
+    };
+    let s = k.shape.get(1).copied().unwrap_or(0);
+    k.expect_shape(&[b, s, c])?;
+    v.expect_shape(&[b, s, c])?;
+    if heads == 0 || c % heads != 0 || s == 0 {
+        return Err(invalid!("multi_head_attention: {heads} heads do not divide {c} channels"));
+    }
+    w.in_proj_weight.expect_shape(&[3 * c, c])?;
+    w.in_proj_bias.expect_shape(&[3 * c])?;
+    w.out_proj_weight.expect_shape(&[c, c])?;
+    w.out_proj_bias.expect_shape(&[c])?;
+    out.expect_shape(&[b, n, c])?;
+    if let Some(m) = mask {
+        m.expect_shape(&[b, n, s.div_ceil(32)])?;
+        if m.dtype != DType::U32 {
+            return Err(invalid!("multi_head_attention: mask `{}` must be u32 bits", m.label()));
+        }
+    }
+    for (t, rows) in [(scratch.q, n), (scratch.k, s), (scratch.v, s), (scratch.heads, n)] {
+        t.expect_shape(&[b, rows, c])?;
+    }
+    let flat = |t: &Tensor| t.reshape(&[t.shape[0] * t.shape[1], c]);
+    let part = |i: usize| -> Result<(Tensor, Tensor)> {
+        Ok((w.in_proj_weight.rows(i * c, c)?, w.in_proj_bias.rows(i * c, c)?))
+    };
+    for (i, (src, dst)) in [(q, scratch.q), (k, scratch.k), (v, scratch.v)].into_iter().enumerate() {
+        let (wt, bias) = part(i)?;
+        linear(rec, Linear::default(), &flat(src)?, &wt, Some(&bias), &flat(dst)?)?;
+    }
+    let d = c / heads;
+    let tokens = |len: usize| Layout { tok: c, ch: 1, head: d, batch: len * c, offset: 0 };
+    let problem = Problem {
+        b,
+        heads,
+        d,
+        nq: n,
+        nk: s,
+        scale_q: (1.0 / (d as f64).sqrt()) as f32,
+        scale_k: 1.0,
+        q: (scratch.q, tokens(n)),
+        k: (scratch.k, tokens(s)),
+        v: (scratch.v, tokens(s)),
+        out: (scratch.heads, tokens(n)),
+        mask,
+    };
+    attention(rec, problem, format!("cross_attention N={n} S={s} C={c} heads={heads} b={b}"))?;
+    linear(rec, Linear::default(), &flat(scratch.heads)?, w.out_proj_weight, Some(w.out_proj_bias), &flat(out)?)
+}
+
+/// The view mask of an R^3 grid for each sample's 3x4 projection (B, 3, 4): out (B, R^3, 8)
+/// u32 bits over the 256 ViT patches, set = blocked. Kernel sizes <= 0.657 are refused (they
+/// can block every patch of a voxel, which the official code turns into NaN).
+pub fn view_mask(rec: &mut Recorder, projection: &Tensor, r: usize, kernel_size: f32, out: &Tensor) -> Result<()> {
+    if !(kernel_size > MIN_KERNEL_SIZE) {
+        return Err(invalid!(
+            "view mask: kernel size {kernel_size} must exceed {MIN_KERNEL_SIZE}: smaller kernels can leave a voxel with no visible patch"
+        ));
+    }
+    let [b, 3, 4] = projection.shape[..] else {
+        return Err(invalid!("view mask: `{}` must be (B, 3, 4), found {:?}", projection.label(), projection.shape));
+    };
+    projection.expect_f32_len(b * 12)?;
+    out.expect_shape(&[b, r * r * r, 8])?;
+    if out.dtype != DType::U32 || r == 0 {
+        return Err(invalid!("view mask: `{}` must be u32 bits for a non-empty grid", out.label()));
+    }
+    let threshold = (f64::from(kernel_size) - 1e-6) as f32;
+    let wg = 64u32;
+    rec.dispatch(
+        Dispatch::new(KernelId::ViewMask)
+            .spec(slots::view_mask::LOCAL_SIZE_X, wg)
+            .spec(slots::view_mask::B, spec_u32(b, "batch")?)
+            .spec(slots::view_mask::R, spec_u32(r, "grid")?)
+            .spec(slots::view_mask::THRESHOLD, threshold.to_bits())
+            .bind(slots::view_mask::PROJ, &projection.view)
+            .bind(slots::view_mask::DST, &out.view)
+            .groups(spec_u32(div_up(out.len(), wg as usize), "groups")?, 1, 1)
+            .label(format!("view_mask r={r} k={kernel_size} b={b}"))
+            .cost(8 * 32 * out.len() as u64, 4 * (out.len() + 12 * b) as u64),
+    )
+}

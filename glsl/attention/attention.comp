@@ -1,0 +1,111 @@
+#version 450
+// Multi-head attention without materialising the NQ x NK score matrix (flash-attention style
+// online softmax, f32 throughout): for batch b, head h, query n:
+//   out[n] = sum_k softmax_k((SCALE_Q q[n]) . (SCALE_K k[k]) + mask) v[k].
+// Layouts are strided views fixed when a graph is built, so one kernel serves
+// - the official legacy self-attention: q, k, v are channel rows of qkv (B, 3C, T) with head h at
+//   rows [3hD, 3(h+1)D) (q | k | v), out (B, C, T); SCALE_Q = SCALE_K = D^(-1/4);
+// - nn.MultiheadAttention after its in-projections: (B, N, C) token-major, head h at channels
+//   [hD, (h+1)D); SCALE_Q = D^(-1/2), SCALE_K = 1; optional boolean mask as bits (true = blocked),
+//   mask[(b NQ + n) MW + k / 32] bit k % 32.
+// Each lane owns one query; a subgroup walks the keys SG at a time: lane l loads key / value
+// k0 + l and subgroupShuffle hands them to every lane (one load per SG multiply-adds).
+#extension GL_GOOGLE_include_directive : require
+#extension GL_EXT_control_flow_attributes : require
+#extension GL_KHR_shader_subgroup_basic : require
+#extension GL_KHR_shader_subgroup_shuffle : require
+#include "common.glsl"
+
+layout(constant_id = 0) const uint WG = 64;
+layout(constant_id = 1) const uint SG = 8;
+layout(constant_id = 2) const uint NQ = 1;
+layout(constant_id = 3) const uint NK = 1;
+layout(constant_id = 4) const uint D = 1;   // channels per head
+layout(constant_id = 5) const float SCALE_Q = 1.0;
+layout(constant_id = 6) const float SCALE_K = 1.0;
+// Element strides: token, channel, head, batch; Q for q, K for k and v (k and v start at
+// K_OFFSET / V_OFFSET of their buffers), O for the output.
+layout(constant_id = 7) const uint Q_TOK = 1;
+layout(constant_id = 8) const uint Q_CH = 1;
+layout(constant_id = 9) const uint Q_HEAD = 1;
+layout(constant_id = 10) const uint Q_BATCH = 1;
+layout(constant_id = 11) const uint K_TOK = 1;
+layout(constant_id = 12) const uint K_CH = 1;
+layout(constant_id = 13) const uint K_HEAD = 1;
+layout(constant_id = 14) const uint K_BATCH = 1;
+layout(constant_id = 15) const uint V_OFFSET = 0;
+layout(constant_id = 21) const uint K_OFFSET = 0;
+layout(constant_id = 16) const uint O_TOK = 1;
+layout(constant_id = 17) const uint O_CH = 1;
+layout(constant_id = 18) const uint O_HEAD = 1;
+layout(constant_id = 19) const uint O_BATCH = 1;
+layout(constant_id = 20) const bool HAS_MASK = false;
+layout(local_size_x_id = 0) in;
+
+layout(set = 0, binding = 0) readonly buffer Q { float data[]; } q;
+layout(set = 0, binding = 1) readonly buffer K { float data[]; } k;
+layout(set = 0, binding = 2) readonly buffer V { float data[]; } v;
+layout(set = 0, binding = 3) readonly buffer Mask { uint data[]; } mask;
+layout(set = 0, binding = 4) writeonly buffer Dst { float data[]; } dst;
+
+const uint MW = (NK + 31) / 32;
+const float NEG_INF = -1.0 / 0.0;
+
+void main() {
+    const uint lane = gl_SubgroupInvocationID;
+    const uint n_raw = gl_GlobalInvocationID.x;
+    const uint n = min(n_raw, NQ - 1);  // whole subgroups stay active for the shuffles
+    const uint h = gl_WorkGroupID.y, b = gl_WorkGroupID.z;
+    const uint qb = b * Q_BATCH + h * Q_HEAD + n * Q_TOK;
+    const uint kb = b * K_BATCH + h * K_HEAD;  // k and v share strides
+    float qr[D], acc[D];
+    [[unroll]] for (uint c = 0; c < D; ++c) {
+        qr[c] = q.data[qb + c * Q_CH] * SCALE_Q;
+        acc[c] = 0.0;
+    }
+    float m = NEG_INF, l = 0.0;
+    for (uint k0 = 0; k0 < NK; k0 += SG) {
+        const uint key = min(k0 + lane, NK - 1);
+        float s[SG];
+        [[unroll]] for (uint j = 0; j < SG; ++j) s[j] = 0.0;
+        [[unroll]] for (uint c = 0; c < D; ++c) {
+            const float kc = k.data[K_OFFSET + kb + key * K_TOK + c * K_CH] * SCALE_K;
+            [[unroll]] for (uint j = 0; j < SG; ++j) s[j] = fma(qr[c], subgroupShuffle(kc, j), s[j]);
+        }
+        // The SG (<= 64, k0 a multiple of SG) keys of this block lie in at most two mask words.
+        uint lo = 0, hi = 0;
+        const uint sh = k0 % 32;
+        if (HAS_MASK) {
+            const uint row = (b * NQ + n) * MW;
+            lo = mask.data[row + k0 / 32];
+            hi = mask.data[row + min((k0 + SG - 1) / 32, MW - 1)];
+        }
+        float mb = m;
+        [[unroll]] for (uint j = 0; j < SG; ++j) {
+            const uint bit = j + sh < 32 ? (lo >> (j + sh)) : (hi >> (j + sh - 32));
+            const bool blocked = k0 + j >= NK || (HAS_MASK && (bit & 1u) != 0);
+            s[j] = blocked ? NEG_INF : s[j];
+            mb = max(mb, s[j]);
+        }
+        // mb stays -inf while every key so far is blocked: keep exp() away from inf - inf.
+        const float base = mb == NEG_INF ? 0.0 : mb;
+        const float corr = exp(m - base);
+        l *= corr;
+        [[unroll]] for (uint j = 0; j < SG; ++j) {
+            s[j] = exp(s[j] - base);
+            l += s[j];
+        }
+        [[unroll]] for (uint c = 0; c < D; ++c) {
+            const float vc = v.data[V_OFFSET + kb + key * K_TOK + c * K_CH];
+            float a = acc[c] * corr;
+            [[unroll]] for (uint j = 0; j < SG; ++j) a = fma(s[j], subgroupShuffle(vc, j), a);
+            acc[c] = a;
+        }
+        m = mb;
+    }
+    if (n_raw < NQ) {
+        const float inv = 1.0 / l;
+        const uint ob = b * O_BATCH + h * O_HEAD + n * O_TOK;
+        [[unroll]] for (uint c = 0; c < D; ++c) dst.data[ob + c * O_CH] = acc[c] * inv;
+    }
+}

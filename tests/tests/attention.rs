@@ -1,0 +1,235 @@
+//! Attention: the official legacy QKV self-attention and AttentionBlock, nn.MultiheadAttention
+//! with a boolean mask, and the view mask; against PyTorch fixtures and f64 CPU references.
+
+use lasvk_engine::ops::attention::{
+    multi_head_attention, qkv_attention, self_attention_block, view_mask, MhaScratch, MhaWeights, SelfAttentionScratch,
+    SelfAttentionWeights,
+};
+use lasvk_engine::{DType, Tensor};
+use lasvk_tests::{assert_close_global, Case, Fixture, Gpu, Rng};
+
+fn load(gpu: &Gpu, case: &Case<'_>, key: &str) -> Tensor {
+    let (v, s) = case.tensor(key);
+    gpu.upload(&v, &s, key)
+}
+
+/// Reads a u32 tensor.
+fn read_bits(gpu: &Gpu, t: &Tensor) -> Vec<u32> {
+    let mut f = t.clone();
+    f.dtype = DType::F32;
+    gpu.read(&f).iter().map(|v| v.to_bits()).collect()
+}
+
+/// Packs a (rows, s) 0/1 mask into rows of ceil(s/32) u32 words, as a u32 tensor.
+fn upload_bits(gpu: &Gpu, mask: &[f32], shape: &[usize], label: &str) -> Tensor {
+    let (rows, s) = (shape[..shape.len() - 1].iter().product::<usize>(), shape[shape.len() - 1]);
+    let words = s.div_ceil(32);
+    let mut bits = vec![0u32; rows * words];
+    for r in 0..rows {
+        for k in 0..s {
+            if mask[r * s + k] != 0.0 {
+                bits[r * words + k / 32] |= 1 << (k % 32);
+            }
+        }
+    }
+    let as_f32: Vec<f32> = bits.iter().map(|&b| f32::from_bits(b)).collect();
+    let mut out_shape = shape.to_vec();
+    *out_shape.last_mut().unwrap() = words;
+    let mut t = gpu.upload(&as_f32, &out_shape, label);
+    t.dtype = DType::U32;
+    t
+}
+
+/// f64 legacy attention for the listed queries of one sample: qkv (3C, T) -> (C, queries).
+fn cpu_qkv_attention(qkv: &[f32], c: usize, heads: usize, t: usize, queries: &[usize]) -> Vec<Vec<f64>> {
+    let d = c / heads;
+    let at = |ch: usize, tok: usize| f64::from(qkv[ch * t + tok]);
+    let mut out = vec![vec![0.0; queries.len()]; c];
+    for h in 0..heads {
+        let (qo, ko, vo) = (3 * h * d, 3 * h * d + d, 3 * h * d + 2 * d);
+        for (qi, &n) in queries.iter().enumerate() {
+            let scores: Vec<f64> = (0..t)
+                .map(|k| (0..d).map(|ch| at(qo + ch, n) * at(ko + ch, k)).sum::<f64>() / (d as f64).sqrt())
+                .collect();
+            let m = scores.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+            let e: Vec<f64> = scores.iter().map(|s| (s - m).exp()).collect();
+            let z: f64 = e.iter().sum();
+            for ch in 0..d {
+                out[h * d + ch][qi] = (0..t).map(|k| e[k] * at(vo + ch, k)).sum::<f64>() / z;
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn qkv_attention_matches_pytorch() {
+    let gpu = Gpu::new();
+    for case in Fixture::load("self_attention").cases().into_iter().filter(|c| c.name.starts_with('c')) {
+        let qkv = load(&gpu, &case, "qkv");
+        let (want, os) = case.tensor("out");
+        let out = gpu.poisoned(&os, "out");
+        let mut rec = gpu.ctx().recorder("attention");
+        qkv_attention(&mut rec, case.usize("heads"), &qkv, &out).unwrap();
+        rec.finish().unwrap().run().unwrap();
+        assert_close_global(&case.id(), &gpu.read(&out), &want, 1e-4);
+    }
+    gpu.finish();
+}
+
+#[test]
+fn self_attention_block_matches_pytorch() {
+    let gpu = Gpu::new();
+    for case in Fixture::load("self_attention").cases().into_iter().filter(|c| c.name.starts_with("block")) {
+        let x = load(&gpu, &case, "x");
+        let t = ["norm_weight", "norm_bias", "qkv_weight", "qkv_bias", "proj_weight", "proj_bias"]
+            .map(|k| load(&gpu, &case, k));
+        let w = SelfAttentionWeights {
+            norm_weight: &t[0],
+            norm_bias: &t[1],
+            qkv_weight: &t[2],
+            qkv_bias: &t[3],
+            proj_weight: &t[4],
+            proj_bias: &t[5],
+        };
+        let (want, os) = case.tensor("out");
+        let mut qkv_shape = os.clone();
+        qkv_shape[1] *= 3;
+        let (normed, qkv, heads) =
+            (gpu.poisoned(&os, "normed"), gpu.poisoned(&qkv_shape, "qkv"), gpu.poisoned(&os, "heads"));
+        let out = gpu.poisoned(&os, "out");
+        let mut rec = gpu.ctx().recorder("attention block");
+        let scratch = SelfAttentionScratch { normed: &normed, qkv: &qkv, heads: &heads };
+        self_attention_block(&mut rec, case.usize("heads"), &x, &w, &scratch, &out).unwrap();
+        rec.finish().unwrap().run().unwrap();
+        assert_close_global(&case.id(), &gpu.read(&out), &want, 1e-4);
+    }
+    gpu.finish();
+}
+
+/// The official 16^3 level: T = 4096, C = 128, 4 heads, batch 2. Only qkv and out exist on the
+/// device (no T x T scores, memory O(T)); sampled queries against f64.
+#[test]
+fn qkv_attention_at_16_cubed_is_linear_in_memory() {
+    let gpu = Gpu::new();
+    let mut rng = Rng::fresh("qkv_attention_at_16_cubed_is_linear_in_memory");
+    let (b, c, heads, t) = (2, 128, 4, 4096);
+    let qkv_host = rng.vec(b * 3 * c * t, 2.0);
+    let qkv = gpu.upload(&qkv_host, &[b, 3 * c, 16, 16, 16], "qkv");
+    let out = gpu.poisoned(&[b, c, 16, 16, 16], "out");
+    let before = gpu.ctx().memory_report().0;
+    let mut rec = gpu.ctx().recorder("attention 16^3");
+    qkv_attention(&mut rec, heads, &qkv, &out).unwrap();
+    let graph = rec.finish().unwrap();
+    graph.run().unwrap();
+    let during = gpu.ctx().memory_report().0;
+    // The graph may hold descriptor and query pools, but no buffer near T^2 floats per head.
+    assert!(during - before < (t * t * 4 / 16) as u64, "attention allocated {} bytes", during - before);
+    let got = gpu.read(&out);
+    let queries: Vec<usize> = (0..24).map(|_| (rng.next_u64() % t as u64) as usize).chain([0, t - 1]).collect();
+    for n in 0..b {
+        let want = cpu_qkv_attention(&qkv_host[n * 3 * c * t..(n + 1) * 3 * c * t], c, heads, t, &queries);
+        let g: Vec<f32> = (0..c)
+            .flat_map(|ch| queries.iter().map(move |&q| (ch, q)))
+            .map(|(ch, q)| got[(n * c + ch) * t + q])
+            .collect();
+        let w: Vec<f32> = want.iter().flatten().map(|&v| v as f32).collect();
+        assert_close_global(&format!("T=4096 sample {n}"), &g, &w, 1e-4);
+    }
+    drop((graph, qkv, out));
+    gpu.finish();
+}
+
+#[test]
+fn view_mask_matches_official_views() {
+    let gpu = Gpu::new();
+    for case in Fixture::load("view_mask").cases() {
+        let (p, _) = case.tensor("projection");
+        let (want, ws) = case.tensor("mask");
+        let r = case.usize("r");
+        let proj = gpu.upload(&p, &[1, 3, 4], "projection");
+        let mut out = gpu.poisoned(&[1, r * r * r, 8], "mask");
+        out.dtype = DType::U32;
+        let mut rec = gpu.ctx().recorder("mask");
+        view_mask(&mut rec, &proj, r, case.f64("kernel") as f32, &out).unwrap();
+        rec.finish().unwrap().run().unwrap();
+        let bits = read_bits(&gpu, &out);
+        let mut wrong = 0;
+        for n in 0..ws[0] {
+            for k in 0..256 {
+                let got = bits[n * 8 + k / 32] >> (k % 32) & 1;
+                wrong += usize::from(got != want[n * 256 + k] as u32);
+            }
+        }
+        assert_eq!(wrong, 0, "{}: {wrong} mask entries differ from the official mask", case.id());
+    }
+    gpu.finish();
+}
+
+/// Kernel sizes <= 0.657 are refused; just above, no voxel of any official view is fully masked.
+#[test]
+fn view_mask_kernel_size_boundary() {
+    let gpu = Gpu::new();
+    let fixture = Fixture::load("view_mask");
+    for case in fixture.cases().into_iter().filter(|c| c.f64("kernel") == 4.0) {
+        let (p, _) = case.tensor("projection");
+        let r = case.usize("r");
+        let proj = gpu.upload(&p, &[1, 3, 4], "projection");
+        let mut out = gpu.poisoned(&[1, r * r * r, 8], "mask");
+        out.dtype = DType::U32;
+        let mut rec = gpu.ctx().recorder("mask");
+        for bad in [0.657f32, 0.6, 0.0, -1.0, f32::NAN] {
+            let err = view_mask(&mut rec, &proj, r, bad, &out).unwrap_err().to_string();
+            assert!(err.contains("kernel size") && err.contains("0.657"), "{err}");
+        }
+        view_mask(&mut rec, &proj, r, 0.6575, &out).unwrap();
+        rec.finish().unwrap().run().unwrap();
+        let bits = read_bits(&gpu, &out);
+        for n in 0..r * r * r {
+            let blocked: u32 = bits[n * 8..n * 8 + 8].iter().map(|w| w.count_ones()).sum();
+            assert!(blocked < 256, "{}: voxel {n} sees no patch at kernel 0.6575", case.id());
+        }
+    }
+    gpu.finish();
+}
+
+#[test]
+fn multi_head_attention_matches_pytorch() {
+    let gpu = Gpu::new();
+    for case in Fixture::load("mha").cases() {
+        let (b, c, n, s) = (case.usize("b"), case.usize("c"), case.usize("n"), case.usize("s"));
+        let heads = case.usize("heads");
+        let t = ["q", "k", "v", "in_proj_weight", "in_proj_bias", "out_proj_weight", "out_proj_bias"]
+            .map(|k| load(&gpu, &case, k));
+        let w = MhaWeights { in_proj_weight: &t[3], in_proj_bias: &t[4], out_proj_weight: &t[5], out_proj_bias: &t[6] };
+        let (want, os) = case.tensor("out");
+        let scratch_q = gpu.poisoned(&[b, n, c], "q'");
+        let scratch_k = gpu.poisoned(&[b, s, c], "k'");
+        let scratch_v = gpu.poisoned(&[b, s, c], "v'");
+        let scratch_h = gpu.poisoned(&[b, n, c], "heads");
+        let scratch = MhaScratch { q: &scratch_q, k: &scratch_k, v: &scratch_v, heads: &scratch_h };
+        // The fixture's mask, and the same mask computed on the GPU from the projections.
+        let mut masks = vec![None];
+        if case.flag("masked") {
+            let (m, ms) = case.tensor("mask");
+            masks.push(Some(upload_bits(&gpu, &m, &ms, "mask")));
+            let (p, _) = case.tensor("projection");
+            let proj = gpu.upload(&p, &[b, 3, 4], "projection");
+            let mut gm = gpu.poisoned(&[b, n, 8], "gpu mask");
+            gm.dtype = DType::U32;
+            let mut rec = gpu.ctx().recorder("mask");
+            view_mask(&mut rec, &proj, case.usize("r"), case.f64("kernel") as f32, &gm).unwrap();
+            rec.finish().unwrap().run().unwrap();
+            masks[0] = Some(gm);
+        }
+        for mask in &masks {
+            let out = gpu.poisoned(&os, "out");
+            let mut rec = gpu.ctx().recorder("mha");
+            multi_head_attention(&mut rec, heads, &t[0], &t[1], &t[2], &w, mask.as_ref(), &scratch, &out).unwrap();
+            rec.finish().unwrap().run().unwrap();
+            let what = format!("{} mask={}", case.id(), mask.as_ref().map_or("none", |m| m.label()));
+            assert_close_global(&what, &gpu.read(&out), &want, 1e-4);
+        }
+    }
+    gpu.finish();
+}
