@@ -2,7 +2,11 @@
 //! exact shapes, batch 1 and 2: GPU time, GFLOP/s, GB/s and % of the measured FMA peak and
 //! copy bandwidth. `--quick` times batch 1 only; `--filter S` keeps rows whose name contains S.
 
+use lasvk_engine::ops::attention::{multi_head_attention, qkv_attention, view_mask, MhaScratch, MhaWeights};
 use lasvk_engine::ops::conv3d::{conv3d_fused, Conv3d, ConvInput, ConvKernel};
+use lasvk_engine::ops::embedding::{position_encoding, time_embedding};
+use lasvk_engine::ops::group_norm::{group_norm_fused, GroupNorm, Modulation, NormInput};
+use lasvk_engine::ops::linear::{linear, Linear};
 
 use lasvk_engine::ops::peak::Peak;
 use lasvk_engine::{Context, DType, Recorder, Result, Tensor};
@@ -127,8 +131,100 @@ fn run() -> Result<()> {
             }
         }
     }
+    for &b in batches {
+        others(&mut bench, b)?;
+    }
     lasvk_benches::write_summary(&bench.rows);
     drop(bench);
     drop(ctx);
+    Ok(())
+}
+
+/// GroupNorm, Linear, embeddings, attention and the view mask at the official shapes.
+fn others(bench: &mut Bench<'_>, b: usize) -> Result<()> {
+    for (r, c) in [(64, 32), (32, 64), (16, 128), (8, 256), (4, 256)] {
+        let x = bench.tensor(&[b, c, r, r, r], "x")?;
+        let out = bench.tensor(&[b, c, r, r, r], "out")?;
+        let (gamma, beta) = (bench.tensor(&[c], "gamma")?, bench.tensor(&[c], "beta")?);
+        let (scale, shift) = (bench.tensor(&[b, c], "scale")?, bench.tensor(&[b, c], "shift")?);
+        bench.time(&format!("group_norm+silu {r}^3x{c} b{b}"), |rec| {
+            group_norm_fused(rec, GroupNorm::official(c, true), NormInput::plain(&x), &gamma, &beta, &out)
+        })?;
+        if r == 64 {
+            let input = NormInput {
+                x: &x,
+                x2: None,
+                modulation: Some(Modulation::ScaleShift { scale: &scale, shift: &shift }),
+            };
+            bench.time(&format!("group_norm+scale_shift+silu {r}^3x{c} b{b}"), |rec| {
+                group_norm_fused(rec, GroupNorm::official(c, true), input, &gamma, &beta, &out)
+            })?;
+        }
+    }
+    {
+        let (x, skip) = (bench.tensor(&[b, 256, 8, 8, 8], "x")?, bench.tensor(&[b, 256, 8, 8, 8], "skip")?);
+        let out = bench.tensor(&[b, 512, 8, 8, 8], "out")?;
+        let (gamma, beta) = (bench.tensor(&[512], "gamma")?, bench.tensor(&[512], "beta")?);
+        let input = NormInput { x: &x, x2: Some(&skip), modulation: None };
+        bench.time(&format!("group_norm+silu concat 8^3x(256+256) b{b}"), |rec| {
+            group_norm_fused(rec, GroupNorm::official(512, true), input, &gamma, &beta, &out)
+        })?;
+    }
+    // (label, rows, in, out, activation): time_emb.0/.2, text_emb.0, a ResnetBlock time_mlp,
+    // the sketch k projection of 256 ViT patches (1280 -> 256).
+    let linears: [(&str, usize, usize, usize, Linear); 5] = [
+        ("time_emb.0 33->128 +silu", b, 33, 128, Linear { silu_in: false, silu_out: true }),
+        ("time_emb.2 128->128", b, 128, 128, Linear::default()),
+        ("text_emb.0 768->128 +silu", b, 768, 128, Linear { silu_in: false, silu_out: true }),
+        ("time_mlp silu+128->256", b, 128, 256, Linear { silu_in: true, silu_out: false }),
+        ("sketch k 256x1280->256", b * 256, 1280, 256, Linear::default()),
+    ];
+    for (label, m, fin, fout, act) in linears {
+        let (x, w, bias, y) = (
+            bench.tensor(&[m, fin], "x")?,
+            bench.tensor(&[fout, fin], "w")?,
+            bench.tensor(&[fout], "b")?,
+            bench.tensor(&[m, fout], "y")?,
+        );
+        bench.time(&format!("linear {label} b{b}"), |rec| linear(rec, act, &x, &w, Some(&bias), &y))?;
+    }
+    {
+        let (s, w, out) = (bench.tensor(&[b], "log_snr")?, bench.tensor(&[16], "w")?, bench.tensor(&[b, 33], "emb")?);
+        bench.time(&format!("time_embedding 33 b{b}"), |rec| time_embedding(rec, &s, &w, &out))?;
+        let pe = bench.tensor(&[512, 256], "pe")?;
+        bench.time(&format!("position_encoding 512x256 b{b}"), |rec| position_encoding(rec, &pe))?;
+    }
+    for (r, c) in [(16, 128), (8, 256)] {
+        let qkv = bench.tensor(&[b, 3 * c, r, r, r], "qkv")?;
+        let out = bench.tensor(&[b, c, r, r, r], "out")?;
+        bench.time(&format!("self_attention T={} C={c} 4 heads b{b}", r * r * r), |rec| {
+            qkv_attention(rec, 4, &qkv, &out)
+        })?;
+    }
+    for (r, c) in [(8, 256), (8, 128), (4, 256)] {
+        let n = r * r * r;
+        let (q, k, v) =
+            (bench.tensor(&[b, n, c], "q")?, bench.tensor(&[b, 256, c], "k")?, bench.tensor(&[b, 256, c], "v")?);
+        let (wi, bi) = (bench.tensor(&[3 * c, c], "in_w")?, bench.tensor(&[3 * c], "in_b")?);
+        let (wo, bo) = (bench.tensor(&[c, c], "out_w")?, bench.tensor(&[c], "out_b")?);
+        let (sq, sk, sv, sh) = (
+            bench.tensor(&[b, n, c], "q'")?,
+            bench.tensor(&[b, 256, c], "k'")?,
+            bench.tensor(&[b, 256, c], "v'")?,
+            bench.tensor(&[b, n, c], "h")?,
+        );
+        let out = bench.tensor(&[b, n, c], "out")?;
+        let mut mask = bench.ctx.tensor(&[b, n, 8], DType::U32, "mask")?;
+        mask.dtype = DType::U32;
+        let proj = bench.tensor(&[b, 3, 4], "projection")?;
+        if c == 256 {
+            bench.time(&format!("view_mask r={r} b{b}"), |rec| view_mask(rec, &proj, r, 4.0, &mask))?;
+        }
+        let w = MhaWeights { in_proj_weight: &wi, in_proj_bias: &bi, out_proj_weight: &wo, out_proj_bias: &bo };
+        let scratch = MhaScratch { q: &sq, k: &sk, v: &sv, heads: &sh };
+        bench.time(&format!("cross_attention (MHA+mask) N={n} C={c} b{b}"), |rec| {
+            multi_head_attention(rec, 4, &q, &k, &v, &w, Some(&mask), &scratch, &out)
+        })?;
+    }
     Ok(())
 }

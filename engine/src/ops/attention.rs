@@ -263,7 +263,7 @@ pub fn multi_head_attention(
 /// u32 bits over the 256 ViT patches, set = blocked. Kernel sizes <= 0.657 are refused (they
 /// can block every patch of a voxel, which the official code turns into NaN).
 pub fn view_mask(rec: &mut Recorder, projection: &Tensor, r: usize, kernel_size: f32, out: &Tensor) -> Result<()> {
-    if !(kernel_size > MIN_KERNEL_SIZE) {
+    if kernel_size.is_nan() || kernel_size <= MIN_KERNEL_SIZE {
         return Err(invalid!(
             "view mask: kernel size {kernel_size} must exceed {MIN_KERNEL_SIZE}: smaller kernels can leave a voxel with no visible patch"
         ));

@@ -144,6 +144,6 @@ pub fn group_norm_fused(
                 if c2 > 0 { format!("+{c2}ch") } else { String::new() },
                 p.groups
             ))
-            .cost(10 * n, 12 * n),
+            .cost(10 * n, 16 * n),
     )
 }
