@@ -233,3 +233,75 @@ fn multi_head_attention_matches_pytorch() {
     }
     gpu.finish();
 }
+
+/// Small random MHA cases against the f64 CPU reference, with a random mask that leaves every
+/// row at least one key (odd key counts: the mask words and key blocks end mid-way).
+#[test]
+fn multi_head_attention_matches_cpu_reference() {
+    let gpu = Gpu::new();
+    let mut rng = Rng::fresh("multi_head_attention_matches_cpu_reference");
+    for (b, n, s, c, heads) in [(2, 5, 37, 8, 2), (1, 9, 256, 16, 4), (2, 3, 1, 4, 1)] {
+        let host = |len: usize, scale: f32, rng: &mut Rng| rng.vec(len, scale);
+        let (q, k, v) =
+            (host(b * n * c, 1.0, &mut rng), host(b * s * c, 1.0, &mut rng), host(b * s * c, 1.0, &mut rng));
+        let (iw, ib) = (host(3 * c * c, 0.5, &mut rng), host(3 * c, 0.1, &mut rng));
+        let (ow, ob) = (host(c * c, 0.5, &mut rng), host(c, 0.1, &mut rng));
+        let mask: Vec<bool> = (0..b * n * s).map(|i| i % s != (i / s) % s && rng.next_u64() % 3 == 0).collect();
+        let t = [
+            gpu.upload(&q, &[b, n, c], "q"),
+            gpu.upload(&k, &[b, s, c], "k"),
+            gpu.upload(&v, &[b, s, c], "v"),
+            gpu.upload(&iw, &[3 * c, c], "in_proj_weight"),
+            gpu.upload(&ib, &[3 * c], "in_proj_bias"),
+            gpu.upload(&ow, &[c, c], "out_proj_weight"),
+            gpu.upload(&ob, &[c], "out_proj_bias"),
+        ];
+        let w = MhaWeights { in_proj_weight: &t[3], in_proj_bias: &t[4], out_proj_weight: &t[5], out_proj_bias: &t[6] };
+        let mask_f: Vec<f32> = mask.iter().map(|&m| f32::from(u8::from(m))).collect();
+        let tm = upload_bits(&gpu, &mask_f, &[b, n, s], "mask");
+        let sq = [
+            gpu.poisoned(&[b, n, c], "q'"),
+            gpu.poisoned(&[b, s, c], "k'"),
+            gpu.poisoned(&[b, s, c], "v'"),
+            gpu.poisoned(&[b, n, c], "h"),
+        ];
+        let scratch = MhaScratch { q: &sq[0], k: &sq[1], v: &sq[2], heads: &sq[3] };
+        let out = gpu.poisoned(&[b, n, c], "out");
+        let mut rec = gpu.ctx().recorder("mha");
+        multi_head_attention(&mut rec, heads, &t[0], &t[1], &t[2], &w, Some(&tm), &scratch, &out).unwrap();
+        rec.finish().unwrap().run().unwrap();
+        let mut want = Vec::new();
+        for i in 0..b {
+            let (qs, ks) = (&q[i * n * c..(i + 1) * n * c], &k[i * s * c..(i + 1) * s * c]);
+            let vs = &v[i * s * c..(i + 1) * s * c];
+            let ms = &mask[i * n * s..(i + 1) * n * s];
+            want.extend(lasvk_engine::reference::attention::multi_head_attention(
+                qs,
+                ks,
+                vs,
+                c,
+                heads,
+                &iw,
+                &ib,
+                &ow,
+                &ob,
+                Some(ms),
+            ));
+        }
+        assert_close_global(&format!("mha b={b} n={n} s={s} c={c} heads={heads}"), &gpu.read(&out), &want, 1e-5);
+    }
+    gpu.finish();
+}
+
+/// The f64 CPU mask equals the official masks too (the reference the GPU kernel can be
+/// debugged against without Python).
+#[test]
+fn cpu_view_mask_matches_official_views() {
+    for case in Fixture::load("view_mask").cases() {
+        let p: [f64; 12] = case.tensor_f64("projection").try_into().unwrap();
+        let (want, _) = case.tensor("mask");
+        let got = lasvk_engine::reference::attention::view_mask(&p, case.usize("r"), case.f64("kernel"));
+        let wrong = got.iter().zip(&want).filter(|(g, w)| u8::from(**g) as f32 != **w).count();
+        assert_eq!(wrong, 0, "{}: {wrong} entries differ", case.id());
+    }
+}
