@@ -33,8 +33,8 @@ unsafe impl Pod for u64 {}
 unsafe impl<T: Pod, const N: usize> Pod for [T; N] {}
 
 fn pod_bytes<T: Pod>(v: &T) -> Vec<u8> {
-    // SAFETY: `T: Pod` has no padding, so all `size_of::<T>()` bytes are initialised.
     let ptr: *const T = v;
+    // SAFETY: `T: Pod` has no padding, so all `size_of::<T>()` bytes are initialised.
     unsafe { std::slice::from_raw_parts(ptr.cast::<u8>(), size_of::<T>()) }.to_vec()
 }
 
@@ -232,7 +232,7 @@ impl Recorder {
     /// Fills `dst` with a repeated 32-bit pattern (offset and size multiples of 4).
     pub fn fill(&mut self, dst: &BufferView, value: u32) -> Result<()> {
         self.check_view(dst, "fill")?;
-        if dst.offset % 4 != 0 || dst.size % 4 != 0 {
+        if !dst.offset.is_multiple_of(4) || !dst.size.is_multiple_of(4) {
             return Err(invalid!("fill `{}`: offset and size must be multiples of 4", dst.buffer.label()));
         }
         self.commands.push(Command::Fill { dst: dst.clone(), value });
@@ -305,6 +305,7 @@ impl CommandGraph {
 
         // SAFETY (whole function): every handle is created on `device` and owned by `self`,
         // which destroys it in Drop; recording calls happen between begin and end.
+        #[allow(clippy::undocumented_unsafe_blocks)]
         unsafe {
             self.pool = device
                 .create_command_pool(
@@ -380,7 +381,7 @@ impl CommandGraph {
                                     .bindings
                                     .iter()
                                     .find(|b| b.binding == slot.0)
-                                    .map_or(false, |b| b.uniform),
+                                    .is_some_and(|b| b.uniform),
                                 [vk::DescriptorBufferInfo {
                                     buffer: view.raw(),
                                     offset: view.offset,

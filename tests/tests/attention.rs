@@ -246,7 +246,8 @@ fn multi_head_attention_matches_cpu_reference() {
             (host(b * n * c, 1.0, &mut rng), host(b * s * c, 1.0, &mut rng), host(b * s * c, 1.0, &mut rng));
         let (iw, ib) = (host(3 * c * c, 0.5, &mut rng), host(3 * c, 0.1, &mut rng));
         let (ow, ob) = (host(c * c, 0.5, &mut rng), host(c, 0.1, &mut rng));
-        let mask: Vec<bool> = (0..b * n * s).map(|i| i % s != (i / s) % s && rng.next_u64() % 3 == 0).collect();
+        let mask: Vec<bool> =
+            (0..b * n * s).map(|i| i % s != (i / s) % s && rng.next_u64().is_multiple_of(3)).collect();
         let t = [
             gpu.upload(&q, &[b, n, c], "q"),
             gpu.upload(&k, &[b, s, c], "k"),

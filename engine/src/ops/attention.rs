@@ -95,7 +95,7 @@ fn attention(rec: &mut Recorder, p: Problem<'_>, label: String) -> Result<()> {
 /// The official legacy QKV attention: qkv (B, 3C, spatial...) with head h at channels
 /// [3hD, 3(h+1)D) = q | k | v, scale D^(-1/4) on q and on k; out (B, C, spatial...).
 pub fn qkv_attention(rec: &mut Recorder, heads: usize, qkv: &Tensor, out: &Tensor) -> Result<()> {
-    if qkv.shape.len() < 3 || heads == 0 || qkv.shape[1] % (3 * heads) != 0 {
+    if qkv.shape.len() < 3 || heads == 0 || !qkv.shape[1].is_multiple_of(3 * heads) {
         return Err(invalid!(
             "qkv_attention: `{}` must be (B, 3C, ...) with 3C divisible by 3 x {heads} heads, found {:?}",
             qkv.label(),

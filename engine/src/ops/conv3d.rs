@@ -192,8 +192,11 @@ pub fn conv3d_fused(
                 return Err(invalid!("conv3d: bad tiling {kernel:?} for subgroup size {sg}"));
             }
             // Vector rows: k3 s1 p1 straight from memory, rows of whole 16-byte vectors.
-            let row4 =
-                p == Conv3d::K3 && !input.upsample && w % 4 == 0 && x.view.offset % 16 == 0 && x2.view.offset % 16 == 0;
+            let row4 = p == Conv3d::K3
+                && !input.upsample
+                && w.is_multiple_of(4)
+                && x.view.offset.is_multiple_of(16)
+                && x2.view.offset.is_multiple_of(16);
             let (id, per_group) = if row4 { (KernelId::Conv3dRow4, wg * 4) } else { (KernelId::Conv3dIgemm, wg * tj) };
             // The two kernels share their spec constants and bindings (glsl/include/conv3d_io.glsl);
             // row4 has stride 1 and pad 1 built in.

@@ -111,7 +111,7 @@ pub fn gemm(
                 return Err(invalid!("gemm: workgroup {wg} is not a multiple of the subgroup size {sg}"));
             }
             // Four columns per load when rows of B stay 16-byte aligned.
-            let vec4 = n % 4 == 0 && b.view.offset % 16 == 0;
+            let vec4 = n.is_multiple_of(4) && b.view.offset.is_multiple_of(16);
             let (kernel_id, cw) =
                 if vec4 { (KernelId::GemmSubgroupVec4b, 4) } else { (KernelId::GemmSubgroupScalar, 1) };
             Dispatch::new(kernel_id)
