@@ -148,12 +148,11 @@ pub fn conv3d_fused(
         if residual.is_some() { " +res" } else { "" }
     );
     let x2 = input.x2.unwrap_or(x);
-    let dispatch = match kernel {
-        ConvKernel::Direct => {
-            use slots::conv3d_direct as s;
-            let (wg, cot) = (64u32, 4u32);
-            Dispatch::new(KernelId::Conv3dDirect)
-                .spec(s::LOCAL_SIZE_X, wg)
+    // Spec constants and bindings every conv kernel shares (same names in each file).
+    macro_rules! shared {
+        ($dispatch:expr, $s:ident) => {{
+            use slots::$s as s;
+            $dispatch
                 .spec(s::CIN, u(cin, "C_in")?)
                 .spec(s::CIN1, u(cin1, "C_in")?)
                 .spec(s::COUT, u(cout, "C_out")?)
@@ -164,11 +163,8 @@ pub fn conv3d_fused(
                 .spec(s::OH, u(oh, "OH")?)
                 .spec(s::OW, u(ow, "OW")?)
                 .spec(s::KS, u(k, "kernel")?)
-                .spec(s::STRIDE, u(p.stride, "stride")?)
-                .spec(s::PAD, u(p.pad, "pad")?)
-                .spec(s::COT, cot)
-                .spec(s::HAS_BIAS, u32::from(bias.is_some()))
                 .spec(s::UPSAMPLE, u32::from(input.upsample))
+                .spec(s::HAS_BIAS, u32::from(bias.is_some()))
                 .spec(s::HAS_RESIDUAL, u32::from(residual.is_some()))
                 .bind(s::X, &x.view)
                 .bind(s::X2, &x2.view)
@@ -176,11 +172,22 @@ pub fn conv3d_fused(
                 .bind(s::BIAS, bias.map_or(&x.view, |t| &t.view))
                 .bind(s::RESIDUAL, residual.map_or(&x.view, |t| &t.view))
                 .bind(s::DST, &out.view)
-                .groups(
-                    u(div_up(osize, wg as usize), "output groups")?,
-                    u(div_up(cout, cot as usize), "channel groups")?,
-                    u(b, "batch")?,
-                )
+        }};
+    }
+    let dispatch = match kernel {
+        ConvKernel::Direct => {
+            use slots::conv3d_direct as s;
+            let (wg, cot) = (64u32, 4u32);
+            let d = Dispatch::new(KernelId::Conv3dDirect)
+                .spec(s::LOCAL_SIZE_X, wg)
+                .spec(s::STRIDE, u(p.stride, "stride")?)
+                .spec(s::PAD, u(p.pad, "pad")?)
+                .spec(s::COT, cot);
+            shared!(d, conv3d_direct).groups(
+                u(div_up(osize, wg as usize), "output groups")?,
+                u(div_up(cout, cot as usize), "channel groups")?,
+                u(b, "batch")?,
+            )
         }
         ConvKernel::Igemm { wg, tm, tj } => {
             let info = rec.context().info();
@@ -197,50 +204,30 @@ pub fn conv3d_fused(
                 && w.is_multiple_of(4)
                 && x.view.offset.is_multiple_of(16)
                 && x2.view.offset.is_multiple_of(16);
-            let (id, per_group) = if row4 { (KernelId::Conv3dRow4, wg * 4) } else { (KernelId::Conv3dIgemm, wg * tj) };
-            // The two kernels share their spec constants and bindings (glsl/include/conv3d_io.glsl);
-            // row4 has stride 1 and pad 1 built in.
-            macro_rules! igemm {
-                ($s:ident) => {{
-                    use slots::$s as s;
-                    Dispatch::new(id)
-                        .spec(s::WG, wg)
-                        .spec(s::CIN, u(cin, "C_in")?)
-                        .spec(s::CIN1, u(cin1, "C_in")?)
-                        .spec(s::COUT, u(cout, "C_out")?)
-                        .spec(s::D, u(d, "D")?)
-                        .spec(s::H, u(h, "H")?)
-                        .spec(s::W, u(w, "W")?)
-                        .spec(s::OD, u(od, "OD")?)
-                        .spec(s::OH, u(oh, "OH")?)
-                        .spec(s::OW, u(ow, "OW")?)
-                        .spec(s::KS, u(k, "kernel")?)
-                        .spec(s::UPSAMPLE, u32::from(input.upsample))
-                        .spec(s::HAS_BIAS, u32::from(bias.is_some()))
-                        .spec(s::HAS_RESIDUAL, u32::from(residual.is_some()))
-                        .spec(s::TM, tm)
-                        .spec(s::SG, sg)
-                        .bind(s::X, &x.view)
-                        .bind(s::X2, &x2.view)
-                        .bind(s::WEIGHT, &weight.view)
-                        .bind(s::BIAS, bias.map_or(&x.view, |t| &t.view))
-                        .bind(s::RESIDUAL, residual.map_or(&x.view, |t| &t.view))
-                        .bind(s::DST, &out.view)
-                        .groups(
-                            u(div_up(osize, per_group as usize), "output groups")?,
-                            u(div_up(cout, tm as usize), "channel groups")?,
-                            u(b, "batch")?,
-                        )
-                }};
-            }
+            let groups = |per_group: u32| -> Result<[u32; 3]> {
+                Ok([
+                    u(div_up(osize, per_group as usize), "output groups")?,
+                    u(div_up(cout, tm as usize), "channel groups")?,
+                    u(b, "batch")?,
+                ])
+            };
+            // row4 has stride 1 and pad 1 built in, and 4 voxels per lane.
             if row4 {
-                igemm!(conv3d_row4)
+                use slots::conv3d_row4 as s;
+                let [gx, gy, gz] = groups(wg * 4)?;
+                let d = Dispatch::new(KernelId::Conv3dRow4).spec(s::WG, wg).spec(s::TM, tm).spec(s::SG, sg);
+                shared!(d, conv3d_row4).groups(gx, gy, gz)
             } else {
                 use slots::conv3d_igemm as s;
-                igemm!(conv3d_igemm)
+                let [gx, gy, gz] = groups(wg * tj)?;
+                let d = Dispatch::new(KernelId::Conv3dIgemm)
+                    .spec(s::WG, wg)
+                    .spec(s::TM, tm)
+                    .spec(s::SG, sg)
                     .spec(s::TJ, tj)
                     .spec(s::STRIDE, u(p.stride, "stride")?)
-                    .spec(s::PAD, u(p.pad, "pad")?)
+                    .spec(s::PAD, u(p.pad, "pad")?);
+                shared!(d, conv3d_igemm).groups(gx, gy, gz)
             }
         }
     };
