@@ -214,8 +214,7 @@ fn others(bench: &mut Bench<'_>, b: usize) -> Result<()> {
             bench.tensor(&[b, n, c], "h")?,
         );
         let out = bench.tensor(&[b, n, c], "out")?;
-        let mut mask = bench.ctx.tensor(&[b, n, 8], DType::U32, "mask")?;
-        mask.dtype = DType::U32;
+        let mask = bench.ctx.tensor(&[b, n, 8], DType::U32, "mask")?;
         let proj = bench.tensor(&[b, 3, 4], "projection")?;
         if c == 256 {
             bench.time(&format!("view_mask r={r} b{b}"), |rec| view_mask(rec, &proj, r, 4.0, &mask))?;

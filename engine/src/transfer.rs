@@ -22,32 +22,65 @@ impl Context {
     /// Overwrites an f32 tensor with host data.
     pub fn write(&self, t: &Tensor, data: &[f32]) -> Result<()> {
         t.expect_f32_len(data.len())?;
-        if data.is_empty() {
-            return Ok(());
+        self.stage_in(t, data.len(), |bytes| {
+            for (chunk, v) in bytes.chunks_exact_mut(4).zip(data) {
+                chunk.copy_from_slice(&v.to_ne_bytes());
+            }
+        })
+    }
+
+    /// Uploads 32-bit words (bit sets such as attention masks) into a new u32 tensor.
+    pub fn upload_u32(&self, data: &[u32], shape: &[usize], label: &str) -> Result<Tensor> {
+        let n: usize = shape.iter().product();
+        if n != data.len() {
+            return Err(invalid!("upload `{label}`: {} values for shape {shape:?} ({n} elements)", data.len()));
         }
-        let staging = self.buffer(t.view.size, Location::Upload, &format!("{} (upload)", t.label()))?;
-        staging.with_mapped(|bytes| {
+        let t = self.tensor(shape, DType::U32, label)?;
+        self.stage_in(&t, n, |bytes| {
             for (chunk, v) in bytes.chunks_exact_mut(4).zip(data) {
                 chunk.copy_from_slice(&v.to_ne_bytes());
             }
         })?;
+        Ok(t)
+    }
+
+    /// Reads an f32 tensor back to the host.
+    pub fn read(&self, t: &Tensor) -> Result<Vec<f32>> {
+        if t.dtype != DType::F32 {
+            return Err(invalid!("read `{}`: expected an f32 tensor, found {:?}", t.label(), t.dtype));
+        }
+        self.stage_out(t, |bytes| bytes.chunks_exact(4).map(|c| f32::from_ne_bytes([c[0], c[1], c[2], c[3]])).collect())
+    }
+
+    /// Reads a u32 tensor back to the host.
+    pub fn read_u32(&self, t: &Tensor) -> Result<Vec<u32>> {
+        if t.dtype != DType::U32 {
+            return Err(invalid!("read `{}`: expected a u32 tensor, found {:?}", t.label(), t.dtype));
+        }
+        self.stage_out(t, |bytes| bytes.chunks_exact(4).map(|c| u32::from_ne_bytes([c[0], c[1], c[2], c[3]])).collect())
+    }
+
+    /// Copies `n` 4-byte elements, written by `fill` into a staging buffer, to the start of `t`.
+    fn stage_in(&self, t: &Tensor, n: usize, fill: impl FnOnce(&mut [u8])) -> Result<()> {
+        if n == 0 {
+            return Ok(());
+        }
+        let staging = self.buffer(t.view.size, Location::Upload, &format!("{} (upload)", t.label()))?;
+        staging.with_mapped(fill)?;
         let mut rec = self.recorder("upload");
         let mut src = staging.view();
-        src.size = (data.len() * 4) as u64;
+        src.size = (n * 4) as u64;
         let mut dst = t.view.clone();
         dst.size = src.size;
         rec.copy(&src, &dst)?;
         rec.finish()?.run()
     }
 
-    /// Reads an f32 tensor back to the host.
-    pub fn read(&self, t: &Tensor) -> Result<Vec<f32>> {
-        if t.dtype != DType::F32 {
-            return Err(invalid!("read `{}`: only f32 tensors can be read back", t.label()));
-        }
+    /// Copies the 4-byte elements of `t` to a readback buffer and hands its bytes to `take`.
+    fn stage_out<R: Default>(&self, t: &Tensor, take: impl FnOnce(&[u8]) -> R) -> Result<R> {
         let n = t.len();
         if n == 0 {
-            return Ok(Vec::new());
+            return Ok(R::default());
         }
         let staging = self.buffer((n * 4) as u64, Location::Readback, &format!("{} (readback)", t.label()))?;
         let mut rec = self.recorder("readback");
@@ -55,8 +88,7 @@ impl Context {
         src.size = (n * 4) as u64;
         rec.copy(&src, &staging.view())?;
         rec.finish()?.run()?;
-        staging
-            .with_mapped(|bytes| bytes.chunks_exact(4).map(|c| f32::from_ne_bytes([c[0], c[1], c[2], c[3]])).collect())
+        staging.with_mapped(|bytes| take(bytes))
     }
 
     /// Fills a tensor with [`POISON_F32`] (NaN).

@@ -75,6 +75,12 @@ impl Case<'_> {
         (values, shape)
     }
 
+    /// Tensor `key` uploaded as an f32 device tensor labelled `key`.
+    pub fn upload(&self, gpu: &crate::Gpu, key: &str) -> lasvk_engine::Tensor {
+        let (values, shape) = self.tensor(key);
+        gpu.upload(&values, &shape, key)
+    }
+
     /// Tensor `key` as f64 (only F64 tensors).
     pub fn tensor_f64(&self, key: &str) -> Vec<f64> {
         let (dtype, _, data) =

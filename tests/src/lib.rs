@@ -47,13 +47,26 @@ impl Gpu {
 
     /// A device tensor filled with NaN poison, so unwritten elements fail comparisons.
     pub fn poisoned(&self, shape: &[usize], label: &str) -> Tensor {
-        let t = self.ctx().tensor(shape, lasvk_engine::DType::F32, label).unwrap();
+        self.poisoned_as(shape, lasvk_engine::DType::F32, label)
+    }
+
+    /// A poisoned device tensor of any element type (u32 bit sets get the same bit pattern).
+    pub fn poisoned_as(&self, shape: &[usize], dtype: lasvk_engine::DType, label: &str) -> Tensor {
+        let t = self.ctx().tensor(shape, dtype, label).unwrap();
         self.ctx().poison(&t).unwrap();
         t
     }
 
     pub fn read(&self, t: &Tensor) -> Vec<f32> {
         self.ctx().read(t).unwrap()
+    }
+
+    pub fn upload_u32(&self, data: &[u32], shape: &[usize], label: &str) -> Tensor {
+        self.ctx().upload_u32(data, shape, label).unwrap()
+    }
+
+    pub fn read_u32(&self, t: &Tensor) -> Vec<u32> {
+        self.ctx().read_u32(t).unwrap()
     }
 }
 

@@ -6,19 +6,7 @@ use lasvk_engine::ops::attention::{
     SelfAttentionWeights,
 };
 use lasvk_engine::{DType, Tensor};
-use lasvk_tests::{assert_close_global, Case, Fixture, Gpu, Rng};
-
-fn load(gpu: &Gpu, case: &Case<'_>, key: &str) -> Tensor {
-    let (v, s) = case.tensor(key);
-    gpu.upload(&v, &s, key)
-}
-
-/// Reads a u32 tensor.
-fn read_bits(gpu: &Gpu, t: &Tensor) -> Vec<u32> {
-    let mut f = t.clone();
-    f.dtype = DType::F32;
-    gpu.read(&f).iter().map(|v| v.to_bits()).collect()
-}
+use lasvk_tests::{assert_close_global, Fixture, Gpu, Rng};
 
 /// Packs a (rows, s) 0/1 mask into rows of ceil(s/32) u32 words, as a u32 tensor.
 fn upload_bits(gpu: &Gpu, mask: &[f32], shape: &[usize], label: &str) -> Tensor {
@@ -32,12 +20,9 @@ fn upload_bits(gpu: &Gpu, mask: &[f32], shape: &[usize], label: &str) -> Tensor 
             }
         }
     }
-    let as_f32: Vec<f32> = bits.iter().map(|&b| f32::from_bits(b)).collect();
     let mut out_shape = shape.to_vec();
     *out_shape.last_mut().unwrap() = words;
-    let mut t = gpu.upload(&as_f32, &out_shape, label);
-    t.dtype = DType::U32;
-    t
+    gpu.upload_u32(&bits, &out_shape, label)
 }
 
 /// f64 legacy attention for the listed queries of one sample: qkv (3C, T) -> (C, queries).
@@ -66,7 +51,7 @@ fn cpu_qkv_attention(qkv: &[f32], c: usize, heads: usize, t: usize, queries: &[u
 fn qkv_attention_matches_pytorch() {
     let gpu = Gpu::new();
     for case in Fixture::load("self_attention").cases().into_iter().filter(|c| c.name.starts_with('c')) {
-        let qkv = load(&gpu, &case, "qkv");
+        let qkv = case.upload(&gpu, "qkv");
         let (want, os) = case.tensor("out");
         let out = gpu.poisoned(&os, "out");
         let mut rec = gpu.ctx().recorder("attention");
@@ -81,9 +66,9 @@ fn qkv_attention_matches_pytorch() {
 fn self_attention_block_matches_pytorch() {
     let gpu = Gpu::new();
     for case in Fixture::load("self_attention").cases().into_iter().filter(|c| c.name.starts_with("block")) {
-        let x = load(&gpu, &case, "x");
+        let x = case.upload(&gpu, "x");
         let t = ["norm_weight", "norm_bias", "qkv_weight", "qkv_bias", "proj_weight", "proj_bias"]
-            .map(|k| load(&gpu, &case, k));
+            .map(|k| case.upload(&gpu, k));
         let w = SelfAttentionWeights {
             norm_weight: &t[0],
             norm_bias: &t[1],
@@ -148,12 +133,11 @@ fn view_mask_matches_official_views() {
         let (want, ws) = case.tensor("mask");
         let r = case.usize("r");
         let proj = gpu.upload(&p, &[1, 3, 4], "projection");
-        let mut out = gpu.poisoned(&[1, r * r * r, 8], "mask");
-        out.dtype = DType::U32;
+        let out = gpu.poisoned_as(&[1, r * r * r, 8], DType::U32, "mask");
         let mut rec = gpu.ctx().recorder("mask");
         view_mask(&mut rec, &proj, r, case.f64("kernel") as f32, &out).unwrap();
         rec.finish().unwrap().run().unwrap();
-        let bits = read_bits(&gpu, &out);
+        let bits = gpu.read_u32(&out);
         let mut wrong = 0;
         for n in 0..ws[0] {
             for k in 0..256 {
@@ -175,8 +159,7 @@ fn view_mask_kernel_size_boundary() {
         let (p, _) = case.tensor("projection");
         let r = case.usize("r");
         let proj = gpu.upload(&p, &[1, 3, 4], "projection");
-        let mut out = gpu.poisoned(&[1, r * r * r, 8], "mask");
-        out.dtype = DType::U32;
+        let out = gpu.poisoned_as(&[1, r * r * r, 8], DType::U32, "mask");
         let mut rec = gpu.ctx().recorder("mask");
         for bad in [0.657f32, 0.6, 0.0, -1.0, f32::NAN] {
             let err = view_mask(&mut rec, &proj, r, bad, &out).unwrap_err().to_string();
@@ -184,7 +167,7 @@ fn view_mask_kernel_size_boundary() {
         }
         view_mask(&mut rec, &proj, r, 0.6575, &out).unwrap();
         rec.finish().unwrap().run().unwrap();
-        let bits = read_bits(&gpu, &out);
+        let bits = gpu.read_u32(&out);
         for n in 0..r * r * r {
             let blocked: u32 = bits[n * 8..n * 8 + 8].iter().map(|w| w.count_ones()).sum();
             assert!(blocked < 256, "{}: voxel {n} sees no patch at kernel 0.6575", case.id());
@@ -200,7 +183,7 @@ fn multi_head_attention_matches_pytorch() {
         let (b, c, n, s) = (case.usize("b"), case.usize("c"), case.usize("n"), case.usize("s"));
         let heads = case.usize("heads");
         let t = ["q", "k", "v", "in_proj_weight", "in_proj_bias", "out_proj_weight", "out_proj_bias"]
-            .map(|k| load(&gpu, &case, k));
+            .map(|k| case.upload(&gpu, k));
         let w = MhaWeights { in_proj_weight: &t[3], in_proj_bias: &t[4], out_proj_weight: &t[5], out_proj_bias: &t[6] };
         let (want, os) = case.tensor("out");
         let scratch_q = gpu.poisoned(&[b, n, c], "q'");
@@ -215,8 +198,7 @@ fn multi_head_attention_matches_pytorch() {
             masks.push(Some(upload_bits(&gpu, &m, &ms, "mask")));
             let (p, _) = case.tensor("projection");
             let proj = gpu.upload(&p, &[b, 3, 4], "projection");
-            let mut gm = gpu.poisoned(&[b, n, 8], "gpu mask");
-            gm.dtype = DType::U32;
+            let gm = gpu.poisoned_as(&[b, n, 8], DType::U32, "gpu mask");
             let mut rec = gpu.ctx().recorder("mask");
             view_mask(&mut rec, &proj, case.usize("r"), case.f64("kernel") as f32, &gm).unwrap();
             rec.finish().unwrap().run().unwrap();

@@ -147,10 +147,7 @@ fn conv3d_matches_pytorch() {
     let gpu = Gpu::new();
     let fixture = Fixture::load("conv3d");
     for case in fixture.cases() {
-        let load = |key: &str| {
-            let (v, s) = case.tensor(key);
-            gpu.upload(&v, &s, key)
-        };
+        let load = |key: &str| case.upload(&gpu, key);
         let x = load("x");
         let x2 = case.has("x2").then(|| load("x2"));
         let weight = load("weight");

@@ -65,16 +65,9 @@ fn group_norm_matches_pytorch() {
     let gpu = Gpu::new();
     let fixture = lasvk_tests::Fixture::load("group_norm");
     for case in fixture.cases() {
-        let (x, xs) = case.tensor("x");
-        let tx = gpu.upload(&x, &xs, "x");
-        let tx2 = case.has("x2").then(|| {
-            let (v, s) = case.tensor("x2");
-            gpu.upload(&v, &s, "x2")
-        });
-        let load = |key: &str| {
-            let (v, s) = case.tensor(key);
-            gpu.upload(&v, &s, key)
-        };
+        let load = |key: &str| case.upload(&gpu, key);
+        let tx = load("x");
+        let tx2 = case.has("x2").then(|| load("x2"));
         let (gamma, beta) = (load("gamma"), load("beta"));
         let shift = case.has("shift").then(|| load("shift"));
         let scale = case.has("scale").then(|| load("scale"));
