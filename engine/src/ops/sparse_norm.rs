@@ -1,0 +1,101 @@
+//! Per-sample GroupNorm (+ SiLU) of sparse features (`glsl/sparse/sparse_group_norm.comp`,
+//! the LAS OctreeGroupNorm with ocnn's eps inside the count) and the standalone nearest
+//! upsample (`glsl/sparse/sparse_upsample.comp`; the U-Net fuses it into its conv instead).
+
+use crate::error::{invalid, Result};
+use crate::kernels::{slots, KernelId};
+use crate::memory::{DType, Tensor};
+use crate::ops::group_norm::GroupNorm;
+use crate::ops::sparse_conv::SparseInput;
+use crate::ops::{grid_stride_groups, spec_u32};
+use crate::record::{Dispatch, Recorder};
+
+/// out (rows, C) = GN(concat(x, x2)) * gamma + beta (then SiLU), statistics per sample over that
+/// sample's rows; `sample_counts` (batch) u32 from the structure level the rows belong to.
+pub fn sparse_group_norm(
+    rec: &mut Recorder,
+    p: GroupNorm,
+    input: SparseInput<'_>,
+    sample_counts: &Tensor,
+    gamma: &Tensor,
+    beta: &Tensor,
+    out: &Tensor,
+) -> Result<()> {
+    let (n, c1, c2) = input.shape("sparse_group_norm")?;
+    let c = c1 + c2;
+    if p.groups == 0 || c % p.groups != 0 {
+        return Err(invalid!(
+            "sparse_group_norm: {} groups do not divide {c} channels of `{}`",
+            p.groups,
+            input.x.label()
+        ));
+    }
+    if c1 % (c / p.groups) != 0 && c2 > 0 {
+        return Err(invalid!("sparse_group_norm: a group straddles the concat boundary at channel {c1}"));
+    }
+    out.expect_shape(&[n, c])?;
+    out.expect_f32_len(n * c)?;
+    gamma.expect_shape(&[c])?;
+    beta.expect_shape(&[c])?;
+    let [batch] = sample_counts.shape[..] else {
+        return Err(invalid!("sparse_group_norm: `{}` must be (batch)", sample_counts.label()));
+    };
+    if sample_counts.dtype != DType::U32 || batch == 0 {
+        return Err(invalid!("sparse_group_norm: `{}` must be a u32 (batch) tensor", sample_counts.label()));
+    }
+    let kernel = if p.silu { KernelId::SparseGroupNormSilu } else { KernelId::SparseGroupNormPlain };
+    let x2 = input.x2.unwrap_or(input.x);
+    let elems = (n * c) as u64;
+    use slots::sparse_group_norm as s;
+    rec.dispatch(
+        Dispatch::new(kernel)
+            .spec(s::WG, 256)
+            .spec(s::C, spec_u32(c, "channels")?)
+            .spec(s::C1, spec_u32(c1, "channels")?)
+            .spec(s::G, spec_u32(p.groups, "groups")?)
+            .spec(s::EPS, p.eps.to_bits())
+            .bind(s::X, &input.x.view)
+            .bind(s::X2, &x2.view)
+            .bind(s::GAMMA, &gamma.view)
+            .bind(s::BETA, &beta.view)
+            .bind(s::SAMPLE_COUNT, &sample_counts.view)
+            .bind(s::DST, &out.view)
+            .groups(spec_u32(batch * p.groups, "batch x groups")?, 1, 1)
+            .label(format!(
+                "sparse_group_norm{} n={n} c={c}{} g={}",
+                if p.silu { "+silu" } else { "" },
+                if c2 > 0 { format!(" (+{c2} skip)") } else { String::new() },
+                p.groups
+            ))
+            .cost(10 * elems, 12 * elems),
+    )
+}
+
+/// out (rows_{d+1}, C) = x[parent] (nearest upsample d -> d + 1); `parent` (rows_{d+1}) u32.
+pub fn sparse_upsample(rec: &mut Recorder, parent: &Tensor, x: &Tensor, out: &Tensor) -> Result<()> {
+    let [_, c] = x.shape[..] else {
+        return Err(invalid!("sparse_upsample: `{}` must be (rows, C), found {:?}", x.label(), x.shape));
+    };
+    let [n] = parent.shape[..] else {
+        return Err(invalid!("sparse_upsample: parent map `{}` must be (rows)", parent.label()));
+    };
+    if parent.dtype != DType::U32 {
+        return Err(invalid!("sparse_upsample: parent map `{}` must be u32", parent.label()));
+    }
+    x.expect_f32_len(x.len())?;
+    out.expect_shape(&[n, c])?;
+    out.expect_f32_len(n * c)?;
+    use slots::sparse_upsample as s;
+    rec.dispatch(
+        Dispatch::new(KernelId::SparseUpsample)
+            .spec(s::WG, 64)
+            .spec(s::N, spec_u32(n, "rows")?)
+            .spec(s::C, spec_u32(c, "channels")?)
+            .bind(s::X, &x.view)
+            .bind(s::PARENT, &parent.view)
+            .bind(s::DST, &out.view)
+            .groups(grid_stride_groups(n * c, 64), 1, 1)
+            .label(format!("sparse_upsample n={n} c={c}"))
+            .cost(0, 8 * (n * c) as u64),
+    )
+}

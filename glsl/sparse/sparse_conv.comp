@@ -1,0 +1,150 @@
+#version 450
+// Sparse convolution as a gather-GEMM over a kernel map (ocnn OctreeConv semantics):
+// out[r, co] = bias[co] + add[sample(r), co] + residual[r, co]
+//            + sum_{k < TAPS} sum_ci W[k, ci, co] * in[map[r, k], ci]      (map -1: term dropped)
+// Features are row-major (rows, channels), one row per node. `in` is x (CIN1 channels),
+// concatenated with x2 (CIN - CIN1 channels: the U-Net skip, [current, skip], no copy).
+// TAPS = 27: a 3x3x3 conv through a map from the sparse structure (stride 1, stride 2, or the
+// fused nearest upsample); TAPS = 1: Conv1x1, the row itself. Weights (TAPS, CIN, COUT) as
+// ocnn stores them, or with TORCH_WEIGHT the (COUT, CIN) nn.Linear layout of Conv1x1.
+//
+// Work split: a subgroup owns TM output channels x SG * TJ rows; lane l holds rows
+// r0 + l + SG * j. Per tap and SG-deep slice of input channels, lane l loads the TM weights of
+// channel ci0 + l (vec4 loads where the layout allows) and subgroupShuffle hands them to every
+// lane; each lane loads its own rows' neighbour features, again as vec4 where possible. A tap
+// that no lane of the subgroup has is skipped, so missing neighbours cost no FMAs where whole
+// subgroups miss them (rows are spatially coherent). Missing taps of single lanes read a
+// valid row and are zeroed by a select.
+#extension GL_GOOGLE_include_directive : require
+#extension GL_EXT_control_flow_attributes : require
+#extension GL_KHR_shader_subgroup_basic : require
+#extension GL_KHR_shader_subgroup_vote : require
+#extension GL_KHR_shader_subgroup_shuffle : require
+#include "common.glsl"
+
+layout(constant_id = 0) const uint WG = 64;   // multiple of SG
+layout(constant_id = 1) const uint CIN = 1;   // channels of x and x2 together
+layout(constant_id = 2) const uint CIN1 = 1;  // channels of x
+layout(constant_id = 3) const uint COUT = 1;
+layout(constant_id = 4) const uint TAPS = 27;
+layout(constant_id = 5) const uint N = 1;     // output rows
+layout(constant_id = 6) const bool HAS_BIAS = false;
+layout(constant_id = 7) const bool HAS_RESIDUAL = false;
+layout(constant_id = 8) const bool HAS_SAMPLE_ADD = false;
+layout(constant_id = 9) const uint TM = 16;
+layout(constant_id = 10) const uint TJ = 1;
+layout(constant_id = 11) const uint SG = 8;   // must equal the device's subgroup size
+layout(constant_id = 12) const bool TORCH_WEIGHT = false;
+layout(constant_id = 13) const bool VEC4_X = false;  // CIN1 and CIN - CIN1 multiples of 4
+layout(constant_id = 14) const bool VEC4_W = false;  // COUT and TM multiples of 4, ocnn layout
+layout(local_size_x_id = 0) in;
+
+layout(set = 0, binding = 0) readonly buffer X { float data[]; } x;
+layout(set = 0, binding = 1) readonly buffer X4 { vec4 data[]; } x4;
+layout(set = 0, binding = 2) readonly buffer X2 { float data[]; } x2;
+layout(set = 0, binding = 3) readonly buffer X24 { vec4 data[]; } x24;
+layout(set = 0, binding = 4) readonly buffer Wt { float data[]; } weight;
+layout(set = 0, binding = 5) readonly buffer Wt4 { vec4 data[]; } weight4;
+layout(set = 0, binding = 6) readonly buffer Bias { float data[]; } bias;
+layout(set = 0, binding = 7) readonly buffer Residual { float data[]; } residual;
+layout(set = 0, binding = 8) readonly buffer SampleAdd { float data[]; } sample_add;
+layout(set = 0, binding = 9) readonly buffer Coords { uvec4 data[]; } coords;  // row -> (b, x, y, z)
+layout(set = 0, binding = 10) readonly buffer Map { int data[]; } map;
+layout(set = 0, binding = 11) writeonly buffer Dst { float data[]; } dst;
+
+const uint VW = TM / 4;  // vec4 weight loads per lane and channel
+
+// Adds NCH channels of one input (float buffer BUF, vec4 alias BUF4) at the current tap;
+// its channel c is weight input channel WOFF + c.
+#define ACCUMULATE(BUF, BUF4, NCH, WOFF) \
+    for (uint c0 = 0; c0 < (NCH); c0 += SG) { \
+        const uint wc = c0 + lane; \
+        const uint wci = (WOFF) + min(wc, (NCH) - 1u); \
+        float areg[TM]; \
+        if (VEC4_W) { \
+            const uint wbase = ((tap * CIN + wci) * COUT + co0) / 4u; \
+            [[unroll]] for (uint q = 0; q < VW; ++q) { \
+                const vec4 w4 = weight4.data[wbase + min(q, (COUT - co0) / 4u - 1u)]; \
+                const bool live = wc < (NCH) && co0 + 4u * q < COUT; \
+                [[unroll]] for (uint e = 0; e < 4; ++e) areg[4u * q + e] = live ? w4[e] : 0.0; \
+            } \
+        } else { \
+            [[unroll]] for (uint i = 0; i < TM; ++i) { \
+                const uint co = min(co0 + i, COUT - 1u); \
+                const float w = TORCH_WEIGHT ? weight.data[co * CIN + wci] : weight.data[(tap * CIN + wci) * COUT + co]; \
+                areg[i] = wc < (NCH) && co0 + i < COUT ? w : 0.0; \
+            } \
+        } \
+        float xv[TJ][SG]; \
+        [[unroll]] for (uint j = 0; j < TJ; ++j) { \
+            const uint base = src[j] * (NCH) + c0; \
+            if (VEC4_X) { \
+                [[unroll]] for (uint q = 0; q < SG / 4u; ++q) { \
+                    const bool live = ok[j] && c0 + 4u * q < (NCH); \
+                    const vec4 v = BUF4.data[(base + (live ? 4u * q : 0u)) / 4u]; \
+                    [[unroll]] for (uint e = 0; e < 4; ++e) xv[j][4u * q + e] = live ? v[e] : 0.0; \
+                } \
+            } else { \
+                [[unroll]] for (uint kk = 0; kk < SG; ++kk) { \
+                    const bool live = ok[j] && c0 + kk < (NCH); \
+                    const float v = BUF.data[live ? base + kk : 0u]; \
+                    xv[j][kk] = live ? v : 0.0; \
+                } \
+            } \
+        } \
+        const uint kmax = min(SG, (NCH) - c0); \
+        for (uint kk = 0; kk < kmax; ++kk) { \
+            [[unroll]] for (uint i = 0; i < TM; ++i) { \
+                const float av = subgroupShuffle(areg[i], kk); \
+                [[unroll]] for (uint j = 0; j < TJ; ++j) acc[i][j] = fma(av, xv[j][kk], acc[i][j]); \
+            } \
+        } \
+    }
+
+void main() {
+    const uint lane = gl_SubgroupInvocationID;
+    const uint sub = gl_LocalInvocationID.x / SG;
+    const uint r0 = (gl_WorkGroupID.x * (WG / SG) + sub) * (SG * TJ);
+    const uint co0 = gl_WorkGroupID.y * TM;
+    // Whole subgroups stay active (no early return): shuffles need every lane.
+    float acc[TM][TJ];
+    uint row[TJ];
+    [[unroll]] for (uint j = 0; j < TJ; ++j) {
+        row[j] = min(r0 + lane + SG * j, N - 1u);
+        [[unroll]] for (uint i = 0; i < TM; ++i) acc[i][j] = 0.0;
+    }
+    for (uint tap = 0; tap < TAPS; ++tap) {
+        uint src[TJ];
+        bool ok[TJ];
+        bool any_ok = false;
+        [[unroll]] for (uint j = 0; j < TJ; ++j) {
+            const int nb = TAPS == 1u ? int(row[j]) : map.data[row[j] * TAPS + tap];
+            ok[j] = nb >= 0;
+            src[j] = ok[j] ? uint(nb) : 0u;
+            any_ok = any_ok || ok[j];
+        }
+        if (!subgroupAny(any_ok)) {
+            continue;
+        }
+        ACCUMULATE(x, x4, CIN1, 0u)
+        if (CIN > CIN1) {
+            ACCUMULATE(x2, x24, CIN - CIN1, CIN1)
+        }
+    }
+    [[unroll]] for (uint j = 0; j < TJ; ++j) {
+        const uint r = r0 + lane + SG * j;
+        if (r < N) {
+            const uint b = HAS_SAMPLE_ADD ? coords.data[r].x : 0u;
+            [[unroll]] for (uint i = 0; i < TM; ++i) {
+                const uint co = co0 + i;
+                if (co < COUT) {
+                    float v = acc[i][j];
+                    if (HAS_BIAS) v += bias.data[co];
+                    if (HAS_SAMPLE_ADD) v += sample_add.data[b * COUT + co];
+                    if (HAS_RESIDUAL) v += residual.data[r * COUT + co];
+                    dst.data[r * COUT + co] = v;
+                }
+            }
+        }
+    }
+}
