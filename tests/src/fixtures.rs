@@ -22,12 +22,22 @@ pub struct Case<'a> {
 }
 
 impl Fixture {
-    /// Loads `tests/fixtures/dense/<op>.safetensors`; a missing file names the command that makes it.
+    /// Loads `tests/fixtures/dense/<op>.safetensors` (PyTorch dense-op fixtures).
     pub fn load(op: &str) -> Fixture {
-        let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fixtures/dense").join(format!("{op}.safetensors"));
-        let bytes = std::fs::read(&path).unwrap_or_else(|e| {
-            panic!("{}: {e} (regenerate with `python3 tools/fixtures/make_dense_fixtures.py`)", path.display())
-        });
+        Self::load_from("dense", "make_dense_fixtures.py", op)
+    }
+
+    /// Loads `tests/fixtures/sparse/<op>.safetensors` (ocnn fixtures).
+    pub fn sparse(op: &str) -> Fixture {
+        Self::load_from("sparse", "make_sparse_fixtures.py", op)
+    }
+
+    /// Loads `tests/fixtures/<dir>/<op>.safetensors`; a missing file names the script that makes it.
+    fn load_from(dir: &str, script: &str, op: &str) -> Fixture {
+        let path =
+            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fixtures").join(dir).join(format!("{op}.safetensors"));
+        let bytes = std::fs::read(&path)
+            .unwrap_or_else(|e| panic!("{}: {e} (regenerate with `python3 tools/fixtures/{script}`)", path.display()));
         let (_, meta) = SafeTensors::read_metadata(&bytes).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         let mut cases = BTreeMap::new();
         for (name, words) in meta.metadata().clone().unwrap_or_default() {
@@ -79,6 +89,21 @@ impl Case<'_> {
     pub fn upload(&self, gpu: &crate::Gpu, key: &str) -> lasvk_engine::Tensor {
         let (values, shape) = self.tensor(key);
         gpu.upload(&values, &shape, key)
+    }
+
+    /// Tensor `key` as i32 (only I32 tensors: coordinates and neighbour tables) and its shape.
+    pub fn tensor_i32(&self, key: &str) -> (Vec<i32>, Vec<usize>) {
+        let (dtype, shape, data) =
+            self.raw(key).unwrap_or_else(|| panic!("{}/{}: no tensor `{key}`", self.fixture.op, self.name));
+        assert_eq!(dtype, Dtype::I32, "{}/{}: `{key}` is not i32", self.fixture.op, self.name);
+        (data.chunks_exact(4).map(|c| i32::from_le_bytes(c.try_into().unwrap())).collect(), shape)
+    }
+
+    /// (rows, 4) i32 coordinates `key` as (b, x, y, z) words.
+    pub fn coords(&self, key: &str) -> Vec<[u32; 4]> {
+        let (v, shape) = self.tensor_i32(key);
+        assert_eq!(shape.get(1), Some(&4), "{}/{}: `{key}` is not (rows, 4)", self.fixture.op, self.name);
+        v.chunks_exact(4).map(|c| [c[0] as u32, c[1] as u32, c[2] as u32, c[3] as u32]).collect()
     }
 
     /// Tensor `key` as f64 (only F64 tensors).
