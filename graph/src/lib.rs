@@ -4,3 +4,4 @@
 //! generation-pipeline work.
 
 pub mod schedule;
+pub mod sdf_unet;

@@ -1,0 +1,308 @@
+//! The sparse SDF U-Net of LAS-Diffusion (`Sparsity_UNetModel`, ocnn-semantics.md section 7)
+//! over a [`SparseStructure`]: one forward recorded once into a command graph and replayed for
+//! every denoising step, the log-SNR written into a small device tensor between steps.
+//!
+//! Walk (base b, channels [b, b, 2b, 4b, 8b, 8b], leaves at depth D):
+//! input_emb conv at D; down i = 0..4: ResnetBlock at D - i, skip, stride-2 conv to D - i - 1
+//! (not after the last); two mid blocks at D - 4; up i = 0..3: ResnetBlock on [x, skip]
+//! (current first), nearest upsample fused into its conv (the `Up` map) to the next depth;
+//! end: GroupNorm + SiLU, conv to 1 channel. Every sample gets its own time embedding (the
+//! official batched sampler's sample-0-only quirk is not reproduced).
+
+use std::collections::BTreeMap;
+
+use lasvk_engine::ops::embedding::time_embedding;
+use lasvk_engine::ops::group_norm::GroupNorm;
+use lasvk_engine::ops::linear::{linear, Linear};
+use lasvk_engine::ops::sparse_conv::{sparse_conv, SampleAdd, SparseConv, SparseInput};
+use lasvk_engine::ops::sparse_norm::sparse_group_norm;
+use lasvk_engine::sparse::{MapKind, SparseStructure, TAPS};
+use lasvk_engine::{CommandGraph, Context, DType, Error, Recorder, Result, Tensor};
+
+/// Hyper-parameters of the SDF U-Net.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SdfUnetConfig {
+    pub base_channels: usize,
+    /// Learned sinusoidal frequencies of the time embedding (16 official).
+    pub time_freqs: usize,
+}
+
+/// Depths the U-Net spans below the leaves: log2(upfactor 2) + 4 = 5 levels.
+pub const LEVELS: usize = 5;
+
+impl SdfUnetConfig {
+    /// The official SDF model: base 32.
+    pub const OFFICIAL: SdfUnetConfig = SdfUnetConfig { base_channels: 32, time_freqs: 16 };
+
+    /// Channels per level, [b, b, 2b, 4b, 8b, 8b].
+    pub fn channels(&self) -> [usize; LEVELS + 1] {
+        let b = self.base_channels;
+        [b, b, 2 * b, 4 * b, 8 * b, 8 * b]
+    }
+
+    /// Width of the time embedding, 4b.
+    pub fn emb_dim(&self) -> usize {
+        4 * self.base_channels
+    }
+
+    /// Every parameter by its official name (without `ema_model.denoise_fn.`), with the
+    /// official shape.
+    pub fn parameters(&self) -> Vec<(String, Vec<usize>)> {
+        let ch = self.channels();
+        let emb = self.emb_dim();
+        let mut p: Vec<(String, Vec<usize>)> = vec![
+            ("time_pos_emb.weights".into(), vec![self.time_freqs]),
+            ("time_emb.0.weight".into(), vec![emb, 2 * self.time_freqs + 1]),
+            ("time_emb.0.bias".into(), vec![emb]),
+            ("time_emb.2.weight".into(), vec![emb, emb]),
+            ("time_emb.2.bias".into(), vec![emb]),
+        ];
+        let conv = |p: &mut Vec<(String, Vec<usize>)>, name: &str, cin: usize, cout: usize| {
+            p.push((format!("{name}.weights"), vec![TAPS, cin, cout]));
+            p.push((format!("{name}.bias"), vec![cout]));
+        };
+        let block = |p: &mut Vec<(String, Vec<usize>)>, name: &str, cin: usize, cout: usize| {
+            p.push((format!("{name}.time_mlp.1.weight"), vec![cout, emb]));
+            p.push((format!("{name}.time_mlp.1.bias"), vec![cout]));
+            for (norm, c) in [("block1_norm", cin), ("block2_norm", cout)] {
+                p.push((format!("{name}.{norm}.weights"), vec![1, c]));
+                p.push((format!("{name}.{norm}.bias"), vec![1, c]));
+            }
+            conv(p, &format!("{name}.block1"), cin, cout);
+            conv(p, &format!("{name}.block2"), cout, cout);
+            if cin != cout {
+                p.push((format!("{name}.res_conv.linear.weight"), vec![cout, cin]));
+                p.push((format!("{name}.res_conv.linear.bias"), vec![cout]));
+            }
+        };
+        conv(&mut p, "input_emb", 1, ch[0]);
+        for i in 0..LEVELS {
+            block(&mut p, &format!("downs.{i}.0"), ch[i], ch[i + 1]);
+            if i + 1 < LEVELS {
+                conv(&mut p, &format!("downs.{i}.1.op"), ch[i + 1], ch[i + 1]);
+            }
+        }
+        block(&mut p, "mid_block1", ch[LEVELS], ch[LEVELS]);
+        block(&mut p, "mid_block2", ch[LEVELS], ch[LEVELS]);
+        for i in 0..LEVELS - 1 {
+            let (cin, cout) = (ch[LEVELS - i], ch[LEVELS - i - 1]);
+            block(&mut p, &format!("ups.{i}.0"), 2 * cin, cout);
+            conv(&mut p, &format!("ups.{i}.1.conv"), cout, cout);
+        }
+        p.push(("end_norm.weights".into(), vec![1, ch[0]]));
+        p.push(("end_norm.bias".into(), vec![1, ch[0]]));
+        conv(&mut p, "out", ch[0], 1);
+        p
+    }
+}
+
+/// The U-Net's parameters on the device, by official name.
+pub struct SdfUnetWeights {
+    pub config: SdfUnetConfig,
+    tensors: BTreeMap<String, Tensor>,
+}
+
+impl SdfUnetWeights {
+    /// Uploads every parameter from `source` (name -> (values, shape)), checking names and
+    /// shapes; errors name the tensor.
+    pub fn load(
+        ctx: &Context,
+        config: SdfUnetConfig,
+        mut source: impl FnMut(&str) -> Option<(Vec<f32>, Vec<usize>)>,
+    ) -> Result<Self> {
+        let mut tensors = BTreeMap::new();
+        for (name, shape) in config.parameters() {
+            let (values, found) =
+                source(&name).ok_or_else(|| Error::Invalid(format!("SDF U-Net: missing tensor `{name}`")))?;
+            if found != shape {
+                return Err(Error::Invalid(format!("SDF U-Net: `{name}` has shape {found:?}, expected {shape:?}")));
+            }
+            if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+                return Err(Error::Invalid(format!("SDF U-Net: `{name}` element {i} is {}", values[i])));
+            }
+            // GroupNorm affine parameters are stored [1, C]; the kernels take [C].
+            let shape = if shape.len() == 2 && shape[0] == 1 && name.contains("norm") { vec![shape[1]] } else { shape };
+            tensors.insert(name.clone(), ctx.upload(&values, &shape, &name)?);
+        }
+        Ok(SdfUnetWeights { config, tensors })
+    }
+
+    /// Random weights of O(1)-output scale (benchmarks: the timing does not depend on values).
+    pub fn random(ctx: &Context, config: SdfUnetConfig, seed: u64) -> Result<Self> {
+        let mut state = seed;
+        let mut next = move || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((state >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
+        };
+        Self::load(ctx, config, |name| {
+            let shape = config.parameters().into_iter().find(|(n, _)| n == name)?.1;
+            let n: usize = shape.iter().product();
+            let fan_in = if shape.len() == 3 { shape[0] * shape[1] } else { *shape.last().unwrap() };
+            let scale = if name.contains("norm.weights") { 0.0 } else { (3.0 / fan_in as f32).sqrt() };
+            let base = if name.contains("norm.weights") { 1.0 } else { 0.0 };
+            Some(((0..n).map(|_| base + scale * next()).collect(), shape))
+        })
+    }
+
+    fn get(&self, name: &str) -> Result<&Tensor> {
+        self.tensors.get(name).ok_or_else(|| Error::Invalid(format!("SDF U-Net: no parameter `{name}`")))
+    }
+}
+
+/// One recorded forward: write `input` (leaves, 1) and `log_snr` (batch), run, read `output`.
+pub struct SdfUnetForward {
+    pub graph: CommandGraph,
+    pub input: Tensor,
+    pub log_snr: Tensor,
+    pub output: Tensor,
+    /// Activations the graph uses (kept alive with it).
+    _activations: Vec<Tensor>,
+}
+
+struct Builder<'a> {
+    ctx: &'a Context,
+    rec: Recorder,
+    w: &'a SdfUnetWeights,
+    s: &'a SparseStructure,
+    temb: Tensor,
+    keep: Vec<Tensor>,
+}
+
+impl Builder<'_> {
+    fn tensor(&mut self, shape: &[usize], label: &str) -> Result<Tensor> {
+        let t = self.ctx.tensor(shape, DType::F32, label)?;
+        self.keep.push(t.clone());
+        Ok(t)
+    }
+
+    /// 3x3x3 conv `name` into depth `depth` through the map `kind`.
+    fn conv(&mut self, name: &str, kind: MapKind, depth: u32, x: SparseInput<'_>, extra: Extra<'_>) -> Result<Tensor> {
+        let level = self.s.level(depth)?;
+        let weight = self.w.get(&format!("{name}.weights"))?;
+        let out = self.tensor(&[level.count, weight.shape[2]], name)?;
+        let conv = SparseConv {
+            map: Some(level.map(kind)?),
+            bias: Some(self.w.get(&format!("{name}.bias"))?),
+            sample_add: extra.temb.map(|values| SampleAdd { values, coords: &level.coords }),
+            residual: extra.residual,
+            valid_taps: None,
+        };
+        sparse_conv(&mut self.rec, &conv, x, weight, &out)?;
+        Ok(out)
+    }
+
+    fn norm_silu(&mut self, name: &str, depth: u32, x: SparseInput<'_>) -> Result<Tensor> {
+        let s = self.s;
+        let level = s.level(depth)?;
+        let (n, c1, c2) = x.shape(name)?;
+        let out = self.tensor(&[n, c1 + c2], name)?;
+        let p = GroupNorm::official(c1 + c2, true);
+        let (gamma, beta) = (self.w.get(&format!("{name}.weights"))?, self.w.get(&format!("{name}.bias"))?);
+        sparse_group_norm(&mut self.rec, p, x, &level.sample_counts, gamma, beta, &out)?;
+        Ok(out)
+    }
+
+    /// ResnetBlock `name` at `depth` on x (or [x, skip]).
+    fn block(&mut self, name: &str, depth: u32, x: SparseInput<'_>) -> Result<Tensor> {
+        let (n, c1, c2) = x.shape(name)?;
+        let cin = c1 + c2;
+        let cout = self.w.get(&format!("{name}.block1.bias"))?.shape[0];
+        let batch = self.s.batch;
+        let tproj = self.tensor(&[batch, cout], &format!("{name}.time_mlp"))?;
+        let (tw, tb) =
+            (self.w.get(&format!("{name}.time_mlp.1.weight"))?, self.w.get(&format!("{name}.time_mlp.1.bias"))?);
+        linear(&mut self.rec, Linear { silu_in: true, silu_out: false }, &self.temb, tw, Some(tb), &tproj)?;
+        let n1 = self.norm_silu(&format!("{name}.block1_norm"), depth, x)?;
+        let h = self.conv(
+            &format!("{name}.block1"),
+            MapKind::Same,
+            depth,
+            SparseInput::plain(&n1),
+            Extra { temb: Some(&tproj), residual: None },
+        )?;
+        let n2 = self.norm_silu(&format!("{name}.block2_norm"), depth, SparseInput::plain(&h))?;
+        let res = if cin != cout {
+            let out = self.tensor(&[n, cout], &format!("{name}.res_conv"))?;
+            let conv =
+                SparseConv { bias: Some(self.w.get(&format!("{name}.res_conv.linear.bias"))?), ..Default::default() };
+            sparse_conv(&mut self.rec, &conv, x, self.w.get(&format!("{name}.res_conv.linear.weight"))?, &out)?;
+            out
+        } else {
+            x.x.clone()
+        };
+        let extra = Extra { temb: None, residual: Some(&res) };
+        self.conv(&format!("{name}.block2"), MapKind::Same, depth, SparseInput::plain(&n2), extra)
+    }
+}
+
+#[derive(Clone, Copy, Default)]
+struct Extra<'a> {
+    temb: Option<&'a Tensor>,
+    residual: Option<&'a Tensor>,
+}
+
+impl SdfUnetForward {
+    /// Records the forward over `s` (which must have at least 5 levels).
+    pub fn record(ctx: &Context, w: &SdfUnetWeights, s: &SparseStructure) -> Result<Self> {
+        if s.levels.len() < LEVELS {
+            return Err(Error::Invalid(format!("SDF U-Net needs {LEVELS} structure levels, found {}", s.levels.len())));
+        }
+        let cfg = w.config;
+        let leaf = s.leaf_depth();
+        let input = ctx.tensor(&[s.levels[0].count, 1], DType::F32, "sdf input x_t")?;
+        let log_snr = ctx.tensor(&[s.batch], DType::F32, "sdf log-SNR")?;
+        let emb = cfg.emb_dim();
+        let mut rec = ctx.recorder("sdf unet forward");
+        let pe = ctx.tensor(&[s.batch, 2 * cfg.time_freqs + 1], DType::F32, "time pos emb")?;
+        let t1 = ctx.tensor(&[s.batch, emb], DType::F32, "time_emb.0")?;
+        let temb = ctx.tensor(&[s.batch, emb], DType::F32, "time_emb")?;
+        time_embedding(&mut rec, &log_snr, w.get("time_pos_emb.weights")?, &pe)?;
+        let lin = |rec: &mut Recorder, silu_out, x: &Tensor, name: &str, y: &Tensor| {
+            let (wt, b) = (w.get(&format!("{name}.weight"))?, w.get(&format!("{name}.bias"))?);
+            linear(rec, Linear { silu_in: false, silu_out }, x, wt, Some(b), y)
+        };
+        lin(&mut rec, true, &pe, "time_emb.0", &t1)?;
+        lin(&mut rec, false, &t1, "time_emb.2", &temb)?;
+        let mut b = Builder { ctx, rec, w, s, temb, keep: vec![pe, t1] };
+
+        let mut h = b.conv("input_emb", MapKind::Same, leaf, SparseInput::plain(&input), Extra::default())?;
+        let mut skips = Vec::new();
+        for i in 0..LEVELS {
+            let depth = leaf - i as u32;
+            h = b.block(&format!("downs.{i}.0"), depth, SparseInput::plain(&h))?;
+            skips.push(h.clone());
+            if i + 1 < LEVELS {
+                h = b.conv(
+                    &format!("downs.{i}.1.op"),
+                    MapKind::Down,
+                    depth - 1,
+                    SparseInput::plain(&h),
+                    Extra::default(),
+                )?;
+            }
+        }
+        let coarsest = leaf + 1 - LEVELS as u32;
+        h = b.block("mid_block1", coarsest, SparseInput::plain(&h))?;
+        h = b.block("mid_block2", coarsest, SparseInput::plain(&h))?;
+        for i in 0..LEVELS - 1 {
+            let depth = coarsest + i as u32;
+            let skip = skips.pop().expect("one skip per level");
+            h = b.block(&format!("ups.{i}.0"), depth, SparseInput { x: &h, x2: Some(&skip) })?;
+            h = b.conv(&format!("ups.{i}.1.conv"), MapKind::Up, depth + 1, SparseInput::plain(&h), Extra::default())?;
+        }
+        let n = b.norm_silu("end_norm", leaf, SparseInput::plain(&h))?;
+        let output = b.conv("out", MapKind::Same, leaf, SparseInput::plain(&n), Extra::default())?;
+        let Builder { rec, keep, temb, .. } = b;
+        let mut activations = keep;
+        activations.push(temb);
+        Ok(SdfUnetForward { graph: rec.finish()?, input, log_snr, output, _activations: activations })
+    }
+
+    /// One forward: x_t in las-vk row order, one log-SNR per sample; returns (leaves) values.
+    pub fn run(&self, ctx: &Context, x: &[f32], log_snr: &[f32]) -> Result<Vec<f32>> {
+        ctx.write(&self.input, x)?;
+        ctx.write(&self.log_snr, log_snr)?;
+        self.graph.run()?;
+        ctx.read(&self.output)
+    }
+}

@@ -1,0 +1,58 @@
+//! The whole sparse SDF U-Net against the ocnn-based model of `tools/fixtures/ocnn_unet.py`
+//! (base 8, a batch of 2 shapes at 64^3 leaves, every weight random including block2, one
+//! log-SNR per sample), and its parameter list against the official checkpoint's keys.
+
+use lasvk_engine::sparse::{CoarseCells, SparseStructure};
+use lasvk_graph::sdf_unet::{SdfUnetConfig, SdfUnetForward, SdfUnetWeights, LEVELS};
+use lasvk_tests::sparse::{coords, permute_rows};
+use lasvk_tests::{assert_close_global, Fixture, Gpu};
+
+/// ~60 layers of f32 in two summation orders (ocnn's own fp32 check: 1.4e-5).
+const TOL: f64 = 1e-4;
+
+#[test]
+fn sdf_unet_matches_ocnn() {
+    let gpu = Gpu::new();
+    let fixture = Fixture::sparse("unet");
+    for case in fixture.cases() {
+        let cfg = SdfUnetConfig { base_channels: case.usize("base_channels"), time_freqs: 16 };
+        let cells = CoarseCells::sorted(case.usize("r0"), case.usize("batch"), case.coords("cells")).unwrap();
+        let s = SparseStructure::from_cells(gpu.ctx(), &cells, LEVELS).unwrap();
+        let w = SdfUnetWeights::load(gpu.ctx(), cfg, |name| {
+            let key = format!("param.{name}");
+            case.has(&key).then(|| case.tensor(&key))
+        })
+        .unwrap();
+        let f = SdfUnetForward::record(gpu.ctx(), &w, &s).unwrap();
+        let leaves = coords(&gpu, &s.levels[0]);
+        let x = permute_rows(&case.tensor("x").0, 1, &case.coords("x_coords"), &leaves);
+        gpu.ctx().poison(&f.output).unwrap();
+        let out = f.run(gpu.ctx(), &x, &case.tensor("t").0).unwrap();
+        let got = permute_rows(&out, 1, &leaves, &case.coords("x_coords"));
+        assert_close_global(&case.id(), &got, &case.tensor("out").0, TOL);
+        drop((f, w, s));
+    }
+    gpu.finish();
+}
+
+#[test]
+fn sdf_unet_parameters_match_the_official_keys() {
+    let tsv = concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/spec/keys/sdf_128.keys.tsv");
+    let text = std::fs::read_to_string(tsv).unwrap_or_else(|e| panic!("{tsv}: {e}"));
+    let mut want: Vec<(String, Vec<usize>)> = text
+        .lines()
+        .skip(1)
+        .filter_map(|l| l.split_once('\t'))
+        .filter_map(|(k, shape)| {
+            let name = k.strip_prefix("ema_model.denoise_fn.").unwrap_or(k);
+            Some((name.to_string(), shape.split('x').map(|v| v.trim().parse().unwrap()).collect()))
+        })
+        .collect();
+    let mut got = SdfUnetConfig::OFFICIAL.parameters();
+    want.sort();
+    got.sort();
+    assert!(!want.is_empty(), "{tsv}: no keys");
+    assert_eq!(got, want);
+    let count: usize = got.iter().map(|(_, s)| s.iter().product::<usize>()).sum();
+    assert_eq!(count, 27_586_769, "official parameter count");
+}
