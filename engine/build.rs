@@ -35,7 +35,8 @@ struct Source {
 struct Binding {
     binding: u32,
     name: String,
-    uniform: bool,
+    /// `Storage`, `Uniform` or `Texel(TexelFormat::..)`.
+    kind: String,
     access: &'static str,
 }
 
@@ -251,9 +252,11 @@ fn reflect(spirv: &[u8], what: &str) -> Reflected {
     for (set, map) in &sets {
         assert_eq!(*set, 0, "{what}: only descriptor set 0 is used by las-vk kernels");
         for (binding, info) in map {
+            let texel = info.ty == rspirv_reflect::DescriptorType::UNIFORM_TEXEL_BUFFER;
             let uniform = match info.ty {
                 rspirv_reflect::DescriptorType::STORAGE_BUFFER => false,
                 rspirv_reflect::DescriptorType::UNIFORM_BUFFER => true,
+                rspirv_reflect::DescriptorType::UNIFORM_TEXEL_BUFFER => true,
                 t => panic!("{what}: binding {binding}: unsupported descriptor type {t:?}"),
             };
             // Find the variable to read its access qualifiers.
@@ -282,7 +285,9 @@ fn reflect(spirv: &[u8], what: &str) -> Reflected {
                     _ => None,
                 })
                 .unwrap();
-            let ro = decorated(var_id, Decoration::NonWritable) || all_members(pointee, Decoration::NonWritable);
+            let ro = texel
+                || decorated(var_id, Decoration::NonWritable)
+                || all_members(pointee, Decoration::NonWritable);
             let wo = decorated(var_id, Decoration::NonReadable) || all_members(pointee, Decoration::NonReadable);
             let access = match (uniform || ro, wo) {
                 (true, false) => "Read",
@@ -295,7 +300,33 @@ fn reflect(spirv: &[u8], what: &str) -> Reflected {
                 !name.is_empty() && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_'),
                 "{what}: binding {binding} needs an instance name (`buffer Block {{ .. }} name;`)"
             );
-            bindings.push(Binding { binding: *binding, name, uniform, access });
+            let kind = if texel {
+                // Texel buffers: the sampled type says float / int / uint; a name ending in `4`
+                // reads 4-channel texels (vec4 per element), otherwise 1-channel.
+                let ty = |id: u32| module.types_global_values.iter().find(|i| i.result_id == Some(id)).unwrap();
+                let mut image = ty(pointee);
+                if image.class.opcode == Op::TypeSampledImage {
+                    let Some(Operand::IdRef(inner)) = image.operands.first() else { unreachable!() };
+                    image = ty(*inner);
+                }
+                let Some(Operand::IdRef(sampled)) = image.operands.first() else {
+                    panic!("{what}: binding {binding}: texel buffer without a sampled type")
+                };
+                let sampled = ty(*sampled);
+                let base = match (sampled.class.opcode, sampled.operands.get(1)) {
+                    (Op::TypeFloat, _) => "F",
+                    (Op::TypeInt, Some(Operand::LiteralBit32(1))) => "I",
+                    (Op::TypeInt, _) => "U",
+                    (op, _) => panic!("{what}: binding {binding}: texel buffer of {op:?}"),
+                };
+                let channels = if name.ends_with('4') { "Rgba32" } else { "R32" };
+                format!("Texel(TexelFormat::{channels}{base})")
+            } else if uniform {
+                "Uniform".to_string()
+            } else {
+                "Storage".to_string()
+            };
+            bindings.push(Binding { binding: *binding, name, kind, access });
         }
     }
 
@@ -421,8 +452,8 @@ fn generate(sources: &[Source], spv_dir: &Path, code: &mut String) {
                 .iter()
                 .map(|b| {
                     format!(
-                        "BindingInfo {{ binding: {}, name: {:?}, uniform: {}, access: Access::{} }}, ",
-                        b.binding, b.name, b.uniform, b.access
+                        "BindingInfo {{ binding: {}, name: {:?}, kind: DescriptorKind::{}, access: Access::{} }}, ",
+                        b.binding, b.name, b.kind, b.access
                     )
                 })
                 .collect();

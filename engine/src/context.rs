@@ -187,7 +187,8 @@ impl Context {
             )));
         }
         let len: usize = shape.iter().product();
-        let bytes = (len as u64 * dtype.size()).max(4).next_multiple_of(4);
+        // At least one 16-byte texel, so any tensor can back a 4-channel texel view.
+        let bytes = (len as u64 * dtype.size()).max(16).next_multiple_of(4);
         let buffer = self.buffer(bytes, Location::Device, label)?;
         Ok(Tensor { view: buffer.view(), shape: shape.to_vec(), dtype })
     }

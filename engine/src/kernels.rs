@@ -28,12 +28,42 @@ pub struct Slot(pub u32);
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct SpecId(pub u32);
 
+/// Element format of a uniform texel buffer binding.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TexelFormat {
+    R32F,
+    R32I,
+    R32U,
+    Rgba32F,
+    Rgba32I,
+    Rgba32U,
+}
+
+impl TexelFormat {
+    /// Bytes per texel.
+    pub fn size(self) -> u64 {
+        match self {
+            TexelFormat::R32F | TexelFormat::R32I | TexelFormat::R32U => 4,
+            _ => 16,
+        }
+    }
+}
+
+/// How a binding is accessed: storage buffer, uniform buffer, or uniform texel buffer
+/// (`samplerBuffer` and `texelFetch`; CPU drivers gather these without per-lane loops).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DescriptorKind {
+    Storage,
+    Uniform,
+    Texel(TexelFormat),
+}
+
 /// One reflected binding.
 #[derive(Debug)]
 pub struct BindingInfo {
     pub binding: u32,
     pub name: &'static str,
-    pub uniform: bool,
+    pub kind: DescriptorKind,
     pub access: Access,
 }
 

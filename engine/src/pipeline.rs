@@ -9,7 +9,7 @@ use std::sync::{Arc, Mutex};
 use ash::vk;
 
 use crate::error::{invalid, Result, VkContext};
-use crate::kernels::{KernelId, KernelInfo};
+use crate::kernels::{DescriptorKind, KernelId, KernelInfo};
 
 /// Descriptor-set layout and pipeline layout of one kernel.
 pub(crate) struct KernelLayout {
@@ -60,7 +60,7 @@ impl PipelineCache {
             .map(|b| {
                 vk::DescriptorSetLayoutBinding::default()
                     .binding(b.binding)
-                    .descriptor_type(descriptor_type(b.uniform))
+                    .descriptor_type(descriptor_type(b.kind))
                     .descriptor_count(1)
                     .stage_flags(vk::ShaderStageFlags::COMPUTE)
             })
@@ -178,10 +178,10 @@ impl PipelineCache {
     }
 }
 
-pub(crate) fn descriptor_type(uniform: bool) -> vk::DescriptorType {
-    if uniform {
-        vk::DescriptorType::UNIFORM_BUFFER
-    } else {
-        vk::DescriptorType::STORAGE_BUFFER
+pub(crate) fn descriptor_type(kind: DescriptorKind) -> vk::DescriptorType {
+    match kind {
+        DescriptorKind::Storage => vk::DescriptorType::STORAGE_BUFFER,
+        DescriptorKind::Uniform => vk::DescriptorType::UNIFORM_BUFFER,
+        DescriptorKind::Texel(_) => vk::DescriptorType::UNIFORM_TEXEL_BUFFER,
     }
 }

@@ -10,7 +10,7 @@ use ash::vk;
 
 use crate::context::{Context, DeviceShared};
 use crate::error::{invalid, Error, Result, VkContext};
-use crate::kernels::{KernelId, Slot, SpecId};
+use crate::kernels::{DescriptorKind, KernelId, Slot, SpecId, TexelFormat};
 use crate::memory::{Buffer, BufferView};
 use crate::pipeline::{descriptor_type, Pipeline};
 use crate::profile::DispatchTiming;
@@ -186,7 +186,26 @@ impl Recorder {
                     dev.min_storage_buffer_offset_alignment
                 ));
             }
-            if view.size > u64::from(dev.max_storage_buffer_range) {
+            let kind = info.bindings.iter().find(|b| b.binding == slot.0).map(|b| b.kind);
+            if let Some(DescriptorKind::Texel(format)) = kind {
+                if view.offset % dev.min_texel_buffer_offset_alignment != 0 {
+                    return Err(invalid!(
+                        "{what}: texel binding {} offset {} is not a multiple of {}",
+                        slot.0,
+                        view.offset,
+                        dev.min_texel_buffer_offset_alignment
+                    ));
+                }
+                let texels = texel_range(view, format) / format.size();
+                if texels > u64::from(dev.max_texel_buffer_elements) || view.offset + format.size() > view.buffer.size() {
+                    return Err(invalid!(
+                        "{what}: binding {} (`{}`) needs {texels} texels, the device allows {}",
+                        slot.0,
+                        view.buffer.label(),
+                        dev.max_texel_buffer_elements
+                    ));
+                }
+            } else if view.size > u64::from(dev.max_storage_buffer_range) {
                 return Err(invalid!("{what}: binding {} range {} exceeds the device limit", slot.0, view.size));
             }
         }
@@ -248,6 +267,7 @@ impl Recorder {
             pool: vk::CommandPool::null(),
             cmd: vk::CommandBuffer::null(),
             desc_pool: vk::DescriptorPool::null(),
+            buffer_views: Vec::new(),
             query_pool: vk::QueryPool::null(),
             fence: vk::Fence::null(),
             dispatches: Vec::new(),
@@ -281,6 +301,8 @@ pub struct CommandGraph {
     pool: vk::CommandPool,
     cmd: vk::CommandBuffer,
     desc_pool: vk::DescriptorPool,
+    /// Views of the texel-buffer bindings, destroyed with the graph.
+    buffer_views: Vec<vk::BufferView>,
     query_pool: vk::QueryPool,
     fence: vk::Fence,
     pub(crate) dispatches: Vec<DispatchRecord>,
@@ -323,33 +345,24 @@ impl CommandGraph {
                 .call("vkAllocateCommandBuffers")?[0];
             self.fence = device.create_fence(&vk::FenceCreateInfo::default(), None).call("vkCreateFence")?;
 
-            let (mut storage, mut uniform) = (0u32, 0u32);
+            let mut counts: Vec<(vk::DescriptorType, u32)> = Vec::new();
             for c in &commands {
                 if let Command::Dispatch { d, .. } = c {
                     for b in d.kernel.info().bindings {
-                        if b.uniform {
-                            uniform += 1
-                        } else {
-                            storage += 1
+                        let ty = descriptor_type(b.kind);
+                        match counts.iter_mut().find(|(t, _)| *t == ty) {
+                            Some((_, n)) => *n += 1,
+                            None => counts.push((ty, 1)),
                         }
                     }
                 }
             }
             let mut sets = Vec::new();
             if n_dispatch > 0 {
-                let mut sizes = Vec::new();
-                if storage > 0 {
-                    sizes.push(vk::DescriptorPoolSize {
-                        ty: vk::DescriptorType::STORAGE_BUFFER,
-                        descriptor_count: storage,
-                    });
-                }
-                if uniform > 0 {
-                    sizes.push(vk::DescriptorPoolSize {
-                        ty: vk::DescriptorType::UNIFORM_BUFFER,
-                        descriptor_count: uniform,
-                    });
-                }
+                let sizes: Vec<vk::DescriptorPoolSize> = counts
+                    .iter()
+                    .map(|&(ty, descriptor_count)| vk::DescriptorPoolSize { ty, descriptor_count })
+                    .collect();
                 self.desc_pool = device
                     .create_descriptor_pool(
                         &vk::DescriptorPoolCreateInfo::default().max_sets(n_dispatch).pool_sizes(&sizes),
@@ -368,25 +381,34 @@ impl CommandGraph {
                         &vk::DescriptorSetAllocateInfo::default().descriptor_pool(self.desc_pool).set_layouts(&layouts),
                     )
                     .call("vkAllocateDescriptorSets")?;
+                // (set, binding, kind, buffer info, texel view); the infos must outlive `writes`.
                 let mut infos = Vec::new();
                 let mut dispatch_index = 0;
                 for c in &commands {
                     if let Command::Dispatch { d, .. } = c {
                         for (slot, view) in &d.bindings {
+                            let kind = d.kernel.info().bindings.iter().find(|b| b.binding == slot.0).map(|b| b.kind);
+                            let kind = kind.unwrap_or(DescriptorKind::Storage);
+                            let texel = match kind {
+                                DescriptorKind::Texel(format) => {
+                                    let range = texel_range(view, format);
+                                    let info = vk::BufferViewCreateInfo::default()
+                                        .buffer(view.raw())
+                                        .format(vk_format(format))
+                                        .offset(view.offset)
+                                        .range(range);
+                                    let v = device.create_buffer_view(&info, None).call("vkCreateBufferView")?;
+                                    self.buffer_views.push(v);
+                                    [v]
+                                }
+                                _ => [vk::BufferView::null()],
+                            };
                             infos.push((
                                 dispatch_index,
                                 slot.0,
-                                d.kernel
-                                    .info()
-                                    .bindings
-                                    .iter()
-                                    .find(|b| b.binding == slot.0)
-                                    .is_some_and(|b| b.uniform),
-                                [vk::DescriptorBufferInfo {
-                                    buffer: view.raw(),
-                                    offset: view.offset,
-                                    range: view.size,
-                                }],
+                                kind,
+                                [vk::DescriptorBufferInfo { buffer: view.raw(), offset: view.offset, range: view.size }],
+                                texel,
                             ));
                         }
                         dispatch_index += 1;
@@ -394,12 +416,15 @@ impl CommandGraph {
                 }
                 let writes: Vec<vk::WriteDescriptorSet> = infos
                     .iter()
-                    .map(|(i, binding, uniform, info)| {
-                        vk::WriteDescriptorSet::default()
+                    .map(|(i, binding, kind, info, texel)| {
+                        let w = vk::WriteDescriptorSet::default()
                             .dst_set(sets[*i])
                             .dst_binding(*binding)
-                            .descriptor_type(descriptor_type(*uniform))
-                            .buffer_info(info)
+                            .descriptor_type(descriptor_type(*kind));
+                        match kind {
+                            DescriptorKind::Texel(_) => w.texel_buffer_view(texel),
+                            _ => w.buffer_info(info),
+                        }
                     })
                     .collect();
                 device.update_descriptor_sets(&writes, &[]);
@@ -635,6 +660,9 @@ impl Drop for CommandGraph {
             if self.desc_pool != vk::DescriptorPool::null() {
                 device.destroy_descriptor_pool(self.desc_pool, None);
             }
+            for v in self.buffer_views.drain(..) {
+                device.destroy_buffer_view(v, None);
+            }
             if self.fence != vk::Fence::null() {
                 device.destroy_fence(self.fence, None);
             }
@@ -642,5 +670,23 @@ impl Drop for CommandGraph {
                 device.destroy_command_pool(self.pool, None);
             }
         }
+    }
+}
+
+/// Bytes of a texel view over `view`: whole texels; a view smaller than one texel (a dummy
+/// binding of an unused input) still gets one texel, which `Context::buffer` always allocates.
+fn texel_range(view: &BufferView, format: TexelFormat) -> u64 {
+    let t = format.size();
+    (view.size / t * t).max(t)
+}
+
+fn vk_format(format: TexelFormat) -> vk::Format {
+    match format {
+        TexelFormat::R32F => vk::Format::R32_SFLOAT,
+        TexelFormat::R32I => vk::Format::R32_SINT,
+        TexelFormat::R32U => vk::Format::R32_UINT,
+        TexelFormat::Rgba32F => vk::Format::R32G32B32A32_SFLOAT,
+        TexelFormat::Rgba32I => vk::Format::R32G32B32A32_SINT,
+        TexelFormat::Rgba32U => vk::Format::R32G32B32A32_UINT,
     }
 }

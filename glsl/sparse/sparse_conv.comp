@@ -39,20 +39,31 @@ layout(constant_id = 13) const bool VEC4_X = false;  // CIN1 and CIN - CIN1 mult
 layout(constant_id = 14) const bool VEC4_W = false;  // COUT and TM multiples of 4, ocnn layout
 layout(local_size_x_id = 0) in;
 
-layout(set = 0, binding = 0) readonly buffer X { float data[]; } x;
-layout(set = 0, binding = 1) readonly buffer X4 { vec4 data[]; } x4;
-layout(set = 0, binding = 2) readonly buffer X2 { float data[]; } x2;
-layout(set = 0, binding = 3) readonly buffer X24 { vec4 data[]; } x24;
-layout(set = 0, binding = 4) readonly buffer Wt { float data[]; } weight;
-layout(set = 0, binding = 5) readonly buffer Wt4 { vec4 data[]; } weight4;
+// Inputs are read through uniform texel buffers (texelFetch): CPU drivers turn those into
+// vector gathers, where storage-buffer loads of per-lane addresses become per-lane loops.
+// `*4` bindings view the same buffer as 4-channel texels.
+layout(set = 0, binding = 0) uniform samplerBuffer x1;
+layout(set = 0, binding = 1) uniform samplerBuffer x4;
+layout(set = 0, binding = 2) uniform samplerBuffer skip1;
+layout(set = 0, binding = 3) uniform samplerBuffer skip4;
+layout(set = 0, binding = 4) uniform samplerBuffer w1;
+layout(set = 0, binding = 5) uniform samplerBuffer w4;
 layout(set = 0, binding = 6) readonly buffer Bias { float data[]; } bias;
 layout(set = 0, binding = 7) readonly buffer Residual { float data[]; } residual;
 layout(set = 0, binding = 8) readonly buffer SampleAdd { float data[]; } sample_add;
 layout(set = 0, binding = 9) readonly buffer Coords { uvec4 data[]; } coords;  // row -> (b, x, y, z)
-layout(set = 0, binding = 10) readonly buffer Map { int data[]; } map;
+layout(set = 0, binding = 10) uniform isamplerBuffer map;
 layout(set = 0, binding = 11) writeonly buffer Dst { float data[]; } dst;
 
 const uint VW = TM / 4;  // vec4 weight loads per lane and channel
+
+// Input channel kk of the slice (from lane kk's weights) into every accumulator. Full slices
+// unroll it, so xv is indexed by constants and stays in registers.
+#define FMA_STEP(kk) { \
+    [[unroll]] for (uint i = 0; i < TM; ++i) { \
+        const float av = subgroupShuffle(areg[i], (kk)); \
+        [[unroll]] for (uint j = 0; j < TJ; ++j) acc[i][j] = fma(av, xv[j][(kk)], acc[i][j]); \
+    } }
 
 // Adds NCH channels of one input (float buffer BUF, vec4 alias BUF4) at the current tap;
 // its channel c is weight input channel WOFF + c.
@@ -64,14 +75,14 @@ const uint VW = TM / 4;  // vec4 weight loads per lane and channel
         if (VEC4_W) { \
             const uint wbase = ((tap * CIN + wci) * COUT + co0) / 4u; \
             [[unroll]] for (uint q = 0; q < VW; ++q) { \
-                const vec4 w4 = weight4.data[wbase + min(q, (COUT - co0) / 4u - 1u)]; \
+                const vec4 wv = texelFetch(w4, int(wbase + min(q, (COUT - co0) / 4u - 1u))); \
                 const bool live = wc < (NCH) && co0 + 4u * q < COUT; \
-                [[unroll]] for (uint e = 0; e < 4; ++e) areg[4u * q + e] = live ? w4[e] : 0.0; \
+                [[unroll]] for (uint e = 0; e < 4; ++e) areg[4u * q + e] = live ? wv[e] : 0.0; \
             } \
         } else { \
             [[unroll]] for (uint i = 0; i < TM; ++i) { \
                 const uint co = min(co0 + i, COUT - 1u); \
-                const float w = TORCH_WEIGHT ? weight.data[co * CIN + wci] : weight.data[(tap * CIN + wci) * COUT + co]; \
+                const float w = texelFetch(w1, int(TORCH_WEIGHT ? co * CIN + wci : (tap * CIN + wci) * COUT + co)).x; \
                 areg[i] = wc < (NCH) && co0 + i < COUT ? w : 0.0; \
             } \
         } \
@@ -81,23 +92,21 @@ const uint VW = TM / 4;  // vec4 weight loads per lane and channel
             if (VEC4_X) { \
                 [[unroll]] for (uint q = 0; q < SG / 4u; ++q) { \
                     const bool live = ok[j] && c0 + 4u * q < (NCH); \
-                    const vec4 v = BUF4.data[(base + (live ? 4u * q : 0u)) / 4u]; \
+                    const vec4 v = texelFetch(BUF4, int((base + (live ? 4u * q : 0u)) / 4u)); \
                     [[unroll]] for (uint e = 0; e < 4; ++e) xv[j][4u * q + e] = live ? v[e] : 0.0; \
                 } \
             } else { \
                 [[unroll]] for (uint kk = 0; kk < SG; ++kk) { \
                     const bool live = ok[j] && c0 + kk < (NCH); \
-                    const float v = BUF.data[live ? base + kk : 0u]; \
+                    const float v = texelFetch(BUF, int(live ? base + kk : 0u)).x; \
                     xv[j][kk] = live ? v : 0.0; \
                 } \
             } \
         } \
-        const uint kmax = min(SG, (NCH) - c0); \
-        for (uint kk = 0; kk < kmax; ++kk) { \
-            [[unroll]] for (uint i = 0; i < TM; ++i) { \
-                const float av = subgroupShuffle(areg[i], kk); \
-                [[unroll]] for (uint j = 0; j < TJ; ++j) acc[i][j] = fma(av, xv[j][kk], acc[i][j]); \
-            } \
+        if (c0 + SG <= (NCH)) { \
+            [[unroll]] for (uint kk = 0; kk < SG; ++kk) FMA_STEP(kk) \
+        } else { \
+            for (uint kk = 0; kk < (NCH) - c0; ++kk) FMA_STEP(kk) \
         } \
     }
 
@@ -118,7 +127,7 @@ void main() {
         bool ok[TJ];
         bool any_ok = false;
         [[unroll]] for (uint j = 0; j < TJ; ++j) {
-            const int nb = TAPS == 1u ? int(row[j]) : map.data[row[j] * TAPS + tap];
+            const int nb = TAPS == 1u ? int(row[j]) : texelFetch(map, int(row[j] * TAPS + tap)).x;
             ok[j] = nb >= 0;
             src[j] = ok[j] ? uint(nb) : 0u;
             any_ok = any_ok || ok[j];
@@ -126,9 +135,9 @@ void main() {
         if (!subgroupAny(any_ok)) {
             continue;
         }
-        ACCUMULATE(x, x4, CIN1, 0u)
+        ACCUMULATE(x1, x4, CIN1, 0u)
         if (CIN > CIN1) {
-            ACCUMULATE(x2, x24, CIN - CIN1, CIN1)
+            ACCUMULATE(skip1, skip4, CIN - CIN1, CIN1)
         }
     }
     [[unroll]] for (uint j = 0; j < TJ; ++j) {

@@ -9,6 +9,8 @@
 //   c + (dx, dy, dz) exists at depth d (table A), the row of its parent at depth d - 1
 //   (table B), else -1;
 // - MODE 3, parent index (one tap): row of c >> 1 at depth d - 1 (table B).
+// The number of valid entries is added to valid[VALID_INDEX] (one atomic per workgroup): the
+// FLOPs a convolution over the map really needs, for reports.
 #extension GL_GOOGLE_include_directive : require
 #include "common.glsl"
 #include "sparse_hash.glsl"
@@ -21,6 +23,7 @@ layout(constant_id = 4) const uint DEPTH_A = 1;
 layout(constant_id = 5) const uint BITS_A = 1;
 layout(constant_id = 6) const uint DEPTH_B = 1;
 layout(constant_id = 7) const uint BITS_B = 1;
+layout(constant_id = 8) const uint VALID_INDEX = 0;
 layout(local_size_x_id = 0) in;
 
 layout(set = 0, binding = 0) readonly buffer Coords { uvec4 data[]; } coords;
@@ -30,10 +33,18 @@ layout(set = 0, binding = 3) readonly buffer RowsA { uint data[]; } rows_a;
 layout(set = 0, binding = 4) readonly buffer KeysB { uint data[]; } keys_b;
 layout(set = 0, binding = 5) readonly buffer RowsB { uint data[]; } rows_b;
 layout(set = 0, binding = 6) writeonly buffer Map { int data[]; } map;
+layout(set = 0, binding = 7) buffer Valid { uint data[]; } valid;
+
+shared uint group_valid;
 
 const uint TAPS = MODE == 3u ? 1u : 27u;
 
 void main() {
+    if (gl_LocalInvocationID.x == 0u) {
+        group_valid = 0u;
+    }
+    barrier();
+    uint found = 0u;
     const uint n = min(counts.data[COUNT_INDEX], CAPACITY);
     GRID_STRIDE_LOOP(i, n * TAPS, WG) {
         const uint node = i / TAPS, k = i % TAPS;
@@ -56,5 +67,11 @@ void main() {
             }
         }
         map.data[i] = result;
+        found += result != NO_NODE ? 1u : 0u;
+    }
+    atomicAdd(group_valid, found);
+    barrier();
+    if (gl_LocalInvocationID.x == 0u) {
+        atomicAdd(valid.data[VALID_INDEX], group_valid);
     }
 }

@@ -185,7 +185,7 @@ impl Builder<'_> {
             bias: Some(self.w.get(&format!("{name}.bias"))?),
             sample_add: extra.temb.map(|values| SampleAdd { values, coords: &level.coords }),
             residual: extra.residual,
-            valid_taps: None,
+            valid_taps: Some(level.valid_taps[kind as usize]),
         };
         sparse_conv(&mut self.rec, &conv, x, weight, &out)?;
         Ok(out)

@@ -25,7 +25,10 @@ fn check_against_reference(gpu: &Gpu, cells: &CoarseCells, levels: usize) {
         // Compare each map as coordinates, row by row in the reference order.
         let check = |kind: MapKind, other: usize| {
             let gm = map_as_coords(&read_map(level.map(kind).unwrap()), TAPS, &got[other]);
-            let wm = map_as_coords(&reference::kernel_map(kind, w, &want[other]), TAPS, &want[other].nodes);
+            let ref_map = reference::kernel_map(kind, w, &want[other]);
+            let valid = ref_map.iter().filter(|&&v| v >= 0).count() as u64;
+            assert_eq!(s.valid_taps(w.depth, kind).unwrap(), valid, "{what}: valid {kind:?} taps");
+            let wm = map_as_coords(&ref_map, TAPS, &want[other].nodes);
             let index = lasvk_tests::sparse::row_index(g);
             for (ri, node) in w.nodes.iter().enumerate() {
                 let gr = index[node];

@@ -46,6 +46,9 @@ pub fn sparse_group_norm(
     let kernel = if p.silu { KernelId::SparseGroupNormSilu } else { KernelId::SparseGroupNormPlain };
     let x2 = input.x2.unwrap_or(input.x);
     let elems = (n * c) as u64;
+    let cg = c / p.groups;
+    let vec4 = c1 % 4 == 0 && c2 % 4 == 0 && (cg % 4 == 0 || 4 % cg == 0) && cg <= 16;
+    let block = if vec4 { cg.max(4) } else { cg };
     use slots::sparse_group_norm as s;
     rec.dispatch(
         Dispatch::new(kernel)
@@ -54,13 +57,17 @@ pub fn sparse_group_norm(
             .spec(s::C1, spec_u32(c1, "channels")?)
             .spec(s::G, spec_u32(p.groups, "groups")?)
             .spec(s::EPS, p.eps.to_bits())
+            .spec(s::VEC4, u32::from(vec4))
             .bind(s::X, &input.x.view)
+            .bind(s::X4, &input.x.view)
             .bind(s::X2, &x2.view)
+            .bind(s::X24, &x2.view)
             .bind(s::GAMMA, &gamma.view)
             .bind(s::BETA, &beta.view)
             .bind(s::SAMPLE_COUNT, &sample_counts.view)
             .bind(s::DST, &out.view)
-            .groups(spec_u32(batch * p.groups, "batch x groups")?, 1, 1)
+            .bind(s::DST4, &out.view)
+            .groups(spec_u32(batch * c / block, "batch x channel blocks")?, 1, 1)
             .label(format!(
                 "sparse_group_norm{} n={n} c={c}{} g={}",
                 if p.silu { "+silu" } else { "" },

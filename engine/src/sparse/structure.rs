@@ -62,6 +62,8 @@ pub struct SparseLevel {
     pub up: Option<Tensor>,
     /// (count) row of each node's parent (not on the coarsest level).
     pub parent: Option<Tensor>,
+    /// Valid (node, tap) pairs of the Same, Down and Up maps (0 where the map is absent).
+    pub valid_taps: [u64; 3],
 }
 
 impl SparseLevel {
@@ -128,6 +130,8 @@ impl SparseStructure {
         }
         let mut rec = ctx.recorder("sparse structure build");
         let counts = ctx.tensor(&[levels], DType::U32, "sparse level counts")?;
+        let valid = ctx.tensor(&[levels * 4], DType::U32, "sparse valid taps")?;
+        rec.fill(&valid.view, 0)?;
         let mut builds = Vec::with_capacity(levels);
         for l in 0..levels {
             let b = Self::record_level(ctx, &mut rec, cells, m, r0, batch, l, &counts)?;
@@ -140,21 +144,20 @@ impl SparseStructure {
             let finer = l.checked_sub(1).map(|f| &builds[f]);
             let coarser = builds.get(l + 1);
             let cap = me.candidates;
-            let same = Self::record_map(ctx, &mut rec, 0, me, me, me, &counts, l, cap, "neighbors")?;
-            let down =
-                finer.map(|f| Self::record_map(ctx, &mut rec, 1, me, f, f, &counts, l, cap, "down")).transpose()?;
-            let up =
-                coarser.map(|c| Self::record_map(ctx, &mut rec, 2, me, me, c, &counts, l, cap, "up")).transpose()?;
-            let parent = coarser
-                .map(|c| Self::record_map(ctx, &mut rec, 3, me, me, c, &counts, l, cap, "parent"))
-                .transpose()?;
+            let t = [&counts, &valid];
+            let same = Self::record_map(ctx, &mut rec, 0, [me, me, me], t, l, cap, "neighbors")?;
+            let down = finer.map(|f| Self::record_map(ctx, &mut rec, 1, [me, f, f], t, l, cap, "down")).transpose()?;
+            let up = coarser.map(|c| Self::record_map(ctx, &mut rec, 2, [me, me, c], t, l, cap, "up")).transpose()?;
+            let parent =
+                coarser.map(|c| Self::record_map(ctx, &mut rec, 3, [me, me, c], t, l, cap, "parent")).transpose()?;
             maps.push((same, down, up, parent));
         }
         rec.finish()?.run()?;
 
         let counts = ctx.read_u32(&counts)?;
+        let valid = ctx.read_u32(&valid)?;
         let mut out = Vec::with_capacity(levels);
-        for ((b, (same, down, up, parent)), &n) in builds.into_iter().zip(maps).zip(&counts) {
+        for (l, ((b, (same, down, up, parent)), &n)) in builds.into_iter().zip(maps).zip(&counts).enumerate() {
             let n = n as usize;
             if n == 0 || n > b.candidates {
                 return Err(invalid!("sparse build: depth {} produced {n} nodes (capacity {})", b.depth, b.candidates));
@@ -173,6 +176,7 @@ impl SparseStructure {
                 down: down.map(|t| t.rows(0, n)).transpose()?,
                 up: up.map(|t| t.rows(0, n)).transpose()?,
                 parent: parent.map(|t| t.rows(0, n)).transpose()?,
+                valid_taps: [0, 1, 2].map(|m| u64::from(valid[4 * l + m])),
             });
         }
         Ok(SparseStructure { batch, r0, levels: out })
@@ -300,16 +304,15 @@ impl SparseStructure {
         Ok(b)
     }
 
-    /// Records one map of level `l` (`me`); `a` and `b` are the tables the mode reads.
+    /// Records one map of level `l`: `[me, a, b]` are the target level and the two tables the
+    /// mode reads, `[counts, valid]` the level counts and the valid-tap counters.
     #[allow(clippy::too_many_arguments)]
     fn record_map(
         ctx: &Context,
         rec: &mut Recorder,
         mode: u32,
-        me: &Build,
-        a: &Build,
-        b: &Build,
-        counts: &Tensor,
+        [me, a, b]: [&Build; 3],
+        [counts, valid]: [&Tensor; 2],
         l: usize,
         cap: usize,
         what: &str,
@@ -328,6 +331,7 @@ impl SparseStructure {
                 .spec(s::BITS_A, a.hash_bits)
                 .spec(s::DEPTH_B, b.depth)
                 .spec(s::BITS_B, b.hash_bits)
+                .spec(s::VALID_INDEX, (4 * l) as u32 + mode)
                 .bind(s::COORDS, &me.coords.view)
                 .bind(s::COUNTS, &counts.view)
                 .bind(s::KEYS_A, &a.keys.view)
@@ -335,6 +339,7 @@ impl SparseStructure {
                 .bind(s::KEYS_B, &b.keys.view)
                 .bind(s::ROWS_B, &b.rows.view)
                 .bind(s::MAP, &map.view)
+                .bind(s::VALID, &valid.view)
                 .groups(grid_stride_groups(cap * taps, WG), 1, 1)
                 .label(format!("sparse d{} {what} map", me.depth)),
         )?;
@@ -354,14 +359,16 @@ impl SparseStructure {
         })
     }
 
+    /// Valid (node, tap) pairs of the map `kind` into `depth` (FLOP reports count only those).
+    pub fn valid_taps(&self, depth: u32, kind: MapKind) -> Result<u64> {
+        let level = self.level(depth)?;
+        level.map(kind)?;
+        Ok(level.valid_taps[kind as usize])
+    }
+
     /// Node counts per level, leaves first.
     pub fn counts(&self) -> Vec<usize> {
         self.levels.iter().map(|l| l.count).collect()
     }
 
-    /// Valid (node, tap) pairs of a map, read back from the GPU (for FLOP reports).
-    pub fn valid_taps(&self, ctx: &Context, depth: u32, kind: MapKind) -> Result<u64> {
-        let map = self.level(depth)?.map(kind)?;
-        Ok(ctx.read_u32(map)?.iter().filter(|&&v| v != EMPTY).count() as u64)
-    }
 }

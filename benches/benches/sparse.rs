@@ -1,0 +1,248 @@
+//! The sparse SDF stage at the official configuration (Rb = 64, base 32, leaves at 128^3) on
+//! the sphere shell of ocnn-semantics.md section 8 (13,816 cells, 110,528 leaves, 39.8 GFLOP
+//! of valid taps): structure build time, one full U-Net forward (GPU time, valid-tap GFLOP/s,
+//! % of the measured FMA peak, a per-kernel-family table), and ocnn's forward of the same
+//! U-Net on the same input and CPU (`tools/bench/ocnn_sdf_unet.py`, torch threads = cores),
+//! with the ratio. `--sweep` also times each main conv shape under several tilings;
+//! `--no-reference` skips ocnn; `--only-sweep [--filter S]` times only the sweep rows whose
+//! name contains S.
+
+use std::collections::BTreeMap;
+use std::process::Command;
+use std::time::Instant;
+
+use lasvk_engine::ops::sparse_conv::{sparse_conv_tiled, SparseConv, SparseInput, SparseTiling};
+use lasvk_engine::sparse::{CoarseCells, MapKind, SparseStructure, TAPS};
+use lasvk_engine::{Context, DType, Result, Tensor};
+use lasvk_graph::sdf_unet::{SdfUnetConfig, SdfUnetForward, SdfUnetWeights, LEVELS};
+
+/// The spec's shell: 64^3 voxel centres c in [-1, 1] with | |c| - 0.6 | < 1.5 / 32.
+fn shell_cells() -> CoarseCells {
+    let r0 = 64u32;
+    let mut cells = Vec::new();
+    for x in 0..r0 {
+        for y in 0..r0 {
+            for z in 0..r0 {
+                let c = [x, y, z].map(|i| (2 * i + 1) as f64 / f64::from(r0) - 1.0);
+                let r = (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt();
+                if (r - 0.6).abs() < 1.5 / 32.0 {
+                    cells.push([0, x, y, z]);
+                }
+            }
+        }
+    }
+    if std::env::var("MORTON").is_ok() {
+        cells.sort_by_key(|c| lasvk_engine::reference::sparse::morton([c[1], c[2], c[3]], 6));
+    }
+    CoarseCells::new(64, 1, cells).expect("valid cells")
+}
+
+fn main() {
+    if let Err(e) = run() {
+        eprintln!("error: {e}");
+        std::process::exit(1);
+    }
+}
+
+fn run() -> Result<()> {
+    let args: Vec<String> = std::env::args().collect();
+    let sweep = args.iter().any(|a| a == "--sweep");
+    let reference = !args.iter().any(|a| a == "--no-reference");
+    let only_sweep = args.iter().any(|a| a == "--only-sweep");
+    let filter = args.iter().position(|a| a == "--filter").and_then(|i| args.get(i + 1)).cloned();
+    let ctx = lasvk_benches::context();
+    let info = ctx.info().clone();
+    let cpu = info.kind == lasvk_engine::DeviceKind::Cpu;
+    let runs = if cpu { 3 } else { 20 };
+    let peak = lasvk_engine::ops::peak::measure(&ctx)?;
+    println!("device: {} ({}), driver {}", info.name, info.kind.name(), info.driver_info);
+    println!("measured FMA peak {:.1} GFLOP/s, copy {:.1} GB/s", peak.fma_gflops, peak.bandwidth_gbs);
+
+    let cells = shell_cells();
+    assert_eq!(cells.cells.len(), 13_816, "spec shell");
+    let mut build_ms = f64::INFINITY;
+    let mut structure = None;
+    for _ in 0..3 {
+        let t0 = Instant::now();
+        let s = SparseStructure::from_cells(&ctx, &cells, LEVELS)?;
+        build_ms = build_ms.min(t0.elapsed().as_secs_f64() * 1e3);
+        structure = Some(s);
+    }
+    let s = structure.expect("built");
+    println!("\nstructure build (upload + GPU build + count readback, best of 3): {build_ms:.1} ms");
+    println!("nodes per depth: {:?}", s.levels.iter().map(|l| (l.depth, l.count)).collect::<Vec<_>>());
+    assert_eq!(s.counts(), vec![110_528, 13_816, 2_624, 488, 152], "spec section 8 node counts");
+
+    if only_sweep {
+        return sweep_tilings(&ctx, &s, peak.fma_gflops, runs, filter.as_deref());
+    }
+    let cfg = SdfUnetConfig::OFFICIAL;
+    let w = SdfUnetWeights::random(&ctx, cfg, 1)?;
+    let f = SdfUnetForward::record(&ctx, &w, &s)?;
+    let x: Vec<f32> = (0..s.levels[0].count).map(|i| ((i * 7919) % 1000) as f32 / 500.0 - 1.0).collect();
+    ctx.write(&f.input, &x)?;
+    ctx.write(&f.log_snr, &[-3.1])?;
+    let gpu_ms = lasvk_benches::best_gpu_ms(&f.graph, runs)?;
+    let mut wall_ms = f64::INFINITY;
+    for _ in 0..runs {
+        let t0 = Instant::now();
+        f.graph.run()?;
+        wall_ms = wall_ms.min(t0.elapsed().as_secs_f64() * 1e3);
+    }
+    let timings = f.graph.timings()?;
+    let flops: u64 = timings.iter().map(|t| t.flops).sum();
+    let conv_flops: u64 = timings.iter().filter(|t| t.label.starts_with("sparse_conv")).map(|t| t.flops).sum();
+    let gflops = flops as f64 / (gpu_ms * 1e6);
+    println!(
+        "\nSDF U-Net forward (base 32, {} dispatches): {gpu_ms:.1} ms GPU (wall {wall_ms:.1} ms), \
+         {:.2} GFLOP of valid taps ({:.2} in convs), {gflops:.1} GFLOP/s = {:.1}% of the FMA peak",
+        timings.len(),
+        flops as f64 / 1e9,
+        conv_flops as f64 / 1e9,
+        100.0 * gflops / peak.fma_gflops
+    );
+    family_table(&timings);
+
+    let mut rows = vec![];
+    let mut reference_ms = None;
+    if reference {
+        reference_ms = ocnn_forward_ms();
+        if let Some(r) = reference_ms {
+            println!("\nocnn 2.3.3 forward on this CPU: {r:.1} ms; las-vk / ocnn speed-up: {:.2}x", r / wall_ms);
+        }
+    }
+    rows.push(lasvk_benches::SummaryRow {
+        name: "sdf forward shell (Rb=64, b=32)".into(),
+        las_vk_ms: wall_ms,
+        reference_ms,
+        device: info.name.clone(),
+        gflops: Some(flops as f64 / (wall_ms * 1e6)),
+    });
+    rows.push(lasvk_benches::SummaryRow {
+        name: "sdf structure build shell".into(),
+        las_vk_ms: build_ms,
+        reference_ms: None,
+        device: info.name.clone(),
+        gflops: None,
+    });
+    if sweep {
+        sweep_tilings(&ctx, &s, peak.fma_gflops, runs, filter.as_deref())?;
+    }
+    lasvk_benches::write_summary(&rows);
+    drop((f, w, s));
+    drop(ctx);
+    Ok(())
+}
+
+/// Time and FLOPs per kernel family and depth.
+fn family_table(timings: &[lasvk_engine::DispatchTiming]) {
+    let mut fam: BTreeMap<String, (usize, f64, u64)> = BTreeMap::new();
+    for t in timings {
+        let words: Vec<&str> = t.label.split_whitespace().collect();
+        let rows = words.iter().find(|w| w.starts_with("n=")).copied().unwrap_or("");
+        let key = match words.first().copied() {
+            Some("sparse_conv") if words.get(1) == Some(&"1x1") => format!("conv1x1 {rows}"),
+            Some("sparse_conv") => format!("conv3 {rows}"),
+            Some(k) => format!("{k} {rows}"),
+            None => "?".into(),
+        };
+        let e = fam.entry(key).or_default();
+        e.0 += 1;
+        e.1 += t.ns / 1e6;
+        e.2 += t.flops;
+    }
+    let total: f64 = fam.values().map(|v| v.1).sum();
+    println!("\n{:<34} {:>6} {:>10} {:>7} {:>9}", "family (output rows)", "calls", "ms", "%", "GFLOP/s");
+    for (k, (calls, ms, flops)) in &fam {
+        println!("{k:<34} {calls:>6} {ms:>10.2} {:>6.1}% {:>9.2}", 100.0 * ms / total, *flops as f64 / (ms * 1e6));
+    }
+}
+
+/// ocnn's forward of the same U-Net on the same shell, or None (with the reason printed).
+fn ocnn_forward_ms() -> Option<f64> {
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../tools/bench/ocnn_sdf_unet.py");
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    println!("\nrunning the ocnn reference ({threads} torch threads)...");
+    let out = Command::new("python3")
+        .args([script, "--threads", &threads.to_string(), "--repeat", "3", "--json"])
+        .output();
+    let out = match out {
+        Ok(o) if o.status.success() => o,
+        Ok(o) => {
+            let err = String::from_utf8_lossy(&o.stderr);
+            println!("ocnn reference skipped: {}", err.lines().last().unwrap_or("failed"));
+            println!("(pip install torch numpy ocnn==2.3.3 to compare)");
+            return None;
+        }
+        Err(e) => {
+            println!("ocnn reference skipped: python3: {e}");
+            return None;
+        }
+    };
+    let text = String::from_utf8_lossy(&out.stdout);
+    for line in text.lines() {
+        if !line.starts_with('{') {
+            println!("  {line}");
+        }
+    }
+    let json = text.lines().rev().find(|l| l.starts_with('{'))?;
+    let v = json.split("\"ms_best\":").nth(1)?.split([',', '}']).next()?.trim().parse().ok();
+    if v.is_none() {
+        println!("ocnn reference: cannot parse {json}");
+    }
+    v
+}
+
+/// Each main conv shape of the U-Net under several tilings.
+fn sweep_tilings(ctx: &Context, s: &SparseStructure, peak: f64, runs: usize, filter: Option<&str>) -> Result<()> {
+    let sg = ctx.info().subgroup_size;
+    let fill = |t: &Tensor| -> Result<()> {
+        let mut r = ctx.recorder("init");
+        r.fill(&t.view, 0x3c23_d70a)?;
+        r.finish()?.run()
+    };
+    println!("\n{:<30} {:>14} {:>9} {:>9} {:>6}", "conv (depth, map, C_in->C_out)", "tiling", "ms", "GFLOP/s", "%FMA");
+    for (depth, kind, cin, cout) in [
+        (7, MapKind::Same, 32, 32),
+        (6, MapKind::Down, 32, 32),
+        (6, MapKind::Same, 64, 64),
+        (5, MapKind::Same, 128, 128),
+        (4, MapKind::Same, 256, 256),
+        (3, MapKind::Same, 512, 256),
+        (7, MapKind::Same, 32, 1),
+    ] {
+        let level = s.level(depth)?;
+        let src = match kind {
+            MapKind::Same => level,
+            MapKind::Down => s.level(depth + 1)?,
+            MapKind::Up => s.level(depth - 1)?,
+        };
+        let x = ctx.tensor(&[src.count, cin], DType::F32, "x")?;
+        let wt = ctx.tensor(&[TAPS, cin, cout], DType::F32, "w")?;
+        let out = ctx.tensor(&[level.count, cout], DType::F32, "out")?;
+        fill(&x)?;
+        fill(&wt)?;
+        let conv = SparseConv { map: Some(level.map(kind)?), valid_taps: Some(level.valid_taps[kind as usize]), ..Default::default() };
+        for (wgs, tm, tj) in [(8, 16, 2), (8, 16, 4), (8, 16, 8), (8, 32, 2), (8, 32, 4), (8, 32, 8), (8, 64, 2), (8, 64, 4), (4, 32, 4)] {
+            let tm = tm.min((cout as u32).next_power_of_two());
+            let tiling = SparseTiling { wg: wgs * sg, tm, tj };
+            let name = format!("d{depth} {kind:?} {cin}->{cout} wg{} tm{tm} tj{tj}", wgs * sg);
+            if filter.is_some_and(|f| !name.contains(f)) {
+                continue;
+            }
+            let mut rec = ctx.recorder("sweep");
+            sparse_conv_tiled(&mut rec, &conv, SparseInput::plain(&x), &wt, &out, tiling)?;
+            let g = rec.finish()?;
+            let ms = lasvk_benches::best_gpu_ms(&g, runs)?;
+            let flops: u64 = g.timings()?.iter().map(|t| t.flops).sum();
+            let gf = flops as f64 / (ms * 1e6);
+            println!(
+                "{:<30} {:>14} {ms:>9.2} {gf:>9.2} {:>5.1}%",
+                format!("d{depth} {kind:?} {cin}->{cout}"),
+                format!("wg{} tm{tm} tj{tj}", wgs * sg),
+                100.0 * gf / peak
+            );
+        }
+    }
+    Ok(())
+}
