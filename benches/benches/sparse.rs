@@ -4,7 +4,7 @@
 //! % of the measured FMA peak, a per-kernel-family table), and ocnn's forward of the same
 //! U-Net on the same input and CPU (`tools/bench/ocnn_sdf_unet.py`, torch threads = cores),
 //! with the ratio. `--sweep` also times each main conv shape under several tilings;
-//! `--no-reference` skips ocnn; `--only-sweep [--filter S]` times only the sweep rows whose
+//! `--no-reference` skips ocnn; `--layers` lists every dispatch; `--only-sweep [--filter S]` times only the sweep rows whose
 //! name contains S.
 
 use std::collections::BTreeMap;
@@ -102,6 +102,12 @@ fn run() -> Result<()> {
         100.0 * gflops / peak.fma_gflops
     );
     family_table(&timings);
+    if args.iter().any(|a| a == "--layers") {
+        println!("\n{:<60} {:>9} {:>9}", "dispatch", "ms", "GFLOP/s");
+        for t in &timings {
+            println!("{:<60} {:>9.2} {:>9.2}", t.label, t.ns / 1e6, t.flops as f64 / t.ns);
+        }
+    }
 
     let mut rows = vec![];
     let mut reference_ms = None;
@@ -223,7 +229,7 @@ fn sweep_tilings(ctx: &Context, s: &SparseStructure, peak: f64, runs: usize, fil
         fill(&x)?;
         fill(&wt)?;
         let conv = SparseConv { map: Some(level.map(kind)?), valid_taps: Some(level.valid_taps[kind as usize]), ..Default::default() };
-        for (wgs, tm, tj) in [(8, 16, 2), (8, 16, 4), (8, 16, 8), (8, 32, 2), (8, 32, 4), (8, 32, 8), (8, 64, 2), (8, 64, 4), (4, 32, 4)] {
+        for (wgs, tm, tj) in [(8, 16, 1), (8, 16, 2), (8, 16, 4), (8, 32, 1), (8, 32, 2), (8, 32, 4), (8, 64, 1), (8, 64, 2), (4, 32, 4), (4, 8, 4), (4, 8, 2)] {
             let tm = tm.min((cout as u32).next_power_of_two());
             let tiling = SparseTiling { wg: wgs * sg, tm, tj };
             let name = format!("d{depth} {kind:?} {cin}->{cout} wg{} tm{tm} tj{tj}", wgs * sg);

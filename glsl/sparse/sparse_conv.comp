@@ -57,8 +57,9 @@ layout(set = 0, binding = 11) writeonly buffer Dst { float data[]; } dst;
 
 const uint VW = TM / 4;  // vec4 weight loads per lane and channel
 
-// Input channel kk of the slice (from lane kk's weights) into every accumulator. Full slices
-// unroll it, so xv is indexed by constants and stays in registers.
+// Input channel kk of the slice (from lane kk's weights) into every accumulator. Always
+// unrolled (the last slice with a uniform guard), so xv is indexed by constants and stays in
+// registers: a dynamic index would send it to scratch memory.
 #define FMA_STEP(kk) { \
     [[unroll]] for (uint i = 0; i < TM; ++i) { \
         const float av = subgroupShuffle(areg[i], (kk)); \
@@ -97,16 +98,18 @@ const uint VW = TM / 4;  // vec4 weight loads per lane and channel
                 } \
             } else { \
                 [[unroll]] for (uint kk = 0; kk < SG; ++kk) { \
-                    const bool live = ok[j] && c0 + kk < (NCH); \
-                    const float v = texelFetch(BUF, int(live ? base + kk : 0u)).x; \
-                    xv[j][kk] = live ? v : 0.0; \
+                    xv[j][kk] = 0.0; \
+                    if (c0 + kk < (NCH)) { \
+                        const float v = texelFetch(BUF, int(ok[j] ? base + kk : 0u)).x; \
+                        xv[j][kk] = ok[j] ? v : 0.0; \
+                    } \
                 } \
             } \
         } \
         if (c0 + SG <= (NCH)) { \
             [[unroll]] for (uint kk = 0; kk < SG; ++kk) FMA_STEP(kk) \
         } else { \
-            for (uint kk = 0; kk < (NCH) - c0; ++kk) FMA_STEP(kk) \
+            [[unroll]] for (uint kk = 0; kk < SG; ++kk) { if (c0 + kk < (NCH)) FMA_STEP(kk) } \
         } \
     }
 
@@ -115,12 +118,16 @@ void main() {
     const uint sub = gl_LocalInvocationID.x / SG;
     const uint r0 = (gl_WorkGroupID.x * (WG / SG) + sub) * (SG * TJ);
     const uint co0 = gl_WorkGroupID.y * TM;
-    // Whole subgroups stay active (no early return): shuffles need every lane.
+    // Lanes of a subgroup stay active together (no per-lane return): shuffles need them all.
     float acc[TM][TJ];
     uint row[TJ];
     [[unroll]] for (uint j = 0; j < TJ; ++j) {
         row[j] = min(r0 + lane + SG * j, N - 1u);
         [[unroll]] for (uint i = 0; i < TM; ++i) acc[i][j] = 0.0;
+    }
+    // Subgroups past the last row have nothing to do (no barriers follow, so they may leave).
+    if (r0 >= N) {
+        return;
     }
     for (uint tap = 0; tap < TAPS; ++tap) {
         uint src[TJ];

@@ -24,10 +24,11 @@ layout(constant_id = 4) const float EPS = 1e-5;
 layout(constant_id = 5) const bool VEC4 = false;
 layout(local_size_x_id = 0) in;
 
-layout(set = 0, binding = 0) readonly buffer X { float data[]; } x;
-layout(set = 0, binding = 1) readonly buffer X4 { vec4 data[]; } x4;
-layout(set = 0, binding = 2) readonly buffer X2 { float data[]; } x2;
-layout(set = 0, binding = 3) readonly buffer X24 { vec4 data[]; } x24;
+// Inputs through uniform texel buffers (vector gathers on CPU drivers); `*4`: 4-channel view.
+layout(set = 0, binding = 0) uniform samplerBuffer x1;
+layout(set = 0, binding = 1) uniform samplerBuffer x4;
+layout(set = 0, binding = 2) uniform samplerBuffer skip1;
+layout(set = 0, binding = 3) uniform samplerBuffer skip4;
 layout(set = 0, binding = 4) readonly buffer Gamma { float data[]; } gamma;
 layout(set = 0, binding = 5) readonly buffer Beta { float data[]; } beta;
 layout(set = 0, binding = 6) readonly buffer SampleCount { uint data[]; } sample_count;
@@ -72,11 +73,11 @@ vec4 group_total(vec4 s[MAX_NV]) {
 }
 
 vec4 load4(uint r, uint c) {  // c: first channel, a multiple of 4
-    return c < C1 ? x4.data[(r * C1 + c) / 4u] : x24.data[(r * C2 + c - C1) / 4u];
+    return c < C1 ? texelFetch(x4, int((r * C1 + c) / 4u)) : texelFetch(skip4, int((r * C2 + c - C1) / 4u));
 }
 
 float load1(uint r, uint c) {
-    return c < C1 ? x.data[r * C1 + c] : x2.data[r * C2 + c - C1];
+    return c < C1 ? texelFetch(x1, int(r * C1 + c)).x : texelFetch(skip1, int(r * C2 + c - C1)).x;
 }
 
 void main() {

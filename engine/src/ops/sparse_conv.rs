@@ -85,10 +85,12 @@ pub struct SparseTiling {
 impl SparseTiling {
     /// The tiling for `cout` output channels on this device.
     pub fn for_shape(info: &DeviceInfo, cout: usize) -> Self {
-        let tm = (cout.next_power_of_two() as u32).clamp(1, 16);
+        // Measured on lavapipe (benches/sparse --sweep): 32 channels x 4 rows per lane keeps
+        // the most FMAs per gathered load without spilling the accumulators.
+        let tm = (cout.next_power_of_two() as u32).clamp(1, 32);
         match info.kind {
-            DeviceKind::Cpu => SparseTiling { wg: 8 * info.subgroup_size, tm, tj: 2 },
-            _ => SparseTiling { wg: 4 * info.subgroup_size, tm, tj: 1 },
+            DeviceKind::Cpu => SparseTiling { wg: 8 * info.subgroup_size, tm, tj: 4 },
+            _ => SparseTiling { wg: 4 * info.subgroup_size, tm: tm.min(16), tj: 1 },
         }
     }
 }
