@@ -285,9 +285,8 @@ fn reflect(spirv: &[u8], what: &str) -> Reflected {
                     _ => None,
                 })
                 .unwrap();
-            let ro = texel
-                || decorated(var_id, Decoration::NonWritable)
-                || all_members(pointee, Decoration::NonWritable);
+            let ro =
+                texel || decorated(var_id, Decoration::NonWritable) || all_members(pointee, Decoration::NonWritable);
             let wo = decorated(var_id, Decoration::NonReadable) || all_members(pointee, Decoration::NonReadable);
             let access = match (uniform || ro, wo) {
                 (true, false) => "Read",

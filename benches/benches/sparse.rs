@@ -169,9 +169,8 @@ fn ocnn_forward_ms() -> Option<f64> {
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../tools/bench/ocnn_sdf_unet.py");
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
     println!("\nrunning the ocnn reference ({threads} torch threads)...");
-    let out = Command::new("python3")
-        .args([script, "--threads", &threads.to_string(), "--repeat", "3", "--json"])
-        .output();
+    let out =
+        Command::new("python3").args([script, "--threads", &threads.to_string(), "--repeat", "3", "--json"]).output();
     let out = match out {
         Ok(o) if o.status.success() => o,
         Ok(o) => {
@@ -228,8 +227,24 @@ fn sweep_tilings(ctx: &Context, s: &SparseStructure, peak: f64, runs: usize, fil
         let out = ctx.tensor(&[level.count, cout], DType::F32, "out")?;
         fill(&x)?;
         fill(&wt)?;
-        let conv = SparseConv { map: Some(level.map(kind)?), valid_taps: Some(level.valid_taps[kind as usize]), ..Default::default() };
-        for (wgs, tm, tj) in [(8, 16, 1), (8, 16, 2), (8, 16, 4), (8, 32, 1), (8, 32, 2), (8, 32, 4), (8, 64, 1), (8, 64, 2), (4, 32, 4), (4, 8, 4), (4, 8, 2)] {
+        let conv = SparseConv {
+            map: Some(level.map(kind)?),
+            valid_taps: Some(level.valid_taps[kind as usize]),
+            ..Default::default()
+        };
+        for (wgs, tm, tj) in [
+            (8, 16, 1),
+            (8, 16, 2),
+            (8, 16, 4),
+            (8, 32, 1),
+            (8, 32, 2),
+            (8, 32, 4),
+            (8, 64, 1),
+            (8, 64, 2),
+            (4, 32, 4),
+            (4, 8, 4),
+            (4, 8, 2),
+        ] {
             let tm = tm.min((cout as u32).next_power_of_two());
             let tiling = SparseTiling { wg: wgs * sg, tm, tj };
             let name = format!("d{depth} {kind:?} {cin}->{cout} wg{} tm{tm} tj{tj}", wgs * sg);

@@ -197,7 +197,8 @@ impl Recorder {
                     ));
                 }
                 let texels = texel_range(view, format) / format.size();
-                if texels > u64::from(dev.max_texel_buffer_elements) || view.offset + format.size() > view.buffer.size() {
+                if texels > u64::from(dev.max_texel_buffer_elements) || view.offset + format.size() > view.buffer.size()
+                {
                     return Err(invalid!(
                         "{what}: binding {} (`{}`) needs {texels} texels, the device allows {}",
                         slot.0,
@@ -407,7 +408,11 @@ impl CommandGraph {
                                 dispatch_index,
                                 slot.0,
                                 kind,
-                                [vk::DescriptorBufferInfo { buffer: view.raw(), offset: view.offset, range: view.size }],
+                                [vk::DescriptorBufferInfo {
+                                    buffer: view.raw(),
+                                    offset: view.offset,
+                                    range: view.size,
+                                }],
                                 texel,
                             ));
                         }

@@ -37,6 +37,9 @@ layout(constant_id = 11) const uint SG = 8;   // must equal the device's subgrou
 layout(constant_id = 12) const bool TORCH_WEIGHT = false;
 layout(constant_id = 13) const bool VEC4_X = false;  // CIN1 and CIN - CIN1 multiples of 4
 layout(constant_id = 14) const bool VEC4_W = false;  // COUT and TM multiples of 4, ocnn layout
+// One input channel (the input embedding): slices run over taps instead of channels, so a
+// slice of SG taps costs one weight load per lane instead of SG.
+layout(constant_id = 15) const bool FLAT_TAPS = false;
 layout(local_size_x_id = 0) in;
 
 // Inputs are read through uniform texel buffers (texelFetch): CPU drivers turn those into
@@ -57,13 +60,19 @@ layout(set = 0, binding = 11) writeonly buffer Dst { float data[]; } dst;
 
 const uint VW = TM / 4;  // vec4 weight loads per lane and channel
 
-// Input channel kk of the slice (from lane kk's weights) into every accumulator. Always
-// unrolled (the last slice with a uniform guard), so xv is indexed by constants and stays in
-// registers: a dynamic index would send it to scratch memory.
-#define FMA_STEP(kk) { \
+// The slice's channels (lane kk holds the weights of channel kk) into every accumulator, kk < KMAX.
+// Always unrolled, so xv is indexed by constants and stays in registers (a dynamic index would
+// send it to scratch memory). Output channel outermost: each accumulator takes its KMAX FMAs
+// in a row and can stay in a register meanwhile (the per-accumulator order, kk ascending, is
+// the same as any other loop order).
+#define FMA_SLICE(KMAX) { \
     [[unroll]] for (uint i = 0; i < TM; ++i) { \
-        const float av = subgroupShuffle(areg[i], (kk)); \
-        [[unroll]] for (uint j = 0; j < TJ; ++j) acc[i][j] = fma(av, xv[j][(kk)], acc[i][j]); \
+        [[unroll]] for (uint kk = 0; kk < SG; ++kk) { \
+            if (kk < (KMAX)) { \
+                const float av = subgroupShuffle(areg[i], kk); \
+                [[unroll]] for (uint j = 0; j < TJ; ++j) acc[i][j] = fma(av, xv[j][kk], acc[i][j]); \
+            } \
+        } \
     } }
 
 // Adds NCH channels of one input (float buffer BUF, vec4 alias BUF4) at the current tap;
@@ -107,9 +116,9 @@ const uint VW = TM / 4;  // vec4 weight loads per lane and channel
             } \
         } \
         if (c0 + SG <= (NCH)) { \
-            [[unroll]] for (uint kk = 0; kk < SG; ++kk) FMA_STEP(kk) \
+            FMA_SLICE(SG) \
         } else { \
-            [[unroll]] for (uint kk = 0; kk < SG; ++kk) { if (c0 + kk < (NCH)) FMA_STEP(kk) } \
+            FMA_SLICE((NCH) - c0) \
         } \
     }
 
@@ -129,7 +138,31 @@ void main() {
     if (r0 >= N) {
         return;
     }
-    for (uint tap = 0; tap < TAPS; ++tap) {
+    if (FLAT_TAPS) {
+        for (uint t0 = 0; t0 < TAPS; t0 += SG) {
+            // Lane l holds the weights of tap t0 + l (zero past the last tap).
+            const uint wt = min(t0 + lane, TAPS - 1u);
+            float areg[TM];
+            [[unroll]] for (uint i = 0; i < TM; ++i) {
+                const uint co = min(co0 + i, COUT - 1u);
+                const float w = texelFetch(w1, int(wt * COUT + co)).x;
+                areg[i] = t0 + lane < TAPS && co0 + i < COUT ? w : 0.0;
+            }
+            float xv[TJ][SG];
+            [[unroll]] for (uint j = 0; j < TJ; ++j) {
+                [[unroll]] for (uint kk = 0; kk < SG; ++kk) {
+                    xv[j][kk] = 0.0;
+                    if (t0 + kk < TAPS) {
+                        const int nb = texelFetch(map, int(row[j] * TAPS + t0 + kk)).x;
+                        const float v = texelFetch(x1, max(nb, 0)).x;
+                        xv[j][kk] = nb >= 0 ? v : 0.0;
+                    }
+                }
+            }
+            FMA_SLICE(TAPS - t0)
+        }
+    }
+    for (uint tap = 0; tap < (FLAT_TAPS ? 0u : TAPS); ++tap) {
         uint src[TJ];
         bool ok[TJ];
         bool any_ok = false;

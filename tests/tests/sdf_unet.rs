@@ -43,9 +43,9 @@ fn sdf_unet_parameters_match_the_official_keys() {
         .lines()
         .skip(1)
         .filter_map(|l| l.split_once('\t'))
-        .filter_map(|(k, shape)| {
+        .map(|(k, shape)| {
             let name = k.strip_prefix("ema_model.denoise_fn.").unwrap_or(k);
-            Some((name.to_string(), shape.split('x').map(|v| v.trim().parse().unwrap()).collect()))
+            (name.to_string(), shape.split('x').map(|v| v.trim().parse().unwrap()).collect())
         })
         .collect();
     let mut got = SdfUnetConfig::OFFICIAL.parameters();

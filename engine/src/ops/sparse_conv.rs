@@ -181,7 +181,7 @@ pub fn sparse_conv_tiled(
     if wg % sg != 0 || tm == 0 || tj == 0 {
         return Err(invalid!("sparse_conv: bad tiling {tiling:?} for subgroup size {sg}"));
     }
-    let vec4_x = cin1 % 4 == 0 && cin2 % 4 == 0 && sg % 4 == 0;
+    let vec4_x = cin1.is_multiple_of(4) && cin2.is_multiple_of(4) && sg.is_multiple_of(4);
     let vec4_w = taps == TAPS && cout % 4 == 0 && tm % 4 == 0;
     let rows_per_group = (wg * tj) as usize;
     let pairs = conv.valid_taps.unwrap_or((n * taps) as u64);
@@ -208,6 +208,7 @@ pub fn sparse_conv_tiled(
             .spec(s::TORCH_WEIGHT, u32::from(taps == 1))
             .spec(s::VEC4_X, u32::from(vec4_x))
             .spec(s::VEC4_W, u32::from(vec4_w))
+            .spec(s::FLAT_TAPS, u32::from(taps == TAPS && cin == 1))
             .bind(s::X1, &input.x.view)
             .bind(s::X4, &input.x.view)
             .bind(s::SKIP1, &x2.view)

@@ -47,7 +47,7 @@ pub fn sparse_group_norm(
     let x2 = input.x2.unwrap_or(input.x);
     let elems = (n * c) as u64;
     let cg = c / p.groups;
-    let vec4 = c1 % 4 == 0 && c2 % 4 == 0 && (cg % 4 == 0 || 4 % cg == 0) && cg <= 16;
+    let vec4 = c1.is_multiple_of(4) && c2.is_multiple_of(4) && (cg.is_multiple_of(4) || 4 % cg == 0) && cg <= 16;
     let block = if vec4 { cg.max(4) } else { cg };
     use slots::sparse_group_norm as s;
     rec.dispatch(

@@ -370,5 +370,4 @@ impl SparseStructure {
     pub fn counts(&self) -> Vec<usize> {
         self.levels.iter().map(|l| l.count).collect()
     }
-
 }
