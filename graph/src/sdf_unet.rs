@@ -198,7 +198,7 @@ impl Builder<'_> {
         let out = self.tensor(&[n, c1 + c2], name)?;
         let p = GroupNorm::official(c1 + c2, true);
         let (gamma, beta) = (self.w.get(&format!("{name}.weights"))?, self.w.get(&format!("{name}.bias"))?);
-        sparse_group_norm(&mut self.rec, p, x, &level.sample_counts, gamma, beta, &out)?;
+        sparse_group_norm(&mut self.rec, p, x, level, gamma, beta, &out)?;
         Ok(out)
     }
 

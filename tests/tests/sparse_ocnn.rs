@@ -122,7 +122,7 @@ fn sparse_upsample_and_group_norm_match_ocnn() {
             let out = gpu.poisoned(&[level.count, c], "out");
             let mut rec = gpu.ctx().recorder("gn");
             let p = GroupNorm { groups, eps: 1e-5, silu };
-            sparse_group_norm(&mut rec, p, SparseInput::plain(&tx), &level.sample_counts, &tg, &tb, &out).unwrap();
+            sparse_group_norm(&mut rec, p, SparseInput::plain(&tx), level, &tg, &tb, &out).unwrap();
             rec.finish().unwrap().run().unwrap();
             let got = permute_rows(&gpu.read(&out), c, &ours, &case.coords("x_coords"));
             // Per element: the eps inside ocnn's count (1 / (n Cg + 1e-5)) is visible only on

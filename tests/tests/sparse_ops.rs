@@ -148,7 +148,7 @@ fn sparse_group_norm_and_upsample_match_reference() {
             let mut rec = gpu.ctx().recorder("sparse gn");
             let p = GroupNorm { groups, eps: 1e-5, silu };
             let input = SparseInput { x: &tx, x2: tx2.as_ref() };
-            sparse_group_norm(&mut rec, p, input, &level.sample_counts, &tg, &tb, &out).unwrap();
+            sparse_group_norm(&mut rec, p, input, level, &tg, &tb, &out).unwrap();
             rec.finish().unwrap().run().unwrap();
             let xin = reference::concat_rows(&x, c1, &x2, c2);
             let want = reference::group_norm(&xin, c, &level.sample_rows, groups, &gamma, &beta, silu);

@@ -7,16 +7,24 @@ use crate::kernels::{slots, KernelId};
 use crate::memory::{DType, Tensor};
 use crate::ops::group_norm::GroupNorm;
 use crate::ops::sparse_conv::SparseInput;
-use crate::ops::{grid_stride_groups, spec_u32};
+use crate::ops::{div_up, grid_stride_groups, spec_u32};
 use crate::record::{Dispatch, Recorder};
+use crate::sparse::SparseLevel;
+
+/// Rows per chunk of the chunked statistics pass.
+const GN_ROWS: usize = 32;
 
 /// out (rows, C) = GN(concat(x, x2)) * gamma + beta (then SiLU), statistics per sample over that
-/// sample's rows; `sample_counts` (batch) u32 from the structure level the rows belong to.
+/// sample's rows of `level` (the structure level the rows belong to).
+///
+/// Channel counts that are multiples of 4 take three well-parallelised passes (chunk
+/// statistics, a Chan merge per sample and group, a vec4 apply); others one workgroup per
+/// (sample, channel block).
 pub fn sparse_group_norm(
     rec: &mut Recorder,
     p: GroupNorm,
     input: SparseInput<'_>,
-    sample_counts: &Tensor,
+    level: &SparseLevel,
     gamma: &Tensor,
     beta: &Tensor,
     out: &Tensor,
@@ -30,25 +38,100 @@ pub fn sparse_group_norm(
             input.x.label()
         ));
     }
-    if c1 % (c / p.groups) != 0 && c2 > 0 {
-        return Err(invalid!("sparse_group_norm: a group straddles the concat boundary at channel {c1}"));
+    if n != level.count {
+        return Err(invalid!(
+            "sparse_group_norm: `{}` has {n} rows, depth {} has {}",
+            input.x.label(),
+            level.depth,
+            level.count
+        ));
     }
     out.expect_shape(&[n, c])?;
     out.expect_f32_len(n * c)?;
     gamma.expect_shape(&[c])?;
     beta.expect_shape(&[c])?;
-    let [batch] = sample_counts.shape[..] else {
-        return Err(invalid!("sparse_group_norm: `{}` must be (batch)", sample_counts.label()));
-    };
-    if sample_counts.dtype != DType::U32 || batch == 0 {
-        return Err(invalid!("sparse_group_norm: `{}` must be a u32 (batch) tensor", sample_counts.label()));
-    }
-    let kernel = if p.silu { KernelId::SparseGroupNormSilu } else { KernelId::SparseGroupNormPlain };
+    let batch = level.sample_rows.len();
     let x2 = input.x2.unwrap_or(input.x);
     let elems = (n * c) as u64;
     let cg = c / p.groups;
-    let vec4 = c1.is_multiple_of(4) && c2.is_multiple_of(4) && (cg.is_multiple_of(4) || 4 % cg == 0) && cg <= 16;
+    let label = format!(
+        "sparse_group_norm{} n={n} c={c}{} g={}",
+        if p.silu { "+silu" } else { "" },
+        if c2 > 0 { format!(" (+{c2} skip)") } else { String::new() },
+        p.groups
+    );
+    if c1.is_multiple_of(4) && c2.is_multiple_of(4) {
+        let ctx = rec.context().clone();
+        let chunks = n.div_ceil(GN_ROWS);
+        let nq = c / 4;
+        let part_mean = ctx.tensor(&[batch * chunks, c], DType::F32, "gn chunk means")?;
+        let part_m2 = ctx.tensor(&[batch * chunks, c], DType::F32, "gn chunk M2")?;
+        let stats = ctx.tensor(&[batch * p.groups, 4], DType::F32, "gn stats")?;
+        let u = |v: usize, what: &str| spec_u32(v, what);
+        {
+            use slots::sparse_gn_partial as s;
+            rec.dispatch(
+                Dispatch::new(KernelId::SparseGnPartial)
+                    .spec(s::LOCAL_SIZE_X, 64)
+                    .spec(s::C, u(c, "channels")?)
+                    .spec(s::C1, u(c1, "channels")?)
+                    .spec(s::ROWS, GN_ROWS as u32)
+                    .spec(s::CHUNKS, u(chunks, "chunks")?)
+                    .bind(s::X4, &input.x.view)
+                    .bind(s::SKIP4, &x2.view)
+                    .bind(s::SAMPLE_COUNT, &level.sample_counts.view)
+                    .bind(s::PART_MEAN, &part_mean.view)
+                    .bind(s::PART_M2, &part_m2.view)
+                    .groups(u(div_up(chunks * nq, 64), "chunk groups")?, u(batch, "batch")?, 1)
+                    .label(format!("{label} [stats]"))
+                    .cost(4 * elems, 4 * elems),
+            )?;
+        }
+        {
+            use slots::sparse_gn_merge as s;
+            rec.dispatch(
+                Dispatch::new(KernelId::SparseGnMerge)
+                    .spec(s::LOCAL_SIZE_X, 64)
+                    .spec(s::C, u(c, "channels")?)
+                    .spec(s::G, u(p.groups, "groups")?)
+                    .spec(s::ROWS, GN_ROWS as u32)
+                    .spec(s::CHUNKS, u(chunks, "chunks")?)
+                    .spec(s::BATCH, u(batch, "batch")?)
+                    .spec(s::EPS, p.eps.to_bits())
+                    .bind(s::SAMPLE_COUNT, &level.sample_counts.view)
+                    .bind(s::PART_MEAN, &part_mean.view)
+                    .bind(s::PART_M2, &part_m2.view)
+                    .bind(s::STATS, &stats.view)
+                    .groups(u(div_up(batch * p.groups, 64), "groups")?, 1, 1)
+                    .label(format!("{label} [merge]"))
+                    .cost(0, 8 * (chunks * c * batch) as u64),
+            )?;
+        }
+        use slots::sparse_gn_apply as s;
+        let kernel = if p.silu { KernelId::SparseGnApplySilu } else { KernelId::SparseGnApplyPlain };
+        return rec.dispatch(
+            Dispatch::new(kernel)
+                .spec(s::WG, 64)
+                .spec(s::C, u(c, "channels")?)
+                .spec(s::C1, u(c1, "channels")?)
+                .spec(s::G, u(p.groups, "groups")?)
+                .spec(s::N, u(n, "rows")?)
+                .bind(s::X4, &input.x.view)
+                .bind(s::SKIP4, &x2.view)
+                .bind(s::GAMMA4, &gamma.view)
+                .bind(s::BETA4, &beta.view)
+                .bind(s::COORDS4, &level.coords.view)
+                .bind(s::STATS4, &stats.view)
+                .bind(s::DST, &out.view)
+                .groups(grid_stride_groups(n * nq, 64), 1, 1)
+                .label(format!("{label} [apply]"))
+                .cost(6 * elems, 8 * elems),
+        );
+    }
+    let vec4 = cg.is_multiple_of(4) || 4 % cg == 0;
+    let vec4 = vec4 && c1.is_multiple_of(4) && c2.is_multiple_of(4) && cg <= 16;
     let block = if vec4 { cg.max(4) } else { cg };
+    let kernel = if p.silu { KernelId::SparseGroupNormSilu } else { KernelId::SparseGroupNormPlain };
     use slots::sparse_group_norm as s;
     rec.dispatch(
         Dispatch::new(kernel)
@@ -64,16 +147,11 @@ pub fn sparse_group_norm(
             .bind(s::SKIP4, &x2.view)
             .bind(s::GAMMA, &gamma.view)
             .bind(s::BETA, &beta.view)
-            .bind(s::SAMPLE_COUNT, &sample_counts.view)
+            .bind(s::SAMPLE_COUNT, &level.sample_counts.view)
             .bind(s::DST, &out.view)
             .bind(s::DST4, &out.view)
             .groups(spec_u32(batch * c / block, "batch x channel blocks")?, 1, 1)
-            .label(format!(
-                "sparse_group_norm{} n={n} c={c}{} g={}",
-                if p.silu { "+silu" } else { "" },
-                if c2 > 0 { format!(" (+{c2} skip)") } else { String::new() },
-                p.groups
-            ))
+            .label(label)
             .cost(10 * elems, 12 * elems),
     )
 }
