@@ -73,6 +73,9 @@ fn run() -> Result<()> {
     println!("nodes per depth: {:?}", s.levels.iter().map(|l| (l.depth, l.count)).collect::<Vec<_>>());
     assert_eq!(s.counts(), vec![110_528, 13_816, 2_624, 488, 152], "spec section 8 node counts");
 
+    if args.iter().any(|a| a == "--overhead") {
+        return dispatch_overhead(&ctx, &s, runs);
+    }
     if only_sweep {
         return sweep_tilings(&ctx, &s, peak.fma_gflops, runs, filter.as_deref());
     }
@@ -273,6 +276,31 @@ fn sweep_tilings(ctx: &Context, s: &SparseStructure, peak: f64, runs: usize, fil
                 100.0 * gf / peak
             );
         }
+    }
+    Ok(())
+}
+
+/// Wall time per dispatch of a chain of tiny dependent dispatches (the fixed cost a graph pays
+/// per kernel, outside the GPU timestamps).
+fn dispatch_overhead(ctx: &Context, s: &SparseStructure, runs: usize) -> Result<()> {
+    let level = s.level(4)?;
+    let coarse = s.level(3)?;
+    let x = ctx.tensor(&[coarse.count, 4], DType::F32, "x")?;
+    let y = ctx.tensor(&[level.count, 4], DType::F32, "y")?;
+    for count in [1usize, 100] {
+        let mut rec = ctx.recorder("overhead");
+        for _ in 0..count {
+            lasvk_engine::ops::sparse_norm::sparse_upsample(&mut rec, level.parent.as_ref().unwrap(), &x, &y)?;
+        }
+        let g = rec.finish()?;
+        let gpu = lasvk_benches::best_gpu_ms(&g, runs)?;
+        let mut wall = f64::INFINITY;
+        for _ in 0..runs {
+            let t0 = Instant::now();
+            g.run()?;
+            wall = wall.min(t0.elapsed().as_secs_f64() * 1e3);
+        }
+        println!("{count:>4} dispatches: wall {wall:.2} ms, GPU {gpu:.2} ms, wall per dispatch {:.3} ms", wall / count as f64);
     }
     Ok(())
 }
