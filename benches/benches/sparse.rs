@@ -126,7 +126,10 @@ fn run() -> Result<()> {
         println!("las-vk forward wall time, best of {runs} before / after the reference: {wall_ms:.1} / {after:.1} ms");
         wall_ms = wall_ms.min(after);
         if let Some(r) = reference_ms {
-            println!("\nocnn 2.3.3 forward on this CPU: {r:.1} ms; las-vk: {wall_ms:.1} ms; speed-up {:.2}x", r / wall_ms);
+            println!(
+                "\nocnn 2.3.3 forward on this CPU: {r:.1} ms; las-vk: {wall_ms:.1} ms; speed-up {:.2}x",
+                r / wall_ms
+            );
         }
     }
     rows.push(lasvk_benches::SummaryRow {
@@ -300,7 +303,10 @@ fn dispatch_overhead(ctx: &Context, s: &SparseStructure, runs: usize) -> Result<
             g.run()?;
             wall = wall.min(t0.elapsed().as_secs_f64() * 1e3);
         }
-        println!("{count:>4} dispatches: wall {wall:.2} ms, GPU {gpu:.2} ms, wall per dispatch {:.3} ms", wall / count as f64);
+        println!(
+            "{count:>4} dispatches: wall {wall:.2} ms, GPU {gpu:.2} ms, wall per dispatch {:.3} ms",
+            wall / count as f64
+        );
     }
     Ok(())
 }
