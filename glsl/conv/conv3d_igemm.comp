@@ -18,7 +18,6 @@
 #extension GL_KHR_shader_subgroup_shuffle : require
 #include "common.glsl"
 
-#define X_TYPE float
 #include "conv3d_io.glsl"
 layout(constant_id = 18) const uint TJ = 2;
 layout(local_size_x_id = 0) in;
@@ -27,7 +26,7 @@ layout(local_size_x_id = 0) in;
 #define STEP(BUF, cbase, kk) { \
     float bv[TJ]; \
     [[unroll]] for (uint j = 0; j < TJ; ++j) { \
-        const float v = BUF.data[(cbase) + off[j]]; \
+        const float v = texelFetch(BUF, int((cbase) + off[j])).x; \
         bv[j] = inside[j] ? v : 0.0; \
     } \
     [[unroll]] for (uint i = 0; i < TM; ++i) { \
@@ -40,7 +39,7 @@ layout(local_size_x_id = 0) in;
     for (uint c0 = 0; c0 < (NCH); c0 += SG) { \
         float areg[TM]; \
         const uint wci = min((WOFF) + c0 + lane, CIN - 1); \
-        [[unroll]] for (uint i = 0; i < TM; ++i) areg[i] = weight.data[(wrow[i] + wci) * TAPS + tap]; \
+        [[unroll]] for (uint i = 0; i < TM; ++i) areg[i] = texelFetch(w1, int((wrow[i] + wci) * TAPS + tap)).x; \
         const uint xb = (batch * (NCH) + c0) * PS; \
         if (c0 + SG <= (NCH)) { \
             [[unroll]] for (uint kk = 0; kk < SG; ++kk) STEP(BUF, xb + kk * PS, kk) \
@@ -80,9 +79,9 @@ void main() {
                     inside[j] = id >= 0 && id < int(D) && ih >= 0 && ih < int(H) && iw >= 0 && iw < int(W);
                     off[j] = inside[j] ? ((uint(id) >> SHIFT) * PH + (uint(ih) >> SHIFT)) * PW + (uint(iw) >> SHIFT) : 0;
                 }
-                ACCUMULATE(x, CIN1, 0)
+                ACCUMULATE(x1, CIN1, 0)
                 if (CIN > CIN1) {
-                    ACCUMULATE(x2, CIN - CIN1, CIN1)
+                    ACCUMULATE(skip1, CIN - CIN1, CIN1)
                 }
             }
         }

@@ -11,7 +11,6 @@
 #extension GL_KHR_shader_subgroup_basic : require
 #extension GL_KHR_shader_subgroup_shuffle : require
 #include "common.glsl"
-#define X_TYPE vec4
 #include "conv3d_io.glsl"
 layout(local_size_x_id = 0) in;
 
@@ -23,8 +22,8 @@ const uint PS4 = PS / 4;
 #define STEP4(c, lo, hi, kk) { \
     const vec4 t0 = vec4(lo, c.x, c.y, c.z), t2 = vec4(c.y, c.z, c.w, hi); \
     [[unroll]] for (uint i = 0; i < TM; ++i) { \
-        const float a0 = subgroupShuffle(w0[i], (kk)), a1 = subgroupShuffle(w1[i], (kk)), \
-                    a2 = subgroupShuffle(w2[i], (kk)); \
+        const float a0 = subgroupShuffle(wt0[i], (kk)), a1 = subgroupShuffle(wt1[i], (kk)), \
+                    a2 = subgroupShuffle(wt2[i], (kk)); \
         [[unroll]] for (uint e = 0; e < 4; ++e) \
             acc[i][e] = fma(a0, t0[e], fma(a1, c[e], fma(a2, t2[e], acc[i][e]))); \
     } }
@@ -32,8 +31,8 @@ const uint PS4 = PS / 4;
 // One input channel at offset `cbase` (in vec4) of BUF: the lane's vector, and the voxels left
 // of lane 0 and right of the last lane (edge loads), exchanged by shuffles.
 #define LOAD4(BUF, cbase, kk) \
-    const vec4 c = row_ok ? BUF.data[(cbase) + idx4] : vec4(0.0); \
-    const float edge_lo = BUF.data[(cbase) + lo4].w, edge_hi = BUF.data[(cbase) + hi4].x; \
+    const vec4 c = row_ok ? texelFetch(BUF, int((cbase) + idx4)) : vec4(0.0); \
+    const float edge_lo = texelFetch(BUF, int((cbase) + lo4)).w, edge_hi = texelFetch(BUF, int((cbase) + hi4)).x; \
     float lo = subgroupShuffle(c.w, lane == 0 ? 0 : lane - 1); \
     float hi = subgroupShuffle(c.x, lane == SG - 1 ? lane : lane + 1); \
     lo = lane == 0 ? edge_lo : lo; \
@@ -43,11 +42,11 @@ const uint PS4 = PS / 4;
 
 #define ACCUMULATE4(BUF, NCH, WOFF) \
     for (uint c0 = 0; c0 < (NCH); c0 += SG) { \
-        float w0[TM], w1[TM], w2[TM]; \
+        float wt0[TM], wt1[TM], wt2[TM]; \
         const uint wci = min((WOFF) + c0 + lane, CIN - 1); \
         [[unroll]] for (uint i = 0; i < TM; ++i) { \
             const uint wb = (wrow[i] + wci) * TAPS + tap0; \
-            w0[i] = weight.data[wb]; w1[i] = weight.data[wb + 1]; w2[i] = weight.data[wb + 2]; \
+            wt0[i] = texelFetch(w1, int(wb)).x; wt1[i] = texelFetch(w1, int(wb + 1)).x; wt2[i] = texelFetch(w1, int(wb + 2)).x; \
         } \
         const uint xb = (batch * (NCH) + c0) * PS4; \
         if (c0 + SG <= (NCH)) { \
@@ -85,9 +84,9 @@ void main() {
             const uint hi4 = min(subgroupShuffle(idx4, SG - 1) + 1, PS4 - 1);
             const bool lo_ok = row_ok && !first_in_row;
             const bool hi_ok = row_ok && !last_in_row;
-            ACCUMULATE4(x, CIN1, 0)
+            ACCUMULATE4(x4, CIN1, 0)
             if (CIN > CIN1) {
-                ACCUMULATE4(x2, CIN - CIN1, CIN1)
+                ACCUMULATE4(skip4, CIN - CIN1, CIN1)
             }
         }
     }

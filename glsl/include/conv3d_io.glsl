@@ -1,5 +1,8 @@
 // Spec constants, bindings and derived extents shared by conv3d_igemm.comp and
-// conv3d_row4.comp (define X_TYPE, float or vec4, before including).
+// conv3d_row4.comp. Inputs and weights are uniform texel buffers (texelFetch: vector gathers on
+// CPU drivers, where storage-buffer loads of per-lane addresses are per-lane loops); igemm reads
+// the 1-channel views x1 / skip1, row4 the 4-channel views x4 / skip4 (its rows are whole
+// vec4s), so each kernel keeps only the pair it uses.
 #ifndef LASVK_CONV3D_IO_GLSL
 #define LASVK_CONV3D_IO_GLSL
 
@@ -23,12 +26,14 @@ layout(constant_id = 16) const uint TM = 16;
 layout(constant_id = 17) const uint SG = 8;  // must equal the device's subgroup size
 layout(local_size_x_id = 0) in;
 
-layout(set = 0, binding = 0) readonly buffer X { X_TYPE data[]; } x;
-layout(set = 0, binding = 1) readonly buffer X2 { X_TYPE data[]; } x2;
-layout(set = 0, binding = 2) readonly buffer Wt { float data[]; } weight;
-layout(set = 0, binding = 3) readonly buffer Bias { float data[]; } bias;
-layout(set = 0, binding = 4) readonly buffer Residual { float data[]; } residual;
-layout(set = 0, binding = 5) writeonly buffer Dst { float data[]; } dst;
+layout(set = 0, binding = 0) uniform samplerBuffer x1;
+layout(set = 0, binding = 1) uniform samplerBuffer x4;
+layout(set = 0, binding = 2) uniform samplerBuffer skip1;
+layout(set = 0, binding = 3) uniform samplerBuffer skip4;
+layout(set = 0, binding = 4) uniform samplerBuffer w1;
+layout(set = 0, binding = 5) readonly buffer Bias { float data[]; } bias;
+layout(set = 0, binding = 6) readonly buffer Residual { float data[]; } residual;
+layout(set = 0, binding = 7) writeonly buffer Dst { float data[]; } dst;
 
 const uint TAPS = KS * KS * KS;
 const uint SHIFT = UPSAMPLE ? 1 : 0;

@@ -166,9 +166,6 @@ pub fn conv3d_fused(
                 .spec(s::UPSAMPLE, u32::from(input.upsample))
                 .spec(s::HAS_BIAS, u32::from(bias.is_some()))
                 .spec(s::HAS_RESIDUAL, u32::from(residual.is_some()))
-                .bind(s::X, &x.view)
-                .bind(s::X2, &x2.view)
-                .bind(s::WEIGHT, &weight.view)
                 .bind(s::BIAS, bias.map_or(&x.view, |t| &t.view))
                 .bind(s::RESIDUAL, residual.map_or(&x.view, |t| &t.view))
                 .bind(s::DST, &out.view)
@@ -183,7 +180,7 @@ pub fn conv3d_fused(
                 .spec(s::STRIDE, u(p.stride, "stride")?)
                 .spec(s::PAD, u(p.pad, "pad")?)
                 .spec(s::COT, cot);
-            shared!(d, conv3d_direct).groups(
+            shared!(d, conv3d_direct).bind(s::X, &x.view).bind(s::X2, &x2.view).bind(s::WEIGHT, &weight.view).groups(
                 u(div_up(osize, wg as usize), "output groups")?,
                 u(div_up(cout, cot as usize), "channel groups")?,
                 u(b, "batch")?,
@@ -216,7 +213,11 @@ pub fn conv3d_fused(
                 use slots::conv3d_row4 as s;
                 let [gx, gy, gz] = groups(wg * 4)?;
                 let d = Dispatch::new(KernelId::Conv3dRow4).spec(s::WG, wg).spec(s::TM, tm).spec(s::SG, sg);
-                shared!(d, conv3d_row4).groups(gx, gy, gz)
+                shared!(d, conv3d_row4)
+                    .bind(s::X4, &x.view)
+                    .bind(s::SKIP4, &x2.view)
+                    .bind(s::W1, &weight.view)
+                    .groups(gx, gy, gz)
             } else {
                 use slots::conv3d_igemm as s;
                 let [gx, gy, gz] = groups(wg * tj)?;
@@ -227,7 +228,11 @@ pub fn conv3d_fused(
                     .spec(s::TJ, tj)
                     .spec(s::STRIDE, u(p.stride, "stride")?)
                     .spec(s::PAD, u(p.pad, "pad")?);
-                shared!(d, conv3d_igemm).groups(gx, gy, gz)
+                shared!(d, conv3d_igemm)
+                    .bind(s::X1, &x.view)
+                    .bind(s::SKIP1, &x2.view)
+                    .bind(s::W1, &weight.view)
+                    .groups(gx, gy, gz)
             }
         }
     };
