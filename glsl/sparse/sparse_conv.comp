@@ -62,16 +62,18 @@ const uint VW = TM / 4;  // vec4 weight loads per lane and channel
 
 // The slice's channels (lane kk holds the weights of channel kk) into every accumulator, kk < KMAX.
 // Always unrolled, so xv is indexed by constants and stays in registers (a dynamic index would
-// send it to scratch memory). Output channel outermost: each accumulator takes its KMAX FMAs
-// in a row and can stay in a register meanwhile (the per-accumulator order, kk ascending, is
-// the same as any other loop order).
+// send it to scratch memory). Each accumulator takes its KMAX FMAs as one dependent chain
+// (ascending kk), so it is loaded and stored once per slice even when the tile's accumulators
+// spill; the TM x TJ chains are independent. 10-15 % faster than one FMA per accumulator per
+// step on lavapipe.
 #define FMA_SLICE(KMAX) { \
     [[unroll]] for (uint i = 0; i < TM; ++i) { \
-        [[unroll]] for (uint kk = 0; kk < SG; ++kk) { \
-            if (kk < (KMAX)) { \
-                const float av = subgroupShuffle(areg[i], kk); \
-                [[unroll]] for (uint j = 0; j < TJ; ++j) acc[i][j] = fma(av, xv[j][kk], acc[i][j]); \
-            } \
+        float av[SG]; \
+        [[unroll]] for (uint kk = 0; kk < SG; ++kk) av[kk] = subgroupShuffle(areg[i], kk); \
+        [[unroll]] for (uint j = 0; j < TJ; ++j) { \
+            float a = acc[i][j]; \
+            [[unroll]] for (uint kk = 0; kk < SG; ++kk) { if (kk < (KMAX)) a = fma(av[kk], xv[j][kk], a); } \
+            acc[i][j] = a; \
         } \
     } }
 
