@@ -3,5 +3,8 @@
 //! official release); the U-Nets, the graph IR and the memory planner arrive with the
 //! generation-pipeline work.
 
+pub mod checkpoint;
+pub mod convert;
+pub mod model_file;
 pub mod schedule;
 pub mod sdf_unet;

@@ -127,6 +127,19 @@ impl SdfUnetWeights {
         Ok(SdfUnetWeights { config, tensors })
     }
 
+    /// The weights of an SDF model file (architecture from its config; unknown tensors fail).
+    pub fn from_model(ctx: &Context, model: &crate::model_file::ModelFile) -> Result<Self> {
+        if model.stage != crate::model_file::Stage::Sdf {
+            return Err(Error::Invalid(format!("model file holds a {} model, not an SDF model", model.stage.name())));
+        }
+        let base = model.config_usize("base_channels").map_err(|e| Error::Invalid(e.to_string()))?;
+        let freqs = model.tensors.get("time_pos_emb.weights").map_or(16, |t| t.0.first().copied().unwrap_or(16));
+        let config = SdfUnetConfig { base_channels: base, time_freqs: freqs };
+        let names: Vec<String> = config.parameters().into_iter().map(|(n, _)| n).collect();
+        model.check_no_unknown(&names).map_err(|e| Error::Invalid(e.to_string()))?;
+        Self::load(ctx, config, |name| model.tensors.get(name).map(|(s, v)| (v.clone(), s.clone())))
+    }
+
     /// Random weights of O(1)-output scale (benchmarks: the timing does not depend on values).
     pub fn random(ctx: &Context, config: SdfUnetConfig, seed: u64) -> Result<Self> {
         let mut state = seed;

@@ -3,6 +3,7 @@
 //! The CLI is the only place that reads the environment: it turns flags and variables into an
 //! `EngineConfig` and passes it down.
 
+mod convert;
 mod devices;
 
 use std::path::PathBuf;
@@ -36,6 +37,21 @@ enum Command {
     Devices,
     /// Measure the device's f32 FMA throughput and memory bandwidth (the roofline).
     BenchPeak,
+    /// Convert an official LAS-Diffusion checkpoint (PyTorch Lightning .ckpt) into a las-vk
+    /// model file (safetensors with the model config). No Python needed.
+    Convert {
+        /// The official checkpoint.
+        checkpoint: PathBuf,
+        /// Output model file (written through a temporary file, then renamed).
+        #[arg(short, long, value_name = "MODEL.safetensors")]
+        output: PathBuf,
+        /// Take the raw training weights instead of the EMA weights.
+        #[arg(long)]
+        no_ema: bool,
+        /// Store the weights as f16 (half the size; computed in f32).
+        #[arg(long)]
+        half: bool,
+    },
 }
 
 impl Cli {
@@ -72,6 +88,9 @@ fn run(cli: &Cli) -> Result<(), String> {
     let config = cli.config();
     match cli.command {
         Command::Devices => devices::print(&config).map_err(|e| e.to_string()),
+        Command::Convert { ref checkpoint, ref output, no_ema, half } => {
+            convert::run(checkpoint, output, !no_ema, half)
+        }
         Command::BenchPeak => {
             let ctx = Context::new(&config).map_err(|e| e.to_string())?;
             let info = ctx.info().clone();

@@ -1,0 +1,235 @@
+//! las-vk's own model file: safetensors with the model description in its metadata.
+//!
+//! Metadata keys: `format` = "las-vk model", `format_version` = "1", `stage` = "sdf" or
+//! "occupancy", `config.<name>` for every architecture hyper-parameter (as text),
+//! `hyper_parameters` (the checkpoint's constructor arguments as JSON, for reference),
+//! `source` and `weights` ("ema" or "model"). Tensors are f32 or f16 under the official
+//! parameter names (without the `ema_model.denoise_fn.` prefix).
+
+use std::collections::BTreeMap;
+use std::fmt;
+use std::path::Path;
+
+use safetensors::{Dtype, SafeTensors};
+
+pub const FORMAT: &str = "las-vk model";
+pub const FORMAT_VERSION: &str = "1";
+
+/// Which diffusion stage a model file holds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Stage {
+    Occupancy,
+    Sdf,
+}
+
+impl Stage {
+    pub fn name(self) -> &'static str {
+        match self {
+            Stage::Occupancy => "occupancy",
+            Stage::Sdf => "sdf",
+        }
+    }
+}
+
+/// A model file in memory.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ModelFile {
+    pub stage: Stage,
+    /// Architecture hyper-parameters, `config.<name>` in the file.
+    pub config: BTreeMap<String, String>,
+    /// Other metadata (hyper_parameters, source, weights).
+    pub info: BTreeMap<String, String>,
+    /// Name -> (shape, values).
+    pub tensors: BTreeMap<String, (Vec<usize>, Vec<f32>)>,
+}
+
+/// A model file that cannot be used, naming the file and the problem.
+#[derive(Debug)]
+pub struct ModelFileError(pub String);
+
+impl fmt::Display for ModelFileError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for ModelFileError {}
+
+fn err<T>(path: &Path, what: impl fmt::Display) -> Result<T, ModelFileError> {
+    Err(ModelFileError(format!("{}: {what}", path.display())))
+}
+
+impl ModelFile {
+    /// A config value, or an error naming it.
+    pub fn config_usize(&self, key: &str) -> Result<usize, ModelFileError> {
+        let v = self.config.get(key).ok_or_else(|| ModelFileError(format!("model config has no `{key}`")))?;
+        v.parse().map_err(|_| ModelFileError(format!("model config `{key}` = `{v}` is not an integer")))
+    }
+
+    /// Writes the file (f16 storage with `half`) through a temporary file and a rename, so a
+    /// failure never leaves a half-written model.
+    pub fn write(&self, path: &Path, half: bool) -> Result<(), ModelFileError> {
+        let mut meta: BTreeMap<String, String> = self.info.clone();
+        meta.insert("format".into(), FORMAT.into());
+        meta.insert("format_version".into(), FORMAT_VERSION.into());
+        meta.insert("stage".into(), self.stage.name().into());
+        for (k, v) in &self.config {
+            meta.insert(format!("config.{k}"), v.clone());
+        }
+        let data: Vec<(String, Vec<usize>, Vec<u8>)> = self
+            .tensors
+            .iter()
+            .map(|(name, (shape, values))| {
+                let bytes = if half {
+                    values.iter().flat_map(|&v| f32_to_f16(v).to_le_bytes()).collect()
+                } else {
+                    values.iter().flat_map(|v| v.to_le_bytes()).collect()
+                };
+                (name.clone(), shape.clone(), bytes)
+            })
+            .collect();
+        let dtype = if half { Dtype::F16 } else { Dtype::F32 };
+        let views: Vec<(String, safetensors::tensor::TensorView<'_>)> = data
+            .iter()
+            .map(|(n, s, b)| {
+                (n.clone(), safetensors::tensor::TensorView::new(dtype, s.clone(), b).expect("sizes match"))
+            })
+            .collect();
+        let bytes = safetensors::serialize(views, Some(meta.into_iter().collect()))
+            .map_err(|e| ModelFileError(e.to_string()))?;
+        let tmp = path.with_extension("tmp-partial");
+        std::fs::write(&tmp, bytes).or_else(|e| err(&tmp, e))?;
+        std::fs::rename(&tmp, path).or_else(|e| {
+            let _ = std::fs::remove_file(&tmp);
+            err(path, e)
+        })
+    }
+
+    /// Reads and checks a model file: present, safetensors, complete, our format and version,
+    /// a known stage, float tensors without NaN or Inf.
+    pub fn open(path: &Path) -> Result<Self, ModelFileError> {
+        let bytes = std::fs::read(path).or_else(|e| err(path, e))?;
+        if bytes.len() < 8 {
+            return err(path, "not a safetensors file (shorter than its 8-byte header)");
+        }
+        let header = u64::from_le_bytes(bytes[..8].try_into().unwrap());
+        if header > bytes.len() as u64 - 8 {
+            return err(path, "truncated (the header is cut off) or not a safetensors file");
+        }
+        let st = SafeTensors::deserialize(&bytes).or_else(|e| match e {
+            safetensors::SafeTensorError::MetadataIncompleteBuffer => {
+                err(path, format!("truncated: {} bytes, the header describes more", bytes.len()))
+            }
+            e => err(path, format!("not a safetensors file or damaged: {e}")),
+        })?;
+        let (_, meta) = SafeTensors::read_metadata(&bytes).or_else(|e| err(path, e))?;
+        let meta = meta.metadata().clone().unwrap_or_default();
+        if meta.get("format").map(String::as_str) != Some(FORMAT) {
+            return err(path, "not a las-vk model file (no `format` = \"las-vk model\"); convert official checkpoints with `las-vk convert`");
+        }
+        match meta.get("format_version").map(String::as_str) {
+            Some(FORMAT_VERSION) => {}
+            Some(v) => {
+                return err(
+                    path,
+                    format!("model format version {v} is not supported (this las-vk reads {FORMAT_VERSION})"),
+                )
+            }
+            None => return err(path, "no format_version"),
+        }
+        let stage = match meta.get("stage").map(String::as_str) {
+            Some("sdf") => Stage::Sdf,
+            Some("occupancy") => Stage::Occupancy,
+            other => return err(path, format!("unknown stage {other:?}")),
+        };
+        let mut config = BTreeMap::new();
+        let mut info = BTreeMap::new();
+        for (k, v) in meta {
+            match k.strip_prefix("config.") {
+                Some(name) => {
+                    config.insert(name.to_string(), v);
+                }
+                None if !matches!(k.as_str(), "format" | "format_version" | "stage") => {
+                    info.insert(k, v);
+                }
+                None => {}
+            }
+        }
+        let mut tensors = BTreeMap::new();
+        for (name, view) in st.tensors() {
+            let values: Vec<f32> = match view.dtype() {
+                Dtype::F32 => view.data().chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect(),
+                Dtype::F16 => view
+                    .data()
+                    .chunks_exact(2)
+                    .map(|c| crate::checkpoint::f16_to_f32(u16::from_le_bytes([c[0], c[1]])))
+                    .collect(),
+                other => return err(path, format!("tensor `{name}` has type {other:?}; model files hold f32 or f16")),
+            };
+            if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+                return err(path, format!("tensor `{name}` element {i} is {}", values[i]));
+            }
+            tensors.insert(name, (view.shape().to_vec(), values));
+        }
+        Ok(ModelFile { stage, config, info, tensors })
+    }
+
+    /// Fails on tensors no parameter of the model uses (`expected` names).
+    pub fn check_no_unknown(&self, expected: &[String]) -> Result<(), ModelFileError> {
+        match self.tensors.keys().find(|k| !expected.contains(k)) {
+            Some(k) => Err(ModelFileError(format!("model file has an unknown tensor `{k}`"))),
+            None => Ok(()),
+        }
+    }
+}
+
+/// f32 to IEEE half, round to nearest even (overflow to inf).
+pub fn f32_to_f16(v: f32) -> u16 {
+    let b = v.to_bits();
+    let sign = ((b >> 16) & 0x8000) as u16;
+    let exp = ((b >> 23) & 0xff) as i32;
+    let frac = b & 0x7f_ffff;
+    if exp == 255 {
+        return sign | 0x7c00 | if frac != 0 { 0x200 } else { 0 };
+    }
+    let e = exp - 127 + 15;
+    if e >= 31 {
+        return sign | 0x7c00;
+    }
+    if e <= 0 {
+        if e < -10 {
+            return sign;
+        }
+        let m = frac | 0x80_0000;
+        let shift = (14 - e) as u32;
+        let half = 1u32 << (shift - 1);
+        let rest = m & ((1 << shift) - 1);
+        let mut r = m >> shift;
+        if rest > half || (rest == half && r & 1 == 1) {
+            r += 1;
+        }
+        return sign | r as u16;
+    }
+    let mut r = ((e as u32) << 10) | (frac >> 13);
+    let rest = frac & 0x1fff;
+    if rest > 0x1000 || (rest == 0x1000 && r & 1 == 1) {
+        r += 1;
+    }
+    sign | r as u16
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn half_round_trip() {
+        for v in [0.0f32, 1.0, -2.5, 65504.0, 1e-5, 2.71, -0.1] {
+            let h = f32_to_f16(v);
+            let back = crate::checkpoint::f16_to_f32(h);
+            assert!((back - v).abs() <= v.abs() * 1e-3 + 1e-7, "{v} -> {back}");
+        }
+        assert_eq!(f32_to_f16(1.0), 0x3c00);
+        assert_eq!(f32_to_f16(1e6), 0x7c00);
+    }
+}
