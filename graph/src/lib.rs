@@ -6,5 +6,6 @@
 pub mod checkpoint;
 pub mod convert;
 pub mod model_file;
+pub mod occupancy_unet;
 pub mod schedule;
 pub mod sdf_unet;

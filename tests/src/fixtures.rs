@@ -27,6 +27,11 @@ impl Fixture {
         Self::load_from("dense", "make_dense_fixtures.py", op)
     }
 
+    /// Loads `tests/fixtures/unet/<op>.safetensors` (whole-network PyTorch fixtures).
+    pub fn unet(op: &str) -> Fixture {
+        Self::load_from("unet", "make_occupancy_fixtures.py", op)
+    }
+
     /// Loads `tests/fixtures/sparse/<op>.safetensors` (ocnn fixtures).
     pub fn sparse(op: &str) -> Fixture {
         Self::load_from("sparse", "make_sparse_fixtures.py", op)
@@ -124,6 +129,17 @@ impl Case<'_> {
     /// Boolean (0/1) parameter `key`.
     pub fn flag(&self, key: &str) -> bool {
         self.usize(key) != 0
+    }
+
+    /// Comma-separated list of numbers `key` ("16,8").
+    pub fn f64_list(&self, key: &str) -> Vec<f64> {
+        self.param(key)
+            .split(',')
+            .map(|v| {
+                v.parse()
+                    .unwrap_or_else(|_| panic!("{}/{}: `{key}` is not a list of numbers", self.fixture.op, self.name))
+            })
+            .collect()
     }
 
     /// Real parameter `key`.

@@ -1,0 +1,392 @@
+//! The dense occupancy U-Net of LAS-Diffusion (`UNetModel`, las-diffusion.md section 3),
+//! text-conditioned or unconditional, with self-attention at the configured resolutions: one
+//! forward recorded once into a command graph; x_t, the self-conditioning input, the log-SNR
+//! and the text condition are written into device tensors between steps.
+//! (Sketch cross-attention is the sketch-conditioning work's.)
+
+use std::collections::BTreeMap;
+
+use lasvk_engine::ops::attention::{self_attention_block, SelfAttentionScratch, SelfAttentionWeights};
+use lasvk_engine::ops::conv3d::{conv3d_fused, Conv3d, ConvInput, ConvKernel};
+use lasvk_engine::ops::embedding::time_embedding;
+use lasvk_engine::ops::group_norm::{group_norm_fused, GroupNorm, Modulation, NormInput};
+use lasvk_engine::ops::linear::{linear, Linear};
+use lasvk_engine::{CommandGraph, Context, DType, Error, Recorder, Result, Tensor};
+
+/// Width of the text (CLIP) condition.
+pub const TEXT_DIM: usize = 768;
+
+/// Hyper-parameters of the occupancy U-Net.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct OccupancyConfig {
+    /// R: 8, 32 or 64.
+    pub image_size: usize,
+    pub base_channels: usize,
+    /// Grids r with self-attention (official: 16, 8).
+    pub attention_resolutions: Vec<usize>,
+    pub num_heads: usize,
+    pub text: bool,
+}
+
+impl OccupancyConfig {
+    /// The official category model: R = 64, b = 32, attention at 16^3 and 8^3, 4 heads, text.
+    pub fn official_category() -> Self {
+        OccupancyConfig {
+            image_size: 64,
+            base_channels: 32,
+            attention_resolutions: vec![16, 8],
+            num_heads: 4,
+            text: true,
+        }
+    }
+
+    fn multipliers(&self) -> Result<&'static [usize]> {
+        match self.image_size {
+            64 => Ok(&[1, 2, 4, 8, 8]),
+            32 => Ok(&[1, 2, 4, 8]),
+            8 => Ok(&[1, 4, 8]),
+            r => Err(Error::Invalid(format!("occupancy U-Net: image_size {r} is not one of 8, 32, 64"))),
+        }
+    }
+
+    /// (c_in, c_out) per level.
+    pub fn levels(&self) -> Result<Vec<(usize, usize)>> {
+        let b = self.base_channels;
+        let mut ch = vec![b];
+        ch.extend(self.multipliers()?.iter().map(|m| b * m));
+        Ok(ch.windows(2).map(|w| (w[0], w[1])).collect())
+    }
+
+    fn attention_at(&self, ds: usize) -> bool {
+        self.attention_resolutions.iter().any(|&r| r * ds == self.image_size)
+    }
+
+    pub fn emb_dim(&self) -> usize {
+        4 * self.base_channels
+    }
+
+    /// Every parameter by official name with its shape.
+    pub fn parameters(&self) -> Result<Vec<(String, Vec<usize>)>> {
+        let b = self.base_channels;
+        let emb = self.emb_dim();
+        let mut p: Vec<(String, Vec<usize>)> = vec![
+            ("time_pos_emb.weights".into(), vec![b / 2]),
+            ("time_emb.0.weight".into(), vec![emb, b + 1]),
+            ("time_emb.0.bias".into(), vec![emb]),
+            ("time_emb.2.weight".into(), vec![emb, emb]),
+            ("time_emb.2.bias".into(), vec![emb]),
+        ];
+        if self.text {
+            p.push(("text_emb.0.weight".into(), vec![emb, TEXT_DIM]));
+            p.push(("text_emb.0.bias".into(), vec![emb]));
+            p.push(("text_emb.2.weight".into(), vec![emb, emb]));
+            p.push(("text_emb.2.bias".into(), vec![emb]));
+        }
+        let conv = |p: &mut Vec<(String, Vec<usize>)>, name: String, cin: usize, cout: usize, k: usize| {
+            p.push((format!("{name}.weight"), vec![cout, cin, k, k, k]));
+            p.push((format!("{name}.bias"), vec![cout]));
+        };
+        let vec1 = |p: &mut Vec<(String, Vec<usize>)>, name: String, c: usize| {
+            p.push((format!("{name}.weight"), vec![c]));
+            p.push((format!("{name}.bias"), vec![c]));
+        };
+        let block = |p: &mut Vec<(String, Vec<usize>)>, name: &str, cin: usize, cout: usize| {
+            p.push((format!("{name}.time_mlp.1.weight"), vec![cout, emb]));
+            p.push((format!("{name}.time_mlp.1.bias"), vec![cout]));
+            if self.text {
+                p.push((format!("{name}.text_mlp.1.weight"), vec![cout, emb]));
+                p.push((format!("{name}.text_mlp.1.bias"), vec![cout]));
+            }
+            vec1(p, format!("{name}.block1.0"), cin);
+            conv(p, format!("{name}.block1.2"), cin, cout, 3);
+            vec1(p, format!("{name}.block2.0"), cout);
+            conv(p, format!("{name}.block2.3"), cout, cout, 3);
+            if cin != cout {
+                conv(p, format!("{name}.res_conv"), cin, cout, 1);
+            }
+        };
+        let attn = |p: &mut Vec<(String, Vec<usize>)>, name: &str, c: usize| {
+            vec1(p, format!("{name}.0"), c);
+            vec1(p, format!("{name}.2.norm"), c);
+            p.push((format!("{name}.2.qkv.weight"), vec![3 * c, c, 1]));
+            p.push((format!("{name}.2.qkv.bias"), vec![3 * c]));
+            p.push((format!("{name}.2.proj_out.weight"), vec![c, c, 1]));
+            p.push((format!("{name}.2.proj_out.bias"), vec![c]));
+        };
+        conv(&mut p, "input_emb".into(), 2, b, 3);
+        let levels = self.levels()?;
+        let mut ds = 1;
+        for (i, &(cin, cout)) in levels.iter().enumerate() {
+            block(&mut p, &format!("downs.{i}.0"), cin, cout);
+            if self.attention_at(ds) {
+                attn(&mut p, &format!("downs.{i}.2"), cout);
+            }
+            if i + 1 < levels.len() {
+                conv(&mut p, format!("downs.{i}.3.op"), cout, cout, 3);
+                ds *= 2;
+            }
+        }
+        let mid = levels.last().unwrap().1;
+        if self.attention_at(ds) {
+            return Err(Error::Invalid(format!(
+                "occupancy U-Net: self-attention at the coarsest grid ({}^3) is not supported (no official model uses it)",
+                self.image_size / ds
+            )));
+        }
+        block(&mut p, "mid_block1", mid, mid);
+        block(&mut p, "mid_block2", mid, mid);
+        for (j, &(cin, cout)) in levels[1..].iter().rev().enumerate() {
+            block(&mut p, &format!("ups.{j}.0"), 2 * cout, cin);
+            if self.attention_at(ds) {
+                attn(&mut p, &format!("ups.{j}.2"), cin);
+            }
+            conv(&mut p, format!("ups.{j}.3.conv"), cin, cin, 3);
+            ds /= 2;
+        }
+        vec1(&mut p, "end.0".into(), b);
+        conv(&mut p, "out".into(), b, 1, 3);
+        Ok(p)
+    }
+}
+
+/// Parameters on the device by official name.
+pub struct OccupancyWeights {
+    pub config: OccupancyConfig,
+    tensors: BTreeMap<String, Tensor>,
+}
+
+impl OccupancyWeights {
+    /// Uploads every parameter from `source`, checking names, shapes and finiteness.
+    pub fn load(
+        ctx: &Context,
+        config: OccupancyConfig,
+        mut source: impl FnMut(&str) -> Option<(Vec<f32>, Vec<usize>)>,
+    ) -> Result<Self> {
+        let mut tensors = BTreeMap::new();
+        for (name, shape) in config.parameters()? {
+            let (values, found) =
+                source(&name).ok_or_else(|| Error::Invalid(format!("occupancy U-Net: missing tensor `{name}`")))?;
+            if found != shape {
+                return Err(Error::Invalid(format!(
+                    "occupancy U-Net: `{name}` has shape {found:?}, expected {shape:?}"
+                )));
+            }
+            if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+                return Err(Error::Invalid(format!("occupancy U-Net: `{name}` element {i} is {}", values[i])));
+            }
+            tensors.insert(name.clone(), ctx.upload(&values, &shape, &name)?);
+        }
+        Ok(OccupancyWeights { config, tensors })
+    }
+
+    fn get(&self, name: &str) -> Result<&Tensor> {
+        self.tensors.get(name).ok_or_else(|| Error::Invalid(format!("occupancy U-Net: no parameter `{name}`")))
+    }
+}
+
+/// One recorded forward for batch `B`.
+pub struct OccupancyForward {
+    pub graph: CommandGraph,
+    /// (B, 1, R, R, R)
+    pub x: Tensor,
+    /// (B, 1, R, R, R), zeros when self-conditioning is off.
+    pub self_cond: Tensor,
+    /// (B)
+    pub log_snr: Tensor,
+    /// (B, 768) when text-conditioned.
+    pub text: Option<Tensor>,
+    /// (B, 1, R, R, R): the predicted x0.
+    pub output: Tensor,
+    _keep: Vec<Tensor>,
+}
+
+struct Builder<'a> {
+    ctx: &'a Context,
+    rec: Recorder,
+    w: &'a OccupancyWeights,
+    batch: usize,
+    temb: Tensor,
+    text_e: Option<Tensor>,
+    keep: Vec<Tensor>,
+}
+
+impl Builder<'_> {
+    fn tensor(&mut self, shape: &[usize], label: &str) -> Result<Tensor> {
+        let t = self.ctx.tensor(shape, DType::F32, label)?;
+        self.keep.push(t.clone());
+        Ok(t)
+    }
+
+    fn conv(&mut self, name: &str, p: Conv3d, input: ConvInput<'_>, residual: Option<&Tensor>) -> Result<Tensor> {
+        let w = self.w.get(&format!("{name}.weight"))?;
+        let cout = w.shape[0];
+        let [b, _, d, _, _] = input.x.shape[..] else { unreachable!("5-d activations") };
+        let r = if input.upsample { 2 * d } else { d };
+        let o = p.out_size(r);
+        let out = self.tensor(&[b, cout, o, o, o], name)?;
+        let kernel = ConvKernel::for_shape(self.ctx.info(), cout);
+        conv3d_fused(&mut self.rec, p, input, w, Some(self.w.get(&format!("{name}.bias"))?), residual, &out, kernel)?;
+        Ok(out)
+    }
+
+    fn norm(&mut self, name: &str, silu: bool, input: NormInput<'_>) -> Result<Tensor> {
+        let mut shape = input.x.shape.clone();
+        shape[1] += input.x2.map_or(0, |t| t.shape[1]);
+        let out = self.tensor(&shape, name)?;
+        let (g, b) = (self.w.get(&format!("{name}.weight"))?, self.w.get(&format!("{name}.bias"))?);
+        group_norm_fused(&mut self.rec, GroupNorm::official(shape[1], silu), input, g, b, &out)?;
+        Ok(out)
+    }
+
+    fn mlp(&mut self, name: &str, x: &Tensor) -> Result<Tensor> {
+        let w = self.w.get(&format!("{name}.weight"))?;
+        let y = self.tensor(&[self.batch, w.shape[0]], name)?;
+        let silu = Linear { silu_in: true, silu_out: false };
+        linear(&mut self.rec, silu, x, w, Some(self.w.get(&format!("{name}.bias"))?), &y)?;
+        Ok(y)
+    }
+
+    /// ResnetBlock `name` on x (or [x, skip]).
+    fn block(&mut self, name: &str, x: &Tensor, skip: Option<&Tensor>) -> Result<Tensor> {
+        let temb = self.temb.clone();
+        let shift = self.mlp(&format!("{name}.time_mlp.1"), &temb)?;
+        let scale = match self.text_e.clone() {
+            Some(t) => Some(self.mlp(&format!("{name}.text_mlp.1"), &t)?),
+            None => None,
+        };
+        let n1 = self.norm(&format!("{name}.block1.0"), true, NormInput { x, x2: skip, modulation: None })?;
+        let h = self.conv(&format!("{name}.block1.2"), Conv3d::K3, ConvInput::plain(&n1), None)?;
+        let modulation = match &scale {
+            Some(scale) => Modulation::ScaleShift { scale, shift: &shift },
+            None => Modulation::Shift(&shift),
+        };
+        let n2 =
+            self.norm(&format!("{name}.block2.0"), true, NormInput { x: &h, x2: None, modulation: Some(modulation) })?;
+        let cin = x.shape[1] + skip.map_or(0, |s| s.shape[1]);
+        let cout = h.shape[1];
+        let res = if cin != cout {
+            self.conv(&format!("{name}.res_conv"), Conv3d::K1, ConvInput { x, x2: skip, upsample: false }, None)?
+        } else {
+            x.clone()
+        };
+        self.conv(&format!("{name}.block2.3"), Conv3d::K3, ConvInput::plain(&n2), Some(&res))
+    }
+
+    /// Self-attention unit `name`: y = SiLU(GN(x)); y + proj_out(attn(GN'(y))).
+    fn attention(&mut self, name: &str, x: &Tensor) -> Result<Tensor> {
+        let y = self.norm(&format!("{name}.0"), true, NormInput::plain(x))?;
+        let mut qkv_shape = x.shape.clone();
+        qkv_shape[1] *= 3;
+        let normed = self.tensor(&x.shape, &format!("{name}.2.normed"))?;
+        let qkv = self.tensor(&qkv_shape, &format!("{name}.2.qkv"))?;
+        let heads = self.tensor(&x.shape, &format!("{name}.2.heads"))?;
+        let out = self.tensor(&x.shape, &format!("{name}.2"))?;
+        let g = |s: &str| self.w.get(&format!("{name}.2.{s}"));
+        let weights = SelfAttentionWeights {
+            norm_weight: g("norm.weight")?,
+            norm_bias: g("norm.bias")?,
+            qkv_weight: g("qkv.weight")?,
+            qkv_bias: g("qkv.bias")?,
+            proj_weight: g("proj_out.weight")?,
+            proj_bias: g("proj_out.bias")?,
+        };
+        let scratch = SelfAttentionScratch { normed: &normed, qkv: &qkv, heads: &heads };
+        self_attention_block(&mut self.rec, self.w.config.num_heads, &y, &weights, &scratch, &out)?;
+        Ok(out)
+    }
+}
+
+impl OccupancyForward {
+    /// Records the forward for `batch` samples.
+    pub fn record(ctx: &Context, w: &OccupancyWeights, batch: usize) -> Result<Self> {
+        let cfg = w.config.clone();
+        let r = cfg.image_size;
+        let grid = [batch, 1, r, r, r];
+        let x = ctx.tensor(&grid, DType::F32, "occupancy x_t")?;
+        let self_cond = ctx.tensor(&grid, DType::F32, "occupancy self-condition")?;
+        let log_snr = ctx.tensor(&[batch], DType::F32, "occupancy log-SNR")?;
+        let text = cfg.text.then(|| ctx.tensor(&[batch, TEXT_DIM], DType::F32, "text condition")).transpose()?;
+        let emb = cfg.emb_dim();
+        let mut rec = ctx.recorder("occupancy unet forward");
+        let pe = ctx.tensor(&[batch, cfg.base_channels + 1], DType::F32, "time pos emb")?;
+        time_embedding(&mut rec, &log_snr, w.get("time_pos_emb.weights")?, &pe)?;
+        let mlp2 = |rec: &mut Recorder, name: &str, input: &Tensor| -> Result<(Tensor, Tensor)> {
+            let t1 = ctx.tensor(&[batch, emb], DType::F32, &format!("{name}.0"))?;
+            let t2 = ctx.tensor(&[batch, emb], DType::F32, name)?;
+            let (w0, b0) = (w.get(&format!("{name}.0.weight"))?, w.get(&format!("{name}.0.bias"))?);
+            linear(rec, Linear { silu_in: false, silu_out: true }, input, w0, Some(b0), &t1)?;
+            let (w2, b2) = (w.get(&format!("{name}.2.weight"))?, w.get(&format!("{name}.2.bias"))?);
+            linear(rec, Linear::default(), &t1, w2, Some(b2), &t2)?;
+            Ok((t1, t2))
+        };
+        let (t1, temb) = mlp2(&mut rec, "time_emb", &pe)?;
+        let mut keep = vec![pe, t1];
+        let text_e = match &text {
+            Some(t) => {
+                let (e1, e2) = mlp2(&mut rec, "text_emb", t)?;
+                keep.push(e1);
+                Some(e2)
+            }
+            None => None,
+        };
+        let mut b = Builder { ctx, rec, w, batch, temb, text_e, keep };
+
+        let input = ConvInput { x: &x, x2: Some(&self_cond), upsample: false };
+        let mut h = b.conv("input_emb", Conv3d::K3, input, None)?;
+        let levels = cfg.levels()?;
+        let mut skips = Vec::new();
+        let mut ds = 1;
+        for i in 0..levels.len() {
+            h = b.block(&format!("downs.{i}.0"), &h, None)?;
+            if cfg.attention_at(ds) {
+                h = b.attention(&format!("downs.{i}.2"), &h)?;
+            }
+            skips.push(h.clone());
+            if i + 1 < levels.len() {
+                h = b.conv(&format!("downs.{i}.3.op"), Conv3d::K3S2, ConvInput::plain(&h), None)?;
+                ds *= 2;
+            }
+        }
+        h = b.block("mid_block1", &h, None)?;
+        h = b.block("mid_block2", &h, None)?;
+        for j in 0..levels.len() - 1 {
+            let skip = skips.pop().expect("one skip per level");
+            h = b.block(&format!("ups.{j}.0"), &h, Some(&skip))?;
+            if cfg.attention_at(ds) {
+                h = b.attention(&format!("ups.{j}.2"), &h)?;
+            }
+            h = b.conv(&format!("ups.{j}.3.conv"), Conv3d::K3, ConvInput { x: &h, x2: None, upsample: true }, None)?;
+            ds /= 2;
+        }
+        let n = b.norm("end.0", true, NormInput::plain(&h))?;
+        let output = b.conv("out", Conv3d::K3, ConvInput::plain(&n), None)?;
+        let Builder { rec, mut keep, temb, text_e, .. } = b;
+        keep.push(temb);
+        keep.extend(text_e);
+        Ok(OccupancyForward { graph: rec.finish()?, x, self_cond, log_snr, text, output, _keep: keep })
+    }
+
+    /// One forward: returns x0 (B * R^3 values).
+    pub fn run(
+        &self,
+        ctx: &Context,
+        x: &[f32],
+        self_cond: &[f32],
+        log_snr: &[f32],
+        text: Option<&[f32]>,
+    ) -> Result<Vec<f32>> {
+        ctx.write(&self.x, x)?;
+        ctx.write(&self.self_cond, self_cond)?;
+        ctx.write(&self.log_snr, log_snr)?;
+        match (&self.text, text) {
+            (Some(t), Some(v)) => ctx.write(t, v)?,
+            (None, None) => {}
+            (Some(_), None) => return Err(Error::Invalid("occupancy U-Net: this model needs a text condition".into())),
+            (None, Some(_)) => {
+                return Err(Error::Invalid("occupancy U-Net: this model takes no text condition".into()))
+            }
+        }
+        self.graph.run()?;
+        ctx.read(&self.output)
+    }
+}

@@ -1,0 +1,68 @@
+//! The whole occupancy U-Net against a PyTorch model written from the spec
+//! (`tools/fixtures/make_occupancy_fixtures.py`): R = 8 text-conditioned with self-attention
+//! (2 heads, batch 2) and R = 32 unconditional with self-attention; every weight random. And
+//! the parameter list of the official category model against its checkpoint key table.
+
+use lasvk_graph::occupancy_unet::{OccupancyConfig, OccupancyForward, OccupancyWeights};
+use lasvk_tests::{assert_close_global, Fixture, Gpu};
+
+/// ~40 layers of f32 in different summation orders.
+const TOL: f64 = 1e-4;
+
+#[test]
+fn occupancy_unet_matches_pytorch() {
+    let gpu = Gpu::new();
+    for case in Fixture::unet("occupancy").cases() {
+        let attention = case_list(&case, "attention");
+        let cfg = OccupancyConfig {
+            image_size: case.usize("image_size"),
+            base_channels: case.usize("base_channels"),
+            attention_resolutions: attention,
+            num_heads: case.usize("heads"),
+            text: case.flag("text"),
+        };
+        let w = OccupancyWeights::load(gpu.ctx(), cfg.clone(), |name| {
+            let key = format!("param.{name}");
+            case.has(&key).then(|| case.tensor(&key))
+        })
+        .unwrap();
+        let batch = case.usize("batch");
+        let f = OccupancyForward::record(gpu.ctx(), &w, batch).unwrap();
+        gpu.ctx().poison(&f.output).unwrap();
+        let text = cfg.text.then(|| case.tensor("text").0);
+        let out = f
+            .run(
+                gpu.ctx(),
+                &case.tensor("x").0,
+                &case.tensor("self_cond").0,
+                &case.tensor("log_snr").0,
+                text.as_deref(),
+            )
+            .unwrap();
+        assert_close_global(&case.id(), &out, &case.tensor("out").0, TOL);
+        drop((f, w));
+    }
+    gpu.finish();
+}
+
+fn case_list(case: &lasvk_tests::Case, key: &str) -> Vec<usize> {
+    case.f64_list(key).into_iter().map(|v| v as usize).collect()
+}
+
+#[test]
+fn official_category_parameters_match_the_checkpoint_keys() {
+    let tsv = concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/spec/keys/occupancy_category_64.keys.tsv");
+    let text = std::fs::read_to_string(tsv).unwrap_or_else(|e| panic!("{tsv}: {e}"));
+    let mut want: Vec<(String, Vec<usize>)> = text
+        .lines()
+        .skip(1)
+        .filter_map(|l| l.split_once('\t'))
+        .map(|(k, s)| (k.to_string(), s.split('x').map(|v| v.trim().parse().unwrap()).collect()))
+        .collect();
+    let mut got = OccupancyConfig::official_category().parameters().unwrap();
+    want.sort();
+    got.sort();
+    assert_eq!(got, want);
+    let count: usize = got.iter().map(|(_, s)| s.iter().product::<usize>()).sum();
+    assert!((28_200_000..28_400_000).contains(&count), "{count} parameters (spec: 28.3 M)");
+}
