@@ -8,6 +8,8 @@ pub mod gemm;
 pub mod group_norm;
 pub mod linear;
 pub mod peak;
+pub mod sampler;
+pub mod scan;
 pub mod sparse_conv;
 pub mod sparse_norm;
 

@@ -21,15 +21,14 @@ use crate::context::Context;
 use crate::error::{invalid, Result};
 use crate::kernels::{slots, KernelId};
 use crate::memory::{DType, Tensor};
-use crate::ops::{div_up, grid_stride_groups, spec_u32};
+use crate::ops::scan::{Scan, SCAN_BLOCK};
+use crate::ops::{grid_stride_groups, spec_u32};
 use crate::record::{Dispatch, Recorder};
 use crate::sparse::cells::{clip_bounds, CoarseCells};
 use crate::sparse::TAPS;
 
 const EMPTY: u32 = u32::MAX;
 const WG: u32 = 64;
-const SCAN_WG: u32 = 256;
-const SCAN_ITEMS: u32 = 8;
 
 /// Which kernel map of a level.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -95,8 +94,7 @@ struct Build {
     rows: Tensor,
     cand_slot: Tensor,
     flags: Tensor,
-    prefix: Tensor,
-    block_sums: Tensor,
+    scan: Scan,
     coords: Tensor,
     sample_counts: Tensor,
 }
@@ -199,7 +197,6 @@ impl SparseStructure {
         let candidates = if leaves { 8 * m } else { m };
         let hash_bits = (2 * candidates).next_power_of_two().trailing_zeros().max(1);
         let slots = 1usize << hash_bits;
-        let nblocks = div_up(candidates, (SCAN_WG * SCAN_ITEMS) as usize);
         let name = |what: &str| format!("sparse d{depth} {what}");
         let u32t = |n: usize, what: &str| ctx.tensor(&[n], DType::U32, &name(what));
         let b = Build {
@@ -211,8 +208,7 @@ impl SparseStructure {
             rows: u32t(slots, "hash rows")?,
             cand_slot: u32t(candidates, "candidate slots")?,
             flags: u32t(candidates, "owner flags")?,
-            prefix: u32t(candidates, "row prefix")?,
-            block_sums: u32t(nblocks, "scan blocks")?,
+            scan: Scan::new(ctx, candidates, &name("rows"))?,
             coords: ctx.tensor(&[candidates, 4], DType::U32, &name("coords"))?,
             sample_counts: u32t(batch, "sample counts")?,
         };
@@ -255,43 +251,18 @@ impl SparseStructure {
                     .label(name("owner flags")),
             )?;
         }
-        {
-            use slots::scan_blocks as s;
-            rec.dispatch(
-                Dispatch::new(KernelId::ScanBlocks)
-                    .spec(s::WG, SCAN_WG)
-                    .spec(s::ITEMS, SCAN_ITEMS)
-                    .spec(s::N, n)
-                    .bind(s::VALUES, &b.flags.view)
-                    .bind(s::PREFIX, &b.prefix.view)
-                    .bind(s::BLOCK_SUMS, &b.block_sums.view)
-                    .groups(spec_u32(nblocks, "scan blocks")?, 1, 1)
-                    .label(name("scan blocks")),
-            )?;
-        }
-        {
-            use slots::scan_top as s;
-            rec.dispatch(
-                Dispatch::new(KernelId::ScanTop)
-                    .spec(s::WG, SCAN_WG)
-                    .spec(s::NBLOCKS, spec_u32(nblocks, "scan blocks")?)
-                    .spec(s::TOTAL_INDEX, l as u32)
-                    .bind(s::BLOCK_SUMS, &b.block_sums.view)
-                    .bind(s::TOTAL, &counts.view)
-                    .label(name("scan top")),
-            )?;
-        }
+        b.scan.record(rec, &b.flags, counts, l as u32, &name("rows"))?;
         {
             use slots::sparse_emit as s;
             rec.dispatch(
                 Dispatch::new(KernelId::SparseEmit)
                     .spec(s::WG, WG)
                     .spec(s::N, n)
-                    .spec(s::BLOCK, SCAN_WG * SCAN_ITEMS)
+                    .spec(s::BLOCK, SCAN_BLOCK as u32)
                     .spec(s::DEPTH, depth)
                     .bind(s::FLAGS, &b.flags.view)
-                    .bind(s::PREFIX, &b.prefix.view)
-                    .bind(s::BLOCK_SUMS, &b.block_sums.view)
+                    .bind(s::PREFIX, &b.scan.prefix.view)
+                    .bind(s::BLOCK_SUMS, &b.scan.block_sums.view)
                     .bind(s::CAND_SLOT, &b.cand_slot.view)
                     .bind(s::KEYS, &b.keys.view)
                     .bind(s::ROWS, &b.rows.view)
