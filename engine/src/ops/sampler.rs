@@ -64,7 +64,7 @@ pub fn diffusion_step(
 ) -> Result<()> {
     let halves = if kind.guided { 2 } else { 1 };
     let total = x.len();
-    if total % halves != 0 || model_out.len() != total || self_cond.is_some_and(|s| s.len() != total) {
+    if !total.is_multiple_of(halves) || model_out.len() != total || self_cond.is_some_and(|s| s.len() != total) {
         return Err(invalid!(
             "diffusion_step: `{}` ({total}), `{}` ({}) must match{}",
             x.label(),
@@ -102,7 +102,7 @@ pub fn diffusion_step(
 /// x[c * n + i] = N(0, 1) for every copy c (`copies` halves of x); `params` = (seed_lo, seed_hi,
 /// tag) u32, the tag keeping initial noise apart from the per-step noise streams.
 pub fn gaussian_noise(rec: &mut Recorder, params: &Tensor, x: &Tensor, copies: usize) -> Result<()> {
-    if copies == 0 || x.len() % copies != 0 || params.dtype != DType::U32 || params.len() != 3 {
+    if copies == 0 || !x.len().is_multiple_of(copies) || params.dtype != DType::U32 || params.len() != 3 {
         return Err(invalid!("gaussian_noise: bad shapes for `{}` / `{}`", x.label(), params.label()));
     }
     let n = x.len() / copies;
