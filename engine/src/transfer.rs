@@ -44,6 +44,24 @@ impl Context {
         Ok(t)
     }
 
+    /// Overwrites a u32 tensor with host words.
+    pub fn upload_u32_into(&self, t: &Tensor, data: &[u32]) -> Result<()> {
+        if t.dtype != DType::U32 || t.len() != data.len() {
+            return Err(invalid!(
+                "write `{}`: {} words for a {:?} tensor of {}",
+                t.label(),
+                data.len(),
+                t.dtype,
+                t.len()
+            ));
+        }
+        self.stage_in(t, data.len(), |bytes| {
+            for (chunk, v) in bytes.chunks_exact_mut(4).zip(data) {
+                chunk.copy_from_slice(&v.to_ne_bytes());
+            }
+        })
+    }
+
     /// Reads an f32 tensor back to the host.
     pub fn read(&self, t: &Tensor) -> Result<Vec<f32>> {
         if t.dtype != DType::F32 {

@@ -4,8 +4,10 @@
 //! generation-pipeline work.
 
 pub mod checkpoint;
+pub mod conditioning;
 pub mod convert;
 pub mod model_file;
 pub mod occupancy_unet;
+pub mod sampler;
 pub mod schedule;
 pub mod sdf_unet;

@@ -62,6 +62,15 @@ impl Schedule {
             .collect()
     }
 
+    /// DDIM coefficients from `t` to `t_next`: eps = (x - alpha x0) / max(sigma, 1e-8),
+    /// x_next = alpha_next x0 + sigma_next eps (no noise).
+    pub fn ddim_step(self, t: f64, t_next: f64) -> Step {
+        let (alpha, sigma) = (self.alpha(t), self.sigma(t));
+        let (alpha_next, sigma_next) = (self.alpha(t_next), self.sigma(t_next));
+        let x_coef = sigma_next / sigma.max(1e-8);
+        Step { t, t_next, log_snr: self.log_snr(t), x_coef, x0_coef: alpha_next - alpha * x_coef, noise_std: 0.0 }
+    }
+
     /// Coefficients of the step from `t` to `t_next`.
     pub fn step(self, t: f64, t_next: f64) -> Step {
         let log_snr = self.log_snr(t);

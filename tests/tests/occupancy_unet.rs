@@ -12,7 +12,7 @@ const TOL: f64 = 1e-4;
 #[test]
 fn occupancy_unet_matches_pytorch() {
     let gpu = Gpu::new();
-    for case in Fixture::unet("occupancy").cases() {
+    for case in Fixture::unet("occupancy").cases().into_iter().filter(|c| c.has("out")) {
         let attention = case_list(&case, "attention");
         let cfg = OccupancyConfig {
             image_size: case.usize("image_size"),
@@ -42,6 +42,45 @@ fn occupancy_unet_matches_pytorch() {
         assert_close_global(&case.id(), &out, &case.tensor("out").0, TOL);
         drop((f, w));
     }
+    gpu.finish();
+}
+
+/// A whole guided sampling run (8 steps, 2 shapes, w = 2) against the PyTorch sampler with the
+/// same Philox noise: identical occupied cells, values within 1e-3.
+#[test]
+fn occupancy_sampling_matches_pytorch() {
+    use lasvk_graph::sampler::{OccupancySampler, SampleOptions};
+    use lasvk_graph::schedule::Schedule;
+    let gpu = Gpu::new();
+    let fixture = Fixture::unet("occupancy");
+    let cases = fixture.cases();
+    let run = cases.iter().find(|c| c.name == "r8_text_sample").expect("sampling case");
+    let model = cases.iter().find(|c| c.name == "r8_text").expect("model case");
+    let cfg = OccupancyConfig {
+        image_size: model.usize("image_size"),
+        base_channels: model.usize("base_channels"),
+        attention_resolutions: case_list(model, "attention"),
+        num_heads: model.usize("heads"),
+        text: true,
+    };
+    let w = OccupancyWeights::load(gpu.ctx(), cfg, |name| {
+        let key = format!("param.{name}");
+        model.has(&key).then(|| model.tensor(&key))
+    })
+    .unwrap();
+    let guidance = run.f64("guidance") as f32;
+    let sampler = OccupancySampler::new(gpu.ctx(), &w, run.usize("batch"), guidance).unwrap();
+    let seed: u64 = run.usize("seed") as u64;
+    let opts = SampleOptions { steps: run.usize("steps"), schedule: Schedule::Linear, seed };
+    let mut seen = 0;
+    sampler.run(gpu.ctx(), &opts, Some(&run.tensor("cond").0), Some(&run.tensor("uncond").0), |s| seen = s).unwrap();
+    assert_eq!(seen, opts.steps);
+    let got = sampler.final_x(gpu.ctx()).unwrap();
+    let want = run.tensor("x").0;
+    let occupied = |v: &[f32]| v.iter().map(|&x| x > 0.0).collect::<Vec<_>>();
+    assert_eq!(occupied(&got), occupied(&want), "occupied cells differ");
+    lasvk_tests::assert_close_each("sampled x", &got, &want, 1e-3, 1e-3);
+    drop((sampler, w));
     gpu.finish();
 }
 

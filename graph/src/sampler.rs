@@ -1,0 +1,187 @@
+//! The official samplers (las-diffusion.md section 5) on the GPU. Each stage records three
+//! graphs once (initial noise, denoiser forward, step update) and replays them; the host only
+//! writes the per-step values (log-SNR, coefficients) into small device tensors. Noise is
+//! Philox with counter (element, step): the same seed gives the same result on the same device.
+//!
+//! Occupancy: self-conditioning on the previous x0, sign truncation below t = 0.7, optional
+//! classifier-free guidance with both branches batched into one forward (skipped when w = 1,
+//! which gives the identical result). SDF: x0 clamped to [-1, 1], no self-conditioning,
+//! DDPM or DDIM.
+
+use lasvk_engine::ops::sampler::{diffusion_step, gaussian_noise, StepKind, StepParams};
+use lasvk_engine::{CommandGraph, Context, DType, Error, Result, Tensor};
+
+use crate::occupancy_unet::{OccupancyForward, OccupancyWeights, TEXT_DIM};
+use crate::schedule::{Schedule, Step};
+use crate::sdf_unet::{SdfUnetForward, SdfUnetWeights};
+use lasvk_engine::sparse::SparseStructure;
+
+/// The Philox counter word of the initial noise (steps use 0, 1, ...).
+pub const INITIAL_NOISE_TAG: u32 = u32::MAX;
+
+/// Options of one sampling run.
+#[derive(Clone, Copy, Debug)]
+pub struct SampleOptions {
+    pub steps: usize,
+    pub schedule: Schedule,
+    pub seed: u64,
+}
+
+fn check_steps(steps: usize) -> Result<()> {
+    if steps == 0 {
+        return Err(Error::Invalid("steps must be at least 1".into()));
+    }
+    Ok(())
+}
+
+fn step_params(step: &Step, index: usize, seed: u64, guidance: f32, truncate: bool) -> StepParams {
+    StepParams {
+        x_coef: step.x_coef as f32,
+        x0_coef: step.x0_coef as f32,
+        noise_std: step.noise_std as f32,
+        guidance,
+        truncate,
+        seed,
+        step: index as u32,
+    }
+}
+
+/// Graphs and buffers of the occupancy stage for `batch` shapes.
+pub struct OccupancySampler {
+    pub forward: OccupancyForward,
+    pub batch: usize,
+    pub guidance: f32,
+    guided: bool,
+    init: CommandGraph,
+    step: CommandGraph,
+    params: Tensor,
+    noise_params: Tensor,
+}
+
+impl OccupancySampler {
+    /// `guidance` w: the unconditioned branch is batched in only when w != 1.
+    pub fn new(ctx: &Context, w: &OccupancyWeights, batch: usize, guidance: f32) -> Result<Self> {
+        if !(guidance.is_finite() && guidance >= 0.0) {
+            return Err(Error::Invalid(format!("guidance {guidance} must be a finite number >= 0")));
+        }
+        let guided = w.config.text && guidance != 1.0;
+        let halves = if guided { 2 } else { 1 };
+        let forward = OccupancyForward::record(ctx, w, halves * batch)?;
+        let params = ctx.tensor(&[8], DType::U32, "occupancy step params")?;
+        let noise_params = ctx.tensor(&[3], DType::U32, "occupancy noise params")?;
+        let mut rec = ctx.recorder("occupancy init");
+        gaussian_noise(&mut rec, &noise_params, &forward.x, halves)?;
+        rec.fill(&forward.self_cond.view, 0)?;
+        let init = rec.finish()?;
+        let mut rec = ctx.recorder("occupancy step");
+        let kind = StepKind { guided, clamp: false };
+        diffusion_step(&mut rec, kind, &params, &forward.x, &forward.output, Some(&forward.self_cond))?;
+        let step = rec.finish()?;
+        Ok(OccupancySampler { forward, batch, guidance, guided, init, step, params, noise_params })
+    }
+
+    /// Runs the whole occupancy sampler. `cond` holds one 768-value text feature per shape
+    /// (text models), `uncond` the unconditioned feature; `progress(step)` after each step.
+    /// The final sample stays on the GPU in `forward.x` (first `batch` rows).
+    pub fn run(
+        &self,
+        ctx: &Context,
+        opts: &SampleOptions,
+        cond: Option<&[f32]>,
+        uncond: Option<&[f32]>,
+        mut progress: impl FnMut(usize),
+    ) -> Result<()> {
+        check_steps(opts.steps)?;
+        if let Some(text) = &self.forward.text {
+            let cond = cond.ok_or_else(|| Error::Invalid("a text-conditioned model needs a condition".into()))?;
+            if cond.len() != self.batch * TEXT_DIM {
+                return Err(Error::Invalid(format!(
+                    "condition has {} values, expected {}",
+                    cond.len(),
+                    self.batch * TEXT_DIM
+                )));
+            }
+            let mut all = cond.to_vec();
+            if self.guided {
+                let u = uncond.ok_or_else(|| Error::Invalid("guidance needs the unconditioned feature".into()))?;
+                for _ in 0..self.batch {
+                    all.extend_from_slice(u);
+                }
+            }
+            ctx.write(text, &all)?;
+        }
+        ctx.upload_u32_into(&self.noise_params, &[opts.seed as u32, (opts.seed >> 32) as u32, INITIAL_NOISE_TAG])?;
+        self.init.run()?;
+        let rows = self.forward.log_snr.len();
+        for (i, s) in opts.schedule.steps(opts.steps).iter().enumerate() {
+            ctx.write(&self.forward.log_snr, &vec![s.log_snr as f32; rows])?;
+            ctx.upload_u32_into(&self.params, &step_params(s, i, opts.seed, self.guidance, s.t < 0.7).words())?;
+            self.forward.graph.run()?;
+            self.step.run()?;
+            progress(i + 1);
+        }
+        Ok(())
+    }
+
+    /// The final sample (batch x R^3), read back (tests and the coarse preview).
+    pub fn final_x(&self, ctx: &Context) -> Result<Vec<f32>> {
+        let mut x = ctx.read(&self.forward.x)?;
+        x.truncate(x.len() / if self.guided { 2 } else { 1 });
+        Ok(x)
+    }
+}
+
+/// Graphs of the SDF stage over one sparse structure.
+pub struct SdfSampler {
+    pub forward: SdfUnetForward,
+    init: CommandGraph,
+    step: CommandGraph,
+    params: Tensor,
+    noise_params: Tensor,
+}
+
+impl SdfSampler {
+    pub fn new(ctx: &Context, w: &SdfUnetWeights, s: &SparseStructure) -> Result<Self> {
+        let forward = SdfUnetForward::record(ctx, w, s)?;
+        let params = ctx.tensor(&[8], DType::U32, "sdf step params")?;
+        let noise_params = ctx.tensor(&[3], DType::U32, "sdf noise params")?;
+        let mut rec = ctx.recorder("sdf init");
+        gaussian_noise(&mut rec, &noise_params, &forward.input, 1)?;
+        let init = rec.finish()?;
+        let mut rec = ctx.recorder("sdf step");
+        diffusion_step(
+            &mut rec,
+            StepKind { guided: false, clamp: true },
+            &params,
+            &forward.input,
+            &forward.output,
+            None,
+        )?;
+        let step = rec.finish()?;
+        Ok(SdfSampler { forward, init, step, params, noise_params })
+    }
+
+    /// Runs the SDF sampler (DDPM, or DDIM with `ddim`); the leaf values stay in
+    /// `forward.input` (leaves, 1), in the structure's row order.
+    pub fn run(&self, ctx: &Context, opts: &SampleOptions, ddim: bool, mut progress: impl FnMut(usize)) -> Result<()> {
+        check_steps(opts.steps)?;
+        ctx.upload_u32_into(&self.noise_params, &[opts.seed as u32, (opts.seed >> 32) as u32, INITIAL_NOISE_TAG])?;
+        self.init.run()?;
+        let rows = self.forward.log_snr.len();
+        let steps = opts.schedule.steps(opts.steps);
+        for (i, s) in steps.iter().enumerate() {
+            let s = if ddim { opts.schedule.ddim_step(s.t, s.t_next) } else { *s };
+            ctx.write(&self.forward.log_snr, &vec![s.log_snr as f32; rows])?;
+            ctx.upload_u32_into(&self.params, &step_params(&s, i, opts.seed, 1.0, false).words())?;
+            self.forward.graph.run()?;
+            self.step.run()?;
+            progress(i + 1);
+        }
+        Ok(())
+    }
+
+    /// The final leaf values, read back.
+    pub fn leaves(&self, ctx: &Context) -> Result<Vec<f32>> {
+        ctx.read(&self.forward.input)
+    }
+}
