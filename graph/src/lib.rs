@@ -6,6 +6,7 @@
 pub mod checkpoint;
 pub mod conditioning;
 pub mod convert;
+pub mod mesh;
 pub mod model_file;
 pub mod occupancy_unet;
 pub mod sampler;

@@ -1,0 +1,175 @@
+//! Mesh files by extension: `.obj` (text), `.ply` (binary little endian) and `.glb` (binary
+//! glTF 2.0: positions, normals, u32 indices, one triangle primitive). Written to a temporary
+//! file and renamed, so a failure never leaves a partial file.
+
+use std::path::Path;
+
+use super::Mesh;
+
+/// Writes `mesh` in the format of `path`'s extension.
+pub fn write_mesh(mesh: &Mesh, path: &Path) -> Result<(), String> {
+    let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).unwrap_or_default();
+    let bytes = match ext.as_str() {
+        "obj" => obj(mesh),
+        "ply" => ply(mesh),
+        "glb" => glb(mesh),
+        other => return Err(format!("{}: unknown mesh format `.{other}` (use .glb, .obj or .ply)", path.display())),
+    };
+    let tmp = path.with_extension(format!("{ext}.partial"));
+    std::fs::write(&tmp, bytes).map_err(|e| format!("{}: {e}", tmp.display()))?;
+    std::fs::rename(&tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        format!("{}: {e}", path.display())
+    })
+}
+
+pub fn obj(m: &Mesh) -> Vec<u8> {
+    let mut s = String::from("# las-vk\n");
+    for p in &m.positions {
+        s.push_str(&format!("v {} {} {}\n", p[0], p[1], p[2]));
+    }
+    for n in &m.normals {
+        s.push_str(&format!("vn {} {} {}\n", n[0], n[1], n[2]));
+    }
+    for t in &m.indices {
+        let [a, b, c] = t.map(|v| v + 1);
+        s.push_str(&format!("f {a}//{a} {b}//{b} {c}//{c}\n"));
+    }
+    s.into_bytes()
+}
+
+pub fn ply(m: &Mesh) -> Vec<u8> {
+    let header = format!(
+        "ply\nformat binary_little_endian 1.0\ncomment las-vk\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\n\
+         property float nx\nproperty float ny\nproperty float nz\nelement face {}\nproperty list uchar uint vertex_indices\nend_header\n",
+        m.positions.len(),
+        m.indices.len()
+    );
+    let mut out = header.into_bytes();
+    for (p, n) in m.positions.iter().zip(&m.normals) {
+        for v in p.iter().chain(n) {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+    for t in &m.indices {
+        out.push(3);
+        for v in t {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+    out
+}
+
+pub fn glb(m: &Mesh) -> Vec<u8> {
+    let nv = m.positions.len();
+    let mut bin = Vec::with_capacity(nv * 24 + m.indices.len() * 12);
+    for p in &m.positions {
+        p.iter().for_each(|v| bin.extend_from_slice(&v.to_le_bytes()));
+    }
+    for n in &m.normals {
+        n.iter().for_each(|v| bin.extend_from_slice(&v.to_le_bytes()));
+    }
+    for t in &m.indices {
+        t.iter().for_each(|v| bin.extend_from_slice(&v.to_le_bytes()));
+    }
+    let (mut lo, mut hi) = ([f32::MAX; 3], [f32::MIN; 3]);
+    for p in &m.positions {
+        for d in 0..3 {
+            lo[d] = lo[d].min(p[d]);
+            hi[d] = hi[d].max(p[d]);
+        }
+    }
+    if nv == 0 {
+        (lo, hi) = ([0.0; 3], [0.0; 3]);
+    }
+    let f = |v: [f32; 3]| format!("[{:?},{:?},{:?}]", v[0], v[1], v[2]);
+    let (pos_len, idx_len) = (nv * 12, m.indices.len() * 12);
+    let json = format!(
+        concat!(
+            "{{\"asset\":{{\"version\":\"2.0\",\"generator\":\"las-vk\"}},\"scene\":0,\"scenes\":[{{\"nodes\":[0]}}],",
+            "\"nodes\":[{{\"mesh\":0}}],\"meshes\":[{{\"primitives\":[{{\"attributes\":{{\"POSITION\":0,\"NORMAL\":1}},\"indices\":2,\"mode\":4}}]}}],",
+            "\"buffers\":[{{\"byteLength\":{bl}}}],\"bufferViews\":[",
+            "{{\"buffer\":0,\"byteOffset\":0,\"byteLength\":{pl},\"target\":34962}},",
+            "{{\"buffer\":0,\"byteOffset\":{pl},\"byteLength\":{pl},\"target\":34962}},",
+            "{{\"buffer\":0,\"byteOffset\":{io},\"byteLength\":{il},\"target\":34963}}],",
+            "\"accessors\":[",
+            "{{\"bufferView\":0,\"componentType\":5126,\"count\":{nv},\"type\":\"VEC3\",\"min\":{lo},\"max\":{hi}}},",
+            "{{\"bufferView\":1,\"componentType\":5126,\"count\":{nv},\"type\":\"VEC3\"}},",
+            "{{\"bufferView\":2,\"componentType\":5125,\"count\":{ni},\"type\":\"SCALAR\"}}]}}"
+        ),
+        bl = bin.len(),
+        pl = pos_len,
+        io = 2 * pos_len,
+        il = idx_len,
+        nv = nv,
+        ni = 3 * m.indices.len(),
+        lo = f(lo),
+        hi = f(hi)
+    );
+    let mut json = json.into_bytes();
+    while json.len() % 4 != 0 {
+        json.push(b' ');
+    }
+    while bin.len() % 4 != 0 {
+        bin.push(0);
+    }
+    let total = 12 + 8 + json.len() + 8 + bin.len();
+    let mut out = Vec::with_capacity(total);
+    out.extend_from_slice(b"glTF");
+    out.extend_from_slice(&2u32.to_le_bytes());
+    out.extend_from_slice(&(total as u32).to_le_bytes());
+    out.extend_from_slice(&(json.len() as u32).to_le_bytes());
+    out.extend_from_slice(b"JSON");
+    out.extend_from_slice(&json);
+    out.extend_from_slice(&(bin.len() as u32).to_le_bytes());
+    out.extend_from_slice(b"BIN\0");
+    out.extend_from_slice(&bin);
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tetra() -> Mesh {
+        Mesh {
+            positions: vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+            normals: vec![[0.0, 0.0, 1.0]; 4],
+            indices: vec![[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]],
+        }
+    }
+
+    #[test]
+    fn glb_layout_is_valid() {
+        let b = glb(&tetra());
+        assert_eq!(&b[..4], b"glTF");
+        assert_eq!(u32::from_le_bytes(b[8..12].try_into().unwrap()) as usize, b.len());
+        let jl = u32::from_le_bytes(b[12..16].try_into().unwrap()) as usize;
+        assert_eq!(&b[16..20], b"JSON");
+        assert_eq!(jl % 4, 0);
+        let json = std::str::from_utf8(&b[20..20 + jl]).unwrap();
+        assert!(json.contains("\"min\":[0.0,0.0,0.0],\"max\":[1.0,1.0,1.0]"), "{json}");
+        let bl = u32::from_le_bytes(b[20 + jl..24 + jl].try_into().unwrap()) as usize;
+        assert_eq!(&b[24 + jl..28 + jl], b"BIN\0");
+        assert_eq!(bl, 4 * 24 + 4 * 12);
+        assert_eq!(28 + jl + bl, b.len());
+    }
+
+    #[test]
+    fn ply_and_obj_counts() {
+        let p = ply(&tetra());
+        let text = String::from_utf8_lossy(&p[..p.len().min(400)]);
+        assert!(text.contains("element vertex 4") && text.contains("element face 4"));
+        let head = text.find("end_header\n").unwrap() + 11;
+        assert_eq!(p.len(), head + 4 * 24 + 4 * 13);
+        let o = String::from_utf8(obj(&tetra())).unwrap();
+        assert_eq!(o.lines().filter(|l| l.starts_with("f ")).count(), 4);
+        assert!(o.contains("f 1//1 3//3 2//2"));
+    }
+
+    #[test]
+    fn unknown_extension_is_an_error() {
+        let e = write_mesh(&tetra(), Path::new("/tmp/x.stl")).unwrap_err();
+        assert!(e.contains("unknown mesh format `.stl`"), "{e}");
+    }
+}
