@@ -9,6 +9,7 @@ pub mod convert;
 pub mod mesh;
 pub mod model_file;
 pub mod occupancy_unet;
+pub mod pipeline;
 pub mod sampler;
 pub mod schedule;
 pub mod sdf_unet;

@@ -390,3 +390,53 @@ impl OccupancyForward {
         ctx.read(&self.output)
     }
 }
+
+impl OccupancyConfig {
+    /// The architecture recorded in a converted model file (`config.*` from the checkpoint's
+    /// hyper_parameters: image_size, base_channels, attention_resolutions ("16,8" or a JSON
+    /// list), with_attention, num_heads, use_text_condition, use_sketch_condition).
+    pub fn from_model(model: &crate::model_file::ModelFile) -> Result<Self> {
+        let bad = |e: crate::model_file::ModelFileError| Error::Invalid(e.to_string());
+        let flag = |k: &str| model.config.get(k).is_some_and(|v| v == "true" || v == "1" || v == "True");
+        if flag("use_sketch_condition") {
+            return Err(Error::Invalid("sketch-conditioned occupancy models are not supported yet".into()));
+        }
+        let attention_resolutions = if model.config.contains_key("with_attention") && !flag("with_attention") {
+            Vec::new()
+        } else {
+            let text = model.config.get("attention_resolutions").map_or("16,8", String::as_str);
+            text.trim_matches(|c| c == '[' || c == ']' || c == '"')
+                .split(',')
+                .filter(|v| !v.trim().is_empty())
+                .map(|v| {
+                    v.trim()
+                        .parse()
+                        .map_err(|_| Error::Invalid(format!("attention_resolutions `{text}` is not a list of sizes")))
+                })
+                .collect::<Result<_>>()?
+        };
+        Ok(OccupancyConfig {
+            image_size: model.config_usize("image_size").map_err(bad)?,
+            base_channels: model.config_usize("base_channels").map_err(bad)?,
+            attention_resolutions,
+            num_heads: model.config_usize("num_heads").unwrap_or(4),
+            text: flag("use_text_condition"),
+        })
+    }
+}
+
+impl OccupancyWeights {
+    /// The weights of an occupancy model file (unknown tensors fail).
+    pub fn from_model(ctx: &Context, model: &crate::model_file::ModelFile) -> Result<Self> {
+        if model.stage != crate::model_file::Stage::Occupancy {
+            return Err(Error::Invalid(format!(
+                "model file holds a {} model, not an occupancy model",
+                model.stage.name()
+            )));
+        }
+        let config = OccupancyConfig::from_model(model)?;
+        let names: Vec<String> = config.parameters()?.into_iter().map(|(n, _)| n).collect();
+        model.check_no_unknown(&names).map_err(|e| Error::Invalid(e.to_string()))?;
+        Self::load(ctx, config, |name| model.tensors.get(name).map(|(s, v)| (v.clone(), s.clone())))
+    }
+}

@@ -5,6 +5,7 @@
 
 mod convert;
 mod devices;
+mod sample;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -37,6 +38,8 @@ enum Command {
     Devices,
     /// Measure the device's f32 FMA throughput and memory bandwidth (the roofline).
     BenchPeak,
+    /// Generate shapes: occupancy diffusion, GPU handoff, SDF diffusion, marching cubes.
+    Sample(sample::SampleArgs),
     /// Convert an official LAS-Diffusion checkpoint (PyTorch Lightning .ckpt) into a las-vk
     /// model file (safetensors with the model config). No Python needed.
     Convert {
@@ -88,6 +91,7 @@ fn run(cli: &Cli) -> Result<(), String> {
     let config = cli.config();
     match cli.command {
         Command::Devices => devices::print(&config).map_err(|e| e.to_string()),
+        Command::Sample(ref args) => sample::run(&config, args),
         Command::Convert { ref checkpoint, ref output, no_ema, half } => {
             convert::run(checkpoint, output, !no_ema, half)
         }

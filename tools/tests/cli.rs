@@ -102,3 +102,95 @@ fn convert_writes_a_model_file_and_names_problems() {
     assert!(e.contains("cut.safetensors") && e.contains("truncated"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The R = 32 unconditional occupancy fixture model as a model file.
+fn occupancy_model(path: &std::path::Path) {
+    use lasvk_graph::model_file::{ModelFile, Stage};
+    let bytes = std::fs::read(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/unet/occupancy.safetensors"),
+    )
+    .unwrap();
+    let st = safetensors::SafeTensors::deserialize(&bytes).unwrap();
+    let mut tensors = std::collections::BTreeMap::new();
+    for (name, view) in st.tensors() {
+        if let Some(n) = name.strip_prefix("r32_uncond.param.") {
+            let v: Vec<f32> = view.data().chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect();
+            tensors.insert(n.to_string(), (view.shape().to_vec(), v));
+        }
+    }
+    let config = [
+        ("image_size", "32"),
+        ("base_channels", "4"),
+        ("attention_resolutions", "8"),
+        ("num_heads", "1"),
+        ("use_text_condition", "false"),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v.to_string()))
+    .collect();
+    ModelFile { stage: Stage::Occupancy, config, info: Default::default(), tensors }.write(path, false).unwrap();
+}
+
+#[test]
+fn sample_writes_meshes_and_rejects_bad_input() {
+    let dir = std::env::temp_dir().join(format!("lasvk-sample-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (occ, sdf) = (dir.join("occ.safetensors"), dir.join("sdf.safetensors"));
+    occupancy_model(&occ);
+    let out = las_vk().arg("convert").arg(fixture("sdf_base2.ckpt")).arg("-o").arg(&sdf).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let sample = |extra: &[&str]| {
+        let mut c = las_vk();
+        c.arg("sample").arg("--model").arg(&occ).arg("--model").arg(&sdf).args(["--sdf-steps", "2"]);
+        if !extra.contains(&"--steps") {
+            c.args(["--steps", "3"]);
+        }
+        if !extra.contains(&"--out") {
+            c.arg("--out").arg(dir.join("out"));
+        }
+        c.args(extra);
+        c.output().unwrap()
+    };
+    for format in ["glb", "obj", "ply"] {
+        let out = sample(&["--format", format, "--seed", "5"]);
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(out.status.success(), "{format}: {}\n{stdout}", String::from_utf8_lossy(&out.stderr));
+        assert!(stdout.contains("triangles"), "{stdout}");
+        let file = dir.join("out").join(format!("shape_0005_0.{format}"));
+        let bytes = std::fs::read(&file).unwrap_or_else(|e| panic!("{}: {e}", file.display()));
+        match format {
+            "glb" => {
+                assert_eq!(&bytes[..4], b"glTF");
+                assert_eq!(u32::from_le_bytes(bytes[8..12].try_into().unwrap()) as usize, bytes.len());
+            }
+            "obj" => assert!(String::from_utf8_lossy(&bytes).lines().any(|l| l.starts_with("f "))),
+            _ => assert!(bytes.starts_with(b"ply\nformat binary_little_endian")),
+        }
+    }
+    // Bad inputs: one line each, non-zero exit.
+    let e = stderr_is_one_error_line(&sample(&["--category", "sofa"]));
+    assert!(e.contains("unknown category `sofa`"), "{e}");
+    let e = stderr_is_one_error_line(&sample(&["--category", "chair"]));
+    assert!(e.contains("unconditional"), "{e}");
+    let e = stderr_is_one_error_line(&sample(&["--steps", "0"]));
+    assert!(e.contains("at least 1"), "{e}");
+    let e = stderr_is_one_error_line(&sample(&["--guidance=-1"]));
+    assert!(e.contains("guidance"), "{e}");
+    std::fs::write(dir.join("afile"), b"x").unwrap();
+    let e = stderr_is_one_error_line(&sample(&["--out", dir.join("afile").join("sub").to_str().unwrap()]));
+    assert!(e.contains("afile"), "{e}");
+    std::fs::write(dir.join("bad.safetensors"), b"garbage!garbage!").unwrap();
+    let out = las_vk()
+        .arg("sample")
+        .arg("--model")
+        .arg(dir.join("bad.safetensors"))
+        .arg("--model")
+        .arg(&sdf)
+        .output()
+        .unwrap();
+    let e = stderr_is_one_error_line(&out);
+    assert!(e.contains("bad.safetensors"), "{e}");
+    let e = stderr_is_one_error_line(&las_vk().arg("sample").output().unwrap());
+    assert!(e.contains("no model given"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

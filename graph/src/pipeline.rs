@@ -1,0 +1,169 @@
+//! The whole generation: occupancy sampling, the GPU handoff (threshold, compaction, sparse
+//! structure build), SDF sampling on the leaves, and a mesh per shape.
+
+use std::time::Instant;
+
+use lasvk_engine::ops::sampler::OccupiedCells;
+use lasvk_engine::sparse::SparseStructure;
+use lasvk_engine::{Context, Error, Result};
+
+use crate::conditioning::{text_feature, UNCONDITIONAL};
+use crate::mesh::grid::SdfGrid;
+use crate::mesh::marching_cubes::marching_cubes;
+use crate::mesh::Mesh;
+use crate::model_file::ModelFile;
+use crate::occupancy_unet::OccupancyWeights;
+use crate::sampler::{OccupancySampler, SampleOptions, SdfSampler};
+use crate::schedule::Schedule;
+use crate::sdf_unet::{SdfUnetWeights, LEVELS};
+
+/// What to generate.
+#[derive(Clone, Debug)]
+pub struct Request {
+    /// Category for text-conditioned models; None for unconditional ones.
+    pub category: Option<String>,
+    pub num: usize,
+    pub seed: u64,
+    pub steps: usize,
+    pub sdf_steps: usize,
+    pub guidance: f32,
+    pub ddim: bool,
+    pub keep_all: bool,
+}
+
+/// Both stages, loaded and checked against each other.
+pub struct Models {
+    pub occupancy: OccupancyWeights,
+    pub sdf: SdfUnetWeights,
+    pub occ_schedule: Schedule,
+    pub sdf_schedule: Schedule,
+    pub sdf_base_size: usize,
+    pub clip: f32,
+}
+
+impl Models {
+    /// Loads one occupancy and one SDF model file, in any order; rejects mismatched stages
+    /// before any GPU work.
+    pub fn load(ctx: &Context, files: &[ModelFile]) -> Result<Self> {
+        use crate::model_file::Stage;
+        let occ = files.iter().find(|m| m.stage == Stage::Occupancy);
+        let sdf = files.iter().find(|m| m.stage == Stage::Sdf);
+        let (Some(occ), Some(sdf)) = (occ, sdf) else {
+            return Err(Error::Invalid("give one occupancy and one SDF model file (--model twice)".into()));
+        };
+        let image_size = occ.config_usize("image_size").map_err(|e| Error::Invalid(e.to_string()))?;
+        let base_size = sdf.config_usize("base_size").map_err(|e| Error::Invalid(e.to_string()))?;
+        if base_size != image_size {
+            return Err(Error::Invalid(format!(
+                "the SDF model's base_size {base_size} does not match the occupancy grid {image_size}"
+            )));
+        }
+        let schedule = |m: &ModelFile| -> Result<Schedule> {
+            m.config.get("noise_schedule").map_or(Ok(Schedule::Linear), |s| s.parse().map_err(Error::Invalid))
+        };
+        let clip = sdf.config.get("sdf_clip_value").and_then(|v| v.parse().ok()).unwrap_or(0.05);
+        Ok(Models {
+            occupancy: OccupancyWeights::from_model(ctx, occ)?,
+            sdf: SdfUnetWeights::from_model(ctx, sdf)?,
+            occ_schedule: schedule(occ)?,
+            sdf_schedule: schedule(sdf)?,
+            sdf_base_size: base_size,
+            clip,
+        })
+    }
+}
+
+/// One generated shape and what it took.
+pub struct Shape {
+    pub mesh: Mesh,
+    pub cells: usize,
+    pub leaves: usize,
+}
+
+/// Stage timings of a run.
+#[derive(Default, Debug)]
+pub struct Timings {
+    pub occupancy_s: f64,
+    pub handoff_s: f64,
+    pub sdf_s: f64,
+    pub mesh_s: f64,
+}
+
+/// Progress callbacks: (stage name, step, total).
+pub type Progress<'a> = &'a mut dyn FnMut(&str, usize, usize);
+
+/// Runs the whole pipeline for `req.num` shapes in one batch.
+pub fn generate(
+    ctx: &Context,
+    models: &Models,
+    req: &Request,
+    progress: Progress<'_>,
+) -> Result<(Vec<Shape>, Timings)> {
+    if req.num == 0 {
+        return Err(Error::Invalid("--num must be at least 1".into()));
+    }
+    let cfg = &models.occupancy.config;
+    let (cond, uncond) = match (&req.category, cfg.text) {
+        (Some(c), true) => {
+            let f = text_feature(c).map_err(Error::Invalid)?;
+            (Some(f.repeat(req.num)), Some(text_feature(UNCONDITIONAL).map_err(Error::Invalid)?))
+        }
+        (None, true) => return Err(Error::Invalid("this occupancy model is text-conditioned: give --category".into())),
+        (Some(c), false) => {
+            return Err(Error::Invalid(format!("this occupancy model is unconditional: --category {c} cannot be used")))
+        }
+        (None, false) => (None, None),
+    };
+    let mut t = Timings::default();
+    let t0 = Instant::now();
+    let occ = OccupancySampler::new(ctx, &models.occupancy, req.num, req.guidance)?;
+    let opts = SampleOptions { steps: req.steps, schedule: models.occ_schedule, seed: req.seed };
+    occ.run(ctx, &opts, cond.as_deref(), uncond.as_deref(), |s| progress("occupancy", s, req.steps))?;
+    t.occupancy_s = t0.elapsed().as_secs_f64();
+
+    let t0 = Instant::now();
+    let r = cfg.image_size;
+    let handoff = OccupiedCells::new(ctx, req.num, r)?;
+    let x = occ.forward.x.rows(0, req.num)?;
+    let mut rec = ctx.recorder("handoff");
+    handoff.record(&mut rec, &x)?;
+    rec.finish()?.run()?;
+    let cells = handoff
+        .cells(ctx)?
+        .ok_or_else(|| Error::Invalid("the occupancy stage produced no occupied cell: nothing to mesh".into()))?;
+    let s = SparseStructure::build(ctx, &cells, r, req.num, LEVELS)?;
+    drop(occ);
+    t.handoff_s = t0.elapsed().as_secs_f64();
+
+    let t0 = Instant::now();
+    let sdf = SdfSampler::new(ctx, &models.sdf, &s)?;
+    // Another Philox key for the second stage, so its noise is independent of the first's.
+    let sdf_opts =
+        SampleOptions { steps: req.sdf_steps, schedule: models.sdf_schedule, seed: req.seed ^ 0x5DF0_5DF0_5DF0_5DF0 };
+    sdf.run(ctx, &sdf_opts, req.ddim, |st| progress("sdf", st, req.sdf_steps))?;
+    let values = sdf.leaves(ctx)?;
+    t.sdf_s = t0.elapsed().as_secs_f64();
+
+    let t0 = Instant::now();
+    let coords = ctx.read_u32(&s.levels[0].coords)?;
+    let cell_counts = ctx.read_u32(&cells)?;
+    let mut shapes = Vec::new();
+    for b in 0..req.num {
+        let leaves = coords
+            .chunks_exact(4)
+            .zip(&values)
+            .filter(|(c, _)| c[0] as usize == b)
+            .map(|(c, &v)| ([c[1], c[2], c[3]], v));
+        let grid = SdfGrid::from_leaves(2 * models.sdf_base_size, leaves, models.clip);
+        let mut mesh = marching_cubes(&grid);
+        if !req.keep_all {
+            mesh = mesh.largest_component();
+        }
+        mesh.normalise();
+        let ncells = cell_counts.chunks_exact(4).filter(|c| c[0] as usize == b).count();
+        shapes.push(Shape { mesh, cells: ncells, leaves: s.levels[0].sample_rows[b] });
+        progress("mesh", b + 1, req.num);
+    }
+    t.mesh_s = t0.elapsed().as_secs_f64();
+    Ok((shapes, t))
+}

@@ -1,0 +1,122 @@
+//! `las-vk sample`: generate meshes with an occupancy and an SDF model.
+
+use std::path::{Path, PathBuf};
+
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use lasvk_engine::{Context, EngineConfig};
+use lasvk_graph::conditioning::CATEGORIES;
+use lasvk_graph::mesh::export::write_mesh;
+use lasvk_graph::model_file::ModelFile;
+use lasvk_graph::pipeline::{generate, Models, Request};
+
+#[derive(Args)]
+pub struct SampleArgs {
+    /// Shape category (text-conditioned models): chair, table, car, airplane or rifle.
+    #[arg(long)]
+    category: Option<String>,
+    /// Model files, once per stage (occupancy and SDF; each file's metadata says its stage).
+    #[arg(long = "model", value_name = "FILE")]
+    models: Vec<PathBuf>,
+    /// Shapes to generate (one batch).
+    #[arg(long, default_value_t = 1)]
+    num: usize,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Occupancy diffusion steps.
+    #[arg(long, default_value_t = 50)]
+    steps: usize,
+    /// SDF diffusion steps.
+    #[arg(long, default_value_t = 20)]
+    sdf_steps: usize,
+    /// Classifier-free guidance weight (1: no unconditioned branch).
+    #[arg(long, default_value_t = 1.0)]
+    guidance: f32,
+    /// DDIM instead of DDPM for the SDF stage.
+    #[arg(long)]
+    ddim: bool,
+    /// Keep every connected component (default: the largest).
+    #[arg(long)]
+    keep_all: bool,
+    /// Output folder.
+    #[arg(long, default_value = "samples")]
+    out: PathBuf,
+    /// Mesh format.
+    #[arg(long, default_value = "glb", value_parser = ["glb", "obj", "ply"])]
+    format: String,
+}
+
+pub fn run(config: &EngineConfig, a: &SampleArgs) -> Result<(), String> {
+    if let Some(c) = &a.category {
+        if !CATEGORIES.contains(&c.as_str()) {
+            return Err(format!("unknown category `{c}` (valid: {})", CATEGORIES.join(", ")));
+        }
+    }
+    if a.steps == 0 || a.sdf_steps == 0 {
+        return Err("--steps and --sdf-steps must be at least 1".into());
+    }
+    if !(a.guidance.is_finite() && a.guidance >= 0.0) {
+        return Err(format!("--guidance {} must be a finite number >= 0", a.guidance));
+    }
+    if a.models.is_empty() {
+        return Err("no model given: pass --model OCCUPANCY.safetensors --model SDF.safetensors (convert official checkpoints with `las-vk convert`; a bundled default model is not shipped yet)".into());
+    }
+    std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
+    let probe = a.out.join(".las-vk-write-test");
+    std::fs::write(&probe, b"").map_err(|e| format!("{}: output folder is not writable: {e}", a.out.display()))?;
+    let _ = std::fs::remove_file(&probe);
+    let files: Vec<ModelFile> =
+        a.models.iter().map(|p| ModelFile::open(p).map_err(|e| e.to_string())).collect::<Result<_, _>>()?;
+    let ctx = Context::new(config).map_err(|e| e.to_string())?;
+    let models = Models::load(&ctx, &files).map_err(|e| e.to_string())?;
+    let req = Request {
+        category: a.category.clone(),
+        num: a.num,
+        seed: a.seed,
+        steps: a.steps,
+        sdf_steps: a.sdf_steps,
+        guidance: a.guidance,
+        ddim: a.ddim,
+        keep_all: a.keep_all,
+    };
+    let style =
+        ProgressStyle::with_template("{prefix:>10} [{bar:30}] {pos}/{len} {elapsed}").unwrap().progress_chars("=> ");
+    let mut bar: Option<(String, ProgressBar)> = None;
+    let mut progress = |stage: &str, step: usize, total: usize| {
+        if bar.as_ref().is_none_or(|(s, _)| s != stage) {
+            if let Some((_, b)) = bar.take() {
+                b.finish();
+            }
+            let b = ProgressBar::new(total as u64).with_style(style.clone()).with_prefix(stage.to_string());
+            bar = Some((stage.to_string(), b));
+        }
+        if let Some((_, b)) = &bar {
+            b.set_position(step as u64);
+        }
+    };
+    let (shapes, t) = generate(&ctx, &models, &req, &mut progress).map_err(|e| e.to_string())?;
+    if let Some((_, b)) = bar.take() {
+        b.finish();
+    }
+    let peak = ctx.memory_report().0;
+    let name = a.category.as_deref().unwrap_or("shape");
+    for (i, s) in shapes.iter().enumerate() {
+        let path: PathBuf = Path::new(&a.out).join(format!("{name}_{:04}_{i}.{}", a.seed, a.format));
+        write_mesh(&s.mesh, &path)?;
+        println!(
+            "{}: {} cells, {} leaves, {} triangles; occupancy {:.1} s, handoff {:.2} s, sdf {:.1} s, mesh {:.2} s (batch of {}), model weights on the GPU {:.0} MB",
+            path.display(),
+            s.cells,
+            s.leaves,
+            s.mesh.indices.len(),
+            t.occupancy_s,
+            t.handoff_s,
+            t.sdf_s,
+            t.mesh_s,
+            shapes.len(),
+            peak as f64 / 1e6
+        );
+    }
+    drop(models);
+    ctx.shutdown().map_err(|e| e.to_string())
+}
