@@ -8,6 +8,7 @@ pub mod conditioning;
 pub mod convert;
 pub mod mesh;
 pub mod model_file;
+pub mod npy;
 pub mod occupancy_unet;
 pub mod pipeline;
 pub mod sampler;

@@ -5,6 +5,7 @@
 
 mod convert;
 mod devices;
+mod forward;
 mod sample;
 
 use std::path::PathBuf;
@@ -38,6 +39,8 @@ enum Command {
     Devices,
     /// Measure the device's f32 FMA throughput and memory bandwidth (the roofline).
     BenchPeak,
+    /// Run ONE denoiser forward on .npy inputs and write the output as .npy (parity checks).
+    Forward(forward::ForwardArgs),
     /// Generate shapes: occupancy diffusion, GPU handoff, SDF diffusion, marching cubes.
     Sample(sample::SampleArgs),
     /// Convert an official LAS-Diffusion checkpoint (PyTorch Lightning .ckpt) into a las-vk
@@ -92,6 +95,7 @@ fn run(cli: &Cli) -> Result<(), String> {
     match cli.command {
         Command::Devices => devices::print(&config).map_err(|e| e.to_string()),
         Command::Sample(ref args) => sample::run(&config, args),
+        Command::Forward(ref args) => forward::run(&config, args),
         Command::Convert { ref checkpoint, ref output, no_ema, half } => {
             convert::run(checkpoint, output, !no_ema, half)
         }

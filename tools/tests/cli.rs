@@ -194,3 +194,139 @@ fn sample_writes_meshes_and_rejects_bad_input() {
     assert!(e.contains("no model given"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Tensors of one fixture case ("<case>.<name>", f32 / i32) from a safetensors file.
+fn fixture_case(
+    file: &str,
+    case: &str,
+) -> std::collections::BTreeMap<String, (Vec<usize>, Vec<u8>, safetensors::Dtype)> {
+    let bytes =
+        std::fs::read(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures").join(file)).unwrap();
+    let st = safetensors::SafeTensors::deserialize(&bytes).unwrap();
+    st.tensors()
+        .into_iter()
+        .filter_map(|(n, v)| {
+            let rest = n.strip_prefix(&format!("{case}."))?.to_string();
+            Some((rest, (v.shape().to_vec(), v.data().to_vec(), v.dtype())))
+        })
+        .collect()
+}
+
+fn f32s(b: &[u8]) -> Vec<f32> {
+    b.chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect()
+}
+
+fn write_npy_i32(path: &std::path::Path, shape: &[usize], data: &[u8]) {
+    let mut header = format!("{{'descr': '<i4', 'fortran_order': False, 'shape': ({}, {}), }}", shape[0], shape[1]);
+    while (10 + header.len() + 1) % 64 != 0 {
+        header.push(' ');
+    }
+    header.push('\n');
+    let mut bytes = b"\x93NUMPY\x01\x00".to_vec();
+    bytes.extend_from_slice(&(header.len() as u16).to_le_bytes());
+    bytes.extend_from_slice(header.as_bytes());
+    bytes.extend_from_slice(data);
+    std::fs::write(path, bytes).unwrap();
+}
+
+fn max_rel(got: &[f32], want: &[f32]) -> f64 {
+    let m = want.iter().fold(0f64, |m, &v| m.max(f64::from(v).abs()));
+    got.iter().zip(want).map(|(&g, &w)| (f64::from(g) - f64::from(w)).abs()).fold(0.0, f64::max) / m
+}
+
+#[test]
+fn forward_reproduces_the_reference_networks() {
+    use lasvk_graph::model_file::{ModelFile, Stage};
+    use lasvk_graph::npy;
+    let dir = std::env::temp_dir().join(format!("lasvk-forward-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let model_file = |case: &std::collections::BTreeMap<String, (Vec<usize>, Vec<u8>, safetensors::Dtype)>,
+                      stage,
+                      config: &[(&str, &str)],
+                      path: &std::path::Path| {
+        let tensors = case
+            .iter()
+            .filter_map(|(k, (s, b, _))| Some((k.strip_prefix("param.")?.to_string(), (s.clone(), f32s(b)))))
+            .collect();
+        let config = config.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect();
+        ModelFile { stage, config, info: Default::default(), tensors }.write(path, false).unwrap();
+    };
+    // SDF: the ocnn base-8 U-Net on two shapes, rows in ocnn's order.
+    let c = fixture_case("sparse/unet.safetensors", "batch2");
+    model_file(&c, Stage::Sdf, &[("base_channels", "8"), ("base_size", "32")], &dir.join("sdf.safetensors"));
+    write_npy_i32(&dir.join("coords.npy"), &c["x_coords"].0, &c["x_coords"].1);
+    npy::write_f32(&dir.join("x.npy"), &c["x"].0, &f32s(&c["x"].1)).unwrap();
+    npy::write_f32(&dir.join("t.npy"), &c["t"].0, &f32s(&c["t"].1)).unwrap();
+    let out = las_vk()
+        .arg("forward")
+        .arg("--model")
+        .arg(dir.join("sdf.safetensors"))
+        .arg("--coords")
+        .arg(dir.join("coords.npy"))
+        .arg("--x")
+        .arg(dir.join("x.npy"))
+        .arg("--log-snr")
+        .arg(dir.join("t.npy"))
+        .arg("--out")
+        .arg(dir.join("y.npy"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let y = npy::read(&dir.join("y.npy")).unwrap().floats.unwrap();
+    let e = max_rel(&y, &f32s(&c["out"].1));
+    assert!(e <= 1e-4, "SDF forward: max rel error {e:.2e}");
+    // A leaf set missing one leaf of a block is rejected.
+    let (shape, bytes) = (&c["x_coords"].0, &c["x_coords"].1);
+    write_npy_i32(&dir.join("partial.npy"), &[shape[0] - 1, 4], &bytes[16..]);
+    npy::write_f32(&dir.join("x1.npy"), &[shape[0] - 1, 1], &f32s(&c["x"].1)[1..]).unwrap();
+    let out = las_vk()
+        .arg("forward")
+        .arg("--model")
+        .arg(dir.join("sdf.safetensors"))
+        .arg("--coords")
+        .arg(dir.join("partial.npy"))
+        .arg("--x")
+        .arg(dir.join("x1.npy"))
+        .args(["--log-snr", "-1.5", "--out"])
+        .arg(dir.join("y1.npy"))
+        .output()
+        .unwrap();
+    let err = stderr_is_one_error_line(&out);
+    assert!(err.contains("not a union of complete 2x2x2 blocks"), "{err}");
+
+    // Occupancy: R = 8, text-conditioned, attention, batch 2.
+    let c = fixture_case("unet/occupancy.safetensors", "r8_text");
+    let cfg = [
+        ("image_size", "8"),
+        ("base_channels", "8"),
+        ("attention_resolutions", "4"),
+        ("num_heads", "2"),
+        ("use_text_condition", "true"),
+    ];
+    model_file(&c, Stage::Occupancy, &cfg, &dir.join("occ.safetensors"));
+    for k in ["x", "self_cond", "log_snr", "text"] {
+        npy::write_f32(&dir.join(format!("{k}.npy")), &c[k].0, &f32s(&c[k].1)).unwrap();
+    }
+    let out = las_vk()
+        .arg("forward")
+        .arg("--model")
+        .arg(dir.join("occ.safetensors"))
+        .arg("--x")
+        .arg(dir.join("x.npy"))
+        .arg("--self-cond")
+        .arg(dir.join("self_cond.npy"))
+        .arg("--log-snr")
+        .arg(dir.join("log_snr.npy"))
+        .arg("--text-feature")
+        .arg(dir.join("text.npy"))
+        .arg("--out")
+        .arg(dir.join("occ_y.npy"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let y = npy::read(&dir.join("occ_y.npy")).unwrap();
+    assert_eq!(y.shape, vec![2, 1, 8, 8, 8]);
+    let e = max_rel(&y.floats.unwrap(), &f32s(&c["out"].1));
+    assert!(e <= 1e-4, "occupancy forward: max rel error {e:.2e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
