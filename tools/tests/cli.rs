@@ -330,3 +330,47 @@ fn forward_reproduces_the_reference_networks() {
     assert!(e <= 1e-4, "occupancy forward: max rel error {e:.2e}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Acceptance: `las-vk convert` + `las-vk forward` reproduce the PyTorch / ocnn forward of
+/// random-weight official-format checkpoints (occupancy R = 32 unconditional batch 2, R = 64
+/// text-conditioned with attention; SDF Rb = 64 with clipped boundary leaves).
+#[test]
+fn convert_then_forward_matches_the_references() {
+    use lasvk_graph::npy;
+    let dir = std::env::temp_dir().join(format!("lasvk-convert-forward-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for case in ["occ_r32_uncond", "occ_r64_text", "sdf_r64"] {
+        let model = dir.join(format!("{case}.safetensors"));
+        let out = las_vk().arg("convert").arg(fixture(&format!("{case}.ckpt"))).arg("-o").arg(&model).output().unwrap();
+        assert!(out.status.success(), "{case}: {}", String::from_utf8_lossy(&out.stderr));
+        let bytes = std::fs::read(fixture(&format!("{case}.io.safetensors"))).unwrap();
+        let st = safetensors::SafeTensors::deserialize(&bytes).unwrap();
+        let t = |k: &str| st.tensor(k).map(|v| (v.shape().to_vec(), v.data().to_vec())).ok();
+        let mut cmd = las_vk();
+        cmd.arg("forward").arg("--model").arg(&model).arg("--out").arg(dir.join("y.npy"));
+        for (key, flag) in [
+            ("x", "--x"),
+            ("self_cond", "--self-cond"),
+            ("log_snr", "--log-snr"),
+            ("t", "--log-snr"),
+            ("text", "--text-feature"),
+        ] {
+            if let Some((shape, data)) = t(key) {
+                let p = dir.join(format!("{key}.npy"));
+                npy::write_f32(&p, &shape, &f32s(&data)).unwrap();
+                cmd.arg(flag).arg(&p);
+            }
+        }
+        if let Some((shape, data)) = t("coords") {
+            let p = dir.join("coords.npy");
+            write_npy_i32(&p, &shape, &data);
+            cmd.arg("--coords").arg(&p);
+        }
+        let out = cmd.output().unwrap();
+        assert!(out.status.success(), "{case}: {}", String::from_utf8_lossy(&out.stderr));
+        let y = npy::read(&dir.join("y.npy")).unwrap().floats.unwrap();
+        let e = max_rel(&y, &f32s(&t("out").unwrap().1));
+        assert!(e <= 1e-4, "{case}: max |out - ref| / max |ref| = {e:.2e}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
