@@ -56,3 +56,32 @@ fn sdf_unet_parameters_match_the_official_keys() {
     let count: usize = got.iter().map(|(_, s)| s.iter().product::<usize>()).sum();
     assert_eq!(count, 27_586_769, "official parameter count");
 }
+
+/// A whole SDF sampling run (4 DDPM steps, clamped x0) against the PyTorch / ocnn sampler with
+/// the same Philox noise (`tools/fixtures/make_sdf_sampling_fixture.py`): leaves within 1e-3.
+#[test]
+fn sdf_sampling_matches_the_reference() {
+    use lasvk_graph::sampler::{SampleOptions, SdfSampler};
+    use lasvk_graph::schedule::Schedule;
+    let gpu = Gpu::new();
+    let model = Fixture::sparse("unet");
+    let model = model.cases().into_iter().find(|c| c.name == "batch2").unwrap();
+    let run = Fixture::sparse("sdf_sampling");
+    let run = run.cases().into_iter().next().unwrap();
+    let cfg = SdfUnetConfig { base_channels: run.usize("base_channels"), time_freqs: 16 };
+    let w = SdfUnetWeights::load(gpu.ctx(), cfg, |name| {
+        let key = format!("param.{name}");
+        model.has(&key).then(|| model.tensor(&key))
+    })
+    .unwrap();
+    let cells = CoarseCells::sorted(run.usize("r0"), run.usize("batch"), run.coords("cells")).unwrap();
+    let s = SparseStructure::from_cells(gpu.ctx(), &cells, LEVELS).unwrap();
+    let sampler = SdfSampler::new(gpu.ctx(), &w, &s).unwrap();
+    let opts = SampleOptions { steps: run.usize("steps"), schedule: Schedule::Linear, seed: run.usize("seed") as u64 };
+    sampler.run(gpu.ctx(), &opts, false, |_| {}).unwrap();
+    let leaves = coords(&gpu, &s.levels[0]);
+    let got = permute_rows(&sampler.leaves(gpu.ctx()).unwrap(), 1, &leaves, &run.coords("x_coords"));
+    lasvk_tests::assert_close_each("sdf sampling", &got, &run.tensor("x").0, 1e-3, 1e-3);
+    drop((sampler, s, w));
+    gpu.finish();
+}
