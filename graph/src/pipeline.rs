@@ -29,12 +29,15 @@ pub struct Request {
     pub guidance: f32,
     pub ddim: bool,
     pub keep_all: bool,
+    /// Stop after the occupancy stage and mesh the occupied voxels as cubes.
+    pub occupancy_only: bool,
 }
 
 /// Both stages, loaded and checked against each other.
 pub struct Models {
     pub occupancy: OccupancyWeights,
-    pub sdf: SdfUnetWeights,
+    /// None when only the occupancy stage was loaded (`Models::load_occupancy`).
+    pub sdf: Option<SdfUnetWeights>,
     pub occ_schedule: Schedule,
     pub sdf_schedule: Schedule,
     pub sdf_base_size: usize,
@@ -42,6 +45,24 @@ pub struct Models {
 }
 
 impl Models {
+    /// Loads only the occupancy model of `files` (the coarse preview).
+    pub fn load_occupancy(ctx: &Context, files: &[ModelFile]) -> Result<Self> {
+        let occ = files
+            .iter()
+            .find(|m| m.stage == crate::model_file::Stage::Occupancy)
+            .ok_or_else(|| Error::Invalid("no occupancy model file given".into()))?;
+        let schedule =
+            occ.config.get("noise_schedule").map_or(Ok(Schedule::Linear), |s| s.parse().map_err(Error::Invalid))?;
+        Ok(Models {
+            occupancy: OccupancyWeights::from_model(ctx, occ)?,
+            sdf: None,
+            occ_schedule: schedule,
+            sdf_schedule: Schedule::Linear,
+            sdf_base_size: 0,
+            clip: 0.05,
+        })
+    }
+
     /// Loads one occupancy and one SDF model file, in any order; rejects mismatched stages
     /// before any GPU work.
     pub fn load(ctx: &Context, files: &[ModelFile]) -> Result<Self> {
@@ -64,7 +85,7 @@ impl Models {
         let clip = sdf.config.get("sdf_clip_value").and_then(|v| v.parse().ok()).unwrap_or(0.05);
         Ok(Models {
             occupancy: OccupancyWeights::from_model(ctx, occ)?,
-            sdf: SdfUnetWeights::from_model(ctx, sdf)?,
+            sdf: Some(SdfUnetWeights::from_model(ctx, sdf)?),
             occ_schedule: schedule(occ)?,
             sdf_schedule: schedule(sdf)?,
             sdf_base_size: base_size,
@@ -120,9 +141,24 @@ pub fn generate(
     let opts = SampleOptions { steps: req.steps, schedule: models.occ_schedule, seed: req.seed };
     occ.run(ctx, &opts, cond.as_deref(), uncond.as_deref(), |s| progress("occupancy", s, req.steps))?;
     t.occupancy_s = t0.elapsed().as_secs_f64();
+    let r = cfg.image_size;
+    if req.occupancy_only {
+        let t0 = Instant::now();
+        let x = occ.final_x(ctx)?;
+        let r3 = r * r * r;
+        let shapes = (0..req.num)
+            .map(|b| {
+                let occupied: Vec<bool> = x[b * r3..(b + 1) * r3].iter().map(|&v| v > 0.0).collect();
+                let cells = occupied.iter().filter(|&&o| o).count();
+                progress("mesh", b + 1, req.num);
+                Shape { mesh: crate::mesh::cubes::occupancy_cubes(&occupied, r), cells, leaves: 0 }
+            })
+            .collect();
+        t.mesh_s = t0.elapsed().as_secs_f64();
+        return Ok((shapes, t));
+    }
 
     let t0 = Instant::now();
-    let r = cfg.image_size;
     let handoff = OccupiedCells::new(ctx, req.num, r)?;
     let x = occ.forward.x.rows(0, req.num)?;
     let mut rec = ctx.recorder("handoff");
@@ -136,7 +172,8 @@ pub fn generate(
     t.handoff_s = t0.elapsed().as_secs_f64();
 
     let t0 = Instant::now();
-    let sdf = SdfSampler::new(ctx, &models.sdf, &s)?;
+    let sdf_w = models.sdf.as_ref().ok_or_else(|| Error::Invalid("no SDF model loaded".into()))?;
+    let sdf = SdfSampler::new(ctx, sdf_w, &s)?;
     // Another Philox key for the second stage, so its noise is independent of the first's.
     let sdf_opts =
         SampleOptions { steps: req.sdf_steps, schedule: models.sdf_schedule, seed: req.seed ^ 0x5DF0_5DF0_5DF0_5DF0 };

@@ -38,6 +38,10 @@ pub struct SampleArgs {
     /// Keep every connected component (default: the largest).
     #[arg(long)]
     keep_all: bool,
+    /// `occupancy`: stop after the first stage and write the occupied voxels as cubes (the
+    /// coarse preview; no SDF model needed).
+    #[arg(long, value_parser = ["full", "occupancy"], default_value = "full")]
+    stage: String,
     /// Output folder.
     #[arg(long, default_value = "samples")]
     out: PathBuf,
@@ -68,7 +72,9 @@ pub fn run(config: &EngineConfig, a: &SampleArgs) -> Result<(), String> {
     let files: Vec<ModelFile> =
         a.models.iter().map(|p| ModelFile::open(p).map_err(|e| e.to_string())).collect::<Result<_, _>>()?;
     let ctx = Context::new(config).map_err(|e| e.to_string())?;
-    let models = Models::load(&ctx, &files).map_err(|e| e.to_string())?;
+    let occupancy_only = a.stage == "occupancy";
+    let models = if occupancy_only { Models::load_occupancy(&ctx, &files) } else { Models::load(&ctx, &files) };
+    let models = models.map_err(|e| e.to_string())?;
     let req = Request {
         category: a.category.clone(),
         num: a.num,
@@ -78,6 +84,7 @@ pub fn run(config: &EngineConfig, a: &SampleArgs) -> Result<(), String> {
         guidance: a.guidance,
         ddim: a.ddim,
         keep_all: a.keep_all,
+        occupancy_only,
     };
     let style =
         ProgressStyle::with_template("{prefix:>10} [{bar:30}] {pos}/{len} {elapsed}").unwrap().progress_chars("=> ");

@@ -167,6 +167,19 @@ fn sample_writes_meshes_and_rejects_bad_input() {
             _ => assert!(bytes.starts_with(b"ply\nformat binary_little_endian")),
         }
     }
+    // The coarse preview needs only the occupancy model.
+    let out = las_vk()
+        .arg("sample")
+        .arg("--model")
+        .arg(&occ)
+        .args(["--stage", "occupancy", "--steps", "2", "--format", "obj", "--seed", "9"])
+        .arg("--out")
+        .arg(dir.join("out"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let cubes = std::fs::read_to_string(dir.join("out").join("shape_0009_0.obj")).unwrap();
+    assert!(cubes.lines().filter(|l| l.starts_with("f ")).count() % 2 == 0 && cubes.contains("vn 0 0 1"), "cube faces");
     // Bad inputs: one line each, non-zero exit.
     let e = stderr_is_one_error_line(&sample(&["--category", "sofa"]));
     assert!(e.contains("unknown category `sofa`"), "{e}");

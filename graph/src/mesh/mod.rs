@@ -2,6 +2,7 @@
 //! enclosed background filled, marching cubes at level 0 with gradient normals, the largest
 //! component, normalisation to the unit sphere; exports in `export`.
 
+pub mod cubes;
 pub mod export;
 pub mod grid;
 pub mod marching_cubes;
