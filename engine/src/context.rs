@@ -24,12 +24,25 @@ pub struct DeviceShared {
     pub(crate) queue_family: u32,
     pub(crate) info: DeviceInfo,
     allocator: Mutex<Option<Allocator>>,
+    /// Bytes of live device allocations, and the most seen since the last reset.
+    live_bytes: std::sync::atomic::AtomicU64,
+    peak_bytes: std::sync::atomic::AtomicU64,
     pub(crate) pipelines: PipelineCache,
     /// Declared last: dropped after the device.
     pub(crate) instance: Instance,
 }
 
 impl DeviceShared {
+    pub(crate) fn note_alloc(&self, bytes: u64) {
+        use std::sync::atomic::Ordering::SeqCst;
+        let live = self.live_bytes.fetch_add(bytes, SeqCst) + bytes;
+        self.peak_bytes.fetch_max(live, SeqCst);
+    }
+
+    pub(crate) fn note_free(&self, bytes: u64) {
+        self.live_bytes.fetch_sub(bytes, std::sync::atomic::Ordering::SeqCst);
+    }
+
     pub(crate) fn allocator(&self) -> AllocatorGuard<'_> {
         AllocatorGuard(self.allocator.lock().unwrap_or_else(|p| p.into_inner()))
     }
@@ -152,6 +165,8 @@ impl Context {
             queue_family,
             info,
             allocator: Mutex::new(Some(allocator)),
+            live_bytes: Default::default(),
+            peak_bytes: Default::default(),
             pipelines,
             instance,
         };
@@ -191,6 +206,18 @@ impl Context {
         let bytes = (len as u64 * dtype.size()).max(16).next_multiple_of(4);
         let buffer = self.buffer(bytes, Location::Device, label)?;
         Ok(Tensor { view: buffer.view(), shape: shape.to_vec(), dtype })
+    }
+
+    /// The most bytes of buffers alive at once since the context was created or
+    /// `reset_peak_memory` was called.
+    pub fn peak_memory(&self) -> u64 {
+        self.shared.peak_bytes.load(std::sync::atomic::Ordering::SeqCst)
+    }
+
+    /// Starts a new peak-memory measurement from the bytes alive now.
+    pub fn reset_peak_memory(&self) {
+        use std::sync::atomic::Ordering::SeqCst;
+        self.shared.peak_bytes.store(self.shared.live_bytes.load(SeqCst), SeqCst);
     }
 
     /// Bytes currently allocated from the device, and names of the live allocations.

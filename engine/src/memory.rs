@@ -88,6 +88,7 @@ impl Buffer {
             let _ = shared.allocator().free(allocation);
             return Err(Error::Vulkan { call: "vkBindBufferMemory", result });
         }
+        shared.note_alloc(allocation.size());
         Ok(Buffer(Arc::new(BufferInner {
             shared: shared.clone(),
             raw,
@@ -133,6 +134,7 @@ impl Drop for BufferInner {
         // SAFETY: the buffer is no longer referenced by any pending GPU work (see above).
         unsafe { self.shared.device.destroy_buffer(self.raw, None) };
         if let Some(a) = self.allocation.lock().unwrap_or_else(|p| p.into_inner()).take() {
+            self.shared.note_free(a.size());
             let _ = self.shared.allocator().free(a);
         }
     }

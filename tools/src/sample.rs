@@ -105,13 +105,13 @@ pub fn run(config: &EngineConfig, a: &SampleArgs) -> Result<(), String> {
     if let Some((_, b)) = bar.take() {
         b.finish();
     }
-    let peak = ctx.memory_report().0;
+    let peak = ctx.peak_memory();
     let name = a.category.as_deref().unwrap_or("shape");
     for (i, s) in shapes.iter().enumerate() {
         let path: PathBuf = Path::new(&a.out).join(format!("{name}_{:04}_{i}.{}", a.seed, a.format));
         write_mesh(&s.mesh, &path)?;
         println!(
-            "{}: {} cells, {} leaves, {} triangles; occupancy {:.1} s, handoff {:.2} s, sdf {:.1} s, mesh {:.2} s (batch of {}), model weights on the GPU {:.0} MB",
+            "{}: {} cells, {} leaves, {} triangles; occupancy {:.1} s, handoff {:.2} s, sdf {:.1} s, mesh {:.2} s (batch of {}), peak GPU memory {:.0} MB",
             path.display(),
             s.cells,
             s.leaves,
