@@ -158,13 +158,13 @@ fn pipeline_cache_is_saved_and_reloaded() {
 
 #[test]
 fn peak_memory_tracks_the_high_water_mark() {
-    let gpu = lasvk_tests::Gpu::new();
+    let gpu = Gpu::new();
     gpu.ctx().reset_peak_memory();
     let base = gpu.ctx().peak_memory();
     let a = gpu.poisoned(&[1 << 20], "a");
     let b = gpu.poisoned(&[1 << 20], "b");
     let two = gpu.ctx().peak_memory();
-    assert!(two >= base + 8 << 20, "{two} vs {base}");
+    assert!(two >= base + (8 << 20), "{two} vs {base}");
     drop((a, b));
     let c = gpu.poisoned(&[1 << 18], "c");
     assert_eq!(gpu.ctx().peak_memory(), two, "peak kept after frees");
