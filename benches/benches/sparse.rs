@@ -82,6 +82,11 @@ fn run() -> Result<()> {
     let cfg = SdfUnetConfig::OFFICIAL;
     let w = SdfUnetWeights::random(&ctx, cfg, 1)?;
     let f = SdfUnetForward::record(&ctx, &w, &s)?;
+    println!(
+        "activation memory: {:.1} MB planned arena (one buffer per activation: {:.1} MB)",
+        f.arena_bytes as f64 / 1e6,
+        f.unplanned_bytes as f64 / 1e6
+    );
     let x: Vec<f32> = (0..s.levels[0].count).map(|i| ((i * 7919) % 1000) as f32 / 500.0 - 1.0).collect();
     ctx.write(&f.input, &x)?;
     ctx.write(&f.log_snr, &[-3.1])?;

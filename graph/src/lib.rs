@@ -11,6 +11,7 @@ pub mod model_file;
 pub mod npy;
 pub mod occupancy_unet;
 pub mod pipeline;
+pub mod plan;
 pub mod sampler;
 pub mod schedule;
 pub mod sdf_unet;

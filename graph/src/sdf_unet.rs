@@ -17,7 +17,9 @@ use lasvk_engine::ops::linear::{linear, Linear};
 use lasvk_engine::ops::sparse_conv::{sparse_conv, SampleAdd, SparseConv, SparseInput};
 use lasvk_engine::ops::sparse_norm::sparse_group_norm;
 use lasvk_engine::sparse::{MapKind, SparseStructure, TAPS};
-use lasvk_engine::{CommandGraph, Context, DType, Error, Recorder, Result, Tensor};
+use lasvk_engine::{CommandGraph, Context, DType, Error, Result, Tensor};
+
+use crate::plan::{Planner, V};
 
 /// Hyper-parameters of the SDF U-Net.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -168,94 +170,132 @@ pub struct SdfUnetForward {
     pub input: Tensor,
     pub log_snr: Tensor,
     pub output: Tensor,
-    /// Activations the graph uses (kept alive with it).
-    _activations: Vec<Tensor>,
+    /// Bytes of the planned activation arena, and what one buffer per activation would take.
+    pub arena_bytes: u64,
+    pub unplanned_bytes: u64,
 }
 
 struct Builder<'a> {
-    ctx: &'a Context,
-    rec: Recorder,
+    p: Planner,
     w: &'a SdfUnetWeights,
     s: &'a SparseStructure,
-    temb: Tensor,
-    keep: Vec<Tensor>,
+    temb: V,
+}
+
+/// Inputs of a node: x and an optional skip.
+#[derive(Clone, Copy)]
+struct In {
+    x: V,
+    x2: Option<V>,
+}
+
+impl In {
+    fn plain(x: V) -> Self {
+        In { x, x2: None }
+    }
 }
 
 impl Builder<'_> {
-    fn tensor(&mut self, shape: &[usize], label: &str) -> Result<Tensor> {
-        let t = self.ctx.tensor(shape, DType::F32, label)?;
-        self.keep.push(t.clone());
-        Ok(t)
+    fn channels(&self, i: In) -> usize {
+        self.p.shape(i.x)[1] + i.x2.map_or(0, |v| self.p.shape(v)[1])
     }
 
     /// 3x3x3 conv `name` into depth `depth` through the map `kind`.
-    fn conv(&mut self, name: &str, kind: MapKind, depth: u32, x: SparseInput<'_>, extra: Extra<'_>) -> Result<Tensor> {
+    fn conv(&mut self, name: &str, kind: MapKind, depth: u32, x: In, extra: Extra) -> Result<V> {
         let level = self.s.level(depth)?;
-        let weight = self.w.get(&format!("{name}.weights"))?;
-        let out = self.tensor(&[level.count, weight.shape[2]], name)?;
-        let conv = SparseConv {
-            map: Some(level.map(kind)?),
-            bias: Some(self.w.get(&format!("{name}.bias"))?),
-            sample_add: extra.temb.map(|values| SampleAdd { values, coords: &level.coords }),
-            residual: extra.residual,
-            valid_taps: Some(level.valid_taps[kind as usize]),
-        };
-        sparse_conv(&mut self.rec, &conv, x, weight, &out)?;
+        let weight = self.w.get(&format!("{name}.weights"))?.clone();
+        let bias = self.w.get(&format!("{name}.bias"))?.clone();
+        let map = level.map(kind)?.clone();
+        let coords = level.coords.clone();
+        let valid = level.valid_taps[kind as usize];
+        let out = self.p.value(&[level.count, weight.shape[2]]);
+        let uses: Vec<V> = [Some(x.x), x.x2, extra.temb, extra.residual, Some(out)].into_iter().flatten().collect();
+        self.p.node(&uses, move |rec, t| {
+            let conv = SparseConv {
+                map: Some(&map),
+                bias: Some(&bias),
+                sample_add: extra.temb.map(|v| SampleAdd { values: t.get(v), coords: &coords }),
+                residual: extra.residual.map(|v| t.get(v)),
+                valid_taps: Some(valid),
+            };
+            sparse_conv(rec, &conv, SparseInput { x: t.get(x.x), x2: x.x2.map(|v| t.get(v)) }, &weight, t.get(out))
+        });
         Ok(out)
     }
 
-    fn norm_silu(&mut self, name: &str, depth: u32, x: SparseInput<'_>) -> Result<Tensor> {
-        let s = self.s;
-        let level = s.level(depth)?;
-        let (n, c1, c2) = x.shape(name)?;
-        let out = self.tensor(&[n, c1 + c2], name)?;
-        let p = GroupNorm::official(c1 + c2, true);
-        let (gamma, beta) = (self.w.get(&format!("{name}.weights"))?, self.w.get(&format!("{name}.bias"))?);
-        sparse_group_norm(&mut self.rec, p, x, level, gamma, beta, &out)?;
+    fn norm_silu(&mut self, name: &str, depth: u32, x: In) -> Result<V> {
+        let level = self.s.level(depth)?;
+        let c = self.channels(x);
+        let out = self.p.value(&[level.count, c]);
+        let gamma = self.w.get(&format!("{name}.weights"))?.clone();
+        let beta = self.w.get(&format!("{name}.bias"))?.clone();
+        let level = level.clone();
+        let uses: Vec<V> = [Some(x.x), x.x2, Some(out)].into_iter().flatten().collect();
+        self.p.node(&uses, move |rec, t| {
+            let input = SparseInput { x: t.get(x.x), x2: x.x2.map(|v| t.get(v)) };
+            sparse_group_norm(rec, GroupNorm::official(c, true), input, &level, &gamma, &beta, t.get(out))
+        });
+        Ok(out)
+    }
+
+    fn time_mlp(&mut self, name: &str, cout: usize) -> Result<V> {
+        let out = self.p.value(&[self.s.batch, cout]);
+        let w = self.w.get(&format!("{name}.time_mlp.1.weight"))?.clone();
+        let b = self.w.get(&format!("{name}.time_mlp.1.bias"))?.clone();
+        let temb = self.temb;
+        self.p.node(&[temb, out], move |rec, t| {
+            linear(rec, Linear { silu_in: true, silu_out: false }, t.get(temb), &w, Some(&b), t.get(out))
+        });
         Ok(out)
     }
 
     /// ResnetBlock `name` at `depth` on x (or [x, skip]).
-    fn block(&mut self, name: &str, depth: u32, x: SparseInput<'_>) -> Result<Tensor> {
-        let (n, c1, c2) = x.shape(name)?;
-        let cin = c1 + c2;
+    fn block(&mut self, name: &str, depth: u32, x: In) -> Result<V> {
+        let cin = self.channels(x);
         let cout = self.w.get(&format!("{name}.block1.bias"))?.shape[0];
-        let batch = self.s.batch;
-        let tproj = self.tensor(&[batch, cout], &format!("{name}.time_mlp"))?;
-        let (tw, tb) =
-            (self.w.get(&format!("{name}.time_mlp.1.weight"))?, self.w.get(&format!("{name}.time_mlp.1.bias"))?);
-        linear(&mut self.rec, Linear { silu_in: true, silu_out: false }, &self.temb, tw, Some(tb), &tproj)?;
+        let tproj = self.time_mlp(name, cout)?;
         let n1 = self.norm_silu(&format!("{name}.block1_norm"), depth, x)?;
         let h = self.conv(
             &format!("{name}.block1"),
             MapKind::Same,
             depth,
-            SparseInput::plain(&n1),
-            Extra { temb: Some(&tproj), residual: None },
+            In::plain(n1),
+            Extra { temb: Some(tproj), residual: None },
         )?;
-        let n2 = self.norm_silu(&format!("{name}.block2_norm"), depth, SparseInput::plain(&h))?;
+        let n2 = self.norm_silu(&format!("{name}.block2_norm"), depth, In::plain(h))?;
         let res = if cin != cout {
-            let out = self.tensor(&[n, cout], &format!("{name}.res_conv"))?;
-            let conv =
-                SparseConv { bias: Some(self.w.get(&format!("{name}.res_conv.linear.bias"))?), ..Default::default() };
-            sparse_conv(&mut self.rec, &conv, x, self.w.get(&format!("{name}.res_conv.linear.weight"))?, &out)?;
+            let rows = self.p.shape(x.x)[0];
+            let out = self.p.value(&[rows, cout]);
+            let w = self.w.get(&format!("{name}.res_conv.linear.weight"))?.clone();
+            let b = self.w.get(&format!("{name}.res_conv.linear.bias"))?.clone();
+            let uses: Vec<V> = [Some(x.x), x.x2, Some(out)].into_iter().flatten().collect();
+            self.p.node(&uses, move |rec, t| {
+                let conv = SparseConv { bias: Some(&b), ..Default::default() };
+                sparse_conv(rec, &conv, SparseInput { x: t.get(x.x), x2: x.x2.map(|v| t.get(v)) }, &w, t.get(out))
+            });
             out
         } else {
-            x.x.clone()
+            x.x
         };
-        let extra = Extra { temb: None, residual: Some(&res) };
-        self.conv(&format!("{name}.block2"), MapKind::Same, depth, SparseInput::plain(&n2), extra)
+        self.conv(
+            &format!("{name}.block2"),
+            MapKind::Same,
+            depth,
+            In::plain(n2),
+            Extra { temb: None, residual: Some(res) },
+        )
     }
 }
 
 #[derive(Clone, Copy, Default)]
-struct Extra<'a> {
-    temb: Option<&'a Tensor>,
-    residual: Option<&'a Tensor>,
+struct Extra {
+    temb: Option<V>,
+    residual: Option<V>,
 }
 
 impl SdfUnetForward {
-    /// Records the forward over `s` (which must have at least 5 levels).
+    /// Records the forward over `s` (which must have at least 5 levels), activations planned
+    /// into one arena.
     pub fn record(ctx: &Context, w: &SdfUnetWeights, s: &SparseStructure) -> Result<Self> {
         if s.levels.len() < LEVELS {
             return Err(Error::Invalid(format!("SDF U-Net needs {LEVELS} structure levels, found {}", s.levels.len())));
@@ -264,51 +304,64 @@ impl SdfUnetForward {
         let leaf = s.leaf_depth();
         let input = ctx.tensor(&[s.levels[0].count, 1], DType::F32, "sdf input x_t")?;
         let log_snr = ctx.tensor(&[s.batch], DType::F32, "sdf log-SNR")?;
+        let output = ctx.tensor(&[s.levels[0].count, 1], DType::F32, "sdf output x0")?;
         let emb = cfg.emb_dim();
-        let mut rec = ctx.recorder("sdf unet forward");
-        let pe = ctx.tensor(&[s.batch, 2 * cfg.time_freqs + 1], DType::F32, "time pos emb")?;
-        let t1 = ctx.tensor(&[s.batch, emb], DType::F32, "time_emb.0")?;
-        let temb = ctx.tensor(&[s.batch, emb], DType::F32, "time_emb")?;
-        time_embedding(&mut rec, &log_snr, w.get("time_pos_emb.weights")?, &pe)?;
-        let lin = |rec: &mut Recorder, silu_out, x: &Tensor, name: &str, y: &Tensor| {
-            let (wt, b) = (w.get(&format!("{name}.weight"))?, w.get(&format!("{name}.bias"))?);
-            linear(rec, Linear { silu_in: false, silu_out }, x, wt, Some(b), y)
-        };
-        lin(&mut rec, true, &pe, "time_emb.0", &t1)?;
-        lin(&mut rec, false, &t1, "time_emb.2", &temb)?;
-        let mut b = Builder { ctx, rec, w, s, temb, keep: vec![pe, t1] };
-
-        let mut h = b.conv("input_emb", MapKind::Same, leaf, SparseInput::plain(&input), Extra::default())?;
+        let mut p = Planner::new(ctx, "sdf unet forward");
+        let (xin, ls, xout) = (p.external(&input), p.external(&log_snr), p.external(&output));
+        let pe = p.value(&[s.batch, 2 * cfg.time_freqs + 1]);
+        let t1 = p.value(&[s.batch, emb]);
+        let temb = p.value(&[s.batch, emb]);
+        {
+            let pw = w.get("time_pos_emb.weights")?.clone();
+            p.node(&[ls, pe], move |rec, t| time_embedding(rec, t.get(ls), &pw, t.get(pe)));
+            for (name, src, dst, silu_out) in [("time_emb.0", pe, t1, true), ("time_emb.2", t1, temb, false)] {
+                let (wt, b) = (w.get(&format!("{name}.weight"))?.clone(), w.get(&format!("{name}.bias"))?.clone());
+                p.node(&[src, dst], move |rec, t| {
+                    linear(rec, Linear { silu_in: false, silu_out }, t.get(src), &wt, Some(&b), t.get(dst))
+                });
+            }
+        }
+        let mut b = Builder { p, w, s, temb };
+        let mut h = b.conv("input_emb", MapKind::Same, leaf, In::plain(xin), Extra::default())?;
         let mut skips = Vec::new();
         for i in 0..LEVELS {
             let depth = leaf - i as u32;
-            h = b.block(&format!("downs.{i}.0"), depth, SparseInput::plain(&h))?;
-            skips.push(h.clone());
+            h = b.block(&format!("downs.{i}.0"), depth, In::plain(h))?;
+            skips.push(h);
             if i + 1 < LEVELS {
-                h = b.conv(
-                    &format!("downs.{i}.1.op"),
-                    MapKind::Down,
-                    depth - 1,
-                    SparseInput::plain(&h),
-                    Extra::default(),
-                )?;
+                h = b.conv(&format!("downs.{i}.1.op"), MapKind::Down, depth - 1, In::plain(h), Extra::default())?;
             }
         }
         let coarsest = leaf + 1 - LEVELS as u32;
-        h = b.block("mid_block1", coarsest, SparseInput::plain(&h))?;
-        h = b.block("mid_block2", coarsest, SparseInput::plain(&h))?;
+        h = b.block("mid_block1", coarsest, In::plain(h))?;
+        h = b.block("mid_block2", coarsest, In::plain(h))?;
         for i in 0..LEVELS - 1 {
             let depth = coarsest + i as u32;
             let skip = skips.pop().expect("one skip per level");
-            h = b.block(&format!("ups.{i}.0"), depth, SparseInput { x: &h, x2: Some(&skip) })?;
-            h = b.conv(&format!("ups.{i}.1.conv"), MapKind::Up, depth + 1, SparseInput::plain(&h), Extra::default())?;
+            h = b.block(&format!("ups.{i}.0"), depth, In { x: h, x2: Some(skip) })?;
+            h = b.conv(&format!("ups.{i}.1.conv"), MapKind::Up, depth + 1, In::plain(h), Extra::default())?;
         }
-        let n = b.norm_silu("end_norm", leaf, SparseInput::plain(&h))?;
-        let output = b.conv("out", MapKind::Same, leaf, SparseInput::plain(&n), Extra::default())?;
-        let Builder { rec, keep, temb, .. } = b;
-        let mut activations = keep;
-        activations.push(temb);
-        Ok(SdfUnetForward { graph: rec.finish()?, input, log_snr, output, _activations: activations })
+        let n = b.norm_silu("end_norm", leaf, In::plain(h))?;
+        // The last conv writes the external output.
+        {
+            let level = s.level(leaf)?;
+            let (weight, bias) = (w.get("out.weights")?.clone(), w.get("out.bias")?.clone());
+            let (map, valid) = (level.neighbors.clone(), level.valid_taps[0]);
+            b.p.node(&[n, xout], move |rec, t| {
+                let conv =
+                    SparseConv { map: Some(&map), bias: Some(&bias), valid_taps: Some(valid), ..Default::default() };
+                sparse_conv(rec, &conv, SparseInput::plain(t.get(n)), &weight, t.get(xout))
+            });
+        }
+        let planned = b.p.finish()?;
+        Ok(SdfUnetForward {
+            graph: planned.graph,
+            input,
+            log_snr,
+            output,
+            arena_bytes: planned.arena_bytes,
+            unplanned_bytes: planned.unplanned_bytes,
+        })
     }
 
     /// One forward: x_t in las-vk row order, one log-SNR per sample; returns (leaves) values.

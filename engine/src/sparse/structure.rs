@@ -43,6 +43,8 @@ pub enum MapKind {
 }
 
 /// One depth of the structure. Maps hold i32 row indices (-1: no node) in u32 tensors.
+/// Cloning shares the tensors.
+#[derive(Clone)]
 pub struct SparseLevel {
     pub depth: u32,
     /// Non-empty nodes at this depth, all samples.
