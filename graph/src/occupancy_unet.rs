@@ -11,7 +11,9 @@ use lasvk_engine::ops::conv3d::{conv3d_fused, Conv3d, ConvInput, ConvKernel};
 use lasvk_engine::ops::embedding::time_embedding;
 use lasvk_engine::ops::group_norm::{group_norm_fused, GroupNorm, Modulation, NormInput};
 use lasvk_engine::ops::linear::{linear, Linear};
-use lasvk_engine::{CommandGraph, Context, DType, Error, Recorder, Result, Tensor};
+use lasvk_engine::{CommandGraph, Context, DType, Error, Result, Tensor};
+
+use crate::plan::{Planner, V};
 
 /// Width of the text (CLIP) condition.
 pub const TEXT_DIM: usize = 768;
@@ -197,107 +199,138 @@ pub struct OccupancyForward {
     pub text: Option<Tensor>,
     /// (B, 1, R, R, R): the predicted x0.
     pub output: Tensor,
-    _keep: Vec<Tensor>,
+    /// Bytes of the planned activation arena, and what one buffer per activation would take.
+    pub arena_bytes: u64,
+    pub unplanned_bytes: u64,
 }
 
 struct Builder<'a> {
-    ctx: &'a Context,
-    rec: Recorder,
+    p: Planner,
     w: &'a OccupancyWeights,
     batch: usize,
-    temb: Tensor,
-    text_e: Option<Tensor>,
-    keep: Vec<Tensor>,
+    temb: V,
+    text_e: Option<V>,
 }
 
 impl Builder<'_> {
-    fn tensor(&mut self, shape: &[usize], label: &str) -> Result<Tensor> {
-        let t = self.ctx.tensor(shape, DType::F32, label)?;
-        self.keep.push(t.clone());
-        Ok(t)
+    fn param(&self, name: &str) -> Result<Tensor> {
+        self.w.get(name).cloned()
     }
 
-    fn conv(&mut self, name: &str, p: Conv3d, input: ConvInput<'_>, residual: Option<&Tensor>) -> Result<Tensor> {
-        let w = self.w.get(&format!("{name}.weight"))?;
+    /// Conv `name` into a new value (or into `into`).
+    fn conv_into(
+        &mut self,
+        name: &str,
+        p: Conv3d,
+        x: V,
+        x2: Option<V>,
+        upsample: bool,
+        residual: Option<V>,
+        into: Option<V>,
+    ) -> Result<V> {
+        let w = self.param(&format!("{name}.weight"))?;
+        let bias = self.param(&format!("{name}.bias"))?;
         let cout = w.shape[0];
-        let [b, _, d, _, _] = input.x.shape[..] else { unreachable!("5-d activations") };
-        let r = if input.upsample { 2 * d } else { d };
+        let xs = self.p.shape(x).to_vec();
+        let r = if upsample { 2 * xs[2] } else { xs[2] };
         let o = p.out_size(r);
-        let out = self.tensor(&[b, cout, o, o, o], name)?;
-        let kernel = ConvKernel::for_shape(self.ctx.info(), cout);
-        conv3d_fused(&mut self.rec, p, input, w, Some(self.w.get(&format!("{name}.bias"))?), residual, &out, kernel)?;
+        let out = into.unwrap_or_else(|| self.p.value(&[xs[0], cout, o, o, o]));
+        let uses: Vec<V> = [Some(x), x2, residual, Some(out)].into_iter().flatten().collect();
+        self.p.node(&uses, move |rec, t| {
+            let kernel = ConvKernel::for_shape(rec.context().info(), cout);
+            let input = ConvInput { x: t.get(x), x2: x2.map(|v| t.get(v)), upsample };
+            conv3d_fused(rec, p, input, &w, Some(&bias), residual.map(|v| t.get(v)), t.get(out), kernel)
+        });
         Ok(out)
     }
 
-    fn norm(&mut self, name: &str, silu: bool, input: NormInput<'_>) -> Result<Tensor> {
-        let mut shape = input.x.shape.clone();
-        shape[1] += input.x2.map_or(0, |t| t.shape[1]);
-        let out = self.tensor(&shape, name)?;
-        let (g, b) = (self.w.get(&format!("{name}.weight"))?, self.w.get(&format!("{name}.bias"))?);
-        group_norm_fused(&mut self.rec, GroupNorm::official(shape[1], silu), input, g, b, &out)?;
+    fn conv(&mut self, name: &str, p: Conv3d, x: V, x2: Option<V>, upsample: bool, residual: Option<V>) -> Result<V> {
+        self.conv_into(name, p, x, x2, upsample, residual, None)
+    }
+
+    /// GN (+ SiLU) of [x, skip], optionally modulated by per-sample (scale,) shift.
+    fn norm(&mut self, name: &str, silu: bool, x: V, x2: Option<V>, scale: Option<V>, shift: Option<V>) -> Result<V> {
+        let mut shape = self.p.shape(x).to_vec();
+        shape[1] += x2.map_or(0, |v| self.p.shape(v)[1]);
+        let c = shape[1];
+        let out = self.p.value(&shape);
+        let (g, b) = (self.param(&format!("{name}.weight"))?, self.param(&format!("{name}.bias"))?);
+        let uses: Vec<V> = [Some(x), x2, scale, shift, Some(out)].into_iter().flatten().collect();
+        self.p.node(&uses, move |rec, t| {
+            let modulation = match (scale, shift) {
+                (Some(sc), Some(sh)) => Some(Modulation::ScaleShift { scale: t.get(sc), shift: t.get(sh) }),
+                (None, Some(sh)) => Some(Modulation::Shift(t.get(sh))),
+                _ => None,
+            };
+            let input = NormInput { x: t.get(x), x2: x2.map(|v| t.get(v)), modulation };
+            group_norm_fused(rec, GroupNorm::official(c, silu), input, &g, &b, t.get(out))
+        });
         Ok(out)
     }
 
-    fn mlp(&mut self, name: &str, x: &Tensor) -> Result<Tensor> {
-        let w = self.w.get(&format!("{name}.weight"))?;
-        let y = self.tensor(&[self.batch, w.shape[0]], name)?;
-        let silu = Linear { silu_in: true, silu_out: false };
-        linear(&mut self.rec, silu, x, w, Some(self.w.get(&format!("{name}.bias"))?), &y)?;
+    fn mlp(&mut self, name: &str, x: V) -> Result<V> {
+        let w = self.param(&format!("{name}.weight"))?;
+        let b = self.param(&format!("{name}.bias"))?;
+        let y = self.p.value(&[self.batch, w.shape[0]]);
+        self.p.node(&[x, y], move |rec, t| {
+            linear(rec, Linear { silu_in: true, silu_out: false }, t.get(x), &w, Some(&b), t.get(y))
+        });
         Ok(y)
     }
 
     /// ResnetBlock `name` on x (or [x, skip]).
-    fn block(&mut self, name: &str, x: &Tensor, skip: Option<&Tensor>) -> Result<Tensor> {
-        let temb = self.temb.clone();
-        let shift = self.mlp(&format!("{name}.time_mlp.1"), &temb)?;
-        let scale = match self.text_e.clone() {
-            Some(t) => Some(self.mlp(&format!("{name}.text_mlp.1"), &t)?),
+    fn block(&mut self, name: &str, x: V, skip: Option<V>) -> Result<V> {
+        let shift = self.mlp(&format!("{name}.time_mlp.1"), self.temb)?;
+        let scale = match self.text_e {
+            Some(t) => Some(self.mlp(&format!("{name}.text_mlp.1"), t)?),
             None => None,
         };
-        let n1 = self.norm(&format!("{name}.block1.0"), true, NormInput { x, x2: skip, modulation: None })?;
-        let h = self.conv(&format!("{name}.block1.2"), Conv3d::K3, ConvInput::plain(&n1), None)?;
-        let modulation = match &scale {
-            Some(scale) => Modulation::ScaleShift { scale, shift: &shift },
-            None => Modulation::Shift(&shift),
-        };
-        let n2 =
-            self.norm(&format!("{name}.block2.0"), true, NormInput { x: &h, x2: None, modulation: Some(modulation) })?;
-        let cin = x.shape[1] + skip.map_or(0, |s| s.shape[1]);
-        let cout = h.shape[1];
-        let res = if cin != cout {
-            self.conv(&format!("{name}.res_conv"), Conv3d::K1, ConvInput { x, x2: skip, upsample: false }, None)?
-        } else {
-            x.clone()
-        };
-        self.conv(&format!("{name}.block2.3"), Conv3d::K3, ConvInput::plain(&n2), Some(&res))
+        let n1 = self.norm(&format!("{name}.block1.0"), true, x, skip, None, None)?;
+        let h = self.conv(&format!("{name}.block1.2"), Conv3d::K3, n1, None, false, None)?;
+        let n2 = self.norm(&format!("{name}.block2.0"), true, h, None, scale, Some(shift))?;
+        let cin = self.p.shape(x)[1] + skip.map_or(0, |s| self.p.shape(s)[1]);
+        let cout = self.p.shape(h)[1];
+        let res =
+            if cin != cout { self.conv(&format!("{name}.res_conv"), Conv3d::K1, x, skip, false, None)? } else { x };
+        self.conv(&format!("{name}.block2.3"), Conv3d::K3, n2, None, false, Some(res))
     }
 
     /// Self-attention unit `name`: y = SiLU(GN(x)); y + proj_out(attn(GN'(y))).
-    fn attention(&mut self, name: &str, x: &Tensor) -> Result<Tensor> {
-        let y = self.norm(&format!("{name}.0"), true, NormInput::plain(x))?;
-        let mut qkv_shape = x.shape.clone();
+    fn attention(&mut self, name: &str, x: V) -> Result<V> {
+        let y = self.norm(&format!("{name}.0"), true, x, None, None, None)?;
+        let shape = self.p.shape(x).to_vec();
+        let mut qkv_shape = shape.clone();
         qkv_shape[1] *= 3;
-        let normed = self.tensor(&x.shape, &format!("{name}.2.normed"))?;
-        let qkv = self.tensor(&qkv_shape, &format!("{name}.2.qkv"))?;
-        let heads = self.tensor(&x.shape, &format!("{name}.2.heads"))?;
-        let out = self.tensor(&x.shape, &format!("{name}.2"))?;
-        let g = |s: &str| self.w.get(&format!("{name}.2.{s}"));
-        let weights = SelfAttentionWeights {
-            norm_weight: g("norm.weight")?,
-            norm_bias: g("norm.bias")?,
-            qkv_weight: g("qkv.weight")?,
-            qkv_bias: g("qkv.bias")?,
-            proj_weight: g("proj_out.weight")?,
-            proj_bias: g("proj_out.bias")?,
-        };
-        let scratch = SelfAttentionScratch { normed: &normed, qkv: &qkv, heads: &heads };
-        self_attention_block(&mut self.rec, self.w.config.num_heads, &y, &weights, &scratch, &out)?;
+        let (normed, qkv, heads, out) =
+            (self.p.value(&shape), self.p.value(&qkv_shape), self.p.value(&shape), self.p.value(&shape));
+        let g = |s: &str| self.param(&format!("{name}.2.{s}"));
+        let ws = [
+            g("norm.weight")?,
+            g("norm.bias")?,
+            g("qkv.weight")?,
+            g("qkv.bias")?,
+            g("proj_out.weight")?,
+            g("proj_out.bias")?,
+        ];
+        let nh = self.w.config.num_heads;
+        self.p.node(&[y, normed, qkv, heads, out], move |rec, t| {
+            let weights = SelfAttentionWeights {
+                norm_weight: &ws[0],
+                norm_bias: &ws[1],
+                qkv_weight: &ws[2],
+                qkv_bias: &ws[3],
+                proj_weight: &ws[4],
+                proj_bias: &ws[5],
+            };
+            let scratch = SelfAttentionScratch { normed: t.get(normed), qkv: t.get(qkv), heads: t.get(heads) };
+            self_attention_block(rec, nh, t.get(y), &weights, &scratch, t.get(out))
+        });
         Ok(out)
     }
 }
 
 impl OccupancyForward {
-    /// Records the forward for `batch` samples.
+    /// Records the forward for `batch` samples, activations planned into one arena.
     pub fn record(ctx: &Context, w: &OccupancyWeights, batch: usize) -> Result<Self> {
         let cfg = w.config.clone();
         let r = cfg.image_size;
@@ -305,65 +338,73 @@ impl OccupancyForward {
         let x = ctx.tensor(&grid, DType::F32, "occupancy x_t")?;
         let self_cond = ctx.tensor(&grid, DType::F32, "occupancy self-condition")?;
         let log_snr = ctx.tensor(&[batch], DType::F32, "occupancy log-SNR")?;
+        let output = ctx.tensor(&grid, DType::F32, "occupancy output x0")?;
         let text = cfg.text.then(|| ctx.tensor(&[batch, TEXT_DIM], DType::F32, "text condition")).transpose()?;
         let emb = cfg.emb_dim();
-        let mut rec = ctx.recorder("occupancy unet forward");
-        let pe = ctx.tensor(&[batch, cfg.base_channels + 1], DType::F32, "time pos emb")?;
-        time_embedding(&mut rec, &log_snr, w.get("time_pos_emb.weights")?, &pe)?;
-        let mlp2 = |rec: &mut Recorder, name: &str, input: &Tensor| -> Result<(Tensor, Tensor)> {
-            let t1 = ctx.tensor(&[batch, emb], DType::F32, &format!("{name}.0"))?;
-            let t2 = ctx.tensor(&[batch, emb], DType::F32, name)?;
-            let (w0, b0) = (w.get(&format!("{name}.0.weight"))?, w.get(&format!("{name}.0.bias"))?);
-            linear(rec, Linear { silu_in: false, silu_out: true }, input, w0, Some(b0), &t1)?;
-            let (w2, b2) = (w.get(&format!("{name}.2.weight"))?, w.get(&format!("{name}.2.bias"))?);
-            linear(rec, Linear::default(), &t1, w2, Some(b2), &t2)?;
-            Ok((t1, t2))
+        let mut p = Planner::new(ctx, "occupancy unet forward");
+        let (vx, vsc, vls, vout) = (p.external(&x), p.external(&self_cond), p.external(&log_snr), p.external(&output));
+        let vtext = text.as_ref().map(|t| p.external(t));
+        let pe = p.value(&[batch, cfg.base_channels + 1]);
+        {
+            let pw = w.get("time_pos_emb.weights")?.clone();
+            p.node(&[vls, pe], move |rec, t| time_embedding(rec, t.get(vls), &pw, t.get(pe)));
+        }
+        let mlp2 = |p: &mut Planner, name: &str, input: V| -> Result<V> {
+            let (t1, t2) = (p.value(&[batch, emb]), p.value(&[batch, emb]));
+            let (w0, b0) = (w.get(&format!("{name}.0.weight"))?.clone(), w.get(&format!("{name}.0.bias"))?.clone());
+            let (w2, b2) = (w.get(&format!("{name}.2.weight"))?.clone(), w.get(&format!("{name}.2.bias"))?.clone());
+            p.node(&[input, t1], move |rec, t| {
+                linear(rec, Linear { silu_in: false, silu_out: true }, t.get(input), &w0, Some(&b0), t.get(t1))
+            });
+            p.node(&[t1, t2], move |rec, t| linear(rec, Linear::default(), t.get(t1), &w2, Some(&b2), t.get(t2)));
+            Ok(t2)
         };
-        let (t1, temb) = mlp2(&mut rec, "time_emb", &pe)?;
-        let mut keep = vec![pe, t1];
-        let text_e = match &text {
-            Some(t) => {
-                let (e1, e2) = mlp2(&mut rec, "text_emb", t)?;
-                keep.push(e1);
-                Some(e2)
-            }
+        let temb = mlp2(&mut p, "time_emb", pe)?;
+        let text_e = match vtext {
+            Some(v) => Some(mlp2(&mut p, "text_emb", v)?),
             None => None,
         };
-        let mut b = Builder { ctx, rec, w, batch, temb, text_e, keep };
+        let mut b = Builder { p, w, batch, temb, text_e };
 
-        let input = ConvInput { x: &x, x2: Some(&self_cond), upsample: false };
-        let mut h = b.conv("input_emb", Conv3d::K3, input, None)?;
+        let mut h = b.conv("input_emb", Conv3d::K3, vx, Some(vsc), false, None)?;
         let levels = cfg.levels()?;
         let mut skips = Vec::new();
         let mut ds = 1;
         for i in 0..levels.len() {
-            h = b.block(&format!("downs.{i}.0"), &h, None)?;
+            h = b.block(&format!("downs.{i}.0"), h, None)?;
             if cfg.attention_at(ds) {
-                h = b.attention(&format!("downs.{i}.2"), &h)?;
+                h = b.attention(&format!("downs.{i}.2"), h)?;
             }
-            skips.push(h.clone());
+            skips.push(h);
             if i + 1 < levels.len() {
-                h = b.conv(&format!("downs.{i}.3.op"), Conv3d::K3S2, ConvInput::plain(&h), None)?;
+                h = b.conv(&format!("downs.{i}.3.op"), Conv3d::K3S2, h, None, false, None)?;
                 ds *= 2;
             }
         }
-        h = b.block("mid_block1", &h, None)?;
-        h = b.block("mid_block2", &h, None)?;
+        h = b.block("mid_block1", h, None)?;
+        h = b.block("mid_block2", h, None)?;
         for j in 0..levels.len() - 1 {
             let skip = skips.pop().expect("one skip per level");
-            h = b.block(&format!("ups.{j}.0"), &h, Some(&skip))?;
+            h = b.block(&format!("ups.{j}.0"), h, Some(skip))?;
             if cfg.attention_at(ds) {
-                h = b.attention(&format!("ups.{j}.2"), &h)?;
+                h = b.attention(&format!("ups.{j}.2"), h)?;
             }
-            h = b.conv(&format!("ups.{j}.3.conv"), Conv3d::K3, ConvInput { x: &h, x2: None, upsample: true }, None)?;
+            h = b.conv(&format!("ups.{j}.3.conv"), Conv3d::K3, h, None, true, None)?;
             ds /= 2;
         }
-        let n = b.norm("end.0", true, NormInput::plain(&h))?;
-        let output = b.conv("out", Conv3d::K3, ConvInput::plain(&n), None)?;
-        let Builder { rec, mut keep, temb, text_e, .. } = b;
-        keep.push(temb);
-        keep.extend(text_e);
-        Ok(OccupancyForward { graph: rec.finish()?, x, self_cond, log_snr, text, output, _keep: keep })
+        let n = b.norm("end.0", true, h, None, None, None)?;
+        b.conv_into("out", Conv3d::K3, n, None, false, None, Some(vout))?;
+        let planned = b.p.finish()?;
+        Ok(OccupancyForward {
+            graph: planned.graph,
+            x,
+            self_cond,
+            log_snr,
+            text,
+            output,
+            arena_bytes: planned.arena_bytes,
+            unplanned_bytes: planned.unplanned_bytes,
+        })
     }
 
     /// One forward: returns x0 (B * R^3 values).
