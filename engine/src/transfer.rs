@@ -44,6 +44,48 @@ impl Context {
         Ok(t)
     }
 
+    /// Uploads many f32 tensors into ONE device buffer (each at an offset aligned for storage
+    /// and texel bindings) with one staging copy: model weights in one allocation.
+    pub fn upload_packed(&self, parts: &[(&[f32], &[usize], &str)], label: &str) -> Result<Vec<Tensor>> {
+        let info = self.info();
+        let align = info.min_storage_buffer_offset_alignment.max(info.min_texel_buffer_offset_alignment).max(16);
+        let mut offsets = Vec::with_capacity(parts.len());
+        let mut total = 0u64;
+        for (data, shape, name) in parts {
+            let n: usize = shape.iter().product();
+            if n != data.len() {
+                return Err(invalid!("upload `{name}`: {} values for shape {shape:?} ({n} elements)", data.len()));
+            }
+            offsets.push(total);
+            total = (total + (n as u64 * 4).max(16)).next_multiple_of(align);
+        }
+        let buffer = self.buffer(total.max(16), Location::Device, label)?;
+        let staging = self.buffer(total.max(16), Location::Upload, &format!("{label} (upload)"))?;
+        staging.with_mapped(|bytes| {
+            for ((data, _, _), &off) in parts.iter().zip(&offsets) {
+                for (chunk, v) in bytes[off as usize..].chunks_exact_mut(4).zip(data.iter()) {
+                    chunk.copy_from_slice(&v.to_ne_bytes());
+                }
+            }
+        })?;
+        let mut rec = self.recorder("upload packed");
+        rec.copy(&staging.view(), &buffer.view())?;
+        rec.finish()?.run()?;
+        Ok(parts
+            .iter()
+            .zip(&offsets)
+            .map(|((data, shape, _), &off)| Tensor {
+                view: crate::memory::BufferView {
+                    buffer: buffer.clone(),
+                    offset: off,
+                    size: (data.len() as u64 * 4).max(16),
+                },
+                shape: shape.to_vec(),
+                dtype: DType::F32,
+            })
+            .collect())
+    }
+
     /// Overwrites a u32 tensor with host words.
     pub fn upload_u32_into(&self, t: &Tensor, data: &[u32]) -> Result<()> {
         if t.dtype != DType::U32 || t.len() != data.len() {

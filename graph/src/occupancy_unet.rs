@@ -164,7 +164,7 @@ impl OccupancyWeights {
         config: OccupancyConfig,
         mut source: impl FnMut(&str) -> Option<(Vec<f32>, Vec<usize>)>,
     ) -> Result<Self> {
-        let mut tensors = BTreeMap::new();
+        let mut parts: Vec<(String, Vec<usize>, Vec<f32>)> = Vec::new();
         for (name, shape) in config.parameters()? {
             let (values, found) =
                 source(&name).ok_or_else(|| Error::Invalid(format!("occupancy U-Net: missing tensor `{name}`")))?;
@@ -176,8 +176,13 @@ impl OccupancyWeights {
             if let Some(i) = values.iter().position(|v| !v.is_finite()) {
                 return Err(Error::Invalid(format!("occupancy U-Net: `{name}` element {i} is {}", values[i])));
             }
-            tensors.insert(name.clone(), ctx.upload(&values, &shape, &name)?);
+            parts.push((name, shape, values));
         }
+        // Every weight in one device allocation.
+        let refs: Vec<(&[f32], &[usize], &str)> =
+            parts.iter().map(|(n, s, v)| (v.as_slice(), s.as_slice(), n.as_str())).collect();
+        let uploaded = ctx.upload_packed(&refs, "occupancy U-Net weights")?;
+        let tensors: BTreeMap<String, Tensor> = parts.into_iter().map(|(n, _, _)| n).zip(uploaded).collect();
         Ok(OccupancyWeights { config, tensors })
     }
 
@@ -218,6 +223,7 @@ impl Builder<'_> {
     }
 
     /// Conv `name` into a new value (or into `into`).
+    #[allow(clippy::too_many_arguments)]
     fn conv_into(
         &mut self,
         name: &str,

@@ -112,7 +112,7 @@ impl SdfUnetWeights {
         config: SdfUnetConfig,
         mut source: impl FnMut(&str) -> Option<(Vec<f32>, Vec<usize>)>,
     ) -> Result<Self> {
-        let mut tensors = BTreeMap::new();
+        let mut parts: Vec<(String, Vec<usize>, Vec<f32>)> = Vec::new();
         for (name, shape) in config.parameters() {
             let (values, found) =
                 source(&name).ok_or_else(|| Error::Invalid(format!("SDF U-Net: missing tensor `{name}`")))?;
@@ -124,8 +124,13 @@ impl SdfUnetWeights {
             }
             // GroupNorm affine parameters are stored [1, C]; the kernels take [C].
             let shape = if shape.len() == 2 && shape[0] == 1 && name.contains("norm") { vec![shape[1]] } else { shape };
-            tensors.insert(name.clone(), ctx.upload(&values, &shape, &name)?);
+            parts.push((name, shape, values));
         }
+        // Every weight in one device allocation.
+        let refs: Vec<(&[f32], &[usize], &str)> =
+            parts.iter().map(|(n, s, v)| (v.as_slice(), s.as_slice(), n.as_str())).collect();
+        let uploaded = ctx.upload_packed(&refs, "SDF U-Net weights")?;
+        let tensors: BTreeMap<String, Tensor> = parts.into_iter().map(|(n, _, _)| n).zip(uploaded).collect();
         Ok(SdfUnetWeights { config, tensors })
     }
 
