@@ -16,6 +16,9 @@ layout(constant_id = 1) const uint N = 1;          // elements per batch half
 layout(constant_id = 2) const bool GUIDED = false;  // forward batch holds [cond | uncond]
 layout(constant_id = 3) const bool CLAMP = false;   // SDF stage
 layout(constant_id = 4) const bool WRITE_SELF_COND = false;
+// Tests: the step's noise comes from `injected` (N values written before each step) instead of
+// Philox, to replay a reference run's noise exactly.
+layout(constant_id = 5) const bool INJECTED_NOISE = false;
 layout(local_size_x_id = 0) in;
 
 // x_coef, x0_coef, noise_std, guidance, truncate (0/1), seed_lo, seed_hi, step (as float bits)
@@ -23,6 +26,7 @@ layout(set = 0, binding = 0) readonly buffer Params { uint data[]; } params;
 layout(set = 0, binding = 1) buffer X { float data[]; } x;
 layout(set = 0, binding = 2) readonly buffer Out { float data[]; } model_out;
 layout(set = 0, binding = 3) writeonly buffer SelfCond { float data[]; } self_cond;
+layout(set = 0, binding = 4) readonly buffer Injected { float data[]; } injected;
 
 void main() {
     const float x_coef = uintBitsToFloat(params.data[0]);
@@ -46,8 +50,12 @@ void main() {
         }
         float v = x_coef * x.data[i] + x0_coef * x0;
         if (noise_std > 0.0) {
-            const uvec4 r = philox4x32_10(uvec4(i, step, 0u, 0u), key);
-            v += noise_std * normal_from_bits(r.x, r.y);
+            if (INJECTED_NOISE) {
+                v += noise_std * injected.data[i];
+            } else {
+                const uvec4 r = philox4x32_10(uvec4(i, step, 0u, 0u), key);
+                v += noise_std * normal_from_bits(r.x, r.y);
+            }
         }
         x.data[i] = v;
         if (GUIDED) {

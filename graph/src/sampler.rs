@@ -8,7 +8,7 @@
 //! which gives the identical result). SDF: x0 clamped to [-1, 1], no self-conditioning,
 //! DDPM or DDIM.
 
-use lasvk_engine::ops::sampler::{diffusion_step, gaussian_noise, StepKind, StepParams};
+use lasvk_engine::ops::sampler::{diffusion_step, gaussian_noise, NoiseSource, StepKind, StepParams};
 use lasvk_engine::{CommandGraph, Context, DType, Error, Result, Tensor};
 
 use crate::occupancy_unet::{OccupancyForward, OccupancyWeights, TEXT_DIM};
@@ -34,6 +34,18 @@ fn check_steps(steps: usize) -> Result<()> {
     Ok(())
 }
 
+/// Injected noise needs an injecting sampler and steps + 1 arrays.
+fn check_noise(noise: Option<InjectedNoise<'_>>, injected: Option<&Tensor>, steps: usize) -> Result<()> {
+    match (noise, injected) {
+        (None, _) => Ok(()),
+        (Some(_), None) => Err(Error::Invalid("this sampler was not built for injected noise".into())),
+        (Some(n), Some(t)) if n.len() != steps + 1 || n.iter().any(|v| v.len() != t.len()) => Err(Error::Invalid(
+            format!("injected noise: expected {} arrays of {} values (initial + one per step)", steps + 1, t.len()),
+        )),
+        _ => Ok(()),
+    }
+}
+
 fn step_params(step: &Step, index: usize, seed: u64, guidance: f32, truncate: bool) -> StepParams {
     StepParams {
         x_coef: step.x_coef as f32,
@@ -56,11 +68,27 @@ pub struct OccupancySampler {
     step: CommandGraph,
     params: Tensor,
     noise_params: Tensor,
+    /// The step noise written by the host (`with_injected_noise`).
+    injected: Option<Tensor>,
 }
+
+/// Noise replayed from a reference run: `[initial, step 0, step 1, ...]`, each one value per
+/// element of the (first-half) sample.
+pub type InjectedNoise<'a> = &'a [Vec<f32>];
 
 impl OccupancySampler {
     /// `guidance` w: the unconditioned branch is batched in only when w != 1.
     pub fn new(ctx: &Context, w: &OccupancyWeights, batch: usize, guidance: f32) -> Result<Self> {
+        Self::build(ctx, w, batch, guidance, false)
+    }
+
+    /// As `new`, but every noise value comes from the caller (`run_injected`), to replay a
+    /// reference run's noise exactly.
+    pub fn with_injected_noise(ctx: &Context, w: &OccupancyWeights, batch: usize, guidance: f32) -> Result<Self> {
+        Self::build(ctx, w, batch, guidance, true)
+    }
+
+    fn build(ctx: &Context, w: &OccupancyWeights, batch: usize, guidance: f32, inject: bool) -> Result<Self> {
         if !(guidance.is_finite() && guidance >= 0.0) {
             return Err(Error::Invalid(format!("guidance {guidance} must be a finite number >= 0")));
         }
@@ -73,11 +101,14 @@ impl OccupancySampler {
         gaussian_noise(&mut rec, &noise_params, &forward.x, halves)?;
         rec.fill(&forward.self_cond.view, 0)?;
         let init = rec.finish()?;
+        let r = w.config.image_size;
+        let injected = inject.then(|| ctx.tensor(&[batch * r * r * r], DType::F32, "injected noise")).transpose()?;
         let mut rec = ctx.recorder("occupancy step");
         let kind = StepKind { guided, clamp: false };
-        diffusion_step(&mut rec, kind, &params, &forward.x, &forward.output, Some(&forward.self_cond))?;
+        let noise = injected.as_ref().map_or(NoiseSource::Philox, NoiseSource::Injected);
+        diffusion_step(&mut rec, kind, &params, &forward.x, &forward.output, Some(&forward.self_cond), noise)?;
         let step = rec.finish()?;
-        Ok(OccupancySampler { forward, batch, guidance, guided, init, step, params, noise_params })
+        Ok(OccupancySampler { forward, batch, guidance, guided, init, step, params, noise_params, injected })
     }
 
     /// Runs the whole occupancy sampler. `cond` holds one 768-value text feature per shape
@@ -89,9 +120,34 @@ impl OccupancySampler {
         opts: &SampleOptions,
         cond: Option<&[f32]>,
         uncond: Option<&[f32]>,
+        progress: impl FnMut(usize),
+    ) -> Result<()> {
+        self.run_inner(ctx, opts, cond, uncond, None, progress)
+    }
+
+    /// `run` with the noise of a reference run (needs `with_injected_noise`).
+    pub fn run_injected(
+        &self,
+        ctx: &Context,
+        opts: &SampleOptions,
+        cond: Option<&[f32]>,
+        uncond: Option<&[f32]>,
+        noise: InjectedNoise<'_>,
+    ) -> Result<()> {
+        self.run_inner(ctx, opts, cond, uncond, Some(noise), |_| {})
+    }
+
+    fn run_inner(
+        &self,
+        ctx: &Context,
+        opts: &SampleOptions,
+        cond: Option<&[f32]>,
+        uncond: Option<&[f32]>,
+        noise: Option<InjectedNoise<'_>>,
         mut progress: impl FnMut(usize),
     ) -> Result<()> {
         check_steps(opts.steps)?;
+        check_noise(noise, self.injected.as_ref(), opts.steps)?;
         if let Some(text) = &self.forward.text {
             let cond = cond.ok_or_else(|| Error::Invalid("a text-conditioned model needs a condition".into()))?;
             if cond.len() != self.batch * TEXT_DIM {
@@ -112,8 +168,15 @@ impl OccupancySampler {
         }
         ctx.upload_u32_into(&self.noise_params, &[opts.seed as u32, (opts.seed >> 32) as u32, INITIAL_NOISE_TAG])?;
         self.init.run()?;
+        if let Some(noise) = noise {
+            let halves = if self.guided { 2 } else { 1 };
+            ctx.write(&self.forward.x, &noise[0].repeat(halves))?;
+        }
         let rows = self.forward.log_snr.len();
         for (i, s) in opts.schedule.steps(opts.steps).iter().enumerate() {
+            if let (Some(noise), Some(t)) = (noise, &self.injected) {
+                ctx.write(t, &noise[i + 1])?;
+            }
             ctx.write(&self.forward.log_snr, &vec![s.log_snr as f32; rows])?;
             ctx.upload_u32_into(&self.params, &step_params(s, i, opts.seed, self.guidance, s.t < 0.7).words())?;
             self.forward.graph.run()?;
@@ -138,38 +201,74 @@ pub struct SdfSampler {
     step: CommandGraph,
     params: Tensor,
     noise_params: Tensor,
+    injected: Option<Tensor>,
 }
 
 impl SdfSampler {
     pub fn new(ctx: &Context, w: &SdfUnetWeights, s: &SparseStructure) -> Result<Self> {
+        Self::build(ctx, w, s, false)
+    }
+
+    /// As `new`, with the noise from the caller (`run_injected`).
+    pub fn with_injected_noise(ctx: &Context, w: &SdfUnetWeights, s: &SparseStructure) -> Result<Self> {
+        Self::build(ctx, w, s, true)
+    }
+
+    fn build(ctx: &Context, w: &SdfUnetWeights, s: &SparseStructure, inject: bool) -> Result<Self> {
         let forward = SdfUnetForward::record(ctx, w, s)?;
         let params = ctx.tensor(&[8], DType::U32, "sdf step params")?;
         let noise_params = ctx.tensor(&[3], DType::U32, "sdf noise params")?;
         let mut rec = ctx.recorder("sdf init");
         gaussian_noise(&mut rec, &noise_params, &forward.input, 1)?;
         let init = rec.finish()?;
+        let injected = inject.then(|| ctx.tensor(&[s.levels[0].count], DType::F32, "injected noise")).transpose()?;
         let mut rec = ctx.recorder("sdf step");
-        diffusion_step(
-            &mut rec,
-            StepKind { guided: false, clamp: true },
-            &params,
-            &forward.input,
-            &forward.output,
-            None,
-        )?;
+        let noise = injected.as_ref().map_or(NoiseSource::Philox, NoiseSource::Injected);
+        let kind = StepKind { guided: false, clamp: true };
+        diffusion_step(&mut rec, kind, &params, &forward.input, &forward.output, None, noise)?;
         let step = rec.finish()?;
-        Ok(SdfSampler { forward, init, step, params, noise_params })
+        Ok(SdfSampler { forward, init, step, params, noise_params, injected })
     }
 
     /// Runs the SDF sampler (DDPM, or DDIM with `ddim`); the leaf values stay in
     /// `forward.input` (leaves, 1), in the structure's row order.
-    pub fn run(&self, ctx: &Context, opts: &SampleOptions, ddim: bool, mut progress: impl FnMut(usize)) -> Result<()> {
+    pub fn run(&self, ctx: &Context, opts: &SampleOptions, ddim: bool, progress: impl FnMut(usize)) -> Result<()> {
+        self.run_inner(ctx, opts, ddim, None, progress)
+    }
+
+    /// `run` with the noise of a reference run, in the structure's row order (needs
+    /// `with_injected_noise`).
+    pub fn run_injected(
+        &self,
+        ctx: &Context,
+        opts: &SampleOptions,
+        ddim: bool,
+        noise: InjectedNoise<'_>,
+    ) -> Result<()> {
+        self.run_inner(ctx, opts, ddim, Some(noise), |_| {})
+    }
+
+    fn run_inner(
+        &self,
+        ctx: &Context,
+        opts: &SampleOptions,
+        ddim: bool,
+        noise: Option<InjectedNoise<'_>>,
+        mut progress: impl FnMut(usize),
+    ) -> Result<()> {
         check_steps(opts.steps)?;
+        check_noise(noise, self.injected.as_ref(), opts.steps)?;
         ctx.upload_u32_into(&self.noise_params, &[opts.seed as u32, (opts.seed >> 32) as u32, INITIAL_NOISE_TAG])?;
         self.init.run()?;
+        if let Some(noise) = noise {
+            ctx.write(&self.forward.input, &noise[0])?;
+        }
         let rows = self.forward.log_snr.len();
         let steps = opts.schedule.steps(opts.steps);
         for (i, s) in steps.iter().enumerate() {
+            if let (Some(noise), Some(t)) = (noise, &self.injected) {
+                ctx.write(t, &noise[i + 1])?;
+            }
             let s = if ddim { opts.schedule.ddim_step(s.t, s.t_next) } else { *s };
             ctx.write(&self.forward.log_snr, &vec![s.log_snr as f32; rows])?;
             ctx.upload_u32_into(&self.params, &step_params(&s, i, opts.seed, 1.0, false).words())?;

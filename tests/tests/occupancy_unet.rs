@@ -80,8 +80,32 @@ fn occupancy_sampling_matches_pytorch() {
     let occupied = |v: &[f32]| v.iter().map(|&x| x > 0.0).collect::<Vec<_>>();
     assert_eq!(occupied(&got), occupied(&want), "occupied cells differ");
     lasvk_tests::assert_close_each("sampled x", &got, &want, 1e-3, 1e-3);
-    drop((sampler, w));
+
+    // The same run with its noise injected from a .npy file (initial + one row per step).
+    let n = got.len();
+    let mut rows = vec![noise_row(seed, lasvk_graph::sampler::INITIAL_NOISE_TAG, n)];
+    rows.extend((0..opts.steps as u32).map(|s| noise_row(seed, s, n)));
+    let path = std::env::temp_dir().join(format!("lasvk-noise-{}.npy", std::process::id()));
+    lasvk_graph::npy::write_f32(&path, &[rows.len(), n], &rows.concat()).unwrap();
+    let (shape, flat) = lasvk_graph::npy::read(&path).unwrap().into_floats("noise").unwrap();
+    let _ = std::fs::remove_file(&path);
+    let noise: Vec<Vec<f32>> = flat.chunks(shape[1]).map(<[f32]>::to_vec).collect();
+    let injected = OccupancySampler::with_injected_noise(gpu.ctx(), &w, run.usize("batch"), guidance).unwrap();
+    injected
+        .run_injected(gpu.ctx(), &opts, Some(&run.tensor("cond").0), Some(&run.tensor("uncond").0), &noise)
+        .unwrap();
+    let replayed = injected.final_x(gpu.ctx()).unwrap();
+    assert_eq!(occupied(&replayed), occupied(&want), "injected run: occupied cells differ");
+    lasvk_tests::assert_close_each("injected run", &replayed, &want, 1e-3, 1e-3);
+    let e = injected.run_injected(gpu.ctx(), &opts, None, None, &noise[..2]).unwrap_err().to_string();
+    assert!(e.contains("condition") || e.contains("injected noise"), "{e}");
+    drop((sampler, injected, w));
     gpu.finish();
+}
+
+/// The kernels' Philox noise for elements 0..n at counter word `tag`.
+fn noise_row(seed: u64, tag: u32, n: usize) -> Vec<f32> {
+    (0..n as u32).map(|i| lasvk_engine::reference::rng::noise(seed, tag, i) as f32).collect()
 }
 
 fn case_list(case: &lasvk_tests::Case, key: &str) -> Vec<usize> {

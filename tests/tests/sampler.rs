@@ -3,7 +3,7 @@
 //! noise, self-condition output), and the occupancy -> SDF handoff (threshold and compaction on
 //! the GPU, then the sparse structure built from the GPU cell list).
 
-use lasvk_engine::ops::sampler::{diffusion_step, gaussian_noise, OccupiedCells, StepKind, StepParams};
+use lasvk_engine::ops::sampler::{diffusion_step, gaussian_noise, NoiseSource, OccupiedCells, StepKind, StepParams};
 use lasvk_engine::reference::rng;
 use lasvk_engine::sparse::{CoarseCells, SparseStructure};
 use lasvk_tests::sparse::coords;
@@ -57,7 +57,16 @@ fn diffusion_step_matches_reference() {
         let tout = gpu.upload(&out, &[halves * n], "model out");
         let sc = gpu.poisoned(&[halves * n], "self cond");
         let mut rec = gpu.ctx().recorder("step");
-        diffusion_step(&mut rec, StepKind { guided, clamp }, &tp, &tx, &tout, with_sc.then_some(&sc)).unwrap();
+        diffusion_step(
+            &mut rec,
+            StepKind { guided, clamp },
+            &tp,
+            &tx,
+            &tout,
+            with_sc.then_some(&sc),
+            NoiseSource::Philox,
+        )
+        .unwrap();
         rec.finish().unwrap().run().unwrap();
         let mut want_x = Vec::new();
         let mut want_sc = Vec::new();

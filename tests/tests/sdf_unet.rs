@@ -82,6 +82,17 @@ fn sdf_sampling_matches_the_reference() {
     let leaves = coords(&gpu, &s.levels[0]);
     let got = permute_rows(&sampler.leaves(gpu.ctx()).unwrap(), 1, &leaves, &run.coords("x_coords"));
     lasvk_tests::assert_close_each("sdf sampling", &got, &run.tensor("x").0, 1e-3, 1e-3);
-    drop((sampler, s, w));
+    // Replayed with injected noise (the same values, in the structure's row order).
+    let n = leaves.len();
+    let row = |tag: u32| {
+        (0..n as u32).map(|i| lasvk_engine::reference::rng::noise(opts.seed, tag, i) as f32).collect::<Vec<_>>()
+    };
+    let mut noise = vec![row(lasvk_graph::sampler::INITIAL_NOISE_TAG)];
+    noise.extend((0..opts.steps as u32).map(row));
+    let injected = SdfSampler::with_injected_noise(gpu.ctx(), &w, &s).unwrap();
+    injected.run_injected(gpu.ctx(), &opts, false, &noise).unwrap();
+    let got = permute_rows(&injected.leaves(gpu.ctx()).unwrap(), 1, &leaves, &run.coords("x_coords"));
+    lasvk_tests::assert_close_each("sdf sampling, injected noise", &got, &run.tensor("x").0, 1e-3, 1e-3);
+    drop((sampler, injected, s, w));
     gpu.finish();
 }

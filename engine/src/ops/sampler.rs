@@ -52,6 +52,15 @@ pub struct StepKind {
     pub clamp: bool,
 }
 
+/// Where a step's noise comes from.
+#[derive(Clone, Copy, Debug)]
+pub enum NoiseSource<'a> {
+    /// Philox (counter = element, step).
+    Philox,
+    /// `n` values the caller writes before each step (replaying a reference run).
+    Injected(&'a Tensor),
+}
+
 /// x <- step(x, model_out) on the first `n` elements (both halves when guided); `params` is an
 /// (8) u32 tensor of [`StepParams::words`]; `self_cond` receives x0 when given.
 pub fn diffusion_step(
@@ -61,6 +70,7 @@ pub fn diffusion_step(
     x: &Tensor,
     model_out: &Tensor,
     self_cond: Option<&Tensor>,
+    noise: NoiseSource<'_>,
 ) -> Result<()> {
     let halves = if kind.guided { 2 } else { 1 };
     let total = x.len();
@@ -77,6 +87,9 @@ pub fn diffusion_step(
         return Err(invalid!("diffusion_step: params `{}` must be 8 u32 words", params.label()));
     }
     let n = total / halves;
+    if let NoiseSource::Injected(t) = noise {
+        t.expect_f32_len(n)?;
+    }
     use slots::diffusion_step as s;
     rec.dispatch(
         Dispatch::new(KernelId::DiffusionStep)
@@ -85,10 +98,19 @@ pub fn diffusion_step(
             .spec(s::GUIDED, u32::from(kind.guided))
             .spec(s::CLAMP, u32::from(kind.clamp))
             .spec(s::WRITE_SELF_COND, u32::from(self_cond.is_some()))
+            .spec(s::INJECTED_NOISE, u32::from(matches!(noise, NoiseSource::Injected(_))))
             .bind(s::PARAMS, &params.view)
             .bind(s::X, &x.view)
             .bind(s::MODEL_OUT, &model_out.view)
             .bind(s::SELF_COND, &self_cond.unwrap_or(model_out).view)
+            .bind(
+                s::INJECTED,
+                &match noise {
+                    NoiseSource::Injected(t) => t,
+                    NoiseSource::Philox => model_out,
+                }
+                .view,
+            )
             .groups(grid_stride_groups(n, 64), 1, 1)
             .label(format!(
                 "diffusion_step n={n}{}{}",
