@@ -345,14 +345,15 @@ fn forward_reproduces_the_reference_networks() {
 }
 
 /// Acceptance: `las-vk convert` + `las-vk forward` reproduce the PyTorch / ocnn forward of
-/// random-weight official-format checkpoints (occupancy R = 32 unconditional batch 2, R = 64
-/// text-conditioned with attention; SDF Rb = 64 with clipped boundary leaves).
+/// random-weight official-format checkpoints (occupancy R = 32 unconditional and
+/// text-conditioned, batch 2; R = 64 text-conditioned with attention at 16^3 and 8^3, batch 1;
+/// SDF Rb = 64 with clipped boundary leaves, batch 1; SDF Rb = 32, batch 2).
 #[test]
 fn convert_then_forward_matches_the_references() {
     use lasvk_graph::npy;
     let dir = std::env::temp_dir().join(format!("lasvk-convert-forward-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    for case in ["occ_r32_uncond", "occ_r64_text", "sdf_r64"] {
+    for case in ["occ_r32_uncond", "occ_r32_text", "occ_r64_text", "sdf_r64", "sdf_r32"] {
         let model = dir.join(format!("{case}.safetensors"));
         let out = las_vk().arg("convert").arg(fixture(&format!("{case}.ckpt"))).arg("-o").arg(&model).output().unwrap();
         assert!(out.status.success(), "{case}: {}", String::from_utf8_lossy(&out.stderr));
