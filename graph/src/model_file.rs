@@ -233,3 +233,60 @@ mod tests {
         assert_eq!(f32_to_f16(1e6), 0x7c00);
     }
 }
+
+#[cfg(test)]
+mod file_tests {
+    use super::*;
+
+    fn sample() -> ModelFile {
+        let mut tensors = BTreeMap::new();
+        tensors.insert("a.weight".to_string(), (vec![2, 2], vec![1.0, 2.0, 3.0, 4.0]));
+        ModelFile {
+            stage: Stage::Sdf,
+            config: [("base_channels".to_string(), "2".to_string())].into(),
+            info: BTreeMap::new(),
+            tensors,
+        }
+    }
+
+    #[test]
+    fn loading_names_each_problem() {
+        let dir = std::env::temp_dir().join(format!("lasvk-model-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("m.safetensors");
+        sample().write(&p, false).unwrap();
+        assert_eq!(ModelFile::open(&p).unwrap(), sample());
+        // f16 storage round-trips these values exactly.
+        sample().write(&p, true).unwrap();
+        assert_eq!(ModelFile::open(&p).unwrap().tensors, sample().tensors);
+        let e = ModelFile::open(&dir.join("none.safetensors")).unwrap_err().to_string();
+        assert!(e.contains("none.safetensors"), "{e}");
+        // Unsupported version (patched in the header, same length).
+        sample().write(&p, false).unwrap();
+        let mut bytes = std::fs::read(&p).unwrap();
+        let key = b"\"format_version\":\"1\"";
+        let at = bytes.windows(key.len()).position(|w| w == key).expect("version in the header");
+        bytes[at + key.len() - 2] = b'9';
+        std::fs::write(&p, &bytes).unwrap();
+        let e = ModelFile::open(&p).unwrap_err().to_string();
+        assert!(e.contains("version 9 is not supported"), "{e}");
+        // NaN in a tensor.
+        let mut m = sample();
+        m.tensors.get_mut("a.weight").unwrap().1[2] = f32::NAN;
+        m.write(&p, false).unwrap();
+        let e = ModelFile::open(&p).unwrap_err().to_string();
+        assert!(e.contains("`a.weight` element 2 is NaN"), "{e}");
+        // Unknown tensors.
+        let e = sample().check_no_unknown(&["b.weight".to_string()]).unwrap_err().to_string();
+        assert!(e.contains("unknown tensor `a.weight`"), "{e}");
+        // Not one of ours.
+        std::fs::write(
+            &p,
+            safetensors::serialize(Vec::<(String, safetensors::tensor::TensorView<'_>)>::new(), None).unwrap(),
+        )
+        .unwrap();
+        let e = ModelFile::open(&p).unwrap_err().to_string();
+        assert!(e.contains("not a las-vk model file"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
