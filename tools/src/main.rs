@@ -4,6 +4,7 @@
 //! `EngineConfig` and passes it down.
 
 mod convert;
+mod dataset;
 mod devices;
 mod forward;
 mod sample;
@@ -41,6 +42,9 @@ enum Command {
     BenchPeak,
     /// Run ONE denoiser forward on .npy inputs and write the output as .npy (parity checks).
     Forward(forward::ForwardArgs),
+    /// Training data: procedural shapes of the five categories as SDF grids.
+    #[command(subcommand)]
+    Dataset(dataset::DatasetCommand),
     /// Generate shapes: occupancy diffusion, GPU handoff, SDF diffusion, marching cubes.
     Sample(sample::SampleArgs),
     /// Convert an official LAS-Diffusion checkpoint (PyTorch Lightning .ckpt) into a las-vk
@@ -95,6 +99,7 @@ fn run(cli: &Cli) -> Result<(), String> {
     match cli.command {
         Command::Devices => devices::print(&config).map_err(|e| e.to_string()),
         Command::Sample(ref args) => sample::run(&config, args),
+        Command::Dataset(ref cmd) => dataset::run(cmd),
         Command::Forward(ref args) => forward::run(&config, args),
         Command::Convert { ref checkpoint, ref output, no_ema, half } => {
             convert::run(checkpoint, output, !no_ema, half)

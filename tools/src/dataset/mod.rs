@@ -1,0 +1,113 @@
+//! `las-vk dataset procedural`: the bundled model's training data. Five categories of
+//! randomized primitive assemblies with exact analytic SDFs, written in the official training
+//! layout (one folder per category of res^3 float32 SDF .npy grids) with a train / held-out
+//! split, deterministic by seed.
+
+pub mod grid;
+pub mod sdf;
+pub mod shapes;
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use clap::{Args, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+
+#[derive(Subcommand)]
+pub enum DatasetCommand {
+    /// Write procedural shapes of the five categories as SDF grids.
+    Procedural(ProceduralArgs),
+}
+
+#[derive(Args)]
+pub struct ProceduralArgs {
+    /// Output folder: <out>/<category>/<category>_<index>.npy, plus <category>_train.lst and
+    /// <category>_heldout.lst.
+    #[arg(long)]
+    out: PathBuf,
+    /// Training shapes per category.
+    #[arg(long, default_value_t = 200)]
+    per_category: usize,
+    /// Held-out shapes per category (indices after the training ones).
+    #[arg(long, default_value_t = 100)]
+    held_out: usize,
+    /// Grid resolution (a multiple of 8).
+    #[arg(long, default_value_t = 128)]
+    res: usize,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Only these categories (comma-separated).
+    #[arg(long, value_delimiter = ',')]
+    categories: Vec<String>,
+    /// Also write each shape's surface as OBJ next to its grid (for inspection).
+    #[arg(long)]
+    meshes: bool,
+}
+
+pub fn run(cmd: &DatasetCommand) -> Result<(), String> {
+    let DatasetCommand::Procedural(a) = cmd;
+    if a.res == 0 || a.res % 8 != 0 {
+        return Err(format!("--res {} must be a positive multiple of 8", a.res));
+    }
+    let cats: Vec<usize> = if a.categories.is_empty() {
+        (0..shapes::CATEGORIES.len()).collect()
+    } else {
+        a.categories
+            .iter()
+            .map(|c| {
+                shapes::CATEGORIES
+                    .iter()
+                    .position(|k| k == c)
+                    .ok_or_else(|| format!("unknown category `{c}` (valid: {})", shapes::CATEGORIES.join(", ")))
+            })
+            .collect::<Result<_, _>>()?
+    };
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let total = (a.per_category + a.held_out) * cats.len();
+    let bar = ProgressBar::new(total as u64).with_style(
+        ProgressStyle::with_template("{prefix:>9} [{bar:30}] {pos}/{len} {per_sec} {eta}")
+            .unwrap()
+            .progress_chars("=> "),
+    );
+    let t0 = Instant::now();
+    for &c in &cats {
+        let name = shapes::CATEGORIES[c];
+        bar.set_prefix(name);
+        let dir = a.out.join(name);
+        std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+        let mut lists = (String::new(), String::new());
+        for i in 0..a.per_category + a.held_out {
+            let (shape, _variant) = shapes::build(c, i as u64, a.seed);
+            let grid = grid::sdf_grid(&shape, a.res, threads);
+            let stem = format!("{name}_{i:05}");
+            write_npy(&dir.join(format!("{stem}.npy")), a.res, &grid)?;
+            if a.meshes {
+                let g = lasvk_graph::mesh::grid::SdfGrid { n: a.res, values: grid };
+                lasvk_graph::mesh::export::write_mesh(
+                    &lasvk_graph::mesh::marching_cubes::marching_cubes(&g),
+                    &dir.join(format!("{stem}.obj")),
+                )?;
+            }
+            let list = if i < a.per_category { &mut lists.0 } else { &mut lists.1 };
+            list.push_str(&stem);
+            list.push('\n');
+            bar.inc(1);
+        }
+        std::fs::write(a.out.join(format!("{name}_train.lst")), &lists.0).map_err(|e| e.to_string())?;
+        std::fs::write(a.out.join(format!("{name}_heldout.lst")), &lists.1).map_err(|e| e.to_string())?;
+    }
+    bar.finish_and_clear();
+    let secs = t0.elapsed().as_secs_f64();
+    println!(
+        "{}: {total} shapes at {}^3 in {secs:.1} s ({:.1} shapes/s, {threads} threads)",
+        a.out.display(),
+        a.res,
+        total as f64 / secs
+    );
+    Ok(())
+}
+
+/// A (res, res, res) float32 .npy, through a temporary file.
+fn write_npy(path: &Path, res: usize, values: &[f32]) -> Result<(), String> {
+    lasvk_graph::npy::write_f32(path, &[res, res, res], values)
+}
