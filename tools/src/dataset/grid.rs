@@ -22,7 +22,7 @@ pub fn normalisation(shape: &Shape) -> ([f32; 3], f32) {
 
 /// The res^3 grid of `shape` (res a multiple of 8), using `threads` threads.
 pub fn sdf_grid(shape: &Shape, res: usize, threads: usize) -> Vec<f32> {
-    assert!(res % BLOCK == 0);
+    assert!(res.is_multiple_of(BLOCK));
     let (c, s) = normalisation(shape);
     let to_shape = |p: [f32; 3]| [p[0] / s + c[0], p[1] / s + c[1], p[2] / s + c[2]];
     let cell = 2.0 / res as f32;
@@ -95,7 +95,7 @@ mod tests {
 
     #[test]
     fn grids_match_direct_evaluation_near_the_surface_and_fit_the_box() {
-        for cat in 0..CATEGORIES.len() {
+        for (cat, name) in CATEGORIES.iter().enumerate() {
             for index in 0..3 {
                 let (shape, _) = build(cat, index, 1);
                 let res = 64;
@@ -110,12 +110,12 @@ mod tests {
                             let exact = shape.distance([p[0] / s + c[0], p[1] / s + c[1], p[2] / s + c[2]]) * s;
                             let v = g[(x * res + y) * res + z];
                             if exact.abs() < FAR {
-                                assert!((v - exact).abs() < 1e-5, "{} {index}: {v} vs {exact}", CATEGORIES[cat]);
+                                assert!((v - exact).abs() < 1e-5, "{} {index}: {v} vs {exact}", name);
                             } else {
                                 assert!(
                                     v.signum() == exact.signum() && v.abs() > 0.05,
                                     "{} {index}: far value",
-                                    CATEGORIES[cat]
+                                    name
                                 );
                             }
                             if v < 0.0 {
@@ -131,20 +131,20 @@ mod tests {
                 assert!(
                     inside_lo.iter().all(|&v| v >= -0.81) && inside_hi.iter().all(|&v| v <= 0.81),
                     "{} {index}: outside",
-                    CATEGORIES[cat]
+                    name
                 );
-                assert!(extent > 1.2, "{} {index}: longest side {extent} should span about 1.6", CATEGORIES[cat]);
+                assert!(extent > 1.2, "{} {index}: longest side {extent} should span about 1.6", name);
             }
         }
     }
 
     #[test]
     fn shapes_are_deterministic_and_varied() {
-        for cat in 0..CATEGORIES.len() {
+        for (cat, name) in CATEGORIES.iter().enumerate() {
             let a = sdf_grid(&build(cat, 5, 9).0, 16, 1);
             assert_eq!(a, sdf_grid(&build(cat, 5, 9).0, 16, 2), "deterministic");
             let variants: std::collections::BTreeSet<&str> = (0..40).map(|i| build(cat, i, 9).1).collect();
-            assert!(variants.len() >= 3, "{}: variants {variants:?}", CATEGORIES[cat]);
+            assert!(variants.len() >= 3, "{}: variants {variants:?}", name);
         }
     }
 }
