@@ -1,0 +1,145 @@
+#!/usr/bin/env python3
+"""Trains the SDF stage of the bundled model (Rb = 32 -> 64^3 leaves) on `las-vk dataset
+procedural` output.
+
+    pip install torch numpy safetensors ocnn==2.3.3
+    python3 tools/train/train_sdf.py --data data/procedural --out models/sdf.safetensors \\
+        [--base 16] [--steps 20000] [--batch 4] [--threads 2] [--resume ckpt.pt]
+
+The official recipe (las-diffusion.md section 8, ocnn-semantics.md section 1.1) on this
+repository's ocnn U-Net (tools/fixtures/ocnn_unet.py, official parameter names):
+- the 128^3 SDF is averaged to 64^3 (the value at the 64^3 cell centres for a linear field);
+- a 64^3 voxel is surface if |sdf| < 1/32 * (1 + U(-0.3, 0.3)) (jittered per voxel), the 32^3
+  occupied cells are their 2x2x2 maxima, the leaves are the 8 children of every occupied cell;
+- leaf features clip(sdf, +-0.05) / 0.05; t ~ U(0, 1) per sample, x_t = alpha x0 + sigma eps;
+  loss: per-sample mean squared error of f(x_t, log_snr) against x0, averaged over the batch;
+- AdamW 1e-4, EMA 0.999. Resumable; exports the EMA weights as a las-vk model file.
+"""
+
+import argparse
+import math
+import os
+import sys
+import time
+
+import numpy as np
+import ocnn
+import torch
+import torch.nn.functional as F
+from safetensors.torch import save_file
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.join(HERE, "..", "fixtures"))
+from ocnn_unet import SdfUNet  # noqa: E402
+
+CATEGORIES = ["chair", "table", "car", "airplane", "rifle"]
+CLIP = 0.05
+R0 = 32
+
+
+def log_snr(t):
+    return -torch.log(torch.expm1(1e-4 + 10 * t * t))
+
+
+def load_sdfs(data):
+    grids = []
+    for c in CATEGORIES:
+        lst = os.path.join(data, f"{c}_train.lst")
+        if os.path.exists(lst):
+            for stem in open(lst).read().split():
+                g = torch.from_numpy(np.load(os.path.join(data, c, stem + ".npy")))[None, None]
+                grids.append(F.avg_pool3d(g, g.shape[-1] // (2 * R0))[0, 0])
+    if not grids:
+        raise SystemExit(f"error: no training shapes under {data} (run `las-vk dataset procedural --out {data}`)")
+    return grids
+
+
+def sample_octree(sdf64s, gen):
+    """The batch octree with clipped SDF leaf features (ocnn row order) and per-row batch ids."""
+    octrees = []
+    for sdf in sdf64s:
+        thr = (1 / 32) * (1 + (torch.rand(sdf.shape, generator=gen) * 0.6 - 0.3))
+        occ = F.max_pool3d((sdf.abs() < thr).float()[None, None], 2)[0, 0]
+        cells = occ.nonzero()
+        t = torch.tensor([(a, b, c) for a in (0, 1) for b in (0, 1) for c in (0, 1)])
+        leaves = (2 * cells[:, None, :] + t[None]).reshape(-1, 3)
+        feat = (sdf[leaves[:, 0], leaves[:, 1], leaves[:, 2]].clamp(-CLIP, CLIP) / CLIP)[:, None]
+        pts = (2 * leaves.double() + 1) / (2 * R0) - 1
+        points = ocnn.octree.Points(pts.float(), features=feat.float())
+        points.clip(min=-1, max=1)
+        octree = ocnn.octree.Octree(depth=6, full_depth=1)
+        octree.build_octree(points)
+        octrees.append(octree)
+    octree = ocnn.octree.merge_octrees(octrees)
+    octree.construct_all_neigh()
+    return octree
+
+
+def export(ema, args, path):
+    meta = {"format": "las-vk model", "format_version": "1", "stage": "sdf", "source": "tools/train/train_sdf.py", "weights": "ema",
+            "config.base_channels": str(args.base), "config.base_size": str(R0), "config.upfactor": "2",
+            "config.sdf_clip_value": str(CLIP), "config.noise_schedule": "linear"}
+    tensors = {k: v.detach().float().contiguous() for k, v in ema.state_dict_official().items()}
+    tmp = path + ".partial"
+    save_file(tensors, tmp, metadata=meta)
+    os.replace(tmp, path)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--data", required=True)
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--base", type=int, default=16)
+    ap.add_argument("--steps", type=int, default=20000)
+    ap.add_argument("--batch", type=int, default=4)
+    ap.add_argument("--lr", type=float, default=1e-4)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--resume")
+    ap.add_argument("--save-every", type=int, default=500)
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    torch.manual_seed(args.seed)
+    gen = torch.Generator().manual_seed(args.seed)
+    sdfs = load_sdfs(args.data)
+    net, ema = SdfUNet(args.base, 6), SdfUNet(args.base, 6)
+    ema.load_state_dict(net.state_dict())
+    opt = torch.optim.AdamW(net.parameters(), lr=args.lr)
+    step = 0
+    if args.resume:
+        state = torch.load(args.resume)
+        net.load_state_dict(state["net"])
+        ema.load_state_dict(state["ema"])
+        opt.load_state_dict(state["opt"])
+        step = state["step"]
+    print(f"{len(sdfs)} shapes, {sum(p.numel() for p in net.parameters()) / 1e6:.2f} M parameters", flush=True)
+    t0 = time.time()
+    while step < args.steps:
+        idx = torch.randint(0, len(sdfs), (args.batch,), generator=gen)
+        octree = sample_octree([sdfs[i] for i in idx], gen)
+        x0 = octree.features[6]
+        bid = octree.batch_id(6, True)
+        t = torch.rand(args.batch, generator=gen)
+        ls = log_snr(t)
+        alpha, sigma = torch.sigmoid(ls).sqrt()[bid][:, None], torch.sigmoid(-ls).sqrt()[bid][:, None]
+        xt = alpha * x0 + sigma * torch.randn(x0.shape, generator=gen)
+        err = (net(xt, ls, octree) - x0).pow(2)[:, 0]
+        per_sample = torch.zeros(args.batch).index_add_(0, bid, err) / torch.bincount(bid, minlength=args.batch).clamp(min=1)
+        loss = per_sample.mean()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        with torch.no_grad():
+            for pe, p in zip(ema.parameters(), net.parameters()):
+                pe.mul_(0.999).add_(p, alpha=0.001)
+        step += 1
+        if step % 50 == 0 or step == args.steps:
+            print(f"step {step} loss {loss.item():.4f} ({(time.time() - t0) / 60:.1f} min)", flush=True)
+        if step % args.save_every == 0 or step == args.steps:
+            torch.save({"net": net.state_dict(), "ema": ema.state_dict(), "opt": opt.state_dict(), "step": step}, args.out + ".train.pt")
+            export(ema, args, args.out)
+    print(f"done: {args.out} ({(time.time() - t0) / 60:.1f} min)")
+
+
+if __name__ == "__main__":
+    main()
