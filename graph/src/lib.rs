@@ -15,3 +15,4 @@ pub mod plan;
 pub mod sampler;
 pub mod schedule;
 pub mod sdf_unet;
+pub mod weights;

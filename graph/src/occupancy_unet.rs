@@ -14,6 +14,7 @@ use lasvk_engine::ops::linear::{linear, Linear};
 use lasvk_engine::{CommandGraph, Context, DType, Error, Result, Tensor};
 
 use crate::plan::{Planner, V};
+use crate::weights::load_parameters;
 
 /// Width of the text (CLIP) condition.
 pub const TEXT_DIM: usize = 768;
@@ -162,27 +163,9 @@ impl OccupancyWeights {
     pub fn load(
         ctx: &Context,
         config: OccupancyConfig,
-        mut source: impl FnMut(&str) -> Option<(Vec<f32>, Vec<usize>)>,
+        source: impl FnMut(&str) -> Option<(Vec<f32>, Vec<usize>)>,
     ) -> Result<Self> {
-        let mut parts: Vec<(String, Vec<usize>, Vec<f32>)> = Vec::new();
-        for (name, shape) in config.parameters()? {
-            let (values, found) =
-                source(&name).ok_or_else(|| Error::Invalid(format!("occupancy U-Net: missing tensor `{name}`")))?;
-            if found != shape {
-                return Err(Error::Invalid(format!(
-                    "occupancy U-Net: `{name}` has shape {found:?}, expected {shape:?}"
-                )));
-            }
-            if let Some(i) = values.iter().position(|v| !v.is_finite()) {
-                return Err(Error::Invalid(format!("occupancy U-Net: `{name}` element {i} is {}", values[i])));
-            }
-            parts.push((name, shape, values));
-        }
-        // Every weight in one device allocation.
-        let refs: Vec<(&[f32], &[usize], &str)> =
-            parts.iter().map(|(n, s, v)| (v.as_slice(), s.as_slice(), n.as_str())).collect();
-        let uploaded = ctx.upload_packed(&refs, "occupancy U-Net weights")?;
-        let tensors: BTreeMap<String, Tensor> = parts.into_iter().map(|(n, _, _)| n).zip(uploaded).collect();
+        let tensors = load_parameters(ctx, "occupancy U-Net", config.parameters()?, source, |_, shape| shape)?;
         Ok(OccupancyWeights { config, tensors })
     }
 

@@ -20,6 +20,7 @@ use lasvk_engine::sparse::{MapKind, SparseStructure, TAPS};
 use lasvk_engine::{CommandGraph, Context, DType, Error, Result, Tensor};
 
 use crate::plan::{Planner, V};
+use crate::weights::load_parameters;
 
 /// Hyper-parameters of the SDF U-Net.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -110,27 +111,16 @@ impl SdfUnetWeights {
     pub fn load(
         ctx: &Context,
         config: SdfUnetConfig,
-        mut source: impl FnMut(&str) -> Option<(Vec<f32>, Vec<usize>)>,
+        source: impl FnMut(&str) -> Option<(Vec<f32>, Vec<usize>)>,
     ) -> Result<Self> {
-        let mut parts: Vec<(String, Vec<usize>, Vec<f32>)> = Vec::new();
-        for (name, shape) in config.parameters() {
-            let (values, found) =
-                source(&name).ok_or_else(|| Error::Invalid(format!("SDF U-Net: missing tensor `{name}`")))?;
-            if found != shape {
-                return Err(Error::Invalid(format!("SDF U-Net: `{name}` has shape {found:?}, expected {shape:?}")));
+        // GroupNorm affine parameters are stored [1, C]; the kernels take [C].
+        let tensors = load_parameters(ctx, "SDF U-Net", config.parameters(), source, |name, shape| {
+            if shape.len() == 2 && shape[0] == 1 && name.contains("norm") {
+                vec![shape[1]]
+            } else {
+                shape
             }
-            if let Some(i) = values.iter().position(|v| !v.is_finite()) {
-                return Err(Error::Invalid(format!("SDF U-Net: `{name}` element {i} is {}", values[i])));
-            }
-            // GroupNorm affine parameters are stored [1, C]; the kernels take [C].
-            let shape = if shape.len() == 2 && shape[0] == 1 && name.contains("norm") { vec![shape[1]] } else { shape };
-            parts.push((name, shape, values));
-        }
-        // Every weight in one device allocation.
-        let refs: Vec<(&[f32], &[usize], &str)> =
-            parts.iter().map(|(n, s, v)| (v.as_slice(), s.as_slice(), n.as_str())).collect();
-        let uploaded = ctx.upload_packed(&refs, "SDF U-Net weights")?;
-        let tensors: BTreeMap<String, Tensor> = parts.into_iter().map(|(n, _, _)| n).zip(uploaded).collect();
+        })?;
         Ok(SdfUnetWeights { config, tensors })
     }
 

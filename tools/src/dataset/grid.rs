@@ -112,11 +112,7 @@ mod tests {
                             if exact.abs() < FAR {
                                 assert!((v - exact).abs() < 1e-5, "{} {index}: {v} vs {exact}", name);
                             } else {
-                                assert!(
-                                    v.signum() == exact.signum() && v.abs() > 0.05,
-                                    "{} {index}: far value",
-                                    name
-                                );
+                                assert!(v.signum() == exact.signum() && v.abs() > 0.05, "{} {index}: far value", name);
                             }
                             if v < 0.0 {
                                 for d in 0..3 {
