@@ -16,29 +16,24 @@ repository's ocnn U-Net (tools/fixtures/ocnn_unet.py, official parameter names):
 - AdamW 1e-4, EMA 0.999. Resumable; exports the EMA weights as a las-vk model file.
 """
 
-import argparse
-import math
 import os
 import sys
-import time
 
 import numpy as np
 import ocnn
 import torch
 import torch.nn.functional as F
-from safetensors.torch import save_file
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, "..", "fixtures"))
 from ocnn_unet import SdfUNet  # noqa: E402
 
+sys.path.insert(0, HERE)
+from common import Trainer, arguments, export_model, log_snr  # noqa: E402
+
 CATEGORIES = ["chair", "table", "car", "airplane", "rifle"]
 CLIP = 0.05
 R0 = 32
-
-
-def log_snr(t):
-    return -torch.log(torch.expm1(1e-4 + 10 * t * t))
 
 
 def load_sdfs(data):
@@ -75,70 +70,29 @@ def sample_octree(sdf64s, gen):
     return octree
 
 
-def export(ema, args, path):
-    meta = {"format": "las-vk model", "format_version": "1", "stage": "sdf", "source": "tools/train/train_sdf.py", "weights": "ema",
-            "config.base_channels": str(args.base), "config.base_size": str(R0), "config.upfactor": "2",
-            "config.sdf_clip_value": str(CLIP), "config.noise_schedule": "linear"}
-    tensors = {k: v.detach().float().contiguous() for k, v in ema.state_dict_official().items()}
-    tmp = path + ".partial"
-    save_file(tensors, tmp, metadata=meta)
-    os.replace(tmp, path)
-
-
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--data", required=True)
-    ap.add_argument("--out", required=True)
-    ap.add_argument("--base", type=int, default=16)
-    ap.add_argument("--steps", type=int, default=20000)
-    ap.add_argument("--batch", type=int, default=4)
-    ap.add_argument("--lr", type=float, default=1e-4)
-    ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--resume")
-    ap.add_argument("--save-every", type=int, default=500)
-    args = ap.parse_args()
+    args = arguments(__doc__, base=16, batch=4).parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
     gen = torch.Generator().manual_seed(args.seed)
     sdfs = load_sdfs(args.data)
-    net, ema = SdfUNet(args.base, 6), SdfUNet(args.base, 6)
-    ema.load_state_dict(net.state_dict())
-    opt = torch.optim.AdamW(net.parameters(), lr=args.lr)
-    step = 0
-    if args.resume:
-        state = torch.load(args.resume)
-        net.load_state_dict(state["net"])
-        ema.load_state_dict(state["ema"])
-        opt.load_state_dict(state["opt"])
-        step = state["step"]
+    net = SdfUNet(args.base, 6)
+    config = {"base_channels": args.base, "base_size": R0, "upfactor": 2, "sdf_clip_value": CLIP, "noise_schedule": "linear"}
+    export = lambda ema, path: export_model(ema.state_dict_official(), "sdf", config, "tools/train/train_sdf.py", path)
+    tr = Trainer(net, SdfUNet(args.base, 6), args, export)
     print(f"{len(sdfs)} shapes, {sum(p.numel() for p in net.parameters()) / 1e6:.2f} M parameters", flush=True)
-    t0 = time.time()
-    while step < args.steps:
+    while tr.running():
         idx = torch.randint(0, len(sdfs), (args.batch,), generator=gen)
         octree = sample_octree([sdfs[i] for i in idx], gen)
         x0 = octree.features[6]
         bid = octree.batch_id(6, True)
-        t = torch.rand(args.batch, generator=gen)
-        ls = log_snr(t)
+        ls = log_snr(torch.rand(args.batch, generator=gen))
         alpha, sigma = torch.sigmoid(ls).sqrt()[bid][:, None], torch.sigmoid(-ls).sqrt()[bid][:, None]
         xt = alpha * x0 + sigma * torch.randn(x0.shape, generator=gen)
         err = (net(xt, ls, octree) - x0).pow(2)[:, 0]
         per_sample = torch.zeros(args.batch).index_add_(0, bid, err) / torch.bincount(bid, minlength=args.batch).clamp(min=1)
-        loss = per_sample.mean()
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        with torch.no_grad():
-            for pe, p in zip(ema.parameters(), net.parameters()):
-                pe.mul_(0.999).add_(p, alpha=0.001)
-        step += 1
-        if step % 50 == 0 or step == args.steps:
-            print(f"step {step} loss {loss.item():.4f} ({(time.time() - t0) / 60:.1f} min)", flush=True)
-        if step % args.save_every == 0 or step == args.steps:
-            torch.save({"net": net.state_dict(), "ema": ema.state_dict(), "opt": opt.state_dict(), "step": step}, args.out + ".train.pt")
-            export(ema, args, args.out)
-    print(f"done: {args.out} ({(time.time() - t0) / 60:.1f} min)")
+        tr.step(per_sample.mean())
+    tr.done()
 
 
 if __name__ == "__main__":
