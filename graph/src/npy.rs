@@ -91,9 +91,20 @@ impl NpyArray {
 
 /// Writes an f32 array.
 pub fn write_f32(path: &Path, shape: &[usize], values: &[f32]) -> Result<(), String> {
+    write_raw(path, "<f4", shape, values.iter().flat_map(|v| v.to_le_bytes()))
+}
+
+/// Writes an i32 array (leaf coordinates).
+pub fn write_i32(path: &Path, shape: &[usize], values: &[i32]) -> Result<(), String> {
+    write_raw(path, "<i4", shape, values.iter().flat_map(|v| v.to_le_bytes()))
+}
+
+/// A version-1 header for `descr` and `shape` (padded to 64 bytes), the data, through a
+/// temporary file.
+fn write_raw(path: &Path, descr: &str, shape: &[usize], data: impl Iterator<Item = u8>) -> Result<(), String> {
     let dims: Vec<String> = shape.iter().map(usize::to_string).collect();
     let shape_text = if dims.len() == 1 { format!("({},)", dims[0]) } else { format!("({})", dims.join(", ")) };
-    let mut header = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': {shape_text}, }}");
+    let mut header = format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': {shape_text}, }}");
     while (10 + header.len() + 1) % 64 != 0 {
         header.push(' ');
     }
@@ -101,9 +112,7 @@ pub fn write_f32(path: &Path, shape: &[usize], values: &[f32]) -> Result<(), Str
     let mut bytes = b"\x93NUMPY\x01\x00".to_vec();
     bytes.extend_from_slice(&(header.len() as u16).to_le_bytes());
     bytes.extend_from_slice(header.as_bytes());
-    for v in values {
-        bytes.extend_from_slice(&v.to_le_bytes());
-    }
+    bytes.extend(data);
     let tmp = path.with_extension("npy.partial");
     std::fs::write(&tmp, bytes).map_err(|e| format!("{}: {e}", tmp.display()))?;
     std::fs::rename(&tmp, path).map_err(|e| format!("{}: {e}", path.display()))

@@ -230,16 +230,8 @@ fn f32s(b: &[u8]) -> Vec<f32> {
 }
 
 fn write_npy_i32(path: &std::path::Path, shape: &[usize], data: &[u8]) {
-    let mut header = format!("{{'descr': '<i4', 'fortran_order': False, 'shape': ({}, {}), }}", shape[0], shape[1]);
-    while (10 + header.len() + 1) % 64 != 0 {
-        header.push(' ');
-    }
-    header.push('\n');
-    let mut bytes = b"\x93NUMPY\x01\x00".to_vec();
-    bytes.extend_from_slice(&(header.len() as u16).to_le_bytes());
-    bytes.extend_from_slice(header.as_bytes());
-    bytes.extend_from_slice(data);
-    std::fs::write(path, bytes).unwrap();
+    let values: Vec<i32> = data.chunks_exact(4).map(|c| i32::from_le_bytes(c.try_into().unwrap())).collect();
+    lasvk_graph::npy::write_i32(path, shape, &values).unwrap();
 }
 
 fn max_rel(got: &[f32], want: &[f32]) -> f64 {
