@@ -20,6 +20,7 @@ mod pipeline;
 pub mod profile;
 pub mod record;
 pub mod reference;
+pub mod render;
 pub mod sparse;
 mod sync;
 pub mod transfer;

@@ -30,13 +30,18 @@ def arguments(doc, base, batch):
 
 
 class Trainer:
-    """AdamW + EMA 0.999 around `net`, resumable; `step(loss)` logs and saves on schedule."""
+    """AdamW + EMA around `net`, resumable; `step(loss)` logs and saves on schedule.
+
+    The EMA decay warms up as min(0.999, (1 + s) / (10 + s)) so that a short CPU run's average
+    is not dominated by its first, untrained weights (the official 0.999 is reached at s = 8991).
+    The loss log is the mean over the last 50 steps, printed and appended to `<out>.loss.tsv`."""
 
     def __init__(self, net, ema, args, export):
         self.net, self.ema, self.args, self.export = net, ema, args, export
         ema.load_state_dict(net.state_dict())
         self.opt = torch.optim.AdamW(net.parameters(), lr=args.lr)
         self.step_count = 0
+        self.recent = []
         if args.resume:
             state = torch.load(args.resume)
             net.load_state_dict(state["net"])
@@ -54,13 +59,19 @@ class Trainer:
         if clip is not None:
             torch.nn.utils.clip_grad_norm_(self.net.parameters(), clip)
         self.opt.step()
+        decay = min(0.999, (1 + self.step_count) / (10 + self.step_count))
         with torch.no_grad():
             for pe, p in zip(self.ema.parameters(), self.net.parameters()):
-                pe.mul_(0.999).add_(p, alpha=0.001)
+                pe.mul_(decay).add_(p, alpha=1 - decay)
         self.step_count += 1
+        self.recent.append(loss.item())
         s, args = self.step_count, self.args
         if s % 50 == 0 or s == args.steps:
-            print(f"step {s} loss {loss.item():.4f} ({(time.time() - self.t0) / 60:.1f} min)", flush=True)
+            mean, minutes = sum(self.recent) / len(self.recent), (time.time() - self.t0) / 60
+            self.recent = []
+            print(f"step {s} loss {mean:.4f} ({minutes:.1f} min)", flush=True)
+            with open(args.out + ".loss.tsv", "a") as log:
+                log.write(f"{s}\t{mean:.6f}\t{minutes:.2f}\n")
         if s % args.save_every == 0 or s == args.steps:
             state = {"net": self.net.state_dict(), "ema": self.ema.state_dict(), "opt": self.opt.state_dict(), "step": s}
             torch.save(state, args.out + ".train.pt")

@@ -1,6 +1,7 @@
 //! Plain-Rust CPU references for every kernel, used by tests and benchmarks. They favour
 //! clarity and accumulate in f64.
 pub mod attention;
+pub mod raster;
 pub mod rng;
 pub mod sparse;
 

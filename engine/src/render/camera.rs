@@ -1,0 +1,161 @@
+//! Views and the camera block of the rasteriser (`glsl/include/raster_common.glsl`): a
+//! perspective camera framing the mesh's bounding sphere, with lights fixed relative to it.
+//! Conventions as the data: y up, objects face +x.
+
+use std::str::FromStr;
+
+/// Floats in a camera block.
+pub const CAMERA_FLOATS: usize = 32;
+const FOV_Y_DEG: f32 = 30.0;
+const BASE_COLOUR: [f32; 3] = [0.72, 0.70, 0.66];
+const BACKGROUND: [f32; 3] = [0.96, 0.96, 0.96];
+
+/// Where the camera looks from: azimuth from +x toward +z, elevation above the xz plane.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum View {
+    /// Azimuth 40, elevation 25: the usual catalogue view.
+    ThreeQuarter,
+    Front,
+    Back,
+    Side,
+    Top,
+    Angles {
+        azimuth_deg: f32,
+        elevation_deg: f32,
+    },
+}
+
+impl View {
+    /// (azimuth, elevation) in degrees.
+    pub fn angles(self) -> (f32, f32) {
+        match self {
+            View::ThreeQuarter => (40.0, 25.0),
+            View::Front => (0.0, 0.0),
+            View::Back => (180.0, 0.0),
+            View::Side => (90.0, 0.0),
+            View::Top => (0.0, 90.0),
+            View::Angles { azimuth_deg, elevation_deg } => (azimuth_deg, elevation_deg),
+        }
+    }
+}
+
+impl FromStr for View {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Ok(match s {
+            "three-quarter" | "3/4" => View::ThreeQuarter,
+            "front" => View::Front,
+            "back" => View::Back,
+            "side" => View::Side,
+            "top" => View::Top,
+            _ => {
+                let bad =
+                    || format!("view `{s}`: use three-quarter, front, back, side, top or AZIMUTH,ELEVATION (degrees)");
+                let (a, e) = s.split_once(',').ok_or_else(bad)?;
+                let azimuth_deg: f32 = a.trim().parse().map_err(|_| bad())?;
+                let elevation_deg: f32 = e.trim().parse().map_err(|_| bad())?;
+                if !azimuth_deg.is_finite() || !(-90.0..=90.0).contains(&elevation_deg) {
+                    return Err(bad());
+                }
+                View::Angles { azimuth_deg, elevation_deg }
+            }
+        })
+    }
+}
+
+type V3 = [f32; 3];
+
+fn sub(a: V3, b: V3) -> V3 {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+fn dot(a: V3, b: V3) -> f32 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+fn cross(a: V3, b: V3) -> V3 {
+    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+}
+fn normalize(a: V3) -> V3 {
+    let l = dot(a, a).sqrt();
+    [a[0] / l, a[1] / l, a[2] / l]
+}
+fn combine(terms: &[(f32, V3)]) -> V3 {
+    let mut out = [0.0; 3];
+    for (w, v) in terms {
+        for d in 0..3 {
+            out[d] += w * v[d];
+        }
+    }
+    out
+}
+
+/// Centre (bounding-box centre) and radius (farthest vertex) of the points; a unit sphere at
+/// the origin when there are none.
+pub fn bounding_sphere(positions: &[[f32; 3]]) -> (V3, f32) {
+    if positions.is_empty() {
+        return ([0.0; 3], 1.0);
+    }
+    let mut lo = [f32::MAX; 3];
+    let mut hi = [f32::MIN; 3];
+    for p in positions {
+        for d in 0..3 {
+            lo[d] = lo[d].min(p[d]);
+            hi[d] = hi[d].max(p[d]);
+        }
+    }
+    let c = combine(&[(0.5, lo), (0.5, hi)]);
+    let r = positions.iter().map(|&p| dot(sub(p, c), sub(p, c))).fold(0f32, f32::max).sqrt();
+    (c, if r > 0.0 { r } else { 1.0 })
+}
+
+/// The camera block for `view` of a `width` x `height` image framing the sphere (centre, radius).
+pub fn camera_block(view: View, centre: V3, radius: f32, width: u32, height: u32) -> [f32; CAMERA_FLOATS] {
+    let (az, el) = view.angles();
+    let (az, el) = (az.to_radians(), el.to_radians());
+    let dir = [el.cos() * az.cos(), el.sin(), el.cos() * az.sin()];
+    let half = (FOV_Y_DEG.to_radians() / 2.0).tan();
+    let aspect = width as f32 / height as f32;
+    // Far enough that the sphere fits the narrower field of view.
+    let fit = half * aspect.min(1.0);
+    let dist = radius * (1.0 + fit * fit).sqrt() / fit * 1.04;
+    let eye = combine(&[(1.0, centre), (dist, dir)]);
+    let up = if el.abs() > 89f32.to_radians() { [-az.cos(), 0.0, -az.sin()] } else { [0.0, 1.0, 0.0] };
+    let f = normalize(sub(centre, eye));
+    let r = normalize(cross(f, up));
+    let u = cross(r, f);
+    let (near, far) = ((dist - 1.5 * radius).max(1e-3 * dist), dist + 1.5 * radius);
+    let (sx, sy) = (1.0 / (half * aspect), 1.0 / half);
+    let (za, zb) = (far / (near - far), near * far / (near - far));
+    // proj * view with view rows (r, -r.eye), (u, -u.eye), (-f, f.eye); w = -z_view.
+    let m = [
+        [sx * r[0], sx * r[1], sx * r[2], -sx * dot(r, eye)],
+        [sy * u[0], sy * u[1], sy * u[2], -sy * dot(u, eye)],
+        [-za * f[0], -za * f[1], -za * f[2], za * dot(f, eye) + zb],
+        [f[0], f[1], f[2], -dot(f, eye)],
+    ];
+    let back = [-f[0], -f[1], -f[2]];
+    let key = normalize(combine(&[(-0.5, r), (0.8, u), (0.6, back)]));
+    let fill = normalize(combine(&[(0.7, r), (-0.1, u), (0.5, back)]));
+    let mut block = [0f32; CAMERA_FLOATS];
+    for (i, row) in m.iter().enumerate() {
+        block[4 * i..4 * i + 4].copy_from_slice(row);
+    }
+    for (at, v) in [(16, eye), (19, key), (22, fill), (25, BASE_COLOUR), (28, BACKGROUND)] {
+        block[at..at + 3].copy_from_slice(&v);
+    }
+    block
+}
+
+/// Area-weighted vertex normals (for meshes without their own).
+pub fn vertex_normals(positions: &[[f32; 3]], indices: &[[u32; 3]]) -> Vec<[f32; 3]> {
+    let mut n = vec![[0f32; 3]; positions.len()];
+    for t in indices {
+        let [a, b, c] = t.map(|v| positions[v as usize]);
+        let face = cross(sub(b, a), sub(c, a));
+        for &v in t {
+            for d in 0..3 {
+                n[v as usize][d] += face[d];
+            }
+        }
+    }
+    n
+}
