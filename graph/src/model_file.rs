@@ -109,6 +109,11 @@ impl ModelFile {
     /// a known stage, float tensors without NaN or Inf.
     pub fn open(path: &Path) -> Result<Self, ModelFileError> {
         let bytes = std::fs::read(path).or_else(|e| err(path, e))?;
+        Self::parse(&bytes, path)
+    }
+
+    /// Checks and reads a model file's bytes (`path` names it in errors).
+    pub fn parse(bytes: &[u8], path: &Path) -> Result<Self, ModelFileError> {
         if bytes.len() < 8 {
             return err(path, "not a safetensors file (shorter than its 8-byte header)");
         }
@@ -116,13 +121,13 @@ impl ModelFile {
         if header > bytes.len() as u64 - 8 {
             return err(path, "truncated (the header is cut off) or not a safetensors file");
         }
-        let st = SafeTensors::deserialize(&bytes).or_else(|e| match e {
+        let st = SafeTensors::deserialize(bytes).or_else(|e| match e {
             safetensors::SafeTensorError::MetadataIncompleteBuffer => {
                 err(path, format!("truncated: {} bytes, the header describes more", bytes.len()))
             }
             e => err(path, format!("not a safetensors file or damaged: {e}")),
         })?;
-        let (_, meta) = SafeTensors::read_metadata(&bytes).or_else(|e| err(path, e))?;
+        let (_, meta) = SafeTensors::read_metadata(bytes).or_else(|e| err(path, e))?;
         let meta = meta.metadata().clone().unwrap_or_default();
         if meta.get("format").map(String::as_str) != Some(FORMAT) {
             return err(path, "not a las-vk model file (no `format` = \"las-vk model\"); convert official checkpoints with `las-vk convert`");

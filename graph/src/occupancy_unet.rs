@@ -130,13 +130,10 @@ impl OccupancyConfig {
             }
         }
         let mid = levels.last().unwrap().1;
-        if self.attention_at(ds) {
-            return Err(Error::Invalid(format!(
-                "occupancy U-Net: self-attention at the coarsest grid ({}^3) is not supported (no official model uses it)",
-                self.image_size / ds
-            )));
-        }
         block(&mut p, "mid_block1", mid, mid);
+        if self.attention_at(ds) {
+            attn(&mut p, "mid_attn", mid);
+        }
         block(&mut p, "mid_block2", mid, mid);
         for (j, &(cin, cout)) in levels[1..].iter().rev().enumerate() {
             block(&mut p, &format!("ups.{j}.0"), 2 * cout, cin);
@@ -371,6 +368,9 @@ impl OccupancyForward {
             }
         }
         h = b.block("mid_block1", h, None)?;
+        if cfg.attention_at(ds) {
+            h = b.attention("mid_attn", h)?;
+        }
         h = b.block("mid_block2", h, None)?;
         for j in 0..levels.len() - 1 {
             let skip = skips.pop().expect("one skip per level");

@@ -3,10 +3,13 @@
 //! The CLI is the only place that reads the environment: it turns flags and variables into an
 //! `EngineConfig` and passes it down.
 
+mod bundled;
 mod convert;
 mod dataset;
 mod devices;
 mod forward;
+mod preview;
+mod render;
 mod sample;
 
 use std::path::PathBuf;
@@ -47,6 +50,8 @@ enum Command {
     Dataset(dataset::DatasetCommand),
     /// Generate shapes: occupancy diffusion, GPU handoff, SDF diffusion, marching cubes.
     Sample(sample::SampleArgs),
+    /// Render mesh files (.glb, .gltf, .obj, .ply) to a shaded PNG with the engine.
+    Render(render::RenderArgs),
     /// Convert an official LAS-Diffusion checkpoint (PyTorch Lightning .ckpt) into a las-vk
     /// model file (safetensors with the model config). No Python needed.
     Convert {
@@ -101,6 +106,7 @@ fn run(cli: &Cli) -> Result<(), String> {
         Command::Sample(ref args) => sample::run(&config, args),
         Command::Dataset(ref cmd) => dataset::run(cmd),
         Command::Forward(ref args) => forward::run(&config, args),
+        Command::Render(ref args) => render::run(&config, args),
         Command::Convert { ref checkpoint, ref output, no_ema, half } => {
             convert::run(checkpoint, output, !no_ema, half)
         }

@@ -10,12 +10,16 @@ use lasvk_graph::mesh::export::write_mesh;
 use lasvk_graph::model_file::ModelFile;
 use lasvk_graph::pipeline::{generate, Models, Request};
 
+use crate::preview::{contact_sheet, render_mesh, sheet_columns, write_png};
+use crate::render::ImageArgs;
+
 #[derive(Args)]
 pub struct SampleArgs {
     /// Shape category (text-conditioned models): chair, table, car, airplane or rifle.
     #[arg(long)]
     category: Option<String>,
     /// Model files, once per stage (occupancy and SDF; each file's metadata says its stage).
+    /// Default: the bundled model (trained on procedural shapes; see models/README.md).
     #[arg(long = "model", value_name = "FILE")]
     models: Vec<PathBuf>,
     /// Shapes to generate (one batch).
@@ -48,6 +52,14 @@ pub struct SampleArgs {
     /// Mesh format.
     #[arg(long, default_value = "glb", value_parser = ["glb", "obj", "ply"])]
     format: String,
+    /// Also render each mesh to a PNG next to it (shaded, by the engine).
+    #[arg(long)]
+    preview: bool,
+    /// Also write a contact sheet of all shapes (`<category>_<seed>_grid.png`).
+    #[arg(long)]
+    grid: bool,
+    #[command(flatten)]
+    image: ImageArgs,
 }
 
 pub fn run(config: &EngineConfig, a: &SampleArgs) -> Result<(), String> {
@@ -62,15 +74,22 @@ pub fn run(config: &EngineConfig, a: &SampleArgs) -> Result<(), String> {
     if !(a.guidance.is_finite() && a.guidance >= 0.0) {
         return Err(format!("--guidance {} must be a finite number >= 0", a.guidance));
     }
-    if a.models.is_empty() {
-        return Err("no model given: pass --model OCCUPANCY.safetensors --model SDF.safetensors (convert official checkpoints with `las-vk convert`; a bundled default model is not shipped yet)".into());
+    if a.models.len() == 1 && a.stage == "full" {
+        return Err("one --model given: pass both stages (--model OCCUPANCY.safetensors --model SDF.safetensors), or none for the bundled model".into());
     }
+    let opts = a.image.options();
+    lasvk_engine::render::check(&lasvk_engine::render::MeshView { positions: &[], normals: &[], indices: &[] }, &opts)
+        .map_err(|e| e.to_string())?;
     std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
     let probe = a.out.join(".las-vk-write-test");
     std::fs::write(&probe, b"").map_err(|e| format!("{}: output folder is not writable: {e}", a.out.display()))?;
     let _ = std::fs::remove_file(&probe);
-    let files: Vec<ModelFile> =
-        a.models.iter().map(|p| ModelFile::open(p).map_err(|e| e.to_string())).collect::<Result<_, _>>()?;
+    let files: Vec<ModelFile> = if a.models.is_empty() {
+        eprintln!("using the bundled model (trained on procedural shapes, not ShapeNet; see models/README.md)");
+        crate::bundled::models()?
+    } else {
+        a.models.iter().map(|p| ModelFile::open(p).map_err(|e| e.to_string())).collect::<Result<_, _>>()?
+    };
     let ctx = Context::new(config).map_err(|e| e.to_string())?;
     let occupancy_only = a.stage == "occupancy";
     let models = if occupancy_only { Models::load_occupancy(&ctx, &files) } else { Models::load(&ctx, &files) };
@@ -107,6 +126,7 @@ pub fn run(config: &EngineConfig, a: &SampleArgs) -> Result<(), String> {
     }
     let peak = ctx.peak_memory();
     let name = a.category.as_deref().unwrap_or("shape");
+    let mut images = Vec::new();
     for (i, s) in shapes.iter().enumerate() {
         let path: PathBuf = Path::new(&a.out).join(format!("{name}_{:04}_{i}.{}", a.seed, a.format));
         write_mesh(&s.mesh, &path)?;
@@ -123,6 +143,20 @@ pub fn run(config: &EngineConfig, a: &SampleArgs) -> Result<(), String> {
             shapes.len(),
             peak as f64 / 1e6
         );
+        if a.preview || a.grid {
+            let image = render_mesh(&ctx, &s.mesh, &opts)?;
+            if a.preview {
+                let png = path.with_extension("png");
+                write_png(&image, &png)?;
+                println!("{}: preview", png.display());
+            }
+            images.push(image);
+        }
+    }
+    if a.grid {
+        let png = Path::new(&a.out).join(format!("{name}_{:04}_grid.png", a.seed));
+        write_png(&contact_sheet(&images, sheet_columns(images.len()), 8), &png)?;
+        println!("{}: contact sheet of {} shapes", png.display(), images.len());
     }
     drop(models);
     ctx.shutdown().map_err(|e| e.to_string())

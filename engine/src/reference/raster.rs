@@ -37,7 +37,7 @@ pub fn rasterise(block: &[f32; CAMERA_FLOATS], positions: &[V3], indices: &[[u32
     for (t, tri) in indices.iter().enumerate() {
         let s = tri.map(|v| project(block, positions[v as usize], w, h));
         let area = edge(s[0], s[1], [s[2][0], s[2][1]]);
-        if !(area.abs() > 1e-12) || s.iter().any(|v| v[2] < 0.0) {
+        if area.is_nan() || area.abs() <= 1e-12 || s.iter().any(|v| v[2] < 0.0) {
             continue;
         }
         let sgn = area.signum();
@@ -100,7 +100,7 @@ fn shade_sample(
     let mix = |a: [V3; 3]| -> V3 { [0, 1, 2].map(|d| b[0] * a[0][d] + b[1] * a[1][d] + b[2] * a[2][d]) };
     let world = mix(q);
     let mut n = mix(tri.map(|i| normals[i as usize]));
-    if !(dot(n, n) > 1e-20) {
+    if dot(n, n).is_nan() || dot(n, n) <= 1e-20 {
         let (e1, e2) = ([0, 1, 2].map(|d| q[1][d] - q[0][d]), [0, 1, 2].map(|d| q[2][d] - q[0][d]));
         n = [e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]];
     }

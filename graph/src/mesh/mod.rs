@@ -5,6 +5,7 @@
 pub mod cubes;
 pub mod export;
 pub mod grid;
+pub mod import;
 pub mod marching_cubes;
 
 /// An indexed triangle mesh.

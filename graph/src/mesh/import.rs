@@ -1,0 +1,336 @@
+//! Mesh files by extension, for `las-vk render` and `las-vk eval`: `.glb` / `.gltf` (every
+//! triangle primitive of the default scene, node transforms applied), `.obj` (v / f lines,
+//! polygons fanned) and `.ply` (ASCII or binary little endian; float or double x y z; face
+//! lists). Normals are not read (renderers recompute them).
+
+use std::path::Path;
+
+use super::Mesh;
+
+/// Reads the triangles of a mesh file; errors name the file and what is wrong.
+pub fn read_mesh(path: &Path) -> Result<Mesh, String> {
+    let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).unwrap_or_default();
+    let fail = |e: String| format!("{}: {e}", path.display());
+    let bytes = std::fs::read(path).map_err(|e| fail(e.to_string()))?;
+    let mesh = match ext.as_str() {
+        "glb" | "gltf" => gltf_mesh(path).map_err(fail)?,
+        "obj" => obj(&bytes).map_err(fail)?,
+        "ply" => ply(&bytes).map_err(fail)?,
+        other => return Err(fail(format!("unknown mesh format `.{other}` (use .glb, .gltf, .obj or .ply)"))),
+    };
+    let n = mesh.positions.len();
+    if let Some(t) = mesh.indices.iter().position(|t| t.iter().any(|&v| v as usize >= n)) {
+        return Err(fail(format!("face {t} refers to a vertex beyond the {n} vertices")));
+    }
+    if mesh.positions.iter().flatten().any(|c| !c.is_finite()) {
+        return Err(fail("a vertex has a non-finite coordinate".into()));
+    }
+    Ok(mesh)
+}
+
+fn gltf_mesh(path: &Path) -> Result<Mesh, String> {
+    let (doc, buffers, _) = gltf::import(path).map_err(|e| format!("not a readable glTF file: {e}"))?;
+    let mut mesh = Mesh::default();
+    let scene = doc.default_scene().or_else(|| doc.scenes().next()).ok_or("the file has no scene")?;
+    let mut stack: Vec<(gltf::Node, [[f32; 4]; 4])> = scene.nodes().map(|n| (n, identity())).collect();
+    while let Some((node, parent)) = stack.pop() {
+        let world = multiply(parent, node.transform().matrix());
+        if let Some(m) = node.mesh() {
+            for prim in m.primitives() {
+                if prim.mode() != gltf::mesh::Mode::Triangles {
+                    continue;
+                }
+                let reader = prim.reader(|b| buffers.get(b.index()).map(|d| &d.0[..]));
+                let Some(positions) = reader.read_positions() else { continue };
+                let base = mesh.positions.len() as u32;
+                mesh.positions.extend(positions.map(|p| apply(&world, p)));
+                let count = mesh.positions.len() as u32 - base;
+                let idx: Vec<u32> = match reader.read_indices() {
+                    Some(i) => i.into_u32().collect(),
+                    None => (0..count).collect(),
+                };
+                mesh.indices.extend(idx.chunks_exact(3).map(|t| [base + t[0], base + t[1], base + t[2]]));
+            }
+        }
+        stack.extend(node.children().map(|c| (c, world)));
+    }
+    Ok(mesh)
+}
+
+fn identity() -> [[f32; 4]; 4] {
+    [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
+}
+
+/// Column-major product a * b (glTF matrices are column-major).
+fn multiply(a: [[f32; 4]; 4], b: [[f32; 4]; 4]) -> [[f32; 4]; 4] {
+    let mut c = [[0f32; 4]; 4];
+    for (j, col) in c.iter_mut().enumerate() {
+        for (i, v) in col.iter_mut().enumerate() {
+            *v = (0..4).map(|k| a[k][i] * b[j][k]).sum();
+        }
+    }
+    c
+}
+
+fn apply(m: &[[f32; 4]; 4], p: [f32; 3]) -> [f32; 3] {
+    [0, 1, 2].map(|i| m[0][i] * p[0] + m[1][i] * p[1] + m[2][i] * p[2] + m[3][i])
+}
+
+fn obj(bytes: &[u8]) -> Result<Mesh, String> {
+    let text = std::str::from_utf8(bytes).map_err(|_| "not a text OBJ file".to_string())?;
+    let mut mesh = Mesh::default();
+    for (ln, line) in text.lines().enumerate() {
+        let mut it = line.split_whitespace();
+        let bad = || format!("line {}: cannot read `{line}`", ln + 1);
+        match it.next() {
+            Some("v") => {
+                let c: Vec<f32> = it.take(3).map(|s| s.parse().map_err(|_| bad())).collect::<Result<_, _>>()?;
+                if c.len() != 3 {
+                    return Err(bad());
+                }
+                mesh.positions.push([c[0], c[1], c[2]]);
+            }
+            Some("f") => {
+                let n = mesh.positions.len() as i64;
+                let idx: Vec<u32> = it
+                    .map(|s| {
+                        let i: i64 = s.split('/').next().unwrap_or("").parse().map_err(|_| bad())?;
+                        let i = if i < 0 { n + i } else { i - 1 };
+                        u32::try_from(i).map_err(|_| bad())
+                    })
+                    .collect::<Result<_, _>>()?;
+                if idx.len() < 3 {
+                    return Err(bad());
+                }
+                for k in 1..idx.len() - 1 {
+                    mesh.indices.push([idx[0], idx[k], idx[k + 1]]);
+                }
+            }
+            _ => {}
+        }
+    }
+    Ok(mesh)
+}
+
+#[derive(Clone, Copy, PartialEq)]
+enum Scalar {
+    I8,
+    U8,
+    I16,
+    U16,
+    I32,
+    U32,
+    F32,
+    F64,
+}
+
+impl Scalar {
+    fn parse(s: &str) -> Result<Scalar, String> {
+        Ok(match s {
+            "char" | "int8" => Scalar::I8,
+            "uchar" | "uint8" => Scalar::U8,
+            "short" | "int16" => Scalar::I16,
+            "ushort" | "uint16" => Scalar::U16,
+            "int" | "int32" => Scalar::I32,
+            "uint" | "uint32" => Scalar::U32,
+            "float" | "float32" => Scalar::F32,
+            "double" | "float64" => Scalar::F64,
+            _ => return Err(format!("unknown PLY type `{s}`")),
+        })
+    }
+    fn size(self) -> usize {
+        match self {
+            Scalar::I8 | Scalar::U8 => 1,
+            Scalar::I16 | Scalar::U16 => 2,
+            Scalar::I32 | Scalar::U32 | Scalar::F32 => 4,
+            Scalar::F64 => 8,
+        }
+    }
+    fn read(self, b: &[u8]) -> f64 {
+        match self {
+            Scalar::I8 => f64::from(b[0] as i8),
+            Scalar::U8 => f64::from(b[0]),
+            Scalar::I16 => f64::from(i16::from_le_bytes([b[0], b[1]])),
+            Scalar::U16 => f64::from(u16::from_le_bytes([b[0], b[1]])),
+            Scalar::I32 => f64::from(i32::from_le_bytes(b[..4].try_into().unwrap())),
+            Scalar::U32 => f64::from(u32::from_le_bytes(b[..4].try_into().unwrap())),
+            Scalar::F32 => f64::from(f32::from_le_bytes(b[..4].try_into().unwrap())),
+            Scalar::F64 => f64::from_le_bytes(b[..8].try_into().unwrap()),
+        }
+    }
+}
+
+/// A property: a scalar, or a list (count type, item type).
+struct Property {
+    name: String,
+    kind: Scalar,
+    list: Option<Scalar>,
+}
+
+struct Element {
+    name: String,
+    count: usize,
+    props: Vec<Property>,
+}
+
+/// Values of one element record from either encoding.
+trait Values {
+    fn next(&mut self, kind: Scalar) -> Result<f64, String>;
+}
+
+struct Ascii<'a>(std::str::SplitAsciiWhitespace<'a>);
+impl Values for Ascii<'_> {
+    fn next(&mut self, _: Scalar) -> Result<f64, String> {
+        self.0.next().ok_or("the data ends early")?.parse().map_err(|_| "a value is not a number".to_string())
+    }
+}
+
+struct Binary<'a>(&'a [u8]);
+impl Values for Binary<'_> {
+    fn next(&mut self, kind: Scalar) -> Result<f64, String> {
+        let n = kind.size();
+        if self.0.len() < n {
+            return Err("truncated: the data ends early".into());
+        }
+        let v = kind.read(self.0);
+        self.0 = &self.0[n..];
+        Ok(v)
+    }
+}
+
+fn ply(bytes: &[u8]) -> Result<Mesh, String> {
+    let end = bytes.windows(11).position(|w| w == b"end_header\n").ok_or("not a PLY file (no end_header)")? + 11;
+    let header = std::str::from_utf8(&bytes[..end]).map_err(|_| "PLY header is not text")?;
+    let mut lines = header.lines();
+    if lines.next() != Some("ply") {
+        return Err("not a PLY file".into());
+    }
+    let mut binary = false;
+    let mut elements: Vec<Element> = Vec::new();
+    for line in lines {
+        let w: Vec<&str> = line.split_whitespace().collect();
+        match w.as_slice() {
+            ["format", "ascii", _] => binary = false,
+            ["format", "binary_little_endian", _] => binary = true,
+            ["format", f, _] => {
+                return Err(format!("PLY format `{f}` is not supported (ascii or binary_little_endian)"))
+            }
+            ["element", name, count] => elements.push(Element {
+                name: name.to_string(),
+                count: count.parse().map_err(|_| format!("bad element count `{count}`"))?,
+                props: Vec::new(),
+            }),
+            ["property", "list", c, t, name] => elements
+                .last_mut()
+                .ok_or("property before element")?
+                .props
+                .push(Property { name: name.to_string(), kind: Scalar::parse(t)?, list: Some(Scalar::parse(c)?) }),
+            ["property", t, name] => elements.last_mut().ok_or("property before element")?.props.push(Property {
+                name: name.to_string(),
+                kind: Scalar::parse(t)?,
+                list: None,
+            }),
+            _ => {}
+        }
+    }
+    let body = &bytes[end..];
+    let mut ascii;
+    let mut bin;
+    let values: &mut dyn Values = if binary {
+        bin = Binary(body);
+        &mut bin
+    } else {
+        ascii = Ascii(std::str::from_utf8(body).map_err(|_| "PLY ASCII data is not text")?.split_ascii_whitespace());
+        &mut ascii
+    };
+    let mut mesh = Mesh::default();
+    for el in &elements {
+        for _ in 0..el.count {
+            let mut xyz = [0f32; 3];
+            for p in &el.props {
+                match p.list {
+                    Some(count_kind) => {
+                        let n = values.next(count_kind)? as usize;
+                        let idx: Vec<u32> =
+                            (0..n).map(|_| values.next(p.kind).map(|v| v as u32)).collect::<Result<_, _>>()?;
+                        if el.name == "face" && n >= 3 && (p.name == "vertex_indices" || p.name == "vertex_index") {
+                            for k in 1..n - 1 {
+                                mesh.indices.push([idx[0], idx[k], idx[k + 1]]);
+                            }
+                        }
+                    }
+                    None => {
+                        let v = values.next(p.kind)? as f32;
+                        if let Some(d) = ["x", "y", "z"].iter().position(|&c| c == p.name) {
+                            xyz[d] = v;
+                        }
+                    }
+                }
+            }
+            if el.name == "vertex" {
+                mesh.positions.push(xyz);
+            }
+        }
+    }
+    Ok(mesh)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::export::write_mesh;
+
+    fn tetra() -> Mesh {
+        Mesh {
+            positions: vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.5, 0.0], [0.0, 0.0, -2.25]],
+            normals: vec![[0.0, 0.0, 1.0]; 4],
+            indices: vec![[0, 1, 2], [0, 2, 3], [0, 3, 1], [1, 3, 2]],
+        }
+    }
+
+    #[test]
+    fn round_trips_every_format() {
+        let dir = std::env::temp_dir().join(format!("lasvk-import-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        for ext in ["glb", "obj", "ply"] {
+            let path = dir.join(format!("t.{ext}"));
+            write_mesh(&tetra(), &path).unwrap();
+            let m = read_mesh(&path).unwrap();
+            assert_eq!((m.positions, m.indices), (tetra().positions, tetra().indices), "{ext}");
+        }
+        std::fs::write(dir.join("q.obj"), "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1/1 2/2 3/3 -1\n").unwrap();
+        assert_eq!(
+            read_mesh(&dir.join("q.obj")).unwrap().indices,
+            vec![[0, 1, 2], [0, 2, 3]],
+            "quad fanned, negative index"
+        );
+        std::fs::write(dir.join("a.ply"), "ply\nformat ascii 1.0\nelement vertex 3\nproperty double x\nproperty double y\nproperty double z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n").unwrap();
+        assert_eq!(read_mesh(&dir.join("a.ply")).unwrap().indices, vec![[0, 1, 2]]);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn bad_files_are_named() {
+        let dir = std::env::temp_dir().join(format!("lasvk-import-bad-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let cases = [
+            ("f.obj", &b"v 0 0 0\nf 1 2 3\n"[..], "face 0 refers to a vertex beyond the 1 vertices"),
+            ("g.obj", b"v 0 zero 0\n", "line 1"),
+            (
+                "t.ply",
+                b"ply\nformat binary_little_endian 1.0\nelement vertex 2\nproperty float x\nend_header\n\0\0",
+                "truncated",
+            ),
+            ("n.ply", b"plx\n", "no end_header"),
+            ("x.glb", b"glTF garbage", "not a readable glTF file"),
+            ("m.stl", b"solid", "unknown mesh format"),
+        ];
+        for (name, bytes, want) in cases {
+            std::fs::write(dir.join(name), bytes).unwrap();
+            let e = read_mesh(&dir.join(name)).unwrap_err();
+            assert!(e.contains(name) && e.contains(want), "{name}: {e}");
+        }
+        assert!(read_mesh(&dir.join("missing.obj")).unwrap_err().contains("missing.obj"));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

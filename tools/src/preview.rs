@@ -1,0 +1,53 @@
+//! Preview images: meshes rendered by the engine's rasteriser, contact sheets, PNG files
+//! (written through a temporary file, then renamed).
+
+use std::path::Path;
+
+use lasvk_engine::render::{render, Image, MeshView, RenderOptions};
+use lasvk_engine::Context;
+use lasvk_graph::mesh::Mesh;
+
+/// Renders one mesh.
+pub fn render_mesh(ctx: &Context, mesh: &Mesh, opts: &RenderOptions) -> Result<Image, String> {
+    let view = MeshView { positions: &mesh.positions, normals: &mesh.normals, indices: &mesh.indices };
+    render(ctx, &view, opts).map_err(|e| e.to_string())
+}
+
+/// Tiles equally sized images row by row, `columns` wide, with a `gap`-pixel white border.
+pub fn contact_sheet(images: &[Image], columns: usize, gap: u32) -> Image {
+    let (w, h) = images.first().map_or((1, 1), |i| (i.width, i.height));
+    let columns = columns.clamp(1, images.len().max(1));
+    let rows = images.len().div_ceil(columns).max(1);
+    let width = columns as u32 * (w + gap) + gap;
+    let height = rows as u32 * (h + gap) + gap;
+    let mut rgba = vec![255u8; (width * height * 4) as usize];
+    for (k, img) in images.iter().enumerate() {
+        let (x0, y0) = (gap + (k % columns) as u32 * (w + gap), gap + (k / columns) as u32 * (h + gap));
+        for y in 0..img.height.min(h) {
+            let src = &img.rgba[(y * img.width * 4) as usize..][..(img.width.min(w) * 4) as usize];
+            let at = (((y0 + y) * width + x0) * 4) as usize;
+            rgba[at..at + src.len()].copy_from_slice(src);
+        }
+    }
+    Image { width, height, rgba }
+}
+
+/// Columns of a roughly square sheet of `n` images.
+pub fn sheet_columns(n: usize) -> usize {
+    (n as f64).sqrt().ceil().max(1.0) as usize
+}
+
+/// Writes a PNG.
+pub fn write_png(img: &Image, path: &Path) -> Result<(), String> {
+    let tmp = path.with_extension("png.partial");
+    let buf = image::RgbaImage::from_raw(img.width, img.height, img.rgba.clone())
+        .ok_or_else(|| format!("{}: image buffer has the wrong size", path.display()))?;
+    buf.save_with_format(&tmp, image::ImageFormat::Png).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        format!("{}: {e}", path.display())
+    })?;
+    std::fs::rename(&tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        format!("{}: {e}", path.display())
+    })
+}

@@ -1,0 +1,74 @@
+//! `las-vk render`: shaded PNG previews of mesh files, one image or a contact sheet.
+
+use std::path::PathBuf;
+
+use clap::Args;
+use lasvk_engine::render::{RenderOptions, View};
+use lasvk_engine::{Context, EngineConfig};
+use lasvk_graph::mesh::import::read_mesh;
+
+use crate::preview::{contact_sheet, render_mesh, sheet_columns, write_png};
+
+/// Image options shared by `render` and `sample --preview`.
+#[derive(Args, Clone)]
+pub struct ImageArgs {
+    /// Camera: three-quarter, front, back, side, top, or AZIMUTH,ELEVATION in degrees (azimuth
+    /// from +x, the front, toward +z).
+    #[arg(long, default_value = "three-quarter")]
+    pub view: View,
+    /// Image side in pixels (per shape).
+    #[arg(long, default_value_t = 512)]
+    pub size: u32,
+    /// Antialiasing: samples per pixel along each axis (1-4).
+    #[arg(long, default_value_t = 3)]
+    pub supersample: u32,
+}
+
+impl ImageArgs {
+    pub fn options(&self) -> RenderOptions {
+        RenderOptions { width: self.size, height: self.size, supersample: self.supersample, view: self.view }
+    }
+}
+
+#[derive(Args)]
+pub struct RenderArgs {
+    /// Mesh files (.glb, .gltf, .obj, .ply); several make a contact sheet.
+    #[arg(required = true)]
+    meshes: Vec<PathBuf>,
+    /// Output PNG.
+    #[arg(short, long, value_name = "OUT.png")]
+    output: PathBuf,
+    /// Contact-sheet columns (default: about the square root of the count).
+    #[arg(long)]
+    columns: Option<usize>,
+    #[command(flatten)]
+    image: ImageArgs,
+}
+
+pub fn run(config: &EngineConfig, a: &RenderArgs) -> Result<(), String> {
+    if a.output.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() != Some("png") {
+        return Err(format!("{}: the output must be a .png file", a.output.display()));
+    }
+    if a.columns == Some(0) {
+        return Err("--columns must be at least 1".into());
+    }
+    let meshes: Vec<_> = a.meshes.iter().map(|p| read_mesh(p)).collect::<Result<_, _>>()?;
+    let ctx = Context::new(config).map_err(|e| e.to_string())?;
+    let opts = a.image.options();
+    let images: Vec<_> = meshes.iter().map(|m| render_mesh(&ctx, m, &opts)).collect::<Result<_, _>>()?;
+    let image = if images.len() == 1 {
+        images.into_iter().next().unwrap()
+    } else {
+        contact_sheet(&images, a.columns.unwrap_or_else(|| sheet_columns(meshes.len())), 8)
+    };
+    write_png(&image, &a.output)?;
+    println!(
+        "{}: {}x{} ({} mesh{})",
+        a.output.display(),
+        image.width,
+        image.height,
+        meshes.len(),
+        if meshes.len() == 1 { "" } else { "es" }
+    );
+    crate::finish(ctx)
+}
