@@ -7,6 +7,7 @@ mod bundled;
 mod convert;
 mod dataset;
 mod devices;
+mod eval;
 mod forward;
 mod preview;
 mod render;
@@ -15,6 +16,7 @@ mod sample;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use clap::error::ErrorKind;
 use clap::{Parser, Subcommand};
 use lasvk_engine::{Context, DeviceSelector, EngineConfig};
 
@@ -50,6 +52,8 @@ enum Command {
     Dataset(dataset::DatasetCommand),
     /// Generate shapes: occupancy diffusion, GPU handoff, SDF diffusion, marching cubes.
     Sample(sample::SampleArgs),
+    /// Compare generated shapes with references: COV, MMD, 1-NNA (Chamfer) and category accuracy.
+    Eval(eval::EvalArgs),
     /// Render mesh files (.glb, .gltf, .obj, .ply) to a shaded PNG with the engine.
     Render(render::RenderArgs),
     /// Convert an official LAS-Diffusion checkpoint (PyTorch Lightning .ckpt) into a las-vk
@@ -89,7 +93,28 @@ fn main() -> ExitCode {
     std::panic::set_hook(Box::new(|info| {
         eprintln!("error: internal error (please report): {info}");
     }));
-    let cli = Cli::parse();
+    // Argument errors get one line too (help and version print as usual).
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e)
+            if matches!(
+                e.kind(),
+                ErrorKind::DisplayHelp
+                    | ErrorKind::DisplayVersion
+                    | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand
+            ) =>
+        {
+            e.exit()
+        }
+        Err(e) => {
+            // The message lines before clap's usage / help hint, joined.
+            let text = e.render().to_string();
+            let lines: Vec<&str> =
+                text.lines().map(str::trim).take_while(|l| !l.is_empty() && !l.starts_with("Usage:")).collect();
+            eprintln!("{} (see --help)", lines.join(" "));
+            return ExitCode::from(2);
+        }
+    };
     match run(&cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
@@ -107,6 +132,7 @@ fn run(cli: &Cli) -> Result<(), String> {
         Command::Dataset(ref cmd) => dataset::run(cmd),
         Command::Forward(ref args) => forward::run(&config, args),
         Command::Render(ref args) => render::run(&config, args),
+        Command::Eval(ref args) => eval::run(args),
         Command::Convert { ref checkpoint, ref output, no_ema, half } => {
             convert::run(checkpoint, output, !no_ema, half)
         }

@@ -85,7 +85,7 @@ pub fn run(config: &EngineConfig, a: &SampleArgs) -> Result<(), String> {
     std::fs::write(&probe, b"").map_err(|e| format!("{}: output folder is not writable: {e}", a.out.display()))?;
     let _ = std::fs::remove_file(&probe);
     let files: Vec<ModelFile> = if a.models.is_empty() {
-        eprintln!("using the bundled model (trained on procedural shapes, not ShapeNet; see models/README.md)");
+        println!("using the bundled model (trained on procedural shapes, not ShapeNet; see models/README.md)");
         crate::bundled::models()?
     } else {
         a.models.iter().map(|p| ModelFile::open(p).map_err(|e| e.to_string())).collect::<Result<_, _>>()?

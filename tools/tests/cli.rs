@@ -204,7 +204,71 @@ fn sample_writes_meshes_and_rejects_bad_input() {
     let e = stderr_is_one_error_line(&out);
     assert!(e.contains("bad.safetensors"), "{e}");
     let e = stderr_is_one_error_line(&las_vk().arg("sample").output().unwrap());
-    assert!(e.contains("no model given"), "{e}");
+    assert!(e.contains("text-conditioned: give --category"), "bundled model: {e}");
+    let e = stderr_is_one_error_line(&las_vk().args(["sample", "--model"]).arg(&sdf).output().unwrap());
+    assert!(e.contains("pass both stages"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn bundled_model_samples_renders_and_evaluates() {
+    let dir = std::env::temp_dir().join(format!("lasvk-cli-bundled-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let out = las_vk()
+        .args([
+            "sample",
+            "--category",
+            "chair",
+            "--num",
+            "2",
+            "--steps",
+            "3",
+            "--sdf-steps",
+            "2",
+            "--preview",
+            "--grid",
+            "--size",
+            "96",
+        ])
+        .arg("--out")
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    for f in ["chair_0000_0.glb", "chair_0000_1.glb", "chair_0000_0.png", "chair_0000_1.png", "chair_0000_grid.png"] {
+        assert!(dir.join(f).is_file(), "{f} written");
+    }
+    let png = std::fs::read(dir.join("chair_0000_0.png")).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    assert_eq!(u32::from_be_bytes(png[16..20].try_into().unwrap()), 96, "image width");
+    assert!(!std::fs::read_dir(&dir).unwrap().any(|e| e.unwrap().file_name().to_string_lossy().contains("partial")));
+    // `render` on the written meshes: one image, then a contact sheet of two.
+    let render = |args: &[&str]| las_vk().arg("render").args(args).current_dir(&dir).output().unwrap();
+    let out = render(&["chair_0000_0.glb", "-o", "one.png", "--view", "front", "--size", "64"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = render(&["chair_0000_0.glb", "chair_0000_1.glb", "-o", "two.png", "--size", "40", "--columns", "2"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let sheet = std::fs::read(dir.join("two.png")).unwrap();
+    assert_eq!(u32::from_be_bytes(sheet[16..20].try_into().unwrap()), 2 * 40 + 3 * 8, "sheet width");
+    let e = stderr_is_one_error_line(&render(&["missing.glb", "-o", "x.png"]));
+    assert!(e.contains("missing.glb"), "{e}");
+    let e = stderr_is_one_error_line(&render(&["chair_0000_0.glb", "-o", "x.jpg"]));
+    assert!(e.contains("x.jpg"), "{e}");
+    let e = stderr_is_one_error_line(&render(&["chair_0000_0.glb", "-o", "x.png", "--view", "sideways"]));
+    assert!(e.contains("sideways"), "{e}");
+    // `eval` of the two chairs against themselves: every nearest reference is a chair.
+    let json = dir.join("eval.json");
+    let out =
+        las_vk().args(["eval"]).arg(&dir).arg(&dir).args(["--points", "256", "--json"]).arg(&json).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = std::fs::read_to_string(&json).unwrap();
+    assert!(
+        text.contains("\"chair\": {\"generated\": 2, \"reference\": 2")
+            && text.contains("\"category_accuracy\": 1.0000"),
+        "{text}"
+    );
+    let e = stderr_is_one_error_line(&las_vk().args(["eval"]).arg(&dir).arg(dir.join("nowhere")).output().unwrap());
+    assert!(e.contains("nowhere"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 
