@@ -28,6 +28,8 @@ pub struct DeviceShared {
     live_bytes: std::sync::atomic::AtomicU64,
     peak_bytes: std::sync::atomic::AtomicU64,
     pub(crate) pipelines: PipelineCache,
+    /// Called after every command-graph run (profiling).
+    pub(crate) run_observer: Mutex<Option<RunObserver>>,
     /// Declared last: dropped after the device.
     pub(crate) instance: Instance,
 }
@@ -47,6 +49,9 @@ impl DeviceShared {
         AllocatorGuard(self.allocator.lock().unwrap_or_else(|p| p.into_inner()))
     }
 }
+
+/// Sees every finished command-graph run with its host wall time (submit to fence) in ns.
+pub type RunObserver = Arc<dyn Fn(&crate::record::CommandGraph, f64) + Send + Sync>;
 
 /// Locked access to the allocator.
 pub(crate) struct AllocatorGuard<'a>(MutexGuard<'a, Option<Allocator>>);
@@ -168,9 +173,16 @@ impl Context {
             live_bytes: Default::default(),
             peak_bytes: Default::default(),
             pipelines,
+            run_observer: Mutex::new(None),
             instance,
         };
         Ok(Context { shared: Arc::new(shared) })
+    }
+
+    /// Installs (or with None removes) the observer called after every command-graph run,
+    /// e.g. to collect per-dispatch timestamps (`CommandGraph::timings`).
+    pub fn set_run_observer(&self, observer: Option<RunObserver>) {
+        *self.shared.run_observer.lock().unwrap_or_else(|p| p.into_inner()) = observer;
     }
 
     /// The chosen device.

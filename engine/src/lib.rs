@@ -26,7 +26,7 @@ mod sync;
 pub mod transfer;
 
 pub use config::{DeviceSelector, EngineConfig};
-pub use context::{list_devices, Context, DeviceListing};
+pub use context::{list_devices, Context, DeviceListing, RunObserver};
 pub use device::{version_string, DeviceInfo, DeviceKind};
 pub use error::{Error, Result};
 pub use kernels::{KernelId, KernelInfo};

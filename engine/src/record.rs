@@ -571,6 +571,17 @@ impl CommandGraph {
 
     /// Submits the graph and waits for it to finish.
     pub fn run(&self) -> Result<()> {
+        let t0 = std::time::Instant::now();
+        self.submit_and_wait()?;
+        let wall_ns = t0.elapsed().as_nanos() as f64;
+        let observer = self.shared.run_observer.lock().unwrap_or_else(|p| p.into_inner()).clone();
+        if let Some(observe) = observer {
+            observe(self, wall_ns);
+        }
+        Ok(())
+    }
+
+    fn submit_and_wait(&self) -> Result<()> {
         let _running = self.run_lock.lock().unwrap_or_else(|p| p.into_inner());
         let device = &self.shared.device;
         let cmds = [self.cmd];

@@ -110,7 +110,8 @@ pub struct Timings {
     pub mesh_s: f64,
 }
 
-/// Progress callbacks: (stage name, step, total).
+/// Progress callbacks: (stage name, step, total); each stage first reports step 0 when it
+/// begins ("occupancy", "handoff", "sdf", "mesh").
 pub type Progress<'a> = &'a mut dyn FnMut(&str, usize, usize);
 
 /// Runs the whole pipeline for `req.num` shapes in one batch.
@@ -137,6 +138,7 @@ pub fn generate(
     };
     let mut t = Timings::default();
     let t0 = Instant::now();
+    progress("occupancy", 0, req.steps);
     let occ = OccupancySampler::new(ctx, &models.occupancy, req.num, req.guidance)?;
     let opts = SampleOptions { steps: req.steps, schedule: models.occ_schedule, seed: req.seed };
     occ.run(ctx, &opts, cond.as_deref(), uncond.as_deref(), |s| progress("occupancy", s, req.steps))?;
@@ -144,6 +146,7 @@ pub fn generate(
     let r = cfg.image_size;
     if req.occupancy_only {
         let t0 = Instant::now();
+        progress("mesh", 0, req.num);
         let x = occ.final_x(ctx)?;
         let r3 = r * r * r;
         let shapes = (0..req.num)
@@ -159,6 +162,7 @@ pub fn generate(
     }
 
     let t0 = Instant::now();
+    progress("handoff", 0, 1);
     let handoff = OccupiedCells::new(ctx, req.num, r)?;
     let x = occ.forward.x.rows(0, req.num)?;
     let mut rec = ctx.recorder("handoff");
@@ -170,8 +174,10 @@ pub fn generate(
     let s = SparseStructure::build(ctx, &cells, r, req.num, LEVELS)?;
     drop(occ);
     t.handoff_s = t0.elapsed().as_secs_f64();
+    progress("handoff", 1, 1);
 
     let t0 = Instant::now();
+    progress("sdf", 0, req.sdf_steps);
     let sdf_w = models.sdf.as_ref().ok_or_else(|| Error::Invalid("no SDF model loaded".into()))?;
     let sdf = SdfSampler::new(ctx, sdf_w, &s)?;
     // Another Philox key for the second stage, so its noise is independent of the first's.
@@ -182,6 +188,7 @@ pub fn generate(
     t.sdf_s = t0.elapsed().as_secs_f64();
 
     let t0 = Instant::now();
+    progress("mesh", 0, req.num);
     let coords = ctx.read_u32(&s.levels[0].coords)?;
     let cell_counts = ctx.read_u32(&cells)?;
     let mut shapes = Vec::new();

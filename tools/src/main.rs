@@ -10,6 +10,7 @@ mod devices;
 mod eval;
 mod forward;
 mod preview;
+mod profile;
 mod render;
 mod sample;
 
@@ -52,6 +53,9 @@ enum Command {
     Dataset(dataset::DatasetCommand),
     /// Generate shapes: occupancy diffusion, GPU handoff, SDF diffusion, marching cubes.
     Sample(sample::SampleArgs),
+    /// `sample` with GPU timestamps on every dispatch: tables per stage, kernel family and
+    /// layer against the device peak; `--trace` writes a Chrome / Perfetto trace.
+    Profile(profile::ProfileArgs),
     /// Compare generated shapes with references: COV, MMD, 1-NNA (Chamfer) and category accuracy.
     Eval(eval::EvalArgs),
     /// Render mesh files (.glb, .gltf, .obj, .ply) to a shaded PNG with the engine.
@@ -133,6 +137,7 @@ fn run(cli: &Cli) -> Result<(), String> {
         Command::Forward(ref args) => forward::run(&config, args),
         Command::Render(ref args) => render::run(&config, args),
         Command::Eval(ref args) => eval::run(args),
+        Command::Profile(ref args) => profile::run(&config, args),
         Command::Convert { ref checkpoint, ref output, no_ema, half } => {
             convert::run(checkpoint, output, !no_ema, half)
         }

@@ -8,7 +8,7 @@ use lasvk_engine::{Context, EngineConfig};
 use lasvk_graph::conditioning::CATEGORIES;
 use lasvk_graph::mesh::export::write_mesh;
 use lasvk_graph::model_file::ModelFile;
-use lasvk_graph::pipeline::{generate, Models, Request};
+use lasvk_graph::pipeline::{generate, Models, Request, Timings};
 
 use crate::preview::{contact_sheet, render_mesh, sheet_columns, write_png};
 use crate::render::ImageArgs;
@@ -62,7 +62,28 @@ pub struct SampleArgs {
     image: ImageArgs,
 }
 
+/// What `las-vk profile` adds to a sampling run.
+pub trait Hooks {
+    /// The context exists (nothing has run yet).
+    fn started(&mut self, _ctx: &Context) -> Result<(), String> {
+        Ok(())
+    }
+    /// A pipeline stage begins.
+    fn stage(&mut self, _stage: &str) {}
+    /// Generation is done (before the meshes are written).
+    fn finished(&mut self, _ctx: &Context, _t: &Timings) -> Result<(), String> {
+        Ok(())
+    }
+}
+
+struct NoHooks;
+impl Hooks for NoHooks {}
+
 pub fn run(config: &EngineConfig, a: &SampleArgs) -> Result<(), String> {
+    run_with(config, a, &mut NoHooks)
+}
+
+pub fn run_with(config: &EngineConfig, a: &SampleArgs, hooks: &mut dyn Hooks) -> Result<(), String> {
     if let Some(c) = &a.category {
         if !CATEGORIES.contains(&c.as_str()) {
             return Err(format!("unknown category `{c}` (valid: {})", CATEGORIES.join(", ")));
@@ -91,6 +112,7 @@ pub fn run(config: &EngineConfig, a: &SampleArgs) -> Result<(), String> {
         a.models.iter().map(|p| ModelFile::open(p).map_err(|e| e.to_string())).collect::<Result<_, _>>()?
     };
     let ctx = Context::new(config).map_err(|e| e.to_string())?;
+    hooks.started(&ctx)?;
     let occupancy_only = a.stage == "occupancy";
     let models = if occupancy_only { Models::load_occupancy(&ctx, &files) } else { Models::load(&ctx, &files) };
     let models = models.map_err(|e| e.to_string())?;
@@ -110,6 +132,7 @@ pub fn run(config: &EngineConfig, a: &SampleArgs) -> Result<(), String> {
     let mut bar: Option<(String, ProgressBar)> = None;
     let mut progress = |stage: &str, step: usize, total: usize| {
         if bar.as_ref().is_none_or(|(s, _)| s != stage) {
+            hooks.stage(stage);
             if let Some((_, b)) = bar.take() {
                 b.finish();
             }
@@ -121,6 +144,7 @@ pub fn run(config: &EngineConfig, a: &SampleArgs) -> Result<(), String> {
         }
     };
     let (shapes, t) = generate(&ctx, &models, &req, &mut progress).map_err(|e| e.to_string())?;
+    hooks.finished(&ctx, &t)?;
     if let Some((_, b)) = bar.take() {
         b.finish();
     }

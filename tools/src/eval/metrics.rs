@@ -57,8 +57,10 @@ pub fn nearest(gen_ref: &[Vec<f32>]) -> Vec<usize> {
 mod tests {
     use super::*;
 
+    type Matrix = Vec<Vec<f32>>;
+
     /// Shapes as numbers on a line; the distance is |a - b|.
-    fn matrices(gen: &[f32], refs: &[f32]) -> (Vec<Vec<f32>>, Vec<Vec<f32>>, Vec<Vec<f32>>) {
+    fn matrices(gen: &[f32], refs: &[f32]) -> (Matrix, Matrix, Matrix) {
         let m = |a: &[f32], b: &[f32]| a.iter().map(|x| b.iter().map(|y| (x - y).abs()).collect()).collect();
         (m(gen, refs), m(gen, gen), m(refs, refs))
     }

@@ -1,0 +1,138 @@
+//! The profile tables: per stage, per kernel family and per layer, against the measured peak.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+
+use lasvk_engine::ops::peak::Peak;
+use lasvk_graph::pipeline::Timings;
+
+use super::collect::Run;
+
+/// Kernel family: the kernel's source file stem (variants together).
+pub fn family(t: &lasvk_engine::DispatchTiming) -> &'static str {
+    let src = t.kernel.info().source;
+    let file = src.rsplit('/').next().unwrap_or(src);
+    file.strip_suffix(".comp").unwrap_or(file)
+}
+
+/// Layer: the dispatch label without per-call detail after " @" (graphs label dispatches
+/// "<layer> @ <detail>" where they have a layer name), else the whole label.
+pub fn layer(label: &str) -> &str {
+    label.split(" @").next().unwrap_or(label)
+}
+
+#[derive(Default, Clone)]
+struct Total {
+    calls: usize,
+    ns: f64,
+    flops: u64,
+    bytes: u64,
+}
+
+impl Total {
+    fn add(&mut self, t: &lasvk_engine::DispatchTiming) {
+        self.calls += 1;
+        self.ns += t.ns;
+        self.flops += t.flops;
+        self.bytes += t.bytes;
+    }
+}
+
+fn rows(s: &mut String, title: &str, totals: BTreeMap<String, Total>, all_ns: f64, peak: Option<&Peak>, limit: usize) {
+    let mut v: Vec<(String, Total)> = totals.into_iter().collect();
+    v.sort_by(|a, b| b.1.ns.total_cmp(&a.1.ns));
+    let _ = writeln!(
+        s,
+        "\n{title:<44} {:>7} {:>10} {:>6} {:>9} {:>8} {:>8} {:>7} {:>6} {:>6}",
+        "calls", "total ms", "%", "GFLOP", "GB", "GFLOP/s", "GB/s", "%FMA", "%BW"
+    );
+    let shown = v.len().min(limit);
+    for (name, t) in v.iter().take(limit) {
+        let (gf, gb) = (t.flops as f64 / 1e9, t.bytes as f64 / 1e9);
+        let (rate, bw) = if t.ns > 0.0 { (t.flops as f64 / t.ns, t.bytes as f64 / t.ns) } else { (0.0, 0.0) };
+        let pct = |x: f64, p: f64| if p > 0.0 && x > 0.0 { format!("{:.1}", 100.0 * x / p) } else { "-".into() };
+        let name: String =
+            if name.chars().count() > 44 { name.chars().take(43).chain(['~']).collect() } else { name.clone() };
+        let _ = writeln!(
+            s,
+            "{name:<44} {:>7} {:>10.2} {:>6.1} {:>9.3} {:>8.3} {:>8.1} {:>7.1} {:>6} {:>6}",
+            t.calls,
+            t.ns / 1e6,
+            100.0 * t.ns / all_ns.max(1.0),
+            gf,
+            gb,
+            rate,
+            bw,
+            peak.map_or("-".into(), |p| pct(rate, p.fma_gflops)),
+            peak.map_or("-".into(), |p| pct(bw, p.bandwidth_gbs)),
+        );
+    }
+    if v.len() > shown {
+        let rest: f64 = v[shown..].iter().map(|(_, t)| t.ns).sum();
+        let _ = writeln!(
+            s,
+            "{:<44} {:>7} {:>10.2} {:>6.1}",
+            format!("({} more)", v.len() - shown),
+            "",
+            rest / 1e6,
+            100.0 * rest / all_ns.max(1.0)
+        );
+    }
+}
+
+/// All tables as text.
+pub fn tables(runs: &[Run], timings: &Timings, peak: Option<&Peak>, limit: usize) -> String {
+    let mut s = String::new();
+    let all_ns: f64 = runs.iter().flat_map(|r| &r.dispatches).map(|d| d.ns).sum();
+    let stage_wall = [
+        ("occupancy", timings.occupancy_s),
+        ("handoff", timings.handoff_s),
+        ("sdf", timings.sdf_s),
+        ("mesh", timings.mesh_s),
+    ];
+    let _ = writeln!(
+        s,
+        "{:<10} {:>6} {:>10} {:>12} {:>12} {:>10} {:>8}",
+        "stage", "runs", "dispatches", "GPU ms", "graph ms", "stage ms", "GPU/stage"
+    );
+    for (stage, wall_s) in stage_wall {
+        let rs: Vec<&Run> = runs.iter().filter(|r| r.stage == stage).collect();
+        let gpu: f64 = rs.iter().flat_map(|r| &r.dispatches).map(|d| d.ns).sum::<f64>().max(0.0);
+        let graph: f64 = rs.iter().map(|r| r.wall_ns).sum();
+        let n: usize = rs.iter().map(|r| r.dispatches.len()).sum();
+        let ratio = if wall_s > 0.0 { format!("{:.1}%", 100.0 * gpu / (wall_s * 1e9)) } else { "-".into() };
+        let _ = writeln!(
+            s,
+            "{stage:<10} {:>6} {n:>10} {:>12.2} {:>12.2} {:>10.2} {ratio:>8}",
+            rs.len(),
+            gpu / 1e6,
+            graph / 1e6,
+            wall_s * 1e3
+        );
+    }
+    let _ = writeln!(
+        s,
+        "GPU ms: sum of dispatch timestamps; graph ms: host wall time of the graph runs (submit to fence); stage ms: the stage's wall time including graph recording, pipeline creation and host work."
+    );
+    let mut by_family: BTreeMap<String, Total> = BTreeMap::new();
+    let mut by_layer: BTreeMap<String, Total> = BTreeMap::new();
+    let mut by_stage_family: BTreeMap<String, Total> = BTreeMap::new();
+    for r in runs {
+        for d in &r.dispatches {
+            by_family.entry(family(d).to_string()).or_default().add(d);
+            by_layer.entry(format!("{}: {}", r.stage, layer(&d.label))).or_default().add(d);
+            by_stage_family.entry(format!("{}: {}", r.stage, family(d))).or_default().add(d);
+        }
+    }
+    rows(&mut s, "kernel family", by_family, all_ns, peak, usize::MAX);
+    rows(&mut s, "stage: kernel family", by_stage_family, all_ns, peak, usize::MAX);
+    rows(&mut s, "stage: layer (dispatch label)", by_layer, all_ns, peak, limit);
+    if let Some(p) = peak {
+        let _ = writeln!(
+            s,
+            "\npeak (las-vk bench-peak): {:.1} GFLOP/s FMA, {:.1} GB/s copy",
+            p.fma_gflops, p.bandwidth_gbs
+        );
+    }
+    s
+}

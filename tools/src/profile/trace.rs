@@ -1,0 +1,74 @@
+//! The profile as a Chrome / Perfetto trace (JSON "traceEvents", complete events in us): one
+//! track per stage, dispatches at their GPU timestamps.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use super::collect::Run;
+use super::report::family;
+
+fn escape(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    for c in s.chars() {
+        match c {
+            '"' => out.push_str("\\\""),
+            '\\' => out.push_str("\\\\"),
+            c if (c as u32) < 0x20 => {
+                let _ = write!(out, "\\u{:04x}", c as u32);
+            }
+            c => out.push(c),
+        }
+    }
+    out
+}
+
+pub fn json(runs: &[Run], device: &str) -> String {
+    let stages: Vec<&str> = {
+        let mut v: Vec<&str> = Vec::new();
+        for r in runs {
+            if !v.contains(&r.stage.as_str()) {
+                v.push(&r.stage);
+            }
+        }
+        v
+    };
+    let origin = runs.iter().flat_map(|r| &r.dispatches).map(|d| d.start_ns).fold(f64::INFINITY, f64::min);
+    let mut events = Vec::new();
+    events.push(format!(
+        "{{\"name\":\"process_name\",\"ph\":\"M\",\"pid\":1,\"args\":{{\"name\":\"las-vk GPU: {}\"}}}}",
+        escape(device)
+    ));
+    for (i, st) in stages.iter().enumerate() {
+        events.push(format!(
+            "{{\"name\":\"thread_name\",\"ph\":\"M\",\"pid\":1,\"tid\":{},\"args\":{{\"name\":\"{}\"}}}}",
+            i + 1,
+            escape(st)
+        ));
+    }
+    for r in runs {
+        let tid = stages.iter().position(|s| *s == r.stage).unwrap_or(0) + 1;
+        for d in &r.dispatches {
+            events.push(format!(
+                "{{\"name\":\"{}\",\"cat\":\"{}\",\"ph\":\"X\",\"pid\":1,\"tid\":{tid},\"ts\":{:.3},\"dur\":{:.3},\"args\":{{\"graph\":\"{}\",\"flops\":{},\"bytes\":{}}}}}",
+                escape(&d.label),
+                family(d),
+                (d.start_ns - origin) / 1e3,
+                d.ns / 1e3,
+                escape(&r.graph),
+                d.flops,
+                d.bytes
+            ));
+        }
+    }
+    format!("{{\"displayTimeUnit\":\"ms\",\"traceEvents\":[\n{}\n]}}\n", events.join(",\n"))
+}
+
+/// Writes the trace through a temporary file.
+pub fn write(path: &Path, text: &str) -> Result<(), String> {
+    let tmp = path.with_extension("json.partial");
+    std::fs::write(&tmp, text).map_err(|e| format!("{}: {e}", tmp.display()))?;
+    std::fs::rename(&tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        format!("{}: {e}", path.display())
+    })
+}
