@@ -39,4 +39,9 @@ impl Context {
     pub fn pipeline_count(&self) -> usize {
         self.shared.pipelines.len()
     }
+
+    /// Host time spent creating pipelines so far (shader compilation), in ns.
+    pub fn pipeline_create_ns(&self) -> u64 {
+        self.shared.pipelines.create_ns()
+    }
 }

@@ -31,6 +31,7 @@ pub(crate) struct PipelineCache {
     path: Option<PathBuf>,
     layouts: Mutex<HashMap<KernelId, Arc<KernelLayout>>>,
     pipelines: Mutex<HashMap<PipelineKey, Arc<Pipeline>>>,
+    create_ns: std::sync::atomic::AtomicU64,
 }
 
 impl PipelineCache {
@@ -45,7 +46,13 @@ impl PipelineCache {
             Err(_) => unsafe { device.create_pipeline_cache(&vk::PipelineCacheCreateInfo::default(), None) }
                 .call("vkCreatePipelineCache")?,
         };
-        Ok(PipelineCache { cache, path, layouts: Mutex::default(), pipelines: Mutex::default() })
+        Ok(PipelineCache {
+            cache,
+            path,
+            layouts: Mutex::default(),
+            pipelines: Mutex::default(),
+            create_ns: Default::default(),
+        })
     }
 
     fn layout(&self, device: &ash::Device, kernel: KernelId) -> Result<Arc<KernelLayout>> {
@@ -108,6 +115,7 @@ impl PipelineCache {
         if let Some(p) = self.pipelines.lock().unwrap_or_else(|p| p.into_inner()).get(&key) {
             return Ok(p.clone());
         }
+        let started = std::time::Instant::now();
         let layout = self.layout(device, kernel)?;
         let code = ash::util::read_spv(&mut std::io::Cursor::new(info.spirv))
             .map_err(|e| invalid!("kernel {}: bad embedded SPIR-V: {e}", info.name))?;
@@ -134,8 +142,14 @@ impl PipelineCache {
         unsafe { device.destroy_shader_module(module, None) };
         let raw = result.map_err(|(_, result)| crate::Error::Vulkan { call: "vkCreateComputePipelines", result })?[0];
         let pipeline = Arc::new(Pipeline { raw, layout });
+        self.create_ns.fetch_add(started.elapsed().as_nanos() as u64, std::sync::atomic::Ordering::Relaxed);
         self.pipelines.lock().unwrap_or_else(|p| p.into_inner()).insert(key, pipeline.clone());
         Ok(pipeline)
+    }
+
+    /// Host time spent creating pipelines so far (shader compilation), ns.
+    pub(crate) fn create_ns(&self) -> u64 {
+        self.create_ns.load(std::sync::atomic::Ordering::Relaxed)
     }
 
     /// Number of distinct pipelines created so far.

@@ -444,3 +444,36 @@ fn convert_then_forward_matches_the_references() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn profile_prints_tables_and_writes_a_valid_trace() {
+    let dir = std::env::temp_dir().join(format!("lasvk-cli-profile-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let trace = dir.join("t.json");
+    let out = las_vk()
+        .args(["profile", "--category", "table", "--steps", "2", "--sdf-steps", "2", "--no-peak", "--trace"])
+        .arg(&trace)
+        .arg("--out")
+        .arg(&dir)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    for want in ["stage", "occupancy", "handoff", "sdf", "kernel family", "conv3d", "sparse_conv", "layer"] {
+        assert!(text.contains(want), "`{want}` in:\n{text}");
+    }
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&trace).unwrap()).expect("valid JSON");
+    let events = v["traceEvents"].as_array().expect("traceEvents");
+    let complete: Vec<_> = events.iter().filter(|e| e["ph"] == "X").collect();
+    assert!(complete.len() > 100, "{} dispatch events", complete.len());
+    assert!(complete
+        .iter()
+        .all(|e| e["ts"].as_f64().is_some_and(|t| t >= 0.0) && e["dur"].as_f64().is_some_and(|d| d >= 0.0)));
+    assert!(events.iter().any(|e| e["ph"] == "M" && e["args"]["name"] == "sdf"), "a track per stage");
+    let e = stderr_is_one_error_line(
+        &las_vk().args(["profile", "--category", "chair", "--trace", "t.txt"]).output().unwrap(),
+    );
+    assert!(e.contains("t.txt"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -35,6 +35,22 @@ struct Profiler<'a> {
     args: &'a ProfileArgs,
     collector: Collector,
     peak: Option<Peak>,
+    ctx: Option<Context>,
+    /// (stage, pipelines created, creation ns) since the stage began.
+    pipelines: Vec<(String, usize, u64)>,
+    mark: (usize, u64),
+}
+
+impl Profiler<'_> {
+    /// Closes the current stage's pipeline count.
+    fn close_stage(&mut self) {
+        if let (Some(ctx), Some(last)) = (&self.ctx, self.pipelines.last_mut()) {
+            let now = (ctx.pipeline_count(), ctx.pipeline_create_ns());
+            last.1 += now.0 - self.mark.0;
+            last.2 += now.1 - self.mark.1;
+            self.mark = now;
+        }
+    }
 }
 
 impl Hooks for Profiler<'_> {
@@ -43,18 +59,24 @@ impl Hooks for Profiler<'_> {
             self.peak = Some(lasvk_engine::ops::peak::measure(ctx).map_err(|e| e.to_string())?);
         }
         ctx.set_run_observer(Some(self.collector.observer()));
+        self.mark = (ctx.pipeline_count(), ctx.pipeline_create_ns());
+        self.ctx = Some(ctx.clone());
         Ok(())
     }
 
     fn stage(&mut self, stage: &str) {
+        self.close_stage();
+        self.pipelines.push((stage.to_string(), 0, 0));
         self.collector.set_stage(stage);
     }
 
     fn finished(&mut self, ctx: &Context, t: &Timings) -> Result<(), String> {
+        self.close_stage();
+        self.ctx = None;
         ctx.set_run_observer(None);
         let runs = self.collector.take()?;
         println!("device: {}", ctx.info().name);
-        print!("{}", report::tables(&runs, t, self.peak.as_ref(), self.args.top));
+        print!("{}", report::tables(&runs, t, &self.pipelines, self.peak.as_ref(), self.args.top));
         if let Some(path) = &self.args.trace {
             trace::write(path, &trace::json(&runs, &ctx.info().name))?;
             println!("{}: Chrome / Perfetto trace ({} graph runs)", path.display(), runs.len());
@@ -69,6 +91,13 @@ pub fn run(config: &EngineConfig, a: &ProfileArgs) -> Result<(), String> {
             return Err(format!("{}: the trace must be a .json file", t.display()));
         }
     }
-    let mut p = Profiler { args: a, collector: Collector::default(), peak: None };
+    let mut p = Profiler {
+        args: a,
+        collector: Collector::default(),
+        peak: None,
+        ctx: None,
+        pipelines: Vec::new(),
+        mark: (0, 0),
+    };
     crate::sample::run_with(config, &a.sample, &mut p)
 }

@@ -81,7 +81,14 @@ fn rows(s: &mut String, title: &str, totals: BTreeMap<String, Total>, all_ns: f6
 }
 
 /// All tables as text.
-pub fn tables(runs: &[Run], timings: &Timings, peak: Option<&Peak>, limit: usize) -> String {
+/// `pipelines`: (stage, pipelines created, creation ns) per stage.
+pub fn tables(
+    runs: &[Run],
+    timings: &Timings,
+    pipelines: &[(String, usize, u64)],
+    peak: Option<&Peak>,
+    limit: usize,
+) -> String {
     let mut s = String::new();
     let all_ns: f64 = runs.iter().flat_map(|r| &r.dispatches).map(|d| d.ns).sum();
     let stage_wall = [
@@ -92,8 +99,8 @@ pub fn tables(runs: &[Run], timings: &Timings, peak: Option<&Peak>, limit: usize
     ];
     let _ = writeln!(
         s,
-        "{:<10} {:>6} {:>10} {:>12} {:>12} {:>10} {:>8}",
-        "stage", "runs", "dispatches", "GPU ms", "graph ms", "stage ms", "GPU/stage"
+        "{:<10} {:>6} {:>10} {:>12} {:>12} {:>10} {:>9} {:>10} {:>12}",
+        "stage", "runs", "dispatches", "GPU ms", "graph ms", "stage ms", "GPU/stage", "pipelines", "compile ms"
     );
     for (stage, wall_s) in stage_wall {
         let rs: Vec<&Run> = runs.iter().filter(|r| r.stage == stage).collect();
@@ -101,18 +108,20 @@ pub fn tables(runs: &[Run], timings: &Timings, peak: Option<&Peak>, limit: usize
         let graph: f64 = rs.iter().map(|r| r.wall_ns).sum();
         let n: usize = rs.iter().map(|r| r.dispatches.len()).sum();
         let ratio = if wall_s > 0.0 { format!("{:.1}%", 100.0 * gpu / (wall_s * 1e9)) } else { "-".into() };
+        let (np, pns) = pipelines.iter().filter(|p| p.0 == stage).fold((0, 0), |a, p| (a.0 + p.1, a.1 + p.2));
         let _ = writeln!(
             s,
-            "{stage:<10} {:>6} {n:>10} {:>12.2} {:>12.2} {:>10.2} {ratio:>8}",
+            "{stage:<10} {:>6} {n:>10} {:>12.2} {:>12.2} {:>10.2} {ratio:>9} {np:>10} {:>12.2}",
             rs.len(),
             gpu / 1e6,
             graph / 1e6,
-            wall_s * 1e3
+            wall_s * 1e3,
+            pns as f64 / 1e6
         );
     }
     let _ = writeln!(
         s,
-        "GPU ms: sum of dispatch timestamps; graph ms: host wall time of the graph runs (submit to fence); stage ms: the stage's wall time including graph recording, pipeline creation and host work."
+        "GPU ms: sum of dispatch timestamps; graph ms: host wall time of the graph runs (submit to fence); stage ms: the stage's wall time including graph recording, pipeline creation (compile ms: the driver compiling shaders, cached in memory and, where the driver supports it, in the pipeline cache file) and host work."
     );
     let mut by_family: BTreeMap<String, Total> = BTreeMap::new();
     let mut by_layer: BTreeMap<String, Total> = BTreeMap::new();
