@@ -8,7 +8,6 @@
 //! name contains S.
 
 use std::collections::BTreeMap;
-use std::process::Command;
 use std::time::Instant;
 
 use lasvk_engine::ops::sparse_conv::{sparse_conv_tiled, SparseConv, SparseInput, SparseTiling};
@@ -186,36 +185,7 @@ fn family_table(timings: &[lasvk_engine::DispatchTiming]) {
 
 /// ocnn's forward of the same U-Net on the same shell, or None (with the reason printed).
 fn ocnn_forward_ms() -> Option<f64> {
-    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../tools/bench/ocnn_sdf_unet.py");
-    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-    println!("\nrunning the ocnn reference ({threads} torch threads)...");
-    let out =
-        Command::new("python3").args([script, "--threads", &threads.to_string(), "--repeat", "3", "--json"]).output();
-    let out = match out {
-        Ok(o) if o.status.success() => o,
-        Ok(o) => {
-            let err = String::from_utf8_lossy(&o.stderr);
-            println!("ocnn reference skipped: {}", err.lines().last().unwrap_or("failed"));
-            println!("(pip install torch numpy ocnn==2.3.3 to compare)");
-            return None;
-        }
-        Err(e) => {
-            println!("ocnn reference skipped: python3: {e}");
-            return None;
-        }
-    };
-    let text = String::from_utf8_lossy(&out.stdout);
-    for line in text.lines() {
-        if !line.starts_with('{') {
-            println!("  {line}");
-        }
-    }
-    let json = text.lines().rev().find(|l| l.starts_with('{'))?;
-    let v = json.split("\"ms_best\":").nth(1)?.split([',', '}']).next()?.trim().parse().ok();
-    if v.is_none() {
-        println!("ocnn reference: cannot parse {json}");
-    }
-    v
+    lasvk_benches::python_reference_ms("tools/bench/ocnn_sdf_unet.py", &[], "torch numpy ocnn==2.3.3")
 }
 
 /// Each main conv shape of the U-Net under several tilings.

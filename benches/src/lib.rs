@@ -2,6 +2,8 @@
 //! executables, so they parse it here and pass a config down), best-of-N GPU timing, and the
 //! JSON summary in `target/perf/`.
 
+use std::process::Command;
+
 use lasvk_engine::{CommandGraph, Context, DeviceSelector, EngineConfig, Result};
 
 /// Context for a benchmark: `LASVK_DEVICE` picks the device; validation off (it costs time).
@@ -73,4 +75,43 @@ pub fn write_summary(rows: &[SummaryRow]) {
     if std::fs::write(&tmp, body).is_ok() {
         let _ = std::fs::rename(&tmp, &path);
     }
+}
+
+/// Runs a PyTorch reference script (repository-relative) with `--threads <cores> --repeat 3
+/// --json` plus `args`; echoes its summary and returns the `ms_best` of its last JSON line, or
+/// None with the reason printed (no python3, no torch: `pip` names the packages to install).
+pub fn python_reference_ms(script: &str, args: &[&str], pip: &str) -> Option<f64> {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(script);
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    println!("\nrunning the PyTorch reference {script} ({threads} torch threads)...");
+    let out = Command::new("python3")
+        .arg(&path)
+        .args(["--threads", &threads.to_string(), "--repeat", "3", "--json"])
+        .args(args)
+        .output();
+    let out = match out {
+        Ok(o) if o.status.success() => o,
+        Ok(o) => {
+            let err = String::from_utf8_lossy(&o.stderr);
+            println!("reference skipped: {}", err.lines().last().unwrap_or("failed"));
+            println!("(pip install {pip} to compare)");
+            return None;
+        }
+        Err(e) => {
+            println!("reference skipped: python3: {e}");
+            return None;
+        }
+    };
+    let text = String::from_utf8_lossy(&out.stdout);
+    for line in text.lines() {
+        if !line.starts_with('{') {
+            println!("  {line}");
+        }
+    }
+    let json = text.lines().rev().find(|l| l.starts_with('{'))?;
+    let v = json.split("\"ms_best\":").nth(1)?.split([',', '}']).next()?.trim().parse().ok();
+    if v.is_none() {
+        println!("reference: cannot parse {json}");
+    }
+    v
 }

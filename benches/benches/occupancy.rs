@@ -1,0 +1,110 @@
+//! Benchmark (a): one occupancy denoiser forward at the official category configuration
+//! (R = 64, b = 32, attention at 16^3 and 8^3, 4 heads, text), batch 2, random weights: GPU
+//! time (best of N, sum of dispatch timestamps), host wall time, GFLOP/s against the measured
+//! FMA peak, the kernel families, and PyTorch's forward of the same network on the same CPU
+//! (`tools/bench/occupancy_unet.py`, torch threads = cores) with the ratio. `--no-reference`
+//! skips PyTorch; `--batch N` changes the batch.
+
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+use lasvk_engine::Result;
+use lasvk_graph::occupancy_unet::{OccupancyConfig, OccupancyForward, OccupancyWeights};
+
+fn main() {
+    if let Err(e) = run() {
+        eprintln!("error: {e}");
+        std::process::exit(1);
+    }
+}
+
+fn run() -> Result<()> {
+    let args: Vec<String> = std::env::args().collect();
+    let reference = !args.iter().any(|a| a == "--no-reference");
+    let batch: usize = args
+        .iter()
+        .position(|a| a == "--batch")
+        .and_then(|i| args.get(i + 1))
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(2);
+    let ctx = lasvk_benches::context();
+    let info = ctx.info().clone();
+    let runs = std::env::var("LASVK_BENCH_RUNS").ok().and_then(|v| v.parse().ok()).unwrap_or(3);
+    let peak = lasvk_engine::ops::peak::measure(&ctx)?;
+    println!("device: {} ({}), driver {}", info.name, info.kind.name(), info.driver_info);
+    println!("measured FMA peak {:.1} GFLOP/s, copy {:.1} GB/s", peak.fma_gflops, peak.bandwidth_gbs);
+    let cfg = OccupancyConfig::official_category();
+    // Deterministic small weights (the timing does not depend on the values).
+    let mut state = 0x1234_5678u32;
+    let shapes: BTreeMap<String, Vec<usize>> = cfg.parameters()?.into_iter().collect();
+    let weights = OccupancyWeights::load(&ctx, cfg.clone(), |name| {
+        let shape = shapes.get(name)?;
+        let n: usize = shape.iter().product();
+        let scale = 1.0 / (shape.iter().skip(1).product::<usize>().max(1) as f32).sqrt();
+        let v = (0..n)
+            .map(|_| {
+                state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                ((state >> 8) as f32 / (1u32 << 24) as f32 - 0.5) * scale
+            })
+            .collect();
+        Some((v, shape.clone()))
+    })?;
+    let fwd = OccupancyForward::record(&ctx, &weights, batch)?;
+    let r = cfg.image_size;
+    ctx.write(&fwd.x, &vec![0.1; batch * r * r * r])?;
+    ctx.write(&fwd.self_cond, &vec![-0.2; batch * r * r * r])?;
+    ctx.write(&fwd.log_snr, &vec![1.5; batch])?;
+    if let Some(t) = &fwd.text {
+        ctx.write(t, &vec![0.01; batch * 768])?;
+    }
+    let gpu_ms = lasvk_benches::best_gpu_ms(&fwd.graph, runs)?;
+    let t0 = Instant::now();
+    fwd.graph.run()?;
+    let wall_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let timings = fwd.graph.timings()?;
+    let flops: u64 = timings.iter().map(|t| t.flops).sum();
+    let gflops = flops as f64 / (gpu_ms * 1e6);
+    println!(
+        "occupancy U-Net forward R={r} b={} batch {batch}: {} dispatches, {:.1} GFLOP, best GPU {gpu_ms:.1} ms, wall {wall_ms:.1} ms, {gflops:.1} GFLOP/s = {:.1}% of FMA peak",
+        cfg.base_channels,
+        timings.len(),
+        flops as f64 / 1e9,
+        100.0 * gflops / peak.fma_gflops
+    );
+    let mut fam: BTreeMap<&str, (usize, f64, u64)> = BTreeMap::new();
+    for t in &timings {
+        let src = t.kernel.info().source;
+        let e = fam.entry(src).or_default();
+        e.0 += 1;
+        e.1 += t.ns / 1e6;
+        e.2 += t.flops;
+    }
+    let total: f64 = fam.values().map(|v| v.1).sum();
+    println!("\n{:<34} {:>6} {:>10} {:>7} {:>9} {:>6}", "kernel", "calls", "ms", "%", "GFLOP/s", "%FMA");
+    for (k, (calls, ms, fl)) in &fam {
+        let rate = *fl as f64 / (ms * 1e6);
+        println!(
+            "{k:<34} {calls:>6} {ms:>10.2} {:>6.1}% {rate:>9.2} {:>5.1}%",
+            100.0 * ms / total,
+            100.0 * rate / peak.fma_gflops
+        );
+    }
+    let reference_ms = if reference {
+        let b = batch.to_string();
+        lasvk_benches::python_reference_ms("tools/bench/occupancy_unet.py", &["--batch", &b], "torch numpy")
+    } else {
+        None
+    };
+    if let Some(rm) = reference_ms {
+        println!("PyTorch / las-vk (GPU time): {:.2}x; against las-vk wall time: {:.2}x", rm / gpu_ms, rm / wall_ms);
+    }
+    lasvk_benches::write_summary(&[lasvk_benches::SummaryRow {
+        name: format!("occupancy_forward_r64_b32_batch{batch}"),
+        las_vk_ms: gpu_ms,
+        reference_ms,
+        device: info.name.clone(),
+        gflops: Some(gflops),
+    }]);
+    drop((fwd, weights));
+    ctx.shutdown()
+}
