@@ -25,12 +25,20 @@ data)
     "$LAS_VK" dataset procedural --out "$DATA" --seed 0 --per-category 200 --held-out 100
     ;;
 train)
+    # Occupancy and SDF stages concurrently, one thread each. The SDF stage ran in two phases:
+    # 1250 steps on the official target, then (resumed, another data seed) with the target
+    # offset by half a 64^3 cell, after samples showed thin parts (wings, legs) vanishing at
+    # 64^3 leaves (models/README.md).
     python3 tools/train/train_occupancy.py --data "$DATA" --out "$WORK/occupancy.safetensors" \
         --base 8 --attention 4 --heads 4 --batch 16 --lr 3e-4 --steps 2000 --threads 1 --seed 0 \
         --save-every 250 > "$WORK/occupancy.log" 2>&1 &
-    python3 tools/train/train_sdf.py --data "$DATA" --out "$WORK/sdf.safetensors" \
-        --base 8 --batch 4 --lr 3e-4 --steps 3500 --threads 1 --seed 0 \
-        --save-every 250 > "$WORK/sdf.log" 2>&1 &
+    (
+        python3 tools/train/train_sdf.py --data "$DATA" --out "$WORK/sdf.safetensors" \
+            --base 8 --batch 4 --lr 3e-4 --steps 1250 --threads 1 --seed 0 --save-every 250
+        python3 tools/train/train_sdf.py --data "$DATA" --out "$WORK/sdf.safetensors" \
+            --base 8 --batch 4 --lr 3e-4 --steps 3000 --threads 1 --seed 1 --save-every 250 \
+            --surface-offset 0.015625 --resume "$WORK/sdf.safetensors.train.pt"
+    ) > "$WORK/sdf.log" 2>&1 &
     wait
     cp "$WORK/occupancy.safetensors" "$WORK/sdf.safetensors" models/
     ;;

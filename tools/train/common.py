@@ -81,9 +81,11 @@ class Trainer:
         print(f"done: {self.args.out} ({(time.time() - self.t0) / 60:.1f} min)")
 
 
-def export_model(tensors, stage, config, source, path):
-    """Writes a las-vk model file (EMA weights, config.* metadata) through a temporary file."""
+def export_model(tensors, stage, config, source, path, extra=None):
+    """Writes a las-vk model file (EMA weights, config.* metadata, `extra` as more metadata)
+    through a temporary file."""
     meta = {"format": "las-vk model", "format_version": "1", "stage": stage, "source": source, "weights": "ema"}
+    meta.update(extra or {})
     meta.update({f"config.{k}": str(v) for k, v in config.items()})
     tmp = path + ".partial"
     save_file({k: v.detach().float().contiguous() for k, v in tensors.items()}, tmp, metadata=meta)

@@ -11,7 +11,8 @@ repository's ocnn U-Net (tools/fixtures/ocnn_unet.py, official parameter names):
 - the 128^3 SDF is averaged to 64^3 (the value at the 64^3 cell centres for a linear field);
 - a 64^3 voxel is surface if |sdf| < 1/32 * (1 + U(-0.3, 0.3)) (jittered per voxel), the 32^3
   occupied cells are their 2x2x2 maxima, the leaves are the 8 children of every occupied cell;
-- leaf features clip(sdf, +-0.05) / 0.05; t ~ U(0, 1) per sample, x_t = alpha x0 + sigma eps;
+- leaf features clip(sdf - offset, +-0.05) / 0.05 (offset 0 officially; see --surface-offset);
+  t ~ U(0, 1) per sample, x_t = alpha x0 + sigma eps;
   loss: per-sample mean squared error of f(x_t, log_snr) against x0, averaged over the batch;
 - AdamW 1e-4, EMA 0.999. Resumable; exports the EMA weights as a las-vk model file.
 """
@@ -49,7 +50,7 @@ def load_sdfs(data):
     return grids
 
 
-def sample_octree(sdf64s, gen):
+def sample_octree(sdf64s, gen, offset):
     """The batch octree with clipped SDF leaf features (ocnn row order) and per-row batch ids."""
     octrees = []
     for sdf in sdf64s:
@@ -58,7 +59,7 @@ def sample_octree(sdf64s, gen):
         cells = occ.nonzero()
         t = torch.tensor([(a, b, c) for a in (0, 1) for b in (0, 1) for c in (0, 1)])
         leaves = (2 * cells[:, None, :] + t[None]).reshape(-1, 3)
-        feat = (sdf[leaves[:, 0], leaves[:, 1], leaves[:, 2]].clamp(-CLIP, CLIP) / CLIP)[:, None]
+        feat = ((sdf[leaves[:, 0], leaves[:, 1], leaves[:, 2]] - offset).clamp(-CLIP, CLIP) / CLIP)[:, None]
         pts = (2 * leaves.double() + 1) / (2 * R0) - 1
         points = ocnn.octree.Points(pts.float(), features=feat.float())
         points.clip(min=-1, max=1)
@@ -71,19 +72,24 @@ def sample_octree(sdf64s, gen):
 
 
 def main():
-    args = arguments(__doc__, base=16, batch=4).parse_args()
+    ap = arguments(__doc__, base=16, batch=4)
+    ap.add_argument("--surface-offset", type=float, default=0.0,
+                    help="learn the SDF minus this (an outward offset surface); at Rb = 32 (64^3 leaves) parts "
+                         "thinner than one cell vanish from the target, 1/64 (half a cell) keeps them")
+    args = ap.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
     gen = torch.Generator().manual_seed(args.seed)
     sdfs = load_sdfs(args.data)
     net = SdfUNet(args.base, 6)
     config = {"base_channels": args.base, "base_size": R0, "upfactor": 2, "sdf_clip_value": CLIP, "noise_schedule": "linear"}
-    export = lambda ema, path: export_model(ema.state_dict_official(), "sdf", config, "tools/train/train_sdf.py", path)
+    extra = {"training.surface_offset": repr(args.surface_offset)}
+    export = lambda ema, path: export_model(ema.state_dict_official(), "sdf", config, "tools/train/train_sdf.py", path, extra)
     tr = Trainer(net, SdfUNet(args.base, 6), args, export)
     print(f"{len(sdfs)} shapes, {sum(p.numel() for p in net.parameters()) / 1e6:.2f} M parameters", flush=True)
     while tr.running():
         idx = torch.randint(0, len(sdfs), (args.batch,), generator=gen)
-        octree = sample_octree([sdfs[i] for i in idx], gen)
+        octree = sample_octree([sdfs[i] for i in idx], gen, args.surface_offset)
         x0 = octree.features[6]
         bid = octree.batch_id(6, True)
         ls = log_snr(torch.rand(args.batch, generator=gen))
