@@ -75,10 +75,7 @@ const CONVS: &[(&str, usize, usize, usize, usize, Conv3d, bool)] = &[
 ];
 
 fn main() {
-    if let Err(e) = run() {
-        eprintln!("error: {e}");
-        std::process::exit(1);
-    }
+    lasvk_benches::main_with(run);
 }
 
 fn run() -> Result<()> {

@@ -37,10 +37,7 @@ fn time_gemm(ctx: &Context, m: usize, n: usize, k: usize, kernel: GemmKernel, ru
 }
 
 fn main() {
-    if let Err(e) = run() {
-        eprintln!("error: {e}");
-        std::process::exit(1);
-    }
+    lasvk_benches::main_with(run);
 }
 
 fn run() -> Result<()> {

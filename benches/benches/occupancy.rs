@@ -12,10 +12,7 @@ use lasvk_engine::Result;
 use lasvk_graph::occupancy_unet::{OccupancyConfig, OccupancyForward, OccupancyWeights};
 
 fn main() {
-    if let Err(e) = run() {
-        eprintln!("error: {e}");
-        std::process::exit(1);
-    }
+    lasvk_benches::main_with(run);
 }
 
 fn run() -> Result<()> {

@@ -37,10 +37,7 @@ fn shell_cells() -> CoarseCells {
 }
 
 fn main() {
-    if let Err(e) = run() {
-        eprintln!("error: {e}");
-        std::process::exit(1);
-    }
+    lasvk_benches::main_with(run);
 }
 
 fn run() -> Result<()> {

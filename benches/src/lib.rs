@@ -6,6 +6,14 @@ use std::process::Command;
 
 use lasvk_engine::{CommandGraph, Context, DeviceSelector, EngineConfig, Result};
 
+/// A benchmark's `main`: runs it and turns an error into one line and exit status 1.
+pub fn main_with(run: fn() -> Result<()>) {
+    if let Err(e) = run() {
+        eprintln!("error: {e}");
+        std::process::exit(1);
+    }
+}
+
 /// Context for a benchmark: `LASVK_DEVICE` picks the device; validation off (it costs time).
 pub fn context() -> Context {
     let device = std::env::var("LASVK_DEVICE").ok().map(|s| s.parse::<DeviceSelector>().unwrap());
