@@ -9,6 +9,7 @@ mod dataset;
 mod devices;
 mod eval;
 mod forward;
+mod output;
 mod preview;
 mod profile;
 mod render;

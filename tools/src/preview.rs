@@ -37,17 +37,11 @@ pub fn sheet_columns(n: usize) -> usize {
     (n as f64).sqrt().ceil().max(1.0) as usize
 }
 
-/// Writes a PNG.
+/// Writes a PNG (encoded in memory, then written through a temporary file).
 pub fn write_png(img: &Image, path: &Path) -> Result<(), String> {
-    let tmp = path.with_extension("png.partial");
     let buf = image::RgbaImage::from_raw(img.width, img.height, img.rgba.clone())
         .ok_or_else(|| format!("{}: image buffer has the wrong size", path.display()))?;
-    buf.save_with_format(&tmp, image::ImageFormat::Png).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        format!("{}: {e}", path.display())
-    })?;
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        format!("{}: {e}", path.display())
-    })
+    let mut bytes = std::io::Cursor::new(Vec::new());
+    buf.write_to(&mut bytes, image::ImageFormat::Png).map_err(|e| format!("{}: {e}", path.display()))?;
+    crate::output::write_atomic(path, bytes.get_ref())
 }

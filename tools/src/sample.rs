@@ -99,8 +99,7 @@ pub fn run_with(config: &EngineConfig, a: &SampleArgs, hooks: &mut dyn Hooks) ->
         return Err("one --model given: pass both stages (--model OCCUPANCY.safetensors --model SDF.safetensors), or none for the bundled model".into());
     }
     let opts = a.image.options();
-    lasvk_engine::render::check(&lasvk_engine::render::MeshView { positions: &[], normals: &[], indices: &[] }, &opts)
-        .map_err(|e| e.to_string())?;
+    opts.check().map_err(|e| e.to_string())?;
     std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
     let probe = a.out.join(".las-vk-write-test");
     std::fs::write(&probe, b"").map_err(|e| format!("{}: output folder is not writable: {e}", a.out.display()))?;

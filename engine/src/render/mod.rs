@@ -49,14 +49,26 @@ pub struct MeshView<'a> {
 /// The largest image side accepted.
 pub const MAX_SIDE: u32 = 8192;
 
+impl RenderOptions {
+    /// Checks the image size and supersampling.
+    pub fn check(&self) -> Result<()> {
+        if !(1..=MAX_SIDE).contains(&self.width) || !(1..=MAX_SIDE).contains(&self.height) {
+            return Err(invalid!(
+                "render: image size {}x{} (each side must be 1..={MAX_SIDE})",
+                self.width,
+                self.height
+            ));
+        }
+        if !(1..=4).contains(&self.supersample) {
+            return Err(invalid!("render: supersample {} (use 1..=4)", self.supersample));
+        }
+        Ok(())
+    }
+}
+
 /// Checks the options and the mesh's indices.
 pub fn check(mesh: &MeshView<'_>, opts: &RenderOptions) -> Result<()> {
-    if !(1..=MAX_SIDE).contains(&opts.width) || !(1..=MAX_SIDE).contains(&opts.height) {
-        return Err(invalid!("render: image size {}x{} (each side must be 1..={MAX_SIDE})", opts.width, opts.height));
-    }
-    if !(1..=4).contains(&opts.supersample) {
-        return Err(invalid!("render: supersample {} (use 1..=4)", opts.supersample));
-    }
+    opts.check()?;
     if !mesh.normals.is_empty() && mesh.normals.len() != mesh.positions.len() {
         return Err(invalid!("render: {} normals for {} vertices", mesh.normals.len(), mesh.positions.len()));
     }

@@ -178,7 +178,7 @@ pub fn run(a: &EvalArgs) -> Result<(), String> {
     pb.finish();
     print!("{}", table(&results, a.points));
     if let Some(path) = &a.json {
-        write_json(path, &json(&results, a))?;
+        crate::output::write_atomic(path, json(&results, a).as_bytes())?;
         println!("{}: results as JSON", path.display());
     }
     Ok(())
@@ -247,13 +247,4 @@ fn json(results: &BTreeMap<String, CategoryResult>, a: &EvalArgs) -> String {
         cats.join(",\n"),
         metrics(m, mean(results, |r| r.accuracy))
     )
-}
-
-fn write_json(path: &std::path::Path, text: &str) -> Result<(), String> {
-    let tmp = path.with_extension("json.partial");
-    std::fs::write(&tmp, text).map_err(|e| format!("{}: {e}", tmp.display()))?;
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        format!("{}: {e}", path.display())
-    })
 }

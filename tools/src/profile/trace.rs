@@ -2,7 +2,6 @@
 //! track per stage, dispatches at their GPU timestamps.
 
 use std::fmt::Write as _;
-use std::path::Path;
 
 use super::collect::Run;
 use super::report::family;
@@ -61,14 +60,4 @@ pub fn json(runs: &[Run], device: &str) -> String {
         }
     }
     format!("{{\"displayTimeUnit\":\"ms\",\"traceEvents\":[\n{}\n]}}\n", events.join(",\n"))
-}
-
-/// Writes the trace through a temporary file.
-pub fn write(path: &Path, text: &str) -> Result<(), String> {
-    let tmp = path.with_extension("json.partial");
-    std::fs::write(&tmp, text).map_err(|e| format!("{}: {e}", tmp.display()))?;
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        format!("{}: {e}", path.display())
-    })
 }
