@@ -19,7 +19,7 @@
 #include "common.glsl"
 
 #include "conv3d_io.glsl"
-layout(constant_id = 18) const uint TJ = 2;
+layout(constant_id = 11) const uint TJ = 2;
 layout(local_size_x_id = 0) in;
 
 // One input channel (at offset `cbase` of BUF) times the TM weights in lane `kk` of areg.
@@ -41,7 +41,7 @@ layout(local_size_x_id = 0) in;
         const uint wci = min((WOFF) + c0 + lane, CIN - 1); \
         [[unroll]] for (uint i = 0; i < TM; ++i) areg[i] = texelFetch(w1, int((wrow[i] + wci) * TAPS + tap)).x; \
         const uint xb = (batch * (NCH) + c0) * PS; \
-        if (c0 + SG <= (NCH)) { \
+        if (FULL_SLICES || c0 + SG <= (NCH)) { \
             [[unroll]] for (uint kk = 0; kk < SG; ++kk) STEP(BUF, xb + kk * PS, kk) \
         } else { \
             for (uint kk = 0; kk < (NCH) - c0; ++kk) STEP(BUF, xb + kk * PS, kk) \
@@ -80,7 +80,7 @@ void main() {
                     off[j] = inside[j] ? ((uint(id) >> SHIFT) * PH + (uint(ih) >> SHIFT)) * PW + (uint(iw) >> SHIFT) : 0;
                 }
                 ACCUMULATE(x1, CIN1, 0)
-                if (CIN > CIN1) {
+                if (HAS_SKIP) {
                     ACCUMULATE(skip1, CIN - CIN1, CIN1)
                 }
             }

@@ -14,8 +14,8 @@
 #include "conv3d_io.glsl"
 layout(local_size_x_id = 0) in;
 
-const uint W4 = W / 4;
-const uint PS4 = PS / 4;
+#define W4 (W / 4u)
+#define PS4 (PS / 4u)
 
 // Taps kw = 0, 1, 2 of one input channel: this lane's vec4 `c`, its left neighbour voxel `lo`
 // and right neighbour `hi` (already zero outside the volume).
@@ -49,7 +49,7 @@ const uint PS4 = PS / 4;
             wt0[i] = texelFetch(w1, int(wb)).x; wt1[i] = texelFetch(w1, int(wb + 1)).x; wt2[i] = texelFetch(w1, int(wb + 2)).x; \
         } \
         const uint xb = (batch * (NCH) + c0) * PS4; \
-        if (c0 + SG <= (NCH)) { \
+        if (FULL_SLICES || c0 + SG <= (NCH)) { \
             [[unroll]] for (uint kk = 0; kk < SG; ++kk) { LOAD4(BUF, xb + kk * PS4, kk) STEP4(c, lo, hi, kk) } \
         } else { \
             for (uint kk = 0; kk < (NCH) - c0; ++kk) { LOAD4(BUF, xb + kk * PS4, kk) STEP4(c, lo, hi, kk) } \
@@ -85,7 +85,7 @@ void main() {
             const bool lo_ok = row_ok && !first_in_row;
             const bool hi_ok = row_ok && !last_in_row;
             ACCUMULATE4(x4, CIN1, 0)
-            if (CIN > CIN1) {
+            if (HAS_SKIP) {
                 ACCUMULATE4(skip4, CIN - CIN1, CIN1)
             }
         }

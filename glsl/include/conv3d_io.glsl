@@ -6,24 +6,21 @@
 #ifndef LASVK_CONV3D_IO_GLSL
 #define LASVK_CONV3D_IO_GLSL
 
+// Shapes are push constants, not specialization constants: CPU drivers compile every
+// specialization with LLVM (about a second for conv3d_row4), and shapes only enter index math,
+// so one pipeline serves every level of the U-Net with the same channel tiling.
 layout(constant_id = 0) const uint WG = 64;  // multiple of SG
-layout(constant_id = 1) const uint CIN = 1;  // total input channels (x and x2)
-layout(constant_id = 2) const uint CIN1 = 1; // channels of x
-layout(constant_id = 3) const uint COUT = 1;
-layout(constant_id = 4) const uint D = 1;    // logical input extents (after the upsample)
-layout(constant_id = 5) const uint H = 1;
-layout(constant_id = 6) const uint W = 1;
-layout(constant_id = 7) const uint OD = 1;
-layout(constant_id = 8) const uint OH = 1;
-layout(constant_id = 9) const uint OW = 1;
-layout(constant_id = 10) const uint KS = 3;
-layout(constant_id = 11) const uint STRIDE = 1;
-layout(constant_id = 12) const uint PAD = 1;
-layout(constant_id = 13) const bool UPSAMPLE = false;
-layout(constant_id = 14) const bool HAS_BIAS = false;
-layout(constant_id = 15) const bool HAS_RESIDUAL = false;
-layout(constant_id = 16) const uint TM = 16;
-layout(constant_id = 17) const uint SG = 8;  // must equal the device's subgroup size
+layout(constant_id = 1) const uint KS = 3;
+layout(constant_id = 2) const uint STRIDE = 1;
+layout(constant_id = 3) const uint PAD = 1;
+layout(constant_id = 4) const bool UPSAMPLE = false;
+layout(constant_id = 5) const bool HAS_BIAS = false;
+layout(constant_id = 6) const bool HAS_RESIDUAL = false;
+layout(constant_id = 7) const uint TM = 16;
+layout(constant_id = 8) const uint SG = 8;  // must equal the device's subgroup size
+layout(constant_id = 9) const bool HAS_SKIP = false;  // x2 present (CIN > CIN1)
+// CIN1 and CIN - CIN1 are multiples of SG: every channel slice is whole.
+layout(constant_id = 10) const bool FULL_SLICES = false;
 layout(local_size_x_id = 0) in;
 
 layout(set = 0, binding = 0) uniform samplerBuffer x1;
@@ -35,11 +32,30 @@ layout(set = 0, binding = 5) readonly buffer Bias { float data[]; } bias;
 layout(set = 0, binding = 6) readonly buffer Residual { float data[]; } residual;
 layout(set = 0, binding = 7) writeonly buffer Dst { float data[]; } dst;
 
+layout(push_constant) uniform Shape {
+    uint cin;   // total input channels (x and x2)
+    uint cin1;  // channels of x
+    uint cout;
+    uint d, h, w;     // logical input extents (after the upsample)
+    uint od, oh, ow;  // output extents
+} shape;
+#define CIN shape.cin
+#define CIN1 shape.cin1
+#define COUT shape.cout
+#define D shape.d
+#define H shape.h
+#define W shape.w
+#define OD shape.od
+#define OH shape.oh
+#define OW shape.ow
+
 const uint TAPS = KS * KS * KS;
 const uint SHIFT = UPSAMPLE ? 1 : 0;
 // Stored extents of x / x2.
-const uint PD = D >> SHIFT, PH = H >> SHIFT, PW = W >> SHIFT;
-const uint PS = PD * PH * PW;
-const uint OSIZE = OD * OH * OW;
+#define PD (D >> SHIFT)
+#define PH (H >> SHIFT)
+#define PW (W >> SHIFT)
+#define PS (PD * PH * PW)
+#define OSIZE (OD * OH * OW)
 
 #endif

@@ -22,24 +22,39 @@
 #extension GL_KHR_shader_subgroup_shuffle : require
 #include "common.glsl"
 
+// Shapes and epilogue switches are push constants, not specialization constants: CPU drivers
+// compile every specialization with LLVM (about a second for this kernel), and these only
+// enter index math and uniform branches, so one pipeline serves every level of the U-Net.
 layout(constant_id = 0) const uint WG = 64;   // multiple of SG
-layout(constant_id = 1) const uint CIN = 1;   // channels of x and x2 together
-layout(constant_id = 2) const uint CIN1 = 1;  // channels of x
-layout(constant_id = 3) const uint COUT = 1;
-layout(constant_id = 4) const uint TAPS = 27;
-layout(constant_id = 5) const uint N = 1;     // output rows
-layout(constant_id = 6) const bool HAS_BIAS = false;
-layout(constant_id = 7) const bool HAS_RESIDUAL = false;
-layout(constant_id = 8) const bool HAS_SAMPLE_ADD = false;
-layout(constant_id = 9) const uint TM = 16;
-layout(constant_id = 10) const uint TJ = 1;
-layout(constant_id = 11) const uint SG = 8;   // must equal the device's subgroup size
-layout(constant_id = 12) const bool TORCH_WEIGHT = false;
-layout(constant_id = 13) const bool VEC4_X = false;  // CIN1 and CIN - CIN1 multiples of 4
-layout(constant_id = 14) const bool VEC4_W = false;  // COUT and TM multiples of 4, ocnn layout
+layout(constant_id = 1) const uint TAPS = 27;
+layout(constant_id = 2) const bool HAS_SKIP = false;  // x2 present (CIN > CIN1)
+// Every channel slice is SG wide (CIN1 and CIN - CIN1 multiples of SG): no partial slices.
+layout(constant_id = 3) const bool FULL_SLICES = false;
+layout(constant_id = 4) const uint TM = 16;
+layout(constant_id = 5) const uint TJ = 1;
+layout(constant_id = 6) const uint SG = 8;   // must equal the device's subgroup size
+layout(constant_id = 7) const bool TORCH_WEIGHT = false;
+layout(constant_id = 8) const bool VEC4_X = false;  // CIN1 and CIN - CIN1 multiples of 4
+layout(constant_id = 9) const bool VEC4_W = false;  // COUT and TM multiples of 4, ocnn layout
 // One input channel (the input embedding): slices run over taps instead of channels, so a
 // slice of SG taps costs one weight load per lane instead of SG.
-layout(constant_id = 15) const bool FLAT_TAPS = false;
+layout(constant_id = 10) const bool FLAT_TAPS = false;
+
+const uint EPILOGUE_BIAS = 1u, EPILOGUE_RESIDUAL = 2u, EPILOGUE_SAMPLE_ADD = 4u;
+layout(push_constant) uniform Shape {
+    uint rows;      // output rows
+    uint cin;       // channels of x and x2 together
+    uint cin1;      // channels of x
+    uint cout;
+    uint epilogue;  // EPILOGUE_* bits
+} shape;
+#define N shape.rows
+#define CIN shape.cin
+#define CIN1 shape.cin1
+#define COUT shape.cout
+#define HAS_BIAS ((shape.epilogue & EPILOGUE_BIAS) != 0u)
+#define HAS_RESIDUAL ((shape.epilogue & EPILOGUE_RESIDUAL) != 0u)
+#define HAS_SAMPLE_ADD ((shape.epilogue & EPILOGUE_SAMPLE_ADD) != 0u)
 layout(local_size_x_id = 0) in;
 
 // Inputs are read through uniform texel buffers (texelFetch): CPU drivers turn those into
@@ -117,7 +132,7 @@ const uint VW = TM / 4;  // vec4 weight loads per lane and channel
                 } \
             } \
         } \
-        if (c0 + SG <= (NCH)) { \
+        if (FULL_SLICES || c0 + SG <= (NCH)) { \
             FMA_SLICE(SG) \
         } else { \
             FMA_SLICE((NCH) - c0) \
@@ -178,7 +193,7 @@ void main() {
             continue;
         }
         ACCUMULATE(x1, x4, CIN1, 0u)
-        if (CIN > CIN1) {
+        if (HAS_SKIP) {
             ACCUMULATE(skip1, skip4, CIN - CIN1, CIN1)
         }
     }

@@ -9,7 +9,21 @@ use crate::error::{invalid, Result};
 use crate::kernels::{slots, KernelId};
 use crate::memory::Tensor;
 use crate::ops::{div_up, spec_u32};
-use crate::record::{Dispatch, Recorder};
+use crate::record::{Dispatch, Pod, Recorder};
+
+/// Push constants of conv3d_igemm and conv3d_row4 (`Shape` in conv3d_io.glsl).
+#[repr(C)]
+#[derive(Clone, Copy)]
+struct ConvShape {
+    cin: u32,
+    cin1: u32,
+    cout: u32,
+    /// d, h, w (logical input, after the upsample), od, oh, ow.
+    extents: [u32; 6],
+}
+
+// SAFETY: repr(C), u32 fields only: no padding, no pointers.
+unsafe impl Pod for ConvShape {}
 
 /// Geometry of one convolution.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -148,8 +162,22 @@ pub fn conv3d_fused(
         if residual.is_some() { " +res" } else { "" }
     );
     let x2 = input.x2.unwrap_or(x);
-    // Spec constants and bindings every conv kernel shares (same names in each file).
+    // Spec constants and bindings every conv kernel shares (same names in each file);
+    // conv3d_igemm and conv3d_row4 take the shape as push constants (conv3d_io.glsl).
     macro_rules! shared {
+        ($dispatch:expr, $s:ident) => {{
+            use slots::$s as s;
+            $dispatch
+                .spec(s::KS, u(k, "kernel")?)
+                .spec(s::UPSAMPLE, u32::from(input.upsample))
+                .spec(s::HAS_BIAS, u32::from(bias.is_some()))
+                .spec(s::HAS_RESIDUAL, u32::from(residual.is_some()))
+                .bind(s::BIAS, bias.map_or(&x.view, |t| &t.view))
+                .bind(s::RESIDUAL, residual.map_or(&x.view, |t| &t.view))
+                .bind(s::DST, &out.view)
+        }};
+    }
+    macro_rules! shape_specs {
         ($dispatch:expr, $s:ident) => {{
             use slots::$s as s;
             $dispatch
@@ -162,15 +190,14 @@ pub fn conv3d_fused(
                 .spec(s::OD, u(od, "OD")?)
                 .spec(s::OH, u(oh, "OH")?)
                 .spec(s::OW, u(ow, "OW")?)
-                .spec(s::KS, u(k, "kernel")?)
-                .spec(s::UPSAMPLE, u32::from(input.upsample))
-                .spec(s::HAS_BIAS, u32::from(bias.is_some()))
-                .spec(s::HAS_RESIDUAL, u32::from(residual.is_some()))
-                .bind(s::BIAS, bias.map_or(&x.view, |t| &t.view))
-                .bind(s::RESIDUAL, residual.map_or(&x.view, |t| &t.view))
-                .bind(s::DST, &out.view)
         }};
     }
+    let shape = ConvShape {
+        cin: u(cin, "C_in")?,
+        cin1: u(cin1, "C_in")?,
+        cout: u(cout, "C_out")?,
+        extents: [u(d, "D")?, u(h, "H")?, u(w, "W")?, u(od, "OD")?, u(oh, "OH")?, u(ow, "OW")?],
+    };
     let dispatch = match kernel {
         ConvKernel::Direct => {
             use slots::conv3d_direct as s;
@@ -180,11 +207,15 @@ pub fn conv3d_fused(
                 .spec(s::STRIDE, u(p.stride, "stride")?)
                 .spec(s::PAD, u(p.pad, "pad")?)
                 .spec(s::COT, cot);
-            shared!(d, conv3d_direct).bind(s::X, &x.view).bind(s::X2, &x2.view).bind(s::WEIGHT, &weight.view).groups(
-                u(div_up(osize, wg as usize), "output groups")?,
-                u(div_up(cout, cot as usize), "channel groups")?,
-                u(b, "batch")?,
-            )
+            shape_specs!(shared!(d, conv3d_direct), conv3d_direct)
+                .bind(s::X, &x.view)
+                .bind(s::X2, &x2.view)
+                .bind(s::WEIGHT, &weight.view)
+                .groups(
+                    u(div_up(osize, wg as usize), "output groups")?,
+                    u(div_up(cout, cot as usize), "channel groups")?,
+                    u(b, "batch")?,
+                )
         }
         ConvKernel::Igemm { wg, tm, tj } => {
             let info = rec.context().info();
@@ -196,6 +227,7 @@ pub fn conv3d_fused(
                 return Err(invalid!("conv3d: bad tiling {kernel:?} for subgroup size {sg}"));
             }
             // Vector rows: k3 s1 p1 straight from memory, rows of whole 16-byte vectors.
+            let full_slices = cin1.is_multiple_of(sg as usize) && cin2.is_multiple_of(sg as usize);
             let row4 = p == Conv3d::K3
                 && !input.upsample
                 && w.is_multiple_of(4)
@@ -212,7 +244,13 @@ pub fn conv3d_fused(
             if row4 {
                 use slots::conv3d_row4 as s;
                 let [gx, gy, gz] = groups(wg * 4)?;
-                let d = Dispatch::new(KernelId::Conv3dRow4).spec(s::WG, wg).spec(s::TM, tm).spec(s::SG, sg);
+                let d = Dispatch::new(KernelId::Conv3dRow4)
+                    .spec(s::WG, wg)
+                    .spec(s::TM, tm)
+                    .spec(s::SG, sg)
+                    .spec(s::HAS_SKIP, u32::from(cin2 > 0))
+                    .spec(s::FULL_SLICES, u32::from(full_slices))
+                    .push(&shape);
                 shared!(d, conv3d_row4)
                     .bind(s::X4, &x.view)
                     .bind(s::SKIP4, &x2.view)
@@ -227,7 +265,10 @@ pub fn conv3d_fused(
                     .spec(s::SG, sg)
                     .spec(s::TJ, tj)
                     .spec(s::STRIDE, u(p.stride, "stride")?)
-                    .spec(s::PAD, u(p.pad, "pad")?);
+                    .spec(s::PAD, u(p.pad, "pad")?)
+                    .spec(s::HAS_SKIP, u32::from(cin2 > 0))
+                    .spec(s::FULL_SLICES, u32::from(full_slices))
+                    .push(&shape);
                 shared!(d, conv3d_igemm)
                     .bind(s::X1, &x.view)
                     .bind(s::SKIP1, &x2.view)

@@ -9,7 +9,7 @@ use crate::error::{invalid, Result};
 use crate::kernels::{slots, KernelId};
 use crate::memory::{DType, Tensor};
 use crate::ops::{div_up, spec_u32};
-use crate::record::{Dispatch, Recorder};
+use crate::record::{Dispatch, Pod, Recorder};
 use crate::sparse::TAPS;
 
 /// What the convolution reads: `x` (rows, C1), optionally followed by `x2` (rows, C2) along
@@ -60,6 +60,25 @@ pub struct SampleAdd<'a> {
     /// (rows, 4) coordinates of the output rows; component 0 is the sample.
     pub coords: &'a Tensor,
 }
+
+const EPILOGUE_BIAS: u32 = 1;
+const EPILOGUE_RESIDUAL: u32 = 2;
+const EPILOGUE_SAMPLE_ADD: u32 = 4;
+
+/// The kernel's push constants (`Shape` in sparse_conv.comp): shapes are runtime values so
+/// that one pipeline serves every level (CPU drivers compile each specialization with LLVM).
+#[repr(C)]
+#[derive(Clone, Copy)]
+struct SparseConvShape {
+    rows: u32,
+    cin: u32,
+    cin1: u32,
+    cout: u32,
+    epilogue: u32,
+}
+
+// SAFETY: repr(C), five u32 fields: no padding, no pointers.
+unsafe impl Pod for SparseConvShape {}
 
 /// Taps and epilogue of one sparse convolution.
 #[derive(Clone, Copy, Debug, Default)]
@@ -190,18 +209,24 @@ pub fn sparse_conv_tiled(
     let u = |v: usize, what: &str| spec_u32(v, what);
     let x2 = input.x2.unwrap_or(input.x);
     let any = &input.x.view;
+    let epilogue = u32::from(conv.bias.is_some()) * EPILOGUE_BIAS
+        | u32::from(conv.residual.is_some()) * EPILOGUE_RESIDUAL
+        | u32::from(conv.sample_add.is_some()) * EPILOGUE_SAMPLE_ADD;
+    let shape = SparseConvShape {
+        rows: u(n, "rows")?,
+        cin: u(cin, "C_in")?,
+        cin1: u(cin1, "C_in")?,
+        cout: u(cout, "C_out")?,
+        epilogue,
+    };
+    let full_slices = cin1.is_multiple_of(sg as usize) && cin2.is_multiple_of(sg as usize);
     use slots::sparse_conv as s;
     rec.dispatch(
         Dispatch::new(KernelId::SparseConv)
             .spec(s::WG, wg)
-            .spec(s::CIN, u(cin, "C_in")?)
-            .spec(s::CIN1, u(cin1, "C_in")?)
-            .spec(s::COUT, u(cout, "C_out")?)
             .spec(s::TAPS, taps as u32)
-            .spec(s::N, u(n, "rows")?)
-            .spec(s::HAS_BIAS, u32::from(conv.bias.is_some()))
-            .spec(s::HAS_RESIDUAL, u32::from(conv.residual.is_some()))
-            .spec(s::HAS_SAMPLE_ADD, u32::from(conv.sample_add.is_some()))
+            .spec(s::HAS_SKIP, u32::from(cin2 > 0))
+            .spec(s::FULL_SLICES, u32::from(full_slices))
             .spec(s::TM, tm)
             .spec(s::TJ, tj)
             .spec(s::SG, sg)
@@ -209,6 +234,7 @@ pub fn sparse_conv_tiled(
             .spec(s::VEC4_X, u32::from(vec4_x))
             .spec(s::VEC4_W, u32::from(vec4_w))
             .spec(s::FLAT_TAPS, u32::from(taps == TAPS && cin == 1))
+            .push(&shape)
             .bind(s::X1, &input.x.view)
             .bind(s::X4, &input.x.view)
             .bind(s::SKIP1, &x2.view)
