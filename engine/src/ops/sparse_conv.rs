@@ -209,9 +209,10 @@ pub fn sparse_conv_tiled(
     let u = |v: usize, what: &str| spec_u32(v, what);
     let x2 = input.x2.unwrap_or(input.x);
     let any = &input.x.view;
-    let epilogue = u32::from(conv.bias.is_some()) * EPILOGUE_BIAS
-        | u32::from(conv.residual.is_some()) * EPILOGUE_RESIDUAL
-        | u32::from(conv.sample_add.is_some()) * EPILOGUE_SAMPLE_ADD;
+    let flag = |on: bool, bit: u32| if on { bit } else { 0 };
+    let epilogue = flag(conv.bias.is_some(), EPILOGUE_BIAS)
+        | flag(conv.residual.is_some(), EPILOGUE_RESIDUAL)
+        | flag(conv.sample_add.is_some(), EPILOGUE_SAMPLE_ADD);
     let shape = SparseConvShape {
         rows: u(n, "rows")?,
         cin: u(cin, "C_in")?,
