@@ -88,6 +88,12 @@ impl Dispatch {
         self
     }
 
+    /// Sets the push constants from raw bytes (tests that dispatch every kernel generically).
+    pub fn push_bytes(mut self, bytes: &[u8]) -> Self {
+        self.push = bytes.to_vec();
+        self
+    }
+
     pub fn groups(mut self, x: u32, y: u32, z: u32) -> Self {
         self.groups = [x, y, z];
         self

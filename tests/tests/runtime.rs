@@ -77,7 +77,7 @@ fn every_kernel_builds_a_pipeline() {
     for &k in KernelId::ALL {
         let info = k.info();
         assert!(!info.bindings.is_empty(), "{}: no bindings reflected", info.name);
-        let mut d = Dispatch::new(k);
+        let mut d = Dispatch::new(k).push_bytes(&vec![0u8; info.push_constant_size as usize]);
         for b in info.bindings {
             d = d.bind(lasvk_engine::kernels::Slot(b.binding), &scratch.view());
         }
@@ -96,6 +96,13 @@ fn dispatch_checks_layout() {
     let ctx = gpu.ctx();
     let buf = ctx.buffer(256, lasvk_engine::Location::Device, "buf").unwrap();
     let mut rec = ctx.recorder("bad");
+    // Push constants of the wrong size.
+    let mut d = Dispatch::new(KernelId::SparseConv).push(&1u32);
+    for b in KernelId::SparseConv.info().bindings {
+        d = d.bind(lasvk_engine::kernels::Slot(b.binding), &buf.view());
+    }
+    let err = rec.dispatch(d).unwrap_err().to_string();
+    assert!(err.contains("4 push-constant bytes given, kernel declares 20"), "{err}");
     // Missing binding.
     let err =
         rec.dispatch(Dispatch::new(KernelId::BinaryAdd).bind(slots::binary::X, &buf.view())).unwrap_err().to_string();
