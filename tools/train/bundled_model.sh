@@ -8,11 +8,11 @@
 #   tools/train/bundled_model.sh previews   # docs/previews/*.png
 #
 # Environment: DATA (default data/procedural), WORK (default target/bundled: checkpoints,
-# logs, samples), GUIDANCE (default 2).
+# logs, samples), GUIDANCE (default 1, as recorded in models/README.md).
 set -euo pipefail
 DATA=${DATA:-data/procedural}
 WORK=${WORK:-target/bundled}
-GUIDANCE=${GUIDANCE:-2}
+GUIDANCE=${GUIDANCE:-1}
 LAS_VK=${LAS_VK:-target/release/las-vk}
 CATEGORIES="chair table car airplane rifle"
 mkdir -p "$WORK"
