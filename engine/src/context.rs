@@ -30,6 +30,8 @@ pub struct DeviceShared {
     pub(crate) pipelines: PipelineCache,
     /// Called after every command-graph run (profiling).
     pub(crate) run_observer: Mutex<Option<RunObserver>>,
+    /// False when attached to a host's device: las-vk destroys only what it created.
+    owns_device: bool,
     /// Declared last: dropped after the device.
     pub(crate) instance: Instance,
 }
@@ -72,13 +74,31 @@ impl Drop for DeviceShared {
     fn drop(&mut self) {
         // SAFETY: last owner: every buffer, pipeline user and command graph is gone, and the
         // device is idle after the wait, so nothing the GPU uses is destroyed.
+        // A host's device may be busy with the host's own work: wait for our queue only.
         unsafe {
-            let _ = self.device.device_wait_idle();
+            if self.owns_device {
+                let _ = self.device.device_wait_idle();
+            } else {
+                let _ = self.device.queue_wait_idle(*self.queue.lock().unwrap_or_else(|p| p.into_inner()));
+            }
             self.pipelines.destroy(&self.device);
             self.allocator.lock().unwrap_or_else(|p| p.into_inner()).take();
-            self.device.destroy_device(None);
+            if self.owns_device {
+                self.device.destroy_device(None);
+            }
         }
     }
+}
+
+/// What a context is built from (its own device, or a host's in `Context::attach`).
+pub(crate) struct DeviceParts {
+    pub(crate) instance: Instance,
+    pub(crate) physical: vk::PhysicalDevice,
+    pub(crate) device: ash::Device,
+    pub(crate) queue: vk::Queue,
+    pub(crate) queue_family: u32,
+    pub(crate) info: DeviceInfo,
+    pub(crate) owns_device: bool,
 }
 
 /// Entry point of the engine: one logical device with one compute queue.
@@ -134,6 +154,20 @@ impl Context {
         // SAFETY: family and index were requested above.
         let queue = unsafe { device.get_device_queue(queue_family, 0) };
 
+        let parts = DeviceParts { instance, physical, device, queue, queue_family, info, owns_device: true };
+        Context::assemble(parts, config.pipeline_cache.clone())
+    }
+
+    /// Creates the allocator and pipeline cache on a device; on failure destroys the device
+    /// if it is ours.
+    pub(crate) fn assemble(parts: DeviceParts, pipeline_cache: Option<std::path::PathBuf>) -> Result<Context> {
+        let DeviceParts { instance, physical, device, queue, queue_family, info, owns_device } = parts;
+        let discard = |device: &ash::Device| {
+            if owns_device {
+                // SAFETY: nothing las-vk created is left on the device.
+                unsafe { device.destroy_device(None) };
+            }
+        };
         let allocator = Allocator::new(&AllocatorCreateDesc {
             instance: instance.raw.clone(),
             device: device.clone(),
@@ -149,17 +183,15 @@ impl Context {
         let allocator = match allocator {
             Ok(a) => a,
             Err(e) => {
-                // SAFETY: nothing was created on the device yet.
-                unsafe { device.destroy_device(None) };
+                discard(&device);
                 return Err(Error::Alloc(e.to_string()));
             }
         };
-        let pipelines = match PipelineCache::new(&device, config.pipeline_cache.clone()) {
+        let pipelines = match PipelineCache::new(&device, pipeline_cache) {
             Ok(p) => p,
             Err(e) => {
                 drop(allocator);
-                // SAFETY: nothing else was created on the device.
-                unsafe { device.destroy_device(None) };
+                discard(&device);
                 return Err(e);
             }
         };
@@ -174,6 +206,7 @@ impl Context {
             peak_bytes: Default::default(),
             pipelines,
             run_observer: Mutex::new(None),
+            owns_device,
             instance,
         };
         Ok(Context { shared: Arc::new(shared) })

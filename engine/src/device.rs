@@ -129,81 +129,90 @@ pub fn enumerate(instance: &Instance) -> Result<Vec<(vk::PhysicalDevice, DeviceI
     let devices = unsafe { inst.enumerate_physical_devices() }.call("vkEnumeratePhysicalDevices")?;
     let mut out = Vec::new();
     for (index, &pd) in devices.iter().enumerate() {
-        // SAFETY: `pd` comes from this instance; the chained structs live through each call.
-        let info = unsafe {
-            let base = inst.get_physical_device_properties(pd);
-            let api = base.api_version.min(instance.api_version);
-            let mut subgroup = vk::PhysicalDeviceSubgroupProperties::default();
-            let mut driver = vk::PhysicalDeviceDriverProperties::default();
-            let mut props2 = vk::PhysicalDeviceProperties2::default().push_next(&mut subgroup);
-            if api >= vk::API_VERSION_1_2 {
-                props2 = props2.push_next(&mut driver);
-            }
-            inst.get_physical_device_properties2(pd, &mut props2);
-
-            let mut f11 = vk::PhysicalDeviceVulkan11Features::default();
-            let mut f12 = vk::PhysicalDeviceVulkan12Features::default();
-            let mut f16_storage = vk::PhysicalDevice16BitStorageFeatures::default();
-            let mut feats2 = vk::PhysicalDeviceFeatures2::default();
-            if api >= vk::API_VERSION_1_2 {
-                feats2 = feats2.push_next(&mut f11).push_next(&mut f12);
-            } else {
-                feats2 = feats2.push_next(&mut f16_storage);
-            }
-            inst.get_physical_device_features2(pd, &mut feats2);
-            let storage_f16 = if api >= vk::API_VERSION_1_2 {
-                f11.storage_buffer16_bit_access
-            } else {
-                f16_storage.storage_buffer16_bit_access
-            } == vk::TRUE;
-
-            let mem = inst.get_physical_device_memory_properties(pd);
-            let heaps = mem.memory_heaps[..mem.memory_heap_count as usize]
-                .iter()
-                .map(|h| MemoryHeap { size: h.size, device_local: h.flags.contains(vk::MemoryHeapFlags::DEVICE_LOCAL) })
-                .collect();
-            let families = inst.get_physical_device_queue_family_properties(pd);
-            let family = choose_queue_family(&families);
-            let limits = base.limits;
-            let driver_name = if api >= vk::API_VERSION_1_2 { c_chars(&driver.driver_name) } else { String::new() };
-            let driver_info = if api >= vk::API_VERSION_1_2 { c_chars(&driver.driver_info) } else { String::new() };
-            DeviceInfo {
-                index,
-                name: c_chars(&base.device_name),
-                kind: DeviceKind::from_vk(base.device_type),
-                api_version: base.api_version,
-                driver_version: base.driver_version,
-                driver_name,
-                driver_info,
-                vendor_id: base.vendor_id,
-                device_id: base.device_id,
-                subgroup_size: subgroup.subgroup_size,
-                subgroup_arithmetic: subgroup.supported_operations.contains(vk::SubgroupFeatureFlags::ARITHMETIC)
-                    && subgroup.supported_stages.contains(vk::ShaderStageFlags::COMPUTE),
-                subgroup_shuffle: subgroup.supported_operations.contains(vk::SubgroupFeatureFlags::SHUFFLE)
-                    && subgroup.supported_stages.contains(vk::ShaderStageFlags::COMPUTE),
-                shader_f16: f12.shader_float16 == vk::TRUE,
-                storage_f16,
-                shader_int8: f12.shader_int8 == vk::TRUE,
-                storage_int8: f12.storage_buffer8_bit_access == vk::TRUE,
-                max_shared_memory: limits.max_compute_shared_memory_size,
-                max_workgroup_invocations: limits.max_compute_work_group_invocations,
-                max_workgroup_size: limits.max_compute_work_group_size,
-                max_workgroup_count: limits.max_compute_work_group_count,
-                max_storage_buffer_range: limits.max_storage_buffer_range,
-                min_storage_buffer_offset_alignment: limits.min_storage_buffer_offset_alignment,
-                min_texel_buffer_offset_alignment: limits.min_texel_buffer_offset_alignment,
-                max_texel_buffer_elements: limits.max_texel_buffer_elements,
-                max_push_constants_size: limits.max_push_constants_size,
-                timestamp_period: limits.timestamp_period,
-                heaps,
-                compute_queue_family: family,
-                timestamp_valid_bits: family.map_or(0, |f| families[f as usize].timestamp_valid_bits),
-            }
-        };
-        out.push((pd, info));
+        // SAFETY: `pd` comes from this instance.
+        out.push((pd, unsafe { query(instance, index, pd) }));
     }
     Ok(out)
+}
+
+/// Properties, features and limits of one physical device.
+///
+/// # Safety
+/// `pd` must be a physical device of `instance`.
+pub(crate) unsafe fn query(instance: &Instance, index: usize, pd: vk::PhysicalDevice) -> DeviceInfo {
+    let inst = &instance.raw;
+    // SAFETY: the caller guarantees `pd`; the chained structs live through each call.
+    unsafe {
+        let base = inst.get_physical_device_properties(pd);
+        let api = base.api_version.min(instance.api_version);
+        let mut subgroup = vk::PhysicalDeviceSubgroupProperties::default();
+        let mut driver = vk::PhysicalDeviceDriverProperties::default();
+        let mut props2 = vk::PhysicalDeviceProperties2::default().push_next(&mut subgroup);
+        if api >= vk::API_VERSION_1_2 {
+            props2 = props2.push_next(&mut driver);
+        }
+        inst.get_physical_device_properties2(pd, &mut props2);
+
+        let mut f11 = vk::PhysicalDeviceVulkan11Features::default();
+        let mut f12 = vk::PhysicalDeviceVulkan12Features::default();
+        let mut f16_storage = vk::PhysicalDevice16BitStorageFeatures::default();
+        let mut feats2 = vk::PhysicalDeviceFeatures2::default();
+        if api >= vk::API_VERSION_1_2 {
+            feats2 = feats2.push_next(&mut f11).push_next(&mut f12);
+        } else {
+            feats2 = feats2.push_next(&mut f16_storage);
+        }
+        inst.get_physical_device_features2(pd, &mut feats2);
+        let storage_f16 = if api >= vk::API_VERSION_1_2 {
+            f11.storage_buffer16_bit_access
+        } else {
+            f16_storage.storage_buffer16_bit_access
+        } == vk::TRUE;
+
+        let mem = inst.get_physical_device_memory_properties(pd);
+        let heaps = mem.memory_heaps[..mem.memory_heap_count as usize]
+            .iter()
+            .map(|h| MemoryHeap { size: h.size, device_local: h.flags.contains(vk::MemoryHeapFlags::DEVICE_LOCAL) })
+            .collect();
+        let families = inst.get_physical_device_queue_family_properties(pd);
+        let family = choose_queue_family(&families);
+        let limits = base.limits;
+        let driver_name = if api >= vk::API_VERSION_1_2 { c_chars(&driver.driver_name) } else { String::new() };
+        let driver_info = if api >= vk::API_VERSION_1_2 { c_chars(&driver.driver_info) } else { String::new() };
+        DeviceInfo {
+            index,
+            name: c_chars(&base.device_name),
+            kind: DeviceKind::from_vk(base.device_type),
+            api_version: base.api_version,
+            driver_version: base.driver_version,
+            driver_name,
+            driver_info,
+            vendor_id: base.vendor_id,
+            device_id: base.device_id,
+            subgroup_size: subgroup.subgroup_size,
+            subgroup_arithmetic: subgroup.supported_operations.contains(vk::SubgroupFeatureFlags::ARITHMETIC)
+                && subgroup.supported_stages.contains(vk::ShaderStageFlags::COMPUTE),
+            subgroup_shuffle: subgroup.supported_operations.contains(vk::SubgroupFeatureFlags::SHUFFLE)
+                && subgroup.supported_stages.contains(vk::ShaderStageFlags::COMPUTE),
+            shader_f16: f12.shader_float16 == vk::TRUE,
+            storage_f16,
+            shader_int8: f12.shader_int8 == vk::TRUE,
+            storage_int8: f12.storage_buffer8_bit_access == vk::TRUE,
+            max_shared_memory: limits.max_compute_shared_memory_size,
+            max_workgroup_invocations: limits.max_compute_work_group_invocations,
+            max_workgroup_size: limits.max_compute_work_group_size,
+            max_workgroup_count: limits.max_compute_work_group_count,
+            max_storage_buffer_range: limits.max_storage_buffer_range,
+            min_storage_buffer_offset_alignment: limits.min_storage_buffer_offset_alignment,
+            min_texel_buffer_offset_alignment: limits.min_texel_buffer_offset_alignment,
+            max_texel_buffer_elements: limits.max_texel_buffer_elements,
+            max_push_constants_size: limits.max_push_constants_size,
+            timestamp_period: limits.timestamp_period,
+            heaps,
+            compute_queue_family: family,
+            timestamp_valid_bits: family.map_or(0, |f| families[f as usize].timestamp_valid_bits),
+        }
+    }
 }
 
 /// Prefers a compute family with timestamps; any compute family otherwise.

@@ -27,6 +27,8 @@ pub enum Error {
     Validation(Vec<String>),
     /// GPU objects were still alive at teardown.
     Leak(Vec<String>),
+    /// The caller cancelled the work (a progress callback or a cancel request).
+    Cancelled,
 }
 
 impl fmt::Display for Error {
@@ -53,6 +55,7 @@ impl fmt::Display for Error {
                 msgs.first().map_or("", String::as_str)
             ),
             Error::Leak(what) => write!(f, "GPU objects still alive at teardown: {}", what.join(", ")),
+            Error::Cancelled => write!(f, "cancelled"),
         }
     }
 }

@@ -13,7 +13,8 @@ const VALIDATION_LAYER: &CStr = c"VK_LAYER_KHRONOS_validation";
 /// Messages reported by the validation layer, shared with the messenger callback.
 pub type MessageLog = Arc<Mutex<Vec<String>>>;
 
-/// Owns the loader entry, the instance and (with validation) the messenger.
+/// Owns the loader entry, the instance and (with validation) the messenger; or, attached to a
+/// host's instance, only borrows it.
 pub struct Instance {
     /// Keeps libvulkan loaded for as long as the instance exists.
     _entry: ash::Entry,
@@ -22,6 +23,8 @@ pub struct Instance {
     /// Keeps the callback's user data alive for as long as the messenger exists.
     messages: MessageLog,
     pub(crate) api_version: u32,
+    /// False for a host's instance: never destroyed here.
+    owned: bool,
 }
 
 unsafe extern "system" fn on_message(
@@ -130,7 +133,37 @@ impl Instance {
         } else {
             None
         };
-        Ok(Instance { _entry: entry, raw, debug, messages, api_version })
+        Ok(Instance { _entry: entry, raw, debug, messages, api_version, owned: true })
+    }
+
+    /// Borrows a host's instance: loads its functions through the host's
+    /// `vkGetInstanceProcAddr`. Validation messages go to the host's own messenger.
+    ///
+    /// # Safety
+    /// `instance` must be a valid instance created through `get_instance_proc_addr` with
+    /// `api_version` (its VkApplicationInfo::apiVersion), and must outlive this value.
+    pub unsafe fn attach(
+        get_instance_proc_addr: vk::PFN_vkGetInstanceProcAddr,
+        instance: vk::Instance,
+        api_version: u32,
+    ) -> Result<Self> {
+        if instance == vk::Instance::null() {
+            return Err(Error::Invalid("the host's VkInstance is null".into()));
+        }
+        // SAFETY: the caller guarantees a valid loader function and instance.
+        let (entry, raw) = unsafe {
+            let entry = ash::Entry::from_static_fn(ash::StaticFn { get_instance_proc_addr });
+            let raw = ash::Instance::load(entry.static_fn(), instance);
+            (entry, raw)
+        };
+        let api_version = api_version.clamp(vk::API_VERSION_1_0, vk::API_VERSION_1_3);
+        if api_version < vk::API_VERSION_1_1 {
+            return Err(Error::Unsupported(format!(
+                "the host's instance targets Vulkan {}; las-vk needs 1.1",
+                crate::device::version_string(api_version)
+            )));
+        }
+        Ok(Instance { _entry: entry, raw, debug: None, messages: MessageLog::default(), api_version, owned: false })
     }
 
     /// Takes every validation message reported so far.
@@ -152,7 +185,9 @@ impl Drop for Instance {
             if let Some((loader, messenger)) = self.debug.take() {
                 loader.destroy_debug_utils_messenger(messenger, None);
             }
-            self.raw.destroy_instance(None);
+            if self.owned {
+                self.raw.destroy_instance(None);
+            }
         }
     }
 }

@@ -8,6 +8,7 @@
 //!   accesses), replay many times, read per-dispatch GPU timestamps.
 //! - [`ops`]: typed entry points per op; [`reference`]: CPU references.
 
+pub mod attach;
 pub mod config;
 pub mod context;
 pub mod device;
@@ -25,6 +26,7 @@ pub mod sparse;
 mod sync;
 pub mod transfer;
 
+pub use attach::HostDevice;
 pub use config::{DeviceSelector, EngineConfig};
 pub use context::{list_devices, Context, DeviceListing, RunObserver};
 pub use device::{version_string, DeviceInfo, DeviceKind};

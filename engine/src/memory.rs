@@ -59,7 +59,10 @@ impl Buffer {
             | vk::BufferUsageFlags::UNIFORM_BUFFER
             | vk::BufferUsageFlags::UNIFORM_TEXEL_BUFFER
             | vk::BufferUsageFlags::TRANSFER_SRC
-            | vk::BufferUsageFlags::TRANSFER_DST;
+            | vk::BufferUsageFlags::TRANSFER_DST
+            // Hosts of the C ABI bind generated meshes directly.
+            | vk::BufferUsageFlags::VERTEX_BUFFER
+            | vk::BufferUsageFlags::INDEX_BUFFER;
         let info = vk::BufferCreateInfo::default().size(size).usage(usage).sharing_mode(vk::SharingMode::EXCLUSIVE);
         let device = &shared.device;
         // SAFETY: valid device and create info.
@@ -101,6 +104,12 @@ impl Buffer {
 
     pub fn size(&self) -> u64 {
         self.0.size
+    }
+
+    /// The Vulkan handle, for hosts that share the device (the C ABI). It stays valid while
+    /// any clone of this buffer lives.
+    pub fn raw_handle(&self) -> vk::Buffer {
+        self.0.raw
     }
 
     pub fn label(&self) -> &str {

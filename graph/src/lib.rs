@@ -3,6 +3,7 @@
 //! official release); the U-Nets, the graph IR and the memory planner arrive with the
 //! generation-pipeline work.
 
+pub mod bundled;
 pub mod checkpoint;
 pub mod conditioning;
 pub mod convert;

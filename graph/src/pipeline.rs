@@ -111,8 +111,9 @@ pub struct Timings {
 }
 
 /// Progress callbacks: (stage name, step, total); each stage first reports step 0 when it
-/// begins ("occupancy", "handoff", "sdf", "mesh").
-pub type Progress<'a> = &'a mut dyn FnMut(&str, usize, usize);
+/// begins ("occupancy", "handoff", "sdf", "mesh"). An error (`Error::Cancelled` to cancel)
+/// stops the run after the current step and is returned by `generate`.
+pub type Progress<'a> = &'a mut dyn FnMut(&str, usize, usize) -> Result<()>;
 
 /// Runs the whole pipeline for `req.num` shapes in one batch.
 pub fn generate(
@@ -138,7 +139,7 @@ pub fn generate(
     };
     let mut t = Timings::default();
     let t0 = Instant::now();
-    progress("occupancy", 0, req.steps);
+    progress("occupancy", 0, req.steps)?;
     let occ = OccupancySampler::new(ctx, &models.occupancy, req.num, req.guidance)?;
     let opts = SampleOptions { steps: req.steps, schedule: models.occ_schedule, seed: req.seed };
     occ.run(ctx, &opts, cond.as_deref(), uncond.as_deref(), |s| progress("occupancy", s, req.steps))?;
@@ -146,23 +147,23 @@ pub fn generate(
     let r = cfg.image_size;
     if req.occupancy_only {
         let t0 = Instant::now();
-        progress("mesh", 0, req.num);
+        progress("mesh", 0, req.num)?;
         let x = occ.final_x(ctx)?;
         let r3 = r * r * r;
         let shapes = (0..req.num)
             .map(|b| {
                 let occupied: Vec<bool> = x[b * r3..(b + 1) * r3].iter().map(|&v| v > 0.0).collect();
                 let cells = occupied.iter().filter(|&&o| o).count();
-                progress("mesh", b + 1, req.num);
-                Shape { mesh: crate::mesh::cubes::occupancy_cubes(&occupied, r), cells, leaves: 0 }
+                progress("mesh", b + 1, req.num)?;
+                Ok(Shape { mesh: crate::mesh::cubes::occupancy_cubes(&occupied, r), cells, leaves: 0 })
             })
-            .collect();
+            .collect::<Result<_>>()?;
         t.mesh_s = t0.elapsed().as_secs_f64();
         return Ok((shapes, t));
     }
 
     let t0 = Instant::now();
-    progress("handoff", 0, 1);
+    progress("handoff", 0, 1)?;
     let handoff = OccupiedCells::new(ctx, req.num, r)?;
     let x = occ.forward.x.rows(0, req.num)?;
     let mut rec = ctx.recorder("handoff");
@@ -174,10 +175,10 @@ pub fn generate(
     let s = SparseStructure::build(ctx, &cells, r, req.num, LEVELS)?;
     drop(occ);
     t.handoff_s = t0.elapsed().as_secs_f64();
-    progress("handoff", 1, 1);
+    progress("handoff", 1, 1)?;
 
     let t0 = Instant::now();
-    progress("sdf", 0, req.sdf_steps);
+    progress("sdf", 0, req.sdf_steps)?;
     let sdf_w = models.sdf.as_ref().ok_or_else(|| Error::Invalid("no SDF model loaded".into()))?;
     let sdf = SdfSampler::new(ctx, sdf_w, &s)?;
     // Another Philox key for the second stage, so its noise is independent of the first's.
@@ -188,7 +189,7 @@ pub fn generate(
     t.sdf_s = t0.elapsed().as_secs_f64();
 
     let t0 = Instant::now();
-    progress("mesh", 0, req.num);
+    progress("mesh", 0, req.num)?;
     let coords = ctx.read_u32(&s.levels[0].coords)?;
     let cell_counts = ctx.read_u32(&cells)?;
     let mut shapes = Vec::new();
@@ -206,7 +207,7 @@ pub fn generate(
         mesh.normalise();
         let ncells = cell_counts.chunks_exact(4).filter(|c| c[0] as usize == b).count();
         shapes.push(Shape { mesh, cells: ncells, leaves: s.levels[0].sample_rows[b] });
-        progress("mesh", b + 1, req.num);
+        progress("mesh", b + 1, req.num)?;
     }
     t.mesh_s = t0.elapsed().as_secs_f64();
     Ok((shapes, t))

@@ -112,7 +112,8 @@ impl OccupancySampler {
     }
 
     /// Runs the whole occupancy sampler. `cond` holds one 768-value text feature per shape
-    /// (text models), `uncond` the unconditioned feature; `progress(step)` after each step.
+    /// (text models), `uncond` the unconditioned feature; `progress(step)` after each step
+    /// (an error from it, such as `Error::Cancelled`, stops the run).
     /// The final sample stays on the GPU in `forward.x` (first `batch` rows).
     pub fn run(
         &self,
@@ -120,7 +121,7 @@ impl OccupancySampler {
         opts: &SampleOptions,
         cond: Option<&[f32]>,
         uncond: Option<&[f32]>,
-        progress: impl FnMut(usize),
+        progress: impl FnMut(usize) -> Result<()>,
     ) -> Result<()> {
         self.run_inner(ctx, opts, cond, uncond, None, progress)
     }
@@ -134,7 +135,7 @@ impl OccupancySampler {
         uncond: Option<&[f32]>,
         noise: InjectedNoise<'_>,
     ) -> Result<()> {
-        self.run_inner(ctx, opts, cond, uncond, Some(noise), |_| {})
+        self.run_inner(ctx, opts, cond, uncond, Some(noise), |_| Ok(()))
     }
 
     fn run_inner(
@@ -144,7 +145,7 @@ impl OccupancySampler {
         cond: Option<&[f32]>,
         uncond: Option<&[f32]>,
         noise: Option<InjectedNoise<'_>>,
-        mut progress: impl FnMut(usize),
+        mut progress: impl FnMut(usize) -> Result<()>,
     ) -> Result<()> {
         check_steps(opts.steps)?;
         check_noise(noise, self.injected.as_ref(), opts.steps)?;
@@ -181,7 +182,7 @@ impl OccupancySampler {
             ctx.upload_u32_into(&self.params, &step_params(s, i, opts.seed, self.guidance, s.t < 0.7).words())?;
             self.forward.graph.run()?;
             self.step.run()?;
-            progress(i + 1);
+            progress(i + 1)?;
         }
         Ok(())
     }
@@ -232,7 +233,13 @@ impl SdfSampler {
 
     /// Runs the SDF sampler (DDPM, or DDIM with `ddim`); the leaf values stay in
     /// `forward.input` (leaves, 1), in the structure's row order.
-    pub fn run(&self, ctx: &Context, opts: &SampleOptions, ddim: bool, progress: impl FnMut(usize)) -> Result<()> {
+    pub fn run(
+        &self,
+        ctx: &Context,
+        opts: &SampleOptions,
+        ddim: bool,
+        progress: impl FnMut(usize) -> Result<()>,
+    ) -> Result<()> {
         self.run_inner(ctx, opts, ddim, None, progress)
     }
 
@@ -245,7 +252,7 @@ impl SdfSampler {
         ddim: bool,
         noise: InjectedNoise<'_>,
     ) -> Result<()> {
-        self.run_inner(ctx, opts, ddim, Some(noise), |_| {})
+        self.run_inner(ctx, opts, ddim, Some(noise), |_| Ok(()))
     }
 
     fn run_inner(
@@ -254,7 +261,7 @@ impl SdfSampler {
         opts: &SampleOptions,
         ddim: bool,
         noise: Option<InjectedNoise<'_>>,
-        mut progress: impl FnMut(usize),
+        mut progress: impl FnMut(usize) -> Result<()>,
     ) -> Result<()> {
         check_steps(opts.steps)?;
         check_noise(noise, self.injected.as_ref(), opts.steps)?;
@@ -274,7 +281,7 @@ impl SdfSampler {
             ctx.upload_u32_into(&self.params, &step_params(&s, i, opts.seed, 1.0, false).words())?;
             self.forward.graph.run()?;
             self.step.run()?;
-            progress(i + 1);
+            progress(i + 1)?;
         }
         Ok(())
     }

@@ -72,8 +72,24 @@ fn occupancy_sampling_matches_pytorch() {
     let sampler = OccupancySampler::new(gpu.ctx(), &w, run.usize("batch"), guidance).unwrap();
     let seed: u64 = run.usize("seed") as u64;
     let opts = SampleOptions { steps: run.usize("steps"), schedule: Schedule::Linear, seed };
+    // A progress error cancels after that step.
     let mut seen = 0;
-    sampler.run(gpu.ctx(), &opts, Some(&run.tensor("cond").0), Some(&run.tensor("uncond").0), |s| seen = s).unwrap();
+    let cancel = |s| {
+        seen = s;
+        if s == 1 {
+            Err(lasvk_engine::Error::Cancelled)
+        } else {
+            Ok(())
+        }
+    };
+    let cancelled = sampler.run(gpu.ctx(), &opts, Some(&run.tensor("cond").0), Some(&run.tensor("uncond").0), cancel);
+    assert!(matches!(cancelled, Err(lasvk_engine::Error::Cancelled)) && seen == 1, "{cancelled:?} after {seen}");
+    let mut seen = 0;
+    let count = |s| {
+        seen = s;
+        Ok(())
+    };
+    sampler.run(gpu.ctx(), &opts, Some(&run.tensor("cond").0), Some(&run.tensor("uncond").0), count).unwrap();
     assert_eq!(seen, opts.steps);
     let got = sampler.final_x(gpu.ctx()).unwrap();
     let want = run.tensor("x").0;

@@ -78,7 +78,7 @@ fn sdf_sampling_matches_the_reference() {
     let s = SparseStructure::from_cells(gpu.ctx(), &cells, LEVELS).unwrap();
     let sampler = SdfSampler::new(gpu.ctx(), &w, &s).unwrap();
     let opts = SampleOptions { steps: run.usize("steps"), schedule: Schedule::Linear, seed: run.usize("seed") as u64 };
-    sampler.run(gpu.ctx(), &opts, false, |_| {}).unwrap();
+    sampler.run(gpu.ctx(), &opts, false, |_| Ok(())).unwrap();
     let leaves = coords(&gpu, &s.levels[0]);
     let got = permute_rows(&sampler.leaves(gpu.ctx()).unwrap(), 1, &leaves, &run.coords("x_coords"));
     lasvk_tests::assert_close_each("sdf sampling", &got, &run.tensor("x").0, 1e-3, 1e-3);

@@ -3,7 +3,6 @@
 //! The CLI is the only place that reads the environment: it turns flags and variables into an
 //! `EngineConfig` and passes it down.
 
-mod bundled;
 mod convert;
 mod dataset;
 mod devices;

@@ -106,7 +106,7 @@ pub fn run_with(config: &EngineConfig, a: &SampleArgs, hooks: &mut dyn Hooks) ->
     let _ = std::fs::remove_file(&probe);
     let files: Vec<ModelFile> = if a.models.is_empty() {
         println!("using the bundled model (trained on procedural shapes, not ShapeNet; see models/README.md)");
-        crate::bundled::models()?
+        lasvk_graph::bundled::models()?
     } else {
         a.models.iter().map(|p| ModelFile::open(p).map_err(|e| e.to_string())).collect::<Result<_, _>>()?
     };
@@ -141,6 +141,7 @@ pub fn run_with(config: &EngineConfig, a: &SampleArgs, hooks: &mut dyn Hooks) ->
         if let Some((_, b)) = &bar {
             b.set_position(step as u64);
         }
+        Ok(())
     };
     let (shapes, t) = generate(&ctx, &models, &req, &mut progress).map_err(|e| e.to_string())?;
     hooks.finished(&ctx, &t)?;

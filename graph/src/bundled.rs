@@ -1,9 +1,9 @@
 //! The default model in `models/` (trained on procedural shapes; see models/README.md),
-//! compiled into the binary so that `las-vk sample` needs no files and no downloads.
+//! compiled in so that `las-vk sample` and C ABI hosts need no files and no downloads.
 
 use std::path::Path;
 
-use lasvk_graph::model_file::ModelFile;
+use crate::model_file::ModelFile;
 
 const OCCUPANCY: &[u8] = include_bytes!("../../models/occupancy.safetensors");
 const SDF: &[u8] = include_bytes!("../../models/sdf.safetensors");
