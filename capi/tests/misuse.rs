@@ -1,0 +1,311 @@
+//! The C ABI under misuse: null, destroyed and wrong-kind handles, wrong struct sizes, bad
+//! options, cancellation mid-run, concurrent use, two contexts in one process. Every case
+//! must return its error code with a message, never crash. Contexts run with validation on.
+
+use std::ffi::{c_char, c_void, CStr};
+use std::ptr::{null, null_mut};
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::sync::mpsc;
+
+use las_vk::*;
+
+fn last_error() -> String {
+    // SAFETY: the library returns a valid NUL-terminated string.
+    unsafe { CStr::from_ptr(lasvk_last_error()) }.to_string_lossy().into_owned()
+}
+
+/// Asserts `status` and that the last error mentions `needle`.
+fn expect(status: LasvkStatus, want: LasvkStatus, needle: &str) {
+    let message = last_error();
+    assert_eq!(status, want, "message: {message}");
+    assert!(message.contains(needle), "`{message}` should mention `{needle}`");
+}
+
+fn context() -> LasvkContext {
+    let options = LasvkContextOptions {
+        struct_size: size_of::<LasvkContextOptions>() as u32,
+        validation: 1,
+        device: null(),
+        pipeline_cache_path: null(),
+    };
+    let mut ctx = null_mut();
+    // SAFETY: valid options and output.
+    let status = unsafe { lasvk_context_create(&options, &mut ctx) };
+    assert_eq!(status, LasvkStatus::LasvkOk, "{}", last_error());
+    ctx
+}
+
+fn bundled(ctx: LasvkContext) -> LasvkModels {
+    let mut models = null_mut();
+    // SAFETY: live context, bundled models.
+    let status = unsafe { lasvk_models_load(ctx, null(), 0, &mut models) };
+    assert_eq!(status, LasvkStatus::LasvkOk, "{}", last_error());
+    models
+}
+
+fn options(category: &'static CStr) -> LasvkGenerateOptions {
+    // SAFETY: zeroed is a valid bit pattern for this plain C struct (null pointers, no callback).
+    let mut o: LasvkGenerateOptions = unsafe { std::mem::zeroed() };
+    o.struct_size = size_of::<LasvkGenerateOptions>() as u32;
+    // SAFETY: valid struct.
+    assert_eq!(unsafe { lasvk_generate_options_init(&mut o) }, LasvkStatus::LasvkOk);
+    assert_eq!((o.steps, o.sdf_steps, o.count, o.guidance), (50, 20, 1, 1.0));
+    o.category = category.as_ptr();
+    o.steps = 2;
+    o.sdf_steps = 1;
+    o
+}
+
+fn destroy(ctx: LasvkContext, models: LasvkModels) {
+    // SAFETY: live handles.
+    unsafe {
+        assert_eq!(lasvk_models_destroy(models), LasvkStatus::LasvkOk, "{}", last_error());
+        assert_eq!(lasvk_context_destroy(ctx), LasvkStatus::LasvkOk, "{}", last_error());
+    }
+}
+
+#[test]
+fn null_destroyed_and_wrong_kind_handles_are_errors() {
+    use LasvkStatus::*;
+    // SAFETY: (whole test) every call gets valid or deliberately null/stale handles, which the
+    // library must reject.
+    unsafe {
+        let mut count = 0u32;
+        let mut models = null_mut();
+        let mut result = null_mut();
+        expect(lasvk_cancel(null_mut()), LasvkErrorInvalidHandle, "null");
+        expect(lasvk_context_destroy(null_mut()), LasvkErrorInvalidHandle, "null");
+        expect(lasvk_models_load(null_mut(), null(), 0, &mut models), LasvkErrorInvalidHandle, "context");
+        expect(lasvk_result_count(null_mut(), &mut count), LasvkErrorInvalidHandle, "result");
+        expect(lasvk_result_destroy(null_mut()), LasvkErrorInvalidHandle, "result");
+        expect(lasvk_models_destroy(null_mut()), LasvkErrorInvalidHandle, "models");
+        // A handle value that was never issued.
+        expect(lasvk_cancel(0xdead_beef as LasvkContext), LasvkErrorInvalidHandle, "not live");
+
+        let ctx = context();
+        let models = bundled(ctx);
+        // Wrong kind: a models handle where a context goes, and the reverse.
+        expect(lasvk_cancel(models as LasvkContext), LasvkErrorInvalidHandle, "is a models, not a context");
+        let o = options(c"chair");
+        expect(
+            lasvk_generate(ctx, ctx as LasvkModels, &o, &mut result),
+            LasvkErrorInvalidHandle,
+            "is a context, not a models",
+        );
+        // Null outputs and options.
+        expect(lasvk_generate(ctx, models, &o, null_mut()), LasvkErrorInvalidArgument, "output `result` is null");
+        expect(lasvk_generate(ctx, models, null(), &mut result), LasvkErrorInvalidArgument, "is null");
+        expect(lasvk_context_create(null(), null_mut()), LasvkErrorInvalidArgument, "null");
+        // The context refuses to go while models exist.
+        expect(lasvk_context_destroy(ctx), LasvkErrorInUse, "destroy them first");
+        destroy(ctx, models);
+        // Destroyed handles.
+        expect(lasvk_cancel(ctx), LasvkErrorInvalidHandle, "not live");
+        expect(lasvk_context_destroy(ctx), LasvkErrorInvalidHandle, "not live");
+        expect(lasvk_models_destroy(models), LasvkErrorInvalidHandle, "not live");
+        expect(lasvk_generate(ctx, models, &o, &mut result), LasvkErrorInvalidHandle, "not live");
+    }
+}
+
+#[test]
+fn wrong_struct_sizes_and_bad_options_are_errors() {
+    use LasvkStatus::*;
+    // SAFETY: (whole test) valid pointers to structs with deliberately wrong contents.
+    unsafe {
+        let mut ctx = null_mut();
+        let bad = LasvkContextOptions { struct_size: 8, validation: 1, device: null(), pipeline_cache_path: null() };
+        expect(lasvk_context_create(&bad, &mut ctx), LasvkErrorStructSize, "struct_size` is 8");
+        let nowhere = LasvkContextOptions {
+            struct_size: size_of::<LasvkContextOptions>() as u32,
+            validation: 1,
+            device: c"no such device".as_ptr(),
+            pipeline_cache_path: null(),
+        };
+        expect(lasvk_context_create(&nowhere, &mut ctx), LasvkErrorVulkan, "no such device");
+        let mut host: LasvkHostDevice = std::mem::zeroed();
+        host.struct_size = size_of::<LasvkHostDevice>() as u32;
+        expect(lasvk_context_attach(&host, &mut ctx), LasvkErrorInvalidArgument, "get_instance_proc_addr");
+
+        let ctx = context();
+        let models = bundled(ctx);
+        let mut result = null_mut();
+        let mut o = options(c"chair");
+        o.struct_size -= 4;
+        expect(lasvk_generate(ctx, models, &o, &mut result), LasvkErrorStructSize, "LasvkGenerateOptions");
+        let mut o = options(c"sofa");
+        expect(lasvk_generate(ctx, models, &o, &mut result), LasvkErrorInvalidArgument, "sofa");
+        o = options(c"chair");
+        o.count = 0;
+        expect(lasvk_generate(ctx, models, &o, &mut result), LasvkErrorInvalidArgument, "`count` is 0");
+        o = options(c"chair");
+        o.outputs = LASVK_OUTPUT_VULKAN_BUFFERS;
+        expect(lasvk_generate(ctx, models, &o, &mut result), LasvkErrorInvalidArgument, "lasvk_context_attach");
+        o = options(c"chair");
+        o.sketch_path = c"chair.png".as_ptr();
+        expect(lasvk_generate(ctx, models, &o, &mut result), LasvkErrorUnsupported, "sketch");
+        o = options(c"chair");
+        o.guidance = f32::NAN;
+        expect(lasvk_generate(ctx, models, &o, &mut result), LasvkErrorInvalidArgument, "guidance");
+
+        // Model sources: damaged memory, a missing file, a wrong struct size.
+        let junk = [7u8; 64];
+        let mut src = LasvkModelSource {
+            struct_size: size_of::<LasvkModelSource>() as u32,
+            reserved: 0,
+            path: null(),
+            data: junk.as_ptr(),
+            size: junk.len(),
+            name: c"junk.safetensors".as_ptr(),
+        };
+        let mut m = null_mut();
+        expect(lasvk_models_load(ctx, &src, 1, &mut m), LasvkErrorModel, "junk.safetensors");
+        src.path = c"/nonexistent/occupancy.safetensors".as_ptr();
+        expect(lasvk_models_load(ctx, &src, 1, &mut m), LasvkErrorModel, "/nonexistent/occupancy.safetensors");
+        src.struct_size = 4;
+        expect(lasvk_models_load(ctx, &src, 1, &mut m), LasvkErrorStructSize, "sources[0]");
+        expect(lasvk_models_load(ctx, null(), 2, &mut m), LasvkErrorInvalidArgument, "`count` is 2");
+
+        // Status names and the API version.
+        assert_eq!(CStr::from_ptr(lasvk_status_name(2)).to_str().unwrap(), "LASVK_ERROR_INVALID_HANDLE");
+        assert_eq!(CStr::from_ptr(lasvk_status_name(99)).to_str().unwrap(), "(unknown status)");
+        assert_eq!(lasvk_api_version(), LASVK_API_VERSION);
+        destroy(ctx, models);
+    }
+}
+
+unsafe extern "C" fn cancel_at_second_step(user: *mut c_void, _stage: *const c_char, step: u32, _total: u32) -> i32 {
+    // SAFETY: the test passes a live AtomicU32.
+    let calls = unsafe { &*(user as *const AtomicU32) };
+    calls.fetch_add(1, Ordering::SeqCst);
+    i32::from(step == 1)
+}
+
+/// Reports each step on a channel, then waits for a go-ahead on another.
+struct Gate {
+    steps: mpsc::Sender<u32>,
+    go: std::sync::Mutex<mpsc::Receiver<()>>,
+}
+
+unsafe extern "C" fn gated(user: *mut c_void, _stage: *const c_char, step: u32, _total: u32) -> i32 {
+    // SAFETY: the test passes a live Gate.
+    let gate = unsafe { &*(user as *const Gate) };
+    let _ = gate.steps.send(step);
+    let _ = gate.go.lock().unwrap().recv();
+    0
+}
+
+#[test]
+fn cancellation_mid_run_and_concurrent_use() {
+    use LasvkStatus::*;
+    let ctx = context();
+    let models = bundled(ctx);
+    let mut result = null_mut();
+    // SAFETY: (whole test) live handles; callbacks get the user data they expect, which
+    // outlives each generate call.
+    unsafe {
+        // A progress callback that returns nonzero cancels.
+        let calls = AtomicU32::new(0);
+        let mut o = options(c"chair");
+        o.progress = Some(cancel_at_second_step);
+        o.progress_user = std::ptr::from_ref(&calls).cast_mut().cast();
+        expect(lasvk_generate(ctx, models, &o, &mut result), LasvkErrorCancelled, "cancelled");
+        assert_eq!(calls.load(Ordering::SeqCst), 2, "stopped right after step 1");
+
+        // lasvk_cancel from another thread while the run waits in its callback; a second
+        // generate on the same context meanwhile is refused, and stats are refused too.
+        let (steps_tx, steps_rx) = mpsc::channel();
+        let (go_tx, go_rx) = mpsc::channel();
+        let gate = Gate { steps: steps_tx, go: std::sync::Mutex::new(go_rx) };
+        let mut o = options(c"chair");
+        o.progress = Some(gated);
+        o.progress_user = std::ptr::from_ref(&gate).cast_mut().cast();
+        let (ctx_id, models_id) = (ctx as usize, models as usize);
+        let opts_addr = std::ptr::from_ref(&o) as usize;
+        std::thread::scope(|s| {
+            let runner = s.spawn(move || {
+                let mut r = null_mut();
+                let status = lasvk_generate(
+                    ctx_id as LasvkContext,
+                    models_id as LasvkModels,
+                    opts_addr as *const LasvkGenerateOptions,
+                    &mut r,
+                );
+                (status, last_error())
+            });
+            assert_eq!(steps_rx.recv().unwrap(), 0, "the occupancy stage began");
+            let plain = options(c"chair");
+            expect(lasvk_generate(ctx, models, &plain, &mut result), LasvkErrorInUse, "already running");
+            let mut stats: LasvkStats = std::mem::zeroed();
+            stats.struct_size = size_of::<LasvkStats>() as u32;
+            expect(lasvk_context_stats(ctx, &mut stats), LasvkErrorInUse, "running");
+            expect(lasvk_context_destroy(ctx), LasvkErrorInUse, "destroy them first");
+            assert_eq!(lasvk_cancel(ctx), LasvkOk);
+            go_tx.send(()).unwrap();
+            let (status, message) = runner.join().unwrap();
+            assert_eq!(status, LasvkErrorCancelled, "{message}");
+            assert!(message.contains("cancelled"), "{message}");
+        });
+
+        // The context works normally afterwards.
+        let o = options(c"table");
+        assert_eq!(lasvk_generate(ctx, models, &o, &mut result), LasvkOk, "{}", last_error());
+        let mut count = 0;
+        assert_eq!(lasvk_result_count(result, &mut count), LasvkOk);
+        assert_eq!(count, 1);
+        let mut mesh: LasvkMesh = std::mem::zeroed();
+        mesh.struct_size = size_of::<LasvkMesh>() as u32;
+        expect(lasvk_result_mesh(result, 1, &mut mesh), LasvkErrorInvalidArgument, "mesh 1 of a result with 1");
+        assert_eq!(lasvk_result_mesh(result, 0, &mut mesh), LasvkOk);
+        assert!(mesh.vertex_count > 0 && mesh.index_count > 0);
+        let mut buffers: LasvkMeshBuffers = std::mem::zeroed();
+        buffers.struct_size = size_of::<LasvkMeshBuffers>() as u32;
+        expect(lasvk_result_buffers(result, 0, &mut buffers), LasvkErrorInvalidArgument, "LASVK_OUTPUT_VULKAN_BUFFERS");
+        let mut stats: LasvkStats = std::mem::zeroed();
+        stats.struct_size = size_of::<LasvkStats>() as u32;
+        assert_eq!(lasvk_context_stats(ctx, &mut stats), LasvkOk);
+        assert_eq!((stats.generations, stats.attached), (1, 0));
+        assert!(stats.occupancy_ms > 0.0 && stats.sdf_ms > 0.0 && stats.peak_gpu_bytes > 0 && stats.pipelines > 0);
+        expect(lasvk_context_destroy(ctx), LasvkErrorInUse, "destroy them first");
+        assert_eq!(lasvk_result_destroy(result), LasvkOk);
+        expect(lasvk_result_count(result, &mut count), LasvkErrorInvalidHandle, "not live");
+    }
+    destroy(ctx, models);
+}
+
+#[test]
+fn two_contexts_generate_at_once() {
+    let contexts: Vec<(usize, usize)> = (0..2)
+        .map(|_| {
+            let ctx = context();
+            (ctx as usize, bundled(ctx) as usize)
+        })
+        .collect();
+    let meshes: Vec<u32> = std::thread::scope(|s| {
+        let runs: Vec<_> = contexts
+            .iter()
+            .zip([c"car", c"airplane"])
+            .map(|(&(ctx, models), category)| {
+                s.spawn(move || {
+                    let o = options(category);
+                    let mut result = null_mut();
+                    // SAFETY: a plain C struct; all-zero (null pointers) is valid.
+                    let mut mesh: LasvkMesh = unsafe { std::mem::zeroed() };
+                    mesh.struct_size = size_of::<LasvkMesh>() as u32;
+                    // SAFETY: live handles owned by this thread's context.
+                    unsafe {
+                        let status = lasvk_generate(ctx as LasvkContext, models as LasvkModels, &o, &mut result);
+                        assert_eq!(status, LasvkStatus::LasvkOk, "{}", last_error());
+                        assert_eq!(lasvk_result_mesh(result, 0, &mut mesh), LasvkStatus::LasvkOk);
+                        assert_eq!(lasvk_result_destroy(result), LasvkStatus::LasvkOk);
+                    }
+                    mesh.vertex_count
+                })
+            })
+            .collect();
+        runs.into_iter().map(|r| r.join().unwrap()).collect()
+    });
+    assert!(meshes.iter().all(|&v| v > 0), "{meshes:?}");
+    for (ctx, models) in contexts {
+        destroy(ctx as LasvkContext, models as LasvkModels);
+    }
+}
