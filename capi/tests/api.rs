@@ -1,6 +1,7 @@
-//! The C ABI under misuse: null, destroyed and wrong-kind handles, wrong struct sizes, bad
-//! options, cancellation mid-run, concurrent use, two contexts in one process. Every case
-//! must return its error code with a message, never crash. Contexts run with validation on.
+//! The C ABI, called from Rust: model sources, and misuse (null, destroyed and wrong-kind
+//! handles, wrong struct sizes, bad options, cancellation mid-run, concurrent use), and two
+//! contexts in one process. Every misuse must return its error code with a message, never
+//! crash. Contexts run with validation on.
 
 use std::ffi::{c_char, c_void, CStr};
 use std::ptr::{null, null_mut};
@@ -308,4 +309,50 @@ fn two_contexts_generate_at_once() {
     for (ctx, models) in contexts {
         destroy(ctx as LasvkContext, models as LasvkModels);
     }
+}
+
+#[test]
+fn models_load_from_paths_and_from_memory() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../models");
+    let occupancy = std::ffi::CString::new(root.join("occupancy.safetensors").to_str().unwrap()).unwrap();
+    let sdf_bytes = std::fs::read(root.join("sdf.safetensors")).unwrap();
+    let size = size_of::<LasvkModelSource>() as u32;
+    // The SDF stage first: any order works.
+    let sources = [
+        LasvkModelSource {
+            struct_size: size,
+            reserved: 0,
+            path: null(),
+            data: sdf_bytes.as_ptr(),
+            size: sdf_bytes.len(),
+            name: c"sdf (memory)".as_ptr(),
+        },
+        LasvkModelSource {
+            struct_size: size,
+            reserved: 0,
+            path: occupancy.as_ptr(),
+            data: null(),
+            size: 0,
+            name: null(),
+        },
+    ];
+    let ctx = context();
+    let mut models = null_mut();
+    let mut result = null_mut();
+    // SAFETY: live context; sources and their data outlive the calls.
+    unsafe {
+        assert_eq!(lasvk_models_load(ctx, sources.as_ptr(), 2, &mut models), LasvkStatus::LasvkOk, "{}", last_error());
+        drop(sdf_bytes); // copied during the call
+        let o = options(c"rifle");
+        assert_eq!(lasvk_generate(ctx, models, &o, &mut result), LasvkStatus::LasvkOk, "{}", last_error());
+        let mut mesh: LasvkMesh = std::mem::zeroed();
+        mesh.struct_size = size_of::<LasvkMesh>() as u32;
+        assert_eq!(lasvk_result_mesh(result, 0, &mut mesh), LasvkStatus::LasvkOk);
+        assert!(mesh.vertex_count > 0);
+        assert_eq!(lasvk_result_destroy(result), LasvkStatus::LasvkOk);
+        // Only one stage given.
+        let mut only = null_mut();
+        expect(lasvk_models_load(ctx, sources.as_ptr().add(1), 1, &mut only), LasvkStatus::LasvkErrorModel, "one SDF");
+    }
+    destroy(ctx, models);
 }
