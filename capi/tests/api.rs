@@ -356,3 +356,115 @@ fn models_load_from_paths_and_from_memory() {
     }
     destroy(ctx, models);
 }
+
+/// A bare host: its own instance and device on the first physical device, no validation
+/// (las-vk's attach checks are what is under test).
+struct Host {
+    entry: ash::Entry,
+    instance: ash::Instance,
+    physical: ash::vk::PhysicalDevice,
+    device: ash::Device,
+    family: u32,
+}
+
+impl Host {
+    fn new() -> Host {
+        use ash::vk;
+        // SAFETY: plain object creation; `Host::drop` destroys in reverse order.
+        unsafe {
+            let entry = ash::Entry::load().unwrap();
+            let app = vk::ApplicationInfo::default().api_version(vk::API_VERSION_1_2);
+            let instance =
+                entry.create_instance(&vk::InstanceCreateInfo::default().application_info(&app), None).unwrap();
+            let physical = instance.enumerate_physical_devices().unwrap()[0];
+            let family = instance
+                .get_physical_device_queue_family_properties(physical)
+                .iter()
+                .position(|f| f.queue_flags.contains(vk::QueueFlags::COMPUTE))
+                .unwrap() as u32;
+            let priorities = [1.0];
+            let queues =
+                [vk::DeviceQueueCreateInfo::default().queue_family_index(family).queue_priorities(&priorities)];
+            let device = instance
+                .create_device(physical, &vk::DeviceCreateInfo::default().queue_create_infos(&queues), None)
+                .unwrap();
+            Host { entry, instance, physical, device, family }
+        }
+    }
+
+    fn description(&self) -> LasvkHostDevice {
+        LasvkHostDevice {
+            struct_size: size_of::<LasvkHostDevice>() as u32,
+            instance_api_version: ash::vk::API_VERSION_1_2,
+            get_instance_proc_addr: Some(self.entry.static_fn().get_instance_proc_addr),
+            instance: self.instance.handle(),
+            physical_device: self.physical,
+            device: self.device.handle(),
+            // SAFETY: the family and index were created with the device.
+            queue: unsafe { self.device.get_device_queue(self.family, 0) },
+            queue_family_index: self.family,
+            reserved: 0,
+            pipeline_cache_path: null(),
+        }
+    }
+}
+
+impl Drop for Host {
+    fn drop(&mut self) {
+        // SAFETY: las-vk's contexts on this device are destroyed before the host drops.
+        unsafe {
+            self.device.destroy_device(None);
+            self.instance.destroy_instance(None);
+        }
+    }
+}
+
+#[test]
+fn attach_checks_the_host_device_and_returns_vulkan_buffers() {
+    use LasvkStatus::*;
+    let host = Host::new();
+    let mut ctx = null_mut();
+    // SAFETY: (whole test) the host's handles are valid (or deliberately wrong where tested)
+    // and outlive the context, which is destroyed first.
+    unsafe {
+        let mut bad = host.description();
+        bad.queue_family_index = 99;
+        expect(lasvk_context_attach(&bad, &mut ctx), LasvkErrorUnsupported, "queue family 99");
+        bad = host.description();
+        bad.physical_device = ash::vk::PhysicalDevice::null();
+        expect(lasvk_context_attach(&bad, &mut ctx), LasvkErrorInvalidArgument, "VkPhysicalDevice is null");
+        bad = host.description();
+        bad.instance_api_version = ash::vk::API_VERSION_1_0;
+        expect(lasvk_context_attach(&bad, &mut ctx), LasvkErrorUnsupported, "needs 1.1");
+        bad = host.description();
+        bad.struct_size += 8;
+        expect(lasvk_context_attach(&bad, &mut ctx), LasvkErrorStructSize, "LasvkHostDevice");
+        assert!(ctx.is_null(), "no context on failure");
+
+        let good = host.description();
+        assert_eq!(lasvk_context_attach(&good, &mut ctx), LasvkOk, "{}", last_error());
+        let models = bundled(ctx);
+        let mut o = options(c"car");
+        o.outputs = LASVK_OUTPUT_VULKAN_BUFFERS;
+        o.count = 2;
+        let mut result = null_mut();
+        assert_eq!(lasvk_generate(ctx, models, &o, &mut result), LasvkOk, "{}", last_error());
+        let mut count = 0;
+        assert_eq!(lasvk_result_count(result, &mut count), LasvkOk);
+        assert_eq!(count, 2);
+        for i in 0..2 {
+            let mut b: LasvkMeshBuffers = std::mem::zeroed();
+            b.struct_size = size_of::<LasvkMeshBuffers>() as u32;
+            assert_eq!(lasvk_result_buffers(result, i, &mut b), LasvkOk, "{}", last_error());
+            assert!(b.vertex_count > 0 && b.index_count > 0);
+            assert!(b.positions != ash::vk::Buffer::null() && b.indices != ash::vk::Buffer::null());
+            assert_eq!(host.device.get_fence_status(b.ready), Ok(true), "the fence is signalled");
+        }
+        let mut stats: LasvkStats = std::mem::zeroed();
+        stats.struct_size = size_of::<LasvkStats>() as u32;
+        assert_eq!(lasvk_context_stats(ctx, &mut stats), LasvkOk);
+        assert_eq!(stats.attached, 1);
+        assert_eq!(lasvk_result_destroy(result), LasvkOk);
+        destroy(ctx, models);
+    }
+}

@@ -70,7 +70,9 @@ impl Models {
         let occ = files.iter().find(|m| m.stage == Stage::Occupancy);
         let sdf = files.iter().find(|m| m.stage == Stage::Sdf);
         let (Some(occ), Some(sdf)) = (occ, sdf) else {
-            return Err(Error::Invalid("one occupancy and one SDF model file are needed (las-vk sample: --model twice)".into()));
+            return Err(Error::Invalid(
+                "one occupancy and one SDF model file are needed (las-vk sample: --model twice)".into(),
+            ));
         };
         let image_size = occ.config_usize("image_size").map_err(|e| Error::Invalid(e.to_string()))?;
         let base_size = sdf.config_usize("base_size").map_err(|e| Error::Invalid(e.to_string()))?;
