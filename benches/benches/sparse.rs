@@ -3,7 +3,8 @@
 //! of valid taps): structure build time, one full U-Net forward (GPU time, valid-tap GFLOP/s,
 //! % of the measured FMA peak, a per-kernel-family table), and ocnn's forward of the same
 //! U-Net on the same input and CPU (`tools/bench/ocnn_sdf_unet.py`, torch threads = cores),
-//! with the ratio. `--sweep` also times each main conv shape under several tilings;
+//! with the ratio; then the same forward on a generated chair (the bundled model's, each 32^3
+//! cell split into 8 at 64^3) against ocnn on the same cells. `--sweep` also times each main conv shape under several tilings;
 //! `--no-reference` skips ocnn; `--layers` lists every dispatch; `--only-sweep [--filter S]` times only the sweep rows whose
 //! name contains S.
 
@@ -34,6 +35,72 @@ fn shell_cells() -> CoarseCells {
         cells.sort_by_key(|c| lasvk_engine::reference::sparse::morton([c[1], c[2], c[3]], 6));
     }
     CoarseCells::new(64, 1, cells).expect("valid cells")
+}
+
+/// A generated chair: the bundled occupancy model's chair (seed 0, 50 steps) at 32^3, each
+/// occupied cell split into its 8 children, so the official Rb = 64 U-Net sees a real shape.
+/// Also written to `target/perf/chair_cells_64.npy` for the ocnn reference.
+fn chair_cells(ctx: &Context) -> Result<(CoarseCells, std::path::PathBuf)> {
+    use lasvk_graph::pipeline::Models;
+    use lasvk_graph::sampler::{OccupancySampler, SampleOptions};
+    let files = lasvk_graph::bundled::models().map_err(lasvk_engine::Error::Invalid)?;
+    let models = Models::load_occupancy(ctx, &files)?;
+    let r = models.occupancy.config.image_size;
+    let sampler = OccupancySampler::new(ctx, &models.occupancy, 1, 1.0)?;
+    let chair = lasvk_graph::conditioning::text_feature("chair").map_err(lasvk_engine::Error::Invalid)?;
+    let opts = SampleOptions { steps: 50, schedule: models.occ_schedule, seed: 0 };
+    sampler.run(ctx, &opts, Some(&chair), None, |_| Ok(()))?;
+    let x = sampler.final_x(ctx)?;
+    let mut cells = Vec::new();
+    for (i, _) in x.iter().enumerate().filter(|(_, &v)| v > 0.0) {
+        let (cx, cy, cz) = ((i / (r * r)) as u32, ((i / r) % r) as u32, (i % r) as u32);
+        for child in 0..8u32 {
+            cells.push([0, 2 * cx + (child >> 2), 2 * cy + ((child >> 1) & 1), 2 * cz + (child & 1)]);
+        }
+    }
+    cells.sort_unstable();
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/perf");
+    let _ = std::fs::create_dir_all(&dir);
+    let path = dir.join("chair_cells_64.npy");
+    let flat: Vec<i32> = cells.iter().flatten().map(|&v| v as i32).collect();
+    lasvk_graph::npy::write_i32(&path, &[cells.len(), 4], &flat).map_err(lasvk_engine::Error::Invalid)?;
+    Ok((CoarseCells::new(2 * r, 1, cells)?, path))
+}
+
+/// One official-size SDF forward on `cells`: structure build (best of 3), forward GPU and
+/// wall time (best of `runs`), valid-tap FLOPs.
+struct ForwardRun {
+    build_ms: f64,
+    gpu_ms: f64,
+    wall_ms: f64,
+    flops: u64,
+    leaves: usize,
+}
+
+fn forward_on(ctx: &Context, cells: &CoarseCells, runs: usize) -> Result<ForwardRun> {
+    let mut build_ms = f64::INFINITY;
+    let mut structure = None;
+    for _ in 0..3 {
+        let t0 = Instant::now();
+        let s = SparseStructure::from_cells(ctx, cells, LEVELS)?;
+        build_ms = build_ms.min(t0.elapsed().as_secs_f64() * 1e3);
+        structure = Some(s);
+    }
+    let s = structure.expect("built");
+    let w = SdfUnetWeights::random(ctx, SdfUnetConfig::OFFICIAL, 1)?;
+    let f = SdfUnetForward::record(ctx, &w, &s)?;
+    let x: Vec<f32> = (0..s.levels[0].count).map(|i| ((i * 7919) % 1000) as f32 / 500.0 - 1.0).collect();
+    ctx.write(&f.input, &x)?;
+    ctx.write(&f.log_snr, &[-3.1])?;
+    let gpu_ms = lasvk_benches::best_gpu_ms(&f.graph, runs)?;
+    let mut wall_ms = f64::INFINITY;
+    for _ in 0..runs {
+        let t0 = Instant::now();
+        f.graph.run()?;
+        wall_ms = wall_ms.min(t0.elapsed().as_secs_f64() * 1e3);
+    }
+    let flops = f.graph.timings()?.iter().map(|t| t.flops).sum();
+    Ok(ForwardRun { build_ms, gpu_ms, wall_ms, flops, leaves: s.levels[0].count })
 }
 
 fn main() {
@@ -150,8 +217,43 @@ fn run() -> Result<()> {
     if sweep {
         sweep_tilings(&ctx, &s, peak.fma_gflops, runs, filter.as_deref())?;
     }
-    lasvk_benches::write_summary(&rows);
     drop((f, w, s));
+
+    // The same forward on a generated chair.
+    let (chair, chair_path) = chair_cells(&ctx)?;
+    let c = forward_on(&ctx, &chair, runs)?;
+    println!(
+        "
+generated chair ({} cells at 64^3, {} leaves): structure build {:.1} ms; forward {:.1} ms GPU (wall {:.1} ms), {:.2} GFLOP of valid taps, {:.1} GFLOP/s",
+        chair.cells.len(),
+        c.leaves,
+        c.build_ms,
+        c.gpu_ms,
+        c.wall_ms,
+        c.flops as f64 / 1e9,
+        c.flops as f64 / (c.gpu_ms * 1e6)
+    );
+    let chair_reference = if reference {
+        let path = chair_path.to_string_lossy().into_owned();
+        lasvk_benches::python_reference_ms(
+            "tools/bench/ocnn_sdf_unet.py",
+            &["--cells", &path],
+            "torch numpy ocnn==2.3.3",
+        )
+    } else {
+        None
+    };
+    if let Some(r) = chair_reference {
+        println!("ocnn on the chair: {r:.1} ms; las-vk: {:.1} ms; speed-up {:.2}x", c.wall_ms, r / c.wall_ms);
+    }
+    rows.push(lasvk_benches::SummaryRow {
+        name: "sdf forward generated chair (Rb=64, b=32)".into(),
+        las_vk_ms: c.wall_ms,
+        reference_ms: chair_reference,
+        device: info.name.clone(),
+        gflops: Some(c.flops as f64 / (c.wall_ms * 1e6)),
+    });
+    lasvk_benches::write_summary(&rows);
     drop(ctx);
     Ok(())
 }

@@ -2,7 +2,9 @@
 // GroupNorm over (B, C, S) tensors (S = D*H*W), groups G, eps 1e-5 by default, per-channel
 // affine, optionally followed by SiLU. One workgroup per (batch, group) segment. Statistics in
 // f32, two passes (mean, then the mean of squared deviations) so no E[x^2] - E[x]^2
-// cancellation.
+// cancellation. Inputs are read through uniform texel buffers (vector gathers on CPU drivers,
+// where storage-buffer loads of per-lane addresses become per-lane loops), four voxels per
+// fetch where S % 4 == 0 and the views are 16-byte aligned (VEC4).
 // Fused input stages, all fixed when a graph is built (spec constants):
 // - skip concat: channels [0, C1) come from x, [C1, C) from x2 (C2 = C - C1 > 0), no copy;
 // - ResnetBlock modulation before the statistics: MODULATE 1: h + shift[b, c];
@@ -10,6 +12,7 @@
 // @variant plain
 // @variant silu APPLY_SILU
 #extension GL_GOOGLE_include_directive : require
+#extension GL_EXT_control_flow_attributes : require
 #include "common.glsl"
 
 layout(constant_id = 0) const uint WG = 256;  // power of two
@@ -19,10 +22,14 @@ layout(constant_id = 3) const uint G = 1;
 layout(constant_id = 4) const float EPS = 1e-5;
 layout(constant_id = 5) const uint C1 = 1;    // channels of x; C - C1 come from x2
 layout(constant_id = 6) const uint MODULATE = 0;
+layout(constant_id = 7) const bool VEC4 = false;  // S % 4 == 0, x / x2 views 16-byte aligned
 layout(local_size_x_id = 0) in;
 
-layout(set = 0, binding = 0) readonly buffer X { float data[]; } x;
-layout(set = 0, binding = 1) readonly buffer X2 { float data[]; } x2;
+// `*4` view the same buffers as 4-channel texels.
+layout(set = 0, binding = 0) uniform samplerBuffer x1;
+layout(set = 0, binding = 1) uniform samplerBuffer skip1;
+layout(set = 0, binding = 7) uniform samplerBuffer x4;
+layout(set = 0, binding = 8) uniform samplerBuffer skip4;
 layout(set = 0, binding = 2) readonly buffer Gamma { float data[]; } gamma;
 layout(set = 0, binding = 3) readonly buffer Beta { float data[]; } beta;
 layout(set = 0, binding = 4) readonly buffer Scale { float data[]; } scale;
@@ -47,9 +54,8 @@ float workgroup_sum(float v) {
     return total;
 }
 
-// Input value of channel c (of C), voxel s, after concat and modulation.
-float load(uint b, uint c, uint s) {
-    float v = c < C1 ? x.data[(b * C1 + c) * S + s] : x2.data[(b * (C - C1) + c - C1) * S + s];
+// Modulation of channel c of sample b.
+vec4 modulate(uint b, uint c, vec4 v) {
     if (MODULATE == 2) {
         v = v * scale.data[b * C + c] + shift.data[b * C + c];
     } else if (MODULATE == 1) {
@@ -58,25 +64,53 @@ float load(uint b, uint c, uint s) {
     return v;
 }
 
+// Voxels 4k..4k+3 of channel c (of C) of sample b (VEC4), after concat and modulation.
+vec4 load4(uint b, uint c, uint k) {
+    const vec4 v = c < C1 ? texelFetch(x4, int((b * C1 + c) * (S / 4) + k))
+                          : texelFetch(skip4, int((b * (C - C1) + c - C1) * (S / 4) + k));
+    return modulate(b, c, v);
+}
+
+// Voxel s of channel c, after concat and modulation.
+float load(uint b, uint c, uint s) {
+    const float v = c < C1 ? texelFetch(x1, int((b * C1 + c) * S + s)).x
+                           : texelFetch(skip1, int((b * (C - C1) + c - C1) * S + s)).x;
+    return modulate(b, c, vec4(v)).x;
+}
+
 void main() {
     const uint b = gl_WorkGroupID.x / G;
     const uint cg = C / G;
     const uint c0 = (gl_WorkGroupID.x % G) * cg;
     const uint t = gl_LocalInvocationID.x;
     const float len = float(cg * S);
+    const uint S4 = S / 4;
 
     float s = 0.0;
     for (uint c = c0; c < c0 + cg; ++c) {
-        for (uint i = t; i < S; i += WG) {
-            s += load(b, c, i);
+        if (VEC4) {
+            vec4 acc = vec4(0.0);
+            for (uint k = t; k < S4; k += WG) acc += load4(b, c, k);
+            s += (acc.x + acc.y) + (acc.z + acc.w);
+        } else {
+            for (uint i = t; i < S; i += WG) s += load(b, c, i);
         }
     }
     const float mean = workgroup_sum(s) / len;
     float q = 0.0;
     for (uint c = c0; c < c0 + cg; ++c) {
-        for (uint i = t; i < S; i += WG) {
-            const float d = load(b, c, i) - mean;
-            q += d * d;
+        if (VEC4) {
+            vec4 acc = vec4(0.0);
+            for (uint k = t; k < S4; k += WG) {
+                const vec4 d = load4(b, c, k) - mean;
+                acc += d * d;
+            }
+            q += (acc.x + acc.y) + (acc.z + acc.w);
+        } else {
+            for (uint i = t; i < S; i += WG) {
+                const float d = load(b, c, i) - mean;
+                q += d * d;
+            }
         }
     }
     const float rstd = inversesqrt(workgroup_sum(q) / len + EPS);
@@ -84,12 +118,23 @@ void main() {
     for (uint c = c0; c < c0 + cg; ++c) {
         const float a = rstd * gamma.data[c];
         const float o = beta.data[c];
-        for (uint i = t; i < S; i += WG) {
-            float v = (load(b, c, i) - mean) * a + o;
+        const uint base = (b * C + c) * S;
+        if (VEC4) {
+            for (uint k = t; k < S4; k += WG) {
+                vec4 v = (load4(b, c, k) - mean) * a + o;
 #ifdef APPLY_SILU
-            v = silu(v);
+                v = v / (1.0 + exp(-v));
 #endif
-            dst.data[(b * C + c) * S + i] = v;
+                [[unroll]] for (uint e = 0; e < 4; ++e) dst.data[base + 4 * k + e] = v[e];
+            }
+        } else {
+            for (uint i = t; i < S; i += WG) {
+                float v = (load(b, c, i) - mean) * a + o;
+#ifdef APPLY_SILU
+                v = silu(v);
+#endif
+                dst.data[base + i] = v;
+            }
         }
     }
 }

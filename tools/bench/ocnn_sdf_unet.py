@@ -4,7 +4,7 @@
     pip install torch numpy ocnn==2.3.3
     python3 tools/bench/ocnn_sdf_unet.py [--threads 2] [--repeat 3] [--base 32] [--json]
 
-Input: the sphere shell of /work/shared/spec/ocnn-semantics.md section 8 (64^3 voxel centres in
+Input: --cells (an (N, 4) .npy of occupied 64^3 cells), or the sphere shell of /work/shared/spec/ocnn-semantics.md section 8 (64^3 voxel centres in
 [-1, 1], |r - 0.6| < 1.5/32: 13,816 cells, 110,528 leaves at depth 7). Weights are random (the
 timing does not depend on them), batch 1, eval mode under torch.no_grad(), float32. Prints a
 human-readable summary and, with --json, a final line of JSON.
@@ -39,17 +39,21 @@ def main():
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--base", type=int, default=32)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--cells", help="(N, 4) int .npy of occupied 64^3 cells (batch, x, y, z) instead of the shell")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
 
-    cells = shell_cells()
-    assert len(cells) == 13816, len(cells)
+    cells = np.load(args.cells).astype(np.int64) if args.cells else shell_cells()
+    if not args.cells:
+        assert len(cells) == 13816, len(cells)
     t0 = time.perf_counter()
     octree, depth = build_octree(cells, 64)
     build_ms = (time.perf_counter() - t0) * 1e3
     nodes = {d: int(octree.nnum_nempty[d]) for d in range(depth, depth - 5, -1)}
-    assert depth == 7 and nodes[7] == 110528 and nodes[6] == 13816, nodes
+    assert depth == 7, depth
+    if not args.cells:
+        assert nodes[7] == 110528 and nodes[6] == 13816, nodes
 
     net = SdfUNet(args.base, depth).randomize(args.seed).eval()
     nparam = sum(p.numel() for p in net.parameters())

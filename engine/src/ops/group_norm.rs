@@ -117,6 +117,8 @@ pub fn group_norm_fused(
     }
     let segments = b * p.groups;
     let wg = 256;
+    let x2 = input.x2.unwrap_or(x);
+    let vec4 = s.is_multiple_of(4) && x.view.offset.is_multiple_of(16) && x2.view.offset.is_multiple_of(16);
     let kernel = if p.silu { KernelId::GroupNormSilu } else { KernelId::GroupNormPlain };
     let n = (b * c * s) as u64;
     rec.dispatch(
@@ -128,8 +130,11 @@ pub fn group_norm_fused(
             .spec(slots::group_norm::EPS, p.eps.to_bits())
             .spec(slots::group_norm::C1, spec_u32(c1, "channels")?)
             .spec(slots::group_norm::MODULATE, mode)
-            .bind(slots::group_norm::X, &x.view)
-            .bind(slots::group_norm::X2, &input.x2.unwrap_or(x).view)
+            .spec(slots::group_norm::VEC4, u32::from(vec4))
+            .bind(slots::group_norm::X1, &x.view)
+            .bind(slots::group_norm::X4, &x.view)
+            .bind(slots::group_norm::SKIP1, &x2.view)
+            .bind(slots::group_norm::SKIP4, &x2.view)
             .bind(slots::group_norm::GAMMA, &gamma.view)
             .bind(slots::group_norm::BETA, &beta.view)
             .bind(slots::group_norm::SCALE, &scale.view)
