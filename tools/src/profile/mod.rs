@@ -78,7 +78,7 @@ impl Hooks for Profiler<'_> {
         println!("device: {}", ctx.info().name);
         print!("{}", report::tables(&runs, t, &self.pipelines, self.peak.as_ref(), self.args.top));
         if let Some(path) = &self.args.trace {
-            crate::output::write_atomic(path, trace::json(&runs, &ctx.info().name).as_bytes())?;
+            crate::output::write_atomic(path, trace::json(&runs, &ctx.info().name, self.peak.as_ref()).as_bytes())?;
             println!("{}: Chrome / Perfetto trace ({} graph runs)", path.display(), runs.len());
         }
         Ok(())

@@ -21,7 +21,9 @@ fn escape(s: &str) -> String {
     out
 }
 
-pub fn json(runs: &[Run], device: &str) -> String {
+/// `peak`: the device's measured FMA throughput and copy bandwidth, stored in `otherData`
+/// (tools/bench/roofline.py plots against them).
+pub fn json(runs: &[Run], device: &str, peak: Option<&lasvk_engine::ops::peak::Peak>) -> String {
     let stages: Vec<&str> = {
         let mut v: Vec<&str> = Vec::new();
         for r in runs {
@@ -59,5 +61,14 @@ pub fn json(runs: &[Run], device: &str) -> String {
             ));
         }
     }
-    format!("{{\"displayTimeUnit\":\"ms\",\"traceEvents\":[\n{}\n]}}\n", events.join(",\n"))
+    let other = match peak {
+        Some(p) => format!(
+            "{{\"device\":\"{}\",\"peak_fma_gflops\":{:.3},\"peak_copy_gbs\":{:.3}}}",
+            escape(device),
+            p.fma_gflops,
+            p.bandwidth_gbs
+        ),
+        None => format!("{{\"device\":\"{}\"}}", escape(device)),
+    };
+    format!("{{\"displayTimeUnit\":\"ms\",\"otherData\":{other},\"traceEvents\":[\n{}\n]}}\n", events.join(",\n"))
 }
