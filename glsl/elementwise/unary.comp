@@ -1,6 +1,7 @@
 #version 450
 // Elementwise unary op: out[i] = f(x[i]).
 // @variant silu OP_SILU
+// @variant gelu OP_GELU
 #extension GL_GOOGLE_include_directive : require
 #include "common.glsl"
 
@@ -15,6 +16,8 @@ void main() {
     GRID_STRIDE_LOOP(i, N, WG) {
 #if defined(OP_SILU)
         dst.data[i] = silu(x.data[i]);
+#elif defined(OP_GELU)
+        dst.data[i] = gelu_erf(x.data[i]);
 #else
 #error "unary.comp: no OP_ defined"
 #endif

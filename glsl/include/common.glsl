@@ -10,6 +10,21 @@ uint div_up(uint a, uint b) { return (a + b - 1u) / b; }
 // SiLU in f32: x * sigmoid(x). exp overflow for very negative x gives x / inf = -0, the limit.
 float silu(float x) { return x / (1.0 + exp(-x)); }
 
+// erfc(x) with a relative error below 1.2e-7 for all x (the Chebyshev fit of Numerical
+// Recipes, 6.2): GLSL has no erf.
+float erfc_approx(float x) {
+    const float z = abs(x);
+    const float t = 1.0 / (1.0 + 0.5 * z);
+    const float r = t * exp(-z * z - 1.26551223 + t * (1.00002368 + t * (0.37409196 + t * (0.09678418 +
+        t * (-0.18628806 + t * (0.27886807 + t * (-1.13520398 + t * (1.48851587 +
+        t * (-0.82215223 + t * 0.17087277)))))))));
+    return x >= 0.0 ? r : 2.0 - r;
+}
+
+// GELU with the exact erf (PyTorch's GELU(approximate='none')): x * Phi(x), written as
+// 0.5 x erfc(-x / sqrt 2) so the negative tail keeps its relative precision.
+float gelu_erf(float x) { return 0.5 * x * erfc_approx(-0.7071067811865476 * x); }
+
 // Linear index of this invocation across a 1D grid-stride loop, and its stride. Dispatches are
 // capped at 65535 groups per dimension, so large tensors loop.
 #define GRID_STRIDE_LOOP(i, n, wg) \

@@ -16,4 +16,5 @@ pub mod plan;
 pub mod sampler;
 pub mod schedule;
 pub mod sdf_unet;
+pub mod vit;
 pub mod weights;

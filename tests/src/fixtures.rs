@@ -37,6 +37,11 @@ impl Fixture {
         Self::load_from("sparse", "make_sparse_fixtures.py", op)
     }
 
+    /// Loads `tests/fixtures/vit/<op>.safetensors` (timm fixtures).
+    pub fn vit(op: &str) -> Fixture {
+        Self::load_from("vit", "make_vit_fixtures.py", op)
+    }
+
     /// Loads `tests/fixtures/<dir>/<op>.safetensors`; a missing file names the script that makes it.
     fn load_from(dir: &str, script: &str, op: &str) -> Fixture {
         let path =

@@ -153,3 +153,21 @@ pub fn assert_close_each(what: &str, got: &[f32], want: &[f32], atol: f64, rtol:
         );
     }
 }
+
+/// `n` values in [-1, 1) from a counter-based hash (splitmix64 of seed x golden ratio +
+/// index, top 24 bits): the weights of fixtures too large to store, mirrored exactly by
+/// `hash_uniform` in tools/fixtures/make_vit_fixtures.py.
+pub fn hash_uniform(seed: u64, n: usize) -> Vec<f32> {
+    let base = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    (0..n as u64)
+        .map(|i| {
+            let mut x = base.wrapping_add(i);
+            x ^= x >> 30;
+            x = x.wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            x ^= x >> 27;
+            x = x.wrapping_mul(0x94D0_49BB_1331_11EB);
+            x ^= x >> 31;
+            ((x >> 40) as f64 / f64::from(1u32 << 24) * 2.0 - 1.0) as f32
+        })
+        .collect()
+}

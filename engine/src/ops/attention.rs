@@ -129,6 +129,39 @@ pub fn qkv_attention(rec: &mut Recorder, heads: usize, qkv: &Tensor, out: &Tenso
     attention(rec, problem, format!("self_attention T={t} C={c} heads={heads} b={b}"))
 }
 
+/// The ViT's attention (timm `Attention`): qkv (B, N, 3C) packed [q | k | v], each split
+/// into heads of C / heads channels; out (B, N, C) = softmax(q k^T / sqrt(d)) v per head, no
+/// mask.
+pub fn packed_qkv_attention(rec: &mut Recorder, heads: usize, qkv: &Tensor, out: &Tensor) -> Result<()> {
+    let [b, n, c3] = qkv.shape[..] else {
+        return Err(invalid!("packed_qkv_attention: `{}` must be (B, N, 3C), found {:?}", qkv.label(), qkv.shape));
+    };
+    if heads == 0 || !c3.is_multiple_of(3 * heads) {
+        return Err(invalid!("packed_qkv_attention: 3C = {c3} is not divisible by 3 x {heads} heads"));
+    }
+    let c = c3 / 3;
+    out.expect_shape(&[b, n, c])?;
+    qkv.expect_f32_len(qkv.len())?;
+    out.expect_f32_len(out.len())?;
+    let d = c / heads;
+    let packed = |offset| Layout { tok: c3, ch: 1, head: d, batch: n * c3, offset };
+    let problem = Problem {
+        b,
+        heads,
+        d,
+        nq: n,
+        nk: n,
+        scale_q: (1.0 / (d as f64).sqrt()) as f32,
+        scale_k: 1.0,
+        q: (qkv, packed(0)),
+        k: (qkv, packed(c)),
+        v: (qkv, packed(2 * c)),
+        out: (out, Layout { tok: c, ch: 1, head: d, batch: n * c, offset: 0 }),
+        mask: None,
+    };
+    attention(rec, problem, format!("vit_attention N={n} C={c} heads={heads} b={b}"))
+}
+
 /// Weights of the official AttentionBlock (`norm`, `qkv` Conv1d, `proj_out` Conv1d).
 pub struct SelfAttentionWeights<'a> {
     pub norm_weight: &'a Tensor,

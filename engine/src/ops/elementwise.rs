@@ -1,4 +1,4 @@
-//! Elementwise add, mul (`glsl/elementwise/binary.comp`) and SiLU (`unary.comp`).
+//! Elementwise add, mul (`glsl/elementwise/binary.comp`), SiLU and GELU (`unary.comp`).
 
 use crate::error::{invalid, Result};
 use crate::kernels::{slots, KernelId};
@@ -19,6 +19,8 @@ pub enum BinaryOp {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum UnaryOp {
     Silu,
+    /// GELU with the exact erf (PyTorch's default `GELU()`).
+    Gelu,
 }
 
 /// out = x (op) y, all of the same shape.
@@ -64,6 +66,7 @@ pub fn unary(rec: &mut Recorder, op: UnaryOp, x: &Tensor, out: &Tensor) -> Resul
     out.expect_f32_len(n)?;
     let kernel = match op {
         UnaryOp::Silu => KernelId::UnarySilu,
+        UnaryOp::Gelu => KernelId::UnaryGelu,
     };
     rec.dispatch(
         Dispatch::new(kernel)

@@ -180,3 +180,40 @@ pub fn position_encoding(len: usize, c: usize) -> Vec<f32> {
     }
     out
 }
+
+/// LayerNorm over the last axis of (rows, c) in f64: biased variance, affine.
+pub fn layer_norm(x: &[f32], c: usize, eps: f32, gamma: &[f32], beta: &[f32]) -> Vec<f32> {
+    let mut out = vec![0f32; x.len()];
+    for (row, o) in x.chunks_exact(c).zip(out.chunks_exact_mut(c)) {
+        let mean = row.iter().map(|&v| f64::from(v)).sum::<f64>() / c as f64;
+        let var = row.iter().map(|&v| (f64::from(v) - mean).powi(2)).sum::<f64>() / c as f64;
+        let rstd = 1.0 / (var + f64::from(eps)).sqrt();
+        for i in 0..c {
+            o[i] = ((f64::from(row[i]) - mean) * rstd * f64::from(gamma[i]) + f64::from(beta[i])) as f32;
+        }
+    }
+    out
+}
+
+/// erf by its Maclaurin series in f64 (|z| <= 5: the terms' cancellation costs at most
+/// e^25 ulp of 1e-16, about 1e-5 absolute at the far end; used for |x| <= 6 GELU inputs).
+pub fn erf(z: f64) -> f64 {
+    if z.abs() > 5.0 {
+        return z.signum();
+    }
+    let (mut term, mut sum) = (z, z);
+    for n in 1..200 {
+        term *= -z * z / n as f64;
+        let add = term / (2 * n + 1) as f64;
+        sum += add;
+        if add.abs() < 1e-17 * sum.abs() {
+            break;
+        }
+    }
+    sum * 2.0 / std::f64::consts::PI.sqrt()
+}
+
+/// GELU with the exact erf: x * (1 + erf(x / sqrt 2)) / 2.
+pub fn gelu(x: &[f32]) -> Vec<f32> {
+    x.iter().map(|&v| (0.5 * f64::from(v) * (1.0 + erf(f64::from(v) / std::f64::consts::SQRT_2))) as f32).collect()
+}
