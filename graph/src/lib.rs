@@ -16,5 +16,6 @@ pub mod plan;
 pub mod sampler;
 pub mod schedule;
 pub mod sdf_unet;
+pub mod sketch;
 pub mod vit;
 pub mod weights;

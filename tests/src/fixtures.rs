@@ -37,6 +37,11 @@ impl Fixture {
         Self::load_from("sparse", "make_sparse_fixtures.py", op)
     }
 
+    /// Loads `tests/fixtures/sketch/<op>.safetensors` (Pillow / torchvision fixtures).
+    pub fn sketch(op: &str) -> Fixture {
+        Self::load_from("sketch", "make_sketch_fixtures.py", op)
+    }
+
     /// Loads `tests/fixtures/vit/<op>.safetensors` (timm fixtures).
     pub fn vit(op: &str) -> Fixture {
         Self::load_from("vit", "make_vit_fixtures.py", op)
@@ -150,6 +155,11 @@ impl Case<'_> {
     /// Real parameter `key`.
     pub fn f64(&self, key: &str) -> f64 {
         self.param(key).parse().unwrap_or_else(|_| panic!("{}/{}: `{key}` is not a number", self.fixture.op, self.name))
+    }
+
+    /// Parameter `key` as text.
+    pub fn param_str(&self, key: &str) -> &str {
+        self.param(key)
     }
 
     fn param(&self, key: &str) -> &str {

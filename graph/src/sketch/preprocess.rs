@@ -1,0 +1,116 @@
+//! Sketch preprocessing exactly as the official code (vit-and-sketch.md section 2):
+//! `png_fill_color` (only RGBA is composited onto white, with PIL's DIV255 rounding; gray+alpha
+//! and palette images lose their transparency, as PIL's convert("RGB") drops it), the short
+//! side to 224 with PIL's antialiased bicubic, a centre crop with Python's round-half-even
+//! offsets, then ToTensor + CLIP Normalize in f32.
+
+use std::path::Path;
+
+use super::resample::resize_bicubic;
+
+/// Side of the ViT input.
+pub const SIZE: usize = 224;
+/// CLIP normalisation (OPENAI_CLIP_MEAN / STD).
+pub const MEAN: [f32; 3] = [0.481_454_66, 0.457_827_5, 0.408_210_73];
+pub const STD: [f32; 3] = [0.268_629_54, 0.261_302_58, 0.275_777_11];
+
+/// A decoded sketch: RGB u8 channels-last, after the white composite.
+pub struct SketchImage {
+    pub width: usize,
+    pub height: usize,
+    pub rgb: Vec<u8>,
+    /// What was done to the image that a user may not expect (one line each).
+    pub warnings: Vec<String>,
+}
+
+/// PIL's paste-with-mask onto white: round((s a + 255 (255 - a)) / 255) via DIV255.
+fn over_white(s: u8, a: u8) -> u8 {
+    let x = u32::from(s) * u32::from(a) + 255 * (255 - u32::from(a)) + 128;
+    (((x >> 8) + x) >> 8) as u8
+}
+
+/// PNG colour type from the IHDR chunk (0 gray, 2 RGB, 3 palette, 4 gray+alpha, 6 RGBA).
+fn png_color_type(bytes: &[u8]) -> Option<u8> {
+    (bytes.len() > 25 && bytes.starts_with(b"\x89PNG\r\n\x1a\n") && &bytes[12..16] == b"IHDR").then(|| bytes[25])
+}
+
+/// Reads a PNG or JPEG sketch and applies `png_fill_color` + convert("RGB").
+pub fn load(path: &Path) -> Result<SketchImage, String> {
+    let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    decode(&bytes, &path.display().to_string())
+}
+
+/// `load` from bytes; `name` is used in messages.
+pub fn decode(bytes: &[u8], name: &str) -> Result<SketchImage, String> {
+    let img = image::load_from_memory(bytes).map_err(|e| format!("{name}: not a readable PNG or JPEG: {e}"))?;
+    let (width, height) = (img.width() as usize, img.height() as usize);
+    if width == 0 || height == 0 {
+        return Err(format!("{name}: the image is empty"));
+    }
+    let mut warnings = Vec::new();
+    let color = png_color_type(bytes);
+    let sixteen = matches!(
+        img.color(),
+        image::ColorType::L16 | image::ColorType::La16 | image::ColorType::Rgb16 | image::ColorType::Rgba16
+    );
+    if sixteen {
+        warnings.push(format!("{name}: 16 bits per channel, reduced to 8 (PIL may round differently)"));
+    }
+    let rgba = img.to_rgba8();
+    let rgb: Vec<u8> = match color {
+        Some(6) => rgba.pixels().flat_map(|p| [0, 1, 2].map(|c| over_white(p[c], p[3]))).collect(),
+        Some(4) | Some(3) => {
+            if rgba.pixels().any(|p| p[3] != 255) {
+                let kind = if color == Some(4) { "a gray+alpha" } else { "a palette" };
+                warnings.push(format!(
+                    "{name}: {kind} PNG: like the official code, its transparency is dropped, not composited \
+                     onto white (transparent pixels keep their colour, often black); save it as RGBA or RGB"
+                ));
+            }
+            rgba.pixels().flat_map(|p| [p[0], p[1], p[2]]).collect()
+        }
+        _ => rgba.pixels().flat_map(|p| [p[0], p[1], p[2]]).collect(),
+    };
+    Ok(SketchImage { width, height, rgb, warnings })
+}
+
+/// Round half to even, as Python's round().
+fn round_half_even(v: f64) -> i64 {
+    v.round_ties_even() as i64
+}
+
+/// torchvision Resize(224) (short side to 224, long side truncated; identity at that size)
+/// and CenterCrop(224): the 224 x 224 RGB u8 input of the ViT, channels-last.
+pub fn resize_and_crop(img: &SketchImage) -> Vec<u8> {
+    let (w, h) = (img.width, img.height);
+    let (nw, nh) = if w <= h {
+        (SIZE, (SIZE as f64 * h as f64 / w as f64) as usize)
+    } else {
+        ((SIZE as f64 * w as f64 / h as f64) as usize, SIZE)
+    };
+    let resized = if (nw, nh) == (w, h) { img.rgb.clone() } else { resize_bicubic(&img.rgb, w, h, 3, nw, nh) };
+    let top = round_half_even((nh as f64 - SIZE as f64) / 2.0) as usize;
+    let left = round_half_even((nw as f64 - SIZE as f64) / 2.0) as usize;
+    let mut out = Vec::with_capacity(SIZE * SIZE * 3);
+    for y in top..top + SIZE {
+        out.extend_from_slice(&resized[(y * nw + left) * 3..(y * nw + left + SIZE) * 3]);
+    }
+    out
+}
+
+/// ToTensor + Normalize in f32, as torch computes it: (u8 / 255 - mean) / std, CHW.
+pub fn normalize(rgb224: &[u8]) -> Vec<f32> {
+    let mut out = vec![0f32; 3 * SIZE * SIZE];
+    for (i, px) in rgb224.chunks_exact(3).enumerate() {
+        for c in 0..3 {
+            out[c * SIZE * SIZE + i] = (f32::from(px[c]) / 255.0 - MEAN[c]) / STD[c];
+        }
+    }
+    out
+}
+
+/// The whole preprocessing: the ViT input (3, 224, 224) and the warnings.
+pub fn preprocess(path: &Path) -> Result<(Vec<f32>, Vec<String>), String> {
+    let img = load(path)?;
+    Ok((normalize(&resize_and_crop(&img)), img.warnings))
+}

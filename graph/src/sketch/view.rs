@@ -1,0 +1,120 @@
+//! Sketch views and the official camera projection (vit-and-sketch.md section 3): a camera
+//! 2.5 units from the origin looking at it, +y up, 60 degree vertical field of view on 224 px;
+//! P = K [R | t] in the OpenGL convention (w = -depth, u mirrored), exactly as
+//! `get_P_from_transform_matrix` builds it, so the view mask undoes the mirror the same way.
+
+use std::fmt;
+use std::str::FromStr;
+
+/// The five predefined views: rotation 45 i degrees (the paper's names).
+pub const VIEW_NAMES: [&str; 5] = ["left", "side-left", "front", "side-right", "right"];
+/// Camera elevation of the predefined views (models trained with `elevation_zero` use 0).
+pub const DEFAULT_ELEVATION: f64 = 20.0;
+/// Camera distance from the origin.
+pub const DISTANCE: f64 = 2.5;
+/// Sketch side in pixels.
+pub const IMAGE_SIZE: f64 = 224.0;
+
+/// Which camera a sketch was drawn from.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum SketchView {
+    /// Predefined view 0-4 (rotation 45 i degrees) at the model's elevation.
+    Predefined(usize),
+    /// Any camera: azimuth (rotation about +y, 0 = camera on +z) and elevation in degrees.
+    Custom { azimuth: f64, elevation: f64 },
+    /// View-agnostic: no attention mask.
+    None,
+}
+
+impl SketchView {
+    /// The 3x4 projection, or None for `SketchView::None`; `elevation_zero` puts the
+    /// predefined views at elevation 0.
+    pub fn projection(&self, elevation_zero: bool) -> Option<[[f64; 4]; 3]> {
+        match *self {
+            SketchView::Predefined(i) => {
+                Some(projection(45.0 * i as f64, if elevation_zero { 0.0 } else { DEFAULT_ELEVATION }))
+            }
+            SketchView::Custom { azimuth, elevation } => Some(projection(azimuth, elevation)),
+            SketchView::None => None,
+        }
+    }
+}
+
+impl FromStr for SketchView {
+    type Err = String;
+    /// "left" ... "right", an index 0-4, "none", or "AZIMUTH,ELEVATION" in degrees.
+    fn from_str(s: &str) -> Result<Self, String> {
+        let s = s.trim();
+        if s.eq_ignore_ascii_case("none") {
+            return Ok(SketchView::None);
+        }
+        if let Some(i) = VIEW_NAMES.iter().position(|n| n.eq_ignore_ascii_case(s)) {
+            return Ok(SketchView::Predefined(i));
+        }
+        if let Ok(i) = s.parse::<usize>() {
+            return if i < 5 {
+                Ok(SketchView::Predefined(i))
+            } else {
+                Err(format!("sketch view index {i} is out of range (0-4)"))
+            };
+        }
+        if let Some((a, e)) = s.split_once(',') {
+            let parse = |v: &str, what: &str| {
+                v.trim()
+                    .parse::<f64>()
+                    .ok()
+                    .filter(|x| x.is_finite())
+                    .ok_or_else(|| format!("bad {what} `{v}` in view `{s}`"))
+            };
+            let (azimuth, elevation) = (parse(a, "azimuth")?, parse(e, "elevation")?);
+            if elevation.abs() >= 90.0 {
+                return Err(format!("elevation {elevation} must be strictly between -90 and 90 degrees"));
+            }
+            return Ok(SketchView::Custom { azimuth, elevation });
+        }
+        Err(format!("unknown sketch view `{s}`: use {}, 0-4, none, or AZIMUTH,ELEVATION", VIEW_NAMES.join(", ")))
+    }
+}
+
+impl fmt::Display for SketchView {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            SketchView::Predefined(i) => write!(f, "{}", VIEW_NAMES[*i]),
+            SketchView::Custom { azimuth, elevation } => write!(f, "{azimuth},{elevation}"),
+            SketchView::None => write!(f, "none"),
+        }
+    }
+}
+
+/// The official projection for a camera at `azimuth` / `elevation` degrees (section 3):
+/// eye = 2.5 (sin r cos e, sin e, cos r cos e), R = the rows (side, up, -forward) of the
+/// OpenGL look-at view matrix, t = -R eye, K = [[f, 0, 112], [0, f, 112], [0, 0, 1]] with
+/// f = 112 / tan(30 degrees).
+pub fn projection(azimuth: f64, elevation: f64) -> [[f64; 4]; 3] {
+    let (r, e) = (azimuth.to_radians(), elevation.to_radians());
+    let eye = [DISTANCE * r.sin() * e.cos(), DISTANCE * e.sin(), DISTANCE * r.cos() * e.cos()];
+    let norm = |v: [f64; 3]| {
+        let l = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+        [v[0] / l, v[1] / l, v[2] / l]
+    };
+    let cross =
+        |a: [f64; 3], b: [f64; 3]| [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]];
+    // pyrr's look_at: forward = normalise(target - eye), side = normalise(forward x up),
+    // up' = side x forward; the view matrix rows are side, up', -forward.
+    let forward = norm([-eye[0], -eye[1], -eye[2]]);
+    let side = norm(cross(forward, [0.0, 1.0, 0.0]));
+    let up = cross(side, forward);
+    let rot = [side, up, [-forward[0], -forward[1], -forward[2]]];
+    let dot = |a: [f64; 3], b: [f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+    let t = [-dot(rot[0], eye), -dot(rot[1], eye), -dot(rot[2], eye)];
+    let half = IMAGE_SIZE / 2.0;
+    let f = half / (std::f64::consts::PI / 6.0).tan();
+    let k = [[f, 0.0, half], [0.0, f, half], [0.0, 0.0, 1.0]];
+    let mut p = [[0.0; 4]; 3];
+    for (i, row) in p.iter_mut().enumerate() {
+        for (j, v) in row.iter_mut().enumerate() {
+            *v = (0..3).map(|m| k[i][m] * if j < 3 { rot[m][j] } else { t[m] }).sum();
+        }
+    }
+    p
+}
