@@ -10,8 +10,10 @@ use super::resample::resize_bicubic;
 
 /// Side of the ViT input.
 pub const SIZE: usize = 224;
-/// CLIP normalisation (OPENAI_CLIP_MEAN / STD).
+/// CLIP normalisation (OPENAI_CLIP_MEAN / STD), with the official digits (rounded to f32 as
+/// torch rounds them).
 pub const MEAN: [f32; 3] = [0.481_454_66, 0.457_827_5, 0.408_210_73];
+#[allow(clippy::excessive_precision)]
 pub const STD: [f32; 3] = [0.268_629_54, 0.261_302_58, 0.275_777_11];
 
 /// A decoded sketch: RGB u8 channels-last, after the white composite.
