@@ -12,7 +12,8 @@ use lasvk_tests::Fixture;
 
 const F: f64 = 193.98969044771428;
 
-/// The spec's Projection_List (elevation 20) and Projection_List_zero.
+/// The spec's Projection_List (elevation 20) and Projection_List_zero, digits as printed there.
+#[allow(clippy::approx_constant)]
 fn official(elevation_zero: bool, view: usize) -> [[f64; 4]; 3] {
     if !elevation_zero {
         return [
