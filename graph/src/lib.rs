@@ -18,4 +18,5 @@ pub mod schedule;
 pub mod sdf_unet;
 pub mod sketch;
 pub mod vit;
+pub mod vit_convert;
 pub mod weights;

@@ -272,3 +272,19 @@ impl VitForward {
         ctx.read(&self.out)
     }
 }
+
+impl VitWeights {
+    /// Loads a ViT file in timm, OpenCLIP or Hugging Face CLIP layout (safetensors or
+    /// torch.save); the configuration comes from the shapes, `heads` from the argument, the
+    /// file's metadata (las-vk ViT files) or the CLIP default (width / 80).
+    pub fn open(ctx: &Context, path: &std::path::Path, heads: Option<usize>) -> Result<Self> {
+        use crate::vit_convert::{infer_config, read, to_timm};
+        let invalid = |e: String| Error::Invalid(format!("{}: {e}", path.display()));
+        let (tensors, meta) = read(path).map_err(Error::Invalid)?;
+        let mut t = to_timm(tensors).map_err(invalid)?;
+        let heads = heads.or_else(|| meta.get("heads").and_then(|h| h.parse().ok()));
+        let eps = meta.get("eps").and_then(|e| e.parse().ok());
+        let cfg = infer_config(&t, heads, eps).map_err(invalid)?;
+        Self::load(ctx, cfg, |name| t.remove(name).map(|(s, v)| (v, s))).map_err(|e| invalid(e.to_string()))
+    }
+}

@@ -182,3 +182,121 @@ fn patch_embed_matches_reference() {
     }
     gpu.finish();
 }
+
+/// The spec's key table, written from the timm side: timm tensors renamed to OpenCLIP's
+/// (`visual.*`) or Hugging Face's (`vision_model.*`, qkv split into q/k/v) layout.
+fn relayout(
+    timm: &std::collections::HashMap<String, (Vec<f32>, Vec<usize>)>,
+    hf: bool,
+    depth: usize,
+) -> lasvk_graph::vit_convert::Tensors {
+    let mut out = lasvk_graph::vit_convert::Tensors::new();
+    let get = |n: &str| timm[n].clone();
+    let mut put = |n: String, (v, s): (Vec<f32>, Vec<usize>)| {
+        out.insert(n, (s, v));
+    };
+    let (cls, cs) = get("cls_token");
+    let (pos, ps) = get("pos_embed");
+    let (root, emb) = if hf { ("vision_model.", "vision_model.embeddings.") } else { ("visual.", "visual.") };
+    put(format!("{emb}class_embedding"), (cls, vec![cs[2]]));
+    put(
+        if hf { format!("{emb}position_embedding.weight") } else { format!("{emb}positional_embedding") },
+        (pos, ps[1..].to_vec()),
+    );
+    put(
+        if hf { format!("{emb}patch_embedding.weight") } else { format!("{emb}conv1.weight") },
+        get("patch_embed.proj.weight"),
+    );
+    for p in ["weight", "bias"] {
+        put(format!("{root}{}.{p}", if hf { "pre_layrnorm" } else { "ln_pre" }), get(&format!("norm_pre.{p}")));
+        put(format!("{root}{}.{p}", if hf { "post_layernorm" } else { "ln_post" }), get(&format!("norm.{p}")));
+    }
+    for i in 0..depth {
+        let t = |s: &str| get(&format!("blocks.{i}.{s}"));
+        let b =
+            if hf { format!("vision_model.encoder.layers.{i}.") } else { format!("visual.transformer.resblocks.{i}.") };
+        let pairs: &[(&str, &str, &str)] = &[
+            ("norm1.weight", "ln_1.weight", "layer_norm1.weight"),
+            ("norm1.bias", "ln_1.bias", "layer_norm1.bias"),
+            ("attn.proj.weight", "attn.out_proj.weight", "self_attn.out_proj.weight"),
+            ("attn.proj.bias", "attn.out_proj.bias", "self_attn.out_proj.bias"),
+            ("norm2.weight", "ln_2.weight", "layer_norm2.weight"),
+            ("norm2.bias", "ln_2.bias", "layer_norm2.bias"),
+            ("mlp.fc1.weight", "mlp.c_fc.weight", "mlp.fc1.weight"),
+            ("mlp.fc1.bias", "mlp.c_fc.bias", "mlp.fc1.bias"),
+            ("mlp.fc2.weight", "mlp.c_proj.weight", "mlp.fc2.weight"),
+            ("mlp.fc2.bias", "mlp.c_proj.bias", "mlp.fc2.bias"),
+        ];
+        for (timm_name, clip, hfn) in pairs {
+            put(format!("{b}{}", if hf { hfn } else { clip }), t(timm_name));
+        }
+        for p in ["weight", "bias"] {
+            let (v, s) = t(&format!("attn.qkv.{p}"));
+            if hf {
+                let c = s[0] / 3;
+                let per = v.len() / 3;
+                for (k, part) in ["q_proj", "k_proj", "v_proj"].iter().enumerate() {
+                    let mut shape = s.clone();
+                    shape[0] = c;
+                    put(format!("{b}self_attn.{part}.{p}"), (v[k * per..(k + 1) * per].to_vec(), shape));
+                }
+            } else {
+                put(format!("{b}attn.in_proj_{p}"), (v, s));
+            }
+        }
+    }
+    // Things the converter must drop: a projection head and a text tower.
+    put(format!("{root}{}", if hf { "visual_projection.weight" } else { "proj" }), (vec![0.0; 4], vec![2, 2]));
+    put("transformer.resblocks.0.ln_1.weight".into(), (vec![1.0; 2], vec![2]));
+    out
+}
+
+#[test]
+fn openclip_and_hugging_face_layouts_convert_to_timm_and_files_load() {
+    use lasvk_graph::vit_convert::{infer_config, to_timm, write, VitLayout};
+    let gpu = Gpu::new();
+    let fixture = Fixture::vit("vit");
+    let case = fixture.cases().into_iter().find(|c| c.id().ends_with("clip_small")).unwrap();
+    let cfg = VitConfig {
+        image_size: case.usize("image"),
+        patch: case.usize("patch"),
+        width: case.usize("width"),
+        depth: case.usize("depth"),
+        heads: case.usize("heads"),
+        mlp: case.usize("mlp"),
+        pre_norm: true,
+        eps: case.f64("eps") as f32,
+    };
+    let timm = hashed_weights(&cfg, case.usize("seed") as u64);
+    let want: lasvk_graph::vit_convert::Tensors =
+        timm.iter().map(|(k, (v, s))| (k.clone(), (s.clone(), v.clone()))).collect();
+    for hf in [false, true] {
+        let src = relayout(&timm, hf, cfg.depth);
+        let layout = VitLayout::detect(&src).unwrap();
+        assert_eq!(layout, if hf { VitLayout::HuggingFace } else { VitLayout::OpenClip });
+        let mut got = to_timm(src).unwrap();
+        got.retain(|k, _| !k.starts_with("transformer."));
+        assert_eq!(got.keys().collect::<Vec<_>>(), want.keys().collect::<Vec<_>>(), "{layout:?}: names");
+        assert!(got == want, "{layout:?}: values or shapes differ from timm's");
+    }
+    // heads = 3 is not the CLIP default (48 / 80 does not divide): the file records it.
+    assert_eq!(infer_config(&want, Some(3), None).unwrap(), cfg);
+    let dir = std::env::temp_dir().join(format!("lasvk_vit_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (image, _) = case.tensor("image");
+    let (expected, _) = case.tensor("out");
+    for (half, tol) in [(false, TOL_TIMM), (true, 1e-2)] {
+        let path = dir.join(format!("vit_half{half}.safetensors"));
+        write(&path, &want, &cfg, "test", half).unwrap();
+        let w = VitWeights::open(gpu.ctx(), &path, None).unwrap();
+        assert_eq!(w.config, cfg, "config from the shapes and the metadata");
+        let fwd = VitForward::record(gpu.ctx(), &w, 2).unwrap();
+        let got = fwd.run(gpu.ctx(), &image).unwrap();
+        assert_close_global(&format!("vit from a file, f16 weights {half}"), &got, &expected, tol);
+        drop((fwd, w));
+    }
+    let e = VitWeights::open(gpu.ctx(), &dir.join("missing.safetensors"), None).err().unwrap().to_string();
+    assert!(e.contains("missing.safetensors"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
+    gpu.finish();
+}

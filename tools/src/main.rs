@@ -13,6 +13,7 @@ mod preview;
 mod profile;
 mod render;
 mod sample;
+mod vit;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -60,6 +61,11 @@ enum Command {
     Eval(eval::EvalArgs),
     /// Render mesh files (.glb, .gltf, .obj, .ply) to a shaded PNG with the engine.
     Render(render::RenderArgs),
+    /// Convert a ViT checkpoint (timm, OpenCLIP or Hugging Face CLIP layout) into a las-vk ViT
+    /// file (timm names, safetensors, optionally f16).
+    ConvertVit(vit::ConvertVitArgs),
+    /// Encode a sketch (or the white image) with a ViT on the GPU: forward_features as .npy.
+    VitFeatures(vit::VitFeaturesArgs),
     /// Convert an official LAS-Diffusion checkpoint (PyTorch Lightning .ckpt) into a las-vk
     /// model file (safetensors with the model config). No Python needed.
     Convert {
@@ -138,6 +144,8 @@ fn run(cli: &Cli) -> Result<(), String> {
         Command::Render(ref args) => render::run(&config, args),
         Command::Eval(ref args) => eval::run(args),
         Command::Profile(ref args) => profile::run(&config, args),
+        Command::ConvertVit(ref args) => vit::convert(args),
+        Command::VitFeatures(ref args) => vit::features(&config, args),
         Command::Convert { ref checkpoint, ref output, no_ema, half } => {
             convert::run(checkpoint, output, !no_ema, half)
         }

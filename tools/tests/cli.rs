@@ -477,3 +477,84 @@ fn profile_prints_tables_and_writes_a_valid_trace() {
     assert!(e.contains("t.txt"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A tiny 224 px CLIP-style ViT (patch 56: 16 patches, width 16, 2 heads) in OpenCLIP's layout,
+/// as safetensors, with deterministic values.
+fn openclip_vit(path: &std::path::Path) {
+    use lasvk_graph::vit::VitConfig;
+    let cfg =
+        VitConfig { image_size: 224, patch: 56, width: 16, depth: 1, heads: 2, mlp: 32, pre_norm: true, eps: 1e-5 };
+    let mut t = lasvk_graph::vit_convert::Tensors::new();
+    for (i, (name, shape)) in cfg.parameters().into_iter().enumerate() {
+        let n: usize = shape.iter().product();
+        let v: Vec<f32> = (0..n)
+            .map(|j| {
+                (((i * 31 + j * 7) % 23) as f32 - 11.0) / 40.0 + if name.ends_with("norm1.weight") { 1.0 } else { 0.0 }
+            })
+            .collect();
+        let (name, shape) = match name.as_str() {
+            "cls_token" => ("visual.class_embedding".to_string(), vec![16]),
+            "pos_embed" => ("visual.positional_embedding".to_string(), vec![17, 16]),
+            "patch_embed.proj.weight" => ("visual.conv1.weight".to_string(), shape),
+            "norm_pre.weight" | "norm_pre.bias" => (name.replace("norm_pre", "visual.ln_pre"), shape),
+            "norm.weight" | "norm.bias" => (name.replace("norm", "visual.ln_post"), shape),
+            _ => {
+                let b = name.replace("blocks.0.", "visual.transformer.resblocks.0.");
+                let b = b
+                    .replace("norm1", "ln_1")
+                    .replace("norm2", "ln_2")
+                    .replace("attn.qkv.weight", "attn.in_proj_weight");
+                let b = b.replace("attn.qkv.bias", "attn.in_proj_bias").replace("attn.proj", "attn.out_proj");
+                (b.replace("mlp.fc1", "mlp.c_fc").replace("mlp.fc2", "mlp.c_proj"), shape)
+            }
+        };
+        t.insert(name, (shape, v));
+    }
+    // OpenCLIP names in a safetensors file (the converter reads any safetensors).
+    lasvk_graph::vit_convert::write(path, &t, &cfg, "test", false).unwrap();
+}
+
+#[test]
+fn convert_vit_then_features_of_the_white_image() {
+    let dir = std::env::temp_dir().join(format!("lasvk_cli_vit_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let src = dir.join("open_clip.safetensors");
+    openclip_vit(&src);
+    let vit = dir.join("vit.safetensors");
+    let out =
+        las_vk().arg("convert-vit").arg(&src).arg("-o").arg(&vit).args(["--half", "--heads", "2"]).output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(stdout.contains("OpenCLIP layout") && stdout.contains("2 heads") && stdout.contains("f16"), "{stdout}");
+    let feats = dir.join("white.npy");
+    let out = las_vk().args(["vit-features", "--white", "--vit"]).arg(&vit).arg("-o").arg(&feats).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let arr = lasvk_graph::npy::read(&feats).unwrap();
+    let (shape, v) = arr.into_floats("white.npy").unwrap();
+    assert_eq!(shape, [17, 16]);
+    assert!(v.iter().all(|x| x.is_finite()) && v.iter().any(|&x| x != 0.0));
+    // Errors: a non-ViT file, and neither a sketch nor --white.
+    let junk = dir.join("junk.safetensors");
+    std::fs::write(&junk, b"not a file").unwrap();
+    let e = stderr_is_one_error_line(
+        &las_vk().arg("convert-vit").arg(&junk).arg("-o").arg(dir.join("x.safetensors")).output().unwrap(),
+    );
+    assert!(e.contains("junk.safetensors"), "{e}");
+    assert!(!dir.join("x.safetensors").exists(), "no output on failure");
+    let e = stderr_is_one_error_line(
+        &las_vk().args(["vit-features", "--vit"]).arg(&vit).arg("-o").arg(&feats).output().unwrap(),
+    );
+    assert!(e.contains("--white"), "{e}");
+    let e = stderr_is_one_error_line(
+        &las_vk()
+            .args(["vit-features", "--vit"])
+            .arg(&vit)
+            .arg(dir.join("nope.png"))
+            .arg("-o")
+            .arg(&feats)
+            .output()
+            .unwrap(),
+    );
+    assert!(e.contains("nope.png"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -1,0 +1,123 @@
+//! `las-vk convert-vit` (OpenCLIP / Hugging Face CLIP / timm checkpoints -> a las-vk ViT
+//! file) and `las-vk vit-features` (a sketch, or the white image, through the ViT on the GPU).
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use clap::Args;
+use lasvk_engine::{Context, EngineConfig};
+use lasvk_graph::sketch::preprocess::{self, SIZE};
+use lasvk_graph::vit::{VitForward, VitWeights};
+use lasvk_graph::vit_convert::{self, VitLayout};
+
+#[derive(Args, Debug)]
+pub struct ConvertVitArgs {
+    /// The ViT checkpoint: safetensors or a torch.save file (.bin / .pt), in timm, OpenCLIP
+    /// (`open_clip_pytorch_model.bin`; the text tower is ignored) or Hugging Face CLIP layout.
+    pub input: PathBuf,
+    /// Output file (timm names, safetensors; written through a temporary file).
+    #[arg(short, long, value_name = "VIT.safetensors")]
+    pub output: PathBuf,
+    /// Store f16 weights (1.3 GB instead of 2.5 GB for ViT-H; computed in f32).
+    #[arg(long)]
+    pub half: bool,
+    /// Attention heads (not recorded in the checkpoints; default: width / 80, the CLIP towers').
+    #[arg(long)]
+    pub heads: Option<usize>,
+}
+
+#[derive(Args, Debug)]
+pub struct VitFeaturesArgs {
+    /// A ViT file (any layout `convert-vit` reads).
+    #[arg(long, value_name = "VIT")]
+    pub vit: PathBuf,
+    /// The sketch (PNG or JPEG), preprocessed as the official code does; omit with --white.
+    pub sketch: Option<PathBuf>,
+    /// Encode an all-white image instead (the guidance "none" feature).
+    #[arg(long, conflicts_with = "sketch")]
+    pub white: bool,
+    /// Output .npy: (tokens, width) float32 (row 0 the class token).
+    #[arg(short, long, value_name = "FEATURES.npy")]
+    pub output: PathBuf,
+    /// Attention heads, as for convert-vit.
+    #[arg(long)]
+    pub heads: Option<usize>,
+}
+
+pub fn convert(a: &ConvertVitArgs) -> Result<(), String> {
+    let t0 = Instant::now();
+    let (tensors, _) = vit_convert::read(&a.input)?;
+    let layout = VitLayout::detect(&tensors).map_or("unknown", VitLayout::name);
+    let timm = vit_convert::to_timm(tensors).map_err(|e| format!("{}: {e}", a.input.display()))?;
+    let cfg = vit_convert::infer_config(&timm, a.heads, None).map_err(|e| format!("{}: {e}", a.input.display()))?;
+    let expected: std::collections::BTreeSet<String> = cfg.parameters().into_iter().map(|(n, _)| n).collect();
+    if let Some(extra) = timm.keys().find(|k| !expected.contains(*k)) {
+        return Err(format!("{}: unexpected tensor `{extra}` for {cfg:?}", a.input.display()));
+    }
+    let source =
+        a.input.file_name().map_or_else(|| a.input.display().to_string(), |n| n.to_string_lossy().into_owned());
+    vit_convert::write(&a.output, &timm, &cfg, &source, a.half)?;
+    let params: usize = timm.values().map(|(s, _)| s.iter().product::<usize>()).sum();
+    println!(
+        "{}: ViT from the {layout} layout, {} tensors, {:.1} M parameters ({}); {}x{} px, patch {}, width {}, depth {}, {} heads, MLP {}, {}",
+        a.output.display(),
+        timm.len(),
+        params as f64 / 1e6,
+        if a.half { "f16" } else { "f32" },
+        cfg.image_size,
+        cfg.image_size,
+        cfg.patch,
+        cfg.width,
+        cfg.depth,
+        cfg.heads,
+        cfg.mlp,
+        if cfg.pre_norm { "norm_pre (CLIP)" } else { "patch bias" }
+    );
+    println!("converted in {:.1} s", t0.elapsed().as_secs_f64());
+    Ok(())
+}
+
+/// The ViT input of a sketch file, or of a white image.
+fn input(sketch: Option<&Path>) -> Result<Vec<f32>, String> {
+    match sketch {
+        Some(path) => {
+            let (x, warnings) = preprocess::preprocess(path)?;
+            for w in warnings {
+                eprintln!("warning: {w}");
+            }
+            Ok(x)
+        }
+        None => Ok(preprocess::normalize(&vec![255u8; SIZE * SIZE * 3])),
+    }
+}
+
+pub fn features(config: &EngineConfig, a: &VitFeaturesArgs) -> Result<(), String> {
+    if a.sketch.is_none() && !a.white {
+        return Err("give a sketch image or --white".into());
+    }
+    let x = input(a.sketch.as_deref())?;
+    let ctx = Context::new(config).map_err(|e| e.to_string())?;
+    let t0 = Instant::now();
+    let w = VitWeights::open(&ctx, &a.vit, a.heads).map_err(|e| e.to_string())?;
+    let cfg = w.config;
+    if cfg.image_size != SIZE {
+        return Err(format!(
+            "{}: the ViT takes {0}x{0} px images; sketches are preprocessed to {SIZE}",
+            cfg.image_size
+        ));
+    }
+    let fwd = VitForward::record(&ctx, &w, 1).map_err(|e| e.to_string())?;
+    let load_s = t0.elapsed().as_secs_f64();
+    let t0 = Instant::now();
+    let out = fwd.run(&ctx, &x).map_err(|e| e.to_string())?;
+    let run_s = t0.elapsed().as_secs_f64();
+    lasvk_graph::npy::write_f32(&a.output, &[cfg.tokens(), cfg.width], &out)?;
+    println!(
+        "{}: ({}, {}) features; weights loaded in {load_s:.1} s, forward {run_s:.2} s",
+        a.output.display(),
+        cfg.tokens(),
+        cfg.width
+    );
+    drop((fwd, w));
+    crate::finish(ctx)
+}
