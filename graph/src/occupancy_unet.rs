@@ -1,8 +1,8 @@
 //! The dense occupancy U-Net of LAS-Diffusion (`UNetModel`, las-diffusion.md section 3),
-//! text-conditioned or unconditional, with self-attention at the configured resolutions: one
-//! forward recorded once into a command graph; x_t, the self-conditioning input, the log-SNR
-//! and the text condition are written into device tensors between steps.
-//! (Sketch cross-attention is the sketch-conditioning work's.)
+//! text-conditioned, sketch-conditioned (view-aware cross-attention at 8^3 and 4^3, in
+//! `occupancy_cross_attention.rs`) or unconditional, with self-attention at the configured
+//! resolutions: one forward recorded once into a command graph; x_t, the self-conditioning
+//! input, the log-SNR and the condition are written into device tensors between steps.
 
 use std::collections::BTreeMap;
 
@@ -15,6 +15,10 @@ use lasvk_engine::{CommandGraph, Context, DType, Error, Result, Tensor};
 
 use crate::plan::{Planner, V};
 use crate::weights::load_parameters;
+
+#[path = "occupancy_cross_attention.rs"]
+mod cross_attention;
+pub use cross_attention::{SketchInputs, SketchSetup};
 
 /// Width of the text (CLIP) condition.
 pub const TEXT_DIM: usize = 768;
@@ -29,7 +33,16 @@ pub struct OccupancyConfig {
     pub attention_resolutions: Vec<usize>,
     pub num_heads: usize,
     pub text: bool,
+    /// Sketch-conditioned: cross-attention to ViT patch features at grids 8^3 and 4^3.
+    pub sketch: bool,
+    /// Width of the ViT features a sketch model reads (1280 for the official ViT-H).
+    pub sketch_dim: usize,
 }
+
+/// ViT patch tokens the sketch cross-attention attends to (16 x 16, CLS dropped).
+pub const SKETCH_TOKENS: usize = 256;
+/// Width of the official ViT's features.
+pub const OFFICIAL_SKETCH_DIM: usize = 1280;
 
 impl OccupancyConfig {
     /// The official category model: R = 64, b = 32, attention at 16^3 and 8^3, 4 heads, text.
@@ -40,7 +53,14 @@ impl OccupancyConfig {
             attention_resolutions: vec![16, 8],
             num_heads: 4,
             text: true,
+            sketch: false,
+            sketch_dim: OFFICIAL_SKETCH_DIM,
         }
+    }
+
+    /// Whether the grid r (= R / ds) has a sketch cross-attention.
+    pub(crate) fn cross_attention_at(&self, ds: usize) -> bool {
+        self.sketch && matches!(self.image_size / ds, 4 | 8)
     }
 
     fn multipliers(&self) -> Result<&'static [usize]> {
@@ -116,11 +136,29 @@ impl OccupancyConfig {
             p.push((format!("{name}.2.proj_out.weight"), vec![c, c, 1]));
             p.push((format!("{name}.2.proj_out.bias"), vec![c]));
         };
+        let cross = |p: &mut Vec<(String, Vec<usize>)>, name: &str, c: usize| {
+            vec1(p, format!("{name}.q.0"), c);
+            conv(p, format!("{name}.q.2"), c, c, 3);
+            for kv in ["k", "v"] {
+                p.push((format!("{name}.{kv}.weight"), vec![c, self.sketch_dim]));
+                p.push((format!("{name}.{kv}.bias"), vec![c]));
+            }
+            p.push((format!("{name}.attn.in_proj_weight"), vec![3 * c, c]));
+            p.push((format!("{name}.attn.in_proj_bias"), vec![3 * c]));
+            p.push((format!("{name}.attn.out_proj.weight"), vec![c, c]));
+            p.push((format!("{name}.attn.out_proj.bias"), vec![c]));
+        };
+        if self.text && self.sketch {
+            return Err(Error::Invalid("occupancy U-Net: a model is text- or sketch-conditioned, not both".into()));
+        }
         conv(&mut p, "input_emb".into(), 2, b, 3);
         let levels = self.levels()?;
         let mut ds = 1;
         for (i, &(cin, cout)) in levels.iter().enumerate() {
             block(&mut p, &format!("downs.{i}.0"), cin, cout);
+            if self.cross_attention_at(ds) {
+                cross(&mut p, &format!("downs.{i}.1"), cout);
+            }
             if self.attention_at(ds) {
                 attn(&mut p, &format!("downs.{i}.2"), cout);
             }
@@ -131,12 +169,18 @@ impl OccupancyConfig {
         }
         let mid = levels.last().unwrap().1;
         block(&mut p, "mid_block1", mid, mid);
+        if self.sketch {
+            cross(&mut p, "mid_cross_attn", mid);
+        }
         if self.attention_at(ds) {
             attn(&mut p, "mid_attn", mid);
         }
         block(&mut p, "mid_block2", mid, mid);
         for (j, &(cin, cout)) in levels[1..].iter().rev().enumerate() {
             block(&mut p, &format!("ups.{j}.0"), 2 * cout, cin);
+            if self.cross_attention_at(ds) {
+                cross(&mut p, &format!("ups.{j}.1"), cin);
+            }
             if self.attention_at(ds) {
                 attn(&mut p, &format!("ups.{j}.2"), cin);
             }
@@ -182,6 +226,8 @@ pub struct OccupancyForward {
     pub log_snr: Tensor,
     /// (B, 768) when text-conditioned.
     pub text: Option<Tensor>,
+    /// Patch features and cameras when sketch-conditioned.
+    pub sketch: Option<SketchInputs>,
     /// (B, 1, R, R, R): the predicted x0.
     pub output: Tensor,
     /// Bytes of the planned activation arena, and what one buffer per activation would take.
@@ -195,6 +241,7 @@ struct Builder<'a> {
     batch: usize,
     temb: V,
     text_e: Option<V>,
+    sketch: Option<cross_attention::SketchValues>,
 }
 
 impl Builder<'_> {
@@ -316,8 +363,21 @@ impl Builder<'_> {
 }
 
 impl OccupancyForward {
-    /// Records the forward for `batch` samples, activations planned into one arena.
+    /// Records the forward for `batch` samples, activations planned into one arena (sketch
+    /// models: masked attention with the official kernel size 4).
     pub fn record(ctx: &Context, w: &OccupancyWeights, batch: usize) -> Result<Self> {
+        Self::record_with(ctx, w, batch, SketchSetup::default())
+    }
+
+    /// `record` with the sketch attention's kernel size, or without the view mask.
+    pub fn record_with(ctx: &Context, w: &OccupancyWeights, batch: usize, setup: SketchSetup) -> Result<Self> {
+        if setup.masked && setup.kernel_size <= lasvk_engine::ops::attention::MIN_KERNEL_SIZE {
+            return Err(Error::Invalid(format!(
+                "kernel size {} is too small: at or below {} a voxel can see no patch",
+                setup.kernel_size,
+                lasvk_engine::ops::attention::MIN_KERNEL_SIZE
+            )));
+        }
         let cfg = w.config.clone();
         let r = cfg.image_size;
         let grid = [batch, 1, r, r, r];
@@ -350,7 +410,13 @@ impl OccupancyForward {
             Some(v) => Some(mlp2(&mut p, "text_emb", v)?),
             None => None,
         };
-        let mut b = Builder { p, w, batch, temb, text_e };
+        let (sketch, sketch_v) = if cfg.sketch {
+            let (inputs, values) = cross_attention::sketch_inputs(ctx, &mut p, batch, cfg.sketch_dim, setup)?;
+            (Some(inputs), Some(values))
+        } else {
+            (None, None)
+        };
+        let mut b = Builder { p, w, batch, temb, text_e, sketch: sketch_v };
 
         let mut h = b.conv("input_emb", Conv3d::K3, vx, Some(vsc), false, None)?;
         let levels = cfg.levels()?;
@@ -358,6 +424,9 @@ impl OccupancyForward {
         let mut ds = 1;
         for i in 0..levels.len() {
             h = b.block(&format!("downs.{i}.0"), h, None)?;
+            if cfg.cross_attention_at(ds) {
+                h = b.cross_attention(&format!("downs.{i}.1"), h)?;
+            }
             if cfg.attention_at(ds) {
                 h = b.attention(&format!("downs.{i}.2"), h)?;
             }
@@ -368,6 +437,9 @@ impl OccupancyForward {
             }
         }
         h = b.block("mid_block1", h, None)?;
+        if cfg.sketch {
+            h = b.cross_attention("mid_cross_attn", h)?;
+        }
         if cfg.attention_at(ds) {
             h = b.attention("mid_attn", h)?;
         }
@@ -375,6 +447,9 @@ impl OccupancyForward {
         for j in 0..levels.len() - 1 {
             let skip = skips.pop().expect("one skip per level");
             h = b.block(&format!("ups.{j}.0"), h, Some(skip))?;
+            if cfg.cross_attention_at(ds) {
+                h = b.cross_attention(&format!("ups.{j}.1"), h)?;
+            }
             if cfg.attention_at(ds) {
                 h = b.attention(&format!("ups.{j}.2"), h)?;
             }
@@ -390,6 +465,7 @@ impl OccupancyForward {
             self_cond,
             log_snr,
             text,
+            sketch,
             output,
             arena_bytes: planned.arena_bytes,
             unplanned_bytes: planned.unplanned_bytes,
@@ -428,9 +504,6 @@ impl OccupancyConfig {
     pub fn from_model(model: &crate::model_file::ModelFile) -> Result<Self> {
         let bad = |e: crate::model_file::ModelFileError| Error::Invalid(e.to_string());
         let flag = |k: &str| model.config.get(k).is_some_and(|v| v == "true" || v == "1" || v == "True");
-        if flag("use_sketch_condition") {
-            return Err(Error::Invalid("sketch-conditioned occupancy models are not supported yet".into()));
-        }
         let attention_resolutions = if model.config.contains_key("with_attention") && !flag("with_attention") {
             Vec::new()
         } else {
@@ -451,6 +524,9 @@ impl OccupancyConfig {
             attention_resolutions,
             num_heads: model.config_usize("num_heads").unwrap_or(4),
             text: flag("use_text_condition"),
+            sketch: flag("use_sketch_condition"),
+            // The ViT width is in the cross-attention's key projection.
+            sketch_dim: model.tensors.get("mid_cross_attn.k.weight").map_or(OFFICIAL_SKETCH_DIM, |(s, _)| s[1]),
         })
     }
 }

@@ -20,6 +20,8 @@ fn occupancy_unet_matches_pytorch() {
             attention_resolutions: attention,
             num_heads: case.usize("heads"),
             text: case.flag("text"),
+            sketch: false,
+            sketch_dim: 1280,
         };
         let w = OccupancyWeights::load(gpu.ctx(), cfg.clone(), |name| {
             let key = format!("param.{name}");
@@ -62,6 +64,8 @@ fn occupancy_sampling_matches_pytorch() {
         attention_resolutions: case_list(model, "attention"),
         num_heads: model.usize("heads"),
         text: true,
+        sketch: false,
+        sketch_dim: 1280,
     };
     let w = OccupancyWeights::load(gpu.ctx(), cfg, |name| {
         let key = format!("param.{name}");

@@ -14,6 +14,7 @@ pub mod sampler;
 pub mod scan;
 pub mod sparse_conv;
 pub mod sparse_norm;
+pub mod tokens;
 
 /// Ceiling division.
 pub(crate) fn div_up(a: usize, b: usize) -> usize {
