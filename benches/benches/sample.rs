@@ -37,6 +37,7 @@ fn run() -> Result<()> {
         ddim: false,
         keep_all: false,
         occupancy_only: false,
+        sketch: None,
     };
     let mut quiet = |_: &str, _: usize, _: usize| Ok(());
     let mut sample = || -> Result<(f64, Timings, usize, usize)> {

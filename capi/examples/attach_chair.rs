@@ -94,6 +94,7 @@ fn main() -> Result<(), String> {
                 ddim: false,
                 keep_all: false,
                 occupancy_only: false,
+                sketch: None,
             };
             let mut progress = |stage: &str, step: usize, total: usize| {
                 if step == 0 {

@@ -373,6 +373,7 @@ pub unsafe extern "C" fn lasvk_generate(
             ddim: false,
             keep_all: false,
             occupancy_only: false,
+            sketch: None,
         };
         let (callback, user) = (o.progress, o.progress_user);
         let cancel = &state.cancel;

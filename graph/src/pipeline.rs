@@ -12,7 +12,7 @@ use crate::mesh::grid::SdfGrid;
 use crate::mesh::marching_cubes::marching_cubes;
 use crate::mesh::Mesh;
 use crate::model_file::ModelFile;
-use crate::occupancy_unet::OccupancyWeights;
+use crate::occupancy_unet::{OccupancyWeights, SketchSetup};
 use crate::sampler::{OccupancySampler, SampleOptions, SdfSampler};
 use crate::schedule::Schedule;
 use crate::sdf_unet::{SdfUnetWeights, LEVELS};
@@ -31,6 +31,21 @@ pub struct Request {
     pub keep_all: bool,
     /// Stop after the occupancy stage and mesh the occupied voxels as cubes.
     pub occupancy_only: bool,
+    /// The sketch condition (sketch-conditioned models).
+    pub sketch: Option<SketchRequest>,
+}
+
+/// A sketch as the occupancy stage sees it.
+#[derive(Clone, Debug)]
+pub struct SketchRequest {
+    /// (256, ViT width) patch features of the sketch (forward_features without the class token).
+    pub features: Vec<f32>,
+    /// The same for a white image: the guidance's unconditioned input.
+    pub white: Vec<f32>,
+    /// The sketch's camera, or None for view-agnostic attention.
+    pub projection: Option<[[f64; 4]; 3]>,
+    /// The view mask's radius in patches (official default 4).
+    pub kernel_size: f32,
 }
 
 /// Both stages, loaded and checked against each other.
@@ -42,6 +57,8 @@ pub struct Models {
     pub sdf_schedule: Schedule,
     pub sdf_base_size: usize,
     pub clip: f32,
+    /// Sketch models trained with `elevation_zero`: the predefined views sit at elevation 0.
+    pub elevation_zero: bool,
 }
 
 impl Models {
@@ -60,6 +77,7 @@ impl Models {
             sdf_schedule: Schedule::Linear,
             sdf_base_size: 0,
             clip: 0.05,
+            elevation_zero: elevation_zero(occ),
         })
     }
 
@@ -92,8 +110,16 @@ impl Models {
             sdf_schedule: schedule(sdf)?,
             sdf_base_size: base_size,
             clip,
+            elevation_zero: elevation_zero(occ),
         })
     }
+}
+
+fn elevation_zero(occ: &ModelFile) -> bool {
+    occ.config
+        .get("elevation_zero")
+        .or_else(|| occ.info.get("elevation_zero"))
+        .is_some_and(|v| v == "true" || v == "True" || v == "1")
 }
 
 /// One generated shape and what it took.
@@ -128,21 +154,42 @@ pub fn generate(
         return Err(Error::Invalid("--num must be at least 1".into()));
     }
     let cfg = &models.occupancy.config;
-    let (cond, uncond) = match (&req.category, cfg.text) {
-        (Some(c), true) => {
+    let (cond, uncond) = match (&req.category, &req.sketch, cfg.text, cfg.sketch) {
+        (Some(c), None, true, _) => {
             let f = text_feature(c).map_err(Error::Invalid)?;
             (Some(f.repeat(req.num)), Some(text_feature(UNCONDITIONAL).map_err(Error::Invalid)?))
         }
-        (None, true) => return Err(Error::Invalid("this occupancy model is text-conditioned: give --category".into())),
-        (Some(c), false) => {
+        (None, Some(s), _, true) => (Some(s.features.clone()), Some(s.white.clone())),
+        (_, _, true, _) => {
+            return Err(Error::Invalid("this occupancy model is text-conditioned: give --category".into()))
+        }
+        (_, _, _, true) => {
+            return Err(Error::Invalid("this occupancy model is sketch-conditioned: give --sketch".into()))
+        }
+        (Some(c), _, false, false) => {
             return Err(Error::Invalid(format!("this occupancy model is unconditional: --category {c} cannot be used")))
         }
-        (None, false) => (None, None),
+        (None, Some(_), false, false) => {
+            return Err(Error::Invalid(
+                "this occupancy model is not sketch-conditioned: --sketch cannot be used".into(),
+            ))
+        }
+        (None, None, false, false) => (None, None),
     };
     let mut t = Timings::default();
     let t0 = Instant::now();
     progress("occupancy", 0, req.steps)?;
-    let occ = OccupancySampler::new(ctx, &models.occupancy, req.num, req.guidance)?;
+    let occ = match &req.sketch {
+        Some(s) => {
+            let setup = SketchSetup { kernel_size: s.kernel_size, masked: s.projection.is_some() };
+            let sampler = OccupancySampler::with_sketch(ctx, &models.occupancy, req.num, req.guidance, setup)?;
+            if let Some(p) = &s.projection {
+                sampler.set_projection(ctx, p)?;
+            }
+            sampler
+        }
+        None => OccupancySampler::new(ctx, &models.occupancy, req.num, req.guidance)?,
+    };
     let opts = SampleOptions { steps: req.steps, schedule: models.occ_schedule, seed: req.seed };
     occ.run(ctx, &opts, cond.as_deref(), uncond.as_deref(), |s| progress("occupancy", s, req.steps))?;
     t.occupancy_s = t0.elapsed().as_secs_f64();

@@ -11,7 +11,7 @@
 use lasvk_engine::ops::sampler::{diffusion_step, gaussian_noise, NoiseSource, StepKind, StepParams};
 use lasvk_engine::{CommandGraph, Context, DType, Error, Result, Tensor};
 
-use crate::occupancy_unet::{OccupancyForward, OccupancyWeights, TEXT_DIM};
+use crate::occupancy_unet::{OccupancyForward, OccupancyWeights, SketchSetup, TEXT_DIM};
 use crate::schedule::{Schedule, Step};
 use crate::sdf_unet::{SdfUnetForward, SdfUnetWeights};
 use lasvk_engine::sparse::SparseStructure;
@@ -79,22 +79,58 @@ pub type InjectedNoise<'a> = &'a [Vec<f32>];
 impl OccupancySampler {
     /// `guidance` w: the unconditioned branch is batched in only when w != 1.
     pub fn new(ctx: &Context, w: &OccupancyWeights, batch: usize, guidance: f32) -> Result<Self> {
-        Self::build(ctx, w, batch, guidance, false)
+        Self::build(ctx, w, batch, guidance, false, SketchSetup::default())
+    }
+
+    /// A sketch model's sampler: `setup` gives the view mask's kernel size, or no mask
+    /// (view-agnostic). The guidance branch uses the white-image feature.
+    pub fn with_sketch(
+        ctx: &Context,
+        w: &OccupancyWeights,
+        batch: usize,
+        guidance: f32,
+        setup: SketchSetup,
+    ) -> Result<Self> {
+        if !w.config.sketch {
+            return Err(Error::Invalid("this occupancy model is not sketch-conditioned".into()));
+        }
+        Self::build(ctx, w, batch, guidance, false, setup)
+    }
+
+    /// The camera of the sketch (sketch models with a view mask): one 3x4 projection for
+    /// every sample of the batch.
+    pub fn set_projection(&self, ctx: &Context, projection: &[[f64; 4]; 3]) -> Result<()> {
+        let Some(p) = self.forward.sketch.as_ref().and_then(|s| s.projection.as_ref()) else {
+            return Err(Error::Invalid(
+                "this sampler has no view mask (not a sketch model, or built without one)".into(),
+            ));
+        };
+        let one: Vec<f32> = projection.iter().flatten().map(|&v| v as f32).collect();
+        ctx.write(p, &one.repeat(p.shape[0]))
     }
 
     /// As `new`, but every noise value comes from the caller (`run_injected`), to replay a
     /// reference run's noise exactly.
     pub fn with_injected_noise(ctx: &Context, w: &OccupancyWeights, batch: usize, guidance: f32) -> Result<Self> {
-        Self::build(ctx, w, batch, guidance, true)
+        Self::build(ctx, w, batch, guidance, true, SketchSetup::default())
     }
 
-    fn build(ctx: &Context, w: &OccupancyWeights, batch: usize, guidance: f32, inject: bool) -> Result<Self> {
+    fn build(
+        ctx: &Context,
+        w: &OccupancyWeights,
+        batch: usize,
+        guidance: f32,
+        inject: bool,
+        setup: SketchSetup,
+    ) -> Result<Self> {
         if !(guidance.is_finite() && guidance >= 0.0) {
             return Err(Error::Invalid(format!("guidance {guidance} must be a finite number >= 0")));
         }
-        let guided = w.config.text && guidance != 1.0;
+        // At w = 1 the guided prediction is the conditional one: the other branch is skipped
+        // (the official sketch sampler computes it anyway; the result differs by rounding).
+        let guided = (w.config.text || w.config.sketch) && guidance != 1.0;
         let halves = if guided { 2 } else { 1 };
-        let forward = OccupancyForward::record(ctx, w, halves * batch)?;
+        let forward = OccupancyForward::record_with(ctx, w, halves * batch, setup)?;
         let params = ctx.tensor(&[8], DType::U32, "occupancy step params")?;
         let noise_params = ctx.tensor(&[3], DType::U32, "occupancy noise params")?;
         let mut rec = ctx.recorder("occupancy init");
@@ -166,6 +202,32 @@ impl OccupancySampler {
                 }
             }
             ctx.write(text, &all)?;
+        } else if let Some(sketch) = &self.forward.sketch {
+            // cond: the patch features of each sample (or one sketch for all); uncond: the
+            // white image's.
+            let per = sketch.features.len() / sketch.features.shape[0];
+            let cond = cond.ok_or_else(|| Error::Invalid("a sketch-conditioned model needs sketch features".into()))?;
+            let mut all = match cond.len() {
+                n if n == per => cond.repeat(self.batch),
+                n if n == per * self.batch => cond.to_vec(),
+                n => {
+                    return Err(Error::Invalid(format!(
+                        "sketch features have {n} values, expected {per} (one sketch) or {} (one per shape)",
+                        per * self.batch
+                    )))
+                }
+            };
+            if self.guided {
+                let u = uncond.ok_or_else(|| Error::Invalid("guidance needs the white-image feature".into()))?;
+                if u.len() != per {
+                    return Err(Error::Invalid(format!(
+                        "the white-image feature has {} values, expected {per}",
+                        u.len()
+                    )));
+                }
+                all.extend(u.repeat(self.batch));
+            }
+            ctx.write(&sketch.features, &all)?;
         }
         ctx.upload_u32_into(&self.noise_params, &[opts.seed as u32, (opts.seed >> 32) as u32, INITIAL_NOISE_TAG])?;
         self.init.run()?;

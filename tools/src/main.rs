@@ -13,6 +13,7 @@ mod preview;
 mod profile;
 mod render;
 mod sample;
+mod sketch_input;
 mod vit;
 
 use std::path::PathBuf;

@@ -9,13 +9,10 @@ use lasvk_graph::mesh::import::read_mesh;
 
 use crate::preview::{contact_sheet, render_mesh, sheet_columns, write_png};
 
-/// Image options shared by `render` and `sample --preview`.
+/// Image options shared by `render` and `sample --preview` (the camera is `--view` for
+/// `render`, `--preview-view` for `sample`, whose `--view` is the sketch's).
 #[derive(Args, Clone)]
 pub struct ImageArgs {
-    /// Camera: three-quarter, front, back, side, top, or AZIMUTH,ELEVATION in degrees (azimuth
-    /// from +x, the front, toward +z).
-    #[arg(long, default_value = "three-quarter")]
-    pub view: View,
     /// Image side in pixels (per shape).
     #[arg(long, default_value_t = 512)]
     pub size: u32,
@@ -25,8 +22,8 @@ pub struct ImageArgs {
 }
 
 impl ImageArgs {
-    pub fn options(&self) -> RenderOptions {
-        RenderOptions { width: self.size, height: self.size, supersample: self.supersample, view: self.view }
+    pub fn options(&self, view: View) -> RenderOptions {
+        RenderOptions { width: self.size, height: self.size, supersample: self.supersample, view }
     }
 }
 
@@ -41,6 +38,10 @@ pub struct RenderArgs {
     /// Contact-sheet columns (default: about the square root of the count).
     #[arg(long)]
     columns: Option<usize>,
+    /// Camera: three-quarter, front, back, side, top, or AZIMUTH,ELEVATION in degrees (azimuth
+    /// from +x, the front, toward +z).
+    #[arg(long, default_value = "three-quarter")]
+    view: View,
     #[command(flatten)]
     image: ImageArgs,
 }
@@ -54,7 +55,7 @@ pub fn run(config: &EngineConfig, a: &RenderArgs) -> Result<(), String> {
     }
     let meshes: Vec<_> = a.meshes.iter().map(|p| read_mesh(p)).collect::<Result<_, _>>()?;
     let ctx = Context::new(config).map_err(|e| e.to_string())?;
-    let opts = a.image.options();
+    let opts = a.image.options(a.view);
     let images: Vec<_> = meshes.iter().map(|m| render_mesh(&ctx, m, &opts)).collect::<Result<_, _>>()?;
     let image = if images.len() == 1 {
         images.into_iter().next().unwrap()

@@ -58,8 +58,14 @@ pub struct SampleArgs {
     /// Also write a contact sheet of all shapes (`<category>_<seed>_grid.png`).
     #[arg(long)]
     grid: bool,
+    /// Preview camera: three-quarter, front, back, side, top, or AZIMUTH,ELEVATION (as
+    /// `render --view`).
+    #[arg(long, default_value = "three-quarter")]
+    preview_view: lasvk_engine::render::View,
     #[command(flatten)]
     image: ImageArgs,
+    #[command(flatten)]
+    sketch: crate::sketch_input::SketchArgs,
 }
 
 /// What `las-vk profile` adds to a sampling run.
@@ -98,7 +104,7 @@ pub fn run_with(config: &EngineConfig, a: &SampleArgs, hooks: &mut dyn Hooks) ->
     if a.models.len() == 1 && a.stage == "full" {
         return Err("one --model given: pass both stages (--model OCCUPANCY.safetensors --model SDF.safetensors), or none for the bundled model".into());
     }
-    let opts = a.image.options();
+    let opts = a.image.options(a.preview_view);
     opts.check().map_err(|e| e.to_string())?;
     std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
     let probe = a.out.join(".las-vk-write-test");
@@ -115,7 +121,9 @@ pub fn run_with(config: &EngineConfig, a: &SampleArgs, hooks: &mut dyn Hooks) ->
     let occupancy_only = a.stage == "occupancy";
     let models = if occupancy_only { Models::load_occupancy(&ctx, &files) } else { Models::load(&ctx, &files) };
     let models = models.map_err(|e| e.to_string())?;
+    let sketch = crate::sketch_input::request(&ctx, &a.sketch, &models)?;
     let req = Request {
+        sketch,
         category: a.category.clone(),
         num: a.num,
         seed: a.seed,
@@ -149,7 +157,7 @@ pub fn run_with(config: &EngineConfig, a: &SampleArgs, hooks: &mut dyn Hooks) ->
         b.finish();
     }
     let peak = ctx.peak_memory();
-    let name = a.category.as_deref().unwrap_or("shape");
+    let name = a.category.clone().or_else(|| a.sketch.name()).unwrap_or_else(|| "shape".into());
     let mut images = Vec::new();
     for (i, s) in shapes.iter().enumerate() {
         let path: PathBuf = Path::new(&a.out).join(format!("{name}_{:04}_{i}.{}", a.seed, a.format));

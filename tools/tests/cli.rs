@@ -478,12 +478,12 @@ fn profile_prints_tables_and_writes_a_valid_trace() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// A tiny 224 px CLIP-style ViT (patch 56: 16 patches, width 16, 2 heads) in OpenCLIP's layout,
-/// as safetensors, with deterministic values.
-fn openclip_vit(path: &std::path::Path) {
+/// A tiny 224 px CLIP-style ViT (width 16, 2 heads; patch 56: 16 patches, or 14: the 256 of
+/// the sketch models) in OpenCLIP's layout, as safetensors, with deterministic values.
+fn openclip_vit(path: &std::path::Path, patch: usize) {
     use lasvk_graph::vit::VitConfig;
-    let cfg =
-        VitConfig { image_size: 224, patch: 56, width: 16, depth: 1, heads: 2, mlp: 32, pre_norm: true, eps: 1e-5 };
+    let cfg = VitConfig { image_size: 224, patch, width: 16, depth: 1, heads: 2, mlp: 32, pre_norm: true, eps: 1e-5 };
+    let tokens = cfg.tokens();
     let mut t = lasvk_graph::vit_convert::Tensors::new();
     for (i, (name, shape)) in cfg.parameters().into_iter().enumerate() {
         let n: usize = shape.iter().product();
@@ -494,7 +494,7 @@ fn openclip_vit(path: &std::path::Path) {
             .collect();
         let (name, shape) = match name.as_str() {
             "cls_token" => ("visual.class_embedding".to_string(), vec![16]),
-            "pos_embed" => ("visual.positional_embedding".to_string(), vec![17, 16]),
+            "pos_embed" => ("visual.positional_embedding".to_string(), vec![tokens, 16]),
             "patch_embed.proj.weight" => ("visual.conv1.weight".to_string(), shape),
             "norm_pre.weight" | "norm_pre.bias" => (name.replace("norm_pre", "visual.ln_pre"), shape),
             "norm.weight" | "norm.bias" => (name.replace("norm", "visual.ln_post"), shape),
@@ -519,7 +519,7 @@ fn convert_vit_then_features_of_the_white_image() {
     let dir = std::env::temp_dir().join(format!("lasvk_cli_vit_{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let src = dir.join("open_clip.safetensors");
-    openclip_vit(&src);
+    openclip_vit(&src, 56);
     let vit = dir.join("vit.safetensors");
     let out =
         las_vk().arg("convert-vit").arg(&src).arg("-o").arg(&vit).args(["--half", "--heads", "2"]).output().unwrap();
@@ -556,5 +556,127 @@ fn convert_vit_then_features_of_the_white_image() {
             .unwrap(),
     );
     assert!(e.contains("nope.png"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// A random sketch-conditioned occupancy model (R = 32, base 4, ViT width 16, 4 heads).
+fn sketch_model(path: &std::path::Path) {
+    use lasvk_graph::model_file::{ModelFile, Stage};
+    use lasvk_graph::occupancy_unet::OccupancyConfig;
+    let cfg = OccupancyConfig {
+        image_size: 32,
+        base_channels: 4,
+        attention_resolutions: vec![],
+        num_heads: 4,
+        text: false,
+        sketch: true,
+        sketch_dim: 16,
+    };
+    let tensors = cfg
+        .parameters()
+        .unwrap()
+        .into_iter()
+        .enumerate()
+        .map(|(i, (name, shape))| {
+            let n: usize = shape.iter().product();
+            let fan = (n / shape[0]).max(1) as f32;
+            let gamma = shape.len() == 1 && name.ends_with(".weight");
+            let v = (0..n)
+                .map(|j| {
+                    let u = (((i * 7919 + j * 104_729) % 1000) as f32 / 500.0) - 1.0;
+                    if gamma {
+                        1.0 + 0.1 * u
+                    } else if shape.len() == 1 {
+                        0.1 * u
+                    } else {
+                        u / fan.sqrt()
+                    }
+                })
+                .collect();
+            (name, (shape, v))
+        })
+        .collect();
+    let config = [
+        ("image_size", "32"),
+        ("base_channels", "4"),
+        ("with_attention", "false"),
+        ("num_heads", "4"),
+        ("use_text_condition", "false"),
+        ("use_sketch_condition", "true"),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v.to_string()))
+    .collect();
+    ModelFile { stage: Stage::Occupancy, config, info: Default::default(), tensors }.write(path, false).unwrap();
+}
+
+#[test]
+fn sample_with_a_sketch_a_view_and_a_mix() {
+    let dir = std::env::temp_dir().join(format!("lasvk_cli_sketch_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let vit_src = dir.join("open_clip.safetensors");
+    openclip_vit(&vit_src, 14);
+    let vit = dir.join("vit.safetensors");
+    assert!(las_vk()
+        .arg("convert-vit")
+        .arg(&vit_src)
+        .arg("-o")
+        .arg(&vit)
+        .args(["--heads", "2"])
+        .status()
+        .unwrap()
+        .success());
+    let occ = dir.join("sketch_occ.safetensors");
+    sketch_model(&occ);
+    let sketches = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/sketch");
+    let (a, b) = (sketches.join("rgba_224.png"), sketches.join("gray_150.png"));
+    let out = dir.join("out");
+    let sample = |extra: &[&str]| {
+        let mut c = las_vk();
+        c.args(["sample", "--stage", "occupancy", "--steps", "2", "--guidance", "2"]).arg("--model").arg(&occ);
+        c.arg("--vit").arg(&vit).arg("--out").arg(&out).args(extra);
+        c.output().unwrap()
+    };
+    for (extra, file) in [
+        (vec!["--sketch", a.to_str().unwrap(), "--view", "side-left"], "sketch_rgba_224_0000_0.glb"),
+        (vec!["--sketch", a.to_str().unwrap(), "--view", "none"], "sketch_rgba_224_0000_0.glb"),
+        (vec!["--sketch", a.to_str().unwrap(), "--view", "30,10", "--kernel-size", "2"], "sketch_rgba_224_0000_0.glb"),
+    ] {
+        let o = sample(&extra);
+        assert!(o.status.success(), "{extra:?}: {}", String::from_utf8_lossy(&o.stderr));
+        assert!(out.join(file).exists(), "{extra:?}: no {file}");
+    }
+    let mix = format!("top:{},bottom:{}", a.display(), b.display());
+    let o = sample(&["--mix", &mix, "--view", "front"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.join("mix_rgba_224_gray_150_0000_0.glb").exists());
+    // Errors name what is missing or wrong.
+    let e = stderr_is_one_error_line(&sample(&["--sketch", a.to_str().unwrap()]));
+    assert!(e.contains("--view"), "{e}");
+    let e = stderr_is_one_error_line(&sample(&["--sketch", a.to_str().unwrap(), "--view", "top"]));
+    assert!(e.contains("unknown sketch view `top`"), "{e}");
+    let e = stderr_is_one_error_line(&sample(&[
+        "--sketch",
+        a.to_str().unwrap(),
+        "--view",
+        "front",
+        "--kernel-size",
+        "0.5",
+    ]));
+    assert!(e.contains("kernel size 0.5 is too small"), "{e}");
+    let e = stderr_is_one_error_line(&sample(&["--mix", "top:a.png", "--view", "front"]));
+    assert!(e.contains("--mix"), "{e}");
+    let e = stderr_is_one_error_line(
+        &las_vk()
+            .args(["sample", "--stage", "occupancy", "--steps", "1", "--view", "front", "--sketch"])
+            .arg(&a)
+            .arg("--vit")
+            .arg(&vit)
+            .output()
+            .unwrap(),
+    );
+    assert!(e.contains("not sketch-conditioned"), "bundled text model with a sketch: {e}");
+    let e = stderr_is_one_error_line(&sample(&[]));
+    assert!(e.contains("--view and --vit need --sketch"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
 }

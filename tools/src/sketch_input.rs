@@ -1,0 +1,170 @@
+//! `sample --sketch` / `--mix`: a sketch (or two stitched halves) through the ViT into the
+//! sketch model's condition, with its camera (`--view`) and the white-image feature for
+//! guidance.
+
+use std::path::PathBuf;
+
+use clap::Args;
+use lasvk_engine::Context;
+use lasvk_graph::pipeline::{Models, SketchRequest};
+use lasvk_graph::sketch::preprocess::{self, SIZE};
+use lasvk_graph::sketch::view::SketchView;
+use lasvk_graph::vit::{VitForward, VitWeights};
+
+/// Patches per side of the ViT grid the sketch models attend to.
+const GRID: usize = 16;
+
+#[derive(Args, Default)]
+pub struct SketchArgs {
+    /// Sketch image (PNG or JPEG) for sketch-conditioned models.
+    #[arg(long, value_name = "PNG", conflicts_with = "category")]
+    sketch: Option<PathBuf>,
+    /// The sketch's view: left, side-left, front, side-right, right (or 0-4), none
+    /// (view-agnostic attention), or AZIMUTH,ELEVATION in degrees.
+    #[arg(long)]
+    view: Option<SketchView>,
+    /// Stitch two sketches' patch features: top:A.png,bottom:B.png or left:A.png,right:B.png
+    /// (instead of --sketch).
+    #[arg(long, value_name = "SPEC", conflicts_with_all = ["sketch", "category"])]
+    mix: Option<String>,
+    /// The ViT file the sketch model was trained with (`las-vk convert-vit` output).
+    #[arg(long, value_name = "VIT")]
+    vit: Option<PathBuf>,
+    /// ViT attention heads (default: the file's, else width / 80).
+    #[arg(long)]
+    vit_heads: Option<usize>,
+    /// The view mask's radius in ViT patches (the official default).
+    #[arg(long, default_value_t = 4.0)]
+    kernel_size: f32,
+}
+
+/// Which halves of the patch grid each sketch gives.
+#[derive(Debug, PartialEq)]
+enum Split {
+    TopBottom,
+    LeftRight,
+}
+
+fn parse_mix(spec: &str) -> Result<(Split, PathBuf, PathBuf), String> {
+    let parts: Vec<(&str, &str)> = spec.split(',').filter_map(|p| p.split_once(':')).collect();
+    let find = |k: &str| parts.iter().find(|(n, _)| n.trim() == k).map(|(_, p)| PathBuf::from(p.trim()));
+    match (find("top"), find("bottom"), find("left"), find("right")) {
+        (Some(a), Some(b), None, None) if parts.len() == 2 => Ok((Split::TopBottom, a, b)),
+        (None, None, Some(a), Some(b)) if parts.len() == 2 => Ok((Split::LeftRight, a, b)),
+        _ => Err(format!("--mix `{spec}`: give top:A.png,bottom:B.png or left:A.png,right:B.png")),
+    }
+}
+
+impl SketchArgs {
+    /// The output name stem: `sketch_<file stem>` (or `mix_...`).
+    pub fn name(&self) -> Option<String> {
+        let stem = |p: &PathBuf| p.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        if let Some(p) = &self.sketch {
+            return Some(format!("sketch_{}", stem(p)));
+        }
+        let (_, a, b) = parse_mix(self.mix.as_deref()?).ok()?;
+        Some(format!("mix_{}_{}", stem(&a), stem(&b)))
+    }
+}
+
+/// Patch features of one image: (256, width), the class token dropped.
+fn patch_features(ctx: &Context, fwd: &VitForward, image: Option<&PathBuf>) -> Result<Vec<f32>, String> {
+    let x = match image {
+        Some(path) => {
+            let (x, warnings) = preprocess::preprocess(path)?;
+            for w in warnings {
+                eprintln!("warning: {w}");
+            }
+            x
+        }
+        None => preprocess::normalize(&vec![255u8; SIZE * SIZE * 3]),
+    };
+    let out = fwd.run(ctx, &x).map_err(|e| e.to_string())?;
+    let width = fwd.out.shape[2];
+    Ok(out[width..].to_vec())
+}
+
+/// The sketch condition of `a`, or None when no sketch is given.
+pub fn request(ctx: &Context, a: &SketchArgs, models: &Models) -> Result<Option<SketchRequest>, String> {
+    let images: Vec<PathBuf> = match (&a.sketch, &a.mix) {
+        (None, None) => {
+            if a.view.is_some() || a.vit.is_some() {
+                return Err("--view and --vit need --sketch or --mix".into());
+            }
+            return Ok(None);
+        }
+        (Some(p), None) => vec![p.clone()],
+        (_, Some(spec)) => {
+            let (_, a, b) = parse_mix(spec)?;
+            vec![a, b]
+        }
+    };
+    let view = a
+        .view
+        .ok_or("give the sketch's --view (left, side-left, front, side-right, right, none or AZIMUTH,ELEVATION)")?;
+    let vit = a.vit.as_ref().ok_or(
+        "--vit is needed: the ViT the sketch model was trained with (`las-vk convert-vit`; no sketch model is bundled yet)",
+    )?;
+    if !models.occupancy.config.sketch {
+        return Err("this occupancy model is not sketch-conditioned: --sketch needs a sketch model (--model)".into());
+    }
+    let w = VitWeights::open(ctx, vit, a.vit_heads).map_err(|e| e.to_string())?;
+    let (cfg, want) = (w.config, models.occupancy.config.sketch_dim);
+    if cfg.tokens() != 1 + GRID * GRID || cfg.image_size != SIZE {
+        return Err(format!(
+            "{}: the ViT must see {SIZE} px as 16 x 16 patches; this one has {} tokens",
+            vit.display(),
+            cfg.tokens()
+        ));
+    }
+    if cfg.width != want {
+        return Err(format!(
+            "{}: the ViT is {} wide, the sketch model reads {want}-wide features",
+            vit.display(),
+            cfg.width
+        ));
+    }
+    let fwd = VitForward::record(ctx, &w, 1).map_err(|e| e.to_string())?;
+    let mut feats = Vec::new();
+    for p in &images {
+        feats.push(patch_features(ctx, &fwd, Some(p))?);
+    }
+    let white = patch_features(ctx, &fwd, None)?;
+    let features = if let Some(spec) = &a.mix {
+        let (split, ..) = parse_mix(spec)?;
+        let width = cfg.width;
+        let mut f = feats[0].clone();
+        for p in 0..GRID * GRID {
+            let (row, col) = (p / GRID, p % GRID);
+            let second = match split {
+                Split::TopBottom => row >= GRID / 2,
+                Split::LeftRight => col >= GRID / 2,
+            };
+            if second {
+                f[p * width..(p + 1) * width].copy_from_slice(&feats[1][p * width..(p + 1) * width]);
+            }
+        }
+        f
+    } else {
+        feats.remove(0)
+    };
+    Ok(Some(SketchRequest {
+        features,
+        white,
+        projection: view.projection(models.elevation_zero),
+        kernel_size: a.kernel_size,
+    }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mix_specs() {
+        assert_eq!(parse_mix("top:a.png,bottom:b.png").unwrap(), (Split::TopBottom, "a.png".into(), "b.png".into()));
+        assert_eq!(parse_mix("right: b.png, left: a.png").unwrap(), (Split::LeftRight, "a.png".into(), "b.png".into()));
+        assert!(parse_mix("top:a.png,left:b.png").unwrap_err().contains("top:A.png"));
+        assert!(parse_mix("top:a.png").is_err());
+    }
+}
