@@ -157,3 +157,33 @@ fn resize_is_identity_at_the_same_size_and_rejects_nothing_small() {
     let up = resize_bicubic(&one, 1, 1, 3, 4, 4);
     assert!(up.chunks_exact(3).all(|p| p == [77, 78, 79]), "{up:?}");
 }
+
+fn png_pixels(name: &str) -> (Vec<u8>, usize, usize, usize) {
+    let img = image::load_from_memory(&fixture_png(name)).unwrap();
+    let (w, h) = (img.width() as usize, img.height() as usize);
+    match img {
+        image::DynamicImage::ImageLuma8(g) => (g.into_raw(), w, h, 1),
+        other => (other.to_rgb8().into_raw(), w, h, 3),
+    }
+}
+
+#[test]
+fn canny_matches_opencv() {
+    for name in ["facets", "gradient", "stripes"] {
+        let (rgb, w, h, c) = png_pixels(&format!("canny_{name}"));
+        assert_eq!(c, 3);
+        let (want, ..) = png_pixels(&format!("canny_{name}_edges"));
+        let got = lasvk_graph::sketch::edges::canny(&rgb, w, h, 3, 20.0, 180.0);
+        let edges = want.iter().filter(|&&v| v == 255).count();
+        let wrong: Vec<(usize, usize)> =
+            (0..w * h).filter(|&i| got[i] != (want[i] == 255)).map(|i| (i % w, i / w)).collect();
+        assert!(edges > 100, "{name}: the fixture should have edges ({edges})");
+        assert!(
+            wrong.is_empty(),
+            "{name}: {} of {} pixels differ from OpenCV (of {edges} edges), first {:?}",
+            wrong.len(),
+            w * h,
+            &wrong[..wrong.len().min(5)]
+        );
+    }
+}

@@ -13,6 +13,7 @@ mod preview;
 mod profile;
 mod render;
 mod sample;
+mod sketch_cmd;
 mod sketch_input;
 mod vit;
 
@@ -62,6 +63,9 @@ enum Command {
     Eval(eval::EvalArgs),
     /// Render mesh files (.glb, .gltf, .obj, .ply) to a shaded PNG with the engine.
     Render(render::RenderArgs),
+    /// Draw a mesh as the official training sketches (224 px, Canny edges, black on white),
+    /// from one view, or the 50-sketch training set of a shape (--dataset).
+    Sketch(sketch_cmd::SketchArgs),
     /// Convert a ViT checkpoint (timm, OpenCLIP or Hugging Face CLIP layout) into a las-vk ViT
     /// file (timm names, safetensors, optionally f16).
     ConvertVit(vit::ConvertVitArgs),
@@ -145,6 +149,7 @@ fn run(cli: &Cli) -> Result<(), String> {
         Command::Render(ref args) => render::run(&config, args),
         Command::Eval(ref args) => eval::run(args),
         Command::Profile(ref args) => profile::run(&config, args),
+        Command::Sketch(ref args) => sketch_cmd::run(&config, args),
         Command::ConvertVit(ref args) => vit::convert(args),
         Command::VitFeatures(ref args) => vit::features(&config, args),
         Command::Convert { ref checkpoint, ref output, no_ema, half } => {

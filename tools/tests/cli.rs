@@ -680,3 +680,52 @@ fn sample_with_a_sketch_a_view_and_a_mix() {
     assert!(e.contains("--view and --vit need --sketch"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn sketch_draws_a_mesh_and_a_dataset() {
+    let dir = std::env::temp_dir().join(format!("lasvk_cli_sketchcmd_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    // A box 1.0 x 0.6 x 0.8 as OBJ.
+    let (x, y, z) = (0.5f32, 0.3f32, 0.4f32);
+    let mut obj = String::new();
+    for i in 0..8 {
+        let p = [if i & 4 != 0 { x } else { -x }, if i & 2 != 0 { y } else { -y }, if i & 1 != 0 { z } else { -z }];
+        obj.push_str(&format!("v {} {} {}\n", p[0], p[1], p[2]));
+    }
+    for f in [[1, 3, 7, 5], [2, 6, 8, 4], [1, 5, 6, 2], [3, 4, 8, 7], [1, 2, 4, 3], [5, 7, 8, 6]] {
+        obj.push_str(&format!("f {} {} {}\nf {} {} {}\n", f[0], f[1], f[2], f[0], f[2], f[3]));
+    }
+    let mesh = dir.join("box.obj");
+    std::fs::write(&mesh, obj).unwrap();
+    let png = dir.join("box.png");
+    let out = las_vk().arg("sketch").arg(&mesh).args(["--view", "side-right", "-o"]).arg(&png).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let img = image::open(&png).unwrap();
+    assert_eq!((img.width(), img.height(), img.color()), (224, 224, image::ColorType::L8));
+    let px = img.to_luma8().into_raw();
+    let black = px.iter().filter(|&&v| v == 0).count();
+    assert!(px.iter().all(|&v| v == 0 || v == 255), "binary lines");
+    assert!((300..20_000).contains(&black), "{black} black pixels: the box's outline and creases");
+    assert_eq!(px[0], 255, "white background");
+    // The training set of one shape.
+    let ds = dir.join("ds");
+    let out = las_vk().arg("sketch").arg(&mesh).arg("--dataset").arg("-o").arg(&ds).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let tsv = std::fs::read_to_string(ds.join("cameras.tsv")).unwrap();
+    assert_eq!(tsv.lines().count(), 51);
+    for line in tsv.lines().skip(1) {
+        let f: Vec<&str> = line.split('\t').collect();
+        let (view, az, el): (f64, f64, f64) = (f[1].parse().unwrap(), f[2].parse().unwrap(), f[3].parse().unwrap());
+        assert!((az - 45.0 * view).abs() <= 22.5 && (el - 20.0).abs() <= 5.0, "{line}");
+        assert!(ds.join(f[0]).exists());
+    }
+    let e = stderr_is_one_error_line(
+        &las_vk().arg("sketch").arg(&mesh).args(["--view", "none", "-o"]).arg(&png).output().unwrap(),
+    );
+    assert!(e.contains("--view none"), "{e}");
+    let e = stderr_is_one_error_line(
+        &las_vk().arg("sketch").arg(dir.join("nope.obj")).arg("-o").arg(&png).output().unwrap(),
+    );
+    assert!(e.contains("nope.obj"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

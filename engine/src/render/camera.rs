@@ -119,10 +119,46 @@ pub fn camera_block(view: View, centre: V3, radius: f32, width: u32, height: u32
     let dist = radius * (1.0 + fit * fit).sqrt() / fit * 1.04;
     let eye = combine(&[(1.0, centre), (dist, dir)]);
     let up = if el.abs() > 89f32.to_radians() { [-az.cos(), 0.0, -az.sin()] } else { [0.0, 1.0, 0.0] };
-    let f = normalize(sub(centre, eye));
+    let (near, far) = ((dist - 1.5 * radius).max(1e-3 * dist), dist + 1.5 * radius);
+    let lens = Lens { fov_y_deg: FOV_Y_DEG, near, far, width, height };
+    look_at_block(eye, centre, up, lens, Look { headlight: false, base: BASE_COLOUR, background: BACKGROUND })
+}
+
+/// The camera of the official sketch renders (vit-and-sketch.md section 6): distance 2.5 from
+/// the origin at rotation `azimuth_deg` about +y (0: the camera on +z) and `elevation_deg`,
+/// 60 degree vertical field of view, lights at the camera, flat 0.3 grey on white.
+pub fn sketch_camera_block(azimuth_deg: f32, elevation_deg: f32, size: u32) -> [f32; CAMERA_FLOATS] {
+    let (r, e) = (azimuth_deg.to_radians(), elevation_deg.to_radians());
+    let eye = [2.5 * r.sin() * e.cos(), 2.5 * e.sin(), 2.5 * r.cos() * e.cos()];
+    let lens = Lens { fov_y_deg: 60.0, near: 0.05, far: 10.0, width: size, height: size };
+    look_at_block(eye, [0.0; 3], [0.0, 1.0, 0.0], lens, Look { headlight: true, base: [0.3; 3], background: [1.0; 3] })
+}
+
+/// Projection of a camera block.
+struct Lens {
+    fov_y_deg: f32,
+    near: f32,
+    far: f32,
+    width: u32,
+    height: u32,
+}
+
+/// Lights and colours of a camera block.
+struct Look {
+    /// Both lights along the view direction (pyrender's lights at the camera); otherwise a key
+    /// light above-left and a fill light to the right.
+    headlight: bool,
+    base: V3,
+    background: V3,
+}
+
+fn look_at_block(eye: V3, target: V3, up: V3, lens: Lens, look: Look) -> [f32; CAMERA_FLOATS] {
+    let half = (lens.fov_y_deg.to_radians() / 2.0).tan();
+    let aspect = lens.width as f32 / lens.height as f32;
+    let f = normalize(sub(target, eye));
     let r = normalize(cross(f, up));
     let u = cross(r, f);
-    let (near, far) = ((dist - 1.5 * radius).max(1e-3 * dist), dist + 1.5 * radius);
+    let (near, far) = (lens.near, lens.far);
     let (sx, sy) = (1.0 / (half * aspect), 1.0 / half);
     let (za, zb) = (far / (near - far), near * far / (near - far));
     // proj * view with view rows (r, -r.eye), (u, -u.eye), (-f, f.eye); w = -z_view.
@@ -133,13 +169,19 @@ pub fn camera_block(view: View, centre: V3, radius: f32, width: u32, height: u32
         [f[0], f[1], f[2], -dot(f, eye)],
     ];
     let back = [-f[0], -f[1], -f[2]];
-    let key = normalize(combine(&[(-0.5, r), (0.8, u), (0.6, back)]));
-    let fill = normalize(combine(&[(0.7, r), (-0.1, u), (0.5, back)]));
+    let (key, fill) = if look.headlight {
+        (back, back)
+    } else {
+        (
+            normalize(combine(&[(-0.5, r), (0.8, u), (0.6, back)])),
+            normalize(combine(&[(0.7, r), (-0.1, u), (0.5, back)])),
+        )
+    };
     let mut block = [0f32; CAMERA_FLOATS];
     for (i, row) in m.iter().enumerate() {
         block[4 * i..4 * i + 4].copy_from_slice(row);
     }
-    for (at, v) in [(16, eye), (19, key), (22, fill), (25, BASE_COLOUR), (28, BACKGROUND)] {
+    for (at, v) in [(16, eye), (19, key), (22, fill), (25, look.base), (28, look.background)] {
         block[at..at + 3].copy_from_slice(&v);
     }
     block

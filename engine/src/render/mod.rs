@@ -5,7 +5,7 @@
 
 pub mod camera;
 
-pub use camera::{bounding_sphere, camera_block, vertex_normals, View, CAMERA_FLOATS};
+pub use camera::{bounding_sphere, camera_block, sketch_camera_block, vertex_normals, View, CAMERA_FLOATS};
 
 use crate::context::Context;
 use crate::error::{invalid, Result};
@@ -87,6 +87,18 @@ pub fn render(ctx: &Context, mesh: &MeshView<'_>, opts: &RenderOptions) -> Resul
     check(mesh, opts)?;
     let (centre, radius) = bounding_sphere(mesh.positions);
     let block = camera_block(opts.view, centre, radius, opts.width, opts.height);
+    render_with_camera(ctx, mesh, &block, opts)
+}
+
+/// `render` through an explicit camera block (e.g. `sketch_camera_block`); `opts.view` is
+/// ignored. Zero normals shade flat (the face normal).
+pub fn render_with_camera(
+    ctx: &Context,
+    mesh: &MeshView<'_>,
+    block: &[f32; CAMERA_FLOATS],
+    opts: &RenderOptions,
+) -> Result<Image> {
+    check(mesh, opts)?;
     let computed;
     let normals = if mesh.normals.is_empty() {
         computed = vertex_normals(mesh.positions, mesh.indices);
@@ -99,7 +111,7 @@ pub fn render(ctx: &Context, mesh: &MeshView<'_>, opts: &RenderOptions) -> Resul
         if mesh.indices.is_empty() { vec![0; 3] } else { mesh.indices.iter().flatten().copied().collect() };
     let (ss, w, h) = (opts.supersample, opts.width, opts.height);
     let samples = (w as usize * ss as usize) * (h as usize * ss as usize);
-    let camera = ctx.upload(&block, &[CAMERA_FLOATS], "render camera")?;
+    let camera = ctx.upload(block, &[CAMERA_FLOATS], "render camera")?;
     let positions = ctx.upload(&flat(mesh.positions), &[mesh.positions.len().max(1), 3], "render positions")?;
     let normals = ctx.upload(&flat(normals), &[mesh.positions.len().max(1), 3], "render normals")?;
     let index_tensor = ctx.upload_u32(&indices, &[indices.len()], "render indices")?;

@@ -1,0 +1,102 @@
+//! `las-vk sketch`: line drawings of meshes like the official training sketches (224 px,
+//! 60 degree field of view, camera 2.5 from the origin, white background, flat grey shading,
+//! Canny(20, 180) edges widened by a 3x3 dilation, black on white), for test sketches and
+//! sketch datasets.
+
+use std::path::{Path, PathBuf};
+
+use clap::Args;
+use lasvk_engine::render::{render_with_camera, sketch_camera_block, MeshView, RenderOptions, View};
+use lasvk_engine::{Context, EngineConfig};
+use lasvk_graph::mesh::import::read_mesh;
+use lasvk_graph::sketch::edges::sketch_lines;
+use lasvk_graph::sketch::view::{SketchView, DEFAULT_ELEVATION};
+
+use crate::output::write_atomic;
+
+/// Side of the official sketches.
+const SIZE: u32 = 224;
+
+#[derive(Args)]
+pub struct SketchArgs {
+    /// The mesh (.glb, .gltf, .obj, .ply), in the data's pose (y up, front +x), not rescaled.
+    mesh: PathBuf,
+    /// Camera: left, side-left, front, side-right, right (or 0-4; elevation 20), or
+    /// AZIMUTH,ELEVATION in degrees (azimuth about +y, 0 = the camera on +z).
+    #[arg(long, default_value = "side-left")]
+    view: SketchView,
+    /// Output PNG (one 8-bit gray channel), or with --dataset a folder.
+    #[arg(short, long, value_name = "OUT.png")]
+    output: PathBuf,
+    /// Write the official training set instead: 5 views x 10 sketches jittered by up to
+    /// +-22.5 degrees azimuth and +-5 degrees elevation, `<output>/<view>_<j>.png`, and
+    /// `cameras.tsv` with each sketch's angles.
+    #[arg(long)]
+    dataset: bool,
+    /// Seed of the jitter.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+}
+
+/// Renders the mesh from (azimuth, elevation) and draws its lines: 224 x 224 gray.
+pub fn draw(ctx: &Context, mesh: &lasvk_graph::mesh::Mesh, azimuth: f64, elevation: f64) -> Result<Vec<u8>, String> {
+    let block = sketch_camera_block(azimuth as f32, elevation as f32, SIZE);
+    // Zero normals: the shader uses each face's own normal (flat shading, as the official renders).
+    let flat = vec![[0f32; 3]; mesh.positions.len()];
+    let view = MeshView { positions: &mesh.positions, normals: &flat, indices: &mesh.indices };
+    let opts = RenderOptions { width: SIZE, height: SIZE, supersample: 1, view: View::Front };
+    let image = render_with_camera(ctx, &view, &block, &opts).map_err(|e| e.to_string())?;
+    let rgb: Vec<u8> = image.rgba.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect();
+    Ok(sketch_lines(&rgb, SIZE as usize, SIZE as usize))
+}
+
+fn png(gray: &[u8], path: &Path) -> Result<(), String> {
+    let img = image::GrayImage::from_raw(SIZE, SIZE, gray.to_vec()).ok_or("sketch: bad image size")?;
+    let mut bytes = Vec::new();
+    img.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png).map_err(|e| e.to_string())?;
+    write_atomic(path, &bytes)
+}
+
+/// A uniform number in [-1, 1) from (seed, i) (splitmix64).
+fn jitter(seed: u64, i: u64) -> f64 {
+    let mut x = seed.wrapping_add(1).wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(i);
+    x ^= x >> 30;
+    x = x.wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    x ^= x >> 27;
+    x = x.wrapping_mul(0x94D0_49BB_1331_11EB);
+    x ^= x >> 31;
+    (x >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+}
+
+pub fn run(config: &EngineConfig, a: &SketchArgs) -> Result<(), String> {
+    let mesh = read_mesh(&a.mesh)?;
+    if mesh.indices.is_empty() {
+        return Err(format!("{}: the mesh has no triangles", a.mesh.display()));
+    }
+    let ctx = Context::new(config).map_err(|e| e.to_string())?;
+    if a.dataset {
+        std::fs::create_dir_all(&a.output).map_err(|e| format!("{}: {e}", a.output.display()))?;
+        let mut cameras = String::from("file\tview\tazimuth\televation\n");
+        for view in 0..5 {
+            for j in 0..10 {
+                let k = (view * 10 + j) as u64;
+                let az = 45.0 * view as f64 + 22.5 * jitter(a.seed, 2 * k);
+                let el = DEFAULT_ELEVATION + 5.0 * jitter(a.seed, 2 * k + 1);
+                let name = format!("{view}_{j}.png");
+                png(&draw(&ctx, &mesh, az, el)?, &a.output.join(&name))?;
+                cameras.push_str(&format!("{name}\t{view}\t{az:.4}\t{el:.4}\n"));
+            }
+        }
+        write_atomic(&a.output.join("cameras.tsv"), cameras.as_bytes())?;
+        println!("{}: 50 sketches (5 views x 10 jittered) and cameras.tsv", a.output.display());
+    } else {
+        let (az, el) = match a.view {
+            SketchView::Predefined(i) => (45.0 * i as f64, DEFAULT_ELEVATION),
+            SketchView::Custom { azimuth, elevation } => (azimuth, elevation),
+            SketchView::None => return Err("--view none has no camera: give a view to draw from".into()),
+        };
+        png(&draw(&ctx, &mesh, az, el)?, &a.output)?;
+        println!("{}: sketch from {} (azimuth {az}, elevation {el})", a.output.display(), a.view);
+    }
+    crate::finish(ctx)
+}
