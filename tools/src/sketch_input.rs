@@ -7,12 +7,8 @@ use std::path::PathBuf;
 use clap::Args;
 use lasvk_engine::Context;
 use lasvk_graph::pipeline::{Models, SketchRequest};
-use lasvk_graph::sketch::preprocess::{self, SIZE};
+use lasvk_graph::sketch::condition::{sketch_request, SketchImages, Split};
 use lasvk_graph::sketch::view::SketchView;
-use lasvk_graph::vit::{VitForward, VitWeights};
-
-/// Patches per side of the ViT grid the sketch models attend to.
-const GRID: usize = 16;
 
 #[derive(Args, Default)]
 pub struct SketchArgs {
@@ -38,13 +34,6 @@ pub struct SketchArgs {
     kernel_size: f32,
 }
 
-/// Which halves of the patch grid each sketch gives.
-#[derive(Debug, PartialEq)]
-enum Split {
-    TopBottom,
-    LeftRight,
-}
-
 fn parse_mix(spec: &str) -> Result<(Split, PathBuf, PathBuf), String> {
     let parts: Vec<(&str, &str)> = spec.split(',').filter_map(|p| p.split_once(':')).collect();
     let find = |k: &str| parts.iter().find(|(n, _)| n.trim() == k).map(|(_, p)| PathBuf::from(p.trim()));
@@ -67,37 +56,18 @@ impl SketchArgs {
     }
 }
 
-/// Patch features of one image: (256, width), the class token dropped.
-fn patch_features(ctx: &Context, fwd: &VitForward, image: Option<&PathBuf>) -> Result<Vec<f32>, String> {
-    let x = match image {
-        Some(path) => {
-            let (x, warnings) = preprocess::preprocess(path)?;
-            for w in warnings {
-                eprintln!("warning: {w}");
-            }
-            x
-        }
-        None => preprocess::normalize(&vec![255u8; SIZE * SIZE * 3]),
-    };
-    let out = fwd.run(ctx, &x).map_err(|e| e.to_string())?;
-    let width = fwd.out.shape[2];
-    Ok(out[width..].to_vec())
-}
-
 /// The sketch condition of `a`, or None when no sketch is given.
 pub fn request(ctx: &Context, a: &SketchArgs, models: &Models) -> Result<Option<SketchRequest>, String> {
-    let images: Vec<PathBuf> = match (&a.sketch, &a.mix) {
+    let mix = a.mix.as_deref().map(parse_mix).transpose()?;
+    let images = match (&a.sketch, &mix) {
         (None, None) => {
             if a.view.is_some() || a.vit.is_some() {
                 return Err("--view and --vit need --sketch or --mix".into());
             }
             return Ok(None);
         }
-        (Some(p), None) => vec![p.clone()],
-        (_, Some(spec)) => {
-            let (_, a, b) = parse_mix(spec)?;
-            vec![a, b]
-        }
+        (Some(p), None) => SketchImages::One(p),
+        (_, Some((split, x, y))) => SketchImages::Mix(x, y, *split),
     };
     let view = a
         .view
@@ -105,55 +75,11 @@ pub fn request(ctx: &Context, a: &SketchArgs, models: &Models) -> Result<Option<
     let vit = a.vit.as_ref().ok_or(
         "--vit is needed: the ViT the sketch model was trained with (`las-vk convert-vit`; no sketch model is bundled yet)",
     )?;
-    if !models.occupancy.config.sketch {
-        return Err("this occupancy model is not sketch-conditioned: --sketch needs a sketch model (--model)".into());
+    let (request, warnings) = sketch_request(ctx, models, vit, a.vit_heads, images, view, a.kernel_size)?;
+    for w in warnings {
+        eprintln!("warning: {w}");
     }
-    let w = VitWeights::open(ctx, vit, a.vit_heads).map_err(|e| e.to_string())?;
-    let (cfg, want) = (w.config, models.occupancy.config.sketch_dim);
-    if cfg.tokens() != 1 + GRID * GRID || cfg.image_size != SIZE {
-        return Err(format!(
-            "{}: the ViT must see {SIZE} px as 16 x 16 patches; this one has {} tokens",
-            vit.display(),
-            cfg.tokens()
-        ));
-    }
-    if cfg.width != want {
-        return Err(format!(
-            "{}: the ViT is {} wide, the sketch model reads {want}-wide features",
-            vit.display(),
-            cfg.width
-        ));
-    }
-    let fwd = VitForward::record(ctx, &w, 1).map_err(|e| e.to_string())?;
-    let mut feats = Vec::new();
-    for p in &images {
-        feats.push(patch_features(ctx, &fwd, Some(p))?);
-    }
-    let white = patch_features(ctx, &fwd, None)?;
-    let features = if let Some(spec) = &a.mix {
-        let (split, ..) = parse_mix(spec)?;
-        let width = cfg.width;
-        let mut f = feats[0].clone();
-        for p in 0..GRID * GRID {
-            let (row, col) = (p / GRID, p % GRID);
-            let second = match split {
-                Split::TopBottom => row >= GRID / 2,
-                Split::LeftRight => col >= GRID / 2,
-            };
-            if second {
-                f[p * width..(p + 1) * width].copy_from_slice(&feats[1][p * width..(p + 1) * width]);
-            }
-        }
-        f
-    } else {
-        feats.remove(0)
-    };
-    Ok(Some(SketchRequest {
-        features,
-        white,
-        projection: view.projection(models.elevation_zero),
-        kernel_size: a.kernel_size,
-    }))
+    Ok(Some(request))
 }
 
 #[cfg(test)]

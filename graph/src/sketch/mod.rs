@@ -2,6 +2,7 @@
 //! the ViT's input exactly as the official preprocessing (`preprocess`, with Pillow's
 //! resampler in `resample`).
 
+pub mod condition;
 pub mod edges;
 pub mod preprocess;
 pub mod resample;

@@ -1,0 +1,97 @@
+//! A sketch (or two stitched halves) made into the sketch model's condition: the ViT's patch
+//! features of the preprocessed image, the white image's for guidance, and the camera.
+
+use std::path::Path;
+
+use lasvk_engine::Context;
+
+use super::preprocess::{self, SIZE};
+use super::view::SketchView;
+use crate::pipeline::{Models, SketchRequest};
+use crate::vit::{VitForward, VitWeights};
+
+/// Patches per side of the ViT grid the sketch models attend to.
+pub const GRID: usize = 16;
+
+/// Which halves of the patch grid the second sketch of a mix gives.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Split {
+    /// Rows 8-15 (the bottom half) from the second sketch.
+    TopBottom,
+    /// Columns 8-15 (the right half) from the second sketch.
+    LeftRight,
+}
+
+/// The sketch images of a condition: one, or two with the halves each gives.
+pub enum SketchImages<'a> {
+    One(&'a Path),
+    Mix(&'a Path, &'a Path, Split),
+}
+
+/// Runs the ViT (`vit`, any layout `VitWeights::open` reads) on the sketch(es) and a white
+/// image; returns the request and the preprocessing warnings.
+pub fn sketch_request(
+    ctx: &Context,
+    models: &Models,
+    vit: &Path,
+    vit_heads: Option<usize>,
+    images: SketchImages<'_>,
+    view: SketchView,
+    kernel_size: f32,
+) -> Result<(SketchRequest, Vec<String>), String> {
+    if !models.occupancy.config.sketch {
+        return Err("this occupancy model is not sketch-conditioned: a sketch needs a sketch model".into());
+    }
+    let w = VitWeights::open(ctx, vit, vit_heads).map_err(|e| e.to_string())?;
+    let (cfg, want) = (w.config, models.occupancy.config.sketch_dim);
+    if cfg.tokens() != 1 + GRID * GRID || cfg.image_size != SIZE {
+        return Err(format!(
+            "{}: the ViT must see {SIZE} px as 16 x 16 patches; this one has {} tokens",
+            vit.display(),
+            cfg.tokens()
+        ));
+    }
+    if cfg.width != want {
+        return Err(format!(
+            "{}: the ViT is {} wide, the sketch model reads {want}-wide features",
+            vit.display(),
+            cfg.width
+        ));
+    }
+    let fwd = VitForward::record(ctx, &w, 1).map_err(|e| e.to_string())?;
+    let mut warnings = Vec::new();
+    let mut features = |image: Option<&Path>| -> Result<Vec<f32>, String> {
+        let x = match image {
+            Some(path) => {
+                let (x, w) = preprocess::preprocess(path)?;
+                warnings.extend(w);
+                x
+            }
+            None => preprocess::normalize(&vec![255u8; SIZE * SIZE * 3]),
+        };
+        let out = fwd.run(ctx, &x).map_err(|e| e.to_string())?;
+        // The class token is dropped: the local sketch model attends to the patches only.
+        Ok(out[cfg.width..].to_vec())
+    };
+    let cond = match images {
+        SketchImages::One(p) => features(Some(p))?,
+        SketchImages::Mix(a, b, split) => {
+            let (mut fa, fb) = (features(Some(a))?, features(Some(b))?);
+            let c = cfg.width;
+            for p in 0..GRID * GRID {
+                let second = match split {
+                    Split::TopBottom => p / GRID >= GRID / 2,
+                    Split::LeftRight => p % GRID >= GRID / 2,
+                };
+                if second {
+                    fa[p * c..(p + 1) * c].copy_from_slice(&fb[p * c..(p + 1) * c]);
+                }
+            }
+            fa
+        }
+    };
+    let white = features(None)?;
+    let request =
+        SketchRequest { features: cond, white, projection: view.projection(models.elevation_zero), kernel_size };
+    Ok((request, warnings))
+}
