@@ -168,10 +168,14 @@ typedef struct LasvkGenerateOptions {
   uint32_t outputs;
   // Category for text-conditioned models: "chair", "table", "car", "airplane", "rifle".
   const char *category;
-  // Sketch image for sketch-conditioned models (not available in this version: must be NULL).
+  // Sketch image (PNG or JPEG) for sketch-conditioned models, instead of `category`.
   const char *sketch_path;
-  // Sketch view (with `sketch_path`); must be NULL.
+  // The sketch's view: "left", "side-left", "front", "side-right", "right" (or "0"-"4"),
+  // "none" (view-agnostic attention) or "AZIMUTH,ELEVATION" in degrees.
   const char *view;
+  // The ViT file the sketch model was trained with (`las-vk convert-vit` output), read
+  // on every call with a sketch.
+  const char *vit_path;
   uint64_t seed;
   // Occupancy diffusion steps (default 50) and SDF diffusion steps (default 20).
   uint32_t steps;
@@ -180,6 +184,10 @@ typedef struct LasvkGenerateOptions {
   uint32_t count;
   // Classifier-free guidance weight (default 1: no unconditioned branch).
   float guidance;
+  // The sketch view mask's radius in ViT patches (default 4; must exceed 0.657).
+  float kernel_size;
+  // Reserved, must be 0.
+  uint32_t reserved;
   LasvkProgressFn progress;
   void *progress_user;
 } LasvkGenerateOptions;

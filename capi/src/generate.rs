@@ -9,6 +9,8 @@ use ash::vk;
 use lasvk_engine::{Context, Error, Tensor};
 use lasvk_graph::model_file::ModelFile;
 use lasvk_graph::pipeline::{generate, Models, Request};
+use lasvk_graph::sketch::condition::{sketch_request, SketchImages};
+use lasvk_graph::sketch::view::SketchView;
 
 use crate::context::{context_state, ContextState, LasvkContext};
 use crate::handles::{self, Object};
@@ -66,10 +68,14 @@ pub struct LasvkGenerateOptions {
     pub outputs: u32,
     /// Category for text-conditioned models: "chair", "table", "car", "airplane", "rifle".
     pub category: *const c_char,
-    /// Sketch image for sketch-conditioned models (not available in this version: must be NULL).
+    /// Sketch image (PNG or JPEG) for sketch-conditioned models, instead of `category`.
     pub sketch_path: *const c_char,
-    /// Sketch view (with `sketch_path`); must be NULL.
+    /// The sketch's view: "left", "side-left", "front", "side-right", "right" (or "0"-"4"),
+    /// "none" (view-agnostic attention) or "AZIMUTH,ELEVATION" in degrees.
     pub view: *const c_char,
+    /// The ViT file the sketch model was trained with (`las-vk convert-vit` output), read
+    /// on every call with a sketch.
+    pub vit_path: *const c_char,
     pub seed: u64,
     /// Occupancy diffusion steps (default 50) and SDF diffusion steps (default 20).
     pub steps: u32,
@@ -78,6 +84,10 @@ pub struct LasvkGenerateOptions {
     pub count: u32,
     /// Classifier-free guidance weight (default 1: no unconditioned branch).
     pub guidance: f32,
+    /// The sketch view mask's radius in ViT patches (default 4; must exceed 0.657).
+    pub kernel_size: f32,
+    /// Reserved, must be 0.
+    pub reserved: u32,
     pub progress: LasvkProgressFn,
     pub progress_user: *mut c_void,
 }
@@ -269,6 +279,9 @@ pub unsafe extern "C" fn lasvk_generate_options_init(options: *mut LasvkGenerate
             category: std::ptr::null(),
             sketch_path: std::ptr::null(),
             view: std::ptr::null(),
+            vit_path: std::ptr::null(),
+            kernel_size: 4.0,
+            reserved: 0,
             seed: 0,
             steps: 50,
             sdf_steps: 20,
@@ -324,15 +337,34 @@ pub unsafe extern "C" fn lasvk_generate(
         // SAFETY: valid struct or null (checked).
         let o = unsafe { check_struct(options, "LasvkGenerateOptions") }?;
         // SAFETY: strings or null (contract).
-        let (category, sketch, view) = unsafe {
-            (opt_str(o.category, "category")?, opt_str(o.sketch_path, "sketch_path")?, opt_str(o.view, "view")?)
+        let (category, sketch, view, vit) = unsafe {
+            (
+                opt_str(o.category, "category")?,
+                opt_str(o.sketch_path, "sketch_path")?,
+                opt_str(o.view, "view")?,
+                opt_str(o.vit_path, "vit_path")?,
+            )
         };
-        if sketch.is_some() || view.is_some() {
-            return fail(
-                LasvkStatus::LasvkErrorUnsupported,
-                "sketch conditioning is not available in this version of las-vk (set sketch_path and view to NULL)",
-            );
+        if o.reserved != 0 {
+            return fail(LasvkStatus::LasvkErrorInvalidArgument, "`reserved` must be 0");
         }
+        let sketch_parts = match (&sketch, &view, &vit) {
+            (None, None, None) => None,
+            (Some(s), Some(v), Some(vit)) => {
+                if category.is_some() {
+                    return fail(LasvkStatus::LasvkErrorInvalidArgument, "give `category` or `sketch_path`, not both");
+                }
+                let view: SketchView =
+                    v.parse().map_err(|e: String| Failure(LasvkStatus::LasvkErrorInvalidArgument, e))?;
+                Some((s.clone(), view, vit.clone()))
+            }
+            _ => {
+                return fail(
+                    LasvkStatus::LasvkErrorInvalidArgument,
+                    "a sketch needs all three of `sketch_path`, `view` and `vit_path`",
+                )
+            }
+        };
         let known = LASVK_OUTPUT_HOST | LASVK_OUTPUT_VULKAN_BUFFERS;
         if o.outputs & !known != 0 || o.outputs == 0 {
             return fail(
@@ -363,6 +395,16 @@ pub unsafe extern "C" fn lasvk_generate(
             return fail(LasvkStatus::LasvkErrorInUse, "a generation is already running on this context");
         };
         state.cancel.store(false, Ordering::SeqCst);
+        let sketch = match sketch_parts {
+            None => None,
+            Some((path, view, vit)) => {
+                let images = SketchImages::One(Path::new(&path));
+                let (request, _warnings) =
+                    sketch_request(&state.ctx, &models.models, Path::new(&vit), None, images, view, o.kernel_size)
+                        .map_err(|e| Failure(LasvkStatus::LasvkErrorInvalidArgument, e))?;
+                Some(request)
+            }
+        };
         let req = Request {
             category,
             num: o.count as usize,
@@ -373,7 +415,7 @@ pub unsafe extern "C" fn lasvk_generate(
             ddim: false,
             keep_all: false,
             occupancy_only: false,
-            sketch: None,
+            sketch,
         };
         let (callback, user) = (o.progress, o.progress_user);
         let cancel = &state.cancel;

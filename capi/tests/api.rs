@@ -143,7 +143,14 @@ fn wrong_struct_sizes_and_bad_options_are_errors() {
         expect(lasvk_generate(ctx, models, &o, &mut result), LasvkErrorInvalidArgument, "lasvk_context_attach");
         o = options(c"chair");
         o.sketch_path = c"chair.png".as_ptr();
-        expect(lasvk_generate(ctx, models, &o, &mut result), LasvkErrorUnsupported, "sketch");
+        expect(lasvk_generate(ctx, models, &o, &mut result), LasvkErrorInvalidArgument, "all three");
+        o.view = c"side-left".as_ptr();
+        o.vit_path = c"/nonexistent/vit.safetensors".as_ptr();
+        expect(lasvk_generate(ctx, models, &o, &mut result), LasvkErrorInvalidArgument, "not both");
+        o.category = null();
+        expect(lasvk_generate(ctx, models, &o, &mut result), LasvkErrorInvalidArgument, "not sketch-conditioned");
+        o.view = c"upside-down".as_ptr();
+        expect(lasvk_generate(ctx, models, &o, &mut result), LasvkErrorInvalidArgument, "unknown sketch view");
         o = options(c"chair");
         o.guidance = f32::NAN;
         expect(lasvk_generate(ctx, models, &o, &mut result), LasvkErrorInvalidArgument, "guidance");
@@ -467,4 +474,59 @@ fn attach_checks_the_host_device_and_returns_vulkan_buffers() {
         assert_eq!(lasvk_result_destroy(result), LasvkOk);
         destroy(ctx, models);
     }
+}
+
+#[test]
+fn sketch_generation_through_the_c_abi() {
+    use LasvkStatus::*;
+    let dir = std::env::temp_dir().join(format!("lasvk_capi_sketch_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (occ, vit) = (dir.join("sketch_occ.safetensors"), dir.join("vit.safetensors"));
+    lasvk_tests::models::write_sketch_occupancy_model(&occ, 16);
+    lasvk_tests::models::write_vit(&vit, 14, false);
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let sdf = std::ffi::CString::new(root.join("models/sdf.safetensors").to_str().unwrap()).unwrap();
+    let occ_c = std::ffi::CString::new(occ.to_str().unwrap()).unwrap();
+    let vit_c = std::ffi::CString::new(vit.to_str().unwrap()).unwrap();
+    let sketch = std::ffi::CString::new(root.join("tests/fixtures/sketch/rgba_224.png").to_str().unwrap()).unwrap();
+    let source = |path: &std::ffi::CString| LasvkModelSource {
+        struct_size: size_of::<LasvkModelSource>() as u32,
+        reserved: 0,
+        path: path.as_ptr(),
+        data: null(),
+        size: 0,
+        name: null(),
+    };
+    let sources = [source(&occ_c), source(&sdf)];
+    let ctx = context();
+    let mut models = null_mut();
+    // SAFETY: (whole test) live handles; every string outlives the calls.
+    unsafe {
+        assert_eq!(lasvk_models_load(ctx, sources.as_ptr(), 2, &mut models), LasvkOk, "{}", last_error());
+        for (view, kernel) in [(c"front", 4.0), (c"30,10", 2.0)] {
+            let mut o = options(c"chair");
+            o.category = null();
+            o.sketch_path = sketch.as_ptr();
+            o.view = view.as_ptr();
+            o.vit_path = vit_c.as_ptr();
+            o.kernel_size = kernel;
+            o.guidance = 2.0;
+            let mut result = null_mut();
+            assert_eq!(lasvk_generate(ctx, models, &o, &mut result), LasvkOk, "{view:?}: {}", last_error());
+            let mut count = 0;
+            assert_eq!(lasvk_result_count(result, &mut count), LasvkOk);
+            assert_eq!(count, 1);
+            assert_eq!(lasvk_result_destroy(result), LasvkOk);
+        }
+        let mut o = options(c"chair");
+        o.category = null();
+        o.sketch_path = sketch.as_ptr();
+        o.view = c"front".as_ptr();
+        o.vit_path = vit_c.as_ptr();
+        o.kernel_size = 0.5;
+        let mut result = null_mut();
+        expect(lasvk_generate(ctx, models, &o, &mut result), LasvkErrorInvalidArgument, "too small");
+    }
+    destroy(ctx, models);
+    std::fs::remove_dir_all(&dir).unwrap();
 }

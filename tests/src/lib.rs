@@ -3,6 +3,7 @@
 //! printed seed, and comparisons with explicit tolerances.
 
 pub mod fixtures;
+pub mod models;
 pub mod sparse;
 
 pub use fixtures::{Case, Fixture};

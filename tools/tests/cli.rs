@@ -478,48 +478,12 @@ fn profile_prints_tables_and_writes_a_valid_trace() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// A tiny 224 px CLIP-style ViT (width 16, 2 heads; patch 56: 16 patches, or 14: the 256 of
-/// the sketch models) in OpenCLIP's layout, as safetensors, with deterministic values.
-fn openclip_vit(path: &std::path::Path, patch: usize) {
-    use lasvk_graph::vit::VitConfig;
-    let cfg = VitConfig { image_size: 224, patch, width: 16, depth: 1, heads: 2, mlp: 32, pre_norm: true, eps: 1e-5 };
-    let tokens = cfg.tokens();
-    let mut t = lasvk_graph::vit_convert::Tensors::new();
-    for (i, (name, shape)) in cfg.parameters().into_iter().enumerate() {
-        let n: usize = shape.iter().product();
-        let v: Vec<f32> = (0..n)
-            .map(|j| {
-                (((i * 31 + j * 7) % 23) as f32 - 11.0) / 40.0 + if name.ends_with("norm1.weight") { 1.0 } else { 0.0 }
-            })
-            .collect();
-        let (name, shape) = match name.as_str() {
-            "cls_token" => ("visual.class_embedding".to_string(), vec![16]),
-            "pos_embed" => ("visual.positional_embedding".to_string(), vec![tokens, 16]),
-            "patch_embed.proj.weight" => ("visual.conv1.weight".to_string(), shape),
-            "norm_pre.weight" | "norm_pre.bias" => (name.replace("norm_pre", "visual.ln_pre"), shape),
-            "norm.weight" | "norm.bias" => (name.replace("norm", "visual.ln_post"), shape),
-            _ => {
-                let b = name.replace("blocks.0.", "visual.transformer.resblocks.0.");
-                let b = b
-                    .replace("norm1", "ln_1")
-                    .replace("norm2", "ln_2")
-                    .replace("attn.qkv.weight", "attn.in_proj_weight");
-                let b = b.replace("attn.qkv.bias", "attn.in_proj_bias").replace("attn.proj", "attn.out_proj");
-                (b.replace("mlp.fc1", "mlp.c_fc").replace("mlp.fc2", "mlp.c_proj"), shape)
-            }
-        };
-        t.insert(name, (shape, v));
-    }
-    // OpenCLIP names in a safetensors file (the converter reads any safetensors).
-    lasvk_graph::vit_convert::write(path, &t, &cfg, "test", false).unwrap();
-}
-
 #[test]
 fn convert_vit_then_features_of_the_white_image() {
     let dir = std::env::temp_dir().join(format!("lasvk_cli_vit_{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let src = dir.join("open_clip.safetensors");
-    openclip_vit(&src, 56);
+    lasvk_tests::models::write_vit(&src, 56, true);
     let vit = dir.join("vit.safetensors");
     let out =
         las_vk().arg("convert-vit").arg(&src).arg("-o").arg(&vit).args(["--half", "--heads", "2"]).output().unwrap();
@@ -559,63 +523,12 @@ fn convert_vit_then_features_of_the_white_image() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
-/// A random sketch-conditioned occupancy model (R = 32, base 4, ViT width 16, 4 heads).
-fn sketch_model(path: &std::path::Path) {
-    use lasvk_graph::model_file::{ModelFile, Stage};
-    use lasvk_graph::occupancy_unet::OccupancyConfig;
-    let cfg = OccupancyConfig {
-        image_size: 32,
-        base_channels: 4,
-        attention_resolutions: vec![],
-        num_heads: 4,
-        text: false,
-        sketch: true,
-        sketch_dim: 16,
-    };
-    let tensors = cfg
-        .parameters()
-        .unwrap()
-        .into_iter()
-        .enumerate()
-        .map(|(i, (name, shape))| {
-            let n: usize = shape.iter().product();
-            let fan = (n / shape[0]).max(1) as f32;
-            let gamma = shape.len() == 1 && name.ends_with(".weight");
-            let v = (0..n)
-                .map(|j| {
-                    let u = (((i * 7919 + j * 104_729) % 1000) as f32 / 500.0) - 1.0;
-                    if gamma {
-                        1.0 + 0.1 * u
-                    } else if shape.len() == 1 {
-                        0.1 * u
-                    } else {
-                        u / fan.sqrt()
-                    }
-                })
-                .collect();
-            (name, (shape, v))
-        })
-        .collect();
-    let config = [
-        ("image_size", "32"),
-        ("base_channels", "4"),
-        ("with_attention", "false"),
-        ("num_heads", "4"),
-        ("use_text_condition", "false"),
-        ("use_sketch_condition", "true"),
-    ]
-    .into_iter()
-    .map(|(k, v)| (k.to_string(), v.to_string()))
-    .collect();
-    ModelFile { stage: Stage::Occupancy, config, info: Default::default(), tensors }.write(path, false).unwrap();
-}
-
 #[test]
 fn sample_with_a_sketch_a_view_and_a_mix() {
     let dir = std::env::temp_dir().join(format!("lasvk_cli_sketch_{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let vit_src = dir.join("open_clip.safetensors");
-    openclip_vit(&vit_src, 14);
+    lasvk_tests::models::write_vit(&vit_src, 14, true);
     let vit = dir.join("vit.safetensors");
     assert!(las_vk()
         .arg("convert-vit")
@@ -627,7 +540,7 @@ fn sample_with_a_sketch_a_view_and_a_mix() {
         .unwrap()
         .success());
     let occ = dir.join("sketch_occ.safetensors");
-    sketch_model(&occ);
+    lasvk_tests::models::write_sketch_occupancy_model(&occ, 16);
     let sketches = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/sketch");
     let (a, b) = (sketches.join("rgba_224.png"), sketches.join("gray_150.png"));
     let out = dir.join("out");
