@@ -149,3 +149,24 @@ fn official_category_parameters_match_the_checkpoint_keys() {
     let count: usize = got.iter().map(|(_, s)| s.iter().product::<usize>()).sum();
     assert!((28_200_000..28_400_000).contains(&count), "{count} parameters (spec: 28.3 M)");
 }
+
+/// The official sketch model's parameter names and shapes (spec/keys/occupancy_sketch_64):
+/// no text, cross-attention at 8^3 and 4^3 and in the middle, ViT-H features (1280).
+#[test]
+fn official_sketch_parameters_match_the_checkpoint_keys() {
+    let tsv = concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/spec/keys/occupancy_sketch_64.keys.tsv");
+    let text = std::fs::read_to_string(tsv).unwrap_or_else(|e| panic!("{tsv}: {e}"));
+    let mut want: Vec<(String, Vec<usize>)> = text
+        .lines()
+        .skip(1)
+        .filter_map(|l| l.split_once('\t'))
+        .map(|(k, s)| (k.to_string(), s.split('x').map(|v| v.trim().parse().unwrap()).collect()))
+        .collect();
+    let cfg = OccupancyConfig { text: false, sketch: true, ..OccupancyConfig::official_category() };
+    let mut got = cfg.parameters().unwrap();
+    want.sort();
+    got.sort();
+    assert_eq!(got, want);
+    let count: usize = got.iter().map(|(_, s)| s.iter().product::<usize>()).sum();
+    assert!((39_500_000..39_700_000).contains(&count), "{count} parameters (spec: 39.6 M)");
+}
