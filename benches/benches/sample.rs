@@ -27,18 +27,7 @@ fn run() -> Result<()> {
     println!("device: {} ({}), driver {}", info.name, info.kind.name(), info.driver_info);
     let files = lasvk_graph::bundled::models().map_err(Error::Invalid)?;
     let models = Models::load(&ctx, &files)?;
-    let req = Request {
-        category: Some("chair".into()),
-        num: 1,
-        seed: 0,
-        steps,
-        sdf_steps,
-        guidance: 1.0,
-        ddim: false,
-        keep_all: false,
-        occupancy_only: false,
-        sketch: None,
-    };
+    let req = Request { category: Some("chair".into()), steps, sdf_steps, ..Request::default() };
     let mut quiet = |_: &str, _: usize, _: usize| Ok(());
     let mut sample = || -> Result<(f64, Timings, usize, usize)> {
         let t0 = Instant::now();

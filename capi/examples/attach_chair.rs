@@ -84,18 +84,7 @@ fn main() -> Result<(), String> {
             println!("las-vk attached to {}", ctx.info().name);
             let files = lasvk_graph::bundled::models()?;
             let models = Models::load(&ctx, &files).map_err(|e| e.to_string())?;
-            let req = Request {
-                category: Some("chair".into()),
-                num: 1,
-                seed: 0,
-                steps,
-                sdf_steps,
-                guidance: 1.0,
-                ddim: false,
-                keep_all: false,
-                occupancy_only: false,
-                sketch: None,
-            };
+            let req = Request { category: Some("chair".into()), steps, sdf_steps, ..Request::default() };
             let mut progress = |stage: &str, step: usize, total: usize| {
                 if step == 0 {
                     println!("  {stage} ({total})");

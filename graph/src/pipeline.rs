@@ -35,6 +35,24 @@ pub struct Request {
     pub sketch: Option<SketchRequest>,
 }
 
+impl Default for Request {
+    /// One shape, seed 0, the official 50 + 20 DDPM steps, guidance 1, no condition.
+    fn default() -> Self {
+        Request {
+            category: None,
+            num: 1,
+            seed: 0,
+            steps: 50,
+            sdf_steps: 20,
+            guidance: 1.0,
+            ddim: false,
+            keep_all: false,
+            occupancy_only: false,
+            sketch: None,
+        }
+    }
+}
+
 /// A sketch as the occupancy stage sees it.
 #[derive(Clone, Debug)]
 pub struct SketchRequest {

@@ -7,24 +7,43 @@ use lasvk_graph::model_file::{ModelFile, Stage};
 use lasvk_graph::occupancy_unet::OccupancyConfig;
 use lasvk_graph::vit::VitConfig;
 
-/// Deterministic values for parameter `i` of `shape`: GroupNorm gammas near 1, biases small,
-/// matrices scaled by 1 / sqrt(fan in).
-fn values(i: usize, name: &str, shape: &[usize]) -> Vec<f32> {
+/// Parameter -> (values, shape).
+pub type Weights = std::collections::HashMap<String, (Vec<f32>, Vec<usize>)>;
+
+/// Values of parameter `name` (number `i` in sorted-name order) from the counter-based hash
+/// of the fixture scripts (`fill` in make_sketch_unet_fixtures.py): norm gammas 1 + 0.1u,
+/// other vectors 0.1u, matrices u / sqrt(fan in).
+pub fn hashed_values(seed: u64, i: usize, name: &str, shape: &[usize]) -> Vec<f32> {
     let n: usize = shape.iter().product();
-    let fan = (n / shape[0]).max(1) as f32;
-    let gamma = shape.len() == 1 && (name.ends_with(".weight") && !name.contains("fc"));
-    (0..n)
-        .map(|j| {
-            let u = (((i * 7919 + j * 104_729) % 1000) as f32 / 500.0) - 1.0;
-            if gamma {
-                1.0 + 0.1 * u
-            } else if shape.len() == 1 {
-                0.1 * u
-            } else {
-                u / fan.sqrt()
-            }
+    let u = crate::hash_uniform(seed * 1000 + i as u64, n);
+    if shape.len() == 1 && name.ends_with(".weight") {
+        u.iter().map(|&x| 1.0 + 0.1 * x).collect()
+    } else if shape.len() == 1 {
+        u.iter().map(|&x| 0.1 * x).collect()
+    } else {
+        let fan: usize = shape[1..].iter().product();
+        u.iter().map(|&x| (f64::from(x) / (fan as f64).sqrt()) as f32).collect()
+    }
+}
+
+/// Every parameter of `cfg` with hashed values, and the names in sorted order.
+pub fn hashed_occupancy_weights(cfg: &OccupancyConfig, seed: u64) -> (Vec<String>, Weights) {
+    let mut params = cfg.parameters().unwrap();
+    params.sort();
+    let names = params.iter().map(|(n, _)| n.clone()).collect();
+    let map = params
+        .into_iter()
+        .enumerate()
+        .map(|(i, (name, shape))| {
+            let v = hashed_values(seed, i, &name, &shape);
+            (name, (v, shape))
         })
-        .collect()
+        .collect();
+    (names, map)
+}
+
+fn values(i: usize, name: &str, shape: &[usize]) -> Vec<f32> {
+    hashed_values(17, i, name, shape)
 }
 
 /// A random sketch-conditioned occupancy model (R = 32, base 4, ViT width `dim`, 4 heads).

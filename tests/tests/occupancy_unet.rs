@@ -134,16 +134,8 @@ fn case_list(case: &lasvk_tests::Case, key: &str) -> Vec<usize> {
 
 #[test]
 fn official_category_parameters_match_the_checkpoint_keys() {
-    let tsv = concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/spec/keys/occupancy_category_64.keys.tsv");
-    let text = std::fs::read_to_string(tsv).unwrap_or_else(|e| panic!("{tsv}: {e}"));
-    let mut want: Vec<(String, Vec<usize>)> = text
-        .lines()
-        .skip(1)
-        .filter_map(|l| l.split_once('\t'))
-        .map(|(k, s)| (k.to_string(), s.split('x').map(|v| v.trim().parse().unwrap()).collect()))
-        .collect();
+    let want = key_table("occupancy_category_64");
     let mut got = OccupancyConfig::official_category().parameters().unwrap();
-    want.sort();
     got.sort();
     assert_eq!(got, want);
     let count: usize = got.iter().map(|(_, s)| s.iter().product::<usize>()).sum();
@@ -154,19 +146,25 @@ fn official_category_parameters_match_the_checkpoint_keys() {
 /// no text, cross-attention at 8^3 and 4^3 and in the middle, ViT-H features (1280).
 #[test]
 fn official_sketch_parameters_match_the_checkpoint_keys() {
-    let tsv = concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/spec/keys/occupancy_sketch_64.keys.tsv");
-    let text = std::fs::read_to_string(tsv).unwrap_or_else(|e| panic!("{tsv}: {e}"));
-    let mut want: Vec<(String, Vec<usize>)> = text
+    let want = key_table("occupancy_sketch_64");
+    let cfg = OccupancyConfig { text: false, sketch: true, ..OccupancyConfig::official_category() };
+    let mut got = cfg.parameters().unwrap();
+    got.sort();
+    assert_eq!(got, want);
+    let count: usize = got.iter().map(|(_, s)| s.iter().product::<usize>()).sum();
+    assert!((39_500_000..39_700_000).contains(&count), "{count} parameters (spec: 39.6 M)");
+}
+
+/// `shared/spec/keys/<name>.keys.tsv`: (parameter, shape), sorted.
+fn key_table(name: &str) -> Vec<(String, Vec<usize>)> {
+    let tsv = format!("{}/../../shared/spec/keys/{name}.keys.tsv", env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(&tsv).unwrap_or_else(|e| panic!("{tsv}: {e}"));
+    let mut keys: Vec<(String, Vec<usize>)> = text
         .lines()
         .skip(1)
         .filter_map(|l| l.split_once('\t'))
         .map(|(k, s)| (k.to_string(), s.split('x').map(|v| v.trim().parse().unwrap()).collect()))
         .collect();
-    let cfg = OccupancyConfig { text: false, sketch: true, ..OccupancyConfig::official_category() };
-    let mut got = cfg.parameters().unwrap();
-    want.sort();
-    got.sort();
-    assert_eq!(got, want);
-    let count: usize = got.iter().map(|(_, s)| s.iter().product::<usize>()).sum();
-    assert!((39_500_000..39_700_000).contains(&count), "{count} parameters (spec: 39.6 M)");
+    keys.sort();
+    keys
 }

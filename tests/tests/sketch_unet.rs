@@ -10,33 +10,7 @@ use lasvk_tests::{assert_close_global, hash_uniform, Fixture, Gpu};
 
 const TOL: f64 = 1e-4;
 
-/// Parameter -> (values, shape).
-type Weights = std::collections::HashMap<String, (Vec<f32>, Vec<usize>)>;
-
-/// The fixture's hashed weights, and the parameter names in sorted order.
-fn hashed(cfg: &OccupancyConfig, seed: u64) -> (Vec<String>, Weights) {
-    let mut params = cfg.parameters().unwrap();
-    params.sort();
-    let names = params.iter().map(|(n, _)| n.clone()).collect();
-    let map = params
-        .into_iter()
-        .enumerate()
-        .map(|(i, (name, shape))| {
-            let n: usize = shape.iter().product();
-            let u = hash_uniform(seed * 1000 + i as u64, n);
-            let v: Vec<f32> = if shape.len() == 1 && name.ends_with(".weight") {
-                u.iter().map(|&x| 1.0 + 0.1 * x).collect()
-            } else if shape.len() == 1 {
-                u.iter().map(|&x| 0.1 * x).collect()
-            } else {
-                let fan: usize = shape[1..].iter().product();
-                u.iter().map(|&x| (f64::from(x) / (fan as f64).sqrt()) as f32).collect()
-            };
-            (name, (v, shape))
-        })
-        .collect();
-    (names, map)
-}
+use lasvk_tests::models::hashed_occupancy_weights as hashed;
 
 #[test]
 fn sketch_unet_matches_pytorch() {

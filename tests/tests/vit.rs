@@ -44,6 +44,20 @@ fn hashed_weights(cfg: &VitConfig, seed: u64) -> std::collections::HashMap<Strin
         .collect()
 }
 
+/// The ViT configuration of a fixture case.
+fn case_config(case: &lasvk_tests::fixtures::Case<'_>) -> VitConfig {
+    VitConfig {
+        image_size: case.usize("image"),
+        patch: case.usize("patch"),
+        width: case.usize("width"),
+        depth: case.usize("depth"),
+        heads: case.usize("heads"),
+        mlp: case.usize("mlp"),
+        pre_norm: case.flag("pre_norm"),
+        eps: case.f64("eps") as f32,
+    }
+}
+
 #[test]
 fn vit_matches_timm() {
     let gpu = Gpu::new();
@@ -51,16 +65,7 @@ fn vit_matches_timm() {
     let cases = fixture.cases();
     assert_eq!(cases.len(), 3, "clip_small, plain_small, vit_h_block");
     for case in cases {
-        let cfg = VitConfig {
-            image_size: case.usize("image"),
-            patch: case.usize("patch"),
-            width: case.usize("width"),
-            depth: case.usize("depth"),
-            heads: case.usize("heads"),
-            mlp: case.usize("mlp"),
-            pre_norm: case.flag("pre_norm"),
-            eps: case.f64("eps") as f32,
-        };
+        let cfg = case_config(&case);
         let seed = case.usize("seed") as u64;
         let mut weights = hashed_weights(&cfg, seed);
         // Parameter shapes follow timm's (cls (1, 1, C), pos (1, T, C)); the loader wants those.
@@ -257,16 +262,7 @@ fn openclip_and_hugging_face_layouts_convert_to_timm_and_files_load() {
     let gpu = Gpu::new();
     let fixture = Fixture::vit("vit");
     let case = fixture.cases().into_iter().find(|c| c.id().ends_with("clip_small")).unwrap();
-    let cfg = VitConfig {
-        image_size: case.usize("image"),
-        patch: case.usize("patch"),
-        width: case.usize("width"),
-        depth: case.usize("depth"),
-        heads: case.usize("heads"),
-        mlp: case.usize("mlp"),
-        pre_norm: true,
-        eps: case.f64("eps") as f32,
-    };
+    let cfg = case_config(&case);
     let timm = hashed_weights(&cfg, case.usize("seed") as u64);
     let want: lasvk_graph::vit_convert::Tensors =
         timm.iter().map(|(k, (v, s))| (k.clone(), (s.clone(), v.clone()))).collect();
