@@ -46,9 +46,10 @@ fn values(i: usize, name: &str, shape: &[usize]) -> Vec<f32> {
     hashed_values(17, i, name, shape)
 }
 
-/// A random sketch-conditioned occupancy model (R = 32, base 4, ViT width `dim`, 4 heads).
-pub fn write_sketch_occupancy_model(path: &Path, dim: usize) {
-    let cfg = OccupancyConfig {
+/// A small sketch-conditioned occupancy U-Net: R = 32, base 4, no self-attention, 4 heads,
+/// ViT width `dim`.
+pub fn small_sketch_config(dim: usize) -> OccupancyConfig {
+    OccupancyConfig {
         image_size: 32,
         base_channels: 4,
         attention_resolutions: vec![],
@@ -56,7 +57,12 @@ pub fn write_sketch_occupancy_model(path: &Path, dim: usize) {
         text: false,
         sketch: true,
         sketch_dim: dim,
-    };
+    }
+}
+
+/// A random sketch-conditioned occupancy model file (`small_sketch_config(dim)`).
+pub fn write_sketch_occupancy_model(path: &Path, dim: usize) {
+    let cfg = small_sketch_config(dim);
     let tensors = cfg
         .parameters()
         .unwrap()

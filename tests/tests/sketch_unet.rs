@@ -64,15 +64,7 @@ fn sketch_unet_matches_pytorch() {
 #[test]
 fn sketch_unet_rejects_small_kernels_and_text_plus_sketch() {
     let gpu = Gpu::new();
-    let cfg = OccupancyConfig {
-        image_size: 32,
-        base_channels: 4,
-        attention_resolutions: vec![],
-        num_heads: 4,
-        text: false,
-        sketch: true,
-        sketch_dim: 48,
-    };
+    let cfg = lasvk_tests::models::small_sketch_config(48);
     let (_, mut weights) = hashed(&cfg, 1);
     let w = OccupancyWeights::load(gpu.ctx(), cfg.clone(), |n| weights.remove(n)).unwrap();
     let e = OccupancyForward::record_with(gpu.ctx(), &w, 1, SketchSetup { kernel_size: 0.6, masked: true })
