@@ -66,6 +66,9 @@ enum Command {
     /// Draw a mesh as the official training sketches (224 px, Canny edges, black on white),
     /// from one view, or the 50-sketch training set of a shape (--dataset).
     Sketch(sketch_cmd::SketchArgs),
+    /// Score generated meshes against a sketch: silhouette IoU (the sketch's enclosed shape
+    /// vs the mesh seen from the sketch's camera) and Sketch-CD (2D Chamfer of the lines).
+    EvalSketch(sketch_cmd::EvalSketchArgs),
     /// Convert a ViT checkpoint (timm, OpenCLIP or Hugging Face CLIP layout) into a las-vk ViT
     /// file (timm names, safetensors, optionally f16).
     ConvertVit(vit::ConvertVitArgs),
@@ -150,6 +153,7 @@ fn run(cli: &Cli) -> Result<(), String> {
         Command::Eval(ref args) => eval::run(args),
         Command::Profile(ref args) => profile::run(&config, args),
         Command::Sketch(ref args) => sketch_cmd::run(&config, args),
+        Command::EvalSketch(ref args) => sketch_cmd::eval(&config, args),
         Command::ConvertVit(ref args) => vit::convert(args),
         Command::VitFeatures(ref args) => vit::features(&config, args),
         Command::Convert { ref checkpoint, ref output, no_ema, half } => {

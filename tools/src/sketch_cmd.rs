@@ -100,3 +100,82 @@ pub fn run(config: &EngineConfig, a: &SketchArgs) -> Result<(), String> {
     }
     crate::finish(ctx)
 }
+
+#[derive(Args)]
+pub struct EvalSketchArgs {
+    /// The input sketch (PNG or JPEG; preprocessed to 224 x 224 as for the ViT).
+    #[arg(long, value_name = "PNG")]
+    sketch: PathBuf,
+    /// The sketch's view (as `sketch --view`).
+    #[arg(long)]
+    view: SketchView,
+    /// Generated meshes to score against the sketch.
+    #[arg(required = true)]
+    meshes: Vec<PathBuf>,
+    /// Also write the scores as JSON.
+    #[arg(long, value_name = "FILE")]
+    json: Option<PathBuf>,
+}
+
+/// Pixels the mesh covers from the sketch camera.
+fn silhouette(
+    ctx: &Context,
+    mesh: &lasvk_graph::mesh::Mesh,
+    azimuth: f64,
+    elevation: f64,
+) -> Result<Vec<bool>, String> {
+    let block = sketch_camera_block(azimuth as f32, elevation as f32, SIZE);
+    let flat = vec![[0f32; 3]; mesh.positions.len()];
+    let view = MeshView { positions: &mesh.positions, normals: &flat, indices: &mesh.indices };
+    let opts = RenderOptions { width: SIZE, height: SIZE, supersample: 1, view: View::Front };
+    let image = render_with_camera(ctx, &view, &block, &opts).map_err(|e| e.to_string())?;
+    // The background is pure white; the flat 0.3 grey shading never reaches it.
+    Ok(image.rgba.chunks_exact(4).map(|p| p[..3] != [255, 255, 255]).collect())
+}
+
+/// Silhouette IoU and Sketch-CD of each mesh against the sketch.
+pub fn eval(config: &EngineConfig, a: &EvalSketchArgs) -> Result<(), String> {
+    use lasvk_graph::sketch::metrics::{chamfer_2d, iou, line_points, shape_mask};
+    let (az, el) = match a.view {
+        SketchView::Predefined(i) => (45.0 * i as f64, DEFAULT_ELEVATION),
+        SketchView::Custom { azimuth, elevation } => (azimuth, elevation),
+        SketchView::None => return Err("--view none has no camera: give the sketch's view".into()),
+    };
+    let img = lasvk_graph::sketch::preprocess::load(&a.sketch)?;
+    let rgb = lasvk_graph::sketch::preprocess::resize_and_crop(&img);
+    let gray: Vec<u8> =
+        rgb.chunks_exact(3).map(|p| ((u16::from(p[0]) + u16::from(p[1]) + u16::from(p[2])) / 3) as u8).collect();
+    let n = SIZE as usize;
+    let mask = shape_mask(&gray, n, n);
+    let lines = line_points(&gray, n, n);
+    let ctx = Context::new(config).map_err(|e| e.to_string())?;
+    let mut rows = Vec::new();
+    println!("{:<48} {:>8} {:>10}", "mesh", "IoU", "Sketch-CD");
+    for path in &a.meshes {
+        let mesh = read_mesh(path)?;
+        if mesh.indices.is_empty() {
+            return Err(format!("{}: the mesh has no triangles", path.display()));
+        }
+        let score = iou(&mask, &silhouette(&ctx, &mesh, az, el)?);
+        let cd = chamfer_2d(&lines, &line_points(&draw(&ctx, &mesh, az, el)?, n, n));
+        println!("{:<48} {score:>8.3} {cd:>10.4}", path.display().to_string());
+        rows.push((path.display().to_string(), score, cd));
+    }
+    let mean = |f: fn(&(String, f64, f64)) -> f64| rows.iter().map(f).sum::<f64>() / rows.len() as f64;
+    let (mi, mc) = (mean(|r| r.1), mean(|r| r.2));
+    println!("{:<48} {mi:>8.3} {mc:>10.4}", format!("mean of {}", rows.len()));
+    if let Some(path) = &a.json {
+        let items: Vec<String> = rows
+            .iter()
+            .map(|(m, i, c)| format!("{{\"mesh\": {m:?}, \"iou\": {i:.6}, \"sketch_cd\": {c:.6}}}"))
+            .collect();
+        let body = format!(
+            "{{\"sketch\": {:?}, \"view\": \"{}\", \"mean_iou\": {mi:.6}, \"mean_sketch_cd\": {mc:.6}, \"meshes\": [{}]}}\n",
+            a.sketch.display().to_string(),
+            a.view,
+            items.join(", ")
+        );
+        write_atomic(path, body.as_bytes())?;
+    }
+    crate::finish(ctx)
+}

@@ -4,6 +4,7 @@
 
 pub mod condition;
 pub mod edges;
+pub mod metrics;
 pub mod preprocess;
 pub mod resample;
 pub mod view;
