@@ -1,0 +1,150 @@
+#!/usr/bin/env python3
+"""Trains a sketch-conditioned occupancy model jointly with a small ViT, on procedural shapes
+and their synthetic sketches (the default sketch model's recipe; no pretrained ViT can be
+shipped, so the image encoder is learned here instead of the official frozen ViT-H).
+
+    pip install torch numpy safetensors timm
+    las-vk dataset procedural --out data/procedural --meshes
+    tools/train/sketch_model.sh sketches        # las-vk sketch --dataset for every shape
+    python3 tools/train/train_sketch.py --data data/procedural --out target/sketch/occupancy.safetensors \\
+        [--res 32] [--base 8] [--vit-width 64] [--vit-depth 2] [--vit-heads 2] [--steps 2000] [--batch 16]
+
+Occupancy targets, schedule, self-conditioning, loss, optimiser and EMA as train_occupancy.py
+(las-diffusion.md section 8). The condition: one of the shape's 50 sketches
+(`<data>/sketches/<category>/<stem>/<view>_<j>.png`, preprocessed as las-vk does: white RGB,
+224 px, CLIP normalisation) through a timm ViT (patch 14, so its 16 x 16 patch grid is the
+official one; CLIP-style norm_pre, no patch bias, LayerNorm eps 1e-5), class token dropped;
+cross-attention at 8^3 and 4^3 with the view mask of the sketch's nominal view (as the
+official training pairs a jittered sketch with its nominal view's camera), kernel size 4;
+with probability 0.1 the sketch is replaced by a white image (classifier-free guidance's
+"none"). Exports the EMA weights as a las-vk occupancy model (`--out`) and the ViT as a las-vk
+ViT file (`<out stem>.vit.safetensors`).
+"""
+
+import functools
+import os
+import sys
+
+import numpy as np
+import timm
+import torch
+import torch.nn.functional as F
+from PIL import Image
+from safetensors.torch import save_file
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.join(HERE, "..", "fixtures"))
+from make_dense_fixtures import projection, view_mask  # noqa: E402
+from make_sketch_unet_fixtures import SketchUNet  # noqa: E402
+
+sys.path.insert(0, HERE)
+from common import Trainer, arguments, export_model, log_snr  # noqa: E402
+from train_occupancy import CATEGORIES, load_occupancies  # noqa: E402
+
+MEAN = torch.tensor([0.48145466, 0.4578275, 0.40821073])[:, None, None]
+STD = torch.tensor([0.26862954, 0.26130258, 0.27577711])[:, None, None]
+
+
+def sketch_paths(data):
+    """Per training shape (the order of load_occupancies): its 50 sketch files."""
+    out = []
+    for c in CATEGORIES:
+        lst = os.path.join(data, f"{c}_train.lst")
+        if not os.path.exists(lst):
+            continue
+        for stem in open(lst).read().split():
+            d = os.path.join(data, "sketches", c, stem)
+            files = [os.path.join(d, f"{v}_{j}.png") for v in range(5) for j in range(10)]
+            missing = [f for f in files if not os.path.exists(f)]
+            if missing:
+                raise SystemExit(f"error: {missing[0]} is missing (run tools/train/sketch_model.sh sketches)")
+            out.append(files)
+    return out
+
+
+def load_image(path):
+    """A 224 px gray sketch as the normalised ViT input (3, 224, 224)."""
+    g = torch.from_numpy(np.asarray(Image.open(path).convert("RGB"), dtype=np.uint8).copy()).permute(2, 0, 1)
+    return (g.float() / 255 - MEAN) / STD
+
+
+class SketchModel(torch.nn.Module):
+    """The ViT and the sketch U-Net, trained together."""
+
+    def __init__(self, args):
+        super().__init__()
+        self.vit = timm.models.vision_transformer.VisionTransformer(
+            img_size=224, patch_size=14, embed_dim=args.vit_width, depth=args.vit_depth, num_heads=args.vit_heads,
+            mlp_ratio=4.0, qkv_bias=True, pre_norm=True, num_classes=0, global_pool="token", class_token=True,
+            norm_layer=functools.partial(torch.nn.LayerNorm, eps=1e-5))
+        self.unet = SketchUNet(args.res, args.base, args.attention, args.heads, args.vit_width)
+
+    def forward(self, xt, sc, ls, images, masks):
+        feats = self.vit.forward_features(images)[:, 1:]
+        return self.unet(xt, sc, ls, feats, masks)
+
+
+def export_vit(vit, path, heads):
+    """The ViT as a las-vk ViT file (timm names, heads / eps in the metadata)."""
+    meta = {"format": "las-vk vit", "heads": str(heads), "eps": "1e-05", "source": "tools/train/train_sketch.py"}
+    tensors = {k: v.detach().float().contiguous() for k, v in vit.state_dict().items() if not k.startswith("head")}
+    tmp = path + ".partial"
+    save_file(tensors, tmp, metadata=meta)
+    os.replace(tmp, path)
+
+
+def main():
+    ap = arguments(__doc__, base=8, batch=16)
+    ap.add_argument("--res", type=int, default=32)
+    ap.add_argument("--attention", type=int, nargs="*", default=[])
+    ap.add_argument("--heads", type=int, default=4)
+    ap.add_argument("--vit-width", type=int, default=64)
+    ap.add_argument("--vit-depth", type=int, default=2)
+    ap.add_argument("--vit-heads", type=int, default=2)
+    ap.add_argument("--kernel-size", type=float, default=4.0)
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    torch.manual_seed(args.seed)
+    os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
+    x0_all, _ = load_occupancies(args.data, args.res)
+    sketches = sketch_paths(args.data)
+    assert len(sketches) == len(x0_all), (len(sketches), len(x0_all))
+    # The nominal views' masks at 8^3 and 4^3 (the pairing of the official training).
+    nominal = [projection(45 * v, 20) for v in range(5)]
+    masks_of = [{g: view_mask(p, g, args.kernel_size) for g in (8, 4)} for p in nominal]
+    white = ((torch.ones(3, 224, 224) - MEAN) / STD)
+    net = SketchModel(args)
+    config = {"image_size": args.res, "base_channels": args.base,
+              "attention_resolutions": ",".join(map(str, args.attention)), "with_attention": str(bool(args.attention)).lower(),
+              "num_heads": args.heads, "use_text_condition": "false", "use_sketch_condition": "true",
+              "noise_schedule": "linear", "kernel_size": args.kernel_size}
+    vit_path = os.path.splitext(args.out)[0] + ".vit.safetensors"
+
+    def export(ema, path):
+        export_model(ema.unet.state_dict(), "occupancy", config, "tools/train/train_sketch.py", path)
+        export_vit(ema.vit, vit_path, args.vit_heads)
+
+    tr = Trainer(net, SketchModel(args), args, export)
+    print(f"{len(x0_all)} shapes x 50 sketches, {sum(p.numel() for p in net.parameters()) / 1e6:.2f} M parameters "
+          f"(ViT {sum(p.numel() for p in net.vit.parameters()) / 1e6:.2f} M)", flush=True)
+    while tr.running():
+        idx = torch.randint(0, len(x0_all), (args.batch,))
+        pick = torch.randint(0, 50, (args.batch,))
+        x0 = x0_all[idx]
+        images = torch.stack([white if torch.rand(()) < 0.1 else load_image(sketches[i][k]) for i, k in zip(idx.tolist(), pick.tolist())])
+        views = (pick // 10).tolist()
+        masks = {g: torch.stack([masks_of[v][g] for v in views]) for g in (8, 4)}
+        ls = log_snr(torch.rand(args.batch))
+        alpha, sigma = torch.sigmoid(ls).sqrt()[:, None, None, None, None], torch.sigmoid(-ls).sqrt()[:, None, None, None, None]
+        xt = alpha * x0 + sigma * torch.randn_like(x0)
+        sc = torch.zeros_like(x0)
+        if torch.rand(()) < 0.5:
+            with torch.no_grad():
+                sc = net(xt, sc, ls, images, masks)
+        tr.step(F.mse_loss(net(xt, sc, ls, images, masks), x0), clip=1.0)
+    tr.done()
+    print(f"ViT: {vit_path}")
+
+
+if __name__ == "__main__":
+    main()
