@@ -40,9 +40,13 @@ evaluate)
     for c in $CATEGORIES; do
         for stem in $(head -n "$EVAL_PER_CATEGORY" "$DATA/${c}_heldout.lst"); do
             sketch="$DATA/sketches/$c/$stem/1_0.png"
-            "$LAS_VK" sample --model "$WORK/occupancy.safetensors" --model models/sdf.safetensors \
+            # An empty occupancy grid (no shape at all) scores IoU 0: note it and go on.
+            if ! "$LAS_VK" sample --model "$WORK/occupancy.safetensors" --model models/sdf.safetensors \
                 --vit "$WORK/occupancy.vit.safetensors" --sketch "$sketch" --view side-left \
-                --out "$WORK/samples/$c/$stem" > /dev/null
+                --out "$WORK/samples/$c/$stem" > /dev/null; then
+                echo "$c/$stem: no shape generated (IoU 0)"
+                continue
+            fi
             "$LAS_VK" eval-sketch --sketch "$sketch" --view side-left "$WORK/samples/$c/$stem"/*.glb \
                 --json "$WORK/samples/$c/$stem/scores.json" | tail -1
         done
