@@ -76,33 +76,7 @@ impl ModelFile {
         for (k, v) in &self.config {
             meta.insert(format!("config.{k}"), v.clone());
         }
-        let data: Vec<(String, Vec<usize>, Vec<u8>)> = self
-            .tensors
-            .iter()
-            .map(|(name, (shape, values))| {
-                let bytes = if half {
-                    values.iter().flat_map(|&v| f32_to_f16(v).to_le_bytes()).collect()
-                } else {
-                    values.iter().flat_map(|v| v.to_le_bytes()).collect()
-                };
-                (name.clone(), shape.clone(), bytes)
-            })
-            .collect();
-        let dtype = if half { Dtype::F16 } else { Dtype::F32 };
-        let views: Vec<(String, safetensors::tensor::TensorView<'_>)> = data
-            .iter()
-            .map(|(n, s, b)| {
-                (n.clone(), safetensors::tensor::TensorView::new(dtype, s.clone(), b).expect("sizes match"))
-            })
-            .collect();
-        let bytes = safetensors::serialize(views, Some(meta.into_iter().collect()))
-            .map_err(|e| ModelFileError(e.to_string()))?;
-        let tmp = path.with_extension("tmp-partial");
-        std::fs::write(&tmp, bytes).or_else(|e| err(&tmp, e))?;
-        std::fs::rename(&tmp, path).or_else(|e| {
-            let _ = std::fs::remove_file(&tmp);
-            err(path, e)
-        })
+        write_safetensors(path, &self.tensors, meta.into_iter().collect(), half).map_err(ModelFileError)
     }
 
     /// Reads and checks a model file: present, safetensors, complete, our format and version,
@@ -189,6 +163,39 @@ impl ModelFile {
 }
 
 /// f32 to IEEE half, round to nearest even (overflow to inf).
+/// Writes `tensors` (name -> (shape, values)) as f16 or f32 safetensors with `meta`, through
+/// a temporary file and a rename, so a failure never leaves a half-written file.
+pub fn write_safetensors(
+    path: &Path,
+    tensors: &BTreeMap<String, (Vec<usize>, Vec<f32>)>,
+    meta: std::collections::HashMap<String, String>,
+    half: bool,
+) -> Result<(), String> {
+    let data: Vec<(String, Vec<usize>, Vec<u8>)> = tensors
+        .iter()
+        .map(|(name, (shape, values))| {
+            let bytes = if half {
+                values.iter().flat_map(|&v| f32_to_f16(v).to_le_bytes()).collect()
+            } else {
+                values.iter().flat_map(|v| v.to_le_bytes()).collect()
+            };
+            (name.clone(), shape.clone(), bytes)
+        })
+        .collect();
+    let dtype = if half { Dtype::F16 } else { Dtype::F32 };
+    let views: Vec<(String, safetensors::tensor::TensorView<'_>)> = data
+        .iter()
+        .map(|(n, s, b)| (n.clone(), safetensors::tensor::TensorView::new(dtype, s.clone(), b).expect("sizes match")))
+        .collect();
+    let bytes = safetensors::serialize(views, Some(meta)).map_err(|e| e.to_string())?;
+    let tmp = path.with_extension("tmp-partial");
+    std::fs::write(&tmp, bytes).map_err(|e| format!("{}: {e}", tmp.display()))?;
+    std::fs::rename(&tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        format!("{}: {e}", path.display())
+    })
+}
+
 pub fn f32_to_f16(v: f32) -> u16 {
     let b = v.to_bits();
     let sign = ((b >> 16) & 0x8000) as u16;

@@ -6,7 +6,6 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use crate::model_file::f32_to_f16;
 use crate::vit::VitConfig;
 
 /// Name -> (shape, values).
@@ -187,29 +186,7 @@ pub fn write(path: &Path, t: &Tensors, cfg: &VitConfig, source: &str, half: bool
     .into_iter()
     .map(|(k, v)| (k.to_string(), v))
     .collect();
-    let data: Vec<(String, Vec<usize>, Vec<u8>)> = t
-        .iter()
-        .map(|(n, (s, v))| {
-            let bytes = if half {
-                v.iter().flat_map(|&x| f32_to_f16(x).to_le_bytes()).collect()
-            } else {
-                v.iter().flat_map(|x| x.to_le_bytes()).collect()
-            };
-            (n.clone(), s.clone(), bytes)
-        })
-        .collect();
-    let dtype = if half { safetensors::Dtype::F16 } else { safetensors::Dtype::F32 };
-    let views: Vec<(String, safetensors::tensor::TensorView<'_>)> = data
-        .iter()
-        .map(|(n, s, b)| (n.clone(), safetensors::tensor::TensorView::new(dtype, s.clone(), b).expect("sizes match")))
-        .collect();
-    let bytes = safetensors::serialize(views, Some(meta)).map_err(|e| e.to_string())?;
-    let tmp = path.with_extension("tmp-partial");
-    std::fs::write(&tmp, bytes).map_err(|e| format!("{}: {e}", tmp.display()))?;
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        format!("{}: {e}", path.display())
-    })
+    crate::model_file::write_safetensors(path, t, meta, half)
 }
 
 /// Reads a ViT checkpoint: safetensors (f32, f16 or bf16; any of the three layouts, with

@@ -14,6 +14,14 @@ def log_snr(t):
     return -torch.log(torch.expm1(1e-4 + 10 * t * t))
 
 
+def diffuse(x0):
+    """A training pair at random times: (log-SNR per sample, x_t = alpha x0 + sigma eps)."""
+    ls = log_snr(torch.rand(x0.shape[0]))
+    shape = (-1,) + (1,) * (x0.dim() - 1)
+    alpha, sigma = torch.sigmoid(ls).sqrt().view(shape), torch.sigmoid(-ls).sqrt().view(shape)
+    return ls, alpha * x0 + sigma * torch.randn_like(x0)
+
+
 def arguments(doc, base, batch):
     ap = argparse.ArgumentParser(description=doc.split("\n")[0])
     ap.add_argument("--data", required=True, help="output of `las-vk dataset procedural`")

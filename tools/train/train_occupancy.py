@@ -28,7 +28,7 @@ sys.path.insert(0, os.path.join(HERE, "..", "fixtures"))
 from make_occupancy_fixtures import OccupancyUNet  # noqa: E402
 
 sys.path.insert(0, HERE)
-from common import Trainer, arguments, export_model, log_snr  # noqa: E402
+from common import Trainer, arguments, diffuse, export_model  # noqa: E402
 
 CATEGORIES = ["chair", "table", "car", "airplane", "rifle"]
 COND_DIR = os.path.join(HERE, "..", "..", "graph", "data", "conditioning")
@@ -74,9 +74,7 @@ def main():
         x0 = x0_all[idx]
         cond = feats[cats[idx]].clone()
         cond[torch.rand(args.batch) < 0.1] = uncond
-        ls = log_snr(torch.rand(args.batch))
-        alpha, sigma = torch.sigmoid(ls).sqrt()[:, None, None, None, None], torch.sigmoid(-ls).sqrt()[:, None, None, None, None]
-        xt = alpha * x0 + sigma * torch.randn_like(x0)
+        ls, xt = diffuse(x0)
         sc = torch.zeros_like(x0)
         if torch.rand(()) < 0.5:
             with torch.no_grad():

@@ -38,7 +38,7 @@ from make_dense_fixtures import projection, view_mask  # noqa: E402
 from make_sketch_unet_fixtures import SketchUNet  # noqa: E402
 
 sys.path.insert(0, HERE)
-from common import Trainer, arguments, export_model, log_snr  # noqa: E402
+from common import Trainer, arguments, diffuse, export_model  # noqa: E402
 from train_occupancy import CATEGORIES, load_occupancies  # noqa: E402
 
 MEAN = torch.tensor([0.48145466, 0.4578275, 0.40821073])[:, None, None]
@@ -134,9 +134,7 @@ def main():
         images = torch.stack([white if torch.rand(()) < 0.1 else load_image(sketches[i][k]) for i, k in zip(idx.tolist(), pick.tolist())])
         views = (pick // 10).tolist()
         masks = {g: torch.stack([masks_of[v][g] for v in views]) for g in (8, 4)}
-        ls = log_snr(torch.rand(args.batch))
-        alpha, sigma = torch.sigmoid(ls).sqrt()[:, None, None, None, None], torch.sigmoid(-ls).sqrt()[:, None, None, None, None]
-        xt = alpha * x0 + sigma * torch.randn_like(x0)
+        ls, xt = diffuse(x0)
         sc = torch.zeros_like(x0)
         if torch.rand(()) < 0.5:
             with torch.no_grad():
