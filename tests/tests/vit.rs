@@ -130,9 +130,10 @@ fn layer_norm_and_gelu_match_reference() {
         let got = gpu.read(&out);
         let want = reference::gelu(&x);
         assert_close_global(&format!("gelu n={n}"), &got, &want, TOL);
-        // Elementwise too: the negative tail keeps its relative precision.
+        // Elementwise too: the negative tail keeps its relative precision. 1e-5: f32 rounding
+        // of z^2 inside exp(-z^2) alone costs z^2 * 1.2e-7 relative, ~4e-6 at x = -6.
         for (i, (&g, &r)) in got.iter().zip(&want).enumerate() {
-            assert!((g - r).abs() <= 2e-6 * r.abs().max(1e-3), "gelu({}) = {g}, reference {r} (index {i})", x[i]);
+            assert!((g - r).abs() <= 1e-5 * r.abs().max(1e-3), "gelu({}) = {g}, reference {r} (index {i})", x[i]);
         }
     }
     gpu.finish();

@@ -195,25 +195,58 @@ pub fn layer_norm(x: &[f32], c: usize, eps: f32, gamma: &[f32], beta: &[f32]) ->
     out
 }
 
-/// erf by its Maclaurin series in f64 (|z| <= 5: the terms' cancellation costs at most
-/// e^25 ulp of 1e-16, about 1e-5 absolute at the far end; used for |x| <= 6 GELU inputs).
-pub fn erf(z: f64) -> f64 {
-    if z.abs() > 5.0 {
-        return z.signum();
+/// erfc in f64 to about 1e-15 relative for every z: the Maclaurin series of erf for |z| < 2
+/// (its cancellation costs at most e^4 ulp), the continued fraction
+/// erfc z = e^(-z^2) / sqrt(pi) / (z + (1/2) / (z + 1 / (z + (3/2) / (z + ...)))) beyond, which
+/// keeps the far tail's relative precision (1 - erf would lose it all).
+pub fn erfc(z: f64) -> f64 {
+    if z < -2.0 {
+        return 2.0 - erfc(-z);
     }
-    let (mut term, mut sum) = (z, z);
-    for n in 1..200 {
-        term *= -z * z / n as f64;
-        let add = term / (2 * n + 1) as f64;
-        sum += add;
-        if add.abs() < 1e-17 * sum.abs() {
-            break;
+    if z < 2.0 {
+        let (mut term, mut sum) = (z, z);
+        for n in 1..200 {
+            term *= -z * z / n as f64;
+            let add = term / (2 * n + 1) as f64;
+            sum += add;
+            if add.abs() < 1e-17 * sum.abs().max(1e-300) {
+                break;
+            }
         }
+        return 1.0 - sum * 2.0 / std::f64::consts::PI.sqrt();
     }
-    sum * 2.0 / std::f64::consts::PI.sqrt()
+    let mut fraction = z;
+    for k in (1..=200).rev() {
+        fraction = z + f64::from(k) / 2.0 / fraction;
+    }
+    (-z * z).exp() / std::f64::consts::PI.sqrt() / fraction
 }
 
-/// GELU with the exact erf: x * (1 + erf(x / sqrt 2)) / 2.
+/// GELU with the exact erf: x * (1 + erf(x / sqrt 2)) / 2, written x erfc(-x / sqrt 2) / 2 so
+/// the negative tail is exact too.
 pub fn gelu(x: &[f32]) -> Vec<f32> {
-    x.iter().map(|&v| (0.5 * f64::from(v) * (1.0 + erf(f64::from(v) / std::f64::consts::SQRT_2))) as f32).collect()
+    x.iter().map(|&v| (0.5 * f64::from(v) * erfc(-f64::from(v) / std::f64::consts::SQRT_2)) as f32).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    /// Values from CPython's math.erfc (libm), both sides of the series/fraction switch.
+    #[test]
+    fn erfc_matches_libm_in_both_branches_and_the_tail() {
+        let known = [
+            (-3.0, 1.9999779095030015),
+            (-0.5, 1.5204998778130465),
+            (0.0, 1.0),
+            (0.3, 0.6713732405408726),
+            (1.9, 0.0072095707647425325),
+            (2.0, 0.004677734981047265),
+            (2.1, 0.002979466656332984),
+            (4.2, 2.8554941795921843e-09),
+            (6.5, 3.8421483271206475e-20),
+        ];
+        for (z, want) in known {
+            let got = super::erfc(z);
+            assert!((got - want).abs() <= 1e-13 * want, "erfc({z}) = {got}, libm {want}");
+        }
+    }
 }
