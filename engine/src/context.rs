@@ -10,7 +10,7 @@ use crate::config::EngineConfig;
 use crate::device::{self, DeviceInfo};
 use crate::error::{Error, Result, VkContext};
 use crate::instance::Instance;
-use crate::memory::{Buffer, DType, Location, Tensor};
+use crate::memory::{Buffer, BufferView, DType, Location, Tensor};
 use crate::pipeline::PipelineCache;
 
 /// Device state shared (through `Arc`) by every object created from a [`Context`]. It is
@@ -240,9 +240,9 @@ impl Context {
 
     /// An uninitialised device-local tensor.
     pub fn tensor(&self, shape: &[usize], dtype: DType, label: &str) -> Result<Tensor> {
-        if dtype == DType::F16 && !self.shared.info.storage_f16 {
+        if dtype == DType::F16 && !self.shared.info.texel_f16 {
             return Err(Error::Unsupported(format!(
-                "tensor `{label}`: {} has no 16-bit storage buffers",
+                "tensor `{label}`: {} has no 16-bit float texel buffers",
                 self.shared.info.name
             )));
         }
@@ -250,7 +250,8 @@ impl Context {
         // At least one 16-byte texel, so any tensor can back a 4-channel texel view.
         let bytes = (len as u64 * dtype.size()).max(16).next_multiple_of(4);
         let buffer = self.buffer(bytes, Location::Device, label)?;
-        Ok(Tensor { view: buffer.view(), shape: shape.to_vec(), dtype })
+        let view = BufferView { f16: dtype == DType::F16, ..buffer.view() };
+        Ok(Tensor { view, shape: shape.to_vec(), dtype })
     }
 
     /// The most bytes of buffers alive at once since the context was created or

@@ -67,6 +67,9 @@ pub struct DeviceInfo {
     pub shader_f16: bool,
     /// `storageBuffer16BitAccess`: f16 values in storage buffers.
     pub storage_f16: bool,
+    /// R16_SFLOAT and R16G16B16A16_SFLOAT uniform texel buffers: kernels that read weights
+    /// through texel fetches can take them stored as f16 (`Precision::F16Weights`).
+    pub texel_f16: bool,
     /// `shaderInt8`.
     pub shader_int8: bool,
     /// `storageBuffer8BitAccess`.
@@ -169,6 +172,12 @@ pub(crate) unsafe fn query(instance: &Instance, index: usize, pd: vk::PhysicalDe
             f16_storage.storage_buffer16_bit_access
         } == vk::TRUE;
 
+        let texel_f16 = [vk::Format::R16_SFLOAT, vk::Format::R16G16B16A16_SFLOAT].iter().all(|&f| {
+            inst.get_physical_device_format_properties(pd, f)
+                .buffer_features
+                .contains(vk::FormatFeatureFlags::UNIFORM_TEXEL_BUFFER)
+        });
+
         let mem = inst.get_physical_device_memory_properties(pd);
         let heaps = mem.memory_heaps[..mem.memory_heap_count as usize]
             .iter()
@@ -196,6 +205,7 @@ pub(crate) unsafe fn query(instance: &Instance, index: usize, pd: vk::PhysicalDe
                 && subgroup.supported_stages.contains(vk::ShaderStageFlags::COMPUTE),
             shader_f16: f12.shader_float16 == vk::TRUE,
             storage_f16,
+            texel_f16,
             shader_int8: f12.shader_int8 == vk::TRUE,
             storage_int8: f12.storage_buffer8_bit_access == vk::TRUE,
             max_shared_memory: limits.max_compute_shared_memory_size,
@@ -289,6 +299,7 @@ mod tests {
             subgroup_shuffle: true,
             shader_f16: false,
             storage_f16: false,
+            texel_f16: false,
             shader_int8: false,
             storage_int8: false,
             max_shared_memory: 32768,

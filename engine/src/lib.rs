@@ -13,6 +13,7 @@ pub mod config;
 pub mod context;
 pub mod device;
 pub mod error;
+pub mod half;
 pub mod instance;
 pub mod kernels;
 pub mod memory;

@@ -122,7 +122,7 @@ impl Buffer {
 
     /// The whole buffer as a view.
     pub fn view(&self) -> BufferView {
-        BufferView { buffer: self.clone(), offset: 0, size: self.0.size }
+        BufferView { buffer: self.clone(), offset: 0, size: self.0.size, f16: false }
     }
 
     /// Runs `f` on the mapped bytes of a host-visible buffer. The caller must make sure the
@@ -155,6 +155,9 @@ pub struct BufferView {
     pub buffer: Buffer,
     pub offset: u64,
     pub size: u64,
+    /// The range holds f16 values: texel bindings read it through 16-bit float formats (the
+    /// fetch still returns f32), and binding it as storage is refused.
+    pub f16: bool,
 }
 
 impl BufferView {
@@ -170,7 +173,8 @@ impl BufferView {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum DType {
     F32,
-    /// Storage-only f16 (needs `storageBuffer16BitAccess`).
+    /// f16 storage: read through texel buffers (`DeviceInfo::texel_f16`), e.g. weights
+    /// uploaded with `Context::upload_packed_f16`.
     F16,
     /// Bit sets (attention masks).
     U32,
@@ -229,6 +233,7 @@ impl Tensor {
             buffer: self.view.buffer.clone(),
             offset: self.view.offset + start as u64 * row,
             size: count as u64 * row,
+            f16: self.view.f16,
         };
         Ok(Tensor { view, shape, dtype: self.dtype })
     }
@@ -237,6 +242,21 @@ impl Tensor {
     pub fn expect_shape(&self, shape: &[usize]) -> Result<()> {
         if self.shape != shape {
             return Err(invalid!("tensor `{}`: expected shape {:?}, found {:?}", self.label(), shape, self.shape));
+        }
+        Ok(())
+    }
+
+    /// Fails unless the tensor has `n` float elements: f32, or f16 for the operands that
+    /// kernels read through texel buffers (convolution weights).
+    pub fn expect_float_len(&self, n: usize) -> Result<()> {
+        if !matches!(self.dtype, DType::F32 | DType::F16) || self.len() != n {
+            return Err(invalid!(
+                "tensor `{}`: expected {n} f32 or f16 elements, found {} {:?} (shape {:?})",
+                self.label(),
+                self.len(),
+                self.dtype,
+                self.shape
+            ));
         }
         Ok(())
     }

@@ -202,9 +202,16 @@ impl Recorder {
                         dev.min_texel_buffer_offset_alignment
                     ));
                 }
-                let texels = texel_range(view, format) / format.size();
-                if texels > u64::from(dev.max_texel_buffer_elements) || view.offset + format.size() > view.buffer.size()
-                {
+                if view.f16 && !matches!(format, TexelFormat::R32F | TexelFormat::Rgba32F) {
+                    return Err(invalid!(
+                        "{what}: binding {} (`{}`) holds f16 values; this kernel reads integer texels",
+                        slot.0,
+                        view.buffer.label()
+                    ));
+                }
+                let texel = texel_size(view, format);
+                let texels = texel_range(view, format) / texel;
+                if texels > u64::from(dev.max_texel_buffer_elements) || view.offset + texel > view.buffer.size() {
                     return Err(invalid!(
                         "{what}: binding {} (`{}`) needs {texels} texels, the device allows {}",
                         slot.0,
@@ -212,6 +219,12 @@ impl Recorder {
                         dev.max_texel_buffer_elements
                     ));
                 }
+            } else if view.f16 {
+                return Err(invalid!(
+                    "{what}: binding {} (`{}`) holds f16 values; this kernel reads it as 32-bit storage",
+                    slot.0,
+                    view.buffer.label()
+                ));
             } else if view.size > u64::from(dev.max_storage_buffer_range) {
                 return Err(invalid!("{what}: binding {} range {} exceeds the device limit", slot.0, view.size));
             }
@@ -401,7 +414,7 @@ impl CommandGraph {
                                     let range = texel_range(view, format);
                                     let info = vk::BufferViewCreateInfo::default()
                                         .buffer(view.raw())
-                                        .format(vk_format(format))
+                                        .format(vk_format(format, view.f16))
                                         .offset(view.offset)
                                         .range(range);
                                     let v = device.create_buffer_view(&info, None).call("vkCreateBufferView")?;
@@ -698,12 +711,25 @@ impl Drop for CommandGraph {
 /// Bytes of a texel view over `view`: whole texels; a view smaller than one texel (a dummy
 /// binding of an unused input) still gets one texel, which `Context::buffer` always allocates.
 fn texel_range(view: &BufferView, format: TexelFormat) -> u64 {
-    let t = format.size();
+    let t = texel_size(view, format);
     (view.size / t * t).max(t)
 }
 
-fn vk_format(format: TexelFormat) -> vk::Format {
+/// Bytes per texel of `format` over this view: half the size for f16 views.
+fn texel_size(view: &BufferView, format: TexelFormat) -> u64 {
+    if view.f16 {
+        format.size() / 2
+    } else {
+        format.size()
+    }
+}
+
+/// The view format: f16 views of float bindings read 16-bit floats (the checks in `dispatch`
+/// refuse f16 views of integer bindings).
+fn vk_format(format: TexelFormat, f16: bool) -> vk::Format {
     match format {
+        TexelFormat::R32F if f16 => vk::Format::R16_SFLOAT,
+        TexelFormat::Rgba32F if f16 => vk::Format::R16G16B16A16_SFLOAT,
         TexelFormat::R32F => vk::Format::R32_SFLOAT,
         TexelFormat::R32I => vk::Format::R32_SINT,
         TexelFormat::R32U => vk::Format::R32_UINT,

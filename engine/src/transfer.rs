@@ -47,24 +47,50 @@ impl Context {
     /// Uploads many f32 tensors into ONE device buffer (each at an offset aligned for storage
     /// and texel bindings) with one staging copy: model weights in one allocation.
     pub fn upload_packed(&self, parts: &[(&[f32], &[usize], &str)], label: &str) -> Result<Vec<Tensor>> {
+        self.upload_packed_f16(parts, &vec![false; parts.len()], label)
+    }
+
+    /// As `upload_packed`, storing the parts flagged in `f16` as f16 (rounded to nearest
+    /// even; DType::F16 tensors, for kernels that read them through texel buffers).
+    pub fn upload_packed_f16(
+        &self,
+        parts: &[(&[f32], &[usize], &str)],
+        f16: &[bool],
+        label: &str,
+    ) -> Result<Vec<Tensor>> {
         let info = self.info();
+        if f16.len() != parts.len() {
+            return Err(invalid!("upload `{label}`: {} f16 flags for {} parts", f16.len(), parts.len()));
+        }
+        if let Some(i) = f16.iter().position(|&h| h).filter(|_| !info.texel_f16) {
+            return Err(crate::Error::Unsupported(format!(
+                "upload `{}`: {} has no 16-bit float texel buffers for f16 weights",
+                parts[i].2, info.name
+            )));
+        }
         let align = info.min_storage_buffer_offset_alignment.max(info.min_texel_buffer_offset_alignment).max(16);
         let mut offsets = Vec::with_capacity(parts.len());
         let mut total = 0u64;
-        for (data, shape, name) in parts {
+        for ((data, shape, name), &half) in parts.iter().zip(f16) {
             let n: usize = shape.iter().product();
             if n != data.len() {
                 return Err(invalid!("upload `{name}`: {} values for shape {shape:?} ({n} elements)", data.len()));
             }
             offsets.push(total);
-            total = (total + (n as u64 * 4).max(16)).next_multiple_of(align);
+            total = (total + (n as u64 * if half { 2 } else { 4 }).max(16)).next_multiple_of(align);
         }
         let buffer = self.buffer(total.max(16), Location::Device, label)?;
         let staging = self.buffer(total.max(16), Location::Upload, &format!("{label} (upload)"))?;
         staging.with_mapped(|bytes| {
-            for ((data, _, _), &off) in parts.iter().zip(&offsets) {
-                for (chunk, v) in bytes[off as usize..].chunks_exact_mut(4).zip(data.iter()) {
-                    chunk.copy_from_slice(&v.to_ne_bytes());
+            for (((data, _, _), &off), &half) in parts.iter().zip(&offsets).zip(f16) {
+                if half {
+                    for (chunk, &v) in bytes[off as usize..].chunks_exact_mut(2).zip(data.iter()) {
+                        chunk.copy_from_slice(&crate::half::f32_to_f16(v).to_ne_bytes());
+                    }
+                } else {
+                    for (chunk, v) in bytes[off as usize..].chunks_exact_mut(4).zip(data.iter()) {
+                        chunk.copy_from_slice(&v.to_ne_bytes());
+                    }
                 }
             }
         })?;
@@ -74,14 +100,19 @@ impl Context {
         Ok(parts
             .iter()
             .zip(&offsets)
-            .map(|((data, shape, _), &off)| Tensor {
-                view: crate::memory::BufferView {
-                    buffer: buffer.clone(),
-                    offset: off,
-                    size: (data.len() as u64 * 4).max(16),
-                },
-                shape: shape.to_vec(),
-                dtype: DType::F32,
+            .zip(f16)
+            .map(|(((data, shape, _), &off), &half)| {
+                let dtype = if half { DType::F16 } else { DType::F32 };
+                Tensor {
+                    view: crate::memory::BufferView {
+                        buffer: buffer.clone(),
+                        offset: off,
+                        size: (data.len() as u64 * dtype.size()).max(16),
+                        f16: half,
+                    },
+                    shape: shape.to_vec(),
+                    dtype,
+                }
             })
             .collect())
     }

@@ -30,7 +30,8 @@ layout(local_size_x_id = 0) in;
 
 layout(set = 0, binding = 0) readonly buffer X { float data[]; } x;
 layout(set = 0, binding = 1) readonly buffer X2 { float data[]; } x2;
-layout(set = 0, binding = 2) readonly buffer Wt { float data[]; } weight;
+// A texel buffer, so the weights may be stored as f16 (the fetch returns f32 either way).
+layout(set = 0, binding = 2) uniform samplerBuffer weight;
 layout(set = 0, binding = 3) readonly buffer Bias { float data[]; } bias;
 layout(set = 0, binding = 4) readonly buffer Residual { float data[]; } residual;
 layout(set = 0, binding = 5) writeonly buffer Dst { float data[]; } dst;
@@ -69,7 +70,7 @@ void main() {
                     const uint tap = (kd * KS + kh) * KS + kw;
                     [[unroll]] for (uint j = 0; j < COT; ++j) {
                         const uint co = min(co0 + j, COUT - 1);
-                        acc[j] = fma(xv, weight.data[(co * CIN + ci) * taps + tap], acc[j]);
+                        acc[j] = fma(xv, texelFetch(weight, int((co * CIN + ci) * taps + tap)).x, acc[j]);
                     }
                 }
             }

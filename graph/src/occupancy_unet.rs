@@ -14,7 +14,7 @@ use lasvk_engine::ops::linear::{linear, Linear};
 use lasvk_engine::{CommandGraph, Context, DType, Error, Result, Tensor};
 
 use crate::plan::{Planner, V};
-use crate::weights::load_parameters;
+use crate::weights::{load_parameters, Precision};
 
 #[path = "occupancy_cross_attention.rs"]
 mod cross_attention;
@@ -206,7 +206,26 @@ impl OccupancyWeights {
         config: OccupancyConfig,
         source: impl FnMut(&str) -> Option<(Vec<f32>, Vec<usize>)>,
     ) -> Result<Self> {
-        let tensors = load_parameters(ctx, "occupancy U-Net", config.parameters()?, source, |_, shape| shape)?;
+        Self::load_with(ctx, config, Precision::F32, source)
+    }
+
+    /// As `load`, storing the Conv3d weights (5-D) as f16 under `Precision::F16`.
+    pub fn load_with(
+        ctx: &Context,
+        config: OccupancyConfig,
+        precision: Precision,
+        source: impl FnMut(&str) -> Option<(Vec<f32>, Vec<usize>)>,
+    ) -> Result<Self> {
+        let expected = config.parameters()?;
+        let tensors = load_parameters(
+            ctx,
+            "occupancy U-Net",
+            expected,
+            source,
+            |_, shape| shape,
+            precision,
+            |_, shape| shape.len() == 5,
+        )?;
         Ok(OccupancyWeights { config, tensors })
     }
 
@@ -533,7 +552,7 @@ impl OccupancyConfig {
 
 impl OccupancyWeights {
     /// The weights of an occupancy model file (unknown tensors fail).
-    pub fn from_model(ctx: &Context, model: &crate::model_file::ModelFile) -> Result<Self> {
+    pub fn from_model(ctx: &Context, model: &crate::model_file::ModelFile, precision: Precision) -> Result<Self> {
         if model.stage != crate::model_file::Stage::Occupancy {
             return Err(Error::Invalid(format!(
                 "model file holds a {} model, not an occupancy model",
@@ -543,6 +562,6 @@ impl OccupancyWeights {
         let config = OccupancyConfig::from_model(model)?;
         let names: Vec<String> = config.parameters()?.into_iter().map(|(n, _)| n).collect();
         model.check_no_unknown(&names).map_err(|e| Error::Invalid(e.to_string()))?;
-        Self::load(ctx, config, |name| model.tensors.get(name).map(|(s, v)| (v.clone(), s.clone())))
+        Self::load_with(ctx, config, precision, |name| model.tensors.get(name).map(|(s, v)| (v.clone(), s.clone())))
     }
 }

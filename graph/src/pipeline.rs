@@ -16,6 +16,7 @@ use crate::occupancy_unet::{OccupancyWeights, SketchSetup};
 use crate::sampler::{OccupancySampler, SampleOptions, SdfSampler};
 use crate::schedule::Schedule;
 use crate::sdf_unet::{SdfUnetWeights, LEVELS};
+use crate::weights::Precision;
 
 /// What to generate.
 #[derive(Clone, Debug)]
@@ -82,6 +83,11 @@ pub struct Models {
 impl Models {
     /// Loads only the occupancy model of `files` (the coarse preview).
     pub fn load_occupancy(ctx: &Context, files: &[ModelFile]) -> Result<Self> {
+        Self::load_occupancy_with(ctx, files, Precision::F32)
+    }
+
+    /// `load_occupancy` with a weight precision.
+    pub fn load_occupancy_with(ctx: &Context, files: &[ModelFile], precision: Precision) -> Result<Self> {
         let occ = files
             .iter()
             .find(|m| m.stage == crate::model_file::Stage::Occupancy)
@@ -89,7 +95,7 @@ impl Models {
         let schedule =
             occ.config.get("noise_schedule").map_or(Ok(Schedule::Linear), |s| s.parse().map_err(Error::Invalid))?;
         Ok(Models {
-            occupancy: OccupancyWeights::from_model(ctx, occ)?,
+            occupancy: OccupancyWeights::from_model(ctx, occ, precision)?,
             sdf: None,
             occ_schedule: schedule,
             sdf_schedule: Schedule::Linear,
@@ -102,6 +108,11 @@ impl Models {
     /// Loads one occupancy and one SDF model file, in any order; rejects mismatched stages
     /// before any GPU work.
     pub fn load(ctx: &Context, files: &[ModelFile]) -> Result<Self> {
+        Self::load_with(ctx, files, Precision::F32)
+    }
+
+    /// `load` with a weight precision (`Precision::F16`: convolution weights stored as f16).
+    pub fn load_with(ctx: &Context, files: &[ModelFile], precision: Precision) -> Result<Self> {
         use crate::model_file::Stage;
         let occ = files.iter().find(|m| m.stage == Stage::Occupancy);
         let sdf = files.iter().find(|m| m.stage == Stage::Sdf);
@@ -122,8 +133,8 @@ impl Models {
         };
         let clip = sdf.config.get("sdf_clip_value").and_then(|v| v.parse().ok()).unwrap_or(0.05);
         Ok(Models {
-            occupancy: OccupancyWeights::from_model(ctx, occ)?,
-            sdf: Some(SdfUnetWeights::from_model(ctx, sdf)?),
+            occupancy: OccupancyWeights::from_model(ctx, occ, precision)?,
+            sdf: Some(SdfUnetWeights::from_model(ctx, sdf, precision)?),
             occ_schedule: schedule(occ)?,
             sdf_schedule: schedule(sdf)?,
             sdf_base_size: base_size,

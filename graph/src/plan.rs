@@ -149,7 +149,7 @@ impl Planner {
             .map(|(i, v)| match &v.backing {
                 Backing::External(t) => t.clone(),
                 Backing::Planned { bytes } => Tensor {
-                    view: BufferView { buffer: buffer.clone(), offset: offsets[i], size: *bytes },
+                    view: BufferView { buffer: buffer.clone(), offset: offsets[i], size: *bytes, f16: false },
                     shape: v.shape.clone(),
                     dtype: v.dtype,
                 },

@@ -20,7 +20,7 @@ use lasvk_engine::sparse::{MapKind, SparseStructure, TAPS};
 use lasvk_engine::{CommandGraph, Context, DType, Error, Result, Tensor};
 
 use crate::plan::{Planner, V};
-use crate::weights::load_parameters;
+use crate::weights::{load_parameters, Precision};
 
 /// Hyper-parameters of the SDF U-Net.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -113,19 +113,34 @@ impl SdfUnetWeights {
         config: SdfUnetConfig,
         source: impl FnMut(&str) -> Option<(Vec<f32>, Vec<usize>)>,
     ) -> Result<Self> {
+        Self::load_with(ctx, config, Precision::F32, source)
+    }
+
+    /// As `load`, storing the sparse-conv weights (taps x Cin x Cout) as f16 under
+    /// `Precision::F16`.
+    pub fn load_with(
+        ctx: &Context,
+        config: SdfUnetConfig,
+        precision: Precision,
+        source: impl FnMut(&str) -> Option<(Vec<f32>, Vec<usize>)>,
+    ) -> Result<Self> {
         // GroupNorm affine parameters are stored [1, C]; the kernels take [C].
-        let tensors = load_parameters(ctx, "SDF U-Net", config.parameters(), source, |name, shape| {
+        let device_shape = |name: &str, shape: Vec<usize>| {
             if shape.len() == 2 && shape[0] == 1 && name.contains("norm") {
                 vec![shape[1]]
             } else {
                 shape
             }
-        })?;
+        };
+        let tensors =
+            load_parameters(ctx, "SDF U-Net", config.parameters(), source, device_shape, precision, |_, s| {
+                s.len() == 3
+            })?;
         Ok(SdfUnetWeights { config, tensors })
     }
 
     /// The weights of an SDF model file (architecture from its config; unknown tensors fail).
-    pub fn from_model(ctx: &Context, model: &crate::model_file::ModelFile) -> Result<Self> {
+    pub fn from_model(ctx: &Context, model: &crate::model_file::ModelFile, precision: Precision) -> Result<Self> {
         if model.stage != crate::model_file::Stage::Sdf {
             return Err(Error::Invalid(format!("model file holds a {} model, not an SDF model", model.stage.name())));
         }
@@ -134,7 +149,7 @@ impl SdfUnetWeights {
         let config = SdfUnetConfig { base_channels: base, time_freqs: freqs };
         let names: Vec<String> = config.parameters().into_iter().map(|(n, _)| n).collect();
         model.check_no_unknown(&names).map_err(|e| Error::Invalid(e.to_string()))?;
-        Self::load(ctx, config, |name| model.tensors.get(name).map(|(s, v)| (v.clone(), s.clone())))
+        Self::load_with(ctx, config, precision, |name| model.tensors.get(name).map(|(s, v)| (v.clone(), s.clone())))
     }
 
     /// Random weights of O(1)-output scale (benchmarks: the timing does not depend on values).

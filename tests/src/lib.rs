@@ -47,6 +47,20 @@ impl Gpu {
         self.ctx().upload(data, shape, label).unwrap()
     }
 
+    /// Uploads as f16 (rounded to nearest even; `round_f16` gives the values the GPU sees).
+    pub fn upload_f16(&self, data: &[f32], shape: &[usize], label: &str) -> Tensor {
+        self.ctx().upload_packed_f16(&[(data, shape, label)], &[true], label).unwrap().remove(0)
+    }
+
+    /// `upload`, or `upload_f16` when `f16`.
+    pub fn upload_weights(&self, data: &[f32], shape: &[usize], label: &str, f16: bool) -> Tensor {
+        if f16 {
+            self.upload_f16(data, shape, label)
+        } else {
+            self.upload(data, shape, label)
+        }
+    }
+
     /// A device tensor filled with NaN poison, so unwritten elements fail comparisons.
     pub fn poisoned(&self, shape: &[usize], label: &str) -> Tensor {
         self.poisoned_as(shape, lasvk_engine::DType::F32, label)
@@ -171,4 +185,10 @@ pub fn hash_uniform(seed: u64, n: usize) -> Vec<f32> {
             ((x >> 40) as f64 / f64::from(1u32 << 24) * 2.0 - 1.0) as f32
         })
         .collect()
+}
+
+/// The values f16 storage keeps: each rounded to the nearest f16 and back.
+pub fn round_f16(values: &[f32]) -> Vec<f32> {
+    use lasvk_engine::half::{f16_to_f32, f32_to_f16};
+    values.iter().map(|&v| f16_to_f32(f32_to_f16(v))).collect()
 }

@@ -5,7 +5,7 @@
 
 use lasvk_engine::ops::conv3d::{conv3d, conv3d_fused, Conv3d, ConvInput, ConvKernel};
 use lasvk_engine::reference;
-use lasvk_tests::{assert_close_global, Fixture, Gpu, Rng};
+use lasvk_tests::{assert_close_global, round_f16, Fixture, Gpu, Rng};
 
 /// f32 accumulation over up to 27 * C_in terms against f64.
 const TOL: f64 = 1e-5;
@@ -74,9 +74,12 @@ fn conv3d_matches_reference() {
         let p = Conv3d { kernel: k, stride, pad };
         let out_shape = [b, cout, p.out_size(d), p.out_size(h), p.out_size(w)];
         let tx = gpu.upload(&x, &[b, cin, d, h, w], "x");
-        let tw = gpu.upload(&wt, &[cout, cin, k, k, k], "weight");
         let tb = gpu.upload(&bias, &[cout], "bias");
-        for with_bias in [false, true] {
+        // f16 weights (texel buffers of R16_SFLOAT) against the reference on the rounded
+        // weights: the same f32 tolerance, since only the storage changes.
+        for (with_bias, f16) in [(false, false), (true, false), (true, true)] {
+            let wt = if f16 { round_f16(&wt) } else { wt.clone() };
+            let tw = gpu.upload_weights(&wt, &[cout, cin, k, k, k], "weight", f16);
             let want =
                 reference::conv3d(&x, &wt, with_bias.then_some(&bias[..]), [b, cin, cout, d, h, w], [k, stride, pad]);
             for kernel in kernels(&gpu, cout) {
@@ -85,7 +88,7 @@ fn conv3d_matches_reference() {
                 let input = ConvInput::plain(&tx);
                 conv3d_fused(&mut rec, p, input, &tw, with_bias.then_some(&tb), None, &out, kernel).unwrap();
                 rec.finish().unwrap().run().unwrap();
-                let what = format!("conv3d {out_shape:?} {p:?} bias={with_bias} {kernel:?}");
+                let what = format!("conv3d {out_shape:?} {p:?} bias={with_bias} f16={f16} {kernel:?}");
                 assert_close_global(&what, &gpu.read(&out), &want, TOL);
             }
         }
@@ -129,13 +132,23 @@ fn conv3d_fused_stages_match_reference() {
         let tx2 = gpu.upload(&x2, &[b, c2, d, h, w], "skip");
         let tw = gpu.upload(&wt, &[cout, cin, k, k, k], "weight");
         let tr = gpu.upload(&res, &out_shape, "residual");
-        for kernel in kernels(&gpu, cout) {
+        // Also with f16 weights (the reference on the rounded weights).
+        let wt16 = round_f16(&wt);
+        let tw16 = gpu.upload_f16(&wt16, &[cout, cin, k, k, k], "weight f16");
+        let want16: Vec<f32> = reference::conv3d(&cpu_in, &wt16, None, [b, cin, cout, ld, lh, lw], [k, 1, k / 2])
+            .iter()
+            .zip(&res)
+            .map(|(a, r)| a + r)
+            .collect();
+        for (kernel, f16) in kernels(&gpu, cout).into_iter().flat_map(|k| [(k, false), (k, true)]) {
+            let (tw, want) = if f16 { (&tw16, &want16) } else { (&tw, &want) };
             let out = gpu.poisoned(&out_shape, "out");
             let mut rec = gpu.ctx().recorder("conv3d fused");
             let input = ConvInput { x: &tx, x2: Some(&tx2), upsample: up };
-            conv3d_fused(&mut rec, p, input, &tw, None, Some(&tr), &out, kernel).unwrap();
+            conv3d_fused(&mut rec, p, input, tw, None, Some(&tr), &out, kernel).unwrap();
             rec.finish().unwrap().run().unwrap();
-            assert_close_global(&format!("fused {out_shape:?} up={up} {kernel:?}"), &gpu.read(&out), &want, TOL);
+            let what = format!("fused {out_shape:?} up={up} f16={f16} {kernel:?}");
+            assert_close_global(&what, &gpu.read(&out), want, TOL);
         }
     }
     gpu.finish();

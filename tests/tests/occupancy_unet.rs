@@ -4,10 +4,15 @@
 //! the parameter list of the official category model against its checkpoint key table.
 
 use lasvk_graph::occupancy_unet::{OccupancyConfig, OccupancyForward, OccupancyWeights};
+use lasvk_graph::weights::Precision;
 use lasvk_tests::{assert_close_global, Fixture, Gpu};
 
 /// ~40 layers of f32 in different summation orders.
 const TOL: f64 = 1e-4;
+
+/// Weight storage and its tolerance against the f32 PyTorch model: f16 conv weights
+/// (`--precision f16`) round each weight by up to 2^-11 relative.
+const PRECISIONS: [(Precision, f64); 2] = [(Precision::F32, TOL), (Precision::F16, 1e-2)];
 
 #[test]
 fn occupancy_unet_matches_pytorch() {
@@ -23,26 +28,28 @@ fn occupancy_unet_matches_pytorch() {
             sketch: false,
             sketch_dim: 1280,
         };
-        let w = OccupancyWeights::load(gpu.ctx(), cfg.clone(), |name| {
-            let key = format!("param.{name}");
-            case.has(&key).then(|| case.tensor(&key))
-        })
-        .unwrap();
-        let batch = case.usize("batch");
-        let f = OccupancyForward::record(gpu.ctx(), &w, batch).unwrap();
-        gpu.ctx().poison(&f.output).unwrap();
-        let text = cfg.text.then(|| case.tensor("text").0);
-        let out = f
-            .run(
-                gpu.ctx(),
-                &case.tensor("x").0,
-                &case.tensor("self_cond").0,
-                &case.tensor("log_snr").0,
-                text.as_deref(),
-            )
+        for (precision, tol) in PRECISIONS {
+            let w = OccupancyWeights::load_with(gpu.ctx(), cfg.clone(), precision, |name| {
+                let key = format!("param.{name}");
+                case.has(&key).then(|| case.tensor(&key))
+            })
             .unwrap();
-        assert_close_global(&case.id(), &out, &case.tensor("out").0, TOL);
-        drop((f, w));
+            let batch = case.usize("batch");
+            let f = OccupancyForward::record(gpu.ctx(), &w, batch).unwrap();
+            gpu.ctx().poison(&f.output).unwrap();
+            let text = cfg.text.then(|| case.tensor("text").0);
+            let out = f
+                .run(
+                    gpu.ctx(),
+                    &case.tensor("x").0,
+                    &case.tensor("self_cond").0,
+                    &case.tensor("log_snr").0,
+                    text.as_deref(),
+                )
+                .unwrap();
+            assert_close_global(&format!("{} {precision:?}", case.id()), &out, &case.tensor("out").0, tol);
+            drop((f, w));
+        }
     }
     gpu.finish();
 }

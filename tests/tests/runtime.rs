@@ -122,8 +122,23 @@ fn dispatch_checks_layout() {
         .unwrap_err()
         .to_string();
     assert!(err.contains("outside buffer `buf`"), "{err}");
+    // f16 values where a kernel reads 32-bit storage, or integer texels.
+    let half = ctx.tensor(&[64], lasvk_engine::DType::F16, "half").unwrap();
+    let d = Dispatch::new(KernelId::BinaryAdd)
+        .bind(slots::binary::X, &half.view)
+        .bind(slots::binary::Y, &buf.view())
+        .bind(slots::binary::DST, &buf.view());
+    let err = rec.dispatch(d).unwrap_err().to_string();
+    assert!(err.contains("`half`") && err.contains("holds f16 values"), "{err}");
+    let mut d = Dispatch::new(KernelId::SparseConv).push_bytes(&[0; 20]);
+    for b in KernelId::SparseConv.info().bindings {
+        let view = if b.name == "map" { &half.view } else { &buf.view() };
+        d = d.bind(lasvk_engine::kernels::Slot(b.binding), view);
+    }
+    let err = rec.dispatch(d).unwrap_err().to_string();
+    assert!(err.contains("`half`") && err.contains("integer texels"), "{err}");
     drop(rec);
-    drop((buf, view));
+    drop((buf, view, half));
     gpu.finish();
 }
 

@@ -4,6 +4,7 @@
 
 use lasvk_engine::sparse::{CoarseCells, SparseStructure};
 use lasvk_graph::sdf_unet::{SdfUnetConfig, SdfUnetForward, SdfUnetWeights, LEVELS};
+use lasvk_graph::weights::Precision;
 use lasvk_tests::sparse::{coords, permute_rows};
 use lasvk_tests::{assert_close_global, Fixture, Gpu};
 
@@ -18,19 +19,23 @@ fn sdf_unet_matches_ocnn() {
         let cfg = SdfUnetConfig { base_channels: case.usize("base_channels"), time_freqs: 16 };
         let cells = CoarseCells::sorted(case.usize("r0"), case.usize("batch"), case.coords("cells")).unwrap();
         let s = SparseStructure::from_cells(gpu.ctx(), &cells, LEVELS).unwrap();
-        let w = SdfUnetWeights::load(gpu.ctx(), cfg, |name| {
-            let key = format!("param.{name}");
-            case.has(&key).then(|| case.tensor(&key))
-        })
-        .unwrap();
-        let f = SdfUnetForward::record(gpu.ctx(), &w, &s).unwrap();
-        let leaves = coords(&gpu, &s.levels[0]);
-        let x = permute_rows(&case.tensor("x").0, 1, &case.coords("x_coords"), &leaves);
-        gpu.ctx().poison(&f.output).unwrap();
-        let out = f.run(gpu.ctx(), &x, &case.tensor("t").0).unwrap();
-        let got = permute_rows(&out, 1, &leaves, &case.coords("x_coords"));
-        assert_close_global(&case.id(), &got, &case.tensor("out").0, TOL);
-        drop((f, w, s));
+        // f16 conv weights (`--precision f16`) round each weight by up to 2^-11 relative.
+        for (precision, tol) in [(Precision::F32, TOL), (Precision::F16, 1e-2)] {
+            let w = SdfUnetWeights::load_with(gpu.ctx(), cfg, precision, |name| {
+                let key = format!("param.{name}");
+                case.has(&key).then(|| case.tensor(&key))
+            })
+            .unwrap();
+            let f = SdfUnetForward::record(gpu.ctx(), &w, &s).unwrap();
+            let leaves = coords(&gpu, &s.levels[0]);
+            let x = permute_rows(&case.tensor("x").0, 1, &case.coords("x_coords"), &leaves);
+            gpu.ctx().poison(&f.output).unwrap();
+            let out = f.run(gpu.ctx(), &x, &case.tensor("t").0).unwrap();
+            let got = permute_rows(&out, 1, &leaves, &case.coords("x_coords"));
+            assert_close_global(&format!("{} {precision:?}", case.id()), &got, &case.tensor("out").0, tol);
+            drop((f, w));
+        }
+        drop(s);
     }
     gpu.finish();
 }

@@ -9,7 +9,7 @@ use lasvk_engine::ops::sparse_norm::{sparse_group_norm, sparse_upsample};
 use lasvk_engine::reference::sparse as reference;
 use lasvk_engine::sparse::{MapKind, SparseStructure, TAPS};
 use lasvk_tests::sparse::{coords, random_cells};
-use lasvk_tests::{assert_close_global, Gpu, Rng};
+use lasvk_tests::{assert_close_global, round_f16, Gpu, Rng};
 
 /// f32 accumulation over up to 27 * 96 terms against f64.
 const TOL: f64 = 1e-5;
@@ -36,7 +36,10 @@ fn sparse_conv_matches_reference() {
         (0, MapKind::Up, 16, 0, 16, true, false, false),
         (2, MapKind::Up, 24, 0, 40, true, false, false),
     ];
-    for (l, kind, c1, c2, cout, has_bias, has_add, has_res) in cases {
+    // Every other case with f16 weights, against the reference on the rounded weights (the
+    // same f32 tolerance: only the storage changes).
+    for (i, (l, kind, c1, c2, cout, has_bias, has_add, has_res)) in cases.into_iter().enumerate() {
+        let f16 = i % 2 == 1;
         let level = &s.levels[l];
         let src_l = match kind {
             MapKind::Same => l,
@@ -48,12 +51,13 @@ fn sparse_conv_matches_reference() {
         let x = rng.vec(n_in * c1, 1.0);
         let x2 = rng.vec(n_in * c2, 1.0);
         let w = rng.vec(TAPS * cin * cout, 0.3);
+        let w = if f16 { round_f16(&w) } else { w };
         let bias = rng.vec(cout, 0.5);
         let add = rng.vec(batch * cout, 0.5);
         let res = rng.vec(n * cout, 1.0);
         let tx = gpu.upload(&x, &[n_in, c1], "x");
         let tx2 = (c2 > 0).then(|| gpu.upload(&x2, &[n_in, c2], "skip"));
-        let tw = gpu.upload(&w, &[TAPS, cin, cout], "weights");
+        let tw = gpu.upload_weights(&w, &[TAPS, cin, cout], "weights", f16);
         let tb = gpu.upload(&bias, &[cout], "bias");
         let ta = gpu.upload(&add, &[batch, cout], "temb");
         let tr = gpu.upload(&res, &[n, cout], "residual");
@@ -84,8 +88,10 @@ fn sparse_conv_matches_reference() {
                 }
             }
         }
-        let what =
-            format!("depth {} {kind:?} {c1}+{c2}->{cout} bias={has_bias} add={has_add} res={has_res}", level.depth);
+        let what = format!(
+            "depth {} {kind:?} {c1}+{c2}->{cout} bias={has_bias} add={has_add} res={has_res} f16={f16}",
+            level.depth
+        );
         assert_close_global(&what, &gpu.read(&out), &want, TOL);
     }
     drop(s);

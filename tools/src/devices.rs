@@ -30,9 +30,10 @@ fn describe(d: &DeviceInfo, chosen: bool) -> String {
         yes(d.subgroup_shuffle)
     );
     s += &format!(
-        "    f16: arithmetic {}, storage {}; int8: arithmetic {}, storage {}\n",
+        "    f16: arithmetic {}, storage {}, texel buffers {}; int8: arithmetic {}, storage {}\n",
         yes(d.shader_f16),
         yes(d.storage_f16),
+        yes(d.texel_f16),
         yes(d.shader_int8),
         yes(d.storage_int8)
     );

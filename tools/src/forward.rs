@@ -11,6 +11,7 @@ use lasvk_graph::model_file::{ModelFile, Stage};
 use lasvk_graph::npy;
 use lasvk_graph::occupancy_unet::{OccupancyForward, OccupancyWeights, TEXT_DIM};
 use lasvk_graph::sdf_unet::{SdfUnetForward, SdfUnetWeights, LEVELS};
+use lasvk_graph::weights::Precision;
 
 #[derive(Args)]
 pub struct ForwardArgs {
@@ -72,7 +73,7 @@ fn occupancy(
     xs: &[usize],
     x: &[f32],
 ) -> Result<(Vec<usize>, Vec<f32>), String> {
-    let w = OccupancyWeights::from_model(ctx, model).map_err(|e| e.to_string())?;
+    let w = OccupancyWeights::from_model(ctx, model, Precision::F32).map_err(|e| e.to_string())?;
     let r = w.config.image_size;
     let [b, 1, d, h, wd] = xs[..] else {
         return Err(format!("--x {}: shape {xs:?}, expected (B, 1, {r}, {r}, {r})", a.x.display()));
@@ -119,7 +120,7 @@ fn sdf(
     xs: &[usize],
     x: &[f32],
 ) -> Result<(Vec<usize>, Vec<f32>), String> {
-    let w = SdfUnetWeights::from_model(ctx, model).map_err(|e| e.to_string())?;
+    let w = SdfUnetWeights::from_model(ctx, model, Precision::F32).map_err(|e| e.to_string())?;
     let r0 = model.config_usize("base_size").map_err(|e| e.to_string())?;
     let res = 2 * r0 as i64;
     let path = a.coords.as_ref().ok_or("an SDF model needs --coords (N, 4) leaf rows")?;

@@ -9,6 +9,7 @@ use lasvk_graph::conditioning::CATEGORIES;
 use lasvk_graph::mesh::export::write_mesh;
 use lasvk_graph::model_file::ModelFile;
 use lasvk_graph::pipeline::{generate, Models, Request, Timings};
+use lasvk_graph::weights::Precision;
 
 use crate::preview::{contact_sheet, render_mesh, sheet_columns, write_png};
 use crate::render::ImageArgs;
@@ -39,6 +40,11 @@ pub struct SampleArgs {
     /// DDIM instead of DDPM for the SDF stage.
     #[arg(long)]
     ddim: bool,
+    /// Weight storage on the device: f32, or f16 (convolution weights as 16-bit floats, half
+    /// the memory; activations and arithmetic stay f32; within 1e-2 of f32, see
+    /// docs/PERFORMANCE.md). f16 needs 16-bit float texel buffers (`las-vk devices`).
+    #[arg(long, default_value = "f32", value_parser = Precision::parse)]
+    precision: Precision,
     /// Keep every connected component (default: the largest).
     #[arg(long)]
     keep_all: bool,
@@ -119,7 +125,14 @@ pub fn run_with(config: &EngineConfig, a: &SampleArgs, hooks: &mut dyn Hooks) ->
     let ctx = Context::new(config).map_err(|e| e.to_string())?;
     hooks.started(&ctx)?;
     let occupancy_only = a.stage == "occupancy";
-    let models = if occupancy_only { Models::load_occupancy(&ctx, &files) } else { Models::load(&ctx, &files) };
+    if a.precision == Precision::F16 && !ctx.info().texel_f16 {
+        return Err(format!("--precision f16: {} has no 16-bit float texel buffers (use f32)", ctx.info().name));
+    }
+    let models = if occupancy_only {
+        Models::load_occupancy_with(&ctx, &files, a.precision)
+    } else {
+        Models::load_with(&ctx, &files, a.precision)
+    };
     let models = models.map_err(|e| e.to_string())?;
     let sketch = crate::sketch_input::request(&ctx, &a.sketch, &models)?;
     let req = Request {

@@ -16,15 +16,15 @@ EVAL_PER_CATEGORY=${EVAL_PER_CATEGORY:-20}
 CATEGORIES="chair table car airplane rifle"
 case "${1:-}" in
 data)
-    "$LAS_VK" dataset procedural --out "$DATA" --per-category "$PER_CATEGORY" --held-out 100 --seed 0 --meshes
+    "$LAS_VK" dataset procedural --out "$DATA" --per-category "$PER_CATEGORY" --held-out 100 --seed 0 --meshes \
+        --table-bar-levels 3
     ;;
 sketches)
     for c in $CATEGORIES; do
-        for split in train heldout; do
-            for stem in $(cat "$DATA/${c}_${split}.lst"); do
-                out="$DATA/sketches/$c/$stem"
-                [ -f "$out/cameras.tsv" ] || "$LAS_VK" sketch "$DATA/$c/$stem.obj" --dataset -o "$out" > /dev/null
-            done
+        # Training shapes, and the held-out ones the evaluation uses.
+        for stem in $(cat "$DATA/${c}_train.lst") $(head -n "$EVAL_PER_CATEGORY" "$DATA/${c}_heldout.lst"); do
+            out="$DATA/sketches/$c/$stem"
+            [ -f "$out/cameras.tsv" ] || "$LAS_VK" sketch "$DATA/$c/$stem.obj" --dataset -o "$out" > /dev/null
         done
         echo "$c: sketches done"
     done

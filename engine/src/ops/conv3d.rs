@@ -142,7 +142,7 @@ pub fn conv3d_fused(
     let (od, oh, ow) = (p.out_size(d), p.out_size(h), p.out_size(w));
     out.expect_shape(&[b, cout, od, oh, ow])?;
     x.expect_f32_len(x.len())?;
-    weight.expect_f32_len(weight.len())?;
+    weight.expect_float_len(weight.len())?;
     out.expect_f32_len(out.len())?;
     if let Some(bias) = bias {
         bias.expect_shape(&[cout])?;

@@ -168,7 +168,7 @@ pub fn sparse_conv_tiled(
     if n == 0 || cin == 0 || cout == 0 {
         return Err(invalid!("sparse_conv: empty shape rows={n} C_in={cin} C_out={cout}"));
     }
-    weight.expect_f32_len(weight.len())?;
+    weight.expect_float_len(weight.len())?;
     if let Some(b) = conv.bias {
         b.expect_shape(&[cout])?;
     }

@@ -90,14 +90,14 @@ pub fn sdf_grid(shape: &Shape, res: usize, threads: usize) -> Vec<f32> {
 
 #[cfg(test)]
 mod tests {
-    use super::super::shapes::{build, CATEGORIES};
+    use super::super::shapes::{build, Options, CATEGORIES};
     use super::*;
 
     #[test]
     fn grids_match_direct_evaluation_near_the_surface_and_fit_the_box() {
         for (cat, name) in CATEGORIES.iter().enumerate() {
             for index in 0..3 {
-                let (shape, _) = build(cat, index, 1);
+                let (shape, _) = build(cat, index, 1, Options::default());
                 let res = 64;
                 let g = sdf_grid(&shape, res, 2);
                 let (c, s) = normalisation(&shape);
@@ -137,10 +137,24 @@ mod tests {
     #[test]
     fn shapes_are_deterministic_and_varied() {
         for (cat, name) in CATEGORIES.iter().enumerate() {
-            let a = sdf_grid(&build(cat, 5, 9).0, 16, 1);
-            assert_eq!(a, sdf_grid(&build(cat, 5, 9).0, 16, 2), "deterministic");
-            let variants: std::collections::BTreeSet<&str> = (0..40).map(|i| build(cat, i, 9).1).collect();
+            let a = sdf_grid(&build(cat, 5, 9, Options::default()).0, 16, 1);
+            assert_eq!(a, sdf_grid(&build(cat, 5, 9, Options::default()).0, 16, 2), "deterministic");
+            let variants: std::collections::BTreeSet<&str> =
+                (0..40).map(|i| build(cat, i, 9, Options::default()).1).collect();
             assert!(variants.len() >= 3, "{}: variants {variants:?}", name);
+        }
+    }
+
+    #[test]
+    fn table_bar_levels_change_only_tables_with_stretchers() {
+        let stacked = Options { max_bar_levels: 3 };
+        let grid = |cat, i, o| sdf_grid(&build(cat, i, 0, o).0, 16, 1);
+        let changed = (0..40).filter(|&i| grid(1, i, Options::default()) != grid(1, i, stacked)).count();
+        assert!((5..40).contains(&changed), "{changed} of 40 tables changed");
+        for cat in [0, 2, 3, 4] {
+            for i in 0..5 {
+                assert_eq!(grid(cat, i, Options::default()), grid(cat, i, stacked), "{} {i}", CATEGORIES[cat]);
+            }
         }
     }
 }

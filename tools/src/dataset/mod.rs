@@ -42,6 +42,10 @@ pub struct ProceduralArgs {
     /// Also write each shape's surface as OBJ next to its grid (for inspection).
     #[arg(long)]
     meshes: bool,
+    /// Four-legged tables with stretchers get 1 to this many levels of them, thicker when
+    /// above 1 (1 reproduces the bundled model's data; the sketch model uses 3).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u8).range(1..=3))]
+    table_bar_levels: u8,
 }
 
 pub fn run(cmd: &DatasetCommand) -> Result<(), String> {
@@ -77,7 +81,8 @@ pub fn run(cmd: &DatasetCommand) -> Result<(), String> {
         std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
         let mut lists = (String::new(), String::new());
         for i in 0..a.per_category + a.held_out {
-            let (shape, _variant) = shapes::build(c, i as u64, a.seed);
+            let options = shapes::Options { max_bar_levels: a.table_bar_levels.into() };
+            let (shape, _variant) = shapes::build(c, i as u64, a.seed, options);
             let grid = grid::sdf_grid(&shape, a.res, threads);
             let stem = format!("{name}_{i:05}");
             write_npy(&dir.join(format!("{stem}.npy")), a.res, &grid)?;

@@ -40,6 +40,26 @@ impl Rng {
     pub fn chance(&mut self, p: f32) -> bool {
         self.range(0.0, 1.0) < p
     }
+
+    /// An independent stream derived from this one's state without advancing it, so an
+    /// optional feature can draw numbers and leave every other shape of the seed unchanged.
+    fn fork(&self, salt: u64) -> Rng {
+        Rng(self.0 ^ salt.wrapping_mul(0xA076_1D64_78BD_642F))
+    }
+}
+
+/// Generator variations beyond the seed. The defaults reproduce the bundled model's data.
+#[derive(Clone, Copy, Debug)]
+pub struct Options {
+    /// Four-legged tables with stretchers get 1..=this many levels of them (1: the original
+    /// single low level). More levels give sketch models the bars of the local-control demo.
+    pub max_bar_levels: usize,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options { max_bar_levels: 1 }
+    }
 }
 
 fn bx(s: &mut Shape, half: V3, pos: V3) {
@@ -65,11 +85,11 @@ fn cyl(s: &mut Shape, r: f32, h: f32, axis: usize, pos: V3) {
 }
 
 /// Builds shape `index` of `category` (0..5).
-pub fn build(category: usize, index: u64, seed: u64) -> (Shape, &'static str) {
+pub fn build(category: usize, index: u64, seed: u64, options: Options) -> (Shape, &'static str) {
     let mut r = Rng::new(category, index, seed);
     match category {
         0 => chair(&mut r),
-        1 => table(&mut r),
+        1 => table(&mut r, options),
         2 => car(&mut r),
         3 => airplane(&mut r),
         _ => rifle(&mut r),
@@ -134,7 +154,7 @@ fn chair(r: &mut Rng) -> (Shape, &'static str) {
     (s, ["four-legs", "swivel", "sled", "cantilever"][variant])
 }
 
-fn table(r: &mut Rng) -> (Shape, &'static str) {
+fn table(r: &mut Rng, options: Options) -> (Shape, &'static str) {
     let mut s = Shape::default();
     let (len, wid, h, th) = (r.range(0.8, 1.6), r.range(0.5, 0.9), r.range(0.55, 0.8), r.range(0.03, 0.06));
     let round = r.chance(0.35);
@@ -154,9 +174,18 @@ fn table(r: &mut Rng) -> (Shape, &'static str) {
             if variant == 3 {
                 bx(&mut s, [ex, 0.015, ez], [0.0, h * 0.3, 0.0]);
             }
-            if r.chance(0.5) {
-                for z in [-ez, ez] {
-                    cap(&mut s, [-ex, h * 0.15, z], [ex, h * 0.15, z], leg * 0.6);
+            // Stacked bars also come more often (3 in 4 four-legged tables).
+            let stacked = options.max_bar_levels > 1;
+            if r.chance(0.5) || stacked && r.fork(0x6d6f_7265).chance(0.5) {
+                let levels = 1 + r.fork(0x6261_7273).pick(options.max_bar_levels.max(1));
+                // The original single level stays as it was; stacked levels are thicker so
+                // each survives a 32^3 occupancy grid as its own bar.
+                let radius = if options.max_bar_levels > 1 { leg } else { leg * 0.6 };
+                for level in 0..levels {
+                    let y = h * (0.15 + 0.22 * level as f32);
+                    for z in [-ez, ez] {
+                        cap(&mut s, [-ex, y, z], [ex, y, z], radius);
+                    }
                 }
             }
         }
