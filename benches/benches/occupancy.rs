@@ -9,7 +9,7 @@ use std::collections::BTreeMap;
 use std::time::Instant;
 
 use lasvk_engine::Result;
-use lasvk_graph::occupancy_unet::{OccupancyConfig, OccupancyForward, OccupancyWeights};
+use lasvk_graph::occupancy_unet::{OccupancyConfig, OccupancyForward};
 
 fn main() {
     lasvk_benches::main_with(run);
@@ -31,21 +31,7 @@ fn run() -> Result<()> {
     println!("device: {} ({}), driver {}", info.name, info.kind.name(), info.driver_info);
     println!("measured FMA peak {:.1} GFLOP/s, copy {:.1} GB/s", peak.fma_gflops, peak.bandwidth_gbs);
     let cfg = OccupancyConfig::official_category();
-    // Deterministic small weights (the timing does not depend on the values).
-    let mut state = 0x1234_5678u32;
-    let shapes: BTreeMap<String, Vec<usize>> = cfg.parameters()?.into_iter().collect();
-    let weights = OccupancyWeights::load(&ctx, cfg.clone(), |name| {
-        let shape = shapes.get(name)?;
-        let n: usize = shape.iter().product();
-        let scale = 1.0 / (shape.iter().skip(1).product::<usize>().max(1) as f32).sqrt();
-        let v = (0..n)
-            .map(|_| {
-                state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
-                ((state >> 8) as f32 / (1u32 << 24) as f32 - 0.5) * scale
-            })
-            .collect();
-        Some((v, shape.clone()))
-    })?;
+    let weights = lasvk_benches::random_occupancy_weights(&ctx, &cfg)?;
     let fwd = OccupancyForward::record(&ctx, &weights, batch)?;
     let r = cfg.image_size;
     ctx.write(&fwd.x, &vec![0.1; batch * r * r * r])?;

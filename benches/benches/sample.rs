@@ -3,11 +3,23 @@
 //! compiles the pipelines) against PyTorch's sampler on the same weights
 //! (`tools/bench/full_sample.py`, torch threads = cores) with the ratio. `--no-reference`
 //! skips PyTorch; `--steps N --sdf-steps M` change the step counts.
+//!
+//! `--official`: the official-size workload instead, with random weights (a workload, not a
+//! shape): the category occupancy U-Net (R = 64, b = 32, attention at 16^3 and 8^3, text
+//! "chair", guidance 1) for N steps, then the SDF U-Net (Rb = 64, b = 32) for M steps on the
+//! generated chair's cells split to 64^3 (11,280 cells, 90,240 leaves; random occupancy
+//! weights give noise, so the second stage takes real cells); PyTorch runs the same networks
+//! (default init) on the same cells: `full_sample.py --official --cells`.
 
 use std::time::Instant;
 
-use lasvk_engine::{Error, Result};
+use lasvk_engine::sparse::SparseStructure;
+use lasvk_engine::{Context, Error, Result};
+use lasvk_graph::occupancy_unet::OccupancyConfig;
 use lasvk_graph::pipeline::{generate, Models, Request, Timings};
+use lasvk_graph::sampler::{OccupancySampler, SampleOptions, SdfSampler};
+use lasvk_graph::schedule::Schedule;
+use lasvk_graph::sdf_unet::{SdfUnetConfig, SdfUnetWeights, LEVELS};
 
 fn main() {
     lasvk_benches::main_with(run);
@@ -25,6 +37,9 @@ fn run() -> Result<()> {
     let ctx = lasvk_benches::context();
     let info = ctx.info().clone();
     println!("device: {} ({}), driver {}", info.name, info.kind.name(), info.driver_info);
+    if args.iter().any(|a| a == "--official") {
+        return official(ctx, steps, sdf_steps, reference);
+    }
     let files = lasvk_graph::bundled::models().map_err(Error::Invalid)?;
     let models = Models::load(&ctx, &files)?;
     let req = Request { category: Some("chair".into()), steps, sdf_steps, ..Request::default() };
@@ -73,5 +88,63 @@ fn run() -> Result<()> {
         gflops: None,
     }]);
     drop(models);
+    ctx.shutdown()
+}
+
+/// The official-size random-weight workload (see the module doc); one timed run after a
+/// one-step warm-up of each stage (pipeline compiles).
+fn official(ctx: Context, steps: usize, sdf_steps: usize, reference: bool) -> Result<()> {
+    let info = ctx.info().clone();
+    let (cells, cells_path) = lasvk_benches::chair_cells(&ctx)?;
+    let cfg = OccupancyConfig::official_category();
+    let occ_w = lasvk_benches::random_occupancy_weights(&ctx, &cfg)?;
+    let sampler = OccupancySampler::new(&ctx, &occ_w, 1, 1.0)?;
+    let chair = lasvk_graph::conditioning::text_feature("chair").map_err(Error::Invalid)?;
+    let opts = |steps| SampleOptions { steps, schedule: Schedule::Linear, seed: 0 };
+    sampler.run(&ctx, &opts(1), Some(&chair), None, |_| Ok(()))?;
+    let t0 = Instant::now();
+    sampler.run(&ctx, &opts(steps), Some(&chair), None, |_| Ok(()))?;
+    let occ_ms = t0.elapsed().as_secs_f64() * 1e3;
+    drop((sampler, occ_w));
+
+    let t0 = Instant::now();
+    let s = SparseStructure::from_cells(&ctx, &cells, LEVELS)?;
+    let handoff_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let sdf_w = SdfUnetWeights::random(&ctx, SdfUnetConfig { base_channels: 32, time_freqs: 16 }, 7)?;
+    let sdf = SdfSampler::new(&ctx, &sdf_w, &s)?;
+    sdf.run(&ctx, &opts(1), false, |_| Ok(()))?;
+    let t0 = Instant::now();
+    sdf.run(&ctx, &opts(sdf_steps), false, |_| Ok(()))?;
+    let sdf_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let leaves = s.levels[0].count;
+    drop((sdf, sdf_w, s));
+
+    let ms = occ_ms + handoff_ms + sdf_ms;
+    println!(
+        "official-size sample (random weights, chair cells): {steps} + {sdf_steps} steps, {leaves} leaves: {ms:.0} ms (occupancy {occ_ms:.0} = {:.0} per step, handoff {handoff_ms:.0}, sdf {sdf_ms:.0} = {:.0} per step)",
+        occ_ms / steps.max(1) as f64,
+        sdf_ms / sdf_steps.max(1) as f64
+    );
+    let reference_ms = if reference {
+        let (st, m) = (steps.to_string(), sdf_steps.to_string());
+        let path = cells_path.to_string_lossy().into_owned();
+        lasvk_benches::python_reference_ms(
+            "tools/bench/full_sample.py",
+            &["--official", "--cells", &path, "--steps", &st, "--sdf-steps", &m, "--category", "chair"],
+            "torch numpy safetensors ocnn==2.3.3",
+        )
+    } else {
+        None
+    };
+    if let Some(rm) = reference_ms {
+        println!("PyTorch / las-vk (wall time): {:.2}x", rm / ms);
+    }
+    lasvk_benches::write_summary(&[lasvk_benches::SummaryRow {
+        name: format!("full_sample_official_random_chair_{steps}_{sdf_steps}"),
+        las_vk_ms: ms,
+        reference_ms,
+        device: info.name.clone(),
+        gflops: None,
+    }]);
     ctx.shutdown()
 }

@@ -37,36 +37,6 @@ fn shell_cells() -> CoarseCells {
     CoarseCells::new(64, 1, cells).expect("valid cells")
 }
 
-/// A generated chair: the bundled occupancy model's chair (seed 0, 50 steps) at 32^3, each
-/// occupied cell split into its 8 children, so the official Rb = 64 U-Net sees a real shape.
-/// Also written to `target/perf/chair_cells_64.npy` for the ocnn reference.
-fn chair_cells(ctx: &Context) -> Result<(CoarseCells, std::path::PathBuf)> {
-    use lasvk_graph::pipeline::Models;
-    use lasvk_graph::sampler::{OccupancySampler, SampleOptions};
-    let files = lasvk_graph::bundled::models().map_err(lasvk_engine::Error::Invalid)?;
-    let models = Models::load_occupancy(ctx, &files)?;
-    let r = models.occupancy.config.image_size;
-    let sampler = OccupancySampler::new(ctx, &models.occupancy, 1, 1.0)?;
-    let chair = lasvk_graph::conditioning::text_feature("chair").map_err(lasvk_engine::Error::Invalid)?;
-    let opts = SampleOptions { steps: 50, schedule: models.occ_schedule, seed: 0 };
-    sampler.run(ctx, &opts, Some(&chair), None, |_| Ok(()))?;
-    let x = sampler.final_x(ctx)?;
-    let mut cells = Vec::new();
-    for (i, _) in x.iter().enumerate().filter(|(_, &v)| v > 0.0) {
-        let (cx, cy, cz) = ((i / (r * r)) as u32, ((i / r) % r) as u32, (i % r) as u32);
-        for child in 0..8u32 {
-            cells.push([0, 2 * cx + (child >> 2), 2 * cy + ((child >> 1) & 1), 2 * cz + (child & 1)]);
-        }
-    }
-    cells.sort_unstable();
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/perf");
-    let _ = std::fs::create_dir_all(&dir);
-    let path = dir.join("chair_cells_64.npy");
-    let flat: Vec<i32> = cells.iter().flatten().map(|&v| v as i32).collect();
-    lasvk_graph::npy::write_i32(&path, &[cells.len(), 4], &flat).map_err(lasvk_engine::Error::Invalid)?;
-    Ok((CoarseCells::new(2 * r, 1, cells)?, path))
-}
-
 /// One official-size SDF forward on `cells`: structure build (best of 3), forward GPU and
 /// wall time (best of `runs`), valid-tap FLOPs.
 struct ForwardRun {
@@ -220,7 +190,7 @@ fn run() -> Result<()> {
     drop((f, w, s));
 
     // The same forward on a generated chair.
-    let (chair, chair_path) = chair_cells(&ctx)?;
+    let (chair, chair_path) = lasvk_benches::chair_cells(&ctx)?;
     let c = forward_on(&ctx, &chair, runs)?;
     println!(
         "

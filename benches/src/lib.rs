@@ -4,7 +4,11 @@
 
 use std::process::Command;
 
+use std::collections::BTreeMap;
+
+use lasvk_engine::sparse::CoarseCells;
 use lasvk_engine::{CommandGraph, Context, DeviceSelector, EngineConfig, Result};
+use lasvk_graph::occupancy_unet::{OccupancyConfig, OccupancyWeights};
 
 /// A benchmark's `main`: runs it and turns an error into one line and exit status 1.
 pub fn main_with(run: fn() -> Result<()>) {
@@ -122,4 +126,53 @@ pub fn python_reference_ms(script: &str, args: &[&str], pip: &str) -> Option<f64
         println!("reference: cannot parse {json}");
     }
     v
+}
+
+/// Deterministic small occupancy weights, 1 / sqrt(fan-in) uniform (the timing does not depend
+/// on the values).
+pub fn random_occupancy_weights(ctx: &Context, cfg: &OccupancyConfig) -> Result<OccupancyWeights> {
+    let mut state = 0x1234_5678u32;
+    let shapes: BTreeMap<String, Vec<usize>> = cfg.parameters()?.into_iter().collect();
+    OccupancyWeights::load(ctx, cfg.clone(), |name| {
+        let shape = shapes.get(name)?;
+        let n: usize = shape.iter().product();
+        let scale = 1.0 / (shape.iter().skip(1).product::<usize>().max(1) as f32).sqrt();
+        let v = (0..n)
+            .map(|_| {
+                state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                ((state >> 8) as f32 / (1u32 << 24) as f32 - 0.5) * scale
+            })
+            .collect();
+        Some((v, shape.clone()))
+    })
+}
+
+/// A generated chair: the bundled occupancy model's chair (seed 0, 50 steps) at 32^3, each
+/// occupied cell split into its 8 children, so the official Rb = 64 U-Net sees a real shape.
+/// Also written to `target/perf/chair_cells_64.npy` for the ocnn reference.
+pub fn chair_cells(ctx: &Context) -> Result<(CoarseCells, std::path::PathBuf)> {
+    use lasvk_graph::pipeline::Models;
+    use lasvk_graph::sampler::{OccupancySampler, SampleOptions};
+    let files = lasvk_graph::bundled::models().map_err(lasvk_engine::Error::Invalid)?;
+    let models = Models::load_occupancy(ctx, &files)?;
+    let r = models.occupancy.config.image_size;
+    let sampler = OccupancySampler::new(ctx, &models.occupancy, 1, 1.0)?;
+    let chair = lasvk_graph::conditioning::text_feature("chair").map_err(lasvk_engine::Error::Invalid)?;
+    let opts = SampleOptions { steps: 50, schedule: models.occ_schedule, seed: 0 };
+    sampler.run(ctx, &opts, Some(&chair), None, |_| Ok(()))?;
+    let x = sampler.final_x(ctx)?;
+    let mut cells = Vec::new();
+    for (i, _) in x.iter().enumerate().filter(|(_, &v)| v > 0.0) {
+        let (cx, cy, cz) = ((i / (r * r)) as u32, ((i / r) % r) as u32, (i % r) as u32);
+        for child in 0..8u32 {
+            cells.push([0, 2 * cx + (child >> 2), 2 * cy + ((child >> 1) & 1), 2 * cz + (child & 1)]);
+        }
+    }
+    cells.sort_unstable();
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/perf");
+    let _ = std::fs::create_dir_all(&dir);
+    let path = dir.join("chair_cells_64.npy");
+    let flat: Vec<i32> = cells.iter().flatten().map(|&v| v as i32).collect();
+    lasvk_graph::npy::write_i32(&path, &[cells.len(), 4], &flat).map_err(lasvk_engine::Error::Invalid)?;
+    Ok((CoarseCells::new(2 * r, 1, cells)?, path))
 }

@@ -5,6 +5,7 @@
     python3 tools/bench/full_sample.py [--occupancy models/occupancy.safetensors]
         [--sdf models/sdf.safetensors] [--category chair] [--steps 50] [--sdf-steps 20]
         [--guidance 1] [--seed 0] [--threads 2] [--json]
+    python3 tools/bench/full_sample.py --official --cells target/perf/chair_cells_64.npy [...]
 
 The official sampler on this repository's PyTorch networks (tools/fixtures: the occupancy U-Net
 and the ocnn SDF U-Net, official parameter names), loaded from las-vk model files: occupancy
@@ -14,6 +15,11 @@ cells -> octree, ocnn's build); SDF DDPM on the leaves with x0 clamped to [-1, 1
 cubes is not timed (las-vk's mesh stage takes about 10 ms). Noise comes from torch.randn: this
 times the work, it does not reproduce las-vk's samples. Prints a summary and, with --json, a
 final line of JSON (stage times in ms).
+
+--official: the official-size networks with PyTorch's default (random) init instead of model
+files (occupancy R = 64, b = 32, attention 16 and 8, text; SDF b = 32), a workload for timing;
+--cells: the SDF stage runs on these (N, 4) 64^3 cells instead of the occupancy output (random
+occupancy weights give noise).
 """
 
 import argparse
@@ -79,14 +85,19 @@ def sample(args, occ, sdf_t, sdf_cfg, r, cond, uncond):
         occ_ms = (time.perf_counter() - t0) * 1e3
 
         t0 = time.perf_counter()
-        idx = torch.nonzero(x[0, 0] > 0).numpy()
-        if len(idx) == 0:
-            sys.exit("error: the occupancy stage produced no occupied cell")
-        cells = np.concatenate([np.zeros((len(idx), 1), np.int64), idx], 1)
-        octree, depth = build_octree(cells, r)
+        if args.cells:
+            cells = np.load(args.cells).astype(np.int64)
+            octree, depth = build_octree(cells, 64)
+        else:
+            idx = torch.nonzero(x[0, 0] > 0).numpy()
+            if len(idx) == 0:
+                sys.exit("error: the occupancy stage produced no occupied cell")
+            cells = np.concatenate([np.zeros((len(idx), 1), np.int64), idx], 1)
+            octree, depth = build_octree(cells, r)
         handoff_ms = (time.perf_counter() - t0) * 1e3
         sdf = SdfUNet(int(sdf_cfg["base_channels"]), depth)
-        sdf.load_state_dict(sdf_t)
+        if sdf_t is not None:
+            sdf.load_state_dict(sdf_t)
         sdf.eval()
 
         t0 = time.perf_counter()
@@ -114,17 +125,23 @@ def main():
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--repeat", type=int, default=1, help="whole samples to time (the best is reported)")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--official", action="store_true", help="official-size networks, random init")
+    ap.add_argument("--cells", help="(N, 4) .npy of 64^3 cells for the SDF stage")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
 
-    occ_t, occ_cfg = load_model(args.occupancy, "occupancy")
-    r = int(occ_cfg["image_size"])
-    attn = [int(v) for v in occ_cfg.get("attention_resolutions", "").split(",") if v]
-    occ = OccupancyUNet(r, int(occ_cfg["base_channels"]), attn, int(occ_cfg.get("num_heads", 4)), True)
-    occ.load_state_dict(occ_t)
+    if args.official:
+        r, occ = 64, OccupancyUNet(64, 32, [16, 8], 4, True)
+        sdf_t, sdf_cfg = None, {"base_channels": 32}
+    else:
+        occ_t, occ_cfg = load_model(args.occupancy, "occupancy")
+        r = int(occ_cfg["image_size"])
+        attn = [int(v) for v in occ_cfg.get("attention_resolutions", "").split(",") if v]
+        occ = OccupancyUNet(r, int(occ_cfg["base_channels"]), attn, int(occ_cfg.get("num_heads", 4)), True)
+        occ.load_state_dict(occ_t)
+        sdf_t, sdf_cfg = load_model(args.sdf, "sdf")
     occ.eval()
-    sdf_t, sdf_cfg = load_model(args.sdf, "sdf")
     cond = torch.from_numpy(np.load(os.path.join(COND_DIR, f"{args.category}.npy")).astype(np.float32))[None]
     uncond = torch.from_numpy(np.load(os.path.join(COND_DIR, "an_object.npy")).astype(np.float32))[None]
 
