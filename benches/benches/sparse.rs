@@ -6,7 +6,7 @@
 //! with the ratio; then the same forward on a generated chair (the bundled model's, each 32^3
 //! cell split into 8 at 64^3) against ocnn on the same cells. `--sweep` also times each main conv shape under several tilings;
 //! `--no-reference` skips ocnn; `--layers` lists every dispatch; `--only-sweep [--filter S]` times only the sweep rows whose
-//! name contains S.
+//! name contains S; `--tap-waste` prints executed / valid taps per level under row orders sorted by neighbour mask.
 
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -106,6 +106,9 @@ fn run() -> Result<()> {
     println!("nodes per depth: {:?}", s.levels.iter().map(|l| (l.depth, l.count)).collect::<Vec<_>>());
     assert_eq!(s.counts(), vec![110_528, 13_816, 2_624, 488, 152], "spec section 8 node counts");
 
+    if args.iter().any(|a| a == "--tap-waste") {
+        return tap_waste(&ctx, &s);
+    }
     if args.iter().any(|a| a == "--overhead") {
         return dispatch_overhead(&ctx, &s, runs);
     }
@@ -350,6 +353,52 @@ fn dispatch_overhead(ctx: &Context, s: &SparseStructure, runs: usize) -> Result<
         println!(
             "{count:>4} dispatches: wall {wall:.2} ms, GPU {gpu:.2} ms, wall per dispatch {:.3} ms",
             wall / count as f64
+        );
+    }
+    Ok(())
+}
+
+/// Executed / valid taps of the 3x3x3 convs per level for 32-row tiles (a tile runs a tap for
+/// all its rows when any row has it), in the structure's row order and with rows sorted by
+/// neighbour mask within windows of W rows (stable, so spatial order survives inside a mask).
+fn tap_waste(ctx: &Context, s: &SparseStructure) -> Result<()> {
+    const TILE: usize = 32;
+    let ratio = |masks: &[u32], order: &[usize]| -> f64 {
+        let valid: u64 = masks.iter().map(|m| u64::from(m.count_ones())).sum();
+        let executed: u64 = order
+            .chunks(TILE)
+            .map(|t| u64::from(t.iter().fold(0u32, |a, &r| a | masks[r]).count_ones()) * TILE as u64)
+            .sum();
+        executed as f64 / valid.max(1) as f64
+    };
+    println!("\nexecuted / valid taps, {TILE}-row tiles (Same maps)");
+    println!(
+        "{:<6} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}",
+        "depth", "rows", "natural", "W=256", "W=1024", "W=8192", "global"
+    );
+    for level in &s.levels {
+        let map = ctx.read_u32(&level.neighbors)?;
+        let masks: Vec<u32> = map
+            .chunks_exact(TAPS)
+            .map(|row| row.iter().enumerate().fold(0u32, |m, (k, &v)| if v as i32 >= 0 { m | 1 << k } else { m }))
+            .collect();
+        let natural: Vec<usize> = (0..masks.len()).collect();
+        let windowed = |w: usize| -> Vec<usize> {
+            let mut o = natural.clone();
+            for chunk in o.chunks_mut(w) {
+                chunk.sort_by_key(|&r| masks[r]);
+            }
+            o
+        };
+        println!(
+            "{:<6} {:>8} {:>8.3} {:>8.3} {:>8.3} {:>8.3} {:>8.3}",
+            level.depth,
+            masks.len(),
+            ratio(&masks, &natural),
+            ratio(&masks, &windowed(256)),
+            ratio(&masks, &windowed(1024)),
+            ratio(&masks, &windowed(8192)),
+            ratio(&masks, &windowed(usize::MAX))
         );
     }
     Ok(())
