@@ -39,6 +39,12 @@
 // Host arrays in every result (`lasvk_result_mesh`).
 #define LASVK_OUTPUT_HOST 1
 
+// `lasvk_models_load_precision`: every weight f32 (what `lasvk_models_load` does).
+#define LASVK_PRECISION_F32 0
+
+// `lasvk_models_load_precision`: convolution weights stored as f16.
+#define LASVK_PRECISION_F16 1
+
 // Vulkan vertex and index buffers on the host's device (`lasvk_result_buffers`; attached
 // contexts only).
 #define LASVK_OUTPUT_VULKAN_BUFFERS 2
@@ -294,6 +300,18 @@ enum LasvkStatus lasvk_models_load(LasvkContext context,
                                    const struct LasvkModelSource *sources,
                                    uint32_t count,
                                    LasvkModels *out);
+
+// `lasvk_models_load` with a weight precision: LASVK_PRECISION_F32, or LASVK_PRECISION_F16
+// (convolution weights stored as 16-bit floats, half the memory, results within 1e-2 of
+// f32; needs 16-bit float texel buffers, else LASVK_ERROR_UNSUPPORTED).
+//
+// # Safety
+// As `lasvk_models_load`.
+enum LasvkStatus lasvk_models_load_precision(LasvkContext context,
+                                             const struct LasvkModelSource *sources,
+                                             uint32_t count,
+                                             uint32_t precision,
+                                             LasvkModels *out);
 
 // Destroys loaded models.
 //

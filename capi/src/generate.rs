@@ -11,6 +11,7 @@ use lasvk_graph::model_file::ModelFile;
 use lasvk_graph::pipeline::{generate, Models, Request};
 use lasvk_graph::sketch::condition::{sketch_request, SketchImages};
 use lasvk_graph::sketch::view::SketchView;
+use lasvk_graph::weights::Precision;
 
 use crate::context::{context_state, ContextState, LasvkContext};
 use crate::handles::{self, Object};
@@ -50,6 +51,11 @@ pub struct LasvkModelSource {
 
 /// Host arrays in every result (`lasvk_result_mesh`).
 pub const LASVK_OUTPUT_HOST: u32 = 1;
+
+/// `lasvk_models_load_precision`: every weight f32 (what `lasvk_models_load` does).
+pub const LASVK_PRECISION_F32: u32 = 0;
+/// `lasvk_models_load_precision`: convolution weights stored as f16.
+pub const LASVK_PRECISION_F16: u32 = 1;
 /// Vulkan vertex and index buffers on the host's device (`lasvk_result_buffers`; attached
 /// contexts only).
 pub const LASVK_OUTPUT_VULKAN_BUFFERS: u32 = 2;
@@ -196,8 +202,58 @@ pub unsafe extern "C" fn lasvk_models_load(
     count: u32,
     out: *mut LasvkModels,
 ) -> LasvkStatus {
-    guard("lasvk_models_load", || {
+    // SAFETY: the caller's contract is this function's.
+    unsafe { models_load("lasvk_models_load", context, sources, count, Precision::F32, out) }
+}
+
+/// `lasvk_models_load` with a weight precision: LASVK_PRECISION_F32, or LASVK_PRECISION_F16
+/// (convolution weights stored as 16-bit floats, half the memory, results within 1e-2 of
+/// f32; needs 16-bit float texel buffers, else LASVK_ERROR_UNSUPPORTED).
+///
+/// # Safety
+/// As `lasvk_models_load`.
+#[no_mangle]
+pub unsafe extern "C" fn lasvk_models_load_precision(
+    context: LasvkContext,
+    sources: *const LasvkModelSource,
+    count: u32,
+    precision: u32,
+    out: *mut LasvkModels,
+) -> LasvkStatus {
+    let precision = match precision {
+        LASVK_PRECISION_F32 => Precision::F32,
+        LASVK_PRECISION_F16 => Precision::F16,
+        other => {
+            return guard("lasvk_models_load_precision", || {
+                fail(
+                    LasvkStatus::LasvkErrorInvalidArgument,
+                    format!("`precision` {other} is not LASVK_PRECISION_F32 (0) or LASVK_PRECISION_F16 (1)"),
+                )
+            })
+        }
+    };
+    // SAFETY: the caller's contract is this function's.
+    unsafe { models_load("lasvk_models_load_precision", context, sources, count, precision, out) }
+}
+
+/// # Safety
+/// As `lasvk_models_load`.
+unsafe fn models_load(
+    call: &'static str,
+    context: LasvkContext,
+    sources: *const LasvkModelSource,
+    count: u32,
+    precision: Precision,
+    out: *mut LasvkModels,
+) -> LasvkStatus {
+    guard(call, || {
         let state = context_state(context)?;
+        if precision == Precision::F16 && !state.ctx.info().texel_f16 {
+            return fail(
+                LasvkStatus::LasvkErrorUnsupported,
+                format!("LASVK_PRECISION_F16: {} has no 16-bit float texel buffers", state.ctx.info().name),
+            );
+        }
         let out = out_ptr(out, "models")?;
         let files = if sources.is_null() {
             if count != 0 {
@@ -217,7 +273,7 @@ pub unsafe extern "C" fn lasvk_models_load(
             }
             files
         };
-        let models = Models::load(&state.ctx, &files).map_err(|e| {
+        let models = Models::load_with(&state.ctx, &files, precision).map_err(|e| {
             if let Error::Invalid(m) = e {
                 model_error(m)
             } else {

@@ -364,6 +364,50 @@ fn models_load_from_paths_and_from_memory() {
     destroy(ctx, models);
 }
 
+#[test]
+fn f16_weights_load_and_generate() {
+    let ctx = context();
+    let stats = |ctx| {
+        // SAFETY: zeroed is valid for this plain struct; live context.
+        let mut s: LasvkStats = unsafe { std::mem::zeroed() };
+        s.struct_size = size_of::<LasvkStats>() as u32;
+        assert_eq!(unsafe { lasvk_context_stats(ctx, &mut s) }, LasvkStatus::LasvkOk);
+        s.live_gpu_bytes
+    };
+    let mut f16_models = null_mut();
+    // SAFETY: live context, bundled models; every handle is destroyed below.
+    unsafe {
+        let before = stats(ctx);
+        let mut m = null_mut();
+        expect(
+            lasvk_models_load_precision(ctx, null(), 0, 7, &mut m),
+            LasvkStatus::LasvkErrorInvalidArgument,
+            "`precision` 7",
+        );
+        let mut f32_models = null_mut();
+        assert_eq!(
+            lasvk_models_load_precision(ctx, null(), 0, LASVK_PRECISION_F32, &mut f32_models),
+            LasvkStatus::LasvkOk
+        );
+        let f32_bytes = stats(ctx) - before;
+        let status = lasvk_models_load_precision(ctx, null(), 0, LASVK_PRECISION_F16, &mut f16_models);
+        assert_eq!(status, LasvkStatus::LasvkOk, "{}", last_error());
+        let f16_bytes = stats(ctx) - before - f32_bytes;
+        // Convolution weights are nearly all of both networks' parameters.
+        assert!(f16_bytes * 10 < f32_bytes * 6, "f16 models hold {f16_bytes} bytes, f32 {f32_bytes}");
+        let mut result = null_mut();
+        let o = options(c"chair");
+        assert_eq!(lasvk_generate(ctx, f16_models, &o, &mut result), LasvkStatus::LasvkOk, "{}", last_error());
+        let mut mesh: LasvkMesh = std::mem::zeroed();
+        mesh.struct_size = size_of::<LasvkMesh>() as u32;
+        assert_eq!(lasvk_result_mesh(result, 0, &mut mesh), LasvkStatus::LasvkOk);
+        assert!(mesh.vertex_count > 0);
+        assert_eq!(lasvk_result_destroy(result), LasvkStatus::LasvkOk);
+        assert_eq!(lasvk_models_destroy(f32_models), LasvkStatus::LasvkOk);
+    }
+    destroy(ctx, f16_models);
+}
+
 /// A bare host: its own instance and device on the first physical device, no validation
 /// (las-vk's attach checks are what is under test).
 struct Host {
