@@ -368,9 +368,10 @@ fn models_load_from_paths_and_from_memory() {
 fn f16_weights_load_and_generate() {
     let ctx = context();
     let stats = |ctx| {
-        // SAFETY: zeroed is valid for this plain struct; live context.
+        // SAFETY: zeroed is valid for this plain struct.
         let mut s: LasvkStats = unsafe { std::mem::zeroed() };
         s.struct_size = size_of::<LasvkStats>() as u32;
+        // SAFETY: live context, writable stats.
         assert_eq!(unsafe { lasvk_context_stats(ctx, &mut s) }, LasvkStatus::LasvkOk);
         s.live_gpu_bytes
     };
