@@ -21,8 +21,8 @@ pub enum DatasetCommand {
 
 #[derive(Args)]
 pub struct ProceduralArgs {
-    /// Output folder: <out>/<category>/<category>_<index>.npy, plus <category>_train.lst and
-    /// <category>_heldout.lst.
+    /// Output folder: <out>/<category>/<category>_<index>.npy, plus <category>_train.lst,
+    /// <category>_heldout.lst and <category>_variants.tsv (each shape's variant).
     #[arg(long)]
     out: PathBuf,
     /// Training shapes per category.
@@ -80,9 +80,11 @@ pub fn run(cmd: &DatasetCommand) -> Result<(), String> {
         let dir = a.out.join(name);
         std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
         let mut lists = (String::new(), String::new());
+        let mut variants = String::from("shape\tvariant\n");
         for i in 0..a.per_category + a.held_out {
             let options = shapes::Options { max_bar_levels: a.table_bar_levels.into() };
-            let (shape, _variant) = shapes::build(c, i as u64, a.seed, options);
+            let (shape, variant) = shapes::build(c, i as u64, a.seed, options);
+            variants.push_str(&format!("{name}_{i:05}\t{variant}\n"));
             let grid = grid::sdf_grid(&shape, a.res, threads);
             let stem = format!("{name}_{i:05}");
             write_npy(&dir.join(format!("{stem}.npy")), a.res, &grid)?;
@@ -100,6 +102,7 @@ pub fn run(cmd: &DatasetCommand) -> Result<(), String> {
         }
         std::fs::write(a.out.join(format!("{name}_train.lst")), &lists.0).map_err(|e| e.to_string())?;
         std::fs::write(a.out.join(format!("{name}_heldout.lst")), &lists.1).map_err(|e| e.to_string())?;
+        std::fs::write(a.out.join(format!("{name}_variants.tsv")), &variants).map_err(|e| e.to_string())?;
     }
     bar.finish_and_clear();
     let secs = t0.elapsed().as_secs_f64();

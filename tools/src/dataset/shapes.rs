@@ -166,6 +166,7 @@ fn table(r: &mut Rng, options: Options) -> (Shape, &'static str) {
     let (ex, ez) = if round { (wid * 0.4, wid * 0.4) } else { (len / 2.0 - 0.06, wid / 2.0 - 0.06) };
     let variant = r.pick(4);
     let leg = r.range(0.025, 0.04);
+    let mut bars = 0;
     match variant {
         0 | 3 => {
             for (x, z) in [(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)] {
@@ -178,6 +179,7 @@ fn table(r: &mut Rng, options: Options) -> (Shape, &'static str) {
             let stacked = options.max_bar_levels > 1;
             if r.chance(0.5) || stacked && r.fork(0x6d6f_7265).chance(0.5) {
                 let levels = 1 + r.fork(0x6261_7273).pick(options.max_bar_levels.max(1));
+                bars = levels;
                 // The original single level stays as it was; stacked levels are thicker so
                 // each survives a 32^3 occupancy grid as its own bar.
                 let radius = if options.max_bar_levels > 1 { leg } else { leg * 0.6 };
@@ -210,7 +212,19 @@ fn table(r: &mut Rng, options: Options) -> (Shape, &'static str) {
             cap(&mut s, [-ex, h * 0.5, 0.0], [ex, h * 0.5, 0.0], leg * 0.8);
         }
     }
-    (s, ["four-legs", "pedestal", "trestle", "shelf"][variant])
+    let name = match (variant, bars) {
+        (0, 0) => "four-legs",
+        (0, 1) => "four-legs, 1 bar level",
+        (0, 2) => "four-legs, 2 bar levels",
+        (0, _) => "four-legs, 3 bar levels",
+        (3, 0) => "shelf",
+        (3, 1) => "shelf, 1 bar level",
+        (3, 2) => "shelf, 2 bar levels",
+        (3, _) => "shelf, 3 bar levels",
+        (1, _) => "pedestal",
+        _ => "trestle",
+    };
+    (s, name)
 }
 
 fn car(r: &mut Rng) -> (Shape, &'static str) {
