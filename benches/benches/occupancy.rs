@@ -3,13 +3,15 @@
 //! time (best of N, sum of dispatch timestamps), host wall time, GFLOP/s against the measured
 //! FMA peak, the kernel families, and PyTorch's forward of the same network on the same CPU
 //! (`tools/bench/occupancy_unet.py`, torch threads = cores) with the ratio. `--no-reference`
-//! skips PyTorch; `--batch N` changes the batch.
+//! skips PyTorch; `--batch N` changes the batch; `--f16` also times the forward with f16 conv
+//! weights (`--precision f16`).
 
 use std::collections::BTreeMap;
 use std::time::Instant;
 
 use lasvk_engine::Result;
 use lasvk_graph::occupancy_unet::{OccupancyConfig, OccupancyForward};
+use lasvk_graph::weights::Precision;
 
 fn main() {
     lasvk_benches::main_with(run);
@@ -31,7 +33,7 @@ fn run() -> Result<()> {
     println!("device: {} ({}), driver {}", info.name, info.kind.name(), info.driver_info);
     println!("measured FMA peak {:.1} GFLOP/s, copy {:.1} GB/s", peak.fma_gflops, peak.bandwidth_gbs);
     let cfg = OccupancyConfig::official_category();
-    let weights = lasvk_benches::random_occupancy_weights(&ctx, &cfg)?;
+    let weights = lasvk_benches::random_occupancy_weights(&ctx, &cfg, Precision::F32)?;
     let fwd = OccupancyForward::record(&ctx, &weights, batch)?;
     let r = cfg.image_size;
     ctx.write(&fwd.x, &vec![0.1; batch * r * r * r])?;
@@ -71,6 +73,20 @@ fn run() -> Result<()> {
             100.0 * ms / total,
             100.0 * rate / peak.fma_gflops
         );
+    }
+    if args.iter().any(|a| a == "--f16") {
+        let w16 = lasvk_benches::random_occupancy_weights(&ctx, &cfg, Precision::F16)?;
+        let f16 = OccupancyForward::record(&ctx, &w16, batch)?;
+        ctx.write(&f16.x, &vec![0.1; batch * r * r * r])?;
+        ctx.write(&f16.self_cond, &vec![-0.2; batch * r * r * r])?;
+        ctx.write(&f16.log_snr, &vec![1.5; batch])?;
+        if let Some(t) = &f16.text {
+            ctx.write(t, &vec![0.01; batch * 768])?;
+        }
+        let gpu16 = lasvk_benches::best_gpu_ms(&f16.graph, runs)?;
+        let gpu32 = lasvk_benches::best_gpu_ms(&fwd.graph, runs)?;
+        println!("f16 conv weights: best GPU {gpu16:.1} ms against f32 {gpu32:.1} ms (measured again after f16)");
+        drop((f16, w16));
     }
     let reference_ms = if reference {
         let b = batch.to_string();

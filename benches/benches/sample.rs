@@ -20,6 +20,7 @@ use lasvk_graph::pipeline::{generate, Models, Request, Timings};
 use lasvk_graph::sampler::{OccupancySampler, SampleOptions, SdfSampler};
 use lasvk_graph::schedule::Schedule;
 use lasvk_graph::sdf_unet::{SdfUnetConfig, SdfUnetWeights, LEVELS};
+use lasvk_graph::weights::Precision;
 
 fn main() {
     lasvk_benches::main_with(run);
@@ -97,7 +98,7 @@ fn official(ctx: Context, steps: usize, sdf_steps: usize, reference: bool) -> Re
     let info = ctx.info().clone();
     let (cells, cells_path) = lasvk_benches::chair_cells(&ctx)?;
     let cfg = OccupancyConfig::official_category();
-    let occ_w = lasvk_benches::random_occupancy_weights(&ctx, &cfg)?;
+    let occ_w = lasvk_benches::random_occupancy_weights(&ctx, &cfg, Precision::F32)?;
     let sampler = OccupancySampler::new(&ctx, &occ_w, 1, 1.0)?;
     let chair = lasvk_graph::conditioning::text_feature("chair").map_err(Error::Invalid)?;
     let opts = |steps| SampleOptions { steps, schedule: Schedule::Linear, seed: 0 };

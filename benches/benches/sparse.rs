@@ -6,7 +6,7 @@
 //! with the ratio; then the same forward on a generated chair (the bundled model's, each 32^3
 //! cell split into 8 at 64^3) against ocnn on the same cells. `--sweep` also times each main conv shape under several tilings;
 //! `--no-reference` skips ocnn; `--layers` lists every dispatch; `--only-sweep [--filter S]` times only the sweep rows whose
-//! name contains S; `--tap-waste` prints executed / valid taps per level under row orders sorted by neighbour mask.
+//! name contains S; `--f16` also times the forward with f16 conv weights; `--tap-waste` prints executed / valid taps per level under row orders sorted by neighbour mask.
 
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -157,7 +157,31 @@ fn run() -> Result<()> {
         }
     }
 
+    // `--f16`: the same forward with f16 conv weights (`--precision f16`).
+    let f16_wall_ms = if args.iter().any(|a| a == "--f16") {
+        let w16 = SdfUnetWeights::random_with(&ctx, cfg, 1, lasvk_graph::weights::Precision::F16)?;
+        let f16 = SdfUnetForward::record(&ctx, &w16, &s)?;
+        ctx.write(&f16.input, &x)?;
+        ctx.write(&f16.log_snr, &[-3.1])?;
+        let gpu16 = lasvk_benches::best_gpu_ms(&f16.graph, runs)?;
+        let (wall16, wall32) = (wall(&f16)?, wall(&f)?);
+        println!(
+            "f16 conv weights: {gpu16:.1} ms GPU (wall {wall16:.1} ms) against f32 {gpu_ms:.1} ms GPU (wall now {wall32:.1} ms)"
+        );
+        Some(wall16)
+    } else {
+        None
+    };
     let mut rows = vec![];
+    if let Some(ms) = f16_wall_ms {
+        rows.push(lasvk_benches::SummaryRow {
+            name: "sdf forward shell f16 weights (Rb=64, b=32)".into(),
+            las_vk_ms: ms,
+            reference_ms: None,
+            device: info.name.clone(),
+            gflops: Some(flops as f64 / (ms * 1e6)),
+        });
+    }
     let mut reference_ms = None;
     if reference {
         reference_ms = ocnn_forward_ms();

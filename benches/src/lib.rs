@@ -9,6 +9,7 @@ use std::collections::BTreeMap;
 use lasvk_engine::sparse::CoarseCells;
 use lasvk_engine::{CommandGraph, Context, DeviceSelector, EngineConfig, Result};
 use lasvk_graph::occupancy_unet::{OccupancyConfig, OccupancyWeights};
+use lasvk_graph::weights::Precision;
 
 /// A benchmark's `main`: runs it and turns an error into one line and exit status 1.
 pub fn main_with(run: fn() -> Result<()>) {
@@ -130,10 +131,14 @@ pub fn python_reference_ms(script: &str, args: &[&str], pip: &str) -> Option<f64
 
 /// Deterministic small occupancy weights, 1 / sqrt(fan-in) uniform (the timing does not depend
 /// on the values).
-pub fn random_occupancy_weights(ctx: &Context, cfg: &OccupancyConfig) -> Result<OccupancyWeights> {
+pub fn random_occupancy_weights(
+    ctx: &Context,
+    cfg: &OccupancyConfig,
+    precision: Precision,
+) -> Result<OccupancyWeights> {
     let mut state = 0x1234_5678u32;
     let shapes: BTreeMap<String, Vec<usize>> = cfg.parameters()?.into_iter().collect();
-    OccupancyWeights::load(ctx, cfg.clone(), |name| {
+    OccupancyWeights::load_with(ctx, cfg.clone(), precision, |name| {
         let shape = shapes.get(name)?;
         let n: usize = shape.iter().product();
         let scale = 1.0 / (shape.iter().skip(1).product::<usize>().max(1) as f32).sqrt();

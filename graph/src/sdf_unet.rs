@@ -154,12 +154,17 @@ impl SdfUnetWeights {
 
     /// Random weights of O(1)-output scale (benchmarks: the timing does not depend on values).
     pub fn random(ctx: &Context, config: SdfUnetConfig, seed: u64) -> Result<Self> {
+        Self::random_with(ctx, config, seed, Precision::F32)
+    }
+
+    /// `random` with a weight precision.
+    pub fn random_with(ctx: &Context, config: SdfUnetConfig, seed: u64, precision: Precision) -> Result<Self> {
         let mut state = seed;
         let mut next = move || {
             state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
             ((state >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
         };
-        Self::load(ctx, config, |name| {
+        Self::load_with(ctx, config, precision, |name| {
             let shape = config.parameters().into_iter().find(|(n, _)| n == name)?.1;
             let n: usize = shape.iter().product();
             let fan_in = if shape.len() == 3 { shape[0] * shape[1] } else { *shape.last().unwrap() };
