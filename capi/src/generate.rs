@@ -470,6 +470,7 @@ pub unsafe extern "C" fn lasvk_generate(
             guidance: o.guidance,
             ddim: false,
             keep_all: false,
+            grid_frame: false,
             occupancy_only: false,
             sketch,
         };

@@ -30,6 +30,9 @@ pub struct Request {
     pub guidance: f32,
     pub ddim: bool,
     pub keep_all: bool,
+    /// Leave the mesh in the grid's frame ([-1, 1]^3, the frame of the training data and of
+    /// a sketch's camera) instead of centring it and scaling it to the unit sphere.
+    pub grid_frame: bool,
     /// Stop after the occupancy stage and mesh the occupied voxels as cubes.
     pub occupancy_only: bool,
     /// The sketch condition (sketch-conditioned models).
@@ -48,6 +51,7 @@ impl Default for Request {
             guidance: 1.0,
             ddim: false,
             keep_all: false,
+            grid_frame: false,
             occupancy_only: false,
             sketch: None,
         }
@@ -282,7 +286,9 @@ pub fn generate(
         if !req.keep_all {
             mesh = mesh.largest_component();
         }
-        mesh.normalise();
+        if !req.grid_frame {
+            mesh.normalise();
+        }
         let ncells = cell_counts.chunks_exact(4).filter(|c| c[0] as usize == b).count();
         shapes.push(Shape { mesh, cells: ncells, leaves: s.levels[0].sample_rows[b] });
         progress("mesh", b + 1, req.num)?;

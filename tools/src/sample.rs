@@ -48,6 +48,11 @@ pub struct SampleArgs {
     /// Keep every connected component (default: the largest).
     #[arg(long)]
     keep_all: bool,
+    /// Keep the mesh in the grid's frame ([-1, 1]^3: the training data's, and the frame a
+    /// sketch's camera sees; what `eval-sketch` needs) instead of normalising it to the unit
+    /// sphere.
+    #[arg(long)]
+    grid_frame: bool,
     /// `occupancy`: stop after the first stage and write the occupied voxels as cubes (the
     /// coarse preview; no SDF model needed).
     #[arg(long, value_parser = ["full", "occupancy"], default_value = "full")]
@@ -145,6 +150,7 @@ pub fn run_with(config: &EngineConfig, a: &SampleArgs, hooks: &mut dyn Hooks) ->
         guidance: a.guidance,
         ddim: a.ddim,
         keep_all: a.keep_all,
+        grid_frame: a.grid_frame,
         occupancy_only,
     };
     let style =

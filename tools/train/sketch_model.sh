@@ -36,14 +36,15 @@ train)
     ;;
 evaluate)
     # Held-out shapes sketched from side-left (their nominal-view sketch 1_0), generated with
-    # the sketch model and the bundled SDF model, scored by silhouette IoU and Sketch-CD.
+    # the sketch model and the bundled SDF model, scored by silhouette IoU and Sketch-CD; the
+    # meshes stay in the grid frame (the frame the sketches were drawn in).
     for c in $CATEGORIES; do
         for stem in $(head -n "$EVAL_PER_CATEGORY" "$DATA/${c}_heldout.lst"); do
             sketch="$DATA/sketches/$c/$stem/1_0.png"
             # An empty occupancy grid (no shape at all) scores IoU 0: note it and go on.
             if ! "$LAS_VK" sample --model "$WORK/occupancy.safetensors" --model models/sdf.safetensors \
                 --vit "$WORK/occupancy.vit.safetensors" --sketch "$sketch" --view side-left \
-                --out "$WORK/samples/$c/$stem" > /dev/null; then
+                --grid-frame --out "$WORK/samples/$c/$stem" > /dev/null; then
                 echo "$c/$stem: no shape generated (IoU 0)"
                 continue
             fi
