@@ -180,7 +180,7 @@ typedef struct LasvkGenerateOptions {
   // "none" (view-agnostic attention) or "AZIMUTH,ELEVATION" in degrees.
   const char *view;
   // The ViT file the sketch model was trained with (`las-vk convert-vit` output), read
-  // on every call with a sketch.
+  // on every call with a sketch; NULL with the bundled sketch model.
   const char *vit_path;
   uint64_t seed;
   // Occupancy diffusion steps (default 50) and SDF diffusion steps (default 20).
@@ -312,6 +312,16 @@ enum LasvkStatus lasvk_models_load_precision(LasvkContext context,
                                              uint32_t count,
                                              uint32_t precision,
                                              LasvkModels *out);
+
+// Loads the bundled sketch model (its occupancy stage and the bundled SDF stage) at
+// `precision` (as `lasvk_models_load_precision`); `lasvk_generate` with these models takes a
+// sketch with `vit_path` NULL (the bundled ViT) or none.
+//
+// # Safety
+// `out` must be null or writable.
+enum LasvkStatus lasvk_models_load_bundled_sketch(LasvkContext context,
+                                                  uint32_t precision,
+                                                  LasvkModels *out);
 
 // Destroys loaded models.
 //

@@ -9,7 +9,7 @@ use ash::vk;
 use lasvk_engine::{Context, Error, Tensor};
 use lasvk_graph::model_file::ModelFile;
 use lasvk_graph::pipeline::{generate, Models, Request};
-use lasvk_graph::sketch::condition::{sketch_request, SketchImages};
+use lasvk_graph::sketch::condition::{sketch_request, SketchImages, VitSource};
 use lasvk_graph::sketch::view::SketchView;
 use lasvk_graph::weights::Precision;
 
@@ -80,7 +80,7 @@ pub struct LasvkGenerateOptions {
     /// "none" (view-agnostic attention) or "AZIMUTH,ELEVATION" in degrees.
     pub view: *const c_char,
     /// The ViT file the sketch model was trained with (`las-vk convert-vit` output), read
-    /// on every call with a sketch.
+    /// on every call with a sketch; NULL with the bundled sketch model.
     pub vit_path: *const c_char,
     pub seed: u64,
     /// Occupancy diffusion steps (default 50) and SDF diffusion steps (default 20).
@@ -139,6 +139,8 @@ pub struct LasvkMeshBuffers {
 pub(crate) struct ModelsState {
     pub(crate) context: Arc<ContextState>,
     pub(crate) models: Models,
+    /// The bundled sketch model, whose ViT is bundled too (`vit_path` may be NULL).
+    pub(crate) bundled_vit: bool,
 }
 
 struct HostMesh {
@@ -220,20 +222,48 @@ pub unsafe extern "C" fn lasvk_models_load_precision(
     precision: u32,
     out: *mut LasvkModels,
 ) -> LasvkStatus {
-    let precision = match precision {
-        LASVK_PRECISION_F32 => Precision::F32,
-        LASVK_PRECISION_F16 => Precision::F16,
+    let call = "lasvk_models_load_precision";
+    let Some(precision) = parse_precision(call, precision) else { return LasvkStatus::LasvkErrorInvalidArgument };
+    // SAFETY: the caller's contract is this function's.
+    unsafe { models_load(call, context, sources, count, precision, out) }
+}
+
+/// Loads the bundled sketch model (its occupancy stage and the bundled SDF stage) at
+/// `precision` (as `lasvk_models_load_precision`); `lasvk_generate` with these models takes a
+/// sketch with `vit_path` NULL (the bundled ViT) or none.
+///
+/// # Safety
+/// `out` must be null or writable.
+#[no_mangle]
+pub unsafe extern "C" fn lasvk_models_load_bundled_sketch(
+    context: LasvkContext,
+    precision: u32,
+    out: *mut LasvkModels,
+) -> LasvkStatus {
+    let call = "lasvk_models_load_bundled_sketch";
+    let Some(precision) = parse_precision(call, precision) else { return LasvkStatus::LasvkErrorInvalidArgument };
+    guard(call, || {
+        let state = context_state(context)?;
+        let files = lasvk_graph::bundled::sketch_models().map_err(model_error)?;
+        finish_load(state, &files, precision, true, out)
+    })
+}
+
+/// The precision argument, or None after recording the error.
+fn parse_precision(call: &'static str, precision: u32) -> Option<Precision> {
+    match precision {
+        LASVK_PRECISION_F32 => Some(Precision::F32),
+        LASVK_PRECISION_F16 => Some(Precision::F16),
         other => {
-            return guard("lasvk_models_load_precision", || {
+            guard(call, || {
                 fail(
                     LasvkStatus::LasvkErrorInvalidArgument,
                     format!("`precision` {other} is not LASVK_PRECISION_F32 (0) or LASVK_PRECISION_F16 (1)"),
                 )
-            })
+            });
+            None
         }
-    };
-    // SAFETY: the caller's contract is this function's.
-    unsafe { models_load("lasvk_models_load_precision", context, sources, count, precision, out) }
+    }
 }
 
 /// # Safety
@@ -248,13 +278,6 @@ unsafe fn models_load(
 ) -> LasvkStatus {
     guard(call, || {
         let state = context_state(context)?;
-        if precision == Precision::F16 && !state.ctx.info().texel_f16 {
-            return fail(
-                LasvkStatus::LasvkErrorUnsupported,
-                format!("LASVK_PRECISION_F16: {} has no 16-bit float texel buffers", state.ctx.info().name),
-            );
-        }
-        let out = out_ptr(out, "models")?;
         let files = if sources.is_null() {
             if count != 0 {
                 return fail(
@@ -273,19 +296,37 @@ unsafe fn models_load(
             }
             files
         };
-        let models = Models::load_with(&state.ctx, &files, precision).map_err(|e| {
-            if let Error::Invalid(m) = e {
-                model_error(m)
-            } else {
-                e.into()
-            }
-        })?;
-        check_validation(&state.ctx)?;
-        let id = handles::insert(Object::Models(Arc::new(ModelsState { context: state, models })));
-        // SAFETY: checked non-null.
-        unsafe { *out = id as LasvkModels };
-        Ok(())
+        finish_load(state, &files, precision, false, out)
     })
+}
+
+/// Loads `files` on the context into a new models handle written to `out`.
+fn finish_load(
+    state: Arc<ContextState>,
+    files: &[ModelFile],
+    precision: Precision,
+    bundled_vit: bool,
+    out: *mut LasvkModels,
+) -> Outcome<()> {
+    if precision == Precision::F16 && !state.ctx.info().texel_f16 {
+        return fail(
+            LasvkStatus::LasvkErrorUnsupported,
+            format!("LASVK_PRECISION_F16: {} has no 16-bit float texel buffers", state.ctx.info().name),
+        );
+    }
+    let out = out_ptr(out, "models")?;
+    let models = Models::load_with(&state.ctx, files, precision).map_err(|e| {
+        if let Error::Invalid(m) = e {
+            model_error(m)
+        } else {
+            e.into()
+        }
+    })?;
+    check_validation(&state.ctx)?;
+    let id = handles::insert(Object::Models(Arc::new(ModelsState { context: state, models, bundled_vit })));
+    // SAFETY: checked non-null.
+    unsafe { *out = id as LasvkModels };
+    Ok(())
 }
 
 /// # Safety
@@ -406,13 +447,22 @@ pub unsafe extern "C" fn lasvk_generate(
         }
         let sketch_parts = match (&sketch, &view, &vit) {
             (None, None, None) => None,
-            (Some(s), Some(v), Some(vit)) => {
+            (Some(s), Some(v), vit) if vit.is_some() != models.bundled_vit => {
                 if category.is_some() {
                     return fail(LasvkStatus::LasvkErrorInvalidArgument, "give `category` or `sketch_path`, not both");
                 }
                 let view: SketchView =
                     v.parse().map_err(|e: String| Failure(LasvkStatus::LasvkErrorInvalidArgument, e))?;
                 Some((s.clone(), view, vit.clone()))
+            }
+            (_, _, Some(_)) if models.bundled_vit => {
+                return fail(
+                    LasvkStatus::LasvkErrorInvalidArgument,
+                    "the bundled sketch model comes with its own ViT: leave `vit_path` NULL",
+                )
+            }
+            _ if models.bundled_vit => {
+                return fail(LasvkStatus::LasvkErrorInvalidArgument, "a sketch needs both `sketch_path` and `view`")
             }
             _ => {
                 return fail(
@@ -455,8 +505,12 @@ pub unsafe extern "C" fn lasvk_generate(
             None => None,
             Some((path, view, vit)) => {
                 let images = SketchImages::One(Path::new(&path));
+                let vit = match &vit {
+                    Some(p) => VitSource::File(Path::new(p)),
+                    None => lasvk_graph::bundled::sketch_vit(),
+                };
                 let (request, _warnings) =
-                    sketch_request(&state.ctx, &models.models, Path::new(&vit), None, images, view, o.kernel_size)
+                    sketch_request(&state.ctx, &models.models, vit, None, images, view, o.kernel_size)
                         .map_err(|e| Failure(LasvkStatus::LasvkErrorInvalidArgument, e))?;
                 Some(request)
             }

@@ -34,10 +34,11 @@ pub use context::{
     lasvk_context_stats, LasvkContext, LasvkContextOptions, LasvkContext_T, LasvkHostDevice, LasvkStats,
 };
 pub use generate::{
-    lasvk_generate, lasvk_generate_options_init, lasvk_models_destroy, lasvk_models_load, lasvk_models_load_precision,
-    lasvk_result_buffers, lasvk_result_count, lasvk_result_destroy, lasvk_result_mesh, LasvkGenerateOptions, LasvkMesh,
-    LasvkMeshBuffers, LasvkModelSource, LasvkModels, LasvkModels_T, LasvkProgressFn, LasvkResult, LasvkResult_T,
-    LASVK_OUTPUT_HOST, LASVK_OUTPUT_VULKAN_BUFFERS, LASVK_PRECISION_F16, LASVK_PRECISION_F32,
+    lasvk_generate, lasvk_generate_options_init, lasvk_models_destroy, lasvk_models_load,
+    lasvk_models_load_bundled_sketch, lasvk_models_load_precision, lasvk_result_buffers, lasvk_result_count,
+    lasvk_result_destroy, lasvk_result_mesh, LasvkGenerateOptions, LasvkMesh, LasvkMeshBuffers, LasvkModelSource,
+    LasvkModels, LasvkModels_T, LasvkProgressFn, LasvkResult, LasvkResult_T, LASVK_OUTPUT_HOST,
+    LASVK_OUTPUT_VULKAN_BUFFERS, LASVK_PRECISION_F16, LASVK_PRECISION_F32,
 };
 pub use status::LasvkStatus;
 

@@ -571,6 +571,29 @@ fn sketch_generation_through_the_c_abi() {
         o.kernel_size = 0.5;
         let mut result = null_mut();
         expect(lasvk_generate(ctx, models, &o, &mut result), LasvkErrorInvalidArgument, "too small");
+        // The bundled sketch model brings its ViT: no vit_path, and one given is refused.
+        let mut bundled = null_mut();
+        expect(lasvk_models_load_bundled_sketch(ctx, 9, &mut bundled), LasvkErrorInvalidArgument, "`precision` 9");
+        let status = lasvk_models_load_bundled_sketch(ctx, LASVK_PRECISION_F32, &mut bundled);
+        assert_eq!(status, LasvkOk, "{}", last_error());
+        let chair =
+            std::ffi::CString::new(root.join("examples/sketches/chair_side-left.png").to_str().unwrap()).unwrap();
+        o.sketch_path = chair.as_ptr();
+        o.view = c"side-left".as_ptr();
+        o.kernel_size = 4.0;
+        expect(lasvk_generate(ctx, bundled, &o, &mut result), LasvkErrorInvalidArgument, "leave `vit_path` NULL");
+        o.vit_path = null();
+        o.view = null();
+        expect(lasvk_generate(ctx, bundled, &o, &mut result), LasvkErrorInvalidArgument, "`sketch_path` and `view`");
+        o.view = c"side-left".as_ptr();
+        (o.steps, o.sdf_steps, o.guidance) = (10, 2, 1.0);
+        assert_eq!(lasvk_generate(ctx, bundled, &o, &mut result), LasvkOk, "{}", last_error());
+        let mut mesh: LasvkMesh = std::mem::zeroed();
+        mesh.struct_size = size_of::<LasvkMesh>() as u32;
+        assert_eq!(lasvk_result_mesh(result, 0, &mut mesh), LasvkOk);
+        assert!(mesh.vertex_count > 0, "the bundled sketch model made no mesh from a chair sketch");
+        assert_eq!(lasvk_result_destroy(result), LasvkOk);
+        assert_eq!(lasvk_models_destroy(bundled), LasvkOk);
     }
     destroy(ctx, models);
     std::fs::remove_dir_all(&dir).unwrap();

@@ -278,9 +278,25 @@ impl VitWeights {
     /// torch.save); the configuration comes from the shapes, `heads` from the argument, the
     /// file's metadata (las-vk ViT files) or the CLIP default (width / 80).
     pub fn open(ctx: &Context, path: &std::path::Path, heads: Option<usize>) -> Result<Self> {
-        use crate::vit_convert::{infer_config, read, to_timm};
+        let (tensors, meta) = crate::vit_convert::read(path).map_err(Error::Invalid)?;
+        Self::from_tensors(ctx, tensors, meta, path, heads)
+    }
+
+    /// [`VitWeights::open`] on a file's bytes in memory (the bundled ViT); `name` labels errors.
+    pub fn open_bytes(ctx: &Context, bytes: &[u8], name: &std::path::Path, heads: Option<usize>) -> Result<Self> {
+        let (tensors, meta) = crate::vit_convert::read_bytes(bytes.to_vec(), name).map_err(Error::Invalid)?;
+        Self::from_tensors(ctx, tensors, meta, name, heads)
+    }
+
+    fn from_tensors(
+        ctx: &Context,
+        tensors: crate::vit_convert::Tensors,
+        meta: std::collections::BTreeMap<String, String>,
+        path: &std::path::Path,
+        heads: Option<usize>,
+    ) -> Result<Self> {
+        use crate::vit_convert::{infer_config, to_timm};
         let invalid = |e: String| Error::Invalid(format!("{}: {e}", path.display()));
-        let (tensors, meta) = read(path).map_err(Error::Invalid)?;
         let mut t = to_timm(tensors).map_err(invalid)?;
         let heads = heads.or_else(|| meta.get("heads").and_then(|h| h.parse().ok()));
         let eps = meta.get("eps").and_then(|e| e.parse().ok());

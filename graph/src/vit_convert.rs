@@ -194,6 +194,11 @@ pub fn write(path: &Path, t: &Tensors, cfg: &VitConfig, source: &str, half: bool
 /// in the file and the metadata.
 pub fn read(path: &Path) -> Result<(Tensors, BTreeMap<String, String>), String> {
     let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    read_bytes(bytes, path)
+}
+
+/// [`read`] on the bytes of a file already in memory (`path` names it in errors).
+pub fn read_bytes(bytes: Vec<u8>, path: &Path) -> Result<(Tensors, BTreeMap<String, String>), String> {
     if bytes.starts_with(b"PK") {
         let ckpt = crate::checkpoint::Checkpoint::from_bytes(bytes).map_err(|e| format!("{}: {e}", path.display()))?;
         let t = ckpt.tensors("").map_err(|e| format!("{}: {e}", path.display()))?;

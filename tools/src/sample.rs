@@ -121,7 +121,13 @@ pub fn run_with(config: &EngineConfig, a: &SampleArgs, hooks: &mut dyn Hooks) ->
     let probe = a.out.join(".las-vk-write-test");
     std::fs::write(&probe, b"").map_err(|e| format!("{}: output folder is not writable: {e}", a.out.display()))?;
     let _ = std::fs::remove_file(&probe);
-    let files: Vec<ModelFile> = if a.models.is_empty() {
+    let bundled = a.models.is_empty();
+    let files: Vec<ModelFile> = if bundled && a.sketch.given() {
+        println!(
+            "using the bundled sketch model (trained on procedural shapes' synthetic sketches; see models/README.md)"
+        );
+        lasvk_graph::bundled::sketch_models()?
+    } else if bundled {
         println!("using the bundled model (trained on procedural shapes, not ShapeNet; see models/README.md)");
         lasvk_graph::bundled::models()?
     } else {
@@ -139,7 +145,7 @@ pub fn run_with(config: &EngineConfig, a: &SampleArgs, hooks: &mut dyn Hooks) ->
         Models::load_with(&ctx, &files, a.precision)
     };
     let models = models.map_err(|e| e.to_string())?;
-    let sketch = crate::sketch_input::request(&ctx, &a.sketch, &models)?;
+    let sketch = crate::sketch_input::request(&ctx, &a.sketch, &models, bundled)?;
     let req = Request {
         sketch,
         category: a.category.clone(),

@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use clap::Args;
 use lasvk_engine::Context;
 use lasvk_graph::pipeline::{Models, SketchRequest};
-use lasvk_graph::sketch::condition::{sketch_request, SketchImages, Split};
+use lasvk_graph::sketch::condition::{sketch_request, SketchImages, Split, VitSource};
 use lasvk_graph::sketch::view::SketchView;
 
 #[derive(Args, Default)]
@@ -23,7 +23,8 @@ pub struct SketchArgs {
     /// (instead of --sketch).
     #[arg(long, value_name = "SPEC", conflicts_with_all = ["sketch", "category"])]
     mix: Option<String>,
-    /// The ViT file the sketch model was trained with (`las-vk convert-vit` output).
+    /// The ViT file the sketch model was trained with (`las-vk convert-vit` output); needed
+    /// with --model, not with the bundled sketch model (which carries its own).
     #[arg(long, value_name = "VIT")]
     vit: Option<PathBuf>,
     /// ViT attention heads (default: the file's, else width / 80).
@@ -45,6 +46,11 @@ fn parse_mix(spec: &str) -> Result<(Split, PathBuf, PathBuf), String> {
 }
 
 impl SketchArgs {
+    /// Whether a sketch condition is asked for (--sketch or --mix).
+    pub fn given(&self) -> bool {
+        self.sketch.is_some() || self.mix.is_some()
+    }
+
     /// The output name stem: `sketch_<file stem>` (or `mix_...`).
     pub fn name(&self) -> Option<String> {
         let stem = |p: &PathBuf| p.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
@@ -56,8 +62,9 @@ impl SketchArgs {
     }
 }
 
-/// The sketch condition of `a`, or None when no sketch is given.
-pub fn request(ctx: &Context, a: &SketchArgs, models: &Models) -> Result<Option<SketchRequest>, String> {
+/// The sketch condition of `a`, or None when no sketch is given. `bundled`: the models are
+/// the bundled sketch model, whose ViT is bundled too.
+pub fn request(ctx: &Context, a: &SketchArgs, models: &Models, bundled: bool) -> Result<Option<SketchRequest>, String> {
     let mix = a.mix.as_deref().map(parse_mix).transpose()?;
     let images = match (&a.sketch, &mix) {
         (None, None) => {
@@ -72,9 +79,16 @@ pub fn request(ctx: &Context, a: &SketchArgs, models: &Models) -> Result<Option<
     let view = a
         .view
         .ok_or("give the sketch's --view (left, side-left, front, side-right, right, none or AZIMUTH,ELEVATION)")?;
-    let vit = a.vit.as_ref().ok_or(
-        "--vit is needed: the ViT the sketch model was trained with (`las-vk convert-vit`; no sketch model is bundled yet)",
-    )?;
+    let vit = match (&a.vit, bundled) {
+        (Some(path), false) => VitSource::File(path),
+        (None, true) => lasvk_graph::bundled::sketch_vit(),
+        (Some(_), true) => return Err("--vit needs --model: the bundled sketch model comes with its own ViT".into()),
+        (None, false) => {
+            return Err(
+                "--vit is needed with --model: the ViT the sketch model was trained with (`las-vk convert-vit`)".into(),
+            )
+        }
+    };
     let (request, warnings) = sketch_request(ctx, models, vit, a.vit_heads, images, view, a.kernel_size)?;
     for w in warnings {
         eprintln!("warning: {w}");

@@ -579,16 +579,30 @@ fn sample_with_a_sketch_a_view_and_a_mix() {
     assert!(e.contains("kernel size 0.5 is too small"), "{e}");
     let e = stderr_is_one_error_line(&sample(&["--mix", "top:a.png", "--view", "front"]));
     assert!(e.contains("--mix"), "{e}");
-    let e = stderr_is_one_error_line(
-        &las_vk()
-            .args(["sample", "--stage", "occupancy", "--steps", "1", "--view", "front", "--sketch"])
-            .arg(&a)
-            .arg("--vit")
-            .arg(&vit)
-            .output()
-            .unwrap(),
-    );
-    assert!(e.contains("not sketch-conditioned"), "bundled text model with a sketch: {e}");
+    let repo = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let front_sketch = |extra: &[&std::ffi::OsStr]| {
+        let mut c = las_vk();
+        c.args(["sample", "--stage", "occupancy", "--steps", "1", "--view", "front", "--sketch"]).arg(&a).args(extra);
+        stderr_is_one_error_line(&c.output().unwrap())
+    };
+    let text_model = repo.join("models/occupancy.safetensors");
+    let e = front_sketch(&["--model".as_ref(), text_model.as_ref(), "--vit".as_ref(), vit.as_ref()]);
+    assert!(e.contains("not sketch-conditioned"), "the text model with a sketch: {e}");
+    let e = front_sketch(&["--vit".as_ref(), vit.as_ref()]);
+    assert!(e.contains("--vit needs --model"), "the bundled sketch model with another ViT: {e}");
+    let e = front_sketch(&["--model".as_ref(), occ.as_ref()]);
+    assert!(e.contains("--vit is needed with --model"), "{e}");
+    // The bundled sketch model needs nothing but the sketch and its view.
+    let o = las_vk()
+        .args(["sample", "--stage", "occupancy", "--steps", "2", "--view", "side-left", "--sketch"])
+        .arg(repo.join("examples/sketches/chair_side-left.png"))
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("bundled sketch model"));
+    assert!(out.join("sketch_chair_side-left_0000_0.glb").exists());
     let e = stderr_is_one_error_line(&sample(&[]));
     assert!(e.contains("--view and --vit need --sketch"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();

@@ -4,6 +4,7 @@
 #   tools/train/sketch_model.sh sketches   # 50 synthetic sketches per shape (las-vk sketch --dataset)
 #   tools/train/sketch_model.sh train      # tools/train/train_sketch.py (ViT + sketch U-Net)
 #   tools/train/sketch_model.sh evaluate   # sketch held-out shapes, generate, las-vk eval-sketch
+#   tools/train/sketch_model.sh demo       # examples/sketches through the model: docs/sketch_*.png
 # Environment: LAS_VK (default: the release binary), DATA (data/procedural), WORK
 # (target/sketch), STEPS (2000), PER_CATEGORY (200), EVAL_PER_CATEGORY (20).
 set -euo pipefail
@@ -53,8 +54,38 @@ evaluate)
         done
     done
     ;;
+demo)
+    # Every committed example sketch, 5 seeds each (one batch), in the grid frame so that each
+    # sample can be re-drawn from the input's view next to its shaded preview.
+    model=(--model "$WORK/occupancy.safetensors" --model models/sdf.safetensors --vit "$WORK/occupancy.vit.safetensors")
+    for spec in chair_side-left:side-left table_side-left:side-left car_side-left:side-left \
+        airplane_side-left:side-left rifle_side-left:side-left chair_front:front chair_hand:side-left \
+        table_hand:side-left car_hand:side-left table_bars_1:side-left table_bars_2:side-left \
+        table_bars_3:side-left; do
+        name=${spec%%:*} view=${spec#*:} out="$WORK/demo/$name"
+        rm -rf "$out"
+        "$LAS_VK" sample "${model[@]}" --sketch "examples/sketches/$name.png" --view "$view" --num 5 --seed 0 \
+            --grid-frame --preview --out "$out" | tail -n 1
+        for g in "$out"/*.glb; do
+            "$LAS_VK" sketch "$g" --view "$view" -o "${g%.glb}_sketch.png" > /dev/null
+        done
+        "$LAS_VK" eval-sketch --sketch "examples/sketches/$name.png" --view "$view" "$out"/*.glb | tail -n 1
+    done
+    rows=()
+    add() { rows+=(--row "$1" "examples/sketches/$2.png" "$WORK/demo/$2"); }
+    add "1 bar level" table_bars_1; add "2 bar levels" table_bars_2; add "3 bar levels" table_bars_3
+    python3 tools/train/sketch_sheet.py -o docs/sketch_bars.png "${rows[@]}"
+    rows=()
+    add chair chair_side-left; add table table_side-left; add car car_side-left
+    add airplane airplane_side-left; add rifle rifle_side-left; add "chair, front" chair_front
+    python3 tools/train/sketch_sheet.py -o docs/sketch_examples.png "${rows[@]}"
+    rows=()
+    add "chair, hand-placed strokes" chair_hand; add "table, hand-placed strokes" table_hand
+    add "car, hand-placed strokes" car_hand
+    python3 tools/train/sketch_sheet.py -o docs/sketch_hand.png "${rows[@]}"
+    ;;
 *)
-    echo "usage: $0 data|sketches|train|evaluate" >&2
+    echo "usage: $0 data|sketches|train|evaluate|demo" >&2
     exit 2
     ;;
 esac

@@ -28,12 +28,37 @@ pub enum SketchImages<'a> {
     Mix(&'a Path, &'a Path, Split),
 }
 
-/// Runs the ViT (`vit`, any layout `VitWeights::open` reads) on the sketch(es) and a white
-/// image; returns the request and the preprocessing warnings.
+/// Where the sketch model's ViT comes from.
+#[derive(Clone, Copy, Debug)]
+pub enum VitSource<'a> {
+    /// A ViT file (any layout `VitWeights::open` reads).
+    File(&'a Path),
+    /// The bytes of such a file in memory (the bundled sketch model's ViT), named for errors.
+    Bytes(&'a [u8], &'a Path),
+}
+
+impl VitSource<'_> {
+    fn name(&self) -> &Path {
+        match self {
+            VitSource::File(p) | VitSource::Bytes(_, p) => p,
+        }
+    }
+
+    fn open(&self, ctx: &Context, heads: Option<usize>) -> Result<VitWeights, String> {
+        match *self {
+            VitSource::File(p) => VitWeights::open(ctx, p, heads),
+            VitSource::Bytes(b, name) => VitWeights::open_bytes(ctx, b, name, heads),
+        }
+        .map_err(|e| e.to_string())
+    }
+}
+
+/// Runs the ViT on the sketch(es) and a white image; returns the request and the
+/// preprocessing warnings.
 pub fn sketch_request(
     ctx: &Context,
     models: &Models,
-    vit: &Path,
+    vit: VitSource<'_>,
     vit_heads: Option<usize>,
     images: SketchImages<'_>,
     view: SketchView,
@@ -42,19 +67,19 @@ pub fn sketch_request(
     if !models.occupancy.config.sketch {
         return Err("this occupancy model is not sketch-conditioned: a sketch needs a sketch model".into());
     }
-    let w = VitWeights::open(ctx, vit, vit_heads).map_err(|e| e.to_string())?;
+    let w = vit.open(ctx, vit_heads)?;
     let (cfg, want) = (w.config, models.occupancy.config.sketch_dim);
     if cfg.tokens() != 1 + GRID * GRID || cfg.image_size != SIZE {
         return Err(format!(
             "{}: the ViT must see {SIZE} px as 16 x 16 patches; this one has {} tokens",
-            vit.display(),
+            vit.name().display(),
             cfg.tokens()
         ));
     }
     if cfg.width != want {
         return Err(format!(
             "{}: the ViT is {} wide, the sketch model reads {want}-wide features",
-            vit.display(),
+            vit.name().display(),
             cfg.width
         ));
     }
