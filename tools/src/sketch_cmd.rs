@@ -115,6 +115,14 @@ pub struct EvalSketchArgs {
     /// Also write the scores as JSON.
     #[arg(long, value_name = "FILE")]
     json: Option<PathBuf>,
+    /// Also write the masks the IoU compares, as PNGs in DIR: `sketch_mask.png` and
+    /// `<mesh stem>_silhouette.png` (black: inside).
+    #[arg(long, value_name = "DIR")]
+    masks: Option<PathBuf>,
+}
+
+fn mask_png(mask: &[bool], path: &Path) -> Result<(), String> {
+    png(&mask.iter().map(|&m| if m { 0 } else { 255 }).collect::<Vec<u8>>(), path)
 }
 
 /// Pixels the mesh covers from the sketch camera.
@@ -133,6 +141,17 @@ fn silhouette(
     Ok(image.rgba.chunks_exact(4).map(|p| p[..3] != [255, 255, 255]).collect())
 }
 
+/// One mesh's scores against the sketch.
+struct Score {
+    mesh: String,
+    /// The sketch's shape mask against the mesh's own sketch's shape mask.
+    iou: f64,
+    /// The sketch's shape mask against the mesh's raw silhouette (thin parts score low: the
+    /// sketch's lines are wider than they are).
+    silhouette_iou: f64,
+    sketch_cd: f64,
+}
+
 /// Silhouette IoU and Sketch-CD of each mesh against the sketch.
 pub fn eval(config: &EngineConfig, a: &EvalSketchArgs) -> Result<(), String> {
     use lasvk_graph::sketch::metrics::{chamfer_2d, iou, line_points, shape_mask};
@@ -148,29 +167,51 @@ pub fn eval(config: &EngineConfig, a: &EvalSketchArgs) -> Result<(), String> {
     let n = SIZE as usize;
     let mask = shape_mask(&gray, n, n);
     let lines = line_points(&gray, n, n);
+    if let Some(dir) = &a.masks {
+        std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+        mask_png(&mask, &dir.join("sketch_mask.png"))?;
+    }
     let ctx = Context::new(config).map_err(|e| e.to_string())?;
     let mut rows = Vec::new();
-    println!("{:<48} {:>8} {:>10}", "mesh", "IoU", "Sketch-CD");
+    println!("{:<48} {:>8} {:>15} {:>10}", "mesh", "IoU", "silhouette IoU", "Sketch-CD");
     for path in &a.meshes {
         let mesh = read_mesh(path)?;
         if mesh.indices.is_empty() {
             return Err(format!("{}: the mesh has no triangles", path.display()));
         }
-        let score = iou(&mask, &silhouette(&ctx, &mesh, az, el)?);
-        let cd = chamfer_2d(&lines, &line_points(&draw(&ctx, &mesh, az, el)?, n, n));
-        println!("{:<48} {score:>8.3} {cd:>10.4}", path.display().to_string());
-        rows.push((path.display().to_string(), score, cd));
+        // The mesh's own sketch, masked the same way: both sides of the IoU then go through the
+        // same lines and fill (a held-out shape scores 1 against its own sketch).
+        let drawn = draw(&ctx, &mesh, az, el)?;
+        let (shape, raw) = (shape_mask(&drawn, n, n), silhouette(&ctx, &mesh, az, el)?);
+        if let Some(dir) = &a.masks {
+            let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+            mask_png(&shape, &dir.join(format!("{stem}_mask.png")))?;
+            mask_png(&raw, &dir.join(format!("{stem}_silhouette.png")))?;
+        }
+        let row = Score {
+            mesh: path.display().to_string(),
+            iou: iou(&mask, &shape),
+            silhouette_iou: iou(&mask, &raw),
+            sketch_cd: chamfer_2d(&lines, &line_points(&drawn, n, n)),
+        };
+        println!("{:<48} {:>8.3} {:>15.3} {:>10.4}", row.mesh, row.iou, row.silhouette_iou, row.sketch_cd);
+        rows.push(row);
     }
-    let mean = |f: fn(&(String, f64, f64)) -> f64| rows.iter().map(f).sum::<f64>() / rows.len() as f64;
-    let (mi, mc) = (mean(|r| r.1), mean(|r| r.2));
-    println!("{:<48} {mi:>8.3} {mc:>10.4}", format!("mean of {}", rows.len()));
+    let mean = |f: fn(&Score) -> f64| rows.iter().map(f).sum::<f64>() / rows.len() as f64;
+    let (mi, ms, mc) = (mean(|r| r.iou), mean(|r| r.silhouette_iou), mean(|r| r.sketch_cd));
+    println!("{:<48} {mi:>8.3} {ms:>15.3} {mc:>10.4}", format!("mean of {}", rows.len()));
     if let Some(path) = &a.json {
         let items: Vec<String> = rows
             .iter()
-            .map(|(m, i, c)| format!("{{\"mesh\": {m:?}, \"iou\": {i:.6}, \"sketch_cd\": {c:.6}}}"))
+            .map(|r| {
+                format!(
+                    "{{\"mesh\": {:?}, \"iou\": {:.6}, \"silhouette_iou\": {:.6}, \"sketch_cd\": {:.6}}}",
+                    r.mesh, r.iou, r.silhouette_iou, r.sketch_cd
+                )
+            })
             .collect();
         let body = format!(
-            "{{\"sketch\": {:?}, \"view\": \"{}\", \"mean_iou\": {mi:.6}, \"mean_sketch_cd\": {mc:.6}, \"meshes\": [{}]}}\n",
+            "{{\"sketch\": {:?}, \"view\": \"{}\", \"mean_iou\": {mi:.6}, \"mean_silhouette_iou\": {ms:.6}, \"mean_sketch_cd\": {mc:.6}, \"meshes\": [{}]}}\n",
             a.sketch.display().to_string(),
             a.view,
             items.join(", ")

@@ -654,5 +654,49 @@ fn sketch_draws_a_mesh_and_a_dataset() {
         &las_vk().arg("sketch").arg(dir.join("nope.obj")).arg("-o").arg(&png).output().unwrap(),
     );
     assert!(e.contains("nope.obj"), "{e}");
+    // Scored against its own sketch the box is perfect on the mask IoU and Sketch-CD; the raw
+    // silhouette is thinner than the sketch's lines; a smaller box scores lower.
+    let (small, json, masks) = (dir.join("small.obj"), dir.join("scores.json"), dir.join("masks"));
+    let shrunk: String = std::fs::read_to_string(&mesh)
+        .unwrap()
+        .lines()
+        .map(|l| match l.strip_prefix("v ") {
+            Some(v) => format!(
+                "v {}\n",
+                v.split(' ').map(|c| (c.parse::<f32>().unwrap() * 0.6).to_string()).collect::<Vec<_>>().join(" ")
+            ),
+            None => format!("{l}\n"),
+        })
+        .collect();
+    std::fs::write(&small, shrunk).unwrap();
+    let out = las_vk()
+        .args(["eval-sketch", "--view", "side-right", "--sketch"])
+        .arg(&png)
+        .arg(&mesh)
+        .arg(&small)
+        .arg("--json")
+        .arg(&json)
+        .arg("--masks")
+        .arg(&masks)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let j = std::fs::read_to_string(&json).unwrap();
+    let field = |name: &str, nth: usize| -> f64 {
+        let at = j.match_indices(&format!("\"{name}\": ")).nth(nth).unwrap().0 + name.len() + 4;
+        j[at..].split([',', '}']).next().unwrap().trim().parse().unwrap()
+    };
+    // nth 0 is the mean's field for the mean_* names; per mesh: iou 0 = box, 1 = small box.
+    assert_eq!((field("iou", 0), field("sketch_cd", 0)), (1.0, 0.0), "{j}");
+    assert!(field("silhouette_iou", 0) < 1.0 && field("silhouette_iou", 0) > 0.7, "{j}");
+    assert!(field("iou", 1) < 0.6 && field("sketch_cd", 1) > 0.01, "{j}");
+    assert!((field("mean_iou", 0) - (1.0 + field("iou", 1)) / 2.0).abs() < 1e-5, "{j}");
+    for f in ["sketch_mask.png", "box_mask.png", "box_silhouette.png", "small_mask.png"] {
+        assert!(masks.join(f).exists(), "no {f}");
+    }
+    let e = stderr_is_one_error_line(
+        &las_vk().args(["eval-sketch", "--view", "none", "--sketch"]).arg(&png).arg(&mesh).output().unwrap(),
+    );
+    assert!(e.contains("--view none"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
 }

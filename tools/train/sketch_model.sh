@@ -36,12 +36,18 @@ train)
         --batch 16 --lr 3e-4 --threads 2 --seed 0
     ;;
 evaluate)
-    # Held-out shapes sketched from side-left (their nominal-view sketch 1_0), generated with
-    # the sketch model and the bundled SDF model, scored by silhouette IoU and Sketch-CD; the
-    # meshes stay in the grid frame (the frame the sketches were drawn in).
+    # Held-out shapes sketched from exactly side-left (azimuth 45, elevation 20; the dataset's
+    # sketches are jittered, so their cameras differ from the view the scores are taken
+    # from), generated with the sketch model and the bundled SDF model, scored by silhouette
+    # IoU and Sketch-CD; the meshes stay in the grid frame (the frame the sketches were drawn
+    # in). The held-out shape itself is scored against its sketch too (the metric's ceiling).
     for c in $CATEGORIES; do
         for stem in $(head -n "$EVAL_PER_CATEGORY" "$DATA/${c}_heldout.lst"); do
-            sketch="$DATA/sketches/$c/$stem/1_0.png"
+            sketch="$DATA/sketches/$c/$stem/side-left.png"
+            [ -f "$sketch" ] || "$LAS_VK" sketch "$DATA/$c/$stem.obj" --view side-left -o "$sketch" > /dev/null
+            mkdir -p "$WORK/samples/$c/$stem"
+            "$LAS_VK" eval-sketch --sketch "$sketch" --view side-left "$DATA/$c/$stem.obj" \
+                --json "$WORK/samples/$c/$stem/truth.json" > /dev/null
             # An empty occupancy grid (no shape at all) scores IoU 0: note it and go on.
             if ! "$LAS_VK" sample --model "$WORK/occupancy.safetensors" --model models/sdf.safetensors \
                 --vit "$WORK/occupancy.vit.safetensors" --sketch "$sketch" --view side-left \
@@ -53,6 +59,7 @@ evaluate)
                 --json "$WORK/samples/$c/$stem/scores.json" | tail -1
         done
     done
+    python3 tools/train/sketch_scores.py --data "$DATA" --work "$WORK" --per-category "$EVAL_PER_CATEGORY"
     ;;
 demo)
     # Every committed example sketch, 5 seeds each (one batch), in the grid frame so that each
