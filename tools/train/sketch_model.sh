@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The default sketch model's pipeline (not yet trained to completion; see models/README.md):
+# The bundled sketch model's pipeline (models/README.md records its run):
 #   tools/train/sketch_model.sh data       # las-vk dataset procedural --meshes
 #   tools/train/sketch_model.sh sketches   # 50 synthetic sketches per shape (las-vk sketch --dataset)
 #   tools/train/sketch_model.sh train      # tools/train/train_sketch.py (ViT + sketch U-Net)
