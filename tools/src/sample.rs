@@ -20,7 +20,8 @@ pub struct SampleArgs {
     #[arg(long)]
     category: Option<String>,
     /// Model files, once per stage (occupancy and SDF; each file's metadata says its stage).
-    /// Default: the bundled model (trained on procedural shapes; see models/README.md).
+    /// Default: the bundled model (trained on procedural shapes; see models/README.md), or
+    /// with --sketch / --mix the bundled sketch model.
     #[arg(long = "model", value_name = "FILE")]
     models: Vec<PathBuf>,
     /// Shapes to generate (one batch).
