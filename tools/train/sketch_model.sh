@@ -63,7 +63,8 @@ evaluate)
     ;;
 demo)
     # Every committed example sketch, 5 seeds each (one batch), in the grid frame so that each
-    # sample can be re-drawn from the input's view next to its shaded preview.
+    # sample can be re-drawn from the input's view next to its shaded preview; guidance 3 and
+    # every component (the better setting for this model, see models/README.md).
     model=(--model "$WORK/occupancy.safetensors" --model models/sdf.safetensors --vit "$WORK/occupancy.vit.safetensors")
     for spec in chair_side-left:side-left table_side-left:side-left car_side-left:side-left \
         airplane_side-left:side-left rifle_side-left:side-left chair_front:front chair_hand:side-left \
@@ -72,7 +73,7 @@ demo)
         name=${spec%%:*} view=${spec#*:} out="$WORK/demo/$name"
         rm -rf "$out"
         "$LAS_VK" sample "${model[@]}" --sketch "examples/sketches/$name.png" --view "$view" --num 5 --seed 0 \
-            --grid-frame --preview --out "$out" | tail -n 1
+            --guidance "${DEMO_GUIDANCE:-3}" --keep-all --grid-frame --preview --out "$out" | tail -n 1
         for g in "$out"/*.glb; do
             "$LAS_VK" sketch "$g" --view "$view" -o "${g%.glb}_sketch.png" > /dev/null
         done
