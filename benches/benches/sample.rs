@@ -68,26 +68,9 @@ fn run() -> Result<()> {
         t.sdf_s * 1e3,
         t.mesh_s * 1e3
     );
-    let reference_ms = if reference {
-        let (s, m) = (steps.to_string(), sdf_steps.to_string());
-        lasvk_benches::python_reference_ms(
-            "tools/bench/full_sample.py",
-            &["--steps", &s, "--sdf-steps", &m, "--category", "chair"],
-            "torch numpy safetensors ocnn==2.3.3",
-        )
-    } else {
-        None
-    };
-    if let Some(rm) = reference_ms {
-        println!("PyTorch / las-vk (wall time): {:.2}x", rm / ms);
-    }
-    lasvk_benches::write_summary(&[lasvk_benches::SummaryRow {
-        name: format!("full_sample_bundled_chair_{steps}_{sdf_steps}"),
-        las_vk_ms: ms,
-        reference_ms,
-        device: info.name.clone(),
-        gflops: None,
-    }]);
+    let (s, m) = (steps.to_string(), sdf_steps.to_string());
+    let args = ["--steps", &s, "--sdf-steps", &m, "--category", "chair"];
+    record(format!("full_sample_bundled_chair_{steps}_{sdf_steps}"), ms, &info.name, reference.then_some(&args[..]));
     drop(models);
     ctx.shutdown()
 }
@@ -126,26 +109,28 @@ fn official(ctx: Context, steps: usize, sdf_steps: usize, reference: bool) -> Re
         occ_ms / steps.max(1) as f64,
         sdf_ms / sdf_steps.max(1) as f64
     );
-    let reference_ms = if reference {
-        let (st, m) = (steps.to_string(), sdf_steps.to_string());
-        let path = cells_path.to_string_lossy().into_owned();
-        lasvk_benches::python_reference_ms(
-            "tools/bench/full_sample.py",
-            &["--official", "--cells", &path, "--steps", &st, "--sdf-steps", &m, "--category", "chair"],
-            "torch numpy safetensors ocnn==2.3.3",
-        )
-    } else {
-        None
-    };
+    let (st, m) = (steps.to_string(), sdf_steps.to_string());
+    let path = cells_path.to_string_lossy().into_owned();
+    let args = ["--official", "--cells", &path, "--steps", &st, "--sdf-steps", &m, "--category", "chair"];
+    let name = format!("full_sample_official_random_chair_{steps}_{sdf_steps}");
+    record(name, ms, &info.name, reference.then_some(&args[..]));
+    ctx.shutdown()
+}
+
+/// Runs `tools/bench/full_sample.py` with `reference_args` (None: no reference), prints the
+/// ratio and writes the summary row.
+fn record(name: String, ms: f64, device: &str, reference_args: Option<&[&str]>) {
+    let reference_ms = reference_args.and_then(|args| {
+        lasvk_benches::python_reference_ms("tools/bench/full_sample.py", args, "torch numpy safetensors ocnn==2.3.3")
+    });
     if let Some(rm) = reference_ms {
         println!("PyTorch / las-vk (wall time): {:.2}x", rm / ms);
     }
     lasvk_benches::write_summary(&[lasvk_benches::SummaryRow {
-        name: format!("full_sample_official_random_chair_{steps}_{sdf_steps}"),
+        name,
         las_vk_ms: ms,
         reference_ms,
-        device: info.name.clone(),
+        device: device.to_string(),
         gflops: None,
     }]);
-    ctx.shutdown()
 }

@@ -205,7 +205,7 @@ pub unsafe extern "C" fn lasvk_models_load(
     out: *mut LasvkModels,
 ) -> LasvkStatus {
     // SAFETY: the caller's contract is this function's.
-    unsafe { models_load("lasvk_models_load", context, sources, count, Precision::F32, out) }
+    unsafe { models_load("lasvk_models_load", context, sources, count, LASVK_PRECISION_F32, out) }
 }
 
 /// `lasvk_models_load` with a weight precision: LASVK_PRECISION_F32, or LASVK_PRECISION_F16
@@ -222,10 +222,8 @@ pub unsafe extern "C" fn lasvk_models_load_precision(
     precision: u32,
     out: *mut LasvkModels,
 ) -> LasvkStatus {
-    let call = "lasvk_models_load_precision";
-    let Some(precision) = parse_precision(call, precision) else { return LasvkStatus::LasvkErrorInvalidArgument };
     // SAFETY: the caller's contract is this function's.
-    unsafe { models_load(call, context, sources, count, precision, out) }
+    unsafe { models_load("lasvk_models_load_precision", context, sources, count, precision, out) }
 }
 
 /// Loads the bundled sketch model (its occupancy stage and the bundled SDF stage) at
@@ -240,29 +238,23 @@ pub unsafe extern "C" fn lasvk_models_load_bundled_sketch(
     precision: u32,
     out: *mut LasvkModels,
 ) -> LasvkStatus {
-    let call = "lasvk_models_load_bundled_sketch";
-    let Some(precision) = parse_precision(call, precision) else { return LasvkStatus::LasvkErrorInvalidArgument };
-    guard(call, || {
+    guard("lasvk_models_load_bundled_sketch", || {
+        let precision = parse_precision(precision)?;
         let state = context_state(context)?;
         let files = lasvk_graph::bundled::sketch_models().map_err(model_error)?;
         finish_load(state, &files, precision, true, out)
     })
 }
 
-/// The precision argument, or None after recording the error.
-fn parse_precision(call: &'static str, precision: u32) -> Option<Precision> {
+/// A LASVK_PRECISION_* value.
+fn parse_precision(precision: u32) -> Outcome<Precision> {
     match precision {
-        LASVK_PRECISION_F32 => Some(Precision::F32),
-        LASVK_PRECISION_F16 => Some(Precision::F16),
-        other => {
-            guard(call, || {
-                fail(
-                    LasvkStatus::LasvkErrorInvalidArgument,
-                    format!("`precision` {other} is not LASVK_PRECISION_F32 (0) or LASVK_PRECISION_F16 (1)"),
-                )
-            });
-            None
-        }
+        LASVK_PRECISION_F32 => Ok(Precision::F32),
+        LASVK_PRECISION_F16 => Ok(Precision::F16),
+        other => fail(
+            LasvkStatus::LasvkErrorInvalidArgument,
+            format!("`precision` {other} is not LASVK_PRECISION_F32 (0) or LASVK_PRECISION_F16 (1)"),
+        ),
     }
 }
 
@@ -273,10 +265,11 @@ unsafe fn models_load(
     context: LasvkContext,
     sources: *const LasvkModelSource,
     count: u32,
-    precision: Precision,
+    precision: u32,
     out: *mut LasvkModels,
 ) -> LasvkStatus {
     guard(call, || {
+        let precision = parse_precision(precision)?;
         let state = context_state(context)?;
         let files = if sources.is_null() {
             if count != 0 {
