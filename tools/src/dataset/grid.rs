@@ -145,6 +145,37 @@ mod tests {
         }
     }
 
+    /// The training targets of the sketch model (a surface band |sdf| < 1/32, max-pooled to
+    /// 32^3, tools/train/train_occupancy.py) keep stacked bar levels apart: the column through
+    /// the middle of a bar plane crosses each level and the top as separate runs of cells.
+    #[test]
+    fn stacked_bar_levels_stay_separate_in_32_cube_targets() {
+        let stacked = Options { max_bar_levels: 3 };
+        let (mut tables, mut separate) = (0, 0);
+        for i in 0..160 {
+            let (shape, name) = build(1, i, 0, stacked);
+            let Some(levels) = name.strip_prefix("four-legs, ").and_then(|l| l.split(' ').next()) else {
+                continue;
+            };
+            let levels: usize = levels.parse().expect("level count");
+            let (res, pooled) = (64, 32);
+            let g = sdf_grid(&shape, res, 2);
+            let band = |x: usize, y: usize, z: usize| g[(x * res + y) * res + z].abs() < 1.0 / 32.0;
+            let cell = |x: usize, y: usize, z: usize| {
+                (0..8).any(|k| band(2 * x + (k >> 2), 2 * y + ((k >> 1) & 1), 2 * z + (k & 1)))
+            };
+            let x = pooled / 2;
+            let runs = (0..pooled)
+                .map(|z| (0..pooled).filter(|&y| cell(x, y, z) && (y == 0 || !cell(x, y - 1, z))).count())
+                .max()
+                .unwrap_or(0);
+            tables += 1;
+            separate += usize::from(runs > levels);
+        }
+        assert!(tables >= 20, "only {tables} tables with bars");
+        assert!(separate * 10 >= tables * 9, "{separate} of {tables} tables keep their bar levels apart");
+    }
+
     #[test]
     fn table_bar_levels_change_only_tables_with_stretchers() {
         let stacked = Options { max_bar_levels: 3 };

@@ -177,14 +177,21 @@ fn table(r: &mut Rng, options: Options) -> (Shape, &'static str) {
             }
             // Stacked bars also come more often (3 in 4 four-legged tables).
             let stacked = options.max_bar_levels > 1;
-            if r.chance(0.5) || stacked && r.fork(0x6d6f_7265).chance(0.5) {
+            // Stacked levels are for four-legged tables only: a shelf at 0.3 h would merge
+            // with the level beside it.
+            let bars_here = r.chance(0.5) || stacked && r.fork(0x6d6f_7265).chance(0.5);
+            if bars_here && !(stacked && variant == 3) {
                 let levels = 1 + r.fork(0x6261_7273).pick(options.max_bar_levels.max(1));
                 bars = levels;
-                // The original single level stays as it was; stacked levels are thicker so
-                // each survives a 32^3 occupancy grid as its own bar.
-                let radius = if options.max_bar_levels > 1 { leg } else { leg * 0.6 };
+                // The original single level stays as it was. Stacked levels sit 0.28 h apart
+                // (0.22 before) so that the training targets, a surface band of half-width
+                // 1/32 max-pooled to 32^3, keep each level as its own run of cells with empty
+                // cells between (at 0.22 h the bands of neighbouring levels merged into one
+                // slab; the test below checks the separation).
+                let (radius, first, step) =
+                    if options.max_bar_levels > 1 { (leg * 0.6, 0.12, 0.28) } else { (leg * 0.6, 0.15, 0.22) };
                 for level in 0..levels {
-                    let y = h * (0.15 + 0.22 * level as f32);
+                    let y = h * (first + step * level as f32);
                     for z in [-ez, ez] {
                         cap(&mut s, [-ex, y, z], [ex, y, z], radius);
                     }
