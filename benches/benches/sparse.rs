@@ -6,7 +6,7 @@
 //! with the ratio; then the same forward on a generated chair (the bundled model's, each 32^3
 //! cell split into 8 at 64^3) against ocnn on the same cells. `--sweep` also times each main conv shape under several tilings;
 //! `--no-reference` skips ocnn; `--layers` lists every dispatch; `--only-sweep [--filter S]` times only the sweep rows whose
-//! name contains S; `--f16` also times the forward with f16 conv weights; `--tap-waste` prints executed / valid taps per level under row orders sorted by neighbour mask.
+//! name contains S; `--f16` also times the forward with f16 conv weights; `--tap-waste` prints executed / valid taps per level under row orders sorted by neighbour mask; `MORTON=1` sorts the shell's cells by Morton code first (a row-order experiment, docs/PERFORMANCE.md fourth pass).
 
 use std::collections::BTreeMap;
 use std::time::Instant;
