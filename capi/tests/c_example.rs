@@ -1,6 +1,8 @@
 //! examples/c/attach_chair.c, built against include/las_vk.h only and linked with the cdylib,
 //! runs on the default Vulkan device with the validation layer on and AddressSanitizer's leak
-//! checker, and checks the mesh it gets back (as host arrays and as Vulkan buffers).
+//! checker, and checks the mesh it gets back (as host arrays and as Vulkan buffers). The leak
+//! check links capi/tests/keep_libraries_loaded.c, so a driver's bookkeeping held in its
+//! globals is not reported once the loader unloads it.
 
 use std::path::{Path, PathBuf};
 
@@ -29,6 +31,8 @@ fn c_example_attaches_generates_and_reads_back_buffers() {
         .arg("-I")
         .arg(root.join("include"))
         .arg(root.join("examples/c/attach_chair.c"))
+        // Keeps the driver libraries mapped for the leak check (why: the file's comment).
+        .arg(root.join("capi/tests/keep_libraries_loaded.c"))
         .arg("-L")
         .arg(&lib)
         .args(["-llas_vk", "-lvulkan", "-lm"])
