@@ -8,6 +8,11 @@ shipped, so the image encoder is learned here instead of the official frozen ViT
     tools/train/sketch_model.sh sketches        # las-vk sketch --dataset for every shape
     python3 tools/train/train_sketch.py --data data/procedural --out target/sketch/occupancy.safetensors \\
         [--res 32] [--base 8] [--vit-width 64] [--vit-depth 2] [--vit-heads 2] [--steps 2000] [--batch 16]
+        [--init OCC.safetensors --init-vit VIT.safetensors] [--oversample table:3]
+
+`--init` / `--init-vit` start from an exported model and its ViT (for instance the bundled
+one, to fine-tune it on new data) instead of random weights; the architecture flags must
+match it. `--oversample CATEGORY:K` draws that category's shapes K times as often.
 
 Occupancy targets, schedule, self-conditioning, loss, optimiser and EMA as train_occupancy.py
 (las-diffusion.md section 8). The condition: one of the shape's 50 sketches
@@ -30,7 +35,7 @@ import timm
 import torch
 import torch.nn.functional as F
 from PIL import Image
-from safetensors.torch import save_file
+from safetensors.torch import load_file, save_file
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, "..", "fixtures"))
@@ -102,11 +107,22 @@ def main():
     ap.add_argument("--vit-depth", type=int, default=2)
     ap.add_argument("--vit-heads", type=int, default=2)
     ap.add_argument("--kernel-size", type=float, default=4.0)
+    ap.add_argument("--init", help="las-vk sketch occupancy model to start from")
+    ap.add_argument("--init-vit", help="its ViT file (needed with --init)")
+    ap.add_argument("--oversample", action="append", default=[], metavar="CATEGORY:K")
     args = ap.parse_args()
+    if bool(args.init) != bool(args.init_vit):
+        raise SystemExit("error: --init and --init-vit go together (the U-Net and the ViT it was trained with)")
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
-    x0_all, _ = load_occupancies(args.data, args.res)
+    x0_all, cats = load_occupancies(args.data, args.res)
+    weights = torch.ones(len(x0_all))
+    for spec in args.oversample:
+        name, _, k = spec.partition(":")
+        if name not in CATEGORIES or not k.replace(".", "", 1).isdigit():
+            raise SystemExit(f"error: --oversample {spec}: expected CATEGORY:K with CATEGORY one of {', '.join(CATEGORIES)}")
+        weights[cats == CATEGORIES.index(name)] = float(k)
     sketches = sketch_paths(args.data)
     assert len(sketches) == len(x0_all), (len(sketches), len(x0_all))
     # The nominal views' masks at 8^3 and 4^3 (the pairing of the official training).
@@ -114,6 +130,14 @@ def main():
     masks_of = [{g: view_mask(p, g, args.kernel_size) for g in (8, 4)} for p in nominal]
     white = ((torch.ones(3, 224, 224) - MEAN) / STD)
     net = SketchModel(args)
+    if args.init:
+        for module, path in ((net.unet, args.init), (net.vit, args.init_vit)):
+            missing, unexpected = module.load_state_dict(load_file(path), strict=False)
+            # The ViT file has no classifier head; anything else missing means another architecture.
+            missing = [k for k in missing if not k.startswith("head")]
+            if missing or unexpected:
+                raise SystemExit(f"error: {path} does not match the architecture flags "
+                                 f"(missing {missing[:3]}, unexpected {unexpected[:3]})")
     config = {"image_size": args.res, "base_channels": args.base,
               "attention_resolutions": ",".join(map(str, args.attention)), "with_attention": str(bool(args.attention)).lower(),
               "num_heads": args.heads, "use_text_condition": "false", "use_sketch_condition": "true",
@@ -128,7 +152,9 @@ def main():
     print(f"{len(x0_all)} shapes x 50 sketches, {sum(p.numel() for p in net.parameters()) / 1e6:.2f} M parameters "
           f"(ViT {sum(p.numel() for p in net.vit.parameters()) / 1e6:.2f} M)", flush=True)
     while tr.running():
-        idx = torch.randint(0, len(x0_all), (args.batch,))
+        # randint without --oversample: the bundled model's recorded run drew its batches so.
+        idx = (torch.multinomial(weights, args.batch, replacement=True) if args.oversample
+               else torch.randint(0, len(x0_all), (args.batch,)))
         pick = torch.randint(0, 50, (args.batch,))
         x0 = x0_all[idx]
         images = torch.stack([white if torch.rand(()) < 0.1 else load_image(sketches[i][k]) for i, k in zip(idx.tolist(), pick.tolist())])
