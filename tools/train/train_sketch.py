@@ -132,7 +132,11 @@ def main():
     net = SketchModel(args)
     if args.init:
         for module, path in ((net.unet, args.init), (net.vit, args.init_vit)):
-            missing, unexpected = module.load_state_dict(load_file(path), strict=False)
+            try:
+                missing, unexpected = module.load_state_dict(load_file(path), strict=False)
+            except RuntimeError as e:  # tensors of other shapes (other --base, --vit-width, ...)
+                detail = [line.strip() for line in str(e).splitlines() if "size mismatch" in line][:1]
+                raise SystemExit(f"error: {path} does not match the architecture flags: {' '.join(detail) or e}")
             # The ViT file has no classifier head; anything else missing means another architecture.
             missing = [k for k in missing if not k.startswith("head")]
             if missing or unexpected:
