@@ -113,16 +113,23 @@ def main():
     args = ap.parse_args()
     if bool(args.init) != bool(args.init_vit):
         raise SystemExit("error: --init and --init-vit go together (the U-Net and the ViT it was trained with)")
+    for path in filter(None, (args.init, args.init_vit)):
+        if not os.path.isfile(path):
+            raise SystemExit(f"error: {path} (--init / --init-vit) does not exist")
+    # Checked before the data loads (a minute), so a typo fails at once.
+    oversample = {}
+    for spec in args.oversample:
+        name, _, k = spec.partition(":")
+        if name not in CATEGORIES or not k.replace(".", "", 1).isdigit():
+            raise SystemExit(f"error: --oversample {spec}: expected CATEGORY:K with CATEGORY one of {', '.join(CATEGORIES)}")
+        oversample[name] = float(k)
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
     x0_all, cats = load_occupancies(args.data, args.res)
     weights = torch.ones(len(x0_all))
-    for spec in args.oversample:
-        name, _, k = spec.partition(":")
-        if name not in CATEGORIES or not k.replace(".", "", 1).isdigit():
-            raise SystemExit(f"error: --oversample {spec}: expected CATEGORY:K with CATEGORY one of {', '.join(CATEGORIES)}")
-        weights[cats == CATEGORIES.index(name)] = float(k)
+    for name, k in oversample.items():
+        weights[cats == CATEGORIES.index(name)] = k
     sketches = sketch_paths(args.data)
     assert len(sketches) == len(x0_all), (len(sketches), len(x0_all))
     # The nominal views' masks at 8^3 and 4^3 (the pairing of the official training).
@@ -133,15 +140,10 @@ def main():
     if args.init:
         for module, path in ((net.unet, args.init), (net.vit, args.init_vit)):
             try:
-                missing, unexpected = module.load_state_dict(load_file(path), strict=False)
-            except RuntimeError as e:  # tensors of other shapes (other --base, --vit-width, ...)
-                detail = [line.strip() for line in str(e).splitlines() if "size mismatch" in line][:1]
-                raise SystemExit(f"error: {path} does not match the architecture flags: {' '.join(detail) or e}")
-            # The ViT file has no classifier head; anything else missing means another architecture.
-            missing = [k for k in missing if not k.startswith("head")]
-            if missing or unexpected:
-                raise SystemExit(f"error: {path} does not match the architecture flags "
-                                 f"(missing {missing[:3]}, unexpected {unexpected[:3]})")
+                module.load_state_dict(load_file(path))
+            except RuntimeError as e:  # missing, unexpected or other-shaped tensors: other flags
+                detail = next((line.strip() for line in str(e).splitlines()[1:] if line.strip()), str(e))
+                raise SystemExit(f"error: {path} does not match the architecture flags: {detail}")
     config = {"image_size": args.res, "base_channels": args.base,
               "attention_resolutions": ",".join(map(str, args.attention)), "with_attention": str(bool(args.attention)).lower(),
               "num_heads": args.heads, "use_text_condition": "false", "use_sketch_condition": "true",
@@ -157,7 +159,7 @@ def main():
           f"(ViT {sum(p.numel() for p in net.vit.parameters()) / 1e6:.2f} M)", flush=True)
     while tr.running():
         # randint without --oversample: the bundled model's recorded run drew its batches so.
-        idx = (torch.multinomial(weights, args.batch, replacement=True) if args.oversample
+        idx = (torch.multinomial(weights, args.batch, replacement=True) if oversample
                else torch.randint(0, len(x0_all), (args.batch,)))
         pick = torch.randint(0, 50, (args.batch,))
         x0 = x0_all[idx]
