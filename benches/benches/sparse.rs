@@ -38,16 +38,25 @@ fn shell_cells() -> CoarseCells {
 }
 
 /// One official-size SDF forward on `cells`: structure build (best of 3), forward GPU and
-/// wall time (best of `runs`), valid-tap FLOPs.
+/// wall time (best of `runs`), valid-tap FLOPs. `reference` runs between two rounds of wall
+/// timings (the machine's speed drifts, so las-vk is timed before and after it and the best
+/// of both is kept, as for the shell) and its result is passed through.
 struct ForwardRun {
     build_ms: f64,
     gpu_ms: f64,
-    wall_ms: f64,
+    wall_before_ms: f64,
+    wall_after_ms: f64,
     flops: u64,
     leaves: usize,
+    reference_ms: Option<f64>,
 }
 
-fn forward_on(ctx: &Context, cells: &CoarseCells, runs: usize) -> Result<ForwardRun> {
+fn forward_on(
+    ctx: &Context,
+    cells: &CoarseCells,
+    runs: usize,
+    reference: impl FnOnce() -> Option<f64>,
+) -> Result<ForwardRun> {
     let mut build_ms = f64::INFINITY;
     let mut structure = None;
     for _ in 0..3 {
@@ -63,14 +72,20 @@ fn forward_on(ctx: &Context, cells: &CoarseCells, runs: usize) -> Result<Forward
     ctx.write(&f.input, &x)?;
     ctx.write(&f.log_snr, &[-3.1])?;
     let gpu_ms = lasvk_benches::best_gpu_ms(&f.graph, runs)?;
-    let mut wall_ms = f64::INFINITY;
-    for _ in 0..runs {
-        let t0 = Instant::now();
-        f.graph.run()?;
-        wall_ms = wall_ms.min(t0.elapsed().as_secs_f64() * 1e3);
-    }
+    let wall = || -> Result<f64> {
+        let mut best = f64::INFINITY;
+        for _ in 0..runs {
+            let t0 = Instant::now();
+            f.graph.run()?;
+            best = best.min(t0.elapsed().as_secs_f64() * 1e3);
+        }
+        Ok(best)
+    };
+    let wall_before_ms = wall()?;
+    let reference_ms = reference();
+    let wall_after_ms = if reference_ms.is_some() { wall()? } else { wall_before_ms };
     let flops = f.graph.timings()?.iter().map(|t| t.flops).sum();
-    Ok(ForwardRun { build_ms, gpu_ms, wall_ms, flops, leaves: s.levels[0].count })
+    Ok(ForwardRun { build_ms, gpu_ms, wall_before_ms, wall_after_ms, flops, leaves: s.levels[0].count, reference_ms })
 }
 
 fn main() {
@@ -107,7 +122,10 @@ fn run() -> Result<()> {
     assert_eq!(s.counts(), vec![110_528, 13_816, 2_624, 488, 152], "spec section 8 node counts");
 
     if args.iter().any(|a| a == "--tap-waste") {
-        return tap_waste(&ctx, &s);
+        tap_waste(&ctx, &s, "sphere shell")?;
+        drop(s);
+        let (chair, _) = lasvk_benches::chair_cells(&ctx)?;
+        return tap_waste(&ctx, &SparseStructure::from_cells(&ctx, &chair, LEVELS)?, "generated chair");
     }
     if args.iter().any(|a| a == "--overhead") {
         return dispatch_overhead(&ctx, &s, runs);
@@ -218,7 +236,19 @@ fn run() -> Result<()> {
 
     // The same forward on a generated chair.
     let (chair, chair_path) = lasvk_benches::chair_cells(&ctx)?;
-    let c = forward_on(&ctx, &chair, runs)?;
+    let c = forward_on(&ctx, &chair, runs, || {
+        let path = chair_path.to_string_lossy().into_owned();
+        reference
+            .then(|| {
+                lasvk_benches::python_reference_ms(
+                    "tools/bench/ocnn_sdf_unet.py",
+                    &["--cells", &path],
+                    "torch numpy ocnn==2.3.3",
+                )
+            })
+            .flatten()
+    })?;
+    let chair_wall_ms = c.wall_before_ms.min(c.wall_after_ms);
     println!(
         "
 generated chair ({} cells at 64^3, {} leaves): structure build {:.1} ms; forward {:.1} ms GPU (wall {:.1} ms), {:.2} GFLOP of valid taps, {:.1} GFLOP/s",
@@ -226,29 +256,24 @@ generated chair ({} cells at 64^3, {} leaves): structure build {:.1} ms; forward
         c.leaves,
         c.build_ms,
         c.gpu_ms,
-        c.wall_ms,
+        chair_wall_ms,
         c.flops as f64 / 1e9,
         c.flops as f64 / (c.gpu_ms * 1e6)
     );
-    let chair_reference = if reference {
-        let path = chair_path.to_string_lossy().into_owned();
-        lasvk_benches::python_reference_ms(
-            "tools/bench/ocnn_sdf_unet.py",
-            &["--cells", &path],
-            "torch numpy ocnn==2.3.3",
-        )
-    } else {
-        None
-    };
+    let chair_reference = c.reference_ms;
     if let Some(r) = chair_reference {
-        println!("ocnn on the chair: {r:.1} ms; las-vk: {:.1} ms; speed-up {:.2}x", c.wall_ms, r / c.wall_ms);
+        println!(
+            "las-vk chair forward wall time, best of {runs} before / after the reference: {:.1} / {:.1} ms",
+            c.wall_before_ms, c.wall_after_ms
+        );
+        println!("ocnn on the chair: {r:.1} ms; las-vk: {chair_wall_ms:.1} ms; speed-up {:.2}x", r / chair_wall_ms);
     }
     rows.push(lasvk_benches::SummaryRow {
         name: "sdf forward generated chair (Rb=64, b=32)".into(),
-        las_vk_ms: c.wall_ms,
+        las_vk_ms: chair_wall_ms,
         reference_ms: chair_reference,
         device: info.name.clone(),
-        gflops: Some(c.flops as f64 / (c.wall_ms * 1e6)),
+        gflops: Some(c.flops as f64 / (chair_wall_ms * 1e6)),
     });
     lasvk_benches::write_summary(&rows);
     drop(ctx);
@@ -385,7 +410,7 @@ fn dispatch_overhead(ctx: &Context, s: &SparseStructure, runs: usize) -> Result<
 /// Executed / valid taps of the 3x3x3 convs per level for 32-row tiles (a tile runs a tap for
 /// all its rows when any row has it), in the structure's row order and with rows sorted by
 /// neighbour mask within windows of W rows (stable, so spatial order survives inside a mask).
-fn tap_waste(ctx: &Context, s: &SparseStructure) -> Result<()> {
+fn tap_waste(ctx: &Context, s: &SparseStructure, input: &str) -> Result<()> {
     const TILE: usize = 32;
     let ratio = |masks: &[u32], order: &[usize]| -> f64 {
         let valid: u64 = masks.iter().map(|m| u64::from(m.count_ones())).sum();
@@ -395,7 +420,7 @@ fn tap_waste(ctx: &Context, s: &SparseStructure) -> Result<()> {
             .sum();
         executed as f64 / valid.max(1) as f64
     };
-    println!("\nexecuted / valid taps, {TILE}-row tiles (Same maps)");
+    println!("\n{input}: executed / valid taps, {TILE}-row tiles (Same maps)");
     println!(
         "{:<6} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}",
         "depth", "rows", "natural", "W=256", "W=1024", "W=8192", "global"

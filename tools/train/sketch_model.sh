@@ -5,6 +5,7 @@
 #   tools/train/sketch_model.sh train      # tools/train/train_sketch.py (ViT + sketch U-Net)
 #   tools/train/sketch_model.sh evaluate   # sketch held-out shapes, generate, las-vk eval-sketch
 #   tools/train/sketch_model.sh demo       # examples/sketches through the model: docs/sketch_*.png
+#   tools/train/sketch_model.sh bars       # bar levels of samples from every held-out barred table
 # Environment: LAS_VK (default: the release binary), DATA (data/procedural), WORK
 # (target/sketch), STEPS (2000), PER_CATEGORY (200), EVAL_PER_CATEGORY (20).
 set -euo pipefail
@@ -79,6 +80,11 @@ demo)
         done
         "$LAS_VK" eval-sketch --sketch "examples/sketches/$name.png" --view "$view" "$out"/*.glb | tail -n 1
     done
+    # Bar levels of every bar-demo sample (tools/train/count_bar_levels.py: path, levels, bar/slab).
+    for n in 1 2 3; do
+        echo "table_bars_$n (the sketch's table has $n level(s)):"
+        python3 tools/train/count_bar_levels.py "$WORK/demo/table_bars_$n"/*.glb
+    done
     rows=()
     add() { rows+=(--row "$1" "examples/sketches/$2.png" "$WORK/demo/$2"); }
     add "1 bar level" table_bars_1; add "2 bar levels" table_bars_2; add "3 bar levels" table_bars_3
@@ -92,8 +98,31 @@ demo)
     add "car, hand-placed strokes" car_hand
     python3 tools/train/sketch_sheet.py -o docs/sketch_hand.png "${rows[@]}"
     ;;
+bars)
+    # Local control over every held-out four-legged table with bars (not only the demo's
+    # three): its exact side-left sketch, BAR_SEEDS samples at guidance 3 with every component,
+    # and the bar levels counted in each sample against the table's own.
+    model=(--model "$WORK/occupancy.safetensors" --model models/sdf.safetensors --vit "$WORK/occupancy.vit.safetensors")
+    : > "$WORK/bars.tsv"
+    for stem in $(cat "$DATA/table_heldout.lst"); do
+        variant=$(awk -F'\t' -v s="$stem" '$1 == s { print $2 }' "$DATA/table_variants.tsv")
+        case "$variant" in "four-legs, "[123]" bar level"*) ;; *) continue ;; esac
+        levels=${variant#four-legs, }; levels=${levels%% *}
+        sketch="$DATA/sketches/table/$stem/side-left.png" out="$WORK/bars/$stem"
+        mkdir -p "$(dirname "$sketch")"
+        [ -f "$sketch" ] || "$LAS_VK" sketch "$DATA/table/$stem.obj" --view side-left -o "$sketch" > /dev/null
+        rm -rf "$out"
+        "$LAS_VK" sample "${model[@]}" --sketch "$sketch" --view side-left --num "${BAR_SEEDS:-5}" --seed 0 \
+            --guidance 3 --keep-all --grid-frame --out "$out" > /dev/null
+        python3 tools/train/count_bar_levels.py "$out"/*.glb | awk -v s="$stem" -v n="$levels" -F'\t' \
+            '{ print s "\t" n "\t" $2 "\t" $3 }' >> "$WORK/bars.tsv"
+        echo "$stem ($levels): $(awk -v s="$stem" -F'\t' '$1 == s { printf "%s ", $3 }' "$WORK/bars.tsv")"
+    done
+    awk -F'\t' '{ n[$2]++; ok[$2] += ($2 == $3) } END { for (k in n) printf "%s bar level(s): %d of %d samples counted right\n", k, ok[k], n[k] }' \
+        "$WORK/bars.tsv" | sort
+    ;;
 *)
-    echo "usage: $0 data|sketches|train|evaluate|demo" >&2
+    echo "usage: $0 data|sketches|train|evaluate|demo|bars" >&2
     exit 2
     ;;
 esac

@@ -8,11 +8,14 @@ shipped, so the image encoder is learned here instead of the official frozen ViT
     tools/train/sketch_model.sh sketches        # las-vk sketch --dataset for every shape
     python3 tools/train/train_sketch.py --data data/procedural --out target/sketch/occupancy.safetensors \\
         [--res 32] [--base 8] [--vit-width 64] [--vit-depth 2] [--vit-heads 2] [--steps 2000] [--batch 16]
-        [--init OCC.safetensors --init-vit VIT.safetensors] [--oversample table:3]
+        [--init OCC.safetensors --init-vit VIT.safetensors] [--oversample table:3] [--oversample table/bar:8]
 
 `--init` / `--init-vit` start from an exported model and its ViT (for instance the bundled
 one, to fine-tune it on new data) instead of random weights; the architecture flags must
-match it. `--oversample CATEGORY:K` draws that category's shapes K times as often.
+match it. `--oversample CATEGORY:K` draws that category's shapes K times as often;
+`--oversample CATEGORY/TEXT:K` only those whose variant (`<data>/<category>_variants.tsv`)
+contains TEXT, e.g. `table/bar:8` for the tables with stacked bars. Later specs override
+earlier ones for the shapes they match.
 
 Occupancy targets, schedule, self-conditioning, loss, optimiser and EMA as train_occupancy.py
 (las-diffusion.md section 8). The condition: one of the shape's 50 sketches
@@ -67,6 +70,23 @@ def sketch_paths(data):
     return out
 
 
+def variant_matches(data, category, text, cats):
+    """Per training shape (the order of load_occupancies): whether it is a `category` shape whose
+    variant contains `text` (every shape of the category when `text` is empty)."""
+    matches = cats == CATEGORIES.index(category)
+    if not text or not matches.any():
+        return matches
+    tsv = os.path.join(data, f"{category}_variants.tsv")
+    if not os.path.exists(tsv):
+        raise SystemExit(f"error: {tsv} is missing (--oversample {category}/{text} needs the dataset's variant list)")
+    variants = dict(line.split("\t", 1) for line in open(tsv).read().splitlines()[1:] if "\t" in line)
+    stems = open(os.path.join(data, f"{category}_train.lst")).read().split()
+    first = int(matches.nonzero()[0])  # load_occupancies keeps each category's shapes together
+    for i, stem in enumerate(stems):
+        matches[first + i] = text in variants.get(stem, "")
+    return matches
+
+
 def load_image(path):
     """A 224 px gray sketch as the normalised ViT input (3, 224, 224)."""
     g = torch.from_numpy(np.asarray(Image.open(path).convert("RGB"), dtype=np.uint8).copy()).permute(2, 0, 1)
@@ -117,19 +137,25 @@ def main():
         if not os.path.isfile(path):
             raise SystemExit(f"error: {path} (--init / --init-vit) does not exist")
     # Checked before the data loads (a minute), so a typo fails at once.
-    oversample = {}
+    oversample = []
     for spec in args.oversample:
-        name, _, k = spec.partition(":")
+        key, _, k = spec.rpartition(":")
+        name, _, text = key.partition("/")
         if name not in CATEGORIES or not k.replace(".", "", 1).isdigit():
-            raise SystemExit(f"error: --oversample {spec}: expected CATEGORY:K with CATEGORY one of {', '.join(CATEGORIES)}")
-        oversample[name] = float(k)
+            raise SystemExit(f"error: --oversample {spec}: expected CATEGORY[/VARIANT TEXT]:K with CATEGORY one of "
+                             f"{', '.join(CATEGORIES)}")
+        oversample.append((name, text, float(k)))
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
     x0_all, cats = load_occupancies(args.data, args.res)
     weights = torch.ones(len(x0_all))
-    for name, k in oversample.items():
-        weights[cats == CATEGORIES.index(name)] = k
+    for name, text, k in oversample:
+        chosen = variant_matches(args.data, name, text, cats)
+        if not chosen.any():
+            raise SystemExit(f"error: --oversample {name}/{text}:{k:g}: no training {name} has a variant containing "
+                             f"{text!r} (see {os.path.join(args.data, name + '_variants.tsv')})")
+        weights[chosen] = k
     sketches = sketch_paths(args.data)
     assert len(sketches) == len(x0_all), (len(sketches), len(x0_all))
     # The nominal views' masks at 8^3 and 4^3 (the pairing of the official training).
@@ -155,10 +181,13 @@ def main():
         export_vit(ema.vit, vit_path, args.vit_heads)
 
     tr = Trainer(net, SketchModel(args), args, export)
+    for name, text, k in oversample:
+        print(f"--oversample {name}{'/' + text if text else ''}: {int(variant_matches(args.data, name, text, cats).sum())} "
+              f"training shapes drawn {k:g}x as often", flush=True)
     print(f"{len(x0_all)} shapes x 50 sketches, {sum(p.numel() for p in net.parameters()) / 1e6:.2f} M parameters "
           f"(ViT {sum(p.numel() for p in net.vit.parameters()) / 1e6:.2f} M)", flush=True)
     while tr.running():
-        # randint without --oversample: the bundled model's recorded run drew its batches so.
+        # randint without --oversample: the first bundled model's recorded run drew its batches so.
         idx = (torch.multinomial(weights, args.batch, replacement=True) if oversample
                else torch.randint(0, len(x0_all), (args.batch,)))
         pick = torch.randint(0, 50, (args.batch,))
