@@ -3,6 +3,7 @@
 #   tools/train/sketch_model.sh data       # las-vk dataset procedural --meshes
 #   tools/train/sketch_model.sh sketches   # 50 synthetic sketches per shape (las-vk sketch --dataset)
 #   tools/train/sketch_model.sh train      # tools/train/train_sketch.py (ViT + sketch U-Net)
+#   tools/train/sketch_model.sh finetune   # its three fine-tuning stages (then WORK=.../finetune)
 #   tools/train/sketch_model.sh evaluate   # sketch held-out shapes, generate, las-vk eval-sketch
 #   tools/train/sketch_model.sh demo       # examples/sketches through the model: docs/sketch_*.png
 #   tools/train/sketch_model.sh bars       # bar levels of samples from every held-out barred table
@@ -35,6 +36,26 @@ train)
     mkdir -p "$WORK"
     python3 tools/train/train_sketch.py --data "$DATA" --out "$WORK/occupancy.safetensors" --steps "$STEPS" \
         --batch 16 --lr 3e-4 --threads 2 --seed 0
+    ;;
+finetune)
+    # The bundled model's later stages (models/README.md, training record), each starting from
+    # the one before: tables drawn more often, then the tables with stacked bars, then those
+    # with 2 and 3 levels most. Starts from $WORK/occupancy.safetensors (`train`), or from
+    # INIT / INIT_VIT; the final weights end up in $WORK/finetune/occupancy.safetensors, so
+    # evaluate / demo / bars take WORK=$WORK/finetune.
+    init=${INIT:-$WORK/occupancy.safetensors} init_vit=${INIT_VIT:-${init%.safetensors}.vit.safetensors}
+    stage() {  # stage N STEPS SEED OVERSAMPLE...
+        local n=$1 steps=$2 seed=$3 out="$WORK/finetune/stage$1/occupancy.safetensors"; shift 3
+        mkdir -p "$(dirname "$out")"
+        python3 tools/train/train_sketch.py --data "$DATA" --out "$out" --steps "$steps" --batch 16 --lr 2e-4 \
+            --threads 2 --seed "$seed" --save-every 200 "$@" --init "$init" --init-vit "$init_vit"
+        init=$out init_vit=${out%.safetensors}.vit.safetensors
+    }
+    stage 1 1000 1 --oversample table:3
+    stage 2 800 2 --oversample table:2 --oversample table/bar:10
+    stage 3 800 3 --oversample table:2 --oversample table/bar:8 --oversample "table/2 bar:12" --oversample "table/3 bar:20"
+    cp "$init" "$WORK/finetune/occupancy.safetensors"
+    cp "$init_vit" "$WORK/finetune/occupancy.vit.safetensors"
     ;;
 evaluate)
     # Held-out shapes sketched from exactly side-left (azimuth 45, elevation 20; the dataset's
@@ -122,7 +143,7 @@ bars)
         "$WORK/bars.tsv" | sort
     ;;
 *)
-    echo "usage: $0 data|sketches|train|evaluate|demo|bars" >&2
+    echo "usage: $0 data|sketches|train|finetune|evaluate|demo|bars" >&2
     exit 2
     ;;
 esac
