@@ -72,20 +72,22 @@ fn forward_on(
     ctx.write(&f.input, &x)?;
     ctx.write(&f.log_snr, &[-3.1])?;
     let gpu_ms = lasvk_benches::best_gpu_ms(&f.graph, runs)?;
-    let wall = || -> Result<f64> {
-        let mut best = f64::INFINITY;
-        for _ in 0..runs {
-            let t0 = Instant::now();
-            f.graph.run()?;
-            best = best.min(t0.elapsed().as_secs_f64() * 1e3);
-        }
-        Ok(best)
-    };
-    let wall_before_ms = wall()?;
+    let wall_before_ms = best_wall_ms(&f, runs)?;
     let reference_ms = reference();
-    let wall_after_ms = if reference_ms.is_some() { wall()? } else { wall_before_ms };
+    let wall_after_ms = if reference_ms.is_some() { best_wall_ms(&f, runs)? } else { wall_before_ms };
     let flops = f.graph.timings()?.iter().map(|t| t.flops).sum();
     Ok(ForwardRun { build_ms, gpu_ms, wall_before_ms, wall_after_ms, flops, leaves: s.levels[0].count, reference_ms })
+}
+
+/// Best wall time of `runs` forwards (submit to fence), in ms.
+fn best_wall_ms(f: &SdfUnetForward, runs: usize) -> Result<f64> {
+    let mut best = f64::INFINITY;
+    for _ in 0..runs {
+        let t0 = Instant::now();
+        f.graph.run()?;
+        best = best.min(t0.elapsed().as_secs_f64() * 1e3);
+    }
+    Ok(best)
 }
 
 fn main() {
@@ -145,15 +147,7 @@ fn run() -> Result<()> {
     ctx.write(&f.input, &x)?;
     ctx.write(&f.log_snr, &[-3.1])?;
     let gpu_ms = lasvk_benches::best_gpu_ms(&f.graph, runs)?;
-    let wall = |f: &SdfUnetForward| -> Result<f64> {
-        let mut best = f64::INFINITY;
-        for _ in 0..runs {
-            let t0 = Instant::now();
-            f.graph.run()?;
-            best = best.min(t0.elapsed().as_secs_f64() * 1e3);
-        }
-        Ok(best)
-    };
+    let wall = |f: &SdfUnetForward| best_wall_ms(f, runs);
     let mut wall_ms = wall(&f)?;
     let timings = f.graph.timings()?;
     let flops: u64 = timings.iter().map(|t| t.flops).sum();

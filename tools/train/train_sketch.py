@@ -156,6 +156,8 @@ def main():
             raise SystemExit(f"error: --oversample {name}/{text}:{k:g}: no training {name} has a variant containing "
                              f"{text!r} (see {os.path.join(args.data, name + '_variants.tsv')})")
         weights[chosen] = k
+        print(f"--oversample {name}{'/' + text if text else ''}: {int(chosen.sum())} training shapes drawn {k:g}x as often",
+              flush=True)
     sketches = sketch_paths(args.data)
     assert len(sketches) == len(x0_all), (len(sketches), len(x0_all))
     # The nominal views' masks at 8^3 and 4^3 (the pairing of the official training).
@@ -181,9 +183,6 @@ def main():
         export_vit(ema.vit, vit_path, args.vit_heads)
 
     tr = Trainer(net, SketchModel(args), args, export)
-    for name, text, k in oversample:
-        print(f"--oversample {name}{'/' + text if text else ''}: {int(variant_matches(args.data, name, text, cats).sum())} "
-              f"training shapes drawn {k:g}x as often", flush=True)
     print(f"{len(x0_all)} shapes x 50 sketches, {sum(p.numel() for p in net.parameters()) / 1e6:.2f} M parameters "
           f"(ViT {sum(p.numel() for p in net.vit.parameters()) / 1e6:.2f} M)", flush=True)
     while tr.running():
