@@ -700,3 +700,52 @@ fn sketch_draws_a_mesh_and_a_dataset() {
     assert!(e.contains("--view none"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn dataset_variant_filter_keeps_the_unfiltered_shapes() {
+    let dir = std::env::temp_dir().join(format!("lasvk_cli_dataset_{}", std::process::id()));
+    let run = |out: &str, extra: &[&str]| {
+        las_vk()
+            .args(["dataset", "procedural", "--categories", "table", "--res", "16", "--table-bar-levels", "3", "--out"])
+            .arg(dir.join(out))
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let out = run(
+        "some",
+        &["--per-category", "3", "--held-out", "1", "--variant", "3 bar levels", "--variant", "2 bar levels"],
+    );
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let read = |p: &str| std::fs::read_to_string(dir.join(p)).unwrap();
+    let kept: Vec<(String, String)> = read("some/table_variants.tsv")
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let (s, v) = l.split_once('\t').unwrap();
+            (s.to_string(), v.to_string())
+        })
+        .collect();
+    assert_eq!(kept.len(), 4);
+    // Seed 0's first tables with 2 or 3 bar levels (both flags match some).
+    assert_eq!(
+        kept.iter().map(|(_, v)| v.as_str()).collect::<Vec<_>>(),
+        ["four-legs, 2 bar levels", "four-legs, 2 bar levels", "four-legs, 2 bar levels", "four-legs, 3 bar levels"]
+    );
+    let stems: Vec<&str> = kept.iter().map(|(s, _)| s.as_str()).collect();
+    assert_eq!(read("some/table_train.lst").split_whitespace().collect::<Vec<_>>(), stems[..3]);
+    assert_eq!(read("some/table_heldout.lst").split_whitespace().collect::<Vec<_>>(), stems[3..]);
+    // The unfiltered set up to the last kept index has the same shapes under the same names.
+    let last: usize = stems[3]["table_".len()..].parse().unwrap();
+    let out = run("all", &["--per-category", &(last + 1).to_string(), "--held-out", "0"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let all = read("all/table_variants.tsv");
+    for (stem, variant) in &kept {
+        assert!(all.lines().any(|l| l == format!("{stem}\t{variant}")), "{stem} {variant}");
+        let grid = |set: &str| std::fs::read(dir.join(set).join("table").join(format!("{stem}.npy"))).unwrap();
+        assert_eq!(grid("some"), grid("all"), "{stem}");
+    }
+    let e = stderr_is_one_error_line(&run("none", &["--per-category", "1", "--held-out", "0", "--variant", "sofa"]));
+    assert!(e.contains("--variant sofa") && e.contains("pedestal"), "{e}");
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -3,12 +3,14 @@
 #   tools/train/sketch_model.sh data       # las-vk dataset procedural --meshes
 #   tools/train/sketch_model.sh sketches   # 50 synthetic sketches per shape (las-vk sketch --dataset)
 #   tools/train/sketch_model.sh train      # tools/train/train_sketch.py (ViT + sketch U-Net)
+#   tools/train/sketch_model.sh extra      # more tables with 2 and 3 bar levels, merged into $AUG
 #   tools/train/sketch_model.sh finetune   # its three fine-tuning stages (then WORK=.../finetune)
 #   tools/train/sketch_model.sh evaluate   # sketch held-out shapes, generate, las-vk eval-sketch
 #   tools/train/sketch_model.sh demo       # examples/sketches through the model: docs/sketch_*.png
 #   tools/train/sketch_model.sh bars       # bar levels of samples from every held-out barred table
 # Environment: LAS_VK (default: the release binary), DATA (data/procedural), WORK
-# (target/sketch), STEPS (2000), PER_CATEGORY (200), EVAL_PER_CATEGORY (20).
+# (target/sketch), STEPS (2000), PER_CATEGORY (200), EVAL_PER_CATEGORY (20), EXTRA_TABLES (160),
+# EXTRA ($DATA-extra), AUG ($DATA-aug).
 set -euo pipefail
 LAS_VK=${LAS_VK:-target/release/las-vk}
 DATA=${DATA:-data/procedural}
@@ -17,6 +19,8 @@ STEPS=${STEPS:-2000}
 PER_CATEGORY=${PER_CATEGORY:-200}
 EVAL_PER_CATEGORY=${EVAL_PER_CATEGORY:-20}
 CATEGORIES="chair table car airplane rifle"
+EXTRA=${EXTRA:-$DATA-extra}
+AUG=${AUG:-$DATA-aug}
 case "${1:-}" in
 data)
     "$LAS_VK" dataset procedural --out "$DATA" --per-category "$PER_CATEGORY" --held-out 100 --seed 0 --meshes \
@@ -31,6 +35,42 @@ sketches)
         done
         echo "$c: sketches done"
     done
+    ;;
+extra)
+    # The 3-level bar sketch needs more than the 9 training tables of $DATA that have three
+    # levels: EXTRA_TABLES more four-legged tables with 2 or 3 levels from another seed, with
+    # their sketches, and $AUG = $DATA plus them (symlinks; the extra stems get an "s1_" so
+    # they cannot clash with $DATA's; held-out lists stay $DATA's).
+    "$LAS_VK" dataset procedural --out "$EXTRA" --categories table --per-category "${EXTRA_TABLES:-160}" \
+        --held-out 0 --seed 1 --meshes --table-bar-levels 3 --variant "2 bar levels" --variant "3 bar levels"
+    for stem in $(cat "$EXTRA/table_train.lst"); do
+        out="$EXTRA/sketches/table/$stem"
+        [ -f "$out/cameras.tsv" ] || "$LAS_VK" sketch "$EXTRA/table/$stem.obj" --dataset -o "$out" > /dev/null
+    done
+    echo "table (extra): sketches done"
+    data=$(realpath "$DATA") extra=$(realpath "$EXTRA")
+    rm -rf "$AUG"
+    mkdir -p "$AUG/table" "$AUG/sketches/table"
+    for c in $CATEGORIES; do
+        [ "$c" = table ] && continue
+        ln -s "$data/$c" "$AUG/$c"
+        ln -s "$data/sketches/$c" "$AUG/sketches/$c"
+        for f in train.lst heldout.lst variants.tsv; do ln -s "$data/${c}_$f" "$AUG/${c}_$f"; done
+    done
+    for f in "$data"/table/*; do ln -s "$f" "$AUG/table/"; done
+    for d in "$data"/sketches/table/*; do ln -s "$d" "$AUG/sketches/table/"; done
+    for stem in $(cat "$EXTRA/table_train.lst"); do
+        new=table_s1_${stem#table_}
+        ln -s "$extra/table/$stem.npy" "$AUG/table/$new.npy"
+        ln -s "$extra/table/$stem.obj" "$AUG/table/$new.obj"
+        ln -s "$extra/sketches/table/$stem" "$AUG/sketches/table/$new"
+    done
+    cp "$data/table_heldout.lst" "$AUG/"
+    { cat "$data/table_train.lst"; sed 's/^table_/table_s1_/' "$EXTRA/table_train.lst"; } > "$AUG/table_train.lst"
+    { cat "$data/table_variants.tsv"; tail -n +2 "$EXTRA/table_variants.tsv" | sed 's/^table_/table_s1_/'; } \
+        > "$AUG/table_variants.tsv"
+    three=$(grep -wF -f "$AUG/table_train.lst" "$AUG/table_variants.tsv" | grep -c '3 bar levels')
+    echo "$AUG: $(wc -l < "$AUG/table_train.lst") training tables ($three with 3 bar levels)"
     ;;
 train)
     mkdir -p "$WORK"
@@ -143,7 +183,7 @@ bars)
         "$WORK/bars.tsv" | sort
     ;;
 *)
-    echo "usage: $0 data|sketches|train|finetune|evaluate|demo|bars" >&2
+    echo "usage: $0 data|sketches|extra|train|finetune|evaluate|demo|bars" >&2
     exit 2
     ;;
 esac

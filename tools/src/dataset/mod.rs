@@ -46,7 +46,17 @@ pub struct ProceduralArgs {
     /// above 1 (1 reproduces the bundled model's data; the sketch model uses 3).
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u8).range(1..=3))]
     table_bar_levels: u8,
+    /// Keep only shapes whose variant name (as in `<category>_variants.tsv`) contains this
+    /// text; repeat for several (any may match). Skipped indices keep their numbers, so a
+    /// kept shape is the same shape as without the filter (e.g. more barred tables for the
+    /// sketch model: `--categories table --variant "3 bar levels"`).
+    #[arg(long)]
+    variant: Vec<String>,
 }
+
+/// How many indices past the requested count a `--variant` filter may scan per shape before
+/// it is taken for a filter that matches nothing (the rarest variant is about 1 in 20).
+const VARIANT_SCAN_PER_SHAPE: usize = 1000;
 
 pub fn run(cmd: &DatasetCommand) -> Result<(), String> {
     let DatasetCommand::Procedural(a) = cmd;
@@ -81,9 +91,26 @@ pub fn run(cmd: &DatasetCommand) -> Result<(), String> {
         std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
         let mut lists = (String::new(), String::new());
         let mut variants = String::from("shape\tvariant\n");
-        for i in 0..a.per_category + a.held_out {
+        let wanted = a.per_category + a.held_out;
+        let (mut kept, mut index, mut seen) = (0, 0usize, std::collections::BTreeSet::new());
+        while kept < wanted {
+            if index >= (wanted + 1) * VARIANT_SCAN_PER_SHAPE {
+                bar.finish_and_clear();
+                let seen: Vec<&str> = seen.into_iter().collect();
+                return Err(format!(
+                    "--variant {}: only {kept} of the first {index} {name} shapes match (its variants: {})",
+                    a.variant.join(" / "),
+                    seen.join("; ")
+                ));
+            }
+            let i = index;
+            index += 1;
             let options = shapes::Options { max_bar_levels: a.table_bar_levels.into() };
             let (shape, variant) = shapes::build(c, i as u64, a.seed, options);
+            seen.insert(variant);
+            if !a.variant.is_empty() && !a.variant.iter().any(|v| variant.contains(v.as_str())) {
+                continue;
+            }
             variants.push_str(&format!("{name}_{i:05}\t{variant}\n"));
             let grid = grid::sdf_grid(&shape, a.res, threads);
             let stem = format!("{name}_{i:05}");
@@ -95,9 +122,10 @@ pub fn run(cmd: &DatasetCommand) -> Result<(), String> {
                     &dir.join(format!("{stem}.obj")),
                 )?;
             }
-            let list = if i < a.per_category { &mut lists.0 } else { &mut lists.1 };
+            let list = if kept < a.per_category { &mut lists.0 } else { &mut lists.1 };
             list.push_str(&stem);
             list.push('\n');
+            kept += 1;
             bar.inc(1);
         }
         std::fs::write(a.out.join(format!("{name}_train.lst")), &lists.0).map_err(|e| e.to_string())?;
