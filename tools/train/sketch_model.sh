@@ -5,6 +5,7 @@
 #   tools/train/sketch_model.sh train      # tools/train/train_sketch.py (ViT + sketch U-Net)
 #   tools/train/sketch_model.sh extra      # more tables with 2 and 3 bar levels, merged into $AUG
 #   tools/train/sketch_model.sh finetune   # its three fine-tuning stages (then WORK=.../finetune)
+#   tools/train/sketch_model.sh finetune-bars  # a fourth on $AUG (`extra`; then WORK=.../finetune-bars)
 #   tools/train/sketch_model.sh evaluate   # sketch held-out shapes, generate, las-vk eval-sketch
 #   tools/train/sketch_model.sh demo       # examples/sketches through the model: docs/sketch_*.png
 #   tools/train/sketch_model.sh bars       # bar levels of samples from every held-out barred table
@@ -97,6 +98,18 @@ finetune)
     cp "$init" "$WORK/finetune/occupancy.safetensors"
     cp "$init_vit" "$WORK/finetune/occupancy.vit.safetensors"
     ;;
+finetune-bars)
+    # The candidate fourth stage (models/README.md, local control): from the bundled model (or
+    # INIT / INIT_VIT), 1000 steps at lr 1e-4 on $AUG (`extra`), the tables with 2 and 3 bar
+    # levels drawn 4x and 6x. Output in $WORK/finetune-bars (evaluate / demo / bars take
+    # WORK=$WORK/finetune-bars).
+    init=${INIT:-models/sketch_occupancy.safetensors} init_vit=${INIT_VIT:-models/sketch_vit.safetensors}
+    [ -f "$AUG/table_train.lst" ] || { echo "error: $AUG/table_train.lst is missing (run $0 extra first)" >&2; exit 1; }
+    mkdir -p "$WORK/finetune-bars"
+    python3 tools/train/train_sketch.py --data "$AUG" --out "$WORK/finetune-bars/occupancy.safetensors" --steps 1000 \
+        --batch 16 --lr 1e-4 --threads 2 --seed 5 --save-every 200 --oversample table:2 --oversample table/bar:3 \
+        --oversample "table/2 bar:4" --oversample "table/3 bar:6" --init "$init" --init-vit "$init_vit"
+    ;;
 evaluate)
     # Held-out shapes sketched from exactly side-left (azimuth 45, elevation 20; the dataset's
     # sketches are jittered, so their cameras differ from the view the scores are taken
@@ -183,7 +196,7 @@ bars)
         "$WORK/bars.tsv" | sort
     ;;
 *)
-    echo "usage: $0 data|sketches|extra|train|finetune|evaluate|demo|bars" >&2
+    echo "usage: $0 data|sketches|extra|train|finetune|finetune-bars|evaluate|demo|bars" >&2
     exit 2
     ;;
 esac
