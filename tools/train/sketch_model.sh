@@ -22,6 +22,21 @@ EVAL_PER_CATEGORY=${EVAL_PER_CATEGORY:-20}
 CATEGORIES="chair table car airplane rifle"
 EXTRA=${EXTRA:-$DATA-extra}
 AUG=${AUG:-$DATA-aug}
+# draw_sketches ROOT CATEGORY STEM...: the 50 training sketches of each shape (skipping done ones).
+draw_sketches() {
+    local root=$1 c=$2 stem out; shift 2
+    for stem in "$@"; do
+        out="$root/sketches/$c/$stem"
+        [ -f "$out/cameras.tsv" ] || "$LAS_VK" sketch "$root/$c/$stem.obj" --dataset -o "$out" > /dev/null
+    done
+}
+# fine_tune OUT DATA STEPS LR SEED INIT INIT_VIT OVERSAMPLE...: train_sketch.py from an exported model.
+fine_tune() {
+    local out=$1 data=$2 steps=$3 lr=$4 seed=$5 init=$6 init_vit=$7; shift 7
+    mkdir -p "$(dirname "$out")"
+    python3 tools/train/train_sketch.py --data "$data" --out "$out" --steps "$steps" --batch 16 --lr "$lr" \
+        --threads 2 --seed "$seed" --save-every 200 "$@" --init "$init" --init-vit "$init_vit"
+}
 case "${1:-}" in
 data)
     "$LAS_VK" dataset procedural --out "$DATA" --per-category "$PER_CATEGORY" --held-out 100 --seed 0 --meshes \
@@ -30,10 +45,7 @@ data)
 sketches)
     for c in $CATEGORIES; do
         # Training shapes, and the held-out ones the evaluation uses.
-        for stem in $(cat "$DATA/${c}_train.lst") $(head -n "$EVAL_PER_CATEGORY" "$DATA/${c}_heldout.lst"); do
-            out="$DATA/sketches/$c/$stem"
-            [ -f "$out/cameras.tsv" ] || "$LAS_VK" sketch "$DATA/$c/$stem.obj" --dataset -o "$out" > /dev/null
-        done
+        draw_sketches "$DATA" "$c" $(cat "$DATA/${c}_train.lst") $(head -n "$EVAL_PER_CATEGORY" "$DATA/${c}_heldout.lst")
         echo "$c: sketches done"
     done
     ;;
@@ -44,10 +56,7 @@ extra)
     # they cannot clash with $DATA's; held-out lists stay $DATA's).
     "$LAS_VK" dataset procedural --out "$EXTRA" --categories table --per-category "${EXTRA_TABLES:-160}" \
         --held-out 0 --seed 1 --meshes --table-bar-levels 3 --variant "2 bar levels" --variant "3 bar levels"
-    for stem in $(cat "$EXTRA/table_train.lst"); do
-        out="$EXTRA/sketches/table/$stem"
-        [ -f "$out/cameras.tsv" ] || "$LAS_VK" sketch "$EXTRA/table/$stem.obj" --dataset -o "$out" > /dev/null
-    done
+    draw_sketches "$EXTRA" table $(cat "$EXTRA/table_train.lst")
     echo "table (extra): sketches done"
     data=$(realpath "$DATA") extra=$(realpath "$EXTRA")
     rm -rf "$AUG"
@@ -86,10 +95,8 @@ finetune)
     # evaluate / demo / bars take WORK=$WORK/finetune.
     init=${INIT:-$WORK/occupancy.safetensors} init_vit=${INIT_VIT:-${init%.safetensors}.vit.safetensors}
     stage() {  # stage N STEPS SEED OVERSAMPLE...
-        local n=$1 steps=$2 seed=$3 out="$WORK/finetune/stage$1/occupancy.safetensors"; shift 3
-        mkdir -p "$(dirname "$out")"
-        python3 tools/train/train_sketch.py --data "$DATA" --out "$out" --steps "$steps" --batch 16 --lr 2e-4 \
-            --threads 2 --seed "$seed" --save-every 200 "$@" --init "$init" --init-vit "$init_vit"
+        local steps=$2 seed=$3 out="$WORK/finetune/stage$1/occupancy.safetensors"; shift 3
+        fine_tune "$out" "$DATA" "$steps" 2e-4 "$seed" "$init" "$init_vit" "$@"
         init=$out init_vit=${out%.safetensors}.vit.safetensors
     }
     stage 1 1000 1 --oversample table:3
@@ -105,10 +112,8 @@ finetune-bars)
     # WORK=$WORK/finetune-bars).
     init=${INIT:-models/sketch_occupancy.safetensors} init_vit=${INIT_VIT:-models/sketch_vit.safetensors}
     [ -f "$AUG/table_train.lst" ] || { echo "error: $AUG/table_train.lst is missing (run $0 extra first)" >&2; exit 1; }
-    mkdir -p "$WORK/finetune-bars"
-    python3 tools/train/train_sketch.py --data "$AUG" --out "$WORK/finetune-bars/occupancy.safetensors" --steps 1000 \
-        --batch 16 --lr 1e-4 --threads 2 --seed 5 --save-every 200 --oversample table:2 --oversample table/bar:3 \
-        --oversample "table/2 bar:4" --oversample "table/3 bar:6" --init "$init" --init-vit "$init_vit"
+    fine_tune "$WORK/finetune-bars/occupancy.safetensors" "$AUG" 1000 1e-4 5 "$init" "$init_vit" \
+        --oversample table:2 --oversample table/bar:3 --oversample "table/2 bar:4" --oversample "table/3 bar:6"
     ;;
 evaluate)
     # Held-out shapes sketched from exactly side-left (azimuth 45, elevation 20; the dataset's

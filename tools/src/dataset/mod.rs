@@ -92,20 +92,21 @@ pub fn run(cmd: &DatasetCommand) -> Result<(), String> {
         let mut lists = (String::new(), String::new());
         let mut variants = String::from("shape\tvariant\n");
         let wanted = a.per_category + a.held_out;
-        let (mut kept, mut index, mut seen) = (0, 0usize, std::collections::BTreeSet::new());
-        while kept < wanted {
-            if index >= (wanted + 1) * VARIANT_SCAN_PER_SHAPE {
+        let options = shapes::Options { max_bar_levels: a.table_bar_levels.into() };
+        let (mut kept, mut seen) = (0, std::collections::BTreeSet::new());
+        for i in 0usize.. {
+            if kept == wanted {
+                break;
+            }
+            if i >= (wanted + 1) * VARIANT_SCAN_PER_SHAPE {
                 bar.finish_and_clear();
                 let seen: Vec<&str> = seen.into_iter().collect();
                 return Err(format!(
-                    "--variant {}: only {kept} of the first {index} {name} shapes match (its variants: {})",
+                    "--variant {}: only {kept} of the first {i} {name} shapes match (its variants: {})",
                     a.variant.join(" / "),
                     seen.join("; ")
                 ));
             }
-            let i = index;
-            index += 1;
-            let options = shapes::Options { max_bar_levels: a.table_bar_levels.into() };
             let (shape, variant) = shapes::build(c, i as u64, a.seed, options);
             seen.insert(variant);
             if !a.variant.is_empty() && !a.variant.iter().any(|v| variant.contains(v.as_str())) {
