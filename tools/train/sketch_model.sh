@@ -4,8 +4,8 @@
 #   tools/train/sketch_model.sh sketches   # 50 synthetic sketches per shape (las-vk sketch --dataset)
 #   tools/train/sketch_model.sh train      # tools/train/train_sketch.py (ViT + sketch U-Net)
 #   tools/train/sketch_model.sh extra      # more tables with 2 and 3 bar levels, merged into $AUG
-#   tools/train/sketch_model.sh finetune   # its three fine-tuning stages (then WORK=.../finetune)
-#   tools/train/sketch_model.sh finetune-bars  # a fourth on $AUG (`extra`; then WORK=.../finetune-bars)
+#   tools/train/sketch_model.sh finetune   # its first three fine-tuning stages
+#   tools/train/sketch_model.sh finetune-bars  # the fourth, on $AUG (`extra`; then WORK=.../finetune-bars)
 #   tools/train/sketch_model.sh evaluate   # sketch held-out shapes, generate, las-vk eval-sketch
 #   tools/train/sketch_model.sh demo       # examples/sketches through the model: docs/sketch_*.png
 #   tools/train/sketch_model.sh bars       # bar levels of samples from every held-out barred table
@@ -88,11 +88,11 @@ train)
         --batch 16 --lr 3e-4 --threads 2 --seed 0
     ;;
 finetune)
-    # The bundled model's later stages (models/README.md, training record), each starting from
+    # The bundled model's stages 1-3 (models/README.md, training record), each starting from
     # the one before: tables drawn more often, then the tables with stacked bars, then those
     # with 2 and 3 levels most. Starts from $WORK/occupancy.safetensors (`train`), or from
-    # INIT / INIT_VIT; the final weights end up in $WORK/finetune/occupancy.safetensors, so
-    # evaluate / demo / bars take WORK=$WORK/finetune.
+    # INIT / INIT_VIT; the weights end up in $WORK/finetune/occupancy.safetensors, where
+    # `finetune-bars` starts.
     init=${INIT:-$WORK/occupancy.safetensors} init_vit=${INIT_VIT:-${init%.safetensors}.vit.safetensors}
     stage() {  # stage N STEPS SEED OVERSAMPLE...
         local steps=$2 seed=$3 out="$WORK/finetune/stage$1/occupancy.safetensors"; shift 3
@@ -106,12 +106,13 @@ finetune)
     cp "$init_vit" "$WORK/finetune/occupancy.vit.safetensors"
     ;;
 finetune-bars)
-    # The candidate fourth stage (models/README.md, local control): from the bundled model (or
-    # INIT / INIT_VIT), 1000 steps at lr 1e-4 on $AUG (`extra`), the tables with 2 and 3 bar
-    # levels drawn 4x and 6x. Output in $WORK/finetune-bars (evaluate / demo / bars take
-    # WORK=$WORK/finetune-bars).
-    init=${INIT:-models/sketch_occupancy.safetensors} init_vit=${INIT_VIT:-models/sketch_vit.safetensors}
+    # The bundled model's fourth and last stage (models/README.md, training record): from
+    # `finetune`'s output (or INIT / INIT_VIT), 1000 steps at lr 1e-4 on $AUG (`extra`), the
+    # tables with 2 and 3 bar levels drawn 4x and 6x. Output in $WORK/finetune-bars (evaluate /
+    # demo / bars take WORK=$WORK/finetune-bars).
+    init=${INIT:-$WORK/finetune/occupancy.safetensors} init_vit=${INIT_VIT:-${init%.safetensors}.vit.safetensors}
     [ -f "$AUG/table_train.lst" ] || { echo "error: $AUG/table_train.lst is missing (run $0 extra first)" >&2; exit 1; }
+    [ -f "$init" ] || { echo "error: $init is missing (run $0 finetune first, or set INIT)" >&2; exit 1; }
     fine_tune "$WORK/finetune-bars/occupancy.safetensors" "$AUG" 1000 1e-4 5 "$init" "$init_vit" \
         --oversample table:2 --oversample table/bar:3 --oversample "table/2 bar:4" --oversample "table/3 bar:6"
     ;;
@@ -149,7 +150,7 @@ demo)
     for spec in chair_side-left:side-left table_side-left:side-left car_side-left:side-left \
         airplane_side-left:side-left rifle_side-left:side-left chair_front:front chair_hand:side-left \
         table_hand:side-left car_hand:side-left table_bars_1:side-left table_bars_2:side-left \
-        table_bars_3:side-left; do
+        table_bars_3:side-left table_bars_3_tall:side-left; do
         name=${spec%%:*} view=${spec#*:} out="$WORK/demo/$name"
         rm -rf "$out"
         "$LAS_VK" sample "${model[@]}" --sketch "examples/sketches/$name.png" --view "$view" --num 5 --seed 0 \
@@ -160,13 +161,14 @@ demo)
         "$LAS_VK" eval-sketch --sketch "examples/sketches/$name.png" --view "$view" "$out"/*.glb | tail -n 1
     done
     # Bar levels of every bar-demo sample (tools/train/count_bar_levels.py: path, levels, bar/slab).
-    for n in 1 2 3; do
-        echo "table_bars_$n (the sketch's table has $n level(s)):"
-        python3 tools/train/count_bar_levels.py "$WORK/demo/table_bars_$n"/*.glb
+    for name in table_bars_1 table_bars_2 table_bars_3 table_bars_3_tall; do
+        echo "$name (the sketch's table has ${name:11:1} level(s)):"
+        python3 tools/train/count_bar_levels.py "$WORK/demo/$name"/*.glb
     done
     rows=()
     add() { rows+=(--row "$1" "examples/sketches/$2.png" "$WORK/demo/$2"); }
     add "1 bar level" table_bars_1; add "2 bar levels" table_bars_2; add "3 bar levels" table_bars_3
+    add "3 bar levels, tall table" table_bars_3_tall
     python3 tools/train/sketch_sheet.py -o docs/sketch_bars.png "${rows[@]}"
     rows=()
     add chair chair_side-left; add table table_side-left; add car car_side-left
