@@ -10,6 +10,9 @@
 //   mask[(b NQ + n) MW + k / 32] bit k % 32.
 // Each lane owns one query; a subgroup walks the keys SG at a time: lane l loads key / value
 // k0 + l and subgroupShuffle hands them to every lane (one load per SG multiply-adds).
+// Keys and values are read through texel buffers: lavapipe turns a storage-buffer load of
+// per-lane addresses into a loop over the lanes and a texelFetch into one vector gather (4.7x
+// faster self-attention at 16^3 on an AMD EPYC, docs/PERFORMANCE.md).
 #extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_control_flow_attributes : require
 #extension GL_KHR_shader_subgroup_basic : require
@@ -43,8 +46,8 @@ layout(constant_id = 20) const bool HAS_MASK = false;
 layout(local_size_x_id = 0) in;
 
 layout(set = 0, binding = 0) readonly buffer Q { float data[]; } q;
-layout(set = 0, binding = 1) readonly buffer K { float data[]; } k;
-layout(set = 0, binding = 2) readonly buffer V { float data[]; } v;
+layout(set = 0, binding = 1) uniform samplerBuffer k;
+layout(set = 0, binding = 2) uniform samplerBuffer v;
 layout(set = 0, binding = 3) readonly buffer Mask { uint data[]; } mask;
 layout(set = 0, binding = 4) writeonly buffer Dst { float data[]; } dst;
 
@@ -69,7 +72,7 @@ void main() {
         float s[SG];
         [[unroll]] for (uint j = 0; j < SG; ++j) s[j] = 0.0;
         [[unroll]] for (uint c = 0; c < D; ++c) {
-            const float kc = k.data[K_OFFSET + kb + key * K_TOK + c * K_CH] * SCALE_K;
+            const float kc = texelFetch(k, int(K_OFFSET + kb + key * K_TOK + c * K_CH)).x * SCALE_K;
             [[unroll]] for (uint j = 0; j < SG; ++j) s[j] = fma(qr[c], subgroupShuffle(kc, j), s[j]);
         }
         // The SG (<= 64, k0 a multiple of SG) keys of this block lie in at most two mask words.
@@ -96,7 +99,7 @@ void main() {
             l += s[j];
         }
         [[unroll]] for (uint c = 0; c < D; ++c) {
-            const float vc = v.data[V_OFFSET + kb + key * K_TOK + c * K_CH];
+            const float vc = texelFetch(v, int(V_OFFSET + kb + key * K_TOK + c * K_CH)).x;
             float a = acc[c] * corr;
             [[unroll]] for (uint j = 0; j < SG; ++j) a = fma(s[j], subgroupShuffle(vc, j), a);
             acc[c] = a;
