@@ -161,8 +161,9 @@ demo)
         "$LAS_VK" eval-sketch --sketch "examples/sketches/$name.png" --view "$view" "$out"/*.glb | tail -n 1
     done
     # Bar levels of every bar-demo sample (tools/train/count_bar_levels.py: path, levels, bar/slab).
-    for name in table_bars_1 table_bars_2 table_bars_3 table_bars_3_tall; do
-        echo "$name (the sketch's table has ${name:11:1} level(s)):"
+    for spec in table_bars_1:1 table_bars_2:2 table_bars_3:3 table_bars_3_tall:3; do
+        name=${spec%%:*}
+        echo "$name (the sketch's table has ${spec#*:} level(s)):"
         python3 tools/train/count_bar_levels.py "$WORK/demo/$name"/*.glb
     done
     rows=()
