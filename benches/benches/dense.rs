@@ -60,8 +60,10 @@ impl Bench<'_> {
 /// (label, C_in, C_in of the skip, C_out, grid of the conv input, geometry, upsample).
 const CONVS: &[(&str, usize, usize, usize, usize, Conv3d, bool)] = &[
     ("input_emb 64^3 2->32", 2, 0, 32, 64, Conv3d::K3, false),
+    ("input_emb 64^3 1+1->32 (x, self_cond)", 1, 1, 32, 64, Conv3d::K3, false),
     ("conv 64^3 32->32", 32, 0, 32, 64, Conv3d::K3, false),
     ("down 64^3->32^3 32", 32, 0, 32, 64, Conv3d::K3S2, false),
+    ("down 32^3->16^3 64", 64, 0, 64, 32, Conv3d::K3S2, false),
     ("conv 32^3 32->64", 32, 0, 64, 32, Conv3d::K3, false),
     ("conv 32^3 64->64", 64, 0, 64, 32, Conv3d::K3, false),
     ("res_conv 32^3 32->64", 32, 0, 64, 32, Conv3d::K1, false),
@@ -71,6 +73,8 @@ const CONVS: &[(&str, usize, usize, usize, usize, Conv3d, bool)] = &[
     ("up-block conv 8^3 256+256->256", 256, 256, 256, 8, Conv3d::K3, false),
     ("res_conv 16^3 256+128->128 (1x1)", 256, 128, 128, 16, Conv3d::K1, false),
     ("upsample conv 32^3->64^3 64", 64, 0, 64, 32, Conv3d::K3, true),
+    ("upsample conv 32^3->64^3 32", 32, 0, 32, 32, Conv3d::K3, true),
+    ("upsample conv 16^3->32^3 64", 64, 0, 64, 16, Conv3d::K3, true),
     ("out 64^3 32->1", 32, 0, 1, 64, Conv3d::K3, false),
 ];
 

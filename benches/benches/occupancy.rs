@@ -4,7 +4,7 @@
 //! FMA peak, the kernel families, and PyTorch's forward of the same network on the same CPU
 //! (`tools/bench/occupancy_unet.py`, torch threads = cores) with the ratio. `--no-reference`
 //! skips PyTorch; `--batch N` changes the batch; `--f16` also times the forward with f16 conv
-//! weights (`--precision f16`).
+//! weights (`--precision f16`); `--layers N` lists the N slowest dispatches.
 
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -73,6 +73,23 @@ fn run() -> Result<()> {
             100.0 * ms / total,
             100.0 * rate / peak.fma_gflops
         );
+    }
+    if let Some(n) =
+        args.iter().position(|a| a == "--layers").and_then(|i| args.get(i + 1)).and_then(|v| v.parse::<usize>().ok())
+    {
+        let mut slow: Vec<_> = timings.iter().collect();
+        slow.sort_by(|a, b| b.ns.total_cmp(&a.ns));
+        println!("\n{:<48} {:<22} {:>9} {:>8} {:>9}", "dispatch", "kernel", "ms", "GFLOP", "GFLOP/s");
+        for t in slow.iter().take(n) {
+            println!(
+                "{:<48} {:<22} {:>9.2} {:>8.2} {:>9.2}",
+                t.label,
+                t.kernel.info().source,
+                t.ns / 1e6,
+                t.flops as f64 / 1e9,
+                t.flops as f64 / t.ns
+            );
+        }
     }
     if args.iter().any(|a| a == "--f16") {
         let w16 = lasvk_benches::random_occupancy_weights(&ctx, &cfg, Precision::F16)?;

@@ -1,11 +1,22 @@
 #version 450
-// 3D convolution k3, stride 1, pad 1, no upsample, W % 4 == 0, as an implicit GEMM: the fast
+// 3D convolution k3, stride 1, pad 1, as an implicit GEMM over rows of whole vec4s: the fast
 // case of conv3d_igemm.comp (same semantics, spec constants and bindings, see
-// conv3d_io.glsl). Lane l holds 4 adjacent voxels of one row and loads them as one vec4 per
-// input channel and (kd, kh); the kw = 0 and kw = 2 taps are that vector shifted by one voxel,
-// completed by a shuffle from the neighbouring lane (and two edge loads per subgroup), so one
-// load serves 12 multiply-adds per output channel. A subgroup owns TM output channels x 4*SG
-// voxels; weights come by subgroupShuffle as in conv3d_igemm.
+// conv3d_io.glsl). Lane l holds VPL adjacent output voxels of one row and loads their inputs
+// as SRC4 vec4s per input channel and (kd, kh): the kw = 1 taps `t1`; the kw = 0 and kw = 2
+// taps are t1 shifted by one voxel, completed by a shuffle from the neighbouring lane (and two
+// edge loads per subgroup). A subgroup owns TM output channels x VPL*SG voxels; weights come
+// by subgroupShuffle as in conv3d_igemm, so each weight broadcast serves 3 * VPL
+// multiply-adds, and VPL = 8 (half the broadcasts and loads per multiply-add of VPL = 4) is
+// what makes these kernels fast on lavapipe.
+// Variants (the ops pick one; UPSAMPLE in conv3d_io.glsl is set true for up2 only):
+// - plain (W % 4 == 0): VPL 4, one vec4;
+// - plain8 (W % 8 == 0): VPL 8, two vec4s;
+// - up2 (nearest-2x upsampled input, stored W % 4 == 0): VPL 8 from one stored vec4 s, each
+//   stored voxel feeding two outputs: t1 = (s0 s0 s1 s1 s2 s2 s3 s3), and its shifts are the
+//   kw = 0 and 2 taps of the upsampled row.
+// @variant plain
+// @variant plain8 ROW_VPL8
+// @variant up2 ROW_UP2
 #extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_control_flow_attributes : require
 #extension GL_KHR_shader_subgroup_basic : require
@@ -14,27 +25,50 @@
 #include "conv3d_io.glsl"
 layout(local_size_x_id = 0) in;
 
-#define W4 (W / 4u)
+#if defined(ROW_UP2)
+#define VPL 8u   // output voxels per lane
+#define SRC4 1u  // stored vec4s a lane loads per channel and (kd, kh)
+#elif defined(ROW_VPL8)
+#define VPL 8u
+#define SRC4 2u
+#else
+#define VPL 4u
+#define SRC4 1u
+#endif
+// vec4s per stored row and per stored channel.
+#define PW4 (PW / 4u)
 #define PS4 (PS / 4u)
 
-// Taps kw = 0, 1, 2 of one input channel: this lane's vec4 `c`, its left neighbour voxel `lo`
-// and right neighbour `hi` (already zero outside the volume).
-#define STEP4(c, lo, hi, kk) { \
-    const vec4 t0 = vec4(lo, c.x, c.y, c.z), t2 = vec4(c.y, c.z, c.w, hi); \
+// The lane's kw = 1 taps from its loaded vec4s c and c2 (c2 unused unless SRC4 == 2).
+#if defined(ROW_UP2)
+#define CENTRE(c, c2) float[8](c.x, c.x, c.y, c.y, c.z, c.z, c.w, c.w)
+#elif defined(ROW_VPL8)
+#define CENTRE(c, c2) float[8](c.x, c.y, c.z, c.w, c2.x, c2.y, c2.z, c2.w)
+#else
+#define CENTRE(c, c2) float[4](c.x, c.y, c.z, c.w)
+#endif
+
+// Taps kw = 0, 1, 2 of one input channel: centre taps t1, the left neighbour voxel `lo` and
+// right neighbour `hi` (already zero outside the volume).
+#define STEP4(t1, lo, hi, kk) { \
     [[unroll]] for (uint i = 0; i < TM; ++i) { \
         const float a0 = subgroupShuffle(wt0[i], (kk)), a1 = subgroupShuffle(wt1[i], (kk)), \
                     a2 = subgroupShuffle(wt2[i], (kk)); \
-        [[unroll]] for (uint e = 0; e < 4; ++e) \
-            acc[i][e] = fma(a0, t0[e], fma(a1, c[e], fma(a2, t2[e], acc[i][e]))); \
+        [[unroll]] for (uint e = 0; e < VPL; ++e) { \
+            const float l = e == 0 ? lo : t1[e == 0 ? 0 : e - 1], r = e == VPL - 1 ? hi : t1[e == VPL - 1 ? e : e + 1]; \
+            acc[i][e] = fma(a0, l, fma(a1, t1[e], fma(a2, r, acc[i][e]))); \
+        } \
     } }
 
-// One input channel at offset `cbase` (in vec4) of BUF: the lane's vector, and the voxels left
-// of lane 0 and right of the last lane (edge loads), exchanged by shuffles.
+// One input channel at offset `cbase` (in vec4) of BUF: the lane's vectors, and the voxels
+// left of lane 0 and right of the last lane (edge loads), exchanged by shuffles.
 #define LOAD4(BUF, cbase, kk) \
     const vec4 c = row_ok ? texelFetch(BUF, int((cbase) + idx4)) : vec4(0.0); \
+    const vec4 c2 = (SRC4 == 2 && row_ok) ? texelFetch(BUF, int((cbase) + idx4 + 1)) : vec4(0.0); \
+    const float t1[VPL] = CENTRE(c, c2); \
     const float edge_lo = texelFetch(BUF, int((cbase) + lo4)).w, edge_hi = texelFetch(BUF, int((cbase) + hi4)).x; \
-    float lo = subgroupShuffle(c.w, lane == 0 ? 0 : lane - 1); \
-    float hi = subgroupShuffle(c.x, lane == SG - 1 ? lane : lane + 1); \
+    float lo = subgroupShuffle(t1[VPL - 1], lane == 0 ? 0 : lane - 1); \
+    float hi = subgroupShuffle(t1[0], lane == SG - 1 ? lane : lane + 1); \
     lo = lane == 0 ? edge_lo : lo; \
     hi = lane == SG - 1 ? edge_hi : hi; \
     lo = lo_ok ? lo : 0.0; \
@@ -50,38 +84,39 @@ layout(local_size_x_id = 0) in;
         } \
         const uint xb = (batch * (NCH) + c0) * PS4; \
         if (FULL_SLICES || c0 + SG <= (NCH)) { \
-            [[unroll]] for (uint kk = 0; kk < SG; ++kk) { LOAD4(BUF, xb + kk * PS4, kk) STEP4(c, lo, hi, kk) } \
+            [[unroll]] for (uint kk = 0; kk < SG; ++kk) { LOAD4(BUF, xb + kk * PS4, kk) STEP4(t1, lo, hi, kk) } \
         } else { \
-            for (uint kk = 0; kk < (NCH) - c0; ++kk) { LOAD4(BUF, xb + kk * PS4, kk) STEP4(c, lo, hi, kk) } \
+            for (uint kk = 0; kk < (NCH) - c0; ++kk) { LOAD4(BUF, xb + kk * PS4, kk) STEP4(t1, lo, hi, kk) } \
         } \
     }
 
 void main() {
     const uint lane = gl_SubgroupInvocationID;
     const uint sub = gl_LocalInvocationID.x / SG;
-    const uint v0 = (gl_WorkGroupID.x * (WG / SG) + sub) * (4 * SG);
+    const uint v0 = (gl_WorkGroupID.x * (WG / SG) + sub) * (VPL * SG);
     const uint co0 = gl_WorkGroupID.y * TM;
     const uint batch = gl_WorkGroupID.z;
-    float acc[TM][4];
+    float acc[TM][VPL];
     uint wrow[TM];
     [[unroll]] for (uint i = 0; i < TM; ++i) {
         wrow[i] = min(co0 + i, COUT - 1) * CIN;
-        [[unroll]] for (uint e = 0; e < 4; ++e) acc[i][e] = 0.0;
+        [[unroll]] for (uint e = 0; e < VPL; ++e) acc[i][e] = 0.0;
     }
-    const uint o = min(v0 + 4 * lane, OSIZE - 4);
+    const uint o = min(v0 + VPL * lane, OSIZE - VPL);
     const int od = int(o / (OH * OW)), oh = int((o / OW) % OH), ow0 = int(o % OW);
     // The neighbour voxels exist unless this lane's vector starts / ends its row.
-    const bool first_in_row = ow0 == 0, last_in_row = ow0 + 4 == int(W);
+    const bool first_in_row = ow0 == 0, last_in_row = ow0 + int(VPL) == int(W);
     for (uint kd = 0; kd < 3; ++kd) {
         for (uint kh = 0; kh < 3; ++kh) {
             const uint tap0 = (kd * 3 + kh) * 3;
             const int id = od + int(kd) - 1, ih = oh + int(kh) - 1;
             const bool row_ok = id >= 0 && id < int(D) && ih >= 0 && ih < int(H);
-            const uint idx4 = row_ok ? (uint(id) * H + uint(ih)) * W4 + uint(ow0) / 4 : 0;
+            // The stored row (rows of the upsampled input repeat stored ones) and the lane's vec4.
+            const uint idx4 = row_ok ? ((uint(id) >> SHIFT) * PH + (uint(ih) >> SHIFT)) * PW4 + uint(ow0) / VPL * SRC4 : 0;
             // Lane 0's left and the last lane's right neighbour vectors (any lane's row works:
             // the value is only used where it is in the same row and inside).
             const uint lo4 = subgroupShuffle(idx4, 0) - (subgroupShuffle(idx4, 0) > 0 ? 1 : 0);
-            const uint hi4 = min(subgroupShuffle(idx4, SG - 1) + 1, PS4 - 1);
+            const uint hi4 = min(subgroupShuffle(idx4, SG - 1) + SRC4, PS4 - 1);
             const bool lo_ok = row_ok && !first_in_row;
             const bool hi_ok = row_ok && !last_in_row;
             ACCUMULATE4(x4, CIN1, 0)
@@ -92,8 +127,8 @@ void main() {
     }
     [[unroll]] for (uint i = 0; i < TM; ++i) {
         const uint co = co0 + i;
-        [[unroll]] for (uint e = 0; e < 4; ++e) {
-            const uint ov = v0 + 4 * lane + e;
+        [[unroll]] for (uint e = 0; e < VPL; ++e) {
+            const uint ov = v0 + VPL * lane + e;
             if (co < COUT && ov < OSIZE) {
                 const uint idx = (batch * COUT + co) * OSIZE + ov;
                 float v = acc[i][e];

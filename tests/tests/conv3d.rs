@@ -107,6 +107,10 @@ fn conv3d_fused_stages_match_reference() {
         (1, 5, 11, 6, 4, 3, 5, false, 3),
         (2, 16, 16, 8, 2, 3, 3, true, 1),
         (2, 5, 11, 6, 3, 5, 8, false, 3),
+        // conv3d_row4 up2: stored rows of whole vec4s (one lane per output row; two lanes a
+        // row with partial channel slices and a partial last subgroup).
+        (2, 8, 8, 12, 3, 2, 4, true, 3),
+        (1, 3, 6, 5, 2, 3, 8, true, 3),
     ];
     for (b, c1, c2, cout, d, h, w, up, k) in cases {
         let s = d * h * w;
