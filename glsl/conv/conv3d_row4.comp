@@ -1,22 +1,26 @@
 #version 450
-// 3D convolution k3, stride 1, pad 1, as an implicit GEMM over rows of whole vec4s: the fast
-// case of conv3d_igemm.comp (same semantics, spec constants and bindings, see
-// conv3d_io.glsl). Lane l holds VPL adjacent output voxels of one row and loads their inputs
-// as SRC4 vec4s per input channel and (kd, kh): the kw = 1 taps `t1`; the kw = 0 and kw = 2
-// taps are t1 shifted by one voxel, completed by a shuffle from the neighbouring lane (and two
-// edge loads per subgroup). A subgroup owns TM output channels x VPL*SG voxels; weights come
-// by subgroupShuffle as in conv3d_igemm, so each weight broadcast serves 3 * VPL
-// multiply-adds, and VPL = 8 (half the broadcasts and loads per multiply-add of VPL = 4) is
-// what makes these kernels fast on lavapipe.
-// Variants (the ops pick one; UPSAMPLE in conv3d_io.glsl is set true for up2 only):
-// - plain (W % 4 == 0): VPL 4, one vec4;
-// - plain8 (W % 8 == 0): VPL 8, two vec4s;
-// - up2 (nearest-2x upsampled input, stored W % 4 == 0): VPL 8 from one stored vec4 s, each
-//   stored voxel feeding two outputs: t1 = (s0 s0 s1 s1 s2 s2 s3 s3), and its shifts are the
-//   kw = 0 and 2 taps of the upsampled row.
+// 3D convolution k3, pad 1, as an implicit GEMM over rows of whole vec4s: the fast case of
+// conv3d_igemm.comp (same semantics, spec constants and bindings, see conv3d_io.glsl). Lane l
+// holds VPL adjacent output voxels of one row and loads their inputs as SRC4 vec4s per input
+// channel and (kd, kh): the kw = 1 taps `t1`, and for stride 1 the kw = 0 and kw = 2 taps are
+// t1 shifted by one voxel, completed by a shuffle from the neighbouring lane (and two edge
+// loads per subgroup). A subgroup owns TM output channels x VPL*SG voxels; weights come by
+// subgroupShuffle as in conv3d_igemm, so each weight broadcast serves 3 * VPL multiply-adds:
+// VPL = 8 (half the broadcasts and loads per multiply-add of VPL = 4) is what makes these
+// kernels fast on lavapipe.
+// Variants (the ops pick one, and set UPSAMPLE and STRIDE of conv3d_io.glsl to match):
+// - plain (stride 1, W % 4 == 0): VPL 4, one vec4;
+// - plain8 (stride 1, W % 8 == 0): VPL 8, two vec4s;
+// - up2 (stride 1, nearest-2x upsampled input, stored W % 4 == 0): VPL 8 from one stored
+//   vec4 s, each stored voxel feeding two outputs: t1 = (s0 s0 s1 s1 s2 s2 s3 s3), and its
+//   shifts are the kw = 0 and 2 taps of the upsampled row;
+// - down2 (stride 2, output W % 8 == 0): VPL 8 from four vec4s v0..v15 of the input row:
+//   t1 = even voxels (v0 v2 .. v14), kw = 2 taps t2 = odd ones (v1 v3 .. v15), kw = 0 taps t2
+//   shifted right by one with the left neighbour lane's v15.
 // @variant plain
 // @variant plain8 ROW_VPL8
 // @variant up2 ROW_UP2
+// @variant down2 ROW_DOWN2
 #extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_control_flow_attributes : require
 #extension GL_KHR_shader_subgroup_basic : require
@@ -25,47 +29,67 @@
 #include "conv3d_io.glsl"
 layout(local_size_x_id = 0) in;
 
+// VPL: output voxels per lane; SRC4: stored vec4s a lane loads per channel and (kd, kh);
+// CENTRE / ODD: the lane's kw = 1 taps and (down2) its odd voxels from vec4s c, c2, c3, c4.
 #if defined(ROW_UP2)
-#define VPL 8u   // output voxels per lane
-#define SRC4 1u  // stored vec4s a lane loads per channel and (kd, kh)
+#define VPL 8u
+#define SRC4 1u
+#define CENTRE float[8](c.x, c.x, c.y, c.y, c.z, c.z, c.w, c.w)
 #elif defined(ROW_VPL8)
 #define VPL 8u
 #define SRC4 2u
+#define CENTRE float[8](c.x, c.y, c.z, c.w, c2.x, c2.y, c2.z, c2.w)
+#elif defined(ROW_DOWN2)
+#define VPL 8u
+#define SRC4 4u
+#define CENTRE float[8](c.x, c.z, c2.x, c2.z, c3.x, c3.z, c4.x, c4.z)
+#define ODD float[8](c.y, c.w, c2.y, c2.w, c3.y, c3.w, c4.y, c4.w)
 #else
 #define VPL 4u
 #define SRC4 1u
+#define CENTRE float[4](c.x, c.y, c.z, c.w)
 #endif
 // vec4s per stored row and per stored channel.
 #define PW4 (PW / 4u)
 #define PS4 (PS / 4u)
 
-// The lane's kw = 1 taps from its loaded vec4s c and c2 (c2 unused unless SRC4 == 2).
-#if defined(ROW_UP2)
-#define CENTRE(c, c2) float[8](c.x, c.x, c.y, c.y, c.z, c.z, c.w, c.w)
-#elif defined(ROW_VPL8)
-#define CENTRE(c, c2) float[8](c.x, c.y, c.z, c.w, c2.x, c2.y, c2.z, c2.w)
+// kw = 0 and kw = 2 taps of output e (lo / hi: the voxels left and right of the lane's).
+#ifdef ROW_DOWN2
+#define LEFT(e) ((e) == 0 ? lo : t2[(e) == 0 ? 0 : (e) - 1])
+#define RIGHT(e) t2[e]
 #else
-#define CENTRE(c, c2) float[4](c.x, c.y, c.z, c.w)
+#define LEFT(e) ((e) == 0 ? lo : t1[(e) == 0 ? 0 : (e) - 1])
+#define RIGHT(e) ((e) == VPL - 1 ? hi : t1[(e) == VPL - 1 ? (e) : (e) + 1])
 #endif
 
-// Taps kw = 0, 1, 2 of one input channel: centre taps t1, the left neighbour voxel `lo` and
-// right neighbour `hi` (already zero outside the volume).
-#define STEP4(t1, lo, hi, kk) { \
+// Taps kw = 0, 1, 2 of one input channel into the lane's VPL outputs.
+#define STEP4(kk, WEIGHT) { \
     [[unroll]] for (uint i = 0; i < TM; ++i) { \
-        const float a0 = subgroupShuffle(wt0[i], (kk)), a1 = subgroupShuffle(wt1[i], (kk)), \
-                    a2 = subgroupShuffle(wt2[i], (kk)); \
-        [[unroll]] for (uint e = 0; e < VPL; ++e) { \
-            const float l = e == 0 ? lo : t1[e == 0 ? 0 : e - 1], r = e == VPL - 1 ? hi : t1[e == VPL - 1 ? e : e + 1]; \
-            acc[i][e] = fma(a0, l, fma(a1, t1[e], fma(a2, r, acc[i][e]))); \
-        } \
+        const float a0 = WEIGHT(i, 0, kk), a1 = WEIGHT(i, 1, kk), a2 = WEIGHT(i, 2, kk); \
+        [[unroll]] for (uint e = 0; e < VPL; ++e) \
+            acc[i][e] = fma(a0, LEFT(e), fma(a1, t1[e], fma(a2, RIGHT(e), acc[i][e]))); \
     } }
 
 // One input channel at offset `cbase` (in vec4) of BUF: the lane's vectors, and the voxels
 // left of lane 0 and right of the last lane (edge loads), exchanged by shuffles.
-#define LOAD4(BUF, cbase, kk) \
+#define LOAD4(BUF, cbase) \
     const vec4 c = row_ok ? texelFetch(BUF, int((cbase) + idx4)) : vec4(0.0); \
-    const vec4 c2 = (SRC4 == 2 && row_ok) ? texelFetch(BUF, int((cbase) + idx4 + 1)) : vec4(0.0); \
-    const float t1[VPL] = CENTRE(c, c2); \
+    const vec4 c2 = (SRC4 >= 2 && row_ok) ? texelFetch(BUF, int((cbase) + idx4 + 1)) : vec4(0.0); \
+    const vec4 c3 = (SRC4 >= 4 && row_ok) ? texelFetch(BUF, int((cbase) + idx4 + 2)) : vec4(0.0); \
+    const vec4 c4 = (SRC4 >= 4 && row_ok) ? texelFetch(BUF, int((cbase) + idx4 + 3)) : vec4(0.0); \
+    const float t1[VPL] = CENTRE; \
+    LOAD_NEIGHBOURS(BUF, cbase)
+
+#ifdef ROW_DOWN2
+// Only the left neighbour: the last kw = 2 tap is the lane's own v15.
+#define LOAD_NEIGHBOURS(BUF, cbase) \
+    const float t2[VPL] = ODD; \
+    const float edge_lo = texelFetch(BUF, int((cbase) + lo4)).w; \
+    float lo = subgroupShuffle(t2[VPL - 1], lane == 0 ? 0 : lane - 1); \
+    lo = lane == 0 ? edge_lo : lo; \
+    lo = lo_ok ? lo : 0.0;
+#else
+#define LOAD_NEIGHBOURS(BUF, cbase) \
     const float edge_lo = texelFetch(BUF, int((cbase) + lo4)).w, edge_hi = texelFetch(BUF, int((cbase) + hi4)).x; \
     float lo = subgroupShuffle(t1[VPL - 1], lane == 0 ? 0 : lane - 1); \
     float hi = subgroupShuffle(t1[0], lane == SG - 1 ? lane : lane + 1); \
@@ -73,20 +97,41 @@ layout(local_size_x_id = 0) in;
     hi = lane == SG - 1 ? edge_hi : hi; \
     lo = lo_ok ? lo : 0.0; \
     hi = hi_ok ? hi : 0.0;
+#endif
 
+// Weights, two ways (spec constant WEIGHTS_BY_TAP in conv3d_io.glsl):
+// - by input channel: lane l loads wt[kw][i] of input channel c0 + l for output channel
+//   co0 + i, handed to every lane by shuffles (SG channels share TM * 3 loads);
+// - by tap, for fewer input channels than lanes: one input channel's TM * 3 weights spread
+//   over the lanes as f = m * SG + lane -> (output channel f / 3, kw f % 3), NWV loads a
+//   channel.
+const uint NWV = (3 * TM + SG - 1) / SG;
+#define WEIGHT_BY_CHANNEL(i, j, kk) subgroupShuffle(wt[j][i], (kk))
+#define WEIGHT_BY_TAP(i, j, kk) subgroupShuffle(wv[(3 * (i) + (j)) / SG], (3 * (i) + (j)) % SG)
 #define ACCUMULATE4(BUF, NCH, WOFF) \
-    for (uint c0 = 0; c0 < (NCH); c0 += SG) { \
-        float wt0[TM], wt1[TM], wt2[TM]; \
-        const uint wci = min((WOFF) + c0 + lane, CIN - 1); \
-        [[unroll]] for (uint i = 0; i < TM; ++i) { \
-            const uint wb = (wrow[i] + wci) * TAPS + tap0; \
-            wt0[i] = texelFetch(w1, int(wb)).x; wt1[i] = texelFetch(w1, int(wb + 1)).x; wt2[i] = texelFetch(w1, int(wb + 2)).x; \
+    if (WEIGHTS_BY_TAP) { \
+        for (uint ch = 0; ch < (NCH); ++ch) { \
+            float wv[NWV]; \
+            [[unroll]] for (uint m = 0; m < NWV; ++m) { \
+                const uint f = m * SG + lane, co = min(co0 + min(f / 3, TM - 1), COUT - 1); \
+                wv[m] = texelFetch(w1, int((co * CIN + (WOFF) + ch) * TAPS + tap0 + f % 3)).x; \
+            } \
+            LOAD4(BUF, (batch * (NCH) + ch) * PS4) STEP4(0, WEIGHT_BY_TAP) \
         } \
-        const uint xb = (batch * (NCH) + c0) * PS4; \
-        if (FULL_SLICES || c0 + SG <= (NCH)) { \
-            [[unroll]] for (uint kk = 0; kk < SG; ++kk) { LOAD4(BUF, xb + kk * PS4, kk) STEP4(t1, lo, hi, kk) } \
-        } else { \
-            for (uint kk = 0; kk < (NCH) - c0; ++kk) { LOAD4(BUF, xb + kk * PS4, kk) STEP4(t1, lo, hi, kk) } \
+    } else { \
+        for (uint c0 = 0; c0 < (NCH); c0 += SG) { \
+            float wt[3][TM]; \
+            const uint wci = min((WOFF) + c0 + lane, CIN - 1); \
+            [[unroll]] for (uint i = 0; i < TM; ++i) { \
+                const uint wb = (wrow[i] + wci) * TAPS + tap0; \
+                [[unroll]] for (uint j = 0; j < 3; ++j) wt[j][i] = texelFetch(w1, int(wb + j)).x; \
+            } \
+            const uint xb = (batch * (NCH) + c0) * PS4; \
+            if (FULL_SLICES || c0 + SG <= (NCH)) { \
+                [[unroll]] for (uint kk = 0; kk < SG; ++kk) { LOAD4(BUF, xb + kk * PS4) STEP4(kk, WEIGHT_BY_CHANNEL) } \
+            } else { \
+                for (uint kk = 0; kk < (NCH) - c0; ++kk) { LOAD4(BUF, xb + kk * PS4) STEP4(kk, WEIGHT_BY_CHANNEL) } \
+            } \
         } \
     }
 
@@ -105,14 +150,15 @@ void main() {
     const uint o = min(v0 + VPL * lane, OSIZE - VPL);
     const int od = int(o / (OH * OW)), oh = int((o / OW) % OH), ow0 = int(o % OW);
     // The neighbour voxels exist unless this lane's vector starts / ends its row.
-    const bool first_in_row = ow0 == 0, last_in_row = ow0 + int(VPL) == int(W);
+    const bool first_in_row = ow0 == 0, last_in_row = ow0 + int(VPL) == int(OW);
     for (uint kd = 0; kd < 3; ++kd) {
         for (uint kh = 0; kh < 3; ++kh) {
             const uint tap0 = (kd * 3 + kh) * 3;
-            const int id = od + int(kd) - 1, ih = oh + int(kh) - 1;
+            const int id = od * int(STRIDE) + int(kd) - 1, ih = oh * int(STRIDE) + int(kh) - 1;
             const bool row_ok = id >= 0 && id < int(D) && ih >= 0 && ih < int(H);
-            // The stored row (rows of the upsampled input repeat stored ones) and the lane's vec4.
-            const uint idx4 = row_ok ? ((uint(id) >> SHIFT) * PH + (uint(ih) >> SHIFT)) * PW4 + uint(ow0) / VPL * SRC4 : 0;
+            // The stored row (rows of the upsampled input repeat stored ones) and the lane's
+            // first vec4 in it.
+            const uint idx4 = row_ok ? ((uint(id) >> SHIFT) * PH + (uint(ih) >> SHIFT)) * PW4 + ((uint(ow0) * STRIDE) >> SHIFT) / 4 : 0;
             // Lane 0's left and the last lane's right neighbour vectors (any lane's row works:
             // the value is only used where it is in the same row and inside).
             const uint lo4 = subgroupShuffle(idx4, 0) - (subgroupShuffle(idx4, 0) > 0 ? 1 : 0);

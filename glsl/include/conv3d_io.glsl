@@ -21,6 +21,9 @@ layout(constant_id = 8) const uint SG = 8;  // must equal the device's subgroup 
 layout(constant_id = 9) const bool HAS_SKIP = false;  // x2 present (CIN > CIN1)
 // CIN1 and CIN - CIN1 are multiples of SG: every channel slice is whole.
 layout(constant_id = 10) const bool FULL_SLICES = false;
+// conv3d_row4: weights spread over lanes by tap, not by input channel (fewer input channels
+// than lanes in x and in the skip, e.g. the (x, self_cond) input conv).
+layout(constant_id = 12) const bool WEIGHTS_BY_TAP = false;
 layout(local_size_x_id = 0) in;
 
 layout(set = 0, binding = 0) uniform samplerBuffer x1;

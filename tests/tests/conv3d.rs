@@ -66,6 +66,9 @@ fn conv3d_matches_reference() {
         (2, 19, 21, 5, 7, 4, 3, 1, 1),
         (1, 9, 17, 3, 5, 12, 3, 1, 1),
         (2, 16, 16, 8, 8, 8, 3, 1, 1),
+        // conv3d_row4 down2 (stride 2, W % 16 == 0): odd D, one and two lanes a row.
+        (2, 5, 9, 7, 6, 16, 3, 2, 1),
+        (1, 16, 8, 4, 3, 32, 3, 2, 1),
     ];
     for (b, cin, cout, d, h, w, k, stride, pad) in cases {
         let x = rng.vec(b * cin * d * h * w, 1.0);

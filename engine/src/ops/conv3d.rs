@@ -226,31 +226,28 @@ pub fn conv3d_fused(
             if wg % sg != 0 || tm == 0 || tj == 0 {
                 return Err(invalid!("conv3d: bad tiling {kernel:?} for subgroup size {sg}"));
             }
-            // Vector rows: k3 s1 p1 straight from memory, rows of whole 16-byte vectors.
             let full_slices = cin1.is_multiple_of(sg as usize) && cin2.is_multiple_of(sg as usize);
-            // Vector rows of the upsampled input: stored rows of whole vec4s, 8 outputs a lane.
+            // Vector rows: k3 p1, rows of whole vec4s (stored rows for the upsample, output rows of
+            // 8 for the stride 2, whose input rows are twice as long).
             let aligned = x.view.offset.is_multiple_of(16) && x2.view.offset.is_multiple_of(16);
-            let row4 =
-                p == Conv3d::K3 && aligned && if input.upsample { w.is_multiple_of(8) } else { w.is_multiple_of(4) };
-            let groups = |per_group: u32, tm: u32| -> Result<[u32; 3]> {
+            let row = match (p, input.upsample) {
+                (Conv3d::K3, true) if w.is_multiple_of(8) => Some((KernelId::Conv3dRow4Up2, 8)),
+                (Conv3d::K3, false) if w.is_multiple_of(8) => Some((KernelId::Conv3dRow4Plain8, 8)),
+                (Conv3d::K3, false) if w.is_multiple_of(4) => Some((KernelId::Conv3dRow4Plain, 4)),
+                (Conv3d::K3S2, false) if w.is_multiple_of(16) && w == 2 * ow => Some((KernelId::Conv3dRow4Down2, 8)),
+                _ => None,
+            }
+            .filter(|_| aligned);
+            let groups = |per_group: u32| -> Result<[u32; 3]> {
                 Ok([
                     u(div_up(osize, per_group as usize), "output groups")?,
                     u(div_up(cout, tm as usize), "channel groups")?,
                     u(b, "batch")?,
                 ])
             };
-            // row4 has stride 1 and pad 1 built in, and 4 (up2: 8) voxels per lane.
-            if row4 {
+            if let Some((id, per_lane)) = row {
                 use slots::conv3d_row4 as s;
-                // 8 voxels a lane wherever the row allows it (twice the work per weight).
-                let (id, per_lane) = if input.upsample {
-                    (KernelId::Conv3dRow4Up2, 8)
-                } else if w.is_multiple_of(8) {
-                    (KernelId::Conv3dRow4Plain8, 8)
-                } else {
-                    (KernelId::Conv3dRow4Plain, 4)
-                };
-                let [gx, gy, gz] = groups(wg * per_lane, tm)?;
+                let [gx, gy, gz] = groups(wg * per_lane)?;
                 let d = Dispatch::new(id)
                     .spec(s::WG, wg)
                     .spec(s::TM, tm)
@@ -258,6 +255,8 @@ pub fn conv3d_fused(
                     .spec(s::HAS_SKIP, u32::from(cin2 > 0))
                     .spec(s::FULL_SLICES, u32::from(full_slices))
                     .spec(s::UPSAMPLE, u32::from(input.upsample))
+                    .spec(s::STRIDE, u(p.stride, "stride")?)
+                    .spec(s::WEIGHTS_BY_TAP, u32::from(cin1 < sg as usize && cin2 < sg as usize))
                     .push(&shape);
                 shared!(d, conv3d_row4)
                     .bind(s::X4, &x.view)
@@ -266,7 +265,7 @@ pub fn conv3d_fused(
                     .groups(gx, gy, gz)
             } else {
                 use slots::conv3d_igemm as s;
-                let [gx, gy, gz] = groups(wg * tj, tm)?;
+                let [gx, gy, gz] = groups(wg * tj)?;
                 let d = Dispatch::new(KernelId::Conv3dIgemm)
                     .spec(s::WG, wg)
                     .spec(s::TM, tm)
