@@ -35,6 +35,8 @@ layout(set = 0, binding = 3) readonly buffer Beta { float data[]; } beta;
 layout(set = 0, binding = 4) readonly buffer Scale { float data[]; } scale;
 layout(set = 0, binding = 5) readonly buffer Shift { float data[]; } shift;
 layout(set = 0, binding = 6) writeonly buffer Dst { float data[]; } dst;
+// The same output as vec4s (VEC4): one store a lane instead of four.
+layout(set = 0, binding = 9) writeonly buffer Dst4 { vec4 data[]; } dst4;
 
 shared float partial[WG];
 
@@ -54,28 +56,26 @@ float workgroup_sum(float v) {
     return total;
 }
 
-// Modulation of channel c of sample b.
-vec4 modulate(uint b, uint c, vec4 v) {
-    if (MODULATE == 2) {
-        v = v * scale.data[b * C + c] + shift.data[b * C + c];
-    } else if (MODULATE == 1) {
-        v += shift.data[b * C + c];
-    }
-    return v;
+// Modulation of channel c of sample b as v * m.x + m.y, read once per channel (a load whose
+// address is the same in every lane is still a per-lane loop on CPU drivers).
+vec2 modulation(uint b, uint c) {
+    if (MODULATE == 2) return vec2(scale.data[b * C + c], shift.data[b * C + c]);
+    if (MODULATE == 1) return vec2(1.0, shift.data[b * C + c]);
+    return vec2(1.0, 0.0);
 }
 
-// Voxels 4k..4k+3 of channel c (of C) of sample b (VEC4), after concat and modulation.
-vec4 load4(uint b, uint c, uint k) {
+// Voxels 4k..4k+3 of channel c (of C) of sample b (VEC4), after concat and modulation m.
+vec4 load4(uint b, uint c, uint k, vec2 m) {
     const vec4 v = c < C1 ? texelFetch(x4, int((b * C1 + c) * (S / 4) + k))
                           : texelFetch(skip4, int((b * (C - C1) + c - C1) * (S / 4) + k));
-    return modulate(b, c, v);
+    return MODULATE == 0 ? v : v * m.x + m.y;
 }
 
-// Voxel s of channel c, after concat and modulation.
-float load(uint b, uint c, uint s) {
+// Voxel s of channel c, after concat and modulation m.
+float load(uint b, uint c, uint s, vec2 m) {
     const float v = c < C1 ? texelFetch(x1, int((b * C1 + c) * S + s)).x
                            : texelFetch(skip1, int((b * (C - C1) + c - C1) * S + s)).x;
-    return modulate(b, c, vec4(v)).x;
+    return MODULATE == 0 ? v : v * m.x + m.y;
 }
 
 void main() {
@@ -88,27 +88,29 @@ void main() {
 
     float s = 0.0;
     for (uint c = c0; c < c0 + cg; ++c) {
+        const vec2 m = modulation(b, c);
         if (VEC4) {
             vec4 acc = vec4(0.0);
-            for (uint k = t; k < S4; k += WG) acc += load4(b, c, k);
+            for (uint k = t; k < S4; k += WG) acc += load4(b, c, k, m);
             s += (acc.x + acc.y) + (acc.z + acc.w);
         } else {
-            for (uint i = t; i < S; i += WG) s += load(b, c, i);
+            for (uint i = t; i < S; i += WG) s += load(b, c, i, m);
         }
     }
     const float mean = workgroup_sum(s) / len;
     float q = 0.0;
     for (uint c = c0; c < c0 + cg; ++c) {
+        const vec2 m = modulation(b, c);
         if (VEC4) {
             vec4 acc = vec4(0.0);
             for (uint k = t; k < S4; k += WG) {
-                const vec4 d = load4(b, c, k) - mean;
+                const vec4 d = load4(b, c, k, m) - mean;
                 acc += d * d;
             }
             q += (acc.x + acc.y) + (acc.z + acc.w);
         } else {
             for (uint i = t; i < S; i += WG) {
-                const float d = load(b, c, i) - mean;
+                const float d = load(b, c, i, m) - mean;
                 q += d * d;
             }
         }
@@ -116,20 +118,21 @@ void main() {
     const float rstd = inversesqrt(workgroup_sum(q) / len + EPS);
 
     for (uint c = c0; c < c0 + cg; ++c) {
+        const vec2 m = modulation(b, c);
         const float a = rstd * gamma.data[c];
         const float o = beta.data[c];
         const uint base = (b * C + c) * S;
         if (VEC4) {
             for (uint k = t; k < S4; k += WG) {
-                vec4 v = (load4(b, c, k) - mean) * a + o;
+                vec4 v = (load4(b, c, k, m) - mean) * a + o;
 #ifdef APPLY_SILU
                 v = v / (1.0 + exp(-v));
 #endif
-                [[unroll]] for (uint e = 0; e < 4; ++e) dst.data[base + 4 * k + e] = v[e];
+                dst4.data[base / 4 + k] = v;
             }
         } else {
             for (uint i = t; i < S; i += WG) {
-                float v = (load(b, c, i) - mean) * a + o;
+                float v = (load(b, c, i, m) - mean) * a + o;
 #ifdef APPLY_SILU
                 v = silu(v);
 #endif

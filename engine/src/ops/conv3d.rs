@@ -238,6 +238,10 @@ pub fn conv3d_fused(
                 _ => None,
             }
             .filter(|_| aligned);
+            // Volumes smaller than a workgroup's voxels (4^3) get as many subgroups as they fill:
+            // the others would compute clamped duplicates.
+            let fit =
+                |per_lane: u32| wg.min(sg * u32::try_from(div_up(osize, (per_lane * sg) as usize)).unwrap_or(u32::MAX));
             let groups = |per_group: u32| -> Result<[u32; 3]> {
                 Ok([
                     u(div_up(osize, per_group as usize), "output groups")?,
@@ -247,6 +251,7 @@ pub fn conv3d_fused(
             };
             if let Some((id, per_lane)) = row {
                 use slots::conv3d_row4 as s;
+                let wg = fit(per_lane);
                 let [gx, gy, gz] = groups(wg * per_lane)?;
                 let d = Dispatch::new(id)
                     .spec(s::WG, wg)
@@ -265,6 +270,7 @@ pub fn conv3d_fused(
                     .groups(gx, gy, gz)
             } else {
                 use slots::conv3d_igemm as s;
+                let wg = fit(tj);
                 let [gx, gy, gz] = groups(wg * tj)?;
                 let d = Dispatch::new(KernelId::Conv3dIgemm)
                     .spec(s::WG, wg)

@@ -116,9 +116,13 @@ pub fn group_norm_fused(
         scale.expect_shape(&[b, c])?;
     }
     let segments = b * p.groups;
-    let wg = 256;
     let x2 = input.x2.unwrap_or(x);
-    let vec4 = s.is_multiple_of(4) && x.view.offset.is_multiple_of(16) && x2.view.offset.is_multiple_of(16);
+    let vec4 =
+        s.is_multiple_of(4) && [x.view.offset, x2.view.offset, out.view.offset].iter().all(|o| o.is_multiple_of(16));
+    // One invocation per (vector) voxel of a channel up to 256: small volumes (4^3, 8^3) would
+    // leave most of a 256-wide workgroup idle and pay its full reduction.
+    let per_channel = if vec4 { s / 4 } else { s };
+    let wg = spec_u32(per_channel.next_power_of_two().clamp(16, 256), "workgroup size")?;
     let kernel = if p.silu { KernelId::GroupNormSilu } else { KernelId::GroupNormPlain };
     let n = (b * c * s) as u64;
     rec.dispatch(
@@ -140,6 +144,7 @@ pub fn group_norm_fused(
             .bind(slots::group_norm::SCALE, &scale.view)
             .bind(slots::group_norm::SHIFT, &shift.view)
             .bind(slots::group_norm::DST, &out.view)
+            .bind(slots::group_norm::DST4, &out.view)
             .groups(spec_u32(segments, "batch x groups")?, 1, 1)
             .label(format!(
                 "group_norm{}{} {:?}{} g={}",
