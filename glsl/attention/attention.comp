@@ -8,8 +8,10 @@
 // - nn.MultiheadAttention after its in-projections: (B, N, C) token-major, head h at channels
 //   [hD, (h+1)D); SCALE_Q = D^(-1/2), SCALE_K = 1; optional boolean mask as bits (true = blocked),
 //   mask[(b NQ + n) MW + k / 32] bit k % 32.
-// Each lane owns one query; a subgroup walks the keys SG at a time: lane l loads key / value
-// k0 + l and subgroupShuffle hands them to every lane (one load per SG multiply-adds).
+// Each lane owns QPL queries (n0 + lane + SG i); a subgroup walks the keys SG at a time: lane l
+// loads key / value k0 + l and subgroupShuffle hands them to every lane, so one load serves
+// SG * QPL multiply-adds and one shuffle QPL (on lavapipe the shuffles, not the FMAs, bound
+// this loop: QPL 1 -> 2 was 1.6x).
 // Keys and values are read through texel buffers: lavapipe turns a storage-buffer load of
 // per-lane addresses into a loop over the lanes and a texelFetch into one vector gather (4.7x
 // faster self-attention at 16^3 on an AMD EPYC, docs/PERFORMANCE.md).
@@ -43,6 +45,7 @@ layout(constant_id = 17) const uint O_CH = 1;
 layout(constant_id = 18) const uint O_HEAD = 1;
 layout(constant_id = 19) const uint O_BATCH = 1;
 layout(constant_id = 20) const bool HAS_MASK = false;
+layout(constant_id = 22) const uint QPL = 1;  // queries per lane
 layout(local_size_x_id = 0) in;
 
 layout(set = 0, binding = 0) readonly buffer Q { float data[]; } q;
@@ -56,59 +59,77 @@ const float NEG_INF = -1.0 / 0.0;
 
 void main() {
     const uint lane = gl_SubgroupInvocationID;
-    const uint n_raw = gl_GlobalInvocationID.x;
-    const uint n = min(n_raw, NQ - 1);  // whole subgroups stay active for the shuffles
+    const uint sub = gl_LocalInvocationID.x / SG;
+    // The lane's queries; whole subgroups stay active for the shuffles (clamped duplicates).
+    const uint n0 = (gl_WorkGroupID.x * (WG / SG) + sub) * (SG * QPL) + lane;
     const uint h = gl_WorkGroupID.y, b = gl_WorkGroupID.z;
-    const uint qb = b * Q_BATCH + h * Q_HEAD + n * Q_TOK;
     const uint kb = b * K_BATCH + h * K_HEAD;  // k and v share strides
-    float qr[D], acc[D];
-    [[unroll]] for (uint c = 0; c < D; ++c) {
-        qr[c] = q.data[qb + c * Q_CH] * SCALE_Q;
-        acc[c] = 0.0;
+    float qr[QPL][D], acc[QPL][D], m[QPL], l[QPL];
+    [[unroll]] for (uint i = 0; i < QPL; ++i) {
+        const uint qb = b * Q_BATCH + h * Q_HEAD + min(n0 + SG * i, NQ - 1) * Q_TOK;
+        [[unroll]] for (uint c = 0; c < D; ++c) {
+            qr[i][c] = q.data[qb + c * Q_CH] * SCALE_Q;
+            acc[i][c] = 0.0;
+        }
+        m[i] = NEG_INF;
+        l[i] = 0.0;
     }
-    float m = NEG_INF, l = 0.0;
     for (uint k0 = 0; k0 < NK; k0 += SG) {
         const uint key = min(k0 + lane, NK - 1);
-        float s[SG];
-        [[unroll]] for (uint j = 0; j < SG; ++j) s[j] = 0.0;
+        float s[QPL][SG];
+        [[unroll]] for (uint i = 0; i < QPL; ++i) [[unroll]] for (uint j = 0; j < SG; ++j) s[i][j] = 0.0;
         [[unroll]] for (uint c = 0; c < D; ++c) {
             const float kc = texelFetch(k, int(K_OFFSET + kb + key * K_TOK + c * K_CH)).x * SCALE_K;
-            [[unroll]] for (uint j = 0; j < SG; ++j) s[j] = fma(qr[c], subgroupShuffle(kc, j), s[j]);
+            [[unroll]] for (uint j = 0; j < SG; ++j) {
+                const float kj = subgroupShuffle(kc, j);
+                [[unroll]] for (uint i = 0; i < QPL; ++i) s[i][j] = fma(qr[i][c], kj, s[i][j]);
+            }
         }
-        // The SG (<= 64, k0 a multiple of SG) keys of this block lie in at most two mask words.
-        uint lo = 0, hi = 0;
-        const uint sh = k0 % 32;
-        if (HAS_MASK) {
-            const uint row = (b * NQ + n) * MW;
-            lo = mask.data[row + k0 / 32];
-            hi = mask.data[row + min((k0 + SG - 1) / 32, MW - 1)];
-        }
-        float mb = m;
-        [[unroll]] for (uint j = 0; j < SG; ++j) {
-            const uint bit = j + sh < 32 ? (lo >> (j + sh)) : (hi >> (j + sh - 32));
-            const bool blocked = k0 + j >= NK || (HAS_MASK && (bit & 1u) != 0);
-            s[j] = blocked ? NEG_INF : s[j];
-            mb = max(mb, s[j]);
-        }
-        // mb stays -inf while every key so far is blocked: keep exp() away from inf - inf.
-        const float base = mb == NEG_INF ? 0.0 : mb;
-        const float corr = exp(m - base);
-        l *= corr;
-        [[unroll]] for (uint j = 0; j < SG; ++j) {
-            s[j] = exp(s[j] - base);
-            l += s[j];
+        float corr[QPL];
+        [[unroll]] for (uint i = 0; i < QPL; ++i) {
+            // The SG (<= 64, k0 a multiple of SG) keys of this block lie in at most two mask
+            // words.
+            uint lo = 0, hi = 0;
+            const uint sh = k0 % 32;
+            if (HAS_MASK) {
+                const uint row = (b * NQ + min(n0 + SG * i, NQ - 1)) * MW;
+                lo = mask.data[row + k0 / 32];
+                hi = mask.data[row + min((k0 + SG - 1) / 32, MW - 1)];
+            }
+            float mb = m[i];
+            [[unroll]] for (uint j = 0; j < SG; ++j) {
+                const uint bit = j + sh < 32 ? (lo >> (j + sh)) : (hi >> (j + sh - 32));
+                const bool blocked = k0 + j >= NK || (HAS_MASK && (bit & 1u) != 0);
+                s[i][j] = blocked ? NEG_INF : s[i][j];
+                mb = max(mb, s[i][j]);
+            }
+            // mb stays -inf while every key so far is blocked: keep exp() away from inf - inf.
+            const float base = mb == NEG_INF ? 0.0 : mb;
+            corr[i] = exp(m[i] - base);
+            l[i] *= corr[i];
+            [[unroll]] for (uint j = 0; j < SG; ++j) {
+                s[i][j] = exp(s[i][j] - base);
+                l[i] += s[i][j];
+            }
+            m[i] = mb;
         }
         [[unroll]] for (uint c = 0; c < D; ++c) {
             const float vc = texelFetch(v, int(V_OFFSET + kb + key * K_TOK + c * K_CH)).x;
-            float a = acc[c] * corr;
-            [[unroll]] for (uint j = 0; j < SG; ++j) a = fma(s[j], subgroupShuffle(vc, j), a);
-            acc[c] = a;
+            float a[QPL];
+            [[unroll]] for (uint i = 0; i < QPL; ++i) a[i] = acc[i][c] * corr[i];
+            [[unroll]] for (uint j = 0; j < SG; ++j) {
+                const float vj = subgroupShuffle(vc, j);
+                [[unroll]] for (uint i = 0; i < QPL; ++i) a[i] = fma(s[i][j], vj, a[i]);
+            }
+            [[unroll]] for (uint i = 0; i < QPL; ++i) acc[i][c] = a[i];
         }
-        m = mb;
     }
-    if (n_raw < NQ) {
-        const float inv = 1.0 / l;
-        const uint ob = b * O_BATCH + h * O_HEAD + n * O_TOK;
-        [[unroll]] for (uint c = 0; c < D; ++c) dst.data[ob + c * O_CH] = acc[c] * inv;
+    [[unroll]] for (uint i = 0; i < QPL; ++i) {
+        const uint n = n0 + SG * i;
+        if (n < NQ) {
+            const float inv = 1.0 / l[i];
+            const uint ob = b * O_BATCH + h * O_HEAD + n * O_TOK;
+            [[unroll]] for (uint c = 0; c < D; ++c) dst.data[ob + c * O_CH] = acc[i][c] * inv;
+        }
     }
 }

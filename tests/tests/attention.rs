@@ -217,12 +217,13 @@ fn multi_head_attention_matches_pytorch() {
 }
 
 /// Small random MHA cases against the f64 CPU reference, with a random mask that leaves every
-/// row at least one key (odd key counts: the mask words and key blocks end mid-way).
+/// row at least one key (odd key counts: the mask words and key blocks end mid-way; 300 queries:
+/// several queries a lane on CPU drivers, the last workgroup part-filled).
 #[test]
 fn multi_head_attention_matches_cpu_reference() {
     let gpu = Gpu::new();
     let mut rng = Rng::fresh("multi_head_attention_matches_cpu_reference");
-    for (b, n, s, c, heads) in [(2, 5, 37, 8, 2), (1, 9, 256, 16, 4), (2, 3, 1, 4, 1)] {
+    for (b, n, s, c, heads) in [(2, 5, 37, 8, 2), (1, 9, 256, 16, 4), (2, 3, 1, 4, 1), (2, 300, 37, 8, 2)] {
         let host = |len: usize, scale: f32, rng: &mut Rng| rng.vec(len, scale);
         let (q, k, v) =
             (host(b * n * c, 1.0, &mut rng), host(b * s * c, 1.0, &mut rng), host(b * s * c, 1.0, &mut rng));

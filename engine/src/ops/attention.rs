@@ -2,6 +2,7 @@
 //! the U-Net uses, the official self-attention unit, nn.MultiheadAttention with a boolean mask,
 //! and the sketch model's view mask (`view_mask.comp`).
 
+use crate::device::DeviceKind;
 use crate::error::{invalid, Result};
 use crate::kernels::{slots, KernelId};
 use crate::memory::{DType, Tensor};
@@ -51,6 +52,13 @@ fn attention(rec: &mut Recorder, p: Problem<'_>, label: String) -> Result<()> {
         return Err(invalid!("attention: k and v must share their layout"));
     }
     let wg = (2 * sg).max(64);
+    // Queries per lane on CPU drivers: each shuffled key and value serves QPL queries
+    // (attention.comp; 1 -> 8 was 2.4x at T = 4096 on lavapipe, 16 slower again), as long as the
+    // queries fill a workgroup. GPUs keep one: the per-lane state grows with QPL * D.
+    let qpl = match info.kind {
+        DeviceKind::Cpu => [8, 4, 2].into_iter().find(|&q| p.nq >= (wg * q) as usize).unwrap_or(1),
+        _ => 1,
+    };
     let u = |v: usize, what: &str| spec_u32(v, what);
     let s = |l: Layout| [l.tok, l.ch, l.head, l.batch];
     let (q, k, o) = (s(p.q.1), s(p.k.1), s(p.out.1));
@@ -59,7 +67,7 @@ fn attention(rec: &mut Recorder, p: Problem<'_>, label: String) -> Result<()> {
     let bytes = 4 * (p.q.0.len() + p.k.0.len() + p.v.0.len() + p.out.0.len()) as u64;
     rec.dispatch(
         Dispatch::new(KernelId::Attention)
-            .spec(a::LOCAL_SIZE_X, wg)
+            .spec(a::WG, wg)
             .spec(a::SG, sg)
             .spec(a::NQ, u(p.nq, "queries")?)
             .spec(a::NK, u(p.nk, "keys")?)
@@ -81,12 +89,13 @@ fn attention(rec: &mut Recorder, p: Problem<'_>, label: String) -> Result<()> {
             .spec(a::O_HEAD, u(o[2], "stride")?)
             .spec(a::O_BATCH, u(o[3], "stride")?)
             .spec(a::HAS_MASK, u32::from(p.mask.is_some()))
+            .spec(a::QPL, qpl)
             .bind(a::Q, &p.q.0.view)
             .bind(a::K, &p.k.0.view)
             .bind(a::V, &p.v.0.view)
             .bind(a::MASK, &p.mask.unwrap_or(p.q.0).view)
             .bind(a::DST, &p.out.0.view)
-            .groups(u(div_up(p.nq, wg as usize), "query groups")?, u(p.heads, "heads")?, u(p.b, "batch")?)
+            .groups(u(div_up(p.nq, (wg * qpl) as usize), "query groups")?, u(p.heads, "heads")?, u(p.b, "batch")?)
             .label(label)
             .cost(flops, bytes),
     )
