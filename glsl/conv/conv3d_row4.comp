@@ -29,6 +29,11 @@
 #include "conv3d_io.glsl"
 layout(local_size_x_id = 0) in;
 
+// The residual and the output as vec4s (output rows are whole vec4s here): a lane's 4 voxels
+// of a channel are one gather and one store, not four per-lane loops.
+layout(set = 0, binding = 8) uniform samplerBuffer residual4;
+layout(set = 0, binding = 9) writeonly buffer Dst4 { vec4 data[]; } dst4;
+
 // VPL: output voxels per lane; SRC4: stored vec4s a lane loads per channel and (kd, kh);
 // CENTRE / ODD: the lane's kw = 1 taps and (down2) its odd voxels from vec4s c, c2, c3, c4.
 #if defined(ROW_UP2)
@@ -173,14 +178,14 @@ void main() {
     }
     [[unroll]] for (uint i = 0; i < TM; ++i) {
         const uint co = co0 + i;
-        [[unroll]] for (uint e = 0; e < VPL; ++e) {
+        [[unroll]] for (uint e = 0; e < VPL; e += 4) {
             const uint ov = v0 + VPL * lane + e;
             if (co < COUT && ov < OSIZE) {
-                const uint idx = (batch * COUT + co) * OSIZE + ov;
-                float v = acc[i][e];
+                const uint idx4 = ((batch * COUT + co) * OSIZE + ov) / 4;
+                vec4 v = vec4(acc[i][e], acc[i][e + 1], acc[i][e + 2], acc[i][e + 3]);
                 if (HAS_BIAS) v += bias.data[co];
-                if (HAS_RESIDUAL) v += residual.data[idx];
-                dst.data[idx] = v;
+                if (HAS_RESIDUAL) v += texelFetch(residual4, int(idx4));
+                dst4.data[idx4] = v;
             }
         }
     }

@@ -162,6 +162,7 @@ pub fn conv3d_fused(
         if residual.is_some() { " +res" } else { "" }
     );
     let x2 = input.x2.unwrap_or(x);
+    let residual_view = residual.map_or(&x.view, |t| &t.view);
     // Spec constants and bindings every conv kernel shares (same names in each file);
     // conv3d_igemm and conv3d_row4 take the shape as push constants (conv3d_io.glsl).
     macro_rules! shared {
@@ -173,8 +174,6 @@ pub fn conv3d_fused(
                 .spec(s::HAS_BIAS, u32::from(bias.is_some()))
                 .spec(s::HAS_RESIDUAL, u32::from(residual.is_some()))
                 .bind(s::BIAS, bias.map_or(&x.view, |t| &t.view))
-                .bind(s::RESIDUAL, residual.map_or(&x.view, |t| &t.view))
-                .bind(s::DST, &out.view)
         }};
     }
     macro_rules! shape_specs {
@@ -208,6 +207,8 @@ pub fn conv3d_fused(
                 .spec(s::PAD, u(p.pad, "pad")?)
                 .spec(s::COT, cot);
             shape_specs!(shared!(d, conv3d_direct), conv3d_direct)
+                .bind(s::RESIDUAL, residual_view)
+                .bind(s::DST, &out.view)
                 .bind(s::X, &x.view)
                 .bind(s::X2, &x2.view)
                 .bind(s::WEIGHT, &weight.view)
@@ -229,7 +230,9 @@ pub fn conv3d_fused(
             let full_slices = cin1.is_multiple_of(sg as usize) && cin2.is_multiple_of(sg as usize);
             // Vector rows: k3 p1, rows of whole vec4s (stored rows for the upsample, output rows of
             // 8 for the stride 2, whose input rows are twice as long).
-            let aligned = x.view.offset.is_multiple_of(16) && x2.view.offset.is_multiple_of(16);
+            let aligned = [x.view.offset, x2.view.offset, out.view.offset, residual_view.offset]
+                .iter()
+                .all(|o| o.is_multiple_of(16));
             let row = match (p, input.upsample) {
                 (Conv3d::K3, true) if w.is_multiple_of(8) => Some((KernelId::Conv3dRow4Up2, 8)),
                 (Conv3d::K3, false) if w.is_multiple_of(8) => Some((KernelId::Conv3dRow4Plain8, 8)),
@@ -264,6 +267,8 @@ pub fn conv3d_fused(
                     .spec(s::WEIGHTS_BY_TAP, u32::from(cin1 < sg as usize && cin2 < sg as usize))
                     .push(&shape);
                 shared!(d, conv3d_row4)
+                    .bind(s::RESIDUAL4, residual_view)
+                    .bind(s::DST4, &out.view)
                     .bind(s::X4, &x.view)
                     .bind(s::SKIP4, &x2.view)
                     .bind(s::W1, &weight.view)
@@ -283,6 +288,8 @@ pub fn conv3d_fused(
                     .spec(s::FULL_SLICES, u32::from(full_slices))
                     .push(&shape);
                 shared!(d, conv3d_igemm)
+                    .bind(s::RESIDUAL, residual_view)
+                    .bind(s::DST, &out.view)
                     .bind(s::X1, &x.view)
                     .bind(s::SKIP1, &x2.view)
                     .bind(s::W1, &weight.view)
