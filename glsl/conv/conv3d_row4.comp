@@ -1,5 +1,5 @@
 #version 450
-// 3D convolution k3, pad 1, as an implicit GEMM over rows of whole vec4s: the fast case of
+// 3D convolution k3 pad 1 (or k1 pad 0), as an implicit GEMM over rows of whole vec4s: the fast case of
 // conv3d_igemm.comp (same semantics, spec constants and bindings, see conv3d_io.glsl). Lane l
 // holds VPL adjacent output voxels of one row and loads their inputs as SRC4 vec4s per input
 // channel and (kd, kh): the kw = 1 taps `t1`, and for stride 1 the kw = 0 and kw = 2 taps are
@@ -16,11 +16,13 @@
 //   shifts are the kw = 0 and 2 taps of the upsampled row;
 // - down2 (stride 2, output W % 8 == 0): VPL 8 from four vec4s v0..v15 of the input row:
 //   t1 = even voxels (v0 v2 .. v14), kw = 2 taps t2 = odd ones (v1 v3 .. v15), kw = 0 taps t2
-//   shifted right by one with the left neighbour lane's v15.
+//   shifted right by one with the left neighbour lane's v15;
+// - k1 (kernel 1, pad 0, W % 8 == 0: the 1x1 convs): VPL 8 from two vec4s, one tap.
 // @variant plain
 // @variant plain8 ROW_VPL8
 // @variant up2 ROW_UP2
 // @variant down2 ROW_DOWN2
+// @variant k1 ROW_K1
 #extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_control_flow_attributes : require
 #extension GL_KHR_shader_subgroup_basic : require
@@ -41,6 +43,10 @@ layout(set = 0, binding = 9) writeonly buffer Dst4 { vec4 data[]; } dst4;
 #define SRC4 1u
 #define CENTRE float[8](c.x, c.x, c.y, c.y, c.z, c.z, c.w, c.w)
 #elif defined(ROW_VPL8)
+#define VPL 8u
+#define SRC4 2u
+#define CENTRE float[8](c.x, c.y, c.z, c.w, c2.x, c2.y, c2.z, c2.w)
+#elif defined(ROW_K1)
 #define VPL 8u
 #define SRC4 2u
 #define CENTRE float[8](c.x, c.y, c.z, c.w, c2.x, c2.y, c2.z, c2.w)
@@ -67,13 +73,21 @@ layout(set = 0, binding = 9) writeonly buffer Dst4 { vec4 data[]; } dst4;
 #define RIGHT(e) ((e) == VPL - 1 ? hi : t1[(e) == VPL - 1 ? (e) : (e) + 1])
 #endif
 
-// Taps kw = 0, 1, 2 of one input channel into the lane's VPL outputs.
+// Taps kw = 0, 1, 2 (k1: the one tap) of one input channel into the lane's VPL outputs.
+#ifdef ROW_K1
+#define STEP4(kk, WEIGHT) { \
+    [[unroll]] for (uint i = 0; i < TM; ++i) { \
+        const float a1 = WEIGHT(i, 0, kk); \
+        [[unroll]] for (uint e = 0; e < VPL; ++e) acc[i][e] = fma(a1, t1[e], acc[i][e]); \
+    } }
+#else
 #define STEP4(kk, WEIGHT) { \
     [[unroll]] for (uint i = 0; i < TM; ++i) { \
         const float a0 = WEIGHT(i, 0, kk), a1 = WEIGHT(i, 1, kk), a2 = WEIGHT(i, 2, kk); \
         [[unroll]] for (uint e = 0; e < VPL; ++e) \
             acc[i][e] = fma(a0, LEFT(e), fma(a1, t1[e], fma(a2, RIGHT(e), acc[i][e]))); \
     } }
+#endif
 
 // One input channel at offset `cbase` (in vec4) of BUF: the lane's vectors, and the voxels
 // left of lane 0 and right of the last lane (edge loads), exchanged by shuffles.
@@ -85,7 +99,9 @@ layout(set = 0, binding = 9) writeonly buffer Dst4 { vec4 data[]; } dst4;
     const float t1[VPL] = CENTRE; \
     LOAD_NEIGHBOURS(BUF, cbase)
 
-#ifdef ROW_DOWN2
+#if defined(ROW_K1)
+#define LOAD_NEIGHBOURS(BUF, cbase)
+#elif defined(ROW_DOWN2)
 // Only the left neighbour: the last kw = 2 tap is the lane's own v15.
 #define LOAD_NEIGHBOURS(BUF, cbase) \
     const float t2[VPL] = ODD; \
@@ -108,28 +124,28 @@ layout(set = 0, binding = 9) writeonly buffer Dst4 { vec4 data[]; } dst4;
 // - by input channel: lane l loads wt[kw][i] of input channel c0 + l for output channel
 //   co0 + i, handed to every lane by shuffles (SG channels share TM * 3 loads);
 // - by tap, for fewer input channels than lanes: one input channel's TM * 3 weights spread
-//   over the lanes as f = m * SG + lane -> (output channel f / 3, kw f % 3), NWV loads a
+//   over the lanes as f = m * SG + lane -> (output channel f / KS, kw f % KS), NWV loads a
 //   channel.
-const uint NWV = (3 * TM + SG - 1) / SG;
+const uint NWV = (KS * TM + SG - 1) / SG;
 #define WEIGHT_BY_CHANNEL(i, j, kk) subgroupShuffle(wt[j][i], (kk))
-#define WEIGHT_BY_TAP(i, j, kk) subgroupShuffle(wv[(3 * (i) + (j)) / SG], (3 * (i) + (j)) % SG)
+#define WEIGHT_BY_TAP(i, j, kk) subgroupShuffle(wv[(KS * (i) + (j)) / SG], (KS * (i) + (j)) % SG)
 #define ACCUMULATE4(BUF, NCH, WOFF) \
     if (WEIGHTS_BY_TAP) { \
         for (uint ch = 0; ch < (NCH); ++ch) { \
             float wv[NWV]; \
             [[unroll]] for (uint m = 0; m < NWV; ++m) { \
-                const uint f = m * SG + lane, co = min(co0 + min(f / 3, TM - 1), COUT - 1); \
-                wv[m] = texelFetch(w1, int((co * CIN + (WOFF) + ch) * TAPS + tap0 + f % 3)).x; \
+                const uint f = m * SG + lane, co = min(co0 + min(f / KS, TM - 1), COUT - 1); \
+                wv[m] = texelFetch(w1, int((co * CIN + (WOFF) + ch) * TAPS + tap0 + f % KS)).x; \
             } \
             LOAD4(BUF, (batch * (NCH) + ch) * PS4) STEP4(0, WEIGHT_BY_TAP) \
         } \
     } else { \
         for (uint c0 = 0; c0 < (NCH); c0 += SG) { \
-            float wt[3][TM]; \
+            float wt[KS][TM]; \
             const uint wci = min((WOFF) + c0 + lane, CIN - 1); \
             [[unroll]] for (uint i = 0; i < TM; ++i) { \
                 const uint wb = (wrow[i] + wci) * TAPS + tap0; \
-                [[unroll]] for (uint j = 0; j < 3; ++j) wt[j][i] = texelFetch(w1, int(wb + j)).x; \
+                [[unroll]] for (uint j = 0; j < KS; ++j) wt[j][i] = texelFetch(w1, int(wb + j)).x; \
             } \
             const uint xb = (batch * (NCH) + c0) * PS4; \
             if (FULL_SLICES || c0 + SG <= (NCH)) { \
@@ -156,10 +172,10 @@ void main() {
     const int od = int(o / (OH * OW)), oh = int((o / OW) % OH), ow0 = int(o % OW);
     // The neighbour voxels exist unless this lane's vector starts / ends its row.
     const bool first_in_row = ow0 == 0, last_in_row = ow0 + int(VPL) == int(OW);
-    for (uint kd = 0; kd < 3; ++kd) {
-        for (uint kh = 0; kh < 3; ++kh) {
-            const uint tap0 = (kd * 3 + kh) * 3;
-            const int id = od * int(STRIDE) + int(kd) - 1, ih = oh * int(STRIDE) + int(kh) - 1;
+    for (uint kd = 0; kd < KS; ++kd) {
+        for (uint kh = 0; kh < KS; ++kh) {
+            const uint tap0 = (kd * KS + kh) * KS;
+            const int id = od * int(STRIDE) + int(kd) - int(PAD), ih = oh * int(STRIDE) + int(kh) - int(PAD);
             const bool row_ok = id >= 0 && id < int(D) && ih >= 0 && ih < int(H);
             // The stored row (rows of the upsampled input repeat stored ones) and the lane's
             // first vec4 in it.

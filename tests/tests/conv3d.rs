@@ -1,4 +1,5 @@
-//! Dense Conv3d, both kernels (`conv3d_direct`, `conv3d_igemm`): against the f64 CPU reference
+//! Dense Conv3d, every kernel (`conv3d_direct`, `conv3d_igemm` and the `conv3d_row4` variants
+//! where the shapes allow them): against the f64 CPU reference
 //! (k3 s1 p1, k3 s2 p1, k1, bias, C_in = 2, C_out = 1, batch > 1, odd extents, and the fused
 //! concat / upsample / residual composed on the CPU) and against PyTorch fixtures
 //! (nn.Conv3d after torch.cat and F.interpolate).
@@ -69,6 +70,9 @@ fn conv3d_matches_reference() {
         // conv3d_row4 down2 (stride 2, W % 16 == 0): odd D, one and two lanes a row.
         (2, 5, 9, 7, 6, 16, 3, 2, 1),
         (1, 16, 8, 4, 3, 32, 3, 2, 1),
+        // conv3d_row4 k1 (W % 8 == 0): a partial channel slice; fewer channels than lanes.
+        (2, 13, 10, 3, 2, 8, 1, 1, 0),
+        (1, 4, 6, 2, 3, 16, 1, 1, 0),
     ];
     for (b, cin, cout, d, h, w, k, stride, pad) in cases {
         let x = rng.vec(b * cin * d * h * w, 1.0);
@@ -114,6 +118,8 @@ fn conv3d_fused_stages_match_reference() {
         // row with partial channel slices and a partial last subgroup).
         (2, 8, 8, 12, 3, 2, 4, true, 3),
         (1, 3, 6, 5, 2, 3, 8, true, 3),
+        // conv3d_row4 k1 with a skip and a residual.
+        (2, 5, 11, 6, 3, 2, 8, false, 1),
     ];
     for (b, c1, c2, cout, d, h, w, up, k) in cases {
         let s = d * h * w;

@@ -238,6 +238,7 @@ pub fn conv3d_fused(
                 (Conv3d::K3, false) if w.is_multiple_of(8) => Some((KernelId::Conv3dRow4Plain8, 8)),
                 (Conv3d::K3, false) if w.is_multiple_of(4) => Some((KernelId::Conv3dRow4Plain, 4)),
                 (Conv3d::K3S2, false) if w.is_multiple_of(16) && w == 2 * ow => Some((KernelId::Conv3dRow4Down2, 8)),
+                (Conv3d::K1, false) if w.is_multiple_of(8) => Some((KernelId::Conv3dRow4K1, 8)),
                 _ => None,
             }
             .filter(|_| aligned);
@@ -264,6 +265,7 @@ pub fn conv3d_fused(
                     .spec(s::FULL_SLICES, u32::from(full_slices))
                     .spec(s::UPSAMPLE, u32::from(input.upsample))
                     .spec(s::STRIDE, u(p.stride, "stride")?)
+                    .spec(s::PAD, u(p.pad, "pad")?)
                     .spec(s::WEIGHTS_BY_TAP, u32::from(cin1 < sg as usize && cin2 < sg as usize))
                     .push(&shape);
                 shared!(d, conv3d_row4)
