@@ -2,7 +2,7 @@
 //! PyTorch fixtures (nn.Linear, the official formulas in torch ops) and f64 CPU references.
 
 use lasvk_engine::ops::embedding::{position_encoding, time_embedding};
-use lasvk_engine::ops::linear::{linear, Linear};
+use lasvk_engine::ops::linear::{linear, linear_with, Linear, LinearKernel};
 use lasvk_engine::reference;
 use lasvk_tests::{assert_close_global, Fixture, Gpu, Rng};
 
@@ -32,16 +32,33 @@ fn linear_matches_pytorch() {
 fn linear_without_bias_matches_reference() {
     let gpu = Gpu::new();
     let mut rng = Rng::fresh("linear_without_bias_matches_reference");
-    for (m, fin, fout) in [(1, 1, 1), (5, 7, 3), (9, 130, 67)] {
+    // Both kernels where the device has shuffles; (37, 264, 70) and (300, 1280, 36): the
+    // subgroup kernel's vec4 weights, 4 outputs a lane, a part-filled last row tile.
+    let mut kernels = vec![LinearKernel::Portable];
+    if LinearKernel::for_device(gpu.ctx().info()) == LinearKernel::Subgroup {
+        kernels.push(LinearKernel::Subgroup);
+    }
+    for (m, fin, fout) in [(1, 1, 1), (5, 7, 3), (9, 130, 67), (37, 264, 70), (300, 1280, 36)] {
         let x = rng.vec(m * fin, 2.0);
         let w = rng.vec(fout * fin, 0.5);
         let (tx, tw) = (gpu.upload(&x, &[m, fin], "x"), gpu.upload(&w, &[fout, fin], "weight"));
-        let out = gpu.poisoned(&[m, fout], "out");
-        let mut rec = gpu.ctx().recorder("linear");
-        linear(&mut rec, Linear::default(), &tx, &tw, None, &out).unwrap();
-        rec.finish().unwrap().run().unwrap();
         let want = reference::linear(&x, &w, None, m, fin, false, false);
-        assert_close_global(&format!("linear {m}x{fin}->{fout}"), &gpu.read(&out), &want, 1e-5);
+        for &kernel in &kernels {
+            for silu in [false, true] {
+                let p = Linear { silu_in: silu, silu_out: silu };
+                let out = gpu.poisoned(&[m, fout], "out");
+                let mut rec = gpu.ctx().recorder("linear");
+                linear_with(&mut rec, kernel, p, &tx, &tw, None, &out).unwrap();
+                rec.finish().unwrap().run().unwrap();
+                let want = if silu { reference::linear(&x, &w, None, m, fin, true, true) } else { want.clone() };
+                assert_close_global(
+                    &format!("linear {m}x{fin}->{fout} {kernel:?} silu={silu}"),
+                    &gpu.read(&out),
+                    &want,
+                    1e-5,
+                );
+            }
+        }
     }
     gpu.finish();
 }
