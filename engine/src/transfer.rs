@@ -189,3 +189,72 @@ impl Context {
         rec.finish()?.run()
     }
 }
+
+/// Small tensors rewritten before every run of a graph (a sampler's per-step values): one
+/// host-visible staging buffer and one copy graph, both made once, so an update is a write into
+/// mapped memory plus one submission for all targets, instead of an allocation, a recording and
+/// a submission per tensor.
+pub struct StagedWrites {
+    staging: crate::memory::Buffer,
+    /// Per target: byte offset in `staging`, element count, dtype.
+    slots: Vec<(u64, usize, DType)>,
+    graph: crate::record::CommandGraph,
+}
+
+impl Context {
+    /// Staged writes into `targets` (f32 or u32 tensors).
+    pub fn staged_writes(&self, targets: &[&Tensor], label: &str) -> Result<StagedWrites> {
+        let mut slots = Vec::with_capacity(targets.len());
+        let mut size = 0u64;
+        for t in targets {
+            if !matches!(t.dtype, DType::F32 | DType::U32) || t.view.f16 {
+                return Err(invalid!("staged write `{}`: only f32 and u32 tensors", t.label()));
+            }
+            slots.push((size, t.len(), t.dtype));
+            size += (4 * t.len() as u64).next_multiple_of(16);
+        }
+        let staging = self.buffer(size.max(16), Location::Upload, &format!("{label} (staged)"))?;
+        let mut rec = self.recorder(label);
+        for (t, &(offset, n, _)) in targets.iter().zip(&slots) {
+            let mut src = staging.view();
+            src.offset = offset;
+            src.size = 4 * n as u64;
+            let mut dst = t.view.clone();
+            dst.size = src.size;
+            rec.copy(&src, &dst)?;
+        }
+        Ok(StagedWrites { staging, slots, graph: rec.finish()? })
+    }
+}
+
+impl StagedWrites {
+    fn set(&self, i: usize, dtype: DType, words: impl ExactSizeIterator<Item = [u8; 4]>) -> Result<()> {
+        let &(offset, n, want) = self.slots.get(i).ok_or_else(|| invalid!("staged write: no target {i}"))?;
+        if want != dtype || words.len() != n {
+            return Err(invalid!("staged write {i}: {} {dtype:?} values for {n} {want:?}", words.len()));
+        }
+        // The copy graph's runs wait for completion, so between runs the GPU does not read the
+        // staging buffer.
+        self.staging.with_mapped(|bytes| {
+            let dst = &mut bytes[offset as usize..offset as usize + 4 * n];
+            for (chunk, w) in dst.chunks_exact_mut(4).zip(words) {
+                chunk.copy_from_slice(&w);
+            }
+        })
+    }
+
+    /// Sets target `i` (an f32 tensor) for the next `run`.
+    pub fn set_f32(&self, i: usize, data: &[f32]) -> Result<()> {
+        self.set(i, DType::F32, data.iter().map(|v| v.to_ne_bytes()))
+    }
+
+    /// Sets target `i` (a u32 tensor) for the next `run`.
+    pub fn set_u32(&self, i: usize, data: &[u32]) -> Result<()> {
+        self.set(i, DType::U32, data.iter().map(|v| v.to_ne_bytes()))
+    }
+
+    /// Copies every target's staged values to the device (one submission, waited for).
+    pub fn run(&self) -> Result<()> {
+        self.graph.run()
+    }
+}

@@ -9,6 +9,7 @@
 //! DDPM or DDIM.
 
 use lasvk_engine::ops::sampler::{diffusion_step, gaussian_noise, NoiseSource, StepKind, StepParams};
+use lasvk_engine::transfer::StagedWrites;
 use lasvk_engine::{CommandGraph, Context, DType, Error, Result, Tensor};
 
 use crate::occupancy_unet::{OccupancyForward, OccupancyWeights, SketchSetup, TEXT_DIM};
@@ -66,10 +67,11 @@ pub struct OccupancySampler {
     guided: bool,
     init: CommandGraph,
     step: CommandGraph,
-    params: Tensor,
     noise_params: Tensor,
     /// The step noise written by the host (`with_injected_noise`).
     injected: Option<Tensor>,
+    /// The per-step log-SNR and step parameters, uploaded together (one submission a step).
+    per_step: StagedWrites,
 }
 
 /// Noise replayed from a reference run: `[initial, step 0, step 1, ...]`, each one value per
@@ -144,7 +146,8 @@ impl OccupancySampler {
         let noise = injected.as_ref().map_or(NoiseSource::Philox, NoiseSource::Injected);
         diffusion_step(&mut rec, kind, &params, &forward.x, &forward.output, Some(&forward.self_cond), noise)?;
         let step = rec.finish()?;
-        Ok(OccupancySampler { forward, batch, guidance, guided, init, step, params, noise_params, injected })
+        let per_step = ctx.staged_writes(&[&forward.log_snr, &params], "occupancy per-step values")?;
+        Ok(OccupancySampler { forward, batch, guidance, guided, init, step, noise_params, injected, per_step })
     }
 
     /// Runs the whole occupancy sampler. `cond` holds one 768-value text feature per shape
@@ -240,8 +243,9 @@ impl OccupancySampler {
             if let (Some(noise), Some(t)) = (noise, &self.injected) {
                 ctx.write(t, &noise[i + 1])?;
             }
-            ctx.write(&self.forward.log_snr, &vec![s.log_snr as f32; rows])?;
-            ctx.upload_u32_into(&self.params, &step_params(s, i, opts.seed, self.guidance, s.t < 0.7).words())?;
+            self.per_step.set_f32(0, &vec![s.log_snr as f32; rows])?;
+            self.per_step.set_u32(1, &step_params(s, i, opts.seed, self.guidance, s.t < 0.7).words())?;
+            self.per_step.run()?;
             self.forward.graph.run()?;
             self.step.run()?;
             progress(i + 1)?;
@@ -262,9 +266,10 @@ pub struct SdfSampler {
     pub forward: SdfUnetForward,
     init: CommandGraph,
     step: CommandGraph,
-    params: Tensor,
     noise_params: Tensor,
     injected: Option<Tensor>,
+    /// The per-step log-SNR and step parameters, uploaded together (one submission a step).
+    per_step: StagedWrites,
 }
 
 impl SdfSampler {
@@ -290,7 +295,8 @@ impl SdfSampler {
         let kind = StepKind { guided: false, clamp: true };
         diffusion_step(&mut rec, kind, &params, &forward.input, &forward.output, None, noise)?;
         let step = rec.finish()?;
-        Ok(SdfSampler { forward, init, step, params, noise_params, injected })
+        let per_step = ctx.staged_writes(&[&forward.log_snr, &params], "sdf per-step values")?;
+        Ok(SdfSampler { forward, init, step, noise_params, injected, per_step })
     }
 
     /// Runs the SDF sampler (DDPM, or DDIM with `ddim`); the leaf values stay in
@@ -339,8 +345,9 @@ impl SdfSampler {
                 ctx.write(t, &noise[i + 1])?;
             }
             let s = if ddim { opts.schedule.ddim_step(s.t, s.t_next) } else { *s };
-            ctx.write(&self.forward.log_snr, &vec![s.log_snr as f32; rows])?;
-            ctx.upload_u32_into(&self.params, &step_params(&s, i, opts.seed, 1.0, false).words())?;
+            self.per_step.set_f32(0, &vec![s.log_snr as f32; rows])?;
+            self.per_step.set_u32(1, &step_params(&s, i, opts.seed, 1.0, false).words())?;
+            self.per_step.run()?;
             self.forward.graph.run()?;
             self.step.run()?;
             progress(i + 1)?;
