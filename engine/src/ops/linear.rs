@@ -89,6 +89,22 @@ pub fn linear_with(
     if kernel == LinearKernel::Subgroup && !(info.subgroup_shuffle && sg <= 64) {
         return Err(invalid!("linear: linear_subgroup needs subgroup shuffles in subgroups of at most 64 lanes"));
     }
+    // Spec constants and bindings both kernels have (same names in each file).
+    macro_rules! shared {
+        ($dispatch:expr, $s:ident, $rm:expr) => {{
+            use slots::$s as s;
+            $dispatch
+                .spec(s::M, u(m, "M")?)
+                .spec(s::IN, u(fin, "IN")?)
+                .spec(s::OUT, u(fout, "OUT")?)
+                .spec(s::SILU_IN, u32::from(p.silu_in))
+                .spec(s::SILU_OUT, u32::from(p.silu_out))
+                .spec(s::HAS_BIAS, u32::from(bias.is_some()))
+                .spec(s::RM, $rm)
+                .bind(s::BIAS, bias.map_or(&weight.view, |t| &t.view))
+                .bind(s::DST, &y.view)
+        }};
+    }
     let dispatch = if kernel == LinearKernel::Subgroup {
         // linear_subgroup: RM rows x SG * OPL outputs a subgroup (fewer for small M / OUT).
         use slots::linear_subgroup as s;
@@ -96,40 +112,22 @@ pub fn linear_with(
         let opl = if fout >= 4 * sg as usize { 4 } else { 1 };
         let wg = sg * (div_up(fout, (sg * opl) as usize) as u32).min(8);
         let w_vec4 = fin.is_multiple_of(sg as usize) && fin.is_multiple_of(4) && weight.view.offset.is_multiple_of(16);
-        Dispatch::new(KernelId::LinearSubgroup)
+        shared!(Dispatch::new(KernelId::LinearSubgroup), linear_subgroup, rm)
             .spec(s::WG, wg)
-            .spec(s::M, u(m, "M")?)
-            .spec(s::IN, u(fin, "IN")?)
-            .spec(s::OUT, u(fout, "OUT")?)
-            .spec(s::SILU_IN, u32::from(p.silu_in))
-            .spec(s::SILU_OUT, u32::from(p.silu_out))
-            .spec(s::HAS_BIAS, u32::from(bias.is_some()))
-            .spec(s::RM, rm)
             .spec(s::SG, sg)
             .spec(s::OPL, opl)
             .spec(s::W_VEC4, u32::from(w_vec4))
             .bind(s::X1, &x.view)
             .bind(s::W1, &weight.view)
             .bind(s::W4, &weight.view)
-            .bind(s::BIAS, bias.map_or(&weight.view, |t| &t.view))
-            .bind(s::DST, &y.view)
             .groups(u(div_up(fout, (wg * opl) as usize), "OUT groups")?, u(div_up(m, rm as usize), "row groups")?, 1)
     } else {
         use slots::linear as s;
         let (wg, rm) = (64u32, 4u32);
-        Dispatch::new(KernelId::Linear)
+        shared!(Dispatch::new(KernelId::Linear), linear, rm)
             .spec(s::LOCAL_SIZE_X, wg)
-            .spec(s::M, u(m, "M")?)
-            .spec(s::IN, u(fin, "IN")?)
-            .spec(s::OUT, u(fout, "OUT")?)
-            .spec(s::SILU_IN, u32::from(p.silu_in))
-            .spec(s::SILU_OUT, u32::from(p.silu_out))
-            .spec(s::HAS_BIAS, u32::from(bias.is_some()))
-            .spec(s::RM, rm)
             .bind(s::X, &x.view)
             .bind(s::WEIGHT, &weight.view)
-            .bind(s::BIAS, bias.map_or(&weight.view, |t| &t.view))
-            .bind(s::DST, &y.view)
             .groups(u(div_up(fout, wg as usize), "OUT groups")?, u(div_up(m, rm as usize), "row groups")?, 1)
     };
     rec.dispatch(dispatch.label(label).cost(cost.0, cost.1))
