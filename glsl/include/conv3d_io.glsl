@@ -14,8 +14,6 @@ layout(constant_id = 1) const uint KS = 3;
 layout(constant_id = 2) const uint STRIDE = 1;
 layout(constant_id = 3) const uint PAD = 1;
 layout(constant_id = 4) const bool UPSAMPLE = false;
-layout(constant_id = 5) const bool HAS_BIAS = false;
-layout(constant_id = 6) const bool HAS_RESIDUAL = false;
 layout(constant_id = 7) const uint TM = 16;
 layout(constant_id = 8) const uint SG = 8;  // must equal the device's subgroup size
 layout(constant_id = 9) const bool HAS_SKIP = false;  // x2 present (CIN > CIN1)
@@ -41,6 +39,7 @@ layout(push_constant) uniform Shape {
     uint cout;
     uint d, h, w;     // logical input extents (after the upsample)
     uint od, oh, ow;  // output extents
+    uint epilogue;    // bit 0: add bias, bit 1: add residual
 } shape;
 #define CIN shape.cin
 #define CIN1 shape.cin1
@@ -51,6 +50,10 @@ layout(push_constant) uniform Shape {
 #define OD shape.od
 #define OH shape.oh
 #define OW shape.ow
+// The epilogue is a push constant too: a uniform branch after the whole reduction, and one
+// pipeline fewer to compile per combination (lavapipe: a second or more each).
+#define HAS_BIAS ((shape.epilogue & 1u) != 0u)
+#define HAS_RESIDUAL ((shape.epilogue & 2u) != 0u)
 
 const uint TAPS = KS * KS * KS;
 const uint SHIFT = UPSAMPLE ? 1 : 0;

@@ -20,6 +20,8 @@ struct ConvShape {
     cout: u32,
     /// d, h, w (logical input, after the upsample), od, oh, ow.
     extents: [u32; 6],
+    /// Bit 0: add the bias; bit 1: add the residual.
+    epilogue: u32,
 }
 
 // SAFETY: repr(C), u32 fields only: no padding, no pointers.
@@ -171,8 +173,6 @@ pub fn conv3d_fused(
             $dispatch
                 .spec(s::KS, u(k, "kernel")?)
                 .spec(s::UPSAMPLE, u32::from(input.upsample))
-                .spec(s::HAS_BIAS, u32::from(bias.is_some()))
-                .spec(s::HAS_RESIDUAL, u32::from(residual.is_some()))
                 .bind(s::BIAS, bias.map_or(&x.view, |t| &t.view))
         }};
     }
@@ -196,6 +196,7 @@ pub fn conv3d_fused(
         cin1: u(cin1, "C_in")?,
         cout: u(cout, "C_out")?,
         extents: [u(d, "D")?, u(h, "H")?, u(w, "W")?, u(od, "OD")?, u(oh, "OH")?, u(ow, "OW")?],
+        epilogue: u32::from(bias.is_some()) | (u32::from(residual.is_some()) << 1),
     };
     let dispatch = match kernel {
         ConvKernel::Direct => {
@@ -207,6 +208,8 @@ pub fn conv3d_fused(
                 .spec(s::PAD, u(p.pad, "pad")?)
                 .spec(s::COT, cot);
             shape_specs!(shared!(d, conv3d_direct), conv3d_direct)
+                .spec(s::HAS_BIAS, u32::from(bias.is_some()))
+                .spec(s::HAS_RESIDUAL, u32::from(residual.is_some()))
                 .bind(s::RESIDUAL, residual_view)
                 .bind(s::DST, &out.view)
                 .bind(s::X, &x.view)
