@@ -1,14 +1,14 @@
 #version 450
-// 3D convolution k3 pad 1 (or k1 pad 0), as an implicit GEMM over rows of whole vec4s: the fast case of
-// conv3d_igemm.comp (same semantics, spec constants and bindings, see conv3d_io.glsl). Lane l
-// holds VPL adjacent output voxels of one row and loads their inputs as SRC4 vec4s per input
-// channel and (kd, kh): the kw = 1 taps `t1`, and for stride 1 the kw = 0 and kw = 2 taps are
-// t1 shifted by one voxel, completed by a shuffle from the neighbouring lane (and two edge
-// loads per subgroup). A subgroup owns TM output channels x VPL*SG voxels; weights come by
-// subgroupShuffle as in conv3d_igemm, so each weight broadcast serves 3 * VPL multiply-adds:
-// VPL = 8 (half the broadcasts and loads per multiply-add of VPL = 4) is what makes these
-// kernels fast on lavapipe.
-// Variants (the ops pick one, and set UPSAMPLE and STRIDE of conv3d_io.glsl to match):
+// 3D convolution k3 pad 1 (or k1 pad 0) as an implicit GEMM over rows of whole vec4s ("row4"):
+// the fast case of conv3d_igemm.comp (same semantics, bindings and spec constants, see
+// conv3d_io.glsl). Lane l holds VPL adjacent output voxels of one row and loads their inputs
+// as SRC4 vec4s per input channel and (kd, kh): the kw = 1 taps `t1`, and for stride 1 the
+// kw = 0 and kw = 2 taps are t1 shifted by one voxel, completed by a shuffle from the
+// neighbouring lane (and two edge loads per subgroup). A subgroup owns TM output channels x
+// VPL*SG voxels; weights come by subgroupShuffle as in conv3d_igemm, so each weight broadcast
+// serves 3 * VPL multiply-adds: VPL = 8 (half the broadcasts and loads per multiply-add of
+// VPL = 4) is what makes these kernels fast on lavapipe.
+// Variants (the ops pick one, and set KS, STRIDE, PAD and UPSAMPLE of conv3d_io.glsl to match):
 // - plain (stride 1, W % 4 == 0): VPL 4, one vec4;
 // - plain8 (stride 1, W % 8 == 0): VPL 8, two vec4s;
 // - up2 (stride 1, nearest-2x upsampled input, stored W % 4 == 0): VPL 8 from one stored

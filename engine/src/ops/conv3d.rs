@@ -1,8 +1,9 @@
 //! Dense 3D convolution with PyTorch semantics: kernel 1 or 3, stride 1 or 2, zero padding,
 //! optional bias, any channel counts, batch >= 1, with the U-Net's neighbours fused in: the
 //! skip concat (a second input), the nearest-2x upsample of the input and a residual add.
-//! Two kernels: `conv3d_igemm` (implicit GEMM with subgroup shuffles; the default wherever
-//! shuffles exist) and `conv3d_direct` (any device).
+//! Three kernels: `conv3d_row4` (rows of whole vec4s, variants for stride 1, the fused
+//! upsample, stride 2 and 1x1; wherever shuffles exist and the shape allows it), `conv3d_igemm`
+//! (implicit GEMM with subgroup shuffles, any shape) and `conv3d_direct` (any device).
 
 use crate::device::{DeviceInfo, DeviceKind};
 use crate::error::{invalid, Result};
