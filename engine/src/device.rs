@@ -109,6 +109,12 @@ impl DeviceInfo {
         None
     }
 
+    /// Whether the shuffle-based kernels (conv3d_row4 / igemm, gemm_subgroup, attention,
+    /// linear_subgroup) can run: subgroup shuffles, in subgroups of at most 64 lanes.
+    pub fn has_shuffle_kernels(&self) -> bool {
+        self.subgroup_shuffle && self.subgroup_size <= 64
+    }
+
     /// Short description used in error messages and listings.
     pub fn summary(&self) -> String {
         format!("[{}] {} ({})", self.index, self.name, self.kind.name())

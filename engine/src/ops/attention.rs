@@ -45,7 +45,7 @@ struct Problem<'a> {
 fn attention(rec: &mut Recorder, p: Problem<'_>, label: String) -> Result<()> {
     let info = rec.context().info();
     let sg = info.subgroup_size;
-    if !info.subgroup_shuffle || sg > 64 {
+    if !info.has_shuffle_kernels() {
         return Err(invalid!("attention: needs subgroup shuffles with subgroups of at most 64 lanes"));
     }
     if p.k.1.tok != p.v.1.tok || p.k.1.ch != p.v.1.ch || p.k.1.head != p.v.1.head || p.k.1.batch != p.v.1.batch {

@@ -77,7 +77,7 @@ pub enum ConvKernel {
 impl ConvKernel {
     /// The kernel for a convolution with `cout` output channels on this device.
     pub fn for_shape(info: &DeviceInfo, cout: usize) -> Self {
-        if !info.subgroup_shuffle || info.subgroup_size > 64 {
+        if !info.has_shuffle_kernels() {
             return ConvKernel::Direct;
         }
         // Narrow layers (the C_out = 1 output conv) get a channel tile that wastes no lanes.

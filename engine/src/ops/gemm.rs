@@ -31,7 +31,7 @@ impl GemmKernel {
     /// `gemm_subgroup` (subgroup size x 4 x `tj`) is narrowed so narrow layers waste no lanes.
     pub fn for_shape(info: &DeviceInfo, n: usize) -> Self {
         match info.kind {
-            DeviceKind::Cpu if info.subgroup_shuffle && info.subgroup_size <= 64 => {
+            DeviceKind::Cpu if info.has_shuffle_kernels() => {
                 let tj = if n <= 4 * info.subgroup_size as usize { 1 } else { 2 };
                 GemmKernel::Subgroup { wg: 8 * info.subgroup_size, tm: 16, tj }
             }

@@ -31,7 +31,7 @@ pub enum LinearKernel {
 impl LinearKernel {
     /// The subgroup kernel wherever the device has shuffles in subgroups of at most 64 lanes.
     pub fn for_device(info: &DeviceInfo) -> Self {
-        if info.subgroup_shuffle && info.subgroup_size <= 64 {
+        if info.has_shuffle_kernels() {
             LinearKernel::Subgroup
         } else {
             LinearKernel::Portable
@@ -86,7 +86,7 @@ pub fn linear_with(
     let cost = (2 * (m * fin * fout) as u64, 4 * (m * fin + fin * fout + m * fout) as u64);
     let info = rec.context().info();
     let sg = info.subgroup_size;
-    if kernel == LinearKernel::Subgroup && !(info.subgroup_shuffle && sg <= 64) {
+    if kernel == LinearKernel::Subgroup && !info.has_shuffle_kernels() {
         return Err(invalid!("linear: linear_subgroup needs subgroup shuffles in subgroups of at most 64 lanes"));
     }
     // Spec constants and bindings both kernels have (same names in each file).
