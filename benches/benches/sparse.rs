@@ -387,15 +387,26 @@ fn dispatch_overhead(ctx: &Context, s: &SparseStructure, runs: usize) -> Result<
         }
         let g = rec.finish()?;
         let gpu = lasvk_benches::best_gpu_ms(&g, runs)?;
-        let mut wall = f64::INFINITY;
-        for _ in 0..runs {
-            let t0 = Instant::now();
-            g.run()?;
-            wall = wall.min(t0.elapsed().as_secs_f64() * 1e3);
+        let mut plain = ctx.recorder("overhead, no timestamps").timestamps(false);
+        for _ in 0..count {
+            lasvk_engine::ops::sparse_norm::sparse_upsample(&mut plain, level.parent.as_ref().unwrap(), &x, &y)?;
         }
+        let plain = plain.finish()?;
+        let best_wall = |g: &lasvk_engine::CommandGraph| -> Result<f64> {
+            let mut wall = f64::INFINITY;
+            for _ in 0..runs {
+                let t0 = Instant::now();
+                g.run()?;
+                wall = wall.min(t0.elapsed().as_secs_f64() * 1e3);
+            }
+            Ok(wall)
+        };
+        let (wall, wall_plain) = (best_wall(&g)?, best_wall(&plain)?);
         println!(
-            "{count:>4} dispatches: wall {wall:.2} ms, GPU {gpu:.2} ms, wall per dispatch {:.3} ms",
-            wall / count as f64
+            "{count:>4} dispatches: wall {wall:.2} ms, GPU {gpu:.2} ms, wall per dispatch {:.3} ms; \
+             without timestamps: wall {wall_plain:.2} ms, {:.3} ms per dispatch",
+            wall / count as f64,
+            wall_plain / count as f64
         );
     }
     Ok(())

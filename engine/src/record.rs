@@ -310,6 +310,8 @@ pub(crate) struct DispatchRecord {
     pub(crate) kernel: KernelId,
     pub(crate) flops: u64,
     pub(crate) bytes: u64,
+    /// Timestamp queries bounding the dispatch: the previous command's end, and its own.
+    pub(crate) queries: [u32; 2],
 }
 
 /// A recorded command buffer with everything it references. Replay with [`CommandGraph::run`].
@@ -344,6 +346,12 @@ impl CommandGraph {
         let device = &self.shared.device.clone();
         let n_dispatch = commands.iter().filter(|c| matches!(c, Command::Dispatch { .. })).count() as u32;
         let timestamps = timestamps && n_dispatch > 0 && self.shared.info.timestamp_valid_bits > 0;
+        // Chained timestamps: one at the start and one after every command, so each dispatch
+        // runs from the previous command's end to its own end (its barrier wait and launch
+        // included) and the dispatches tile the command buffer's execution. Two per dispatch
+        // would leave the launches unaccounted and cost twice the timestamps (about 20 us
+        // each on lavapipe: `cargo bench --bench sparse -- --overhead`).
+        let n_queries = 1 + commands.len() as u32;
 
         // SAFETY (whole function): every handle is created on `device` and owned by `self`,
         // which destroys it in Drop; recording calls happen between begin and end.
@@ -456,9 +464,7 @@ impl CommandGraph {
             if timestamps {
                 self.query_pool = device
                     .create_query_pool(
-                        &vk::QueryPoolCreateInfo::default()
-                            .query_type(vk::QueryType::TIMESTAMP)
-                            .query_count(2 * n_dispatch),
+                        &vk::QueryPoolCreateInfo::default().query_type(vk::QueryType::TIMESTAMP).query_count(n_queries),
                         None,
                     )
                     .call("vkCreateQueryPool")?;
@@ -467,7 +473,7 @@ impl CommandGraph {
             let cmd = self.cmd;
             device.begin_command_buffer(cmd, &vk::CommandBufferBeginInfo::default()).call("vkBeginCommandBuffer")?;
             if timestamps {
-                device.cmd_reset_query_pool(cmd, self.query_pool, 0, 2 * n_dispatch);
+                device.cmd_reset_query_pool(cmd, self.query_pool, 0, n_queries);
             }
             // Order against earlier submissions and host writes; the tracker handles the rest.
             memory_barrier(
@@ -480,6 +486,20 @@ impl CommandGraph {
                     dst_access: vk::AccessFlags::MEMORY_READ | vk::AccessFlags::MEMORY_WRITE,
                 },
             );
+            let (pool, bottom) = (self.query_pool, vk::PipelineStageFlags::BOTTOM_OF_PIPE);
+            let mut last_query = 0u32;
+            let mut stamp = |cmd: vk::CommandBuffer| -> [u32; 2] {
+                if !timestamps {
+                    return [0, 0];
+                }
+                let q = last_query + 1;
+                device.cmd_write_timestamp(cmd, bottom, pool, q);
+                last_query = q;
+                [q - 1, q]
+            };
+            if timestamps {
+                device.cmd_write_timestamp(cmd, bottom, pool, 0);
+            }
             let mut tracker = HazardTracker::default();
             let mut dispatch_index = 0u32;
             for c in commands {
@@ -498,14 +518,6 @@ impl CommandGraph {
                         if let Some(b) = tracker.command(&accesses, Stage::Compute) {
                             memory_barrier(device, cmd, b);
                             self.barriers += 1;
-                        }
-                        if timestamps {
-                            device.cmd_write_timestamp(
-                                cmd,
-                                vk::PipelineStageFlags::BOTTOM_OF_PIPE,
-                                self.query_pool,
-                                2 * dispatch_index,
-                            );
                         }
                         device.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::COMPUTE, pipeline.raw);
                         device.cmd_bind_descriptor_sets(
@@ -526,14 +538,7 @@ impl CommandGraph {
                             );
                         }
                         device.cmd_dispatch(cmd, d.groups[0], d.groups[1], d.groups[2]);
-                        if timestamps {
-                            device.cmd_write_timestamp(
-                                cmd,
-                                vk::PipelineStageFlags::BOTTOM_OF_PIPE,
-                                self.query_pool,
-                                2 * dispatch_index + 1,
-                            );
-                        }
+                        let queries = stamp(cmd);
                         dispatch_index += 1;
                         self.keep_buffers.extend(d.bindings.iter().map(|(_, v)| v.buffer.clone()));
                         self.keep_pipelines.push(pipeline);
@@ -542,6 +547,7 @@ impl CommandGraph {
                             kernel: d.kernel,
                             flops: d.flops,
                             bytes: d.bytes,
+                            queries,
                         });
                     }
                     Command::Copy { src, dst } => {
@@ -556,6 +562,7 @@ impl CommandGraph {
                         let region =
                             [vk::BufferCopy { src_offset: src.offset, dst_offset: dst.offset, size: src.size }];
                         device.cmd_copy_buffer(cmd, src.raw(), dst.raw(), &region);
+                        stamp(cmd);
                         self.keep_buffers.push(src.buffer);
                         self.keep_buffers.push(dst.buffer);
                     }
@@ -566,6 +573,7 @@ impl CommandGraph {
                             self.barriers += 1;
                         }
                         device.cmd_fill_buffer(cmd, dst.raw(), dst.offset, dst.size, value);
+                        stamp(cmd);
                         self.keep_buffers.push(dst.buffer);
                     }
                 }
@@ -644,7 +652,8 @@ impl CommandGraph {
             return Ok(Vec::new());
         }
         let _running = self.run_lock.lock().unwrap_or_else(|p| p.into_inner());
-        let mut raw = vec![0u64; 2 * self.dispatches.len()];
+        let n_queries = self.dispatches.last().map_or(0, |d| d.queries[1] as usize + 1);
+        let mut raw = vec![0u64; n_queries];
         // SAFETY: the pool has exactly this many queries, all written by the last run (waited).
         unsafe {
             self.shared.device.get_query_pool_results(
@@ -661,10 +670,9 @@ impl CommandGraph {
         Ok(self
             .dispatches
             .iter()
-            .enumerate()
-            .map(|(i, d)| {
-                let start = raw[2 * i] & mask;
-                let end = raw[2 * i + 1] & mask;
+            .map(|d| {
+                let start = raw[d.queries[0] as usize] & mask;
+                let end = raw[d.queries[1] as usize] & mask;
                 DispatchTiming {
                     label: d.label.clone(),
                     kernel: d.kernel,

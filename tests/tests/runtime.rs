@@ -63,7 +63,32 @@ fn barriers_follow_declared_accesses() {
     assert_close_each("s", &gpu.read(&s), &want_s, 0.0, 0.0);
     let timings = graph.timings().unwrap();
     assert_eq!(timings.len(), 4);
-    assert!(timings.iter().all(|t| t.ns >= 0.0 && t.kernel == KernelId::BinaryAdd || t.kernel == KernelId::BinaryMul));
+    assert!(timings
+        .iter()
+        .all(|t| t.ns >= 0.0 && (t.kernel == KernelId::BinaryAdd || t.kernel == KernelId::BinaryMul)));
+    // Chained timestamps: each dispatch starts where the one before it ended.
+    for w in timings.windows(2) {
+        let end = w[0].start_ns + w[0].ns;
+        assert!(
+            (w[1].start_ns - end).abs() <= 1e-6 * end.abs().max(1.0),
+            "{} starts at {}, not {end}",
+            w[1].label,
+            w[1].start_ns
+        );
+    }
+    drop(graph);
+    // A copy between two dispatches is not charged to the second one.
+    let mut rec = gpu.ctx().recorder("dispatch, copy, dispatch");
+    binary(&mut rec, BinaryOp::Add, &tx, &ty, &s).unwrap();
+    rec.copy(&s.view, &p.view).unwrap();
+    binary(&mut rec, BinaryOp::Mul, &p, &ty, &out).unwrap();
+    let graph = rec.finish().unwrap();
+    graph.run().unwrap();
+    let t = graph.timings().unwrap();
+    assert_eq!(t.len(), 2);
+    assert!(t[1].start_ns > t[0].start_ns + t[0].ns, "the copy's time sits between the dispatches: {t:?}");
+    let want: Vec<f32> = x.iter().zip(&y).map(|(a, b)| (a + b) * b).collect();
+    assert_close_each("out after the copy", &gpu.read(&out), &want, 0.0, 0.0);
     drop(graph);
     drop((tx, ty, s, p, out));
     gpu.finish();

@@ -86,6 +86,13 @@ pub trait Hooks {
     fn started(&mut self, _ctx: &Context) -> Result<(), String> {
         Ok(())
     }
+    /// Whole unrecorded runs of the request before the one that counts (the profiler's
+    /// warm-up: pipelines compiled, memory pools grown).
+    fn warmup_runs(&self) -> usize {
+        0
+    }
+    /// The warm-up runs are done; the counted run begins.
+    fn warmed_up(&mut self, _ctx: &Context) {}
     /// A pipeline stage begins.
     fn stage(&mut self, _stage: &str) {}
     /// Generation is done (before the meshes are written).
@@ -162,6 +169,17 @@ pub fn run_with(config: &EngineConfig, a: &SampleArgs, hooks: &mut dyn Hooks) ->
     };
     let style =
         ProgressStyle::with_template("{prefix:>10} [{bar:30}] {pos}/{len} {elapsed}").unwrap().progress_chars("=> ");
+    for run in 0..hooks.warmup_runs() {
+        let b = ProgressBar::new(1).with_style(style.clone()).with_prefix(format!("warm-up {}", run + 1));
+        let mut quiet = |stage: &str, _: usize, _: usize| {
+            b.set_message(stage.to_string());
+            Ok(())
+        };
+        generate(&ctx, &models, &req, &mut quiet).map_err(|e| format!("warm-up run: {e}"))?;
+        b.inc(1);
+        b.finish();
+    }
+    hooks.warmed_up(&ctx);
     let mut bar: Option<(String, ProgressBar)> = None;
     let mut progress = |stage: &str, step: usize, total: usize| {
         if bar.as_ref().is_none_or(|(s, _)| s != stage) {

@@ -463,6 +463,14 @@ fn profile_prints_tables_and_writes_a_valid_trace() {
     for want in ["stage", "occupancy", "handoff", "sdf", "kernel family", "conv3d", "sparse_conv", "layer"] {
         assert!(text.contains(want), "`{want}` in:\n{text}");
     }
+    // The dispatches account for the stage's time (measured about 97-99 % on lavapipe; the
+    // bound leaves room for a loaded machine): chained timestamps charge every launch, and the
+    // warm-up run leaves no shader compile in the profiled run.
+    for stage in ["occupancy", "handoff", "sdf"] {
+        let row = text.lines().find(|l| l.split_whitespace().next() == Some(stage)).expect("stage row");
+        let share: f64 = row.split_whitespace().nth(6).and_then(|v| v.strip_suffix('%')).unwrap().parse().unwrap();
+        assert!(share >= 80.0, "{stage}: dispatches cover {share} % of the stage:\n{text}");
+    }
     let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&trace).unwrap()).expect("valid JSON");
     let events = v["traceEvents"].as_array().expect("traceEvents");
     let complete: Vec<_> = events.iter().filter(|e| e["ph"] == "X").collect();

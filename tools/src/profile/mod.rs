@@ -29,6 +29,10 @@ pub struct ProfileArgs {
     /// Skip measuring the device peak (no % of peak columns).
     #[arg(long)]
     no_peak: bool,
+    /// Unprofiled runs of the whole request first, so that the profiled run finds its
+    /// pipelines compiled (0: profile a first run, shader compiles included).
+    #[arg(long, default_value_t = 1, value_name = "N")]
+    warmup: usize,
 }
 
 struct Profiler<'a> {
@@ -62,6 +66,16 @@ impl Hooks for Profiler<'_> {
         self.mark = (ctx.pipeline_count(), ctx.pipeline_create_ns());
         self.ctx = Some(ctx.clone());
         Ok(())
+    }
+
+    fn warmup_runs(&self) -> usize {
+        self.args.warmup
+    }
+
+    fn warmed_up(&mut self, ctx: &Context) {
+        let _ = self.collector.take();
+        self.pipelines.clear();
+        self.mark = (ctx.pipeline_count(), ctx.pipeline_create_ns());
     }
 
     fn stage(&mut self, stage: &str) {

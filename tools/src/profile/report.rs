@@ -107,7 +107,7 @@ pub fn tables(
         let gpu: f64 = rs.iter().flat_map(|r| &r.dispatches).map(|d| d.ns).sum::<f64>().max(0.0);
         let graph: f64 = rs.iter().map(|r| r.wall_ns).sum();
         let n: usize = rs.iter().map(|r| r.dispatches.len()).sum();
-        let ratio = if wall_s > 0.0 { format!("{:.1}%", 100.0 * gpu / (wall_s * 1e9)) } else { "-".into() };
+        let ratio = if wall_s > 0.0 && n > 0 { format!("{:.1}%", 100.0 * gpu / (wall_s * 1e9)) } else { "-".into() };
         let (np, pns) = pipelines.iter().filter(|p| p.0 == stage).fold((0, 0), |a, p| (a.0 + p.1, a.1 + p.2));
         let _ = writeln!(
             s,
@@ -121,7 +121,7 @@ pub fn tables(
     }
     let _ = writeln!(
         s,
-        "GPU ms: sum of dispatch timestamps; graph ms: host wall time of the graph runs (submit to fence); stage ms: the stage's wall time including graph recording, pipeline creation (compile ms: the driver compiling shaders, cached in memory and, where the driver supports it, in the pipeline cache file) and host work."
+        "GPU ms: sum of the dispatches' times (each from the previous command's end timestamp to its own: its barrier wait and launch included); graph ms: host wall time of the graph runs (submit to fence); stage ms: the stage's wall time including graph recording, pipeline creation (compile ms: the driver compiling shaders; after --warmup runs the pipelines come from memory) and host work (mesh: marching cubes on the CPU, no dispatches)."
     );
     let mut by_family: BTreeMap<String, Total> = BTreeMap::new();
     let mut by_layer: BTreeMap<String, Total> = BTreeMap::new();
