@@ -91,15 +91,21 @@ pub fn write_summary(rows: &[SummaryRow]) {
 }
 
 /// Runs a PyTorch reference script (repository-relative) with `--threads <cores> --repeat 3
-/// --json` plus `args`; echoes its summary and returns the `ms_best` of its last JSON line, or
-/// None with the reason printed (no python3, no torch: `pip` names the packages to install).
+/// --device <LASVK_REFERENCE_DEVICE, default cpu> --json` plus `args`; echoes its summary and
+/// returns the `ms_best` of its last JSON line, or None with the reason printed (no python3, no
+/// torch: `pip` names the packages to install).
 pub fn python_reference_ms(script: &str, args: &[&str], pip: &str) -> Option<f64> {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(script);
+    // The repository this bench was built in, or the working directory when the binary runs
+    // elsewhere (a copied checkout on another machine).
+    let built_in = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let root = if built_in.join(script).exists() { built_in } else { std::path::PathBuf::from(".") };
+    let path = root.join(script);
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-    println!("\nrunning the PyTorch reference {script} ({threads} torch threads)...");
+    let device = std::env::var("LASVK_REFERENCE_DEVICE").unwrap_or_else(|_| "cpu".into());
+    println!("\nrunning the PyTorch reference {script} (--device {device}, {threads} torch threads)...");
     let out = Command::new("python3")
         .arg(&path)
-        .args(["--threads", &threads.to_string(), "--repeat", "3", "--json"])
+        .args(["--threads", &threads.to_string(), "--repeat", "3", "--device", &device, "--json"])
         .args(args)
         .output();
     let out = match out {

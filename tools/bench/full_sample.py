@@ -1,17 +1,17 @@
 #!/usr/bin/env python3
-"""Times a full two-stage LAS-Diffusion sample in PyTorch (CPU), the reference for `las-vk sample`.
+"""Times a full two-stage LAS-Diffusion sample in PyTorch (CPU or CUDA), the reference for `las-vk sample`.
 
     pip install torch numpy safetensors ocnn==2.3.3
     python3 tools/bench/full_sample.py [--occupancy models/occupancy.safetensors]
         [--sdf models/sdf.safetensors] [--category chair] [--steps 50] [--sdf-steps 20]
-        [--guidance 1] [--seed 0] [--threads 2] [--json]
+        [--guidance 1] [--seed 0] [--threads 2] [--device cpu|cuda] [--json]
     python3 tools/bench/full_sample.py --official --cells target/perf/chair_cells_64.npy [...]
 
 The official sampler on this repository's PyTorch networks (tools/fixtures: the occupancy U-Net
 and the ocnn SDF U-Net, official parameter names), loaded from las-vk model files: occupancy
 DDPM with self-conditioning, sign truncation for t < 0.7 and classifier-free guidance (the
 unconditioned branch only when guidance != 1, as in the official code); the handoff (occupied
-cells -> octree, ocnn's build); SDF DDPM on the leaves with x0 clamped to [-1, 1]. Marching
+cells -> octree, ocnn's build on the CPU, then moved to the device); SDF DDPM on the leaves with x0 clamped to [-1, 1]. Marching
 cubes is not timed (las-vk's mesh stage takes about 10 ms). Noise comes from torch.randn: this
 times the work, it does not reproduce las-vk's samples. Prints a summary and, with --json, a
 final line of JSON (stage times in ms).
@@ -38,6 +38,7 @@ ROOT = os.path.join(HERE, "..", "..")
 sys.path.insert(0, os.path.join(HERE, "..", "fixtures"))
 from make_occupancy_fixtures import OccupancyUNet, log_snr  # noqa: E402
 from ocnn_unet import SdfUNet, build_octree  # noqa: E402
+from torch_device import add_device_argument, select_device  # noqa: E402
 
 COND_DIR = os.path.join(ROOT, "graph", "data", "conditioning")
 
@@ -63,15 +64,17 @@ def ddpm_coefficients(i, steps):
     return t, tn, ls, float(an * (1 - c) / a), float(an * c), float(math.sqrt(sn * sn * c))
 
 
-def sample(args, occ, sdf_t, sdf_cfg, r, cond, uncond):
+def sample(args, dev, occ, sdf_t, sdf_cfg, r, cond, uncond):
     """One whole sample; returns (cells, leaves, occupancy ms, handoff ms, sdf ms)."""
+    d = dev.torch
     with torch.no_grad():
+        dev.sync()
         t0 = time.perf_counter()
-        x = torch.randn(1, 1, r, r, r)
+        x = torch.randn(1, 1, r, r, r, device=d)
         sc = torch.zeros_like(x)
         for i in range(args.steps):
             t, tn, ls, ca, cx, cn = ddpm_coefficients(i, args.steps)
-            lt = torch.full((1,), ls)
+            lt = torch.full((1,), ls, device=d)
             x0 = occ(x, sc, lt, cond)
             if args.guidance != 1:
                 x0u = occ(x, sc, lt, uncond)
@@ -81,7 +84,8 @@ def sample(args, occ, sdf_t, sdf_cfg, r, cond, uncond):
             sc = x0
             x = ca * x + cx * x0
             if tn > 0:
-                x = x + cn * torch.randn(x.shape)
+                x = x + cn * torch.randn(x.shape, device=d)
+        dev.sync()
         occ_ms = (time.perf_counter() - t0) * 1e3
 
         t0 = time.perf_counter()
@@ -89,26 +93,30 @@ def sample(args, occ, sdf_t, sdf_cfg, r, cond, uncond):
             cells = np.load(args.cells).astype(np.int64)
             octree, depth = build_octree(cells, 64)
         else:
-            idx = torch.nonzero(x[0, 0] > 0).numpy()
+            idx = torch.nonzero(x[0, 0] > 0).cpu().numpy()
             if len(idx) == 0:
                 sys.exit("error: the occupancy stage produced no occupied cell")
             cells = np.concatenate([np.zeros((len(idx), 1), np.int64), idx], 1)
             octree, depth = build_octree(cells, r)
+        octree = octree.to(d)
+        dev.sync()
         handoff_ms = (time.perf_counter() - t0) * 1e3
         sdf = SdfUNet(int(sdf_cfg["base_channels"]), depth)
         if sdf_t is not None:
             sdf.load_state_dict(sdf_t)
-        sdf.eval()
+        sdf = sdf.eval().to(d)
 
+        dev.sync()
         t0 = time.perf_counter()
         n = int(octree.nnum_nempty[depth]) if hasattr(octree, "nnum_nempty") else int(octree.nnum[depth])
-        y = torch.randn(n, 1)
+        y = torch.randn(n, 1, device=d)
         for i in range(args.sdf_steps):
             _, tn, ls, ca, cx, cn = ddpm_coefficients(i, args.sdf_steps)
-            x0 = sdf(y, torch.full((1,), ls), octree).clamp(-1, 1)
+            x0 = sdf(y, torch.full((1,), ls, device=d), octree).clamp(-1, 1)
             y = ca * y + cx * x0
             if tn > 0:
-                y = y + cn * torch.randn(y.shape)
+                y = y + cn * torch.randn(y.shape, device=d)
+        dev.sync()
         sdf_ms = (time.perf_counter() - t0) * 1e3
     return len(cells), n, occ_ms, handoff_ms, sdf_ms
 
@@ -127,8 +135,9 @@ def main():
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--official", action="store_true", help="official-size networks, random init")
     ap.add_argument("--cells", help="(N, 4) .npy of 64^3 cells for the SDF stage")
+    add_device_argument(ap)
     args = ap.parse_args()
-    torch.set_num_threads(args.threads)
+    dev = select_device(args)
     torch.manual_seed(args.seed)
 
     if args.official:
@@ -141,17 +150,18 @@ def main():
         occ = OccupancyUNet(r, int(occ_cfg["base_channels"]), attn, int(occ_cfg.get("num_heads", 4)), True)
         occ.load_state_dict(occ_t)
         sdf_t, sdf_cfg = load_model(args.sdf, "sdf")
-    occ.eval()
+    occ = occ.eval().to(dev.torch)
     cond = torch.from_numpy(np.load(os.path.join(COND_DIR, f"{args.category}.npy")).astype(np.float32))[None]
     uncond = torch.from_numpy(np.load(os.path.join(COND_DIR, "an_object.npy")).astype(np.float32))[None]
+    cond, uncond = cond.to(dev.torch), uncond.to(dev.torch)
 
-    runs = [sample(args, occ, sdf_t, sdf_cfg, r, cond, uncond) for _ in range(max(1, args.repeat))]
+    runs = [sample(args, dev, occ, sdf_t, sdf_cfg, r, cond, uncond) for _ in range(max(1, args.repeat))]
     ncells, n, occ_ms, handoff_ms, sdf_ms = min(runs, key=lambda v: sum(v[2:]))
     total = occ_ms + handoff_ms + sdf_ms
     result = {"cells": ncells, "leaves": n, "ms_best": round(total, 1), "ms_all": [round(sum(v[2:]), 1) for v in runs], "occupancy_ms": round(occ_ms, 1), "handoff_ms": round(handoff_ms, 1),
               "sdf_ms": round(sdf_ms, 1), "total_ms": round(total, 1), "steps": args.steps,
-              "sdf_steps": args.sdf_steps, "threads": args.threads, "torch": torch.__version__}
-    print(f"torch {torch.__version__} CPU, {args.threads} threads: {args.category}, {args.steps} + {args.sdf_steps} "
+              "sdf_steps": args.sdf_steps, "threads": args.threads, "device": dev.name, "torch": torch.__version__}
+    print(f"torch {torch.__version__} {dev.name}: {args.category}, {args.steps} + {args.sdf_steps} "
           f"steps, R = {r}: {ncells} cells, {n} leaves; best of {len(runs)}: occupancy {occ_ms:.0f} ms, handoff {handoff_ms:.0f} ms, "
           f"sdf {sdf_ms:.0f} ms, total {total:.0f} ms")
     if args.json:

@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
-"""Times one forward of the LAS sparse SDF U-Net on ocnn (CPU), the reference for the Vulkan port.
+"""Times one forward of the LAS sparse SDF U-Net on ocnn (CPU or CUDA), the reference for the Vulkan port.
 
     pip install torch numpy ocnn==2.3.3
-    python3 tools/bench/ocnn_sdf_unet.py [--threads 2] [--repeat 3] [--base 32] [--json]
+    python3 tools/bench/ocnn_sdf_unet.py [--threads 2] [--repeat 3] [--base 32] [--device cpu|cuda] [--json]
 
 Input: --cells (an (N, 4) .npy of occupied 64^3 cells), or the sphere shell of /work/shared/spec/ocnn-semantics.md section 8 (64^3 voxel centres in
 [-1, 1], |r - 0.6| < 1.5/32: 13,816 cells, 110,528 leaves at depth 7). Weights are random (the
@@ -23,6 +23,7 @@ import torch
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "fixtures"))
 import ocnn  # noqa: E402
 from ocnn_unet import SdfUNet, build_octree, check_keys  # noqa: E402
+from torch_device import add_device_argument, select_device  # noqa: E402
 
 
 def shell_cells(r0=64, radius=0.6, width=1.5 / 32):
@@ -40,9 +41,10 @@ def main():
     ap.add_argument("--base", type=int, default=32)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--cells", help="(N, 4) int .npy of occupied 64^3 cells (batch, x, y, z) instead of the shell")
+    add_device_argument(ap)
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
-    torch.set_num_threads(args.threads)
+    dev = select_device(args)
 
     cells = np.load(args.cells).astype(np.int64) if args.cells else shell_cells()
     if not args.cells:
@@ -62,21 +64,24 @@ def main():
     gen = torch.Generator().manual_seed(args.seed)
     x = torch.randn(nodes[depth], 1, generator=gen)
     t = torch.tensor([-3.1])  # one log-SNR value (batch 1)
+    net, x, t, octree = net.to(dev.torch), x.to(dev.torch), t.to(dev.torch), octree.to(dev.torch)
 
     times = []
     with torch.no_grad():
         out = net(x, t, octree)  # warm-up
         assert out.shape == (nodes[depth], 1) and torch.isfinite(out).all()
         for _ in range(args.repeat):
+            dev.sync()
             t0 = time.perf_counter()
             net(x, t, octree)
+            dev.sync()
             times.append((time.perf_counter() - t0) * 1e3)
 
     result = {"leaves": nodes[depth], "nodes": nodes, "params": nparam, "base": args.base,
               "build_ms": round(build_ms, 1), "ms_best": round(min(times), 1),
               "ms_mean": round(statistics.mean(times), 1), "ms_all": [round(v, 1) for v in times], "threads": args.threads,
-              "torch": torch.__version__, "ocnn": ocnn.__version__}
-    print(f"ocnn {ocnn.__version__} / torch {torch.__version__} CPU, {args.threads} threads: base {args.base}, "
+              "device": dev.name, "torch": torch.__version__, "ocnn": ocnn.__version__}
+    print(f"ocnn {ocnn.__version__} / torch {torch.__version__} {dev.name}: base {args.base}, "
           f"{nparam / 1e6:.2f} M parameters, {nodes[depth]} leaves (N_d {nodes}); octree build "
           f"{build_ms:.0f} ms; forward best {min(times):.0f} ms, mean {statistics.mean(times):.0f} ms "
           f"over {args.repeat}")
