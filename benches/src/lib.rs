@@ -56,9 +56,20 @@ pub struct SummaryRow {
     pub gflops: Option<f64>,
 }
 
+/// The repository the benches were built in, or the working directory when a bench binary runs
+/// elsewhere (a copied checkout on another machine, with the binaries carried there).
+pub fn repo_root() -> std::path::PathBuf {
+    let built_in = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    if built_in.join("tools/bench").is_dir() {
+        built_in
+    } else {
+        std::path::PathBuf::from(".")
+    }
+}
+
 /// Merges rows into `target/perf/summary.json` (rows with the same name are replaced).
 pub fn write_summary(rows: &[SummaryRow]) {
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/perf");
+    let dir = repo_root().join("target/perf");
     let _ = std::fs::create_dir_all(&dir);
     let path = dir.join("summary.json");
     let mut lines: Vec<String> = std::fs::read_to_string(&path)
@@ -95,11 +106,7 @@ pub fn write_summary(rows: &[SummaryRow]) {
 /// returns the `ms_best` of its last JSON line, or None with the reason printed (no python3, no
 /// torch: `pip` names the packages to install).
 pub fn python_reference_ms(script: &str, args: &[&str], pip: &str) -> Option<f64> {
-    // The repository this bench was built in, or the working directory when the binary runs
-    // elsewhere (a copied checkout on another machine).
-    let built_in = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let root = if built_in.join(script).exists() { built_in } else { std::path::PathBuf::from(".") };
-    let path = root.join(script);
+    let path = repo_root().join(script);
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
     let device = std::env::var("LASVK_REFERENCE_DEVICE").unwrap_or_else(|_| "cpu".into());
     println!("\nrunning the PyTorch reference {script} (--device {device}, {threads} torch threads)...");
@@ -180,7 +187,7 @@ pub fn chair_cells(ctx: &Context) -> Result<(CoarseCells, std::path::PathBuf)> {
         }
     }
     cells.sort_unstable();
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/perf");
+    let dir = repo_root().join("target/perf");
     let _ = std::fs::create_dir_all(&dir);
     let path = dir.join("chair_cells_64.npy");
     let flat: Vec<i32> = cells.iter().flatten().map(|&v| v as i32).collect();
