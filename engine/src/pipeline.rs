@@ -102,6 +102,17 @@ impl PipelineCache {
 
     /// The pipeline of `kernel` with `spec` values (one per reflected spec constant).
     pub(crate) fn get(&self, device: &ash::Device, kernel: KernelId, spec: &[u32]) -> Result<Arc<Pipeline>> {
+        if let Some(p) = self.pipelines.lock().unwrap_or_else(|p| p.into_inner()).get(&(kernel, spec.to_vec())) {
+            return Ok(p.clone());
+        }
+        let started = std::time::Instant::now();
+        let p = self.get_untimed(device, kernel, spec);
+        self.create_ns.fetch_add(started.elapsed().as_nanos() as u64, std::sync::atomic::Ordering::Relaxed);
+        p
+    }
+
+    /// [`Self::get`] without adding to the creation time (callers time batches themselves).
+    fn get_untimed(&self, device: &ash::Device, kernel: KernelId, spec: &[u32]) -> Result<Arc<Pipeline>> {
         let info: &KernelInfo = kernel.info();
         if spec.len() != info.spec_constants.len() {
             return Err(invalid!(
@@ -115,7 +126,6 @@ impl PipelineCache {
         if let Some(p) = self.pipelines.lock().unwrap_or_else(|p| p.into_inner()).get(&key) {
             return Ok(p.clone());
         }
-        let started = std::time::Instant::now();
         let layout = self.layout(device, kernel)?;
         let code = ash::util::read_spv(&mut std::io::Cursor::new(info.spirv))
             .map_err(|e| invalid!("kernel {}: bad embedded SPIR-V: {e}", info.name))?;
@@ -141,13 +151,60 @@ impl PipelineCache {
         // SAFETY: the module is no longer needed once the pipeline exists (or failed).
         unsafe { device.destroy_shader_module(module, None) };
         let raw = result.map_err(|(_, result)| crate::Error::Vulkan { call: "vkCreateComputePipelines", result })?[0];
+        let mut pipelines = self.pipelines.lock().unwrap_or_else(|p| p.into_inner());
+        if let Some(p) = pipelines.get(&key) {
+            // Another thread created it meanwhile: keep theirs (graphs may hold it).
+            // SAFETY: `raw` was never handed out, so nothing can be using it.
+            unsafe { device.destroy_pipeline(raw, None) };
+            return Ok(p.clone());
+        }
         let pipeline = Arc::new(Pipeline { raw, layout });
-        self.create_ns.fetch_add(started.elapsed().as_nanos() as u64, std::sync::atomic::Ordering::Relaxed);
-        self.pipelines.lock().unwrap_or_else(|p| p.into_inner()).insert(key, pipeline.clone());
+        pipelines.insert(key, pipeline.clone());
         Ok(pipeline)
     }
 
-    /// Host time spent creating pipelines so far (shader compilation), ns.
+    /// The pipelines of `keys` (kernel, spec values), in order. Those not yet made are created
+    /// on up to `threads` threads at once: drivers compile in vkCreateComputePipelines, and a
+    /// graph's pipelines are independent.
+    pub(crate) fn get_many(
+        &self,
+        device: &ash::Device,
+        keys: &[(KernelId, &[u32])],
+        threads: usize,
+    ) -> Result<Vec<Arc<Pipeline>>> {
+        let mut missing: Vec<(KernelId, &[u32])> = {
+            let have = self.pipelines.lock().unwrap_or_else(|p| p.into_inner());
+            keys.iter().filter(|(k, s)| !have.contains_key(&(*k, s.to_vec()))).copied().collect()
+        };
+        missing.sort_unstable();
+        missing.dedup();
+        let workers = threads.min(missing.len());
+        if workers > 1 {
+            let started = std::time::Instant::now();
+            let next = std::sync::atomic::AtomicUsize::new(0);
+            let first_error: Mutex<Option<crate::Error>> = Mutex::new(None);
+            std::thread::scope(|scope| {
+                for _ in 0..workers {
+                    scope.spawn(|| loop {
+                        let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        let Some(&(kernel, spec)) = missing.get(i) else { break };
+                        if let Err(e) = self.get_untimed(device, kernel, spec) {
+                            first_error.lock().unwrap_or_else(|p| p.into_inner()).get_or_insert(e);
+                            break;
+                        }
+                    });
+                }
+            });
+            self.create_ns.fetch_add(started.elapsed().as_nanos() as u64, std::sync::atomic::Ordering::Relaxed);
+            if let Some(e) = first_error.into_inner().unwrap_or_else(|p| p.into_inner()) {
+                return Err(e);
+            }
+        }
+        keys.iter().map(|&(kernel, spec)| self.get(device, kernel, spec)).collect()
+    }
+
+    /// Host wall time spent creating pipelines so far (shader compilation; a batch compiled on
+    /// several threads counts once), ns.
     pub(crate) fn create_ns(&self) -> u64 {
         self.create_ns.load(std::sync::atomic::Ordering::Relaxed)
     }

@@ -123,8 +123,10 @@ impl Dispatch {
     }
 }
 
-enum Command {
-    Dispatch { d: Dispatch, pipeline: Arc<Pipeline> },
+/// A recorded command; `P` is `()` while recording and the dispatch's pipeline once
+/// [`Recorder::finish`] has made them all.
+enum Command<P = Arc<Pipeline>> {
+    Dispatch { d: Dispatch, pipeline: P },
     Copy { src: BufferView, dst: BufferView },
     Fill { dst: BufferView, value: u32 },
 }
@@ -133,7 +135,7 @@ enum Command {
 pub struct Recorder {
     ctx: Context,
     label: String,
-    commands: Vec<Command>,
+    commands: Vec<Command<()>>,
     timestamps: bool,
 }
 
@@ -252,8 +254,14 @@ impl Recorder {
         {
             return Err(invalid!("{what}: workgroup size {local:?} exceeds the device limits"));
         }
-        let pipeline = self.ctx.shared.pipelines.get(&self.ctx.shared.device, d.kernel, &d.spec)?;
-        self.commands.push(Command::Dispatch { d, pipeline });
+        if d.spec.len() != info.spec_constants.len() {
+            return Err(invalid!(
+                "{what}: {} specialization values given, {} declared",
+                d.spec.len(),
+                info.spec_constants.len()
+            ));
+        }
+        self.commands.push(Command::Dispatch { d, pipeline: () });
         Ok(())
     }
 
@@ -297,8 +305,30 @@ impl Recorder {
             run_lock: Mutex::new(()),
             in_flight: AtomicBool::new(false),
         };
+        // Pipelines are made here, all at once, so that new ones compile in parallel.
+        let keys: Vec<(KernelId, &[u32])> = self
+            .commands
+            .iter()
+            .filter_map(|c| match c {
+                Command::Dispatch { d, .. } => Some((d.kernel, d.spec.as_slice())),
+                _ => None,
+            })
+            .collect();
+        let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let mut pipelines = shared.pipelines.get_many(&shared.device, &keys, threads)?.into_iter();
+        let commands: Vec<Command> = self
+            .commands
+            .into_iter()
+            .map(|c| match c {
+                Command::Dispatch { d, .. } => {
+                    Command::Dispatch { d, pipeline: pipelines.next().expect("one pipeline per dispatch") }
+                }
+                Command::Copy { src, dst } => Command::Copy { src, dst },
+                Command::Fill { dst, value } => Command::Fill { dst, value },
+            })
+            .collect();
         // On error `graph` drops and destroys whatever was created so far.
-        graph.build(self.commands, self.timestamps)?;
+        graph.build(commands, self.timestamps)?;
         Ok(graph)
     }
 }

@@ -99,18 +99,24 @@ fn every_kernel_builds_a_pipeline() {
     let gpu = Gpu::new();
     let ctx = gpu.ctx();
     let scratch = ctx.buffer(1 << 16, lasvk_engine::Location::Device, "scratch").unwrap();
-    for &k in KernelId::ALL {
+    let before = ctx.pipeline_count();
+    // Every kernel twice in one graph (never run): finish() makes each pipeline once, the new
+    // ones on several threads.
+    let mut rec = ctx.recorder("registry");
+    for &k in KernelId::ALL.iter().chain(KernelId::ALL) {
         let info = k.info();
         assert!(!info.bindings.is_empty(), "{}: no bindings reflected", info.name);
         let mut d = Dispatch::new(k).push_bytes(&vec![0u8; info.push_constant_size as usize]);
         for b in info.bindings {
             d = d.bind(lasvk_engine::kernels::Slot(b.binding), &scratch.view());
         }
-        let mut rec = ctx.recorder("registry");
         rec.dispatch(d).unwrap_or_else(|e| panic!("{}: {e}", info.name));
-        drop(rec);
     }
-    assert!(ctx.pipeline_count() >= KernelId::ALL.len());
+    assert_eq!(ctx.pipeline_count(), before, "recording makes no pipeline");
+    let graph = rec.finish().unwrap();
+    assert_eq!(graph.dispatch_count(), 2 * KernelId::ALL.len());
+    assert_eq!(ctx.pipeline_count() - before, KernelId::ALL.len(), "one pipeline per (kernel, spec values)");
+    drop(graph);
     drop(scratch);
     gpu.finish();
 }
