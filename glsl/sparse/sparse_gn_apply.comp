@@ -1,5 +1,5 @@
 #version 450
-// Sparse GroupNorm, pass 3 of 3: y = ((x - mu) * rstd) * gamma + beta per element, as four
+// Sparse GroupNorm, pass 2 of 2: y = ((x - mu) * rstd) * gamma + beta per element, as four
 // channels per invocation (optionally SiLU), with (mu, rstd) of the row's sample and group.
 // @variant plain
 // @variant silu APPLY_SILU

@@ -136,6 +136,7 @@ fn sparse_group_norm_and_upsample_match_reference() {
     let mut rng = Rng::fresh("sparse_group_norm_and_upsample_match_reference");
     let cells = random_cells(&mut rng, 16, 3, 2, false);
     let s = SparseStructure::from_cells(gpu.ctx(), &cells, 3).unwrap();
+    let mut stats_workgroups = Vec::new();
     for (l, c1, c2, groups) in [(0, 32, 0, 32), (1, 64, 64, 32), (2, 8, 0, 8), (1, 6, 0, 3), (0, 96, 0, 32)] {
         let level = &s.levels[l];
         let n = level.count;
@@ -155,17 +156,30 @@ fn sparse_group_norm_and_upsample_match_reference() {
             let p = GroupNorm { groups, eps: 1e-5, silu };
             let input = SparseInput { x: &tx, x2: tx2.as_ref() };
             sparse_group_norm(&mut rec, p, input, level, &tg, &tb, &out).unwrap();
-            rec.finish().unwrap().run().unwrap();
+            let graph = rec.finish().unwrap();
+            graph.run().unwrap();
             let xin = reference::concat_rows(&x, c1, &x2, c2);
             let want = reference::group_norm(&xin, c, &level.sample_rows, groups, &gamma, &beta, silu);
-            assert_close_global(
-                &format!("sparse GN depth {} c={c} g={groups} silu={silu}", level.depth),
-                &gpu.read(&out),
-                &want,
-                TOL,
-            );
+            let what = format!("sparse GN depth {} c={c} g={groups} silu={silu}", level.depth);
+            assert_close_global(&what, &gpu.read(&out), &want, TOL);
+            // Replayed on new values: the statistics pass's ticket must be reset by its run.
+            let x_new = rng.vec(n * c1, 1.0);
+            gpu.ctx().write(&tx, &x_new).unwrap();
+            gpu.ctx().poison(&out).unwrap();
+            graph.run().unwrap();
+            let xin = reference::concat_rows(&x_new, c1, &x2, c2);
+            let want = reference::group_norm(&xin, c, &level.sample_rows, groups, &gamma, &beta, silu);
+            assert_close_global(&format!("{what}, replayed"), &gpu.read(&out), &want, TOL);
+            gpu.ctx().write(&tx, &x).unwrap();
+        }
+        if c.is_multiple_of(4) {
+            stats_workgroups.push((n.div_ceil(32) * c / 4).div_ceil(64));
         }
     }
+    assert!(
+        stats_workgroups.iter().any(|&g| g >= 2) && s.batch >= 2,
+        "cases should reach a multi-workgroup statistics pass over a batch: {stats_workgroups:?}"
+    );
     // Nearest upsample: every node copies its parent (compared by coordinates).
     for l in 0..2 {
         let (fine, coarse) = (&s.levels[l], &s.levels[l + 1]);

@@ -17,9 +17,9 @@ const GN_ROWS: usize = 32;
 /// out (rows, C) = GN(concat(x, x2)) * gamma + beta (then SiLU), statistics per sample over that
 /// sample's rows of `level` (the structure level the rows belong to).
 ///
-/// Channel counts that are multiples of 4 take three well-parallelised passes (chunk
-/// statistics, a Chan merge per sample and group, a vec4 apply); others one workgroup per
-/// (sample, channel block).
+/// Channel counts that are multiples of 4 take two well-parallelised passes (chunk statistics,
+/// whose last workgroup merges them per sample and group; a vec4 apply); others one workgroup
+/// per (sample, channel block).
 pub fn sparse_group_norm(
     rec: &mut Recorder,
     p: GroupNorm,
@@ -67,44 +67,31 @@ pub fn sparse_group_norm(
         let part_mean = ctx.tensor(&[batch * chunks, c], DType::F32, "gn chunk means")?;
         let part_m2 = ctx.tensor(&[batch * chunks, c], DType::F32, "gn chunk M2")?;
         let stats = ctx.tensor(&[batch * p.groups, 4], DType::F32, "gn stats")?;
+        // The stats pass's ticket counter: zero now, and its last workgroup zeroes it again.
+        let ticket = ctx.upload_u32(&[0], &[1], "gn ticket")?;
         let u = |v: usize, what: &str| spec_u32(v, what);
         {
-            use slots::sparse_gn_partial as s;
+            use slots::sparse_gn_stats as s;
             rec.dispatch(
-                Dispatch::new(KernelId::SparseGnPartial)
-                    .spec(s::LOCAL_SIZE_X, 64)
+                Dispatch::new(KernelId::SparseGnStats)
+                    .spec(s::WG, 64)
                     .spec(s::C, u(c, "channels")?)
                     .spec(s::C1, u(c1, "channels")?)
                     .spec(s::ROWS, GN_ROWS as u32)
                     .spec(s::CHUNKS, u(chunks, "chunks")?)
+                    .spec(s::G, u(p.groups, "groups")?)
+                    .spec(s::BATCH, u(batch, "batch")?)
+                    .spec(s::EPS, p.eps.to_bits())
                     .bind(s::X4, &input.x.view)
                     .bind(s::SKIP4, &x2.view)
                     .bind(s::SAMPLE_COUNT, &level.sample_counts.view)
                     .bind(s::PART_MEAN, &part_mean.view)
                     .bind(s::PART_M2, &part_m2.view)
+                    .bind(s::STATS, &stats.view)
+                    .bind(s::TICKET, &ticket.view)
                     .groups(u(div_up(chunks * nq, 64), "chunk groups")?, u(batch, "batch")?, 1)
                     .label(format!("{label} [stats]"))
-                    .cost(4 * elems, 4 * elems),
-            )?;
-        }
-        {
-            use slots::sparse_gn_merge as s;
-            rec.dispatch(
-                Dispatch::new(KernelId::SparseGnMerge)
-                    .spec(s::LOCAL_SIZE_X, 64)
-                    .spec(s::C, u(c, "channels")?)
-                    .spec(s::G, u(p.groups, "groups")?)
-                    .spec(s::ROWS, GN_ROWS as u32)
-                    .spec(s::CHUNKS, u(chunks, "chunks")?)
-                    .spec(s::BATCH, u(batch, "batch")?)
-                    .spec(s::EPS, p.eps.to_bits())
-                    .bind(s::SAMPLE_COUNT, &level.sample_counts.view)
-                    .bind(s::PART_MEAN, &part_mean.view)
-                    .bind(s::PART_M2, &part_m2.view)
-                    .bind(s::STATS, &stats.view)
-                    .groups(u(div_up(batch * p.groups, 64), "groups")?, 1, 1)
-                    .label(format!("{label} [merge]"))
-                    .cost(0, 8 * (chunks * c * batch) as u64),
+                    .cost(4 * elems, 4 * elems + 8 * (chunks * c * batch) as u64),
             )?;
         }
         use slots::sparse_gn_apply as s;
