@@ -155,7 +155,7 @@ fn others(bench: &mut Bench<'_>, b: usize) -> Result<()> {
             let input = NormInput {
                 x: &x,
                 x2: None,
-                modulation: Some(Modulation::ScaleShift { scale: &scale, shift: &shift }),
+                modulation: Some(Modulation::ScaleShift { scale: (&scale).into(), shift: (&shift).into() }),
             };
             bench.time(&format!("group_norm+scale_shift+silu {r}^3x{c} b{b}"), |rec| {
                 group_norm_fused(rec, GroupNorm::official(c, true), input, &gamma, &beta, &out)

@@ -33,7 +33,7 @@ pub use context::{list_devices, Context, DeviceListing, RunObserver};
 pub use device::{version_string, DeviceInfo, DeviceKind};
 pub use error::{Error, Result};
 pub use kernels::{KernelId, KernelInfo};
-pub use memory::{Buffer, BufferView, DType, Location, Tensor};
+pub use memory::{Buffer, BufferView, Columns, DType, Location, Tensor};
 pub use profile::DispatchTiming;
 pub use record::{CommandGraph, Dispatch, Pod, Recorder};
 

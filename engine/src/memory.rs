@@ -190,6 +190,42 @@ impl DType {
     }
 }
 
+/// Columns [start, start + count) of every row of a 2-D (rows, width) tensor, where a kernel
+/// reads per-sample vectors: several layers' time-MLP outputs computed by one Linear each read
+/// their own columns. The count is the reader's channel count.
+#[derive(Clone, Copy, Debug)]
+pub struct Columns<'a> {
+    pub tensor: &'a Tensor,
+    pub start: usize,
+}
+
+impl<'a> From<&'a Tensor> for Columns<'a> {
+    /// All of a tensor's columns, from column 0.
+    fn from(tensor: &'a Tensor) -> Self {
+        Columns { tensor, start: 0 }
+    }
+}
+
+impl Columns<'_> {
+    /// The row width, after checking that the tensor is (rows, width), f32, with `count`
+    /// columns from `start`.
+    pub fn width_for(&self, rows: usize, count: usize) -> Result<usize> {
+        let t = self.tensor;
+        match t.shape[..] {
+            [r, w] if r == rows && self.start + count <= w && t.dtype == DType::F32 => Ok(w),
+            _ => Err(invalid!(
+                "tensor `{}` {:?} {:?}: expected ({rows}, >= {}) f32 for columns {}..{}",
+                t.label(),
+                t.shape,
+                t.dtype,
+                self.start + count,
+                self.start,
+                self.start + count
+            )),
+        }
+    }
+}
+
 /// A dense, row-major tensor stored in a buffer range.
 #[derive(Clone, Debug)]
 pub struct Tensor {

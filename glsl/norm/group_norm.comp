@@ -8,7 +8,9 @@
 // Fused input stages, all fixed when a graph is built (spec constants):
 // - skip concat: channels [0, C1) come from x, [C1, C) from x2 (C2 = C - C1 > 0), no copy;
 // - ResnetBlock modulation before the statistics: MODULATE 1: h + shift[b, c];
-//   MODULATE 2: h * scale[b, c] + shift[b, c] (the text-conditioned block).
+//   MODULATE 2: h * scale[b, c] + shift[b, c] (the text-conditioned block). The per-sample
+//   vectors are columns of wider rows (push constants ModulationLayout): all blocks' time-MLP
+//   outputs come from one Linear, and blocks that differ only in their columns share a pipeline.
 // @variant plain
 // @variant silu APPLY_SILU
 #extension GL_GOOGLE_include_directive : require
@@ -38,6 +40,13 @@ layout(set = 0, binding = 6) writeonly buffer Dst { float data[]; } dst;
 // The same output as vec4s (VEC4): one store a lane instead of four.
 layout(set = 0, binding = 9) writeonly buffer Dst4 { vec4 data[]; } dst4;
 
+layout(push_constant) uniform ModulationLayout {
+    uint scale_stride;  // row width of `scale`; channel c of sample b at b * stride + offset + c
+    uint scale_offset;
+    uint shift_stride;
+    uint shift_offset;
+} ml;
+
 shared float partial[WG];
 
 // Sum of `v` over the workgroup; every invocation gets the result.
@@ -59,8 +68,9 @@ float workgroup_sum(float v) {
 // Modulation of channel c of sample b as v * m.x + m.y, read once per channel (a load whose
 // address is the same in every lane is still a per-lane loop on CPU drivers).
 vec2 modulation(uint b, uint c) {
-    if (MODULATE == 2) return vec2(scale.data[b * C + c], shift.data[b * C + c]);
-    if (MODULATE == 1) return vec2(1.0, shift.data[b * C + c]);
+    const uint sh = b * ml.shift_stride + ml.shift_offset + c;
+    if (MODULATE == 2) return vec2(scale.data[b * ml.scale_stride + ml.scale_offset + c], shift.data[sh]);
+    if (MODULATE == 1) return vec2(1.0, shift.data[sh]);
     return vec2(1.0, 0.0);
 }
 

@@ -47,6 +47,8 @@ layout(push_constant) uniform Shape {
     uint cin1;      // channels of x
     uint cout;
     uint epilogue;  // EPILOGUE_* bits
+    uint add_stride;  // the sample-add vectors: C_out columns from add_offset of rows this wide
+    uint add_offset;
 } shape;
 #define N shape.rows
 #define CIN shape.cin
@@ -206,7 +208,7 @@ void main() {
                 if (co < COUT) {
                     float v = acc[i][j];
                     if (HAS_BIAS) v += bias.data[co];
-                    if (HAS_SAMPLE_ADD) v += sample_add.data[b * COUT + co];
+                    if (HAS_SAMPLE_ADD) v += sample_add.data[b * shape.add_stride + shape.add_offset + co];
                     if (HAS_RESIDUAL) v += residual.data[r * COUT + co];
                     dst.data[r * COUT + co] = v;
                 }

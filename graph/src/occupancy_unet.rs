@@ -11,10 +11,10 @@ use lasvk_engine::ops::conv3d::{conv3d_fused, Conv3d, ConvInput, ConvKernel};
 use lasvk_engine::ops::embedding::time_embedding;
 use lasvk_engine::ops::group_norm::{group_norm_fused, GroupNorm, Modulation, NormInput};
 use lasvk_engine::ops::linear::{linear, Linear};
-use lasvk_engine::{CommandGraph, Context, DType, Error, Result, Tensor};
+use lasvk_engine::{Columns, CommandGraph, Context, DType, Error, Result, Tensor};
 
 use crate::plan::{Planner, V};
-use crate::weights::{load_parameters, Precision};
+use crate::weights::{load_parameters, Precision, StackedLinears};
 
 #[path = "occupancy_cross_attention.rs"]
 mod cross_attention;
@@ -197,6 +197,10 @@ impl OccupancyConfig {
 pub struct OccupancyWeights {
     pub config: OccupancyConfig,
     tensors: BTreeMap<String, Tensor>,
+    /// Every ResnetBlock's `time_mlp.1` (and `text_mlp.1` for text models), stacked: one
+    /// dispatch each a forward.
+    time_mlps: StackedLinears,
+    text_mlps: Option<StackedLinears>,
 }
 
 impl OccupancyWeights {
@@ -220,13 +224,17 @@ impl OccupancyWeights {
         let tensors = load_parameters(
             ctx,
             "occupancy U-Net",
-            expected,
+            expected.clone(),
             source,
             |_, shape| shape,
             precision,
             |_, shape| shape.len() == 5,
         )?;
-        Ok(OccupancyWeights { config, tensors })
+        let net = "occupancy U-Net";
+        let time_mlps = StackedLinears::new(ctx, &tensors, &expected, ".time_mlp.1", net)?;
+        let text_mlps =
+            config.text.then(|| StackedLinears::new(ctx, &tensors, &expected, ".text_mlp.1", net)).transpose()?;
+        Ok(OccupancyWeights { config, tensors, time_mlps, text_mlps })
     }
 
     fn get(&self, name: &str) -> Result<&Tensor> {
@@ -257,9 +265,10 @@ pub struct OccupancyForward {
 struct Builder<'a> {
     p: Planner,
     w: &'a OccupancyWeights,
-    batch: usize,
-    temb: V,
-    text_e: Option<V>,
+    /// (batch, sum of C_out): every block's time (shift) and text (scale) projections, each
+    /// from one stacked Linear.
+    time_proj: V,
+    text_proj: Option<V>,
     sketch: Option<cross_attention::SketchValues>,
 }
 
@@ -300,18 +309,29 @@ impl Builder<'_> {
         self.conv_into(name, p, x, x2, upsample, residual, None)
     }
 
-    /// GN (+ SiLU) of [x, skip], optionally modulated by per-sample (scale,) shift.
-    fn norm(&mut self, name: &str, silu: bool, x: V, x2: Option<V>, scale: Option<V>, shift: Option<V>) -> Result<V> {
+    /// GN (+ SiLU) of [x, skip], optionally modulated by per-sample (scale,) shift, each given as
+    /// (value, first column).
+    fn norm(
+        &mut self,
+        name: &str,
+        silu: bool,
+        x: V,
+        x2: Option<V>,
+        scale: Option<(V, usize)>,
+        shift: Option<(V, usize)>,
+    ) -> Result<V> {
         let mut shape = self.p.shape(x).to_vec();
         shape[1] += x2.map_or(0, |v| self.p.shape(v)[1]);
         let c = shape[1];
         let out = self.p.value(&shape);
         let (g, b) = (self.param(&format!("{name}.weight"))?, self.param(&format!("{name}.bias"))?);
-        let uses: Vec<V> = [Some(x), x2, scale, shift, Some(out)].into_iter().flatten().collect();
+        let uses: Vec<V> =
+            [Some(x), x2, scale.map(|s| s.0), shift.map(|s| s.0), Some(out)].into_iter().flatten().collect();
         self.p.node(&uses, move |rec, t| {
+            let cols = |(v, start): (V, usize)| Columns { tensor: t.get(v), start };
             let modulation = match (scale, shift) {
-                (Some(sc), Some(sh)) => Some(Modulation::ScaleShift { scale: t.get(sc), shift: t.get(sh) }),
-                (None, Some(sh)) => Some(Modulation::Shift(t.get(sh))),
+                (Some(sc), Some(sh)) => Some(Modulation::ScaleShift { scale: cols(sc), shift: cols(sh) }),
+                (None, Some(sh)) => Some(Modulation::Shift(cols(sh))),
                 _ => None,
             };
             let input = NormInput { x: t.get(x), x2: x2.map(|v| t.get(v)), modulation };
@@ -320,26 +340,16 @@ impl Builder<'_> {
         Ok(out)
     }
 
-    fn mlp(&mut self, name: &str, x: V) -> Result<V> {
-        let w = self.param(&format!("{name}.weight"))?;
-        let b = self.param(&format!("{name}.bias"))?;
-        let y = self.p.value(&[self.batch, w.shape[0]]);
-        self.p.node(&[x, y], move |rec, t| {
-            linear(rec, Linear { silu_in: true, silu_out: false }, t.get(x), &w, Some(&b), t.get(y))
-        });
-        Ok(y)
-    }
-
     /// ResnetBlock `name` on x (or [x, skip]).
     fn block(&mut self, name: &str, x: V, skip: Option<V>) -> Result<V> {
-        let shift = self.mlp(&format!("{name}.time_mlp.1"), self.temb)?;
-        let scale = match self.text_e {
-            Some(t) => Some(self.mlp(&format!("{name}.text_mlp.1"), t)?),
-            None => None,
+        let shift = Some((self.time_proj, self.w.time_mlps.column(name)?));
+        let scale = match (self.text_proj, &self.w.text_mlps) {
+            (Some(v), Some(stacked)) => Some((v, stacked.column(name)?)),
+            _ => None,
         };
         let n1 = self.norm(&format!("{name}.block1.0"), true, x, skip, None, None)?;
         let h = self.conv(&format!("{name}.block1.2"), Conv3d::K3, n1, None, false, None)?;
-        let n2 = self.norm(&format!("{name}.block2.0"), true, h, None, scale, Some(shift))?;
+        let n2 = self.norm(&format!("{name}.block2.0"), true, h, None, scale, shift)?;
         let cin = self.p.shape(x)[1] + skip.map_or(0, |s| self.p.shape(s)[1]);
         let cout = self.p.shape(h)[1];
         let res =
@@ -435,7 +445,21 @@ impl OccupancyForward {
         } else {
             (None, None)
         };
-        let mut b = Builder { p, w, batch, temb, text_e, sketch: sketch_v };
+        // SiLU, then every block's time (and text) projection in one Linear each.
+        let stacked = |p: &mut Planner, s: &StackedLinears, input: V| -> V {
+            let out = p.value(&[batch, s.weight.shape[0]]);
+            let (wt, bias) = (s.weight.clone(), s.bias.clone());
+            p.node(&[input, out], move |rec, t| {
+                linear(rec, Linear { silu_in: true, silu_out: false }, t.get(input), &wt, Some(&bias), t.get(out))
+            });
+            out
+        };
+        let time_proj = stacked(&mut p, &w.time_mlps, temb);
+        let text_proj = match (text_e, &w.text_mlps) {
+            (Some(v), Some(s)) => Some(stacked(&mut p, s, v)),
+            _ => None,
+        };
+        let mut b = Builder { p, w, time_proj, text_proj, sketch: sketch_v };
 
         let mut h = b.conv("input_emb", Conv3d::K3, vx, Some(vsc), false, None)?;
         let levels = cfg.levels()?;

@@ -17,10 +17,10 @@ use lasvk_engine::ops::linear::{linear, Linear};
 use lasvk_engine::ops::sparse_conv::{sparse_conv, SampleAdd, SparseConv, SparseInput};
 use lasvk_engine::ops::sparse_norm::sparse_group_norm;
 use lasvk_engine::sparse::{MapKind, SparseStructure, TAPS};
-use lasvk_engine::{CommandGraph, Context, DType, Error, Result, Tensor};
+use lasvk_engine::{Columns, CommandGraph, Context, DType, Error, Result, Tensor};
 
 use crate::plan::{Planner, V};
-use crate::weights::{load_parameters, Precision};
+use crate::weights::{load_parameters, Precision, StackedLinears};
 
 /// Hyper-parameters of the SDF U-Net.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -103,6 +103,8 @@ impl SdfUnetConfig {
 pub struct SdfUnetWeights {
     pub config: SdfUnetConfig,
     tensors: BTreeMap<String, Tensor>,
+    /// Every ResnetBlock's `time_mlp.1`, stacked: one dispatch a forward.
+    time_mlps: StackedLinears,
 }
 
 impl SdfUnetWeights {
@@ -136,7 +138,8 @@ impl SdfUnetWeights {
             load_parameters(ctx, "SDF U-Net", config.parameters(), source, device_shape, precision, |_, s| {
                 s.len() == 3
             })?;
-        Ok(SdfUnetWeights { config, tensors })
+        let time_mlps = StackedLinears::new(ctx, &tensors, &config.parameters(), ".time_mlp.1", "SDF U-Net")?;
+        Ok(SdfUnetWeights { config, tensors, time_mlps })
     }
 
     /// The weights of an SDF model file (architecture from its config; unknown tensors fail).
@@ -194,7 +197,8 @@ struct Builder<'a> {
     p: Planner,
     w: &'a SdfUnetWeights,
     s: &'a SparseStructure,
-    temb: V,
+    /// (batch, sum of C_out): every block's time projection, from one stacked Linear.
+    time_proj: V,
 }
 
 /// Inputs of a node: x and an optional skip.
@@ -224,12 +228,15 @@ impl Builder<'_> {
         let coords = level.coords.clone();
         let valid = level.valid_taps[kind as usize];
         let out = self.p.value(&[level.count, weight.shape[2]]);
-        let uses: Vec<V> = [Some(x.x), x.x2, extra.temb, extra.residual, Some(out)].into_iter().flatten().collect();
+        let uses: Vec<V> =
+            [Some(x.x), x.x2, extra.temb.map(|t| t.0), extra.residual, Some(out)].into_iter().flatten().collect();
         self.p.node(&uses, move |rec, t| {
             let conv = SparseConv {
                 map: Some(&map),
                 bias: Some(&bias),
-                sample_add: extra.temb.map(|v| SampleAdd { values: t.get(v), coords: &coords }),
+                sample_add: extra
+                    .temb
+                    .map(|(v, start)| SampleAdd { values: Columns { tensor: t.get(v), start }, coords: &coords }),
                 residual: extra.residual.map(|v| t.get(v)),
                 valid_taps: Some(valid),
             };
@@ -253,22 +260,16 @@ impl Builder<'_> {
         Ok(out)
     }
 
-    fn time_mlp(&mut self, name: &str, cout: usize) -> Result<V> {
-        let out = self.p.value(&[self.s.batch, cout]);
-        let w = self.w.get(&format!("{name}.time_mlp.1.weight"))?.clone();
-        let b = self.w.get(&format!("{name}.time_mlp.1.bias"))?.clone();
-        let temb = self.temb;
-        self.p.node(&[temb, out], move |rec, t| {
-            linear(rec, Linear { silu_in: true, silu_out: false }, t.get(temb), &w, Some(&b), t.get(out))
-        });
-        Ok(out)
+    /// Block `name`'s time projection: its columns of the stacked time MLPs' output.
+    fn time_mlp(&self, name: &str) -> Result<(V, usize)> {
+        Ok((self.time_proj, self.w.time_mlps.column(name)?))
     }
 
     /// ResnetBlock `name` at `depth` on x (or [x, skip]).
     fn block(&mut self, name: &str, depth: u32, x: In) -> Result<V> {
         let cin = self.channels(x);
         let cout = self.w.get(&format!("{name}.block1.bias"))?.shape[0];
-        let tproj = self.time_mlp(name, cout)?;
+        let tproj = self.time_mlp(name)?;
         let n1 = self.norm_silu(&format!("{name}.block1_norm"), depth, x)?;
         let h = self.conv(
             &format!("{name}.block1"),
@@ -304,7 +305,8 @@ impl Builder<'_> {
 
 #[derive(Clone, Copy, Default)]
 struct Extra {
-    temb: Option<V>,
+    /// The time projection: (value, first column).
+    temb: Option<(V, usize)>,
     residual: Option<V>,
 }
 
@@ -336,7 +338,16 @@ impl SdfUnetForward {
                 });
             }
         }
-        let mut b = Builder { p, w, s, temb };
+        // All blocks' time MLPs (SiLU, then Linear) in one dispatch.
+        let stacked = &w.time_mlps;
+        let time_proj = p.value(&[s.batch, stacked.weight.shape[0]]);
+        {
+            let (wt, bias) = (stacked.weight.clone(), stacked.bias.clone());
+            p.node(&[temb, time_proj], move |rec, t| {
+                linear(rec, Linear { silu_in: true, silu_out: false }, t.get(temb), &wt, Some(&bias), t.get(time_proj))
+            });
+        }
+        let mut b = Builder { p, w, s, time_proj };
         let mut h = b.conv("input_emb", MapKind::Same, leaf, In::plain(xin), Extra::default())?;
         let mut skips = Vec::new();
         for i in 0..LEVELS {

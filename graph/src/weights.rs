@@ -66,3 +66,86 @@ pub fn load_parameters(
     let uploaded = ctx.upload_packed_f16(&refs, &f16, &format!("{net} weights"))?;
     Ok(parts.into_iter().map(|(n, _, _)| n).zip(uploaded).collect())
 }
+
+/// Several layers' Linears with the same input stacked into one: the layers `<block><suffix>`
+/// (weight (C_out, IN), bias (C_out)) for every block that has one, in parameter order. One
+/// dispatch computes all of them into (batch, sum of C_out); each block reads its columns.
+pub struct StackedLinears {
+    pub weight: Tensor,
+    pub bias: Tensor,
+    /// Block name -> its first output column.
+    columns: BTreeMap<String, usize>,
+}
+
+impl StackedLinears {
+    /// Stacks `<block><suffix>.weight` / `.bias` of `tensors` for every such weight in
+    /// `parameters` (the network's (name, shape) list); `net` names the network in errors.
+    pub fn new(
+        ctx: &Context,
+        tensors: &BTreeMap<String, Tensor>,
+        parameters: &[(String, Vec<usize>)],
+        suffix: &str,
+        net: &str,
+    ) -> Result<Self> {
+        let weight_suffix = format!("{suffix}.weight");
+        let blocks: Vec<String> =
+            parameters.iter().filter_map(|(n, _)| n.strip_suffix(weight_suffix.as_str()).map(str::to_string)).collect();
+        let get = |b: &str, what: &str| {
+            let name = format!("{b}{suffix}.{what}");
+            tensors.get(&name).ok_or_else(|| Error::Invalid(format!("{net}: no parameter `{name}`")))
+        };
+        let weights = blocks.iter().map(|b| get(b, "weight")).collect::<Result<Vec<_>>>()?;
+        let biases = blocks.iter().map(|b| get(b, "bias")).collect::<Result<Vec<_>>>()?;
+        let label = format!("{net}{suffix} (stacked)");
+        let (weight, starts) = stack_rows(ctx, &weights, &label)?;
+        let (bias, _) = stack_rows(ctx, &biases, &format!("{label} bias"))?;
+        Ok(StackedLinears { weight, bias, columns: blocks.into_iter().zip(starts).collect() })
+    }
+
+    /// Block `block`'s first output column.
+    pub fn column(&self, block: &str) -> Result<usize> {
+        self.columns.get(block).copied().ok_or_else(|| Error::Invalid(format!("no stacked Linear for `{block}`")))
+    }
+}
+
+/// `parts` (each (rows_i, ...) or (rows_i), f32, the same trailing shape) stacked along their
+/// first axis into one new device tensor by device copies, with each part's first row: several
+/// layers' Linear weights become one Linear, one dispatch instead of one each.
+pub fn stack_rows(ctx: &Context, parts: &[&Tensor], label: &str) -> Result<(Tensor, Vec<usize>)> {
+    let Some(first) = parts.first() else {
+        return Err(Error::Invalid(format!("{label}: nothing to stack")));
+    };
+    let tail = &first.shape[1..];
+    let mut starts = Vec::with_capacity(parts.len());
+    let mut rows = 0;
+    for p in parts {
+        if p.shape.len() != first.shape.len() || &p.shape[1..] != tail {
+            return Err(Error::Invalid(format!(
+                "{label}: `{}` {:?} does not stack with {:?}",
+                p.label(),
+                p.shape,
+                first.shape
+            )));
+        }
+        p.expect_f32_len(p.len())?;
+        starts.push(rows);
+        rows += p.shape[0];
+    }
+    let shape: Vec<usize> = std::iter::once(rows).chain(tail.iter().copied()).collect();
+    let stacked = ctx.tensor(&shape, lasvk_engine::DType::F32, label)?;
+    let mut rec = ctx.recorder(label).timestamps(false);
+    let row_bytes = 4 * tail.iter().product::<usize>() as u64;
+    for (p, &start) in parts.iter().zip(&starts) {
+        let size = p.len() as u64 * 4;
+        let src = lasvk_engine::BufferView { size, ..p.view.clone() };
+        let dst = lasvk_engine::BufferView {
+            buffer: stacked.view.buffer.clone(),
+            offset: stacked.view.offset + start as u64 * row_bytes,
+            size,
+            f16: false,
+        };
+        rec.copy(&src, &dst)?;
+    }
+    rec.finish()?.run()?;
+    Ok((stacked, starts))
+}

@@ -62,6 +62,7 @@ fn group_norm_rejects_bad_groups() {
 #[test]
 fn group_norm_matches_pytorch() {
     use lasvk_engine::ops::group_norm::{group_norm_fused, Modulation, NormInput};
+    use lasvk_engine::{Columns, Tensor};
     let gpu = Gpu::new();
     let fixture = lasvk_tests::Fixture::load("group_norm");
     for case in fixture.cases() {
@@ -69,22 +70,47 @@ fn group_norm_matches_pytorch() {
         let tx = load("x");
         let tx2 = case.has("x2").then(|| load("x2"));
         let (gamma, beta) = (load("gamma"), load("beta"));
-        let shift = case.has("shift").then(|| load("shift"));
-        let scale = case.has("scale").then(|| load("scale"));
-        let modulation = match (&scale, &shift) {
-            (Some(scale), Some(shift)) => Some(Modulation::ScaleShift { scale, shift }),
-            (None, Some(shift)) => Some(Modulation::Shift(shift)),
-            _ => None,
+        // The modulation as given, and as columns 3.. of wider rows whose other columns would
+        // wreck the output if read (the stacked time / text MLP outputs of the U-Nets).
+        let widened = |key: &str| {
+            let (v, shape) = case.tensor(key);
+            let (b, c) = (shape[0], shape[1]);
+            let rows: Vec<f32> = (0..b)
+                .flat_map(|i| [50.0; 3].into_iter().chain(v[i * c..(i + 1) * c].iter().copied()).chain([-70.0; 2]))
+                .collect();
+            gpu.upload(&rows, &[b, c + 5], &format!("{key} in wider rows"))
         };
+        let shift = case.has("shift").then(|| (load("shift"), widened("shift")));
+        let scale = case.has("scale").then(|| (load("scale"), widened("scale")));
         let (want, os) = case.tensor("out");
-        let out = gpu.poisoned(&os, "out");
         let c = os[1];
         let p = GroupNorm { groups: c.min(32), eps: 1e-5, silu: case.flag("silu") };
-        let mut rec = gpu.ctx().recorder("gn");
-        let input = NormInput { x: &tx, x2: tx2.as_ref(), modulation };
-        group_norm_fused(&mut rec, p, input, &gamma, &beta, &out).unwrap();
-        rec.finish().unwrap().run().unwrap();
-        assert_close_global(&case.id(), &gpu.read(&out), &want, 1e-4);
+        for wide in [false, true] {
+            if wide && shift.is_none() {
+                continue;
+            }
+            fn cols(t: &(Tensor, Tensor), wide: bool) -> Columns<'_> {
+                if wide {
+                    Columns { tensor: &t.1, start: 3 }
+                } else {
+                    (&t.0).into()
+                }
+            }
+            let modulation = match (&scale, &shift) {
+                (Some(scale), Some(shift)) => {
+                    Some(Modulation::ScaleShift { scale: cols(scale, wide), shift: cols(shift, wide) })
+                }
+                (None, Some(shift)) => Some(Modulation::Shift(cols(shift, wide))),
+                _ => None,
+            };
+            let out = gpu.poisoned(&os, "out");
+            let mut rec = gpu.ctx().recorder("gn");
+            let input = NormInput { x: &tx, x2: tx2.as_ref(), modulation };
+            group_norm_fused(&mut rec, p, input, &gamma, &beta, &out).unwrap();
+            rec.finish().unwrap().run().unwrap();
+            let what = format!("{}{}", case.id(), if wide { " (modulation as columns 3..)" } else { "" });
+            assert_close_global(&what, &gpu.read(&out), &want, 1e-4);
+        }
     }
     gpu.finish();
 }

@@ -8,6 +8,7 @@ use lasvk_engine::ops::sparse_conv::{sparse_conv, SampleAdd, SparseConv, SparseI
 use lasvk_engine::ops::sparse_norm::{sparse_group_norm, sparse_upsample};
 use lasvk_engine::reference::sparse as reference;
 use lasvk_engine::sparse::{MapKind, SparseStructure, TAPS};
+use lasvk_engine::Columns;
 use lasvk_tests::sparse::{coords, random_cells};
 use lasvk_tests::{assert_close_global, round_f16, Gpu, Rng};
 
@@ -59,14 +60,25 @@ fn sparse_conv_matches_reference() {
         let tx2 = (c2 > 0).then(|| gpu.upload(&x2, &[n_in, c2], "skip"));
         let tw = gpu.upload_weights(&w, &[TAPS, cin, cout], "weights", f16);
         let tb = gpu.upload(&bias, &[cout], "bias");
-        let ta = gpu.upload(&add, &[batch, cout], "temb");
+        // Every other case reads the sample-add vectors as columns 4.. of wider rows (the
+        // stacked time MLPs' output), with values around them that would show if read.
+        let (ta, add_start) = if i % 2 == 0 {
+            (gpu.upload(&add, &[batch, cout], "temb"), 0)
+        } else {
+            let rows: Vec<f32> = add
+                .chunks(cout)
+                .flat_map(|r| [40.0; 4].into_iter().chain(r.iter().copied()).chain([-60.0; 3]))
+                .collect();
+            (gpu.upload(&rows, &[batch, cout + 7], "temb in wider rows"), 4)
+        };
         let tr = gpu.upload(&res, &[n, cout], "residual");
         let out = gpu.poisoned(&[n, cout], "out");
         let mut rec = gpu.ctx().recorder("sparse conv");
         let conv = SparseConv {
             map: Some(level.map(kind).unwrap()),
             bias: has_bias.then_some(&tb),
-            sample_add: has_add.then_some(SampleAdd { values: &ta, coords: &level.coords }),
+            sample_add: has_add
+                .then_some(SampleAdd { values: Columns { tensor: &ta, start: add_start }, coords: &level.coords }),
             residual: has_res.then_some(&tr),
             valid_taps: None,
         };

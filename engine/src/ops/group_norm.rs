@@ -3,9 +3,9 @@
 
 use crate::error::{invalid, Result};
 use crate::kernels::{slots, KernelId};
-use crate::memory::Tensor;
+use crate::memory::{Columns, Tensor};
 use crate::ops::spec_u32;
-use crate::record::{Dispatch, Recorder};
+use crate::record::{Dispatch, Pod, Recorder};
 
 /// The official models' group count: min(32, C).
 pub fn default_groups(channels: usize) -> usize {
@@ -28,14 +28,29 @@ impl GroupNorm {
     }
 }
 
-/// Per-sample, per-channel modulation applied to the input before the statistics.
+/// Per-sample, per-channel modulation applied to the input before the statistics: C columns of
+/// (B, width) tensors (`Tensor::into()` for a (B, C) tensor).
 #[derive(Clone, Copy, Debug)]
 pub enum Modulation<'a> {
     /// h + shift[b, c] (time embedding only).
-    Shift(&'a Tensor),
+    Shift(Columns<'a>),
     /// h * scale[b, c] + shift[b, c] (text-conditioned ResnetBlock).
-    ScaleShift { scale: &'a Tensor, shift: &'a Tensor },
+    ScaleShift { scale: Columns<'a>, shift: Columns<'a> },
 }
+
+/// Where the modulation vectors sit (`ModulationLayout` in group_norm.comp): push constants, so
+/// that blocks reading different columns of one fused time-MLP output share a pipeline.
+#[repr(C)]
+#[derive(Clone, Copy, Default)]
+struct ModulationLayout {
+    scale_stride: u32,
+    scale_offset: u32,
+    shift_stride: u32,
+    shift_offset: u32,
+}
+
+// SAFETY: repr(C), four u32 fields: no padding, no pointers.
+unsafe impl Pod for ModulationLayout {}
 
 /// Inputs of a GroupNorm: `x`, optionally concatenated with `x2` along channels, optionally
 /// modulated.
@@ -105,16 +120,20 @@ pub fn group_norm_fused(
     x.expect_f32_len(b * c1 * s)?;
     out.expect_f32_len(b * c * s)?;
     let (mode, scale, shift) = match input.modulation {
-        None => (0, x, x),
-        Some(Modulation::Shift(shift)) => (1, x, shift),
-        Some(Modulation::ScaleShift { scale, shift }) => (2, scale, shift),
+        None => (0, None, None),
+        Some(Modulation::Shift(shift)) => (1, None, Some(shift)),
+        Some(Modulation::ScaleShift { scale, shift }) => (2, Some(scale), Some(shift)),
     };
-    if mode >= 1 {
-        shift.expect_shape(&[b, c])?;
+    let mut layout = ModulationLayout::default();
+    if let Some(sh) = shift {
+        layout.shift_stride = spec_u32(sh.width_for(b, c)?, "modulation width")?;
+        layout.shift_offset = spec_u32(sh.start, "modulation column")?;
     }
-    if mode == 2 {
-        scale.expect_shape(&[b, c])?;
+    if let Some(sc) = scale {
+        layout.scale_stride = spec_u32(sc.width_for(b, c)?, "modulation width")?;
+        layout.scale_offset = spec_u32(sc.start, "modulation column")?;
     }
+    let (scale, shift) = (scale.map_or(x, |v| v.tensor), shift.map_or(x, |v| v.tensor));
     let segments = b * p.groups;
     let x2 = input.x2.unwrap_or(x);
     let vec4 =
@@ -145,6 +164,7 @@ pub fn group_norm_fused(
             .bind(slots::group_norm::SHIFT, &shift.view)
             .bind(slots::group_norm::DST, &out.view)
             .bind(slots::group_norm::DST4, &out.view)
+            .push(&layout)
             .groups(spec_u32(segments, "batch x groups")?, 1, 1)
             .label(format!(
                 "group_norm{}{} {:?}{} g={}",

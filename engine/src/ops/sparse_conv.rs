@@ -7,7 +7,7 @@
 use crate::device::{DeviceInfo, DeviceKind};
 use crate::error::{invalid, Result};
 use crate::kernels::{slots, KernelId};
-use crate::memory::{DType, Tensor};
+use crate::memory::{Columns, DType, Tensor};
 use crate::ops::{div_up, spec_u32};
 use crate::record::{Dispatch, Pod, Recorder};
 use crate::sparse::TAPS;
@@ -55,8 +55,8 @@ impl<'a> SparseInput<'a> {
 /// Per-sample vector added to every row of that sample (the ResnetBlock's time embedding).
 #[derive(Clone, Copy, Debug)]
 pub struct SampleAdd<'a> {
-    /// (batch, C_out).
-    pub values: &'a Tensor,
+    /// C_out columns of a (batch, width) tensor (`Tensor::into()` for a (batch, C_out) one).
+    pub values: Columns<'a>,
     /// (rows, 4) coordinates of the output rows; component 0 is the sample.
     pub coords: &'a Tensor,
 }
@@ -75,9 +75,12 @@ struct SparseConvShape {
     cin1: u32,
     cout: u32,
     epilogue: u32,
+    /// Row width and first column of the sample-add vectors.
+    add_stride: u32,
+    add_offset: u32,
 }
 
-// SAFETY: repr(C), five u32 fields: no padding, no pointers.
+// SAFETY: repr(C), seven u32 fields: no padding, no pointers.
 unsafe impl Pod for SparseConvShape {}
 
 /// Taps and epilogue of one sparse convolution.
@@ -175,14 +178,10 @@ pub fn sparse_conv_tiled(
     if let Some(r) = conv.residual {
         r.expect_shape(&[n, cout])?;
     }
+    let mut add_stride = 0;
     if let Some(a) = conv.sample_add {
-        if a.values.shape.len() != 2 || a.values.shape[1] != cout {
-            return Err(invalid!(
-                "sparse_conv: `{}` must be (batch, {cout}), found {:?}",
-                a.values.label(),
-                a.values.shape
-            ));
-        }
+        let batch = a.values.tensor.shape.first().copied().unwrap_or(0);
+        add_stride = a.values.width_for(batch, cout)?;
         if a.coords.shape != [n, 4] {
             return Err(invalid!(
                 "sparse_conv: coords `{}` must be ({n}, 4), found {:?}",
@@ -219,6 +218,8 @@ pub fn sparse_conv_tiled(
         cin1: u(cin1, "C_in")?,
         cout: u(cout, "C_out")?,
         epilogue,
+        add_stride: u(add_stride, "sample-add width")?,
+        add_offset: u(conv.sample_add.map_or(0, |a| a.values.start), "sample-add column")?,
     };
     let full_slices = cin1.is_multiple_of(sg as usize) && cin2.is_multiple_of(sg as usize);
     use slots::sparse_conv as s;
@@ -244,7 +245,7 @@ pub fn sparse_conv_tiled(
             .bind(s::W4, &weight.view)
             .bind(s::BIAS, conv.bias.map_or(any, |t| &t.view))
             .bind(s::RESIDUAL, conv.residual.map_or(any, |t| &t.view))
-            .bind(s::SAMPLE_ADD, conv.sample_add.map_or(any, |a| &a.values.view))
+            .bind(s::SAMPLE_ADD, conv.sample_add.map_or(any, |a| &a.values.tensor.view))
             .bind(s::COORDS, conv.sample_add.map_or(any, |a| &a.coords.view))
             .bind(s::MAP, conv.map.map_or(any, |t| &t.view))
             .bind(s::DST, &out.view)
