@@ -1,8 +1,9 @@
 #version 450
 // GroupNorm over (B, C, S) tensors (S = D*H*W), groups G, eps 1e-5 by default, per-channel
 // affine, optionally followed by SiLU. One workgroup per (batch, group) segment. Statistics in
-// f32, two passes (mean, then the mean of squared deviations) so no E[x^2] - E[x]^2
-// cancellation. Inputs are read through uniform texel buffers (vector gathers on CPU drivers,
+// f32 in one pass over the input: sums of d = x - x0 and d^2, shifted by the segment's first
+// value x0 (a value of the same distribution, so mean - x0 is of the order of the standard
+// deviation and sum d^2 - (sum d)^2 / n does not cancel the way E[x^2] - E[x]^2 does). Inputs are read through uniform texel buffers (vector gathers on CPU drivers,
 // where storage-buffer loads of per-lane addresses become per-lane loops), four voxels per
 // fetch where S % 4 == 0 and the views are 16-byte aligned (VEC4).
 // Fused input stages, all fixed when a graph is built (spec constants):
@@ -47,10 +48,10 @@ layout(push_constant) uniform ModulationLayout {
     uint shift_offset;
 } ml;
 
-shared float partial[WG];
+shared vec2 partial[WG];
 
 // Sum of `v` over the workgroup; every invocation gets the result.
-float workgroup_sum(float v) {
+vec2 workgroup_sum(vec2 v) {
     const uint t = gl_LocalInvocationID.x;
     partial[t] = v;
     barrier();
@@ -60,7 +61,7 @@ float workgroup_sum(float v) {
         }
         barrier();
     }
-    const float total = partial[0];
+    const vec2 total = partial[0];
     barrier();
     return total;
 }
@@ -96,36 +97,29 @@ void main() {
     const float len = float(cg * S);
     const uint S4 = S / 4;
 
-    float s = 0.0;
+    const float x0 = load(b, c0, 0u, modulation(b, c0));
+    vec2 sums = vec2(0.0);  // (sum d, sum d^2), d = x - x0
     for (uint c = c0; c < c0 + cg; ++c) {
         const vec2 m = modulation(b, c);
         if (VEC4) {
-            vec4 acc = vec4(0.0);
-            for (uint k = t; k < S4; k += WG) acc += load4(b, c, k, m);
-            s += (acc.x + acc.y) + (acc.z + acc.w);
-        } else {
-            for (uint i = t; i < S; i += WG) s += load(b, c, i, m);
-        }
-    }
-    const float mean = workgroup_sum(s) / len;
-    float q = 0.0;
-    for (uint c = c0; c < c0 + cg; ++c) {
-        const vec2 m = modulation(b, c);
-        if (VEC4) {
-            vec4 acc = vec4(0.0);
+            vec4 acc = vec4(0.0), acc2 = vec4(0.0);
             for (uint k = t; k < S4; k += WG) {
-                const vec4 d = load4(b, c, k, m) - mean;
-                acc += d * d;
+                const vec4 d = load4(b, c, k, m) - x0;
+                acc += d;
+                acc2 += d * d;
             }
-            q += (acc.x + acc.y) + (acc.z + acc.w);
+            sums += vec2((acc.x + acc.y) + (acc.z + acc.w), (acc2.x + acc2.y) + (acc2.z + acc2.w));
         } else {
             for (uint i = t; i < S; i += WG) {
-                const float d = load(b, c, i, m) - mean;
-                q += d * d;
+                const float d = load(b, c, i, m) - x0;
+                sums += vec2(d, d * d);
             }
         }
     }
-    const float rstd = inversesqrt(workgroup_sum(q) / len + EPS);
+    sums = workgroup_sum(sums);
+    const float shift = sums.x / len;
+    const float mean = x0 + shift;
+    const float rstd = inversesqrt(max(sums.y / len - shift * shift, 0.0) + EPS);
 
     for (uint c = c0; c < c0 + cg; ++c) {
         const vec2 m = modulation(b, c);
