@@ -1,9 +1,11 @@
 #version 450
 // GroupNorm over (B, C, S) tensors (S = D*H*W), groups G, eps 1e-5 by default, per-channel
 // affine, optionally followed by SiLU. One workgroup per (batch, group) segment. Statistics in
-// f32 in one pass over the input: sums of d = x - x0 and d^2, shifted by the segment's first
-// value x0 (a value of the same distribution, so mean - x0 is of the order of the standard
-// deviation and sum d^2 - (sum d)^2 / n does not cancel the way E[x^2] - E[x]^2 does). Inputs are read through uniform texel buffers (vector gathers on CPU drivers,
+// f32 in one pass over the input: each invocation sums d = x - x0 and d^2 over its values,
+// shifted by its own first value x0 (one of the same distribution, so mean - x0 is of the
+// order of the standard deviation and sum d^2 - (sum d)^2 / n does not cancel the way
+// E[x^2] - E[x]^2 does), and the invocations' (count, mean, M2) merge exactly (Chan et al.),
+// so even an outlier x0 spoils only its own invocation's share. Inputs are read through uniform texel buffers (vector gathers on CPU drivers,
 // where storage-buffer loads of per-lane addresses become per-lane loops), four voxels per
 // fetch where S % 4 == 0 and the views are 16-byte aligned (VEC4).
 // Fused input stages, all fixed when a graph is built (spec constants):
@@ -48,20 +50,28 @@ layout(push_constant) uniform ModulationLayout {
     uint shift_offset;
 } ml;
 
-shared vec2 partial[WG];
+shared vec3 partial[WG];
 
-// Sum of `v` over the workgroup; every invocation gets the result.
-vec2 workgroup_sum(vec2 v) {
+// (count, mean, M2) of two sets of values merged.
+vec3 chan_merge(vec3 a, vec3 b) {
+    const float n = a.x + b.x;
+    if (n == 0.0) return a;
+    const float delta = b.y - a.y;
+    return vec3(n, a.y + delta * (b.x / n), a.z + b.z + delta * delta * (a.x * b.x / n));
+}
+
+// (count, mean, M2) of the whole workgroup's values; every invocation gets the result.
+vec3 workgroup_moments(vec3 v) {
     const uint t = gl_LocalInvocationID.x;
     partial[t] = v;
     barrier();
     for (uint stride = WG / 2; stride > 0; stride /= 2) {
         if (t < stride) {
-            partial[t] += partial[t + stride];
+            partial[t] = chan_merge(partial[t], partial[t + stride]);
         }
         barrier();
     }
-    const vec2 total = partial[0];
+    const vec3 total = partial[0];
     barrier();
     return total;
 }
@@ -97,7 +107,9 @@ void main() {
     const float len = float(cg * S);
     const uint S4 = S / 4;
 
-    const float x0 = load(b, c0, 0u, modulation(b, c0));
+    // This invocation's first value (channel c0, voxel t), if it has any.
+    const uint per_channel = VEC4 ? S4 : S;
+    const float x0 = t < per_channel ? load(b, c0, VEC4 ? 4u * t : t, modulation(b, c0)) : 0.0;
     vec2 sums = vec2(0.0);  // (sum d, sum d^2), d = x - x0
     for (uint c = c0; c < c0 + cg; ++c) {
         const vec2 m = modulation(b, c);
@@ -116,10 +128,14 @@ void main() {
             }
         }
     }
-    sums = workgroup_sum(sums);
-    const float shift = sums.x / len;
-    const float mean = x0 + shift;
-    const float rstd = inversesqrt(max(sums.y / len - shift * shift, 0.0) + EPS);
+    // Values this invocation read: cg channels x its share of the voxels.
+    const uint mine = t < per_channel ? (per_channel - 1u - t) / WG + 1u : 0u;
+    const float count = float(cg * mine * (VEC4 ? 4u : 1u));
+    const vec3 own = count > 0.0 ? vec3(count, x0 + sums.x / count, max(sums.y - sums.x * sums.x / count, 0.0))
+                                 : vec3(0.0);
+    const vec3 moments = workgroup_moments(own);
+    const float mean = moments.y;
+    const float rstd = inversesqrt(moments.z / len + EPS);
 
     for (uint c = c0; c < c0 + cg; ++c) {
         const vec2 m = modulation(b, c);

@@ -12,20 +12,29 @@ const TOL: f64 = 1e-5;
 fn group_norm_matches_reference() {
     let gpu = Gpu::new();
     let mut rng = Rng::fresh("group_norm_matches_reference");
-    // (B, C, spatial, groups)
-    let cases: &[(usize, usize, &[usize], usize)] = &[
-        (1, 1, &[1], 1),
-        (2, 32, &[5, 3, 7], 32),
-        (3, 64, &[4, 4, 4], 32),
-        (2, 6, &[9, 1, 2], 3),
-        (1, 32, &[32, 32, 32], 32),
+    // (B, C, spatial, groups, an outlier first in every segment)
+    let cases: &[(usize, usize, &[usize], usize, bool)] = &[
+        (1, 1, &[1], 1, false),
+        (2, 32, &[5, 3, 7], 32, false),
+        (3, 64, &[4, 4, 4], 32, false),
+        (2, 6, &[9, 1, 2], 3, false),
+        (1, 32, &[32, 32, 32], 32, false),
+        (2, 32, &[5, 3, 7], 32, true),
+        (1, 16, &[16, 16, 16], 8, true),
     ];
-    for &(b, c, spatial, groups) in cases {
+    for &(b, c, spatial, groups, outlier) in cases {
         let s: usize = spatial.iter().product();
         let mut shape = vec![b, c];
         shape.extend_from_slice(spatial);
         // Offset 3.0: a naive E[x^2] - E[x]^2 in f32 would lose digits here.
-        let x: Vec<f32> = rng.vec(b * c * s, 2.0).into_iter().map(|v| v + 3.0).collect();
+        let mut x: Vec<f32> = rng.vec(b * c * s, 2.0).into_iter().map(|v| v + 3.0).collect();
+        // 60 standard deviations out where each segment starts: a statistics pass that shifted
+        // every value by one segment-wide first value would cancel digits here.
+        if outlier {
+            for seg in 0..b * groups {
+                x[seg * (c / groups) * s] = 3.0 + 70.0;
+            }
+        }
         let gamma = rng.vec(c, 1.5);
         let beta = rng.vec(c, 0.5);
         let tx = gpu.upload(&x, &shape, "x");
@@ -38,7 +47,8 @@ fn group_norm_matches_reference() {
             group_norm(&mut rec, p, &tx, &tg, &tb, &out).unwrap();
             rec.finish().unwrap().run().unwrap();
             let want = reference::group_norm(&x, b, c, s, groups, 1e-5, &gamma, &beta, silu);
-            assert_close_global(&format!("group_norm {shape:?} g={groups} silu={silu}"), &gpu.read(&out), &want, TOL);
+            let what = format!("group_norm {shape:?} g={groups} silu={silu} outlier={outlier}");
+            assert_close_global(&what, &gpu.read(&out), &want, TOL);
         }
     }
     gpu.finish();
