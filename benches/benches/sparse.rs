@@ -320,6 +320,8 @@ fn sweep_tilings(ctx: &Context, s: &SparseStructure, peak: f64, runs: usize, fil
         (4, MapKind::Same, 256, 256),
         (3, MapKind::Same, 512, 256),
         (7, MapKind::Same, 32, 1),
+        (7, MapKind::Same, 8, 8),
+        (6, MapKind::Same, 16, 16),
     ] {
         let level = s.level(depth)?;
         let src = match kind {
@@ -349,6 +351,10 @@ fn sweep_tilings(ctx: &Context, s: &SparseStructure, peak: f64, runs: usize, fil
             (4, 32, 4),
             (4, 8, 4),
             (4, 8, 2),
+            (8, 8, 4),
+            (8, 8, 8),
+            (4, 8, 8),
+            (8, 16, 8),
         ] {
             let tm = tm.min((cout as u32).next_power_of_two());
             let tiling = SparseTiling { wg: wgs * sg, tm, tj };
