@@ -379,8 +379,8 @@ impl CommandGraph {
         // Chained timestamps: one at the start and one after every command, so each dispatch
         // runs from the previous command's end to its own end (its barrier wait and launch
         // included) and the dispatches tile the command buffer's execution. Two per dispatch
-        // would leave the launches unaccounted and cost twice the timestamps (about 20 us
-        // each on lavapipe: `cargo bench --bench sparse -- --overhead`).
+        // left the launches and barrier waits unaccounted: on lavapipe about 30 us a dispatch,
+        // much of it the timestamps' own cost (`cargo bench --bench sparse -- --overhead`).
         let n_queries = 1 + commands.len() as u32;
 
         // SAFETY (whole function): every handle is created on `device` and owned by `self`,

@@ -11,8 +11,8 @@ The official sampler on this repository's PyTorch networks (tools/fixtures: the 
 and the ocnn SDF U-Net, official parameter names), loaded from las-vk model files: occupancy
 DDPM with self-conditioning, sign truncation for t < 0.7 and classifier-free guidance (the
 unconditioned branch only when guidance != 1, as in the official code); the handoff (occupied
-cells -> octree, ocnn's build on the CPU, then moved to the device); SDF DDPM on the leaves with x0 clamped to [-1, 1]. Marching
-cubes is not timed (las-vk's mesh stage takes about 10 ms). Noise comes from torch.randn: this
+cells -> octree, ocnn's build on the CPU, then moved to the device); SDF DDPM on the leaves
+with x0 clamped to [-1, 1]. Marching cubes is not timed (las-vk's mesh stage takes about 10 ms). Noise comes from torch.randn: this
 times the work, it does not reproduce las-vk's samples. Prints a summary and, with --json, a
 final line of JSON (stage times in ms).
 

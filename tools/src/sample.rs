@@ -86,7 +86,7 @@ pub trait Hooks {
     fn started(&mut self, _ctx: &Context) -> Result<(), String> {
         Ok(())
     }
-    /// Whole unrecorded runs of the request before the one that counts (the profiler's
+    /// Whole unprofiled runs of the request before the one that counts (the profiler's
     /// warm-up: pipelines compiled, memory pools grown).
     fn warmup_runs(&self) -> usize {
         0
@@ -169,8 +169,9 @@ pub fn run_with(config: &EngineConfig, a: &SampleArgs, hooks: &mut dyn Hooks) ->
     };
     let style =
         ProgressStyle::with_template("{prefix:>10} [{bar:30}] {pos}/{len} {elapsed}").unwrap().progress_chars("=> ");
+    let warmup_style = ProgressStyle::with_template("{prefix:>10} {msg} {elapsed}").unwrap();
     for run in 0..hooks.warmup_runs() {
-        let b = ProgressBar::new(1).with_style(style.clone()).with_prefix(format!("warm-up {}", run + 1));
+        let b = ProgressBar::new(1).with_style(warmup_style.clone()).with_prefix(format!("warm-up {}", run + 1));
         let mut quiet = |stage: &str, _: usize, _: usize| {
             b.set_message(stage.to_string());
             Ok(())
