@@ -41,6 +41,9 @@ layout(constant_id = 9) const bool VEC4_W = false;  // COUT and TM multiples of 
 layout(constant_id = 10) const bool FLAT_TAPS = false;
 
 const uint EPILOGUE_BIAS = 1u, EPILOGUE_RESIDUAL = 2u, EPILOGUE_SAMPLE_ADD = 4u;
+// Rows visited in the order of `order` (engine/src/sparse/order.rs): subgroups then hold rows
+// with the same neighbours, so fewer taps run for rows that lack them.
+const uint VISIT_IN_ORDER = 8u;
 layout(push_constant) uniform Shape {
     uint rows;      // output rows
     uint cin;       // channels of x and x2 together
@@ -57,6 +60,7 @@ layout(push_constant) uniform Shape {
 #define HAS_BIAS ((shape.epilogue & EPILOGUE_BIAS) != 0u)
 #define HAS_RESIDUAL ((shape.epilogue & EPILOGUE_RESIDUAL) != 0u)
 #define HAS_SAMPLE_ADD ((shape.epilogue & EPILOGUE_SAMPLE_ADD) != 0u)
+#define HAS_ORDER ((shape.epilogue & VISIT_IN_ORDER) != 0u)
 layout(local_size_x_id = 0) in;
 
 // Inputs are read through uniform texel buffers (texelFetch): CPU drivers turn those into
@@ -74,6 +78,9 @@ layout(set = 0, binding = 8) readonly buffer SampleAdd { float data[]; } sample_
 layout(set = 0, binding = 9) readonly buffer Coords { uvec4 data[]; } coords;  // row -> (b, x, y, z)
 layout(set = 0, binding = 10) uniform isamplerBuffer map;
 layout(set = 0, binding = 11) writeonly buffer Dst { float data[]; } dst;
+layout(set = 0, binding = 12) uniform usamplerBuffer order;  // i-th row visited (HAS_ORDER)
+
+uint row_at(uint i) { return HAS_ORDER ? texelFetch(order, int(i)).x : i; }
 
 const uint VW = TM / 4;  // vec4 weight loads per lane and channel
 
@@ -150,7 +157,7 @@ void main() {
     float acc[TM][TJ];
     uint row[TJ];
     [[unroll]] for (uint j = 0; j < TJ; ++j) {
-        row[j] = min(r0 + lane + SG * j, N - 1u);
+        row[j] = row_at(min(r0 + lane + SG * j, N - 1u));
         [[unroll]] for (uint i = 0; i < TM; ++i) acc[i][j] = 0.0;
     }
     // Subgroups past the last row have nothing to do (no barriers follow, so they may leave).
@@ -200,8 +207,8 @@ void main() {
         }
     }
     [[unroll]] for (uint j = 0; j < TJ; ++j) {
-        const uint r = r0 + lane + SG * j;
-        if (r < N) {
+        if (r0 + lane + SG * j < N) {
+            const uint r = row[j];
             const uint b = HAS_SAMPLE_ADD ? coords.data[r].x : 0u;
             [[unroll]] for (uint i = 0; i < TM; ++i) {
                 const uint co = co0 + i;

@@ -227,6 +227,9 @@ impl Builder<'_> {
         let map = level.map(kind)?.clone();
         let coords = level.coords.clone();
         let valid = level.valid_taps[kind as usize];
+        // Stride-1 convs visit rows grouped by neighbour mask; the strided and upsampling maps
+        // keep the structure's order (siblings, which share their taps, are adjacent there).
+        let order = (kind == MapKind::Same).then(|| level.conv_order.clone());
         let out = self.p.value(&[level.count, weight.shape[2]]);
         let uses: Vec<V> =
             [Some(x.x), x.x2, extra.temb.map(|t| t.0), extra.residual, Some(out)].into_iter().flatten().collect();
@@ -239,6 +242,7 @@ impl Builder<'_> {
                     .map(|(v, start)| SampleAdd { values: Columns { tensor: t.get(v), start }, coords: &coords }),
                 residual: extra.residual.map(|v| t.get(v)),
                 valid_taps: Some(valid),
+                order: order.as_ref(),
             };
             sparse_conv(rec, &conv, SparseInput { x: t.get(x.x), x2: x.x2.map(|v| t.get(v)) }, &weight, t.get(out))
         });
@@ -372,10 +376,15 @@ impl SdfUnetForward {
         {
             let level = s.level(leaf)?;
             let (weight, bias) = (w.get("out.weights")?.clone(), w.get("out.bias")?.clone());
-            let (map, valid) = (level.neighbors.clone(), level.valid_taps[0]);
+            let (map, valid, order) = (level.neighbors.clone(), level.valid_taps[0], level.conv_order.clone());
             b.p.node(&[n, xout], move |rec, t| {
-                let conv =
-                    SparseConv { map: Some(&map), bias: Some(&bias), valid_taps: Some(valid), ..Default::default() };
+                let conv = SparseConv {
+                    map: Some(&map),
+                    bias: Some(&bias),
+                    valid_taps: Some(valid),
+                    order: Some(&order),
+                    ..Default::default()
+                };
                 sparse_conv(rec, &conv, SparseInput::plain(t.get(n)), &weight, t.get(xout))
             });
         }

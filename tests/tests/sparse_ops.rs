@@ -72,6 +72,19 @@ fn sparse_conv_matches_reference() {
             (gpu.upload(&rows, &[batch, cout + 7], "temb in wider rows"), 4)
         };
         let tr = gpu.upload(&res, &[n, cout], "residual");
+        // Rows visited in the structure's order, in the level's conv order, or in a random one:
+        // the output must not depend on it.
+        let order = match i % 3 {
+            0 => None,
+            1 => Some(level.conv_order.clone()),
+            _ => {
+                let mut perm: Vec<u32> = (0..n as u32).collect();
+                for k in (1..n).rev() {
+                    perm.swap(k, (rng.next_u64() % (k as u64 + 1)) as usize);
+                }
+                Some(gpu.upload_u32(&perm, &[n], "random row order"))
+            }
+        };
         let out = gpu.poisoned(&[n, cout], "out");
         let mut rec = gpu.ctx().recorder("sparse conv");
         let conv = SparseConv {
@@ -81,6 +94,7 @@ fn sparse_conv_matches_reference() {
                 .then_some(SampleAdd { values: Columns { tensor: &ta, start: add_start }, coords: &level.coords }),
             residual: has_res.then_some(&tr),
             valid_taps: None,
+            order: order.as_ref(),
         };
         sparse_conv(&mut rec, &conv, SparseInput { x: &tx, x2: tx2.as_ref() }, &tw, &out).unwrap();
         rec.finish().unwrap().run().unwrap();

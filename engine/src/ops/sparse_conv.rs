@@ -64,6 +64,7 @@ pub struct SampleAdd<'a> {
 const EPILOGUE_BIAS: u32 = 1;
 const EPILOGUE_RESIDUAL: u32 = 2;
 const EPILOGUE_SAMPLE_ADD: u32 = 4;
+const VISIT_IN_ORDER: u32 = 8;
 
 /// The kernel's push constants (`Shape` in sparse_conv.comp): shapes are runtime values so
 /// that one pipeline serves every level (CPU drivers compile each specialization with LLVM).
@@ -94,6 +95,9 @@ pub struct SparseConv<'a> {
     pub residual: Option<&'a Tensor>,
     /// Valid (row, tap) pairs of `map`, when known: the reported FLOPs count only those.
     pub valid_taps: Option<u64>,
+    /// (rows_out) u32 permutation: the order in which the rows are computed
+    /// (`SparseLevel::conv_order`); the output is the same in any order.
+    pub order: Option<&'a Tensor>,
 }
 
 /// Tiling: a subgroup owns `tm` output channels x (subgroup size * `tj`) rows.
@@ -178,6 +182,16 @@ pub fn sparse_conv_tiled(
     if let Some(r) = conv.residual {
         r.expect_shape(&[n, cout])?;
     }
+    if let Some(o) = conv.order {
+        if o.dtype != DType::U32 || o.shape != [n] {
+            return Err(invalid!(
+                "sparse_conv: order `{}` must be ({n}) u32, found {:?} {:?}",
+                o.label(),
+                o.shape,
+                o.dtype
+            ));
+        }
+    }
     let mut add_stride = 0;
     if let Some(a) = conv.sample_add {
         let batch = a.values.tensor.shape.first().copied().unwrap_or(0);
@@ -211,7 +225,8 @@ pub fn sparse_conv_tiled(
     let flag = |on: bool, bit: u32| if on { bit } else { 0 };
     let epilogue = flag(conv.bias.is_some(), EPILOGUE_BIAS)
         | flag(conv.residual.is_some(), EPILOGUE_RESIDUAL)
-        | flag(conv.sample_add.is_some(), EPILOGUE_SAMPLE_ADD);
+        | flag(conv.sample_add.is_some(), EPILOGUE_SAMPLE_ADD)
+        | flag(conv.order.is_some(), VISIT_IN_ORDER);
     let shape = SparseConvShape {
         rows: u(n, "rows")?,
         cin: u(cin, "C_in")?,
@@ -248,6 +263,7 @@ pub fn sparse_conv_tiled(
             .bind(s::SAMPLE_ADD, conv.sample_add.map_or(any, |a| &a.values.tensor.view))
             .bind(s::COORDS, conv.sample_add.map_or(any, |a| &a.coords.view))
             .bind(s::MAP, conv.map.map_or(any, |t| &t.view))
+            .bind(s::ORDER, conv.order.map_or(any, |t| &t.view))
             .bind(s::DST, &out.view)
             .groups(u(div_up(n, rows_per_group), "row groups")?, u(div_up(cout, tm as usize), "channel groups")?, 1)
             .label(format!(

@@ -3,6 +3,7 @@
 //! occupied coarse cells it is built from (`cells`).
 
 pub mod cells;
+pub mod order;
 pub mod structure;
 
 pub use cells::{clip_bounds, CoarseCells};

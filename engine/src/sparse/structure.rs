@@ -65,6 +65,8 @@ pub struct SparseLevel {
     pub parent: Option<Tensor>,
     /// Valid (node, tap) pairs of the Same, Down and Up maps (0 where the map is absent).
     pub valid_taps: [u64; 3],
+    /// (count) u32: the order in which stride-1 convolutions visit the rows (`order`).
+    pub conv_order: Tensor,
 }
 
 impl SparseLevel {
@@ -166,13 +168,17 @@ impl SparseStructure {
             if sample_rows.iter().sum::<usize>() != n {
                 return Err(invalid!("sparse build: depth {} per-sample counts do not add up to {n}", b.depth));
             }
+            let neighbors = same.rows(0, n)?;
+            let order = super::order::conv_order(&ctx.read_u32(&neighbors)?);
+            let conv_order = ctx.upload_u32(&order, &[n], "sparse conv row order")?;
             out.push(SparseLevel {
                 depth: b.depth,
                 count: n,
+                conv_order,
                 coords: b.coords.rows(0, n)?,
                 sample_counts: b.sample_counts,
                 sample_rows,
-                neighbors: same.rows(0, n)?,
+                neighbors,
                 down: down.map(|t| t.rows(0, n)).transpose()?,
                 up: up.map(|t| t.rows(0, n)).transpose()?,
                 parent: parent.map(|t| t.rows(0, n)).transpose()?,
