@@ -9,6 +9,7 @@
 //! - [`ops`]: typed entry points per op; [`reference`]: CPU references.
 
 pub mod attach;
+pub mod command_graph;
 pub mod config;
 pub mod context;
 pub mod device;
@@ -28,6 +29,7 @@ mod sync;
 pub mod transfer;
 
 pub use attach::HostDevice;
+pub use command_graph::CommandGraph;
 pub use config::{DeviceSelector, EngineConfig};
 pub use context::{list_devices, Context, DeviceListing, RunObserver};
 pub use device::{version_string, DeviceInfo, DeviceKind};
@@ -35,7 +37,7 @@ pub use error::{Error, Result};
 pub use kernels::{KernelId, KernelInfo};
 pub use memory::{Buffer, BufferView, Columns, DType, Location, Tensor};
 pub use profile::DispatchTiming;
-pub use record::{CommandGraph, Dispatch, Pod, Recorder};
+pub use record::{Dispatch, Pod, Recorder};
 
 impl Context {
     /// Number of distinct pipelines created so far (for tests and reports).
