@@ -46,6 +46,17 @@ for line in sys.stdin:
     if ! ls .whl/ocnn-*.whl >/dev/null 2>&1; then
         python3 -m pip download -q --no-deps --only-binary=:all: -d .whl ocnn==2.3.3
     fi
+    # Until `restore`, a commit would delete the fixtures from the repository: a pre-commit
+    # hook refuses it, installed before the fixtures are untracked.
+    local hooks
+    hooks=$(git rev-parse --git-path hooks)
+    mkdir -p "$hooks"
+    if [ -e "$hooks/pre-commit" ] && ! grep -q "gpu_session.sh restore" "$hooks/pre-commit"; then
+        echo "error: $hooks/pre-commit exists; not untracking tests/fixtures without the guard" >&2
+        exit 1
+    fi
+    printf '#!/bin/sh\necho "tests/fixtures is untracked for a device call: run tools/bench/gpu_session.sh restore first" >&2\nexit 1\n' >"$hooks/pre-commit"
+    chmod +x "$hooks/pre-commit"
     if git ls-files --error-unmatch tests/fixtures >/dev/null 2>&1; then
         git rm -r -q --cached tests/fixtures
     fi
@@ -100,6 +111,11 @@ run() {
 
 restore() {
     git reset -q -- tests/fixtures
+    local hook
+    hook="$(git rev-parse --git-path hooks)/pre-commit"
+    if grep -q "gpu_session.sh restore" "$hook" 2>/dev/null; then
+        rm "$hook"
+    fi
     # New fixtures must not be ignored once the folder is tracked again.
     if [ -f .git/info/exclude ]; then
         grep -vxF "/tests/fixtures/" .git/info/exclude >.git/info/exclude.tmp || true
