@@ -446,17 +446,9 @@ impl OccupancyForward {
             (None, None)
         };
         // SiLU, then every block's time (and text) projection in one Linear each.
-        let stacked = |p: &mut Planner, s: &StackedLinears, input: V| -> V {
-            let out = p.value(&[batch, s.weight.shape[0]]);
-            let (wt, bias) = (s.weight.clone(), s.bias.clone());
-            p.node(&[input, out], move |rec, t| {
-                linear(rec, Linear { silu_in: true, silu_out: false }, t.get(input), &wt, Some(&bias), t.get(out))
-            });
-            out
-        };
-        let time_proj = stacked(&mut p, &w.time_mlps, temb);
+        let time_proj = w.time_mlps.project(&mut p, batch, temb);
         let text_proj = match (text_e, &w.text_mlps) {
-            (Some(v), Some(s)) => Some(stacked(&mut p, s, v)),
+            (Some(v), Some(s)) => Some(s.project(&mut p, batch, v)),
             _ => None,
         };
         let mut b = Builder { p, w, time_proj, text_proj, sketch: sketch_v };

@@ -343,14 +343,7 @@ impl SdfUnetForward {
             }
         }
         // All blocks' time MLPs (SiLU, then Linear) in one dispatch.
-        let stacked = &w.time_mlps;
-        let time_proj = p.value(&[s.batch, stacked.weight.shape[0]]);
-        {
-            let (wt, bias) = (stacked.weight.clone(), stacked.bias.clone());
-            p.node(&[temb, time_proj], move |rec, t| {
-                linear(rec, Linear { silu_in: true, silu_out: false }, t.get(temb), &wt, Some(&bias), t.get(time_proj))
-            });
-        }
+        let time_proj = w.time_mlps.project(&mut p, s.batch, temb);
         let mut b = Builder { p, w, s, time_proj };
         let mut h = b.conv("input_emb", MapKind::Same, leaf, In::plain(xin), Extra::default())?;
         let mut skips = Vec::new();

@@ -102,6 +102,18 @@ impl StackedLinears {
         Ok(StackedLinears { weight, bias, columns: blocks.into_iter().zip(starts).collect() })
     }
 
+    /// Adds the node y = Linear(SiLU(x)) over every stacked layer to `p`; returns y
+    /// (batch, sum of C_out), whose columns each block reads from [`Self::column`].
+    pub fn project(&self, p: &mut crate::plan::Planner, batch: usize, x: crate::plan::V) -> crate::plan::V {
+        use lasvk_engine::ops::linear::{linear, Linear};
+        let y = p.value(&[batch, self.weight.shape[0]]);
+        let (w, b) = (self.weight.clone(), self.bias.clone());
+        p.node(&[x, y], move |rec, t| {
+            linear(rec, Linear { silu_in: true, silu_out: false }, t.get(x), &w, Some(&b), t.get(y))
+        });
+        y
+    }
+
     /// Block `block`'s first output column.
     pub fn column(&self, block: &str) -> Result<usize> {
         self.columns.get(block).copied().ok_or_else(|| Error::Invalid(format!("no stacked Linear for `{block}`")))

@@ -91,6 +91,8 @@ pub trait Hooks {
     fn warmup_runs(&self) -> usize {
         0
     }
+    /// The warm-up runs begin (only called when there are any).
+    fn warming_up(&mut self, _ctx: &Context) {}
     /// The warm-up runs are done; the counted run begins.
     fn warmed_up(&mut self, _ctx: &Context) {}
     /// A pipeline stage begins.
@@ -170,6 +172,9 @@ pub fn run_with(config: &EngineConfig, a: &SampleArgs, hooks: &mut dyn Hooks) ->
     let style =
         ProgressStyle::with_template("{prefix:>10} [{bar:30}] {pos}/{len} {elapsed}").unwrap().progress_chars("=> ");
     let warmup_style = ProgressStyle::with_template("{prefix:>10} {msg} {elapsed}").unwrap();
+    if hooks.warmup_runs() > 0 {
+        hooks.warming_up(&ctx);
+    }
     for run in 0..hooks.warmup_runs() {
         let b = ProgressBar::new(1).with_style(warmup_style.clone()).with_prefix(format!("warm-up {}", run + 1));
         let mut quiet = |stage: &str, _: usize, _: usize| {

@@ -72,7 +72,13 @@ impl Hooks for Profiler<'_> {
         self.args.warmup
     }
 
+    /// Warm-up runs are not profiled: no timestamp reads for them.
+    fn warming_up(&mut self, ctx: &Context) {
+        ctx.set_run_observer(None);
+    }
+
     fn warmed_up(&mut self, ctx: &Context) {
+        ctx.set_run_observer(Some(self.collector.observer()));
         let _ = self.collector.take();
         self.pipelines.clear();
         self.mark = (ctx.pipeline_count(), ctx.pipeline_create_ns());
