@@ -1,19 +1,30 @@
 #!/usr/bin/env python3
 """Counts the horizontal bar levels of table meshes (the local-control demo's measure).
 
-    python3 tools/train/count_bar_levels.py MESH.glb|MESH.obj ...     # path, levels, bar/slab each
+    python3 tools/train/count_bar_levels.py MESH.glb|MESH.obj ...     # path, levels, kinds, layer count
     python3 tools/train/count_bar_levels.py --check DATA               # the counter on the truth
 
 Meshes in the grid frame ([-1, 1]^3, y up: the training data's frame, `las-vk sample
 --grid-frame`). The surface is sampled (area-weighted points) into a 64^3 grid of surface
 cells. The top is the widest layer in the upper half down to the lowest layer at least half as
-wide within TOP_DEPTH layers under it; leg columns are the (x, z) cells occupied in most layers between the
-floor and the top, grown by one cell. A layer between floor and top holds a level when at
-least MIN_CELLS of its surface cells lie outside the leg columns; runs of such layers (gaps of
-one layer bridged) are the levels. A shelf or slab counts as one level, as a bar does: the
-count is what a sketch's horizontal strokes between the legs show. Each level is also called
-a slab when it covers more than SLAB_COVER of the inside of the legs' rectangle (3 cells in
-from it), else a bar.
+wide within TOP_DEPTH layers under it; leg columns are the (x, z) cells occupied in most layers
+between the floor and the top, grown by one cell.
+
+The count is taken per side of the legs' rectangle: a side's band is its two legs' columns
+across, the cells strictly between the legs along. A layer of the band holds a level when at
+least MIN_FACE_CELLS cells along it have surface outside the leg columns; runs of such layers
+(gaps of one layer bridged) are candidate levels, and a level counts only when, over its
+layers, it covers at least SPAN of the length between the legs (a stub off one leg does not
+count). The table's count is that of its side with the most levels: what a sketch's
+horizontal strokes between two legs show. Each level is also called a slab when it covers
+more than SLAB_COVER of the inside of the legs' rectangle (3 cells in from it), else a bar.
+
+The older whole-layer count (printed last) takes a layer as holding a level when at least
+MIN_CELLS of all its surface cells lie outside the leg columns, whatever side they are on: it
+merges bars at different heights on different sides into one level, and it counts stubs.
+
+Output per mesh: path, levels by sides ("-" when no four legs stand on a rectangle's
+corners), their kinds, levels by whole layers.
 
 `--check DATA` runs the counter on the held-out four-legged tables of a `las-vk dataset
 procedural --meshes` folder, whose variants (`table_variants.tsv`) name their bar levels, and
@@ -32,6 +43,8 @@ RES = 64
 MIN_CELLS = 6
 TOP_DEPTH = 6
 SLAB_COVER = 0.5
+MIN_FACE_CELLS = 3
+SPAN = 0.5
 POINTS = 400_000
 
 
@@ -97,12 +110,24 @@ def surface_cells(verts, faces, rng):
     return grid
 
 
-def count_levels(grid):
-    """The levels between floor and top, bottom up, each "bar" or "slab" (module docstring)."""
+def split_sides(cells):
+    """The leg cells' coordinates along one axis split at their widest gap: (low side's first,
+    low side's last, high side's first, high side's last), or None without two sides."""
+    u = np.unique(cells)
+    if len(u) < 2 or np.diff(u).max() < 4:
+        return None
+    cut = int(np.argmax(np.diff(u)))
+    return u[0], u[cut], u[cut + 1], u[-1]
+
+
+def structure(grid):
+    """(between, legs, grown): the layers from the floor to the underside of the top, the leg
+    columns ((x, z) cells occupied in most of those layers) and the leg columns grown by one
+    cell; None for an empty grid or one with no layers under its top."""
     area = grid.sum(axis=(0, 2))  # per y layer
     layers = np.nonzero(area)[0]
     if len(layers) == 0:
-        return []
+        return None
     floor, ceiling = layers[0], layers[-1]
     mid = (floor + ceiling) // 2
     top = mid + int(np.argmax(area[mid:ceiling + 1]))
@@ -111,56 +136,104 @@ def count_levels(grid):
     top_low = min(l for l in range(max(floor + 1, top - TOP_DEPTH), top + 1) if area[l] >= 0.5 * area[top])
     between = grid[:, floor:top_low, :]
     if between.shape[1] == 0:
-        return []
+        return None
     legs = between.mean(axis=1) >= 0.7
     grown = legs.copy()
     for dx in (-1, 0, 1):
         for dz in (-1, 0, 1):
             grown |= np.roll(np.roll(legs, dx, axis=0), dz, axis=1)
-    outside = (between & ~grown[:, None, :]).sum(axis=(0, 2))
-    level = outside >= MIN_CELLS
+    return between, legs, grown
+
+
+def runs_of(level):
+    """Runs of True layers, the feet and the top's underside (two layers each) left out; a new
+    run starts after two or more empty layers (one is bridged)."""
+    level = level.copy()
     level[:2] = False  # feet and blobs where the legs meet the floor
     level[-2:] = False  # the underside of the top
     on = np.nonzero(level)[0]
-    if len(on) == 0:
-        return []
-    # A new level starts after two or more empty layers (one is bridged).
-    runs = np.split(on, np.nonzero(np.diff(on) > 2)[0] + 1)
-    # Bar or slab: how much of the inside of the legs' rectangle (3 cells in from it) the
-    # level covers.
+    return np.split(on, np.nonzero(np.diff(on) > 2)[0] + 1) if len(on) else []
+
+
+def kind_of(between, legs, run):
+    """Bar or slab: how much of the inside of the legs' rectangle (3 cells in from it) the
+    level covers."""
     xs, zs = np.nonzero(legs)
     inner = np.zeros_like(legs)
     if len(xs):
         inner[xs.min() + 3:xs.max() - 2, zs.min() + 3:zs.max() - 2] = True
-    kinds = []
-    for run in runs:
-        cover = between[:, run[0]:run[-1] + 1, :].any(axis=1) & inner
-        kinds.append("slab" if inner.any() and cover.sum() > SLAB_COVER * inner.sum() else "bar")
-    return kinds
+    cover = between[:, run[0]:run[-1] + 1, :].any(axis=1) & inner
+    return "slab" if inner.any() and cover.sum() > SLAB_COVER * inner.sum() else "bar"
+
+
+def count_levels(grid):
+    """The levels of the whole table, bottom up, each "bar" or "slab" (module docstring)."""
+    found = structure(grid)
+    if found is None:
+        return []
+    between, legs, grown = found
+    outside = (between & ~grown[:, None, :]).sum(axis=(0, 2))
+    return [kind_of(between, legs, run) for run in runs_of(outside >= MIN_CELLS)]
+
+
+def face_levels(grid):
+    """Per side of the legs' rectangle (x low, x high, z low, z high): its levels, bottom up,
+    each "bar" or "slab", counting only those that span at least SPAN of the side between its
+    two legs; None when the leg columns do not stand on a rectangle's four corners."""
+    found = structure(grid)
+    if found is None:
+        return None
+    between, legs, grown = found
+    xs, zs = np.nonzero(legs)
+    sx, sz = split_sides(xs), split_sides(zs)
+    if sx is None or sz is None:
+        return None
+    faces = []
+    for axis, sides, across in ((0, sx, sz), (2, sz, sx)):
+        # Along the side: the cells strictly between its two legs' grown columns.
+        along = np.arange(across[1] + 2, across[2] - 1)
+        for first, last in ((sides[0], sides[1]), (sides[2], sides[3])):
+            band = slice(max(first - 1, 0), last + 2)
+            cells = between[band, :, :] & ~grown[band, None, :] if axis == 0 else \
+                np.transpose(between[:, :, band] & ~grown[:, None, band], (2, 1, 0))
+            covered = cells[:, :, along].any(axis=0) if len(along) else np.zeros((between.shape[1], 0), bool)
+            levels = []
+            for run in runs_of(covered.sum(axis=1) >= MIN_FACE_CELLS):
+                if covered[run].any(axis=0).sum() >= SPAN * len(along):
+                    levels.append(kind_of(between, legs, run))
+            faces.append(levels)
+    return faces
 
 
 def count_file(path, seed=0):
+    """(levels by sides, levels by whole layers): the side with the most levels that span half
+    of it (None when no four legs stand on a rectangle), and the whole-layer count."""
     loader = load_glb if path.endswith(".glb") else load_obj
     verts, faces = loader(path)
-    return count_levels(surface_cells(verts, faces, np.random.default_rng(seed)))
+    grid = surface_cells(verts, faces, np.random.default_rng(seed))
+    sides = face_levels(grid)
+    return (max(sides, key=len) if sides is not None else None), count_levels(grid)
 
 
 def check(data):
     variants = dict(line.split("\t", 1) for line in open(os.path.join(data, "table_variants.tsv")).read().splitlines()[1:])
     stems = open(os.path.join(data, "table_heldout.lst")).read().split()
-    right, total = {}, {}
+    right, right_layers, total = {}, {}, {}
     for stem in stems:
         v = variants.get(stem, "")
         if not v.startswith("four-legs"):
             continue
         truth = int(v.split(", ")[1][0]) if ", " in v else 0
-        got = len(count_file(os.path.join(data, "table", stem + ".obj")))
+        sides, layers = count_file(os.path.join(data, "table", stem + ".obj"))
+        got = len(sides) if sides is not None else None
         total[truth] = total.get(truth, 0) + 1
         right[truth] = right.get(truth, 0) + (got == truth)
-        if got != truth:
-            print(f"{stem}: {v}: counted {got}")
+        right_layers[truth] = right_layers.get(truth, 0) + (len(layers) == truth)
+        if got != truth or len(layers) != truth:
+            print(f"{stem}: {v}: counted {got if got is not None else 'no four legs'} by sides, {len(layers)} by layers")
     for k in sorted(total):
-        print(f"{k} bar levels: counted right in {right.get(k, 0)} of {total[k]}")
+        print(f"{k} bar levels: counted right in {right.get(k, 0)} of {total[k]} by sides, "
+              f"{right_layers.get(k, 0)} of {total[k]} by whole layers")
 
 
 def main():
@@ -175,8 +248,9 @@ def main():
     for path in args.meshes:
         if not os.path.isfile(path):
             raise SystemExit(f"error: {path} does not exist")
-        kinds = count_file(path)
-        print(f"{path}\t{len(kinds)}\t{','.join(kinds) or '-'}")
+        sides, layers = count_file(path)
+        levels = len(sides) if sides is not None else "-"
+        print(f"{path}\t{levels}\t{','.join(sides or []) or '-'}\t{len(layers)}")
 
 
 if __name__ == "__main__":

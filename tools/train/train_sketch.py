@@ -9,13 +9,16 @@ shipped, so the image encoder is learned here instead of the official frozen ViT
     python3 tools/train/train_sketch.py --data data/procedural --out target/sketch/occupancy.safetensors \\
         [--res 32] [--base 8] [--vit-width 64] [--vit-depth 2] [--vit-heads 2] [--steps 2000] [--batch 16]
         [--init OCC.safetensors --init-vit VIT.safetensors] [--oversample table:3] [--oversample table/bar:8]
+        [--gap-weight 10]
 
 `--init` / `--init-vit` start from an exported model and its ViT (for instance the bundled
 one, to fine-tune it on new data) instead of random weights; the architecture flags must
 match it. `--oversample CATEGORY:K` draws that category's shapes K times as often;
 `--oversample CATEGORY/TEXT:K` only those whose variant (`<data>/<category>_variants.tsv`)
 contains TEXT, e.g. `table/bar:8` for the tables with stacked bars. Later specs override
-earlier ones for the shapes they match.
+earlier ones for the shapes they match. `--gap-weight W` weighs the loss 1 + W times at the
+targets' narrow gaps (empty cells that a 3^3 closing fills, such as the one-cell rows between
+the bar levels of a low table at 32^3), normalised by the weights' sum.
 
 Occupancy targets, schedule, self-conditioning, loss, optimiser and EMA as train_occupancy.py
 (las-diffusion.md section 8). The condition: one of the shape's 50 sketches
@@ -87,6 +90,15 @@ def variant_matches(data, category, text, cats):
     return matches
 
 
+def gap_cells(x0):
+    """Per voxel of the {-1, 1} targets (N, 1, R, R, R): whether it is an empty cell that a 3^3
+    closing fills, a gap of one or two cells between structures (e.g. between stacked bar
+    levels of a low table, which a model that draws one solid block gets wrong)."""
+    occ = (x0 > 0).float()
+    closed = -F.max_pool3d(-F.max_pool3d(occ, 3, 1, 1), 3, 1, 1)
+    return closed != occ
+
+
 def load_image(path):
     """A 224 px gray sketch as the normalised ViT input (3, 224, 224)."""
     g = torch.from_numpy(np.asarray(Image.open(path).convert("RGB"), dtype=np.uint8).copy()).permute(2, 0, 1)
@@ -130,6 +142,8 @@ def main():
     ap.add_argument("--init", help="las-vk sketch occupancy model to start from")
     ap.add_argument("--init-vit", help="its ViT file (needed with --init)")
     ap.add_argument("--oversample", action="append", default=[], metavar="CATEGORY:K")
+    ap.add_argument("--gap-weight", type=float, default=0.0, metavar="W",
+                    help="weigh the loss 1 + W times at the targets' one- or two-cell gaps (default 0: plain MSE)")
     args = ap.parse_args()
     if bool(args.init) != bool(args.init_vit):
         raise SystemExit("error: --init and --init-vit go together (the U-Net and the ViT it was trained with)")
@@ -158,6 +172,12 @@ def main():
         weights[chosen] = k
         print(f"--oversample {name}{'/' + text if text else ''}: {int(chosen.sum())} training shapes drawn {k:g}x as often",
               flush=True)
+    if args.gap_weight < 0:
+        raise SystemExit(f"error: --gap-weight {args.gap_weight:g}: must be 0 or more")
+    gaps = torch.cat([gap_cells(x0_all[i:i + 64]) for i in range(0, len(x0_all), 64)])
+    if args.gap_weight:
+        print(f"--gap-weight {args.gap_weight:g}: {gaps.float().mean() * 100:.3f} % of the voxels are gaps, in "
+              f"{int(gaps.flatten(1).any(1).sum())} of {len(gaps)} shapes", flush=True)
     sketches = sketch_paths(args.data)
     assert len(sketches) == len(x0_all), (len(sketches), len(x0_all))
     # The nominal views' masks at 8^3 and 4^3 (the pairing of the official training).
@@ -199,7 +219,14 @@ def main():
         if torch.rand(()) < 0.5:
             with torch.no_grad():
                 sc = net(xt, sc, ls, images, masks)
-        tr.step(F.mse_loss(net(xt, sc, ls, images, masks), x0), clip=1.0)
+        err = (net(xt, sc, ls, images, masks) - x0).square()
+        if args.gap_weight:
+            # Normalised by the weights' sum, so the loss stays on the scale of the plain MSE.
+            w = 1 + args.gap_weight * gaps[idx].float()
+            loss = (w * err).sum() / w.sum()
+        else:
+            loss = err.mean()
+        tr.step(loss, clip=1.0)
     tr.done()
     print(f"ViT: {vit_path}")
 
