@@ -11,7 +11,7 @@
 #   tools/train/sketch_model.sh bars       # bar levels of samples from every held-out barred table
 # Environment: LAS_VK (default: the release binary), DATA (data/procedural), WORK
 # (target/sketch), STEPS (2000), PER_CATEGORY (200), EVAL_PER_CATEGORY (20), EXTRA_TABLES (160),
-# EXTRA ($DATA-extra), AUG ($DATA-aug).
+# EXTRA ($DATA-extra), AUG ($DATA-aug), BAR_SEEDS (5), BAR_GUIDANCE (3), DEMO_GUIDANCE (3).
 set -euo pipefail
 LAS_VK=${LAS_VK:-target/release/las-vk}
 DATA=${DATA:-data/procedural}
@@ -182,8 +182,8 @@ demo)
     ;;
 bars)
     # Local control over every held-out four-legged table with bars (not only the demo's
-    # three): its exact side-left sketch, BAR_SEEDS samples at guidance 3 with every component,
-    # and the bar levels counted in each sample against the table's own.
+    # three): its exact side-left sketch, BAR_SEEDS samples at guidance BAR_GUIDANCE (3) with
+    # every component, and the bar levels counted in each sample (by sides) against the table's own.
     model=(--model "$WORK/occupancy.safetensors" --model models/sdf.safetensors --vit "$WORK/occupancy.vit.safetensors")
     : > "$WORK/bars.tsv"
     for stem in $(cat "$DATA/table_heldout.lst"); do
@@ -195,7 +195,7 @@ bars)
         [ -f "$sketch" ] || "$LAS_VK" sketch "$DATA/table/$stem.obj" --view side-left -o "$sketch" > /dev/null
         rm -rf "$out"
         "$LAS_VK" sample "${model[@]}" --sketch "$sketch" --view side-left --num "${BAR_SEEDS:-5}" --seed 0 \
-            --guidance 3 --keep-all --grid-frame --out "$out" > /dev/null
+            --guidance "${BAR_GUIDANCE:-3}" --keep-all --grid-frame --out "$out" > /dev/null
         python3 tools/train/count_bar_levels.py "$out"/*.glb | awk -v s="$stem" -v n="$levels" -F'\t' \
             '{ print s "\t" n "\t" $2 "\t" $3 }' >> "$WORK/bars.tsv"
         echo "$stem ($levels): $(awk -v s="$stem" -F'\t' '$1 == s { printf "%s ", $3 }' "$WORK/bars.tsv")"
