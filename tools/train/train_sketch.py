@@ -9,7 +9,7 @@ shipped, so the image encoder is learned here instead of the official frozen ViT
     python3 tools/train/train_sketch.py --data data/procedural --out target/sketch/occupancy.safetensors \\
         [--res 32] [--base 8] [--vit-width 64] [--vit-depth 2] [--vit-heads 2] [--steps 2000] [--batch 16]
         [--init OCC.safetensors --init-vit VIT.safetensors] [--oversample table:3] [--oversample table/bar:8]
-        [--gap-weight 10]
+        [--gap-weight W]
 
 `--init` / `--init-vit` start from an exported model and its ViT (for instance the bundled
 one, to fine-tune it on new data) instead of random weights; the architecture flags must
@@ -159,6 +159,8 @@ def main():
             raise SystemExit(f"error: --oversample {spec}: expected CATEGORY[/VARIANT TEXT]:K with CATEGORY one of "
                              f"{', '.join(CATEGORIES)}")
         oversample.append((name, text, float(k)))
+    if args.gap_weight < 0:
+        raise SystemExit(f"error: --gap-weight {args.gap_weight:g}: must be 0 or more")
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
@@ -172,10 +174,9 @@ def main():
         weights[chosen] = k
         print(f"--oversample {name}{'/' + text if text else ''}: {int(chosen.sum())} training shapes drawn {k:g}x as often",
               flush=True)
-    if args.gap_weight < 0:
-        raise SystemExit(f"error: --gap-weight {args.gap_weight:g}: must be 0 or more")
-    gaps = torch.cat([gap_cells(x0_all[i:i + 64]) for i in range(0, len(x0_all), 64)])
+    gaps = None
     if args.gap_weight:
+        gaps = torch.cat([gap_cells(x0_all[i:i + 64]) for i in range(0, len(x0_all), 64)])
         print(f"--gap-weight {args.gap_weight:g}: {gaps.float().mean() * 100:.3f} % of the voxels are gaps, in "
               f"{int(gaps.flatten(1).any(1).sum())} of {len(gaps)} shapes", flush=True)
     sketches = sketch_paths(args.data)
@@ -220,7 +221,7 @@ def main():
             with torch.no_grad():
                 sc = net(xt, sc, ls, images, masks)
         err = (net(xt, sc, ls, images, masks) - x0).square()
-        if args.gap_weight:
+        if gaps is not None:
             # Normalised by the weights' sum, so the loss stays on the scale of the plain MSE.
             w = 1 + args.gap_weight * gaps[idx].float()
             loss = (w * err).sum() / w.sum()
