@@ -166,9 +166,9 @@ def kind_of(between, legs, run):
     return "slab" if inner.any() and cover.sum() > SLAB_COVER * inner.sum() else "bar"
 
 
-def count_levels(grid):
-    """The levels of the whole table, bottom up, each "bar" or "slab" (module docstring)."""
-    found = structure(grid)
+def count_levels(found):
+    """The levels of the whole table (`structure`'s output), bottom up, each "bar" or "slab"
+    (module docstring)."""
     if found is None:
         return []
     between, legs, grown = found
@@ -176,11 +176,11 @@ def count_levels(grid):
     return [kind_of(between, legs, run) for run in runs_of(outside >= MIN_CELLS)]
 
 
-def face_levels(grid):
-    """Per side of the legs' rectangle (x low, x high, z low, z high): its levels, bottom up,
-    each "bar" or "slab", counting only those that span at least SPAN of the side between its
-    two legs; None when the leg columns do not stand on a rectangle's four corners."""
-    found = structure(grid)
+def face_levels(found):
+    """Per side of the legs' rectangle (`structure`'s output; x low, x high, z low, z high):
+    its levels, bottom up, each "bar" or "slab", counting only those that span at least SPAN
+    of the side between its two legs; None when the leg columns do not stand on a rectangle's
+    four corners."""
     if found is None:
         return None
     between, legs, grown = found
@@ -189,14 +189,13 @@ def face_levels(grid):
     if sx is None or sz is None:
         return None
     faces = []
-    for axis, sides, across in ((0, sx, sz), (2, sz, sx)):
+    # The z sides are the x sides of the grid with x and z swapped.
+    for cells, cols, sides, across in ((between, grown, sx, sz), (between.transpose(2, 1, 0), grown.T, sz, sx)):
         # Along the side: the cells strictly between its two legs' grown columns.
         along = np.arange(across[1] + 2, across[2] - 1)
         for first, last in ((sides[0], sides[1]), (sides[2], sides[3])):
             band = slice(max(first - 1, 0), last + 2)
-            cells = between[band, :, :] & ~grown[band, None, :] if axis == 0 else \
-                np.transpose(between[:, :, band] & ~grown[:, None, band], (2, 1, 0))
-            covered = cells[:, :, along].any(axis=0) if len(along) else np.zeros((between.shape[1], 0), bool)
+            covered = (cells[band] & ~cols[band, None, :])[:, :, along].any(axis=0)
             levels = []
             for run in runs_of(covered.sum(axis=1) >= MIN_FACE_CELLS):
                 if covered[run].any(axis=0).sum() >= SPAN * len(along):
@@ -210,9 +209,9 @@ def count_file(path, seed=0):
     of it (None when no four legs stand on a rectangle), and the whole-layer count."""
     loader = load_glb if path.endswith(".glb") else load_obj
     verts, faces = loader(path)
-    grid = surface_cells(verts, faces, np.random.default_rng(seed))
-    sides = face_levels(grid)
-    return (max(sides, key=len) if sides is not None else None), count_levels(grid)
+    found = structure(surface_cells(verts, faces, np.random.default_rng(seed)))
+    sides = face_levels(found)
+    return (max(sides, key=len) if sides is not None else None), count_levels(found)
 
 
 def check(data):
