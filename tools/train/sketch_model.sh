@@ -6,12 +6,15 @@
 #   tools/train/sketch_model.sh extra      # more tables with 2 and 3 bar levels, merged into $AUG
 #   tools/train/sketch_model.sh finetune   # its first three fine-tuning stages
 #   tools/train/sketch_model.sh finetune-bars  # the fourth, on $AUG (`extra`; then WORK=.../finetune-bars)
+#   tools/train/sketch_model.sh extra-diverse  # 600 more tables with 1-3 bar levels, merged into $AUG2
+#   tools/train/sketch_model.sh finetune-diverse  # the fifth, on $AUG2 (then WORK=.../finetune-diverse)
 #   tools/train/sketch_model.sh evaluate   # sketch held-out shapes, generate, las-vk eval-sketch
 #   tools/train/sketch_model.sh demo       # examples/sketches through the model: docs/sketch_*.png
 #   tools/train/sketch_model.sh bars       # bar levels of samples from every held-out barred table
 # Environment: LAS_VK (default: the release binary), DATA (data/procedural), WORK
 # (target/sketch), STEPS (2000), PER_CATEGORY (200), EVAL_PER_CATEGORY (20), EXTRA_TABLES (160),
-# EXTRA ($DATA-extra), AUG ($DATA-aug), BAR_SEEDS (5), BAR_GUIDANCE (3), DEMO_GUIDANCE (3).
+# EXTRA ($DATA-extra), AUG ($DATA-aug), DIVERSE_TABLES (600), EXTRA2 ($DATA-extra2), AUG2
+# ($DATA-aug2), BAR_SEEDS (5), BAR_GUIDANCE (3), DEMO_GUIDANCE (3).
 set -euo pipefail
 LAS_VK=${LAS_VK:-target/release/las-vk}
 DATA=${DATA:-data/procedural}
@@ -22,6 +25,8 @@ EVAL_PER_CATEGORY=${EVAL_PER_CATEGORY:-20}
 CATEGORIES="chair table car airplane rifle"
 EXTRA=${EXTRA:-$DATA-extra}
 AUG=${AUG:-$DATA-aug}
+EXTRA2=${EXTRA2:-$DATA-extra2}
+AUG2=${AUG2:-$DATA-aug2}
 # draw_sketches ROOT CATEGORY STEM...: the 50 training sketches of each shape (skipping done ones).
 draw_sketches() {
     local root=$1 c=$2 stem out; shift 2
@@ -36,6 +41,36 @@ fine_tune() {
     mkdir -p "$(dirname "$out")"
     python3 tools/train/train_sketch.py --data "$data" --out "$out" --steps "$steps" --batch 16 --lr "$lr" \
         --threads 2 --seed "$seed" --save-every 200 "$@" --init "$init" --init-vit "$init_vit"
+}
+# merge_tables BASE EXTRA_ROOT PREFIX OUT: OUT = BASE plus EXTRA_ROOT's training tables, by
+# symlinks (the extra stems get PREFIX_ so they cannot clash with BASE's; held-out lists stay
+# BASE's). BASE may itself be such a merge.
+merge_tables() {
+    local base=$1 extra=$2 prefix=$3 out=$4 c f d stem
+    base=$(realpath "$base") extra=$(realpath "$extra")
+    rm -rf "$out"
+    mkdir -p "$out/table" "$out/sketches/table"
+    for c in $CATEGORIES; do
+        [ "$c" = table ] && continue
+        ln -s "$(realpath "$base/$c")" "$out/$c"
+        ln -s "$(realpath "$base/sketches/$c")" "$out/sketches/$c"
+        for f in train.lst heldout.lst variants.tsv; do ln -s "$(realpath "$base/${c}_$f")" "$out/${c}_$f"; done
+    done
+    # By name: a merged BASE's links point at files of other names.
+    for f in "$base"/table/*; do ln -s "$(realpath "$f")" "$out/table/$(basename "$f")"; done
+    for d in "$base"/sketches/table/*; do ln -s "$(realpath "$d")" "$out/sketches/table/$(basename "$d")"; done
+    for stem in $(cat "$extra/table_train.lst"); do
+        local new=table_${prefix}_${stem#table_}
+        ln -s "$extra/table/$stem.npy" "$out/table/$new.npy"
+        ln -s "$extra/table/$stem.obj" "$out/table/$new.obj"
+        ln -s "$extra/sketches/table/$stem" "$out/sketches/table/$new"
+    done
+    cp "$base/table_heldout.lst" "$out/"
+    { cat "$base/table_train.lst"; sed "s/^table_/table_${prefix}_/" "$extra/table_train.lst"; } > "$out/table_train.lst"
+    { cat "$base/table_variants.tsv"; tail -n +2 "$extra/table_variants.tsv" | sed "s/^table_/table_${prefix}_/"; } \
+        > "$out/table_variants.tsv"
+    echo "$out: $(wc -l < "$out/table_train.lst") training tables:"
+    grep -wF -f "$out/table_train.lst" "$out/table_variants.tsv" | cut -f2 | sort | uniq -c
 }
 case "${1:-}" in
 data)
@@ -52,35 +87,23 @@ sketches)
 extra)
     # The 3-level bar sketch needs more than the 9 training tables of $DATA that have three
     # levels: EXTRA_TABLES more four-legged tables with 2 or 3 levels from another seed, with
-    # their sketches, and $AUG = $DATA plus them (symlinks; the extra stems get an "s1_" so
-    # they cannot clash with $DATA's; held-out lists stay $DATA's).
+    # their sketches, and $AUG = $DATA plus them.
     "$LAS_VK" dataset procedural --out "$EXTRA" --categories table --per-category "${EXTRA_TABLES:-160}" \
         --held-out 0 --seed 1 --meshes --table-bar-levels 3 --variant "2 bar levels" --variant "3 bar levels"
     draw_sketches "$EXTRA" table $(cat "$EXTRA/table_train.lst")
     echo "table (extra): sketches done"
-    data=$(realpath "$DATA") extra=$(realpath "$EXTRA")
-    rm -rf "$AUG"
-    mkdir -p "$AUG/table" "$AUG/sketches/table"
-    for c in $CATEGORIES; do
-        [ "$c" = table ] && continue
-        ln -s "$data/$c" "$AUG/$c"
-        ln -s "$data/sketches/$c" "$AUG/sketches/$c"
-        for f in train.lst heldout.lst variants.tsv; do ln -s "$data/${c}_$f" "$AUG/${c}_$f"; done
-    done
-    for f in "$data"/table/*; do ln -s "$f" "$AUG/table/"; done
-    for d in "$data"/sketches/table/*; do ln -s "$d" "$AUG/sketches/table/"; done
-    for stem in $(cat "$EXTRA/table_train.lst"); do
-        new=table_s1_${stem#table_}
-        ln -s "$extra/table/$stem.npy" "$AUG/table/$new.npy"
-        ln -s "$extra/table/$stem.obj" "$AUG/table/$new.obj"
-        ln -s "$extra/sketches/table/$stem" "$AUG/sketches/table/$new"
-    done
-    cp "$data/table_heldout.lst" "$AUG/"
-    { cat "$data/table_train.lst"; sed 's/^table_/table_s1_/' "$EXTRA/table_train.lst"; } > "$AUG/table_train.lst"
-    { cat "$data/table_variants.tsv"; tail -n +2 "$EXTRA/table_variants.tsv" | sed 's/^table_/table_s1_/'; } \
-        > "$AUG/table_variants.tsv"
-    three=$(grep -wF -f "$AUG/table_train.lst" "$AUG/table_variants.tsv" | grep -c '3 bar levels')
-    echo "$AUG: $(wc -l < "$AUG/table_train.lst") training tables ($three with 3 bar levels)"
+    merge_tables "$DATA" "$EXTRA" s1 "$AUG"
+    ;;
+extra-diverse)
+    # The bundled model draws the levels of its training tables' sketches and not those of
+    # held-out ones (models/README.md): DIVERSE_TABLES more four-legged tables with 1 to 3
+    # levels from a third seed, and $AUG2 = $AUG plus them.
+    [ -f "$AUG/table_train.lst" ] || { echo "error: $AUG/table_train.lst is missing (run $0 extra first)" >&2; exit 1; }
+    "$LAS_VK" dataset procedural --out "$EXTRA2" --categories table --per-category "${DIVERSE_TABLES:-600}" \
+        --held-out 0 --seed 2 --meshes --table-bar-levels 3 --variant "bar level"
+    draw_sketches "$EXTRA2" table $(cat "$EXTRA2/table_train.lst")
+    echo "table (extra-diverse): sketches done"
+    merge_tables "$AUG" "$EXTRA2" s2 "$AUG2"
     ;;
 train)
     mkdir -p "$WORK"
@@ -115,6 +138,17 @@ finetune-bars)
     [ -f "$init" ] || { echo "error: $init is missing (run $0 finetune first, or set INIT)" >&2; exit 1; }
     fine_tune "$WORK/finetune-bars/occupancy.safetensors" "$AUG" 1000 1e-4 5 "$init" "$init_vit" \
         --oversample table:2 --oversample table/bar:3 --oversample "table/2 bar:4" --oversample "table/3 bar:6"
+    ;;
+finetune-diverse)
+    # The bundled model's fifth and last stage (models/README.md, training record): from
+    # `finetune-bars`'s output (or INIT / INIT_VIT), 1000 steps at lr 1e-4 on $AUG2
+    # (`extra-diverse`), the tables without bars drawn 3x (the barred ones are most of $AUG2's
+    # tables). Output in $WORK/finetune-diverse.
+    init=${INIT:-$WORK/finetune-bars/occupancy.safetensors} init_vit=${INIT_VIT:-${init%.safetensors}.vit.safetensors}
+    [ -f "$AUG2/table_train.lst" ] || { echo "error: $AUG2/table_train.lst is missing (run $0 extra-diverse first)" >&2; exit 1; }
+    [ -f "$init" ] || { echo "error: $init is missing (run $0 finetune-bars first, or set INIT)" >&2; exit 1; }
+    fine_tune "$WORK/finetune-diverse/occupancy.safetensors" "$AUG2" 1000 1e-4 11 "$init" "$init_vit" \
+        --oversample table:3 --oversample table/bar:1
     ;;
 evaluate)
     # Held-out shapes sketched from exactly side-left (azimuth 45, elevation 20; the dataset's
@@ -204,7 +238,7 @@ bars)
         "$WORK/bars.tsv" | sort
     ;;
 *)
-    echo "usage: $0 data|sketches|extra|train|finetune|finetune-bars|evaluate|demo|bars" >&2
+    echo "usage: $0 data|sketches|extra|extra-diverse|train|finetune|finetune-bars|finetune-diverse|evaluate|demo|bars" >&2
     exit 2
     ;;
 esac
