@@ -55,7 +55,7 @@ def main():
             out[name] = ta
             continue
         out[name] = ((1.0 - args.t) * ta.double() + args.t * tb.double()).to(ta.dtype).contiguous()
-    tmp = args.out + ".tmp"
+    tmp = args.out + ".partial"  # as export_model and export_vit
     save_file(out, tmp, metadata=meta)
     os.replace(tmp, args.out)
     print(f"{args.out}: {len(out)} tensors, {1 - args.t:g} x {args.a} + {args.t:g} x {args.b}")
