@@ -8,13 +8,15 @@
 #   tools/train/sketch_model.sh finetune-bars  # the fourth, on $AUG (`extra`; then WORK=.../finetune-bars)
 #   tools/train/sketch_model.sh extra-diverse  # 600 more tables with 1-3 bar levels, merged into $AUG2
 #   tools/train/sketch_model.sh finetune-diverse  # the fifth, on $AUG2 (then WORK=.../finetune-diverse)
+#   tools/train/sketch_model.sh extra-three  # 600 more tables with 3 bar levels, merged into $AUG3
+#   tools/train/sketch_model.sh finetune-three  # a sixth, on $AUG3 (then WORK=.../finetune-three)
 #   tools/train/sketch_model.sh evaluate   # sketch held-out shapes, generate, las-vk eval-sketch
 #   tools/train/sketch_model.sh demo       # examples/sketches through the model: docs/sketch_*.png
 #   tools/train/sketch_model.sh bars       # bar levels of samples from every held-out barred table
 # Environment: LAS_VK (default: the release binary), DATA (data/procedural), WORK
 # (target/sketch), STEPS (2000), PER_CATEGORY (200), EVAL_PER_CATEGORY (20), EXTRA_TABLES (160),
 # EXTRA ($DATA-extra), AUG ($DATA-aug), DIVERSE_TABLES (600), EXTRA2 ($DATA-extra2), AUG2
-# ($DATA-aug2), BAR_SEEDS (5), BAR_GUIDANCE (3), DEMO_GUIDANCE (3).
+# ($DATA-aug2), THREE_TABLES (600), EXTRA3 ($DATA-extra3), AUG3 ($DATA-aug3), BAR_SEEDS (5), BAR_GUIDANCE (3), DEMO_GUIDANCE (3).
 set -euo pipefail
 LAS_VK=${LAS_VK:-target/release/las-vk}
 DATA=${DATA:-data/procedural}
@@ -27,6 +29,8 @@ EXTRA=${EXTRA:-$DATA-extra}
 AUG=${AUG:-$DATA-aug}
 EXTRA2=${EXTRA2:-$DATA-extra2}
 AUG2=${AUG2:-$DATA-aug2}
+EXTRA3=${EXTRA3:-$DATA-extra3}
+AUG3=${AUG3:-$DATA-aug3}
 # draw_sketches ROOT CATEGORY STEM...: the 50 training sketches of each shape (skipping done ones).
 draw_sketches() {
     local root=$1 c=$2 stem out; shift 2
@@ -105,6 +109,17 @@ extra-diverse)
     echo "table (extra-diverse): sketches done"
     merge_tables "$AUG" "$EXTRA2" s2 "$AUG2"
     ;;
+extra-three)
+    # Three bar levels are still drawn only on the model's own training tables (models/README.md):
+    # THREE_TABLES more four-legged tables with 3 levels from a fourth seed, and $AUG3 = $AUG2
+    # plus them.
+    [ -f "$AUG2/table_train.lst" ] || { echo "error: $AUG2/table_train.lst is missing (run $0 extra-diverse first)" >&2; exit 1; }
+    "$LAS_VK" dataset procedural --out "$EXTRA3" --categories table --per-category "${THREE_TABLES:-600}" \
+        --held-out 0 --seed 3 --meshes --table-bar-levels 3 --variant "3 bar levels"
+    draw_sketches "$EXTRA3" table $(cat "$EXTRA3/table_train.lst")
+    echo "table (extra-three): sketches done"
+    merge_tables "$AUG2" "$EXTRA3" s3 "$AUG3"
+    ;;
 train)
     mkdir -p "$WORK"
     python3 tools/train/train_sketch.py --data "$DATA" --out "$WORK/occupancy.safetensors" --steps "$STEPS" \
@@ -149,6 +164,19 @@ finetune-diverse)
     [ -f "$init" ] || { echo "error: $init is missing (run $0 finetune-bars first, or set INIT)" >&2; exit 1; }
     fine_tune "$WORK/finetune-diverse/occupancy.safetensors" "$AUG2" 1000 1e-4 11 "$init" "$init_vit" \
         --oversample table:3 --oversample table/bar:1
+    ;;
+finetune-three)
+    # A sixth stage (models/README.md, training record): from `finetune-diverse`'s output (or
+    # INIT / INIT_VIT), 1500 steps at lr 1e-4 on $AUG3 (`extra-three`), drawn so that the
+    # tables with 1, 2 and 3 bar levels come up about equally often (3x, 2.4x and 0.8x: $AUG3
+    # has about 220, 290 and 890 of them) and the tables without bars 3x. Output in
+    # $WORK/finetune-three.
+    init=${INIT:-$WORK/finetune-diverse/occupancy.safetensors} init_vit=${INIT_VIT:-${init%.safetensors}.vit.safetensors}
+    [ -f "$AUG3/table_train.lst" ] || { echo "error: $AUG3/table_train.lst is missing (run $0 extra-three first)" >&2; exit 1; }
+    [ -f "$init" ] || { echo "error: $init is missing (run $0 finetune-diverse first, or set INIT)" >&2; exit 1; }
+    fine_tune "$WORK/finetune-three/occupancy.safetensors" "$AUG3" "${THREE_STEPS:-1500}" 1e-4 13 "$init" "$init_vit" \
+        --oversample table:3 --oversample "table/1 bar:3" --oversample "table/2 bar:2.4" --oversample "table/3 bar:0.8" \
+        ${THREE_ARGS:-}
     ;;
 evaluate)
     # Held-out shapes sketched from exactly side-left (azimuth 45, elevation 20; the dataset's
@@ -238,7 +266,7 @@ bars)
         "$WORK/bars.tsv" | sort
     ;;
 *)
-    echo "usage: $0 data|sketches|extra|extra-diverse|train|finetune|finetune-bars|finetune-diverse|evaluate|demo|bars" >&2
+    echo "usage: $0 data|sketches|extra|extra-diverse|extra-three|train|finetune|finetune-bars|finetune-diverse|finetune-three|evaluate|demo|bars" >&2
     exit 2
     ;;
 esac
