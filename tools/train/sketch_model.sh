@@ -9,7 +9,9 @@
 #   tools/train/sketch_model.sh extra-diverse  # 600 more tables with 1-3 bar levels, merged into $AUG2
 #   tools/train/sketch_model.sh finetune-diverse  # the fifth, on $AUG2 (then WORK=.../finetune-diverse)
 #   tools/train/sketch_model.sh extra-three  # 600 more tables with 3 bar levels, merged into $AUG3
-#   tools/train/sketch_model.sh finetune-three  # a sixth, on $AUG3 (then WORK=.../finetune-three)
+#   tools/train/sketch_model.sh finetune-three  # the sixth, on $AUG3
+#   tools/train/sketch_model.sh finetune-gap    # the seventh: the sixth's, with --gap-weight 2
+#   tools/train/sketch_model.sh soup     # the bundled model: the sixth and seventh averaged (then WORK=.../soup)
 #   tools/train/sketch_model.sh evaluate   # sketch held-out shapes, generate, las-vk eval-sketch
 #   tools/train/sketch_model.sh demo       # examples/sketches through the model: docs/sketch_*.png
 #   tools/train/sketch_model.sh bars       # bar levels of samples from every held-out barred table
@@ -31,6 +33,9 @@ EXTRA2=${EXTRA2:-$DATA-extra2}
 AUG2=${AUG2:-$DATA-aug2}
 EXTRA3=${EXTRA3:-$DATA-extra3}
 AUG3=${AUG3:-$DATA-aug3}
+# Stages 6 and 7 draw the tables with 1, 2 and 3 bar levels about equally often ($AUG3 has about
+# 220, 290 and 890 of them) and the tables without bars 3x.
+THREE_DRAWS=(--oversample table:3 --oversample "table/1 bar:3" --oversample "table/2 bar:2.4" --oversample "table/3 bar:0.8")
 # draw_sketches ROOT CATEGORY STEM...: the 50 training sketches of each shape (skipping done ones).
 draw_sketches() {
     local root=$1 c=$2 stem out; shift 2
@@ -166,17 +171,34 @@ finetune-diverse)
         --oversample table:3 --oversample table/bar:1
     ;;
 finetune-three)
-    # A sixth stage (models/README.md, training record): from `finetune-diverse`'s output (or
-    # INIT / INIT_VIT), 1500 steps at lr 1e-4 on $AUG3 (`extra-three`), drawn so that the
-    # tables with 1, 2 and 3 bar levels come up about equally often (3x, 2.4x and 0.8x: $AUG3
-    # has about 220, 290 and 890 of them) and the tables without bars 3x. Output in
-    # $WORK/finetune-three.
+    # The sixth stage (models/README.md, training record): from `finetune-diverse`'s output
+    # (or INIT / INIT_VIT), 1500 steps at lr 1e-4 on $AUG3 (`extra-three`), THREE_DRAWS.
+    # Output in $WORK/finetune-three.
     init=${INIT:-$WORK/finetune-diverse/occupancy.safetensors} init_vit=${INIT_VIT:-${init%.safetensors}.vit.safetensors}
     [ -f "$AUG3/table_train.lst" ] || { echo "error: $AUG3/table_train.lst is missing (run $0 extra-three first)" >&2; exit 1; }
     [ -f "$init" ] || { echo "error: $init is missing (run $0 finetune-diverse first, or set INIT)" >&2; exit 1; }
-    fine_tune "$WORK/finetune-three/occupancy.safetensors" "$AUG3" "${THREE_STEPS:-1500}" 1e-4 13 "$init" "$init_vit" \
-        --oversample table:3 --oversample "table/1 bar:3" --oversample "table/2 bar:2.4" --oversample "table/3 bar:0.8" \
-        ${THREE_ARGS:-}
+    fine_tune "$WORK/finetune-three/occupancy.safetensors" "$AUG3" 1500 1e-4 13 "$init" "$init_vit" "${THREE_DRAWS[@]}"
+    ;;
+finetune-gap)
+    # The seventh stage (models/README.md): from `finetune-three`'s output (or INIT / INIT_VIT),
+    # 1000 steps at lr 1e-4 on $AUG3 with the same draws and the loss weighed 3x at the
+    # targets' narrow gaps (--gap-weight 2). Output in $WORK/finetune-gap.
+    init=${INIT:-$WORK/finetune-three/occupancy.safetensors} init_vit=${INIT_VIT:-${init%.safetensors}.vit.safetensors}
+    [ -f "$AUG3/table_train.lst" ] || { echo "error: $AUG3/table_train.lst is missing (run $0 extra-three first)" >&2; exit 1; }
+    [ -f "$init" ] || { echo "error: $init is missing (run $0 finetune-three first, or set INIT)" >&2; exit 1; }
+    fine_tune "$WORK/finetune-gap/occupancy.safetensors" "$AUG3" 1000 1e-4 14 "$init" "$init_vit" "${THREE_DRAWS[@]}" \
+        --gap-weight 2
+    ;;
+soup)
+    # The bundled model: the sixth and seventh stages' weights averaged, ViT and U-Net alike
+    # (tools/train/blend_weights.py --t 0.5). Output in $WORK/soup.
+    for stage in finetune-three finetune-gap; do
+        [ -f "$WORK/$stage/occupancy.safetensors" ] || { echo "error: $WORK/$stage/occupancy.safetensors is missing (run $0 $stage first)" >&2; exit 1; }
+    done
+    mkdir -p "$WORK/soup"
+    for f in occupancy.safetensors occupancy.vit.safetensors; do
+        python3 tools/train/blend_weights.py "$WORK/finetune-three/$f" "$WORK/finetune-gap/$f" --t 0.5 -o "$WORK/soup/$f"
+    done
     ;;
 evaluate)
     # Held-out shapes sketched from exactly side-left (azimuth 45, elevation 20; the dataset's
@@ -266,7 +288,7 @@ bars)
         "$WORK/bars.tsv" | sort
     ;;
 *)
-    echo "usage: $0 data|sketches|extra|extra-diverse|extra-three|train|finetune|finetune-bars|finetune-diverse|finetune-three|evaluate|demo|bars" >&2
+    echo "usage: $0 data|sketches|extra|extra-diverse|extra-three|train|finetune|finetune-bars|finetune-diverse|finetune-three|finetune-gap|soup|evaluate|demo|bars" >&2
     exit 2
     ;;
 esac
