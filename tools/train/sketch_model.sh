@@ -81,6 +81,22 @@ merge_tables() {
     echo "$out: $(wc -l < "$out/table_train.lst") training tables:"
     grep -wF -f "$out/table_train.lst" "$out/table_variants.tsv" | cut -f2 | sort | uniq -c
 }
+# add_tables STEP EXTRA COUNT SEED BASE PREFIX OUT VARIANT...: COUNT four-legged tables of SEED
+# whose variant names contain one of the VARIANTs, in EXTRA with their sketches, and OUT = BASE
+# plus them (merge_tables).
+add_tables() {
+    local step=$1 extra=$2 count=$3 seed=$4 base=$5 prefix=$6 out=$7 v variants=(); shift 7
+    for v in "$@"; do variants+=(--variant "$v"); done
+    "$LAS_VK" dataset procedural --out "$extra" --categories table --per-category "$count" --held-out 0 \
+        --seed "$seed" --meshes --table-bar-levels 3 "${variants[@]}"
+    draw_sketches "$extra" table $(cat "$extra/table_train.lst")
+    echo "table ($step): sketches done"
+    merge_tables "$base" "$extra" "$prefix" "$out"
+}
+# need_file FILE STEP [ALTERNATIVE]: fail unless FILE exists (STEP makes it).
+need_file() {
+    [ -f "$1" ] || { echo "error: $1 is missing (run $0 $2 first${3:+, or $3})" >&2; exit 1; }
+}
 case "${1:-}" in
 data)
     "$LAS_VK" dataset procedural --out "$DATA" --per-category "$PER_CATEGORY" --held-out 100 --seed 0 --meshes \
@@ -97,33 +113,21 @@ extra)
     # The 3-level bar sketch needs more than the 9 training tables of $DATA that have three
     # levels: EXTRA_TABLES more four-legged tables with 2 or 3 levels from another seed, with
     # their sketches, and $AUG = $DATA plus them.
-    "$LAS_VK" dataset procedural --out "$EXTRA" --categories table --per-category "${EXTRA_TABLES:-160}" \
-        --held-out 0 --seed 1 --meshes --table-bar-levels 3 --variant "2 bar levels" --variant "3 bar levels"
-    draw_sketches "$EXTRA" table $(cat "$EXTRA/table_train.lst")
-    echo "table (extra): sketches done"
-    merge_tables "$DATA" "$EXTRA" s1 "$AUG"
+    add_tables extra "$EXTRA" "${EXTRA_TABLES:-160}" 1 "$DATA" s1 "$AUG" "2 bar levels" "3 bar levels"
     ;;
 extra-diverse)
     # The bundled model draws the levels of its training tables' sketches and not those of
     # held-out ones (models/README.md): DIVERSE_TABLES more four-legged tables with 1 to 3
     # levels from a third seed, and $AUG2 = $AUG plus them.
-    [ -f "$AUG/table_train.lst" ] || { echo "error: $AUG/table_train.lst is missing (run $0 extra first)" >&2; exit 1; }
-    "$LAS_VK" dataset procedural --out "$EXTRA2" --categories table --per-category "${DIVERSE_TABLES:-600}" \
-        --held-out 0 --seed 2 --meshes --table-bar-levels 3 --variant "bar level"
-    draw_sketches "$EXTRA2" table $(cat "$EXTRA2/table_train.lst")
-    echo "table (extra-diverse): sketches done"
-    merge_tables "$AUG" "$EXTRA2" s2 "$AUG2"
+    need_file "$AUG/table_train.lst" extra
+    add_tables extra-diverse "$EXTRA2" "${DIVERSE_TABLES:-600}" 2 "$AUG" s2 "$AUG2" "bar level"
     ;;
 extra-three)
     # Three bar levels are still drawn only on the model's own training tables (models/README.md):
     # THREE_TABLES more four-legged tables with 3 levels from a fourth seed, and $AUG3 = $AUG2
     # plus them.
-    [ -f "$AUG2/table_train.lst" ] || { echo "error: $AUG2/table_train.lst is missing (run $0 extra-diverse first)" >&2; exit 1; }
-    "$LAS_VK" dataset procedural --out "$EXTRA3" --categories table --per-category "${THREE_TABLES:-600}" \
-        --held-out 0 --seed 3 --meshes --table-bar-levels 3 --variant "3 bar levels"
-    draw_sketches "$EXTRA3" table $(cat "$EXTRA3/table_train.lst")
-    echo "table (extra-three): sketches done"
-    merge_tables "$AUG2" "$EXTRA3" s3 "$AUG3"
+    need_file "$AUG2/table_train.lst" extra-diverse
+    add_tables extra-three "$EXTRA3" "${THREE_TABLES:-600}" 3 "$AUG2" s3 "$AUG3" "3 bar levels"
     ;;
 train)
     mkdir -p "$WORK"
@@ -154,8 +158,8 @@ finetune-bars)
     # tables with 2 and 3 bar levels drawn 4x and 6x. Output in $WORK/finetune-bars (evaluate /
     # demo / bars take WORK=$WORK/finetune-bars).
     init=${INIT:-$WORK/finetune/occupancy.safetensors} init_vit=${INIT_VIT:-${init%.safetensors}.vit.safetensors}
-    [ -f "$AUG/table_train.lst" ] || { echo "error: $AUG/table_train.lst is missing (run $0 extra first)" >&2; exit 1; }
-    [ -f "$init" ] || { echo "error: $init is missing (run $0 finetune first, or set INIT)" >&2; exit 1; }
+    need_file "$AUG/table_train.lst" extra
+    need_file "$init" finetune "set INIT"
     fine_tune "$WORK/finetune-bars/occupancy.safetensors" "$AUG" 1000 1e-4 5 "$init" "$init_vit" \
         --oversample table:2 --oversample table/bar:3 --oversample "table/2 bar:4" --oversample "table/3 bar:6"
     ;;
@@ -165,8 +169,8 @@ finetune-diverse)
     # (`extra-diverse`), the tables without bars drawn 3x (the barred ones are most of $AUG2's
     # tables). Output in $WORK/finetune-diverse.
     init=${INIT:-$WORK/finetune-bars/occupancy.safetensors} init_vit=${INIT_VIT:-${init%.safetensors}.vit.safetensors}
-    [ -f "$AUG2/table_train.lst" ] || { echo "error: $AUG2/table_train.lst is missing (run $0 extra-diverse first)" >&2; exit 1; }
-    [ -f "$init" ] || { echo "error: $init is missing (run $0 finetune-bars first, or set INIT)" >&2; exit 1; }
+    need_file "$AUG2/table_train.lst" extra-diverse
+    need_file "$init" finetune-bars "set INIT"
     fine_tune "$WORK/finetune-diverse/occupancy.safetensors" "$AUG2" 1000 1e-4 11 "$init" "$init_vit" \
         --oversample table:3 --oversample table/bar:1
     ;;
@@ -175,8 +179,8 @@ finetune-three)
     # (or INIT / INIT_VIT), 1500 steps at lr 1e-4 on $AUG3 (`extra-three`), THREE_DRAWS.
     # Output in $WORK/finetune-three.
     init=${INIT:-$WORK/finetune-diverse/occupancy.safetensors} init_vit=${INIT_VIT:-${init%.safetensors}.vit.safetensors}
-    [ -f "$AUG3/table_train.lst" ] || { echo "error: $AUG3/table_train.lst is missing (run $0 extra-three first)" >&2; exit 1; }
-    [ -f "$init" ] || { echo "error: $init is missing (run $0 finetune-diverse first, or set INIT)" >&2; exit 1; }
+    need_file "$AUG3/table_train.lst" extra-three
+    need_file "$init" finetune-diverse "set INIT"
     fine_tune "$WORK/finetune-three/occupancy.safetensors" "$AUG3" 1500 1e-4 13 "$init" "$init_vit" "${THREE_DRAWS[@]}"
     ;;
 finetune-gap)
@@ -184,8 +188,8 @@ finetune-gap)
     # 1000 steps at lr 1e-4 on $AUG3 with the same draws and the loss weighed 3x at the
     # targets' narrow gaps (--gap-weight 2). Output in $WORK/finetune-gap.
     init=${INIT:-$WORK/finetune-three/occupancy.safetensors} init_vit=${INIT_VIT:-${init%.safetensors}.vit.safetensors}
-    [ -f "$AUG3/table_train.lst" ] || { echo "error: $AUG3/table_train.lst is missing (run $0 extra-three first)" >&2; exit 1; }
-    [ -f "$init" ] || { echo "error: $init is missing (run $0 finetune-three first, or set INIT)" >&2; exit 1; }
+    need_file "$AUG3/table_train.lst" extra-three
+    need_file "$init" finetune-three "set INIT"
     fine_tune "$WORK/finetune-gap/occupancy.safetensors" "$AUG3" 1000 1e-4 14 "$init" "$init_vit" "${THREE_DRAWS[@]}" \
         --gap-weight 2
     ;;
@@ -193,7 +197,7 @@ soup)
     # The bundled model: the sixth and seventh stages' weights averaged, ViT and U-Net alike
     # (tools/train/blend_weights.py --t 0.5). Output in $WORK/soup.
     for stage in finetune-three finetune-gap; do
-        [ -f "$WORK/$stage/occupancy.safetensors" ] || { echo "error: $WORK/$stage/occupancy.safetensors is missing (run $0 $stage first)" >&2; exit 1; }
+        need_file "$WORK/$stage/occupancy.safetensors" "$stage"
     done
     mkdir -p "$WORK/soup"
     for f in occupancy.safetensors occupancy.vit.safetensors; do
