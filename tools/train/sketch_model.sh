@@ -18,7 +18,8 @@
 # Environment: LAS_VK (default: the release binary), DATA (data/procedural), WORK
 # (target/sketch), STEPS (2000), PER_CATEGORY (200), EVAL_PER_CATEGORY (20), EXTRA_TABLES (160),
 # EXTRA ($DATA-extra), AUG ($DATA-aug), DIVERSE_TABLES (600), EXTRA2 ($DATA-extra2), AUG2
-# ($DATA-aug2), THREE_TABLES (600), EXTRA3 ($DATA-extra3), AUG3 ($DATA-aug3), BAR_SEEDS (5), BAR_GUIDANCE (3), DEMO_GUIDANCE (3).
+# ($DATA-aug2), THREE_TABLES (600), EXTRA3 ($DATA-extra3), AUG3 ($DATA-aug3), BAR_SEEDS (5),
+# BAR_GUIDANCE (3), DEMO_GUIDANCE (3).
 set -euo pipefail
 LAS_VK=${LAS_VK:-target/release/las-vk}
 DATA=${DATA:-data/procedural}
@@ -164,7 +165,7 @@ finetune-bars)
         --oversample table:2 --oversample table/bar:3 --oversample "table/2 bar:4" --oversample "table/3 bar:6"
     ;;
 finetune-diverse)
-    # The bundled model's fifth and last stage (models/README.md, training record): from
+    # The fifth stage (models/README.md, training record): from
     # `finetune-bars`'s output (or INIT / INIT_VIT), 1000 steps at lr 1e-4 on $AUG2
     # (`extra-diverse`), the tables without bars drawn 3x (the barred ones are most of $AUG2's
     # tables). Output in $WORK/finetune-diverse.
