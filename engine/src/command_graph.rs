@@ -379,6 +379,11 @@ impl CommandGraph {
         self.dispatches.len()
     }
 
+    /// The kernel of every dispatch, in recording order (tests check which variant ran).
+    pub fn kernels(&self) -> Vec<KernelId> {
+        self.dispatches.iter().map(|d| d.kernel).collect()
+    }
+
     /// GPU time of every dispatch of the last run (empty without timestamps).
     pub fn timings(&self) -> Result<Vec<DispatchTiming>> {
         if self.query_pool == vk::QueryPool::null() {

@@ -7,14 +7,16 @@
 use std::collections::BTreeMap;
 
 use lasvk_engine::ops::attention::{self_attention_block, SelfAttentionScratch, SelfAttentionWeights};
-use lasvk_engine::ops::conv3d::{conv3d_fused, Conv3d, ConvInput, ConvKernel};
+use lasvk_engine::ops::conv3d::{
+    conv3d_fused, conv3d_upsample_folded, fold_upsample_weights, folded_shape, Conv3d, ConvInput, ConvKernel,
+};
 use lasvk_engine::ops::embedding::time_embedding;
 use lasvk_engine::ops::group_norm::{group_norm_fused, GroupNorm, Modulation, NormInput};
 use lasvk_engine::ops::linear::{linear, Linear};
 use lasvk_engine::{Columns, CommandGraph, Context, DType, Error, Result, Tensor};
 
 use crate::plan::{Planner, V};
-use crate::weights::{load_parameters, Precision, StackedLinears};
+use crate::weights::{load_parameters, tensor_bytes, Derived, Precision, StackedLinears};
 
 #[path = "occupancy_cross_attention.rs"]
 mod cross_attention;
@@ -221,6 +223,8 @@ impl OccupancyWeights {
         source: impl FnMut(&str) -> Option<(Vec<f32>, Vec<usize>)>,
     ) -> Result<Self> {
         let expected = config.parameters()?;
+        // Each upsample conv also gets its weights folded with the nearest-2x upsample (8 taps
+        // per output instead of 27), stored beside the parameters as `<name>.folded`.
         let tensors = load_parameters(
             ctx,
             "occupancy U-Net",
@@ -228,7 +232,18 @@ impl OccupancyWeights {
             source,
             |_, shape| shape,
             precision,
-            |_, shape| shape.len() == 5,
+            |_, shape| shape.len() >= 5,
+            |name, shape, values| {
+                if !is_upsample_conv_weight(name) {
+                    return Ok(None);
+                }
+                let (cout, cin) = (shape[0], shape[1]);
+                Ok(Some(Derived {
+                    name: folded_name(name),
+                    shape: folded_shape(cout, cin).to_vec(),
+                    values: fold_upsample_weights(values, cout, cin)?,
+                }))
+            },
         )?;
         let net = "occupancy U-Net";
         let time_mlps = StackedLinears::new(ctx, &tensors, &expected, ".time_mlp.1", net)?;
@@ -240,6 +255,24 @@ impl OccupancyWeights {
     fn get(&self, name: &str) -> Result<&Tensor> {
         self.tensors.get(name).ok_or_else(|| Error::Invalid(format!("occupancy U-Net: no parameter `{name}`")))
     }
+
+    /// Device bytes of the parameters, and of the weights derived from them at load (the folded
+    /// upsample convs).
+    pub fn bytes(&self) -> (u64, u64) {
+        let derived = tensor_bytes(&self.tensors, |n| n.ends_with(FOLDED_SUFFIX));
+        (tensor_bytes(&self.tensors, |_| true) - derived, derived)
+    }
+}
+
+const FOLDED_SUFFIX: &str = ".folded";
+
+/// `ups.<j>.3.conv.weight`: the conv after each nearest-2x upsample of the decoder.
+fn is_upsample_conv_weight(name: &str) -> bool {
+    name.strip_prefix("ups.").and_then(|r| r.strip_suffix(".3.conv.weight")).is_some_and(|j| j.parse::<usize>().is_ok())
+}
+
+fn folded_name(weight: &str) -> String {
+    format!("{weight}{FOLDED_SUFFIX}")
 }
 
 /// One recorded forward for batch `B`.
@@ -297,10 +330,15 @@ impl Builder<'_> {
         let o = p.out_size(r);
         let out = into.unwrap_or_else(|| self.p.value(&[xs[0], cout, o, o, o]));
         let uses: Vec<V> = [Some(x), x2, residual, Some(out)].into_iter().flatten().collect();
+        let folded = if upsample { Some(self.param(&folded_name(&format!("{name}.weight")))?) } else { None };
         self.p.node(&uses, move |rec, t| {
             let kernel = ConvKernel::for_shape(rec.context().info(), cout);
             let input = ConvInput { x: t.get(x), x2: x2.map(|v| t.get(v)), upsample };
-            conv3d_fused(rec, p, input, &w, Some(&bias), residual.map(|v| t.get(v)), t.get(out), kernel)
+            let (residual, out) = (residual.map(|v| t.get(v)), t.get(out));
+            match &folded {
+                Some(f) => conv3d_upsample_folded(rec, input, &w, f, Some(&bias), residual, out, kernel),
+                None => conv3d_fused(rec, p, input, &w, Some(&bias), residual, out, kernel),
+            }
         });
         Ok(out)
     }

@@ -134,10 +134,16 @@ impl SdfUnetWeights {
                 shape
             }
         };
-        let tensors =
-            load_parameters(ctx, "SDF U-Net", config.parameters(), source, device_shape, precision, |_, s| {
-                s.len() == 3
-            })?;
+        let tensors = load_parameters(
+            ctx,
+            "SDF U-Net",
+            config.parameters(),
+            source,
+            device_shape,
+            precision,
+            |_, s| s.len() == 3,
+            |_, _, _| Ok(None),
+        )?;
         let time_mlps = StackedLinears::new(ctx, &tensors, &config.parameters(), ".time_mlp.1", "SDF U-Net")?;
         Ok(SdfUnetWeights { config, tensors, time_mlps })
     }

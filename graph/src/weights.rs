@@ -38,7 +38,10 @@ impl Precision {
 /// Uploads `expected` (name, shape) from `source` (name -> (values, shape)); `net` names the
 /// network in errors; `device_shape` may change the shape the kernels see (same element count);
 /// `conv_weight` picks, by name and device shape, the tensors stored as f16 under
-/// `Precision::F16` (those only convolution kernels read).
+/// `Precision::F16` (those only convolution kernels read). `derive` may add tensors computed
+/// from a checked one (name, device shape, values), uploaded with the others (e.g. the folded
+/// weights of an upsample conv).
+#[allow(clippy::too_many_arguments)]
 pub fn load_parameters(
     ctx: &Context,
     net: &str,
@@ -47,8 +50,10 @@ pub fn load_parameters(
     device_shape: impl Fn(&str, Vec<usize>) -> Vec<usize>,
     precision: Precision,
     conv_weight: impl Fn(&str, &[usize]) -> bool,
+    derive: impl Fn(&str, &[usize], &[f32]) -> Result<Option<Derived>>,
 ) -> Result<BTreeMap<String, Tensor>> {
     let mut parts: Vec<(String, Vec<usize>, Vec<f32>)> = Vec::new();
+    let mut derived = Vec::new();
     for (name, shape) in expected {
         let (values, found) = source(&name).ok_or_else(|| Error::Invalid(format!("{net}: missing tensor `{name}`")))?;
         if found != shape {
@@ -58,13 +63,29 @@ pub fn load_parameters(
             return Err(Error::Invalid(format!("{net}: `{name}` element {i} is {}", values[i])));
         }
         let shape = device_shape(&name, shape);
+        if let Some(d) = derive(&name, &shape, &values)? {
+            derived.push((d.name, d.shape, d.values));
+        }
         parts.push((name, shape, values));
     }
+    parts.extend(derived);
     let refs: Vec<(&[f32], &[usize], &str)> =
         parts.iter().map(|(n, s, v)| (v.as_slice(), s.as_slice(), n.as_str())).collect();
     let f16: Vec<bool> = parts.iter().map(|(n, s, _)| precision == Precision::F16 && conv_weight(n, s)).collect();
     let uploaded = ctx.upload_packed_f16(&refs, &f16, &format!("{net} weights"))?;
     Ok(parts.into_iter().map(|(n, _, _)| n).zip(uploaded).collect())
+}
+
+/// A tensor computed at load from a parameter, stored beside the parameters.
+pub struct Derived {
+    pub name: String,
+    pub shape: Vec<usize>,
+    pub values: Vec<f32>,
+}
+
+/// Bytes of the tensors of `tensors` whose names pass `pick`.
+pub fn tensor_bytes(tensors: &BTreeMap<String, Tensor>, pick: impl Fn(&str) -> bool) -> u64 {
+    tensors.iter().filter(|(n, _)| pick(n)).map(|(_, t)| t.view.size).sum()
 }
 
 /// Several layers' Linears with the same input stacked into one: the layers `<block><suffix>`

@@ -206,3 +206,73 @@ fn conv3d_rejects_wrong_weight_shape() {
     drop((x, w, out));
     gpu.finish();
 }
+
+/// A nearest-2x upsample folded into the k3 conv (`fold_upsample_weights`, the `fold` row
+/// variant) against the unfused pair composed on the CPU: skip concat, residual, bias, f16
+/// weights, fewer input channels than lanes, partial channel slices, odd stored extents, batch
+/// > 1; shapes whose phase blocks are not whole subgroups fall back to the unfolded conv.
+#[test]
+fn conv3d_upsample_folded_matches_unfused() {
+    use lasvk_engine::kernels::KernelId;
+    use lasvk_engine::ops::conv3d::{conv3d_upsample_folded, fold_upsample_weights, folded_shape};
+    let gpu = Gpu::new();
+    let mut rng = Rng::fresh("conv3d_upsample_folded_matches_unfused");
+    let shuffles = gpu.ctx().info().has_shuffle_kernels();
+    // (B, C1, C2, Cout, stored d, h, w, folds on an 8-lane subgroup)
+    let cases = [
+        (2, 8, 8, 12, 4, 4, 4, true),
+        (1, 13, 0, 20, 4, 3, 8, true),
+        (2, 3, 2, 5, 4, 2, 4, true),
+        (1, 32, 0, 32, 2, 2, 8, true),
+        (2, 16, 0, 16, 3, 3, 4, false),
+        (1, 4, 4, 8, 2, 2, 4, false),
+    ];
+    for (b, c1, c2, cout, d, h, w, folds) in cases {
+        let s = d * h * w;
+        let cin = c1 + c2;
+        let x = rng.vec(b * c1 * s, 1.0);
+        let x2 = rng.vec(b * c2 * s, 1.0);
+        let wt = rng.vec(cout * cin * 27, 0.5);
+        let bias = rng.vec(cout, 1.0);
+        let out_shape = [b, cout, 2 * d, 2 * h, 2 * w];
+        let res = rng.vec(out_shape.iter().product(), 1.0);
+        let mut cpu_in = if c2 > 0 { concat(&x, c1, &x2, c2, b, s) } else { x.clone() };
+        cpu_in = upsample(&cpu_in, [b, cin, d, h, w]);
+        let tx = gpu.upload(&x, &[b, c1, d, h, w], "x");
+        let tx2 = (c2 > 0).then(|| gpu.upload(&x2, &[b, c2, d, h, w], "skip"));
+        let tb = gpu.upload(&bias, &[cout], "bias");
+        let tr = gpu.upload(&res, &out_shape, "residual");
+        for f16 in [false, true] {
+            let wt = if f16 { round_f16(&wt) } else { wt.clone() };
+            let mut folded = fold_upsample_weights(&wt, cout, cin).unwrap();
+            if f16 {
+                folded = round_f16(&folded);
+            }
+            let want: Vec<f32> =
+                reference::conv3d(&cpu_in, &wt, Some(&bias), [b, cin, cout, 2 * d, 2 * h, 2 * w], [3, 1, 1])
+                    .iter()
+                    .zip(&res)
+                    .map(|(a, r)| a + r)
+                    .collect();
+            let tw = gpu.upload_weights(&wt, &[cout, cin, 3, 3, 3], "weight", f16);
+            let tf = gpu.upload_weights(&folded, &folded_shape(cout, cin), "folded weight", f16);
+            for kernel in kernels(&gpu, cout) {
+                let out = gpu.poisoned(&out_shape, "out");
+                let mut rec = gpu.ctx().recorder("conv3d folded");
+                let input = ConvInput { x: &tx, x2: tx2.as_ref(), upsample: true };
+                conv3d_upsample_folded(&mut rec, input, &tw, &tf, Some(&tb), Some(&tr), &out, kernel).unwrap();
+                let graph = rec.finish().unwrap();
+                let used_fold = graph.kernels().contains(&KernelId::Conv3dRow4Fold);
+                let expect_fold =
+                    folds && shuffles && kernel != ConvKernel::Direct && gpu.ctx().info().subgroup_size == 8;
+                assert_eq!(used_fold, expect_fold, "fold chosen for {out_shape:?} {kernel:?}");
+                graph.run().unwrap();
+                // f16: folded sums are rounded once more than the unfolded weights.
+                let tol = if f16 && used_fold { 2e-3 } else { TOL };
+                let what = format!("folded {out_shape:?} c2={c2} f16={f16} {kernel:?}");
+                assert_close_global(&what, &gpu.read(&out), &want, tol);
+            }
+        }
+    }
+    gpu.finish();
+}

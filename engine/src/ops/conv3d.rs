@@ -102,6 +102,48 @@ pub fn conv3d(
     conv3d_fused(rec, p, ConvInput::plain(x), weight, bias, None, out, kernel)
 }
 
+/// Shape of the folded weights of a k3 conv of C_in -> C_out after a nearest-2x upsample: 4
+/// (z, y) output phases, then for each (C_out, C_in) 2 x 2 stored rows x (2 x-phases x 2 taps).
+pub fn folded_shape(cout: usize, cin: usize) -> [usize; 6] {
+    [4, cout, cin, 2, 2, 4]
+}
+
+/// Folds a nearest-2x upsample into the following 3x3x3 conv (weights (C_out, C_in, 3, 3, 3)).
+/// Along each axis an output of parity p reads the stored voxels o/2 - 1 + p + a, a in {0, 1},
+/// with taps kd summed as p = 0: a = 0 {0}, a = 1 {1, 2}; p = 1: a = 0 {0, 1}, a = 1 {2}: exact
+/// algebra (sums in f64), 8 taps per output instead of 27. Layout as `folded_shape`.
+pub fn fold_upsample_weights(w: &[f32], cout: usize, cin: usize) -> Result<Vec<f32>> {
+    if w.len() != cout * cin * 27 {
+        return Err(invalid!("fold_upsample_weights: {} values for ({cout}, {cin}, 3, 3, 3)", w.len()));
+    }
+    const TAPS: [[&[usize]; 2]; 2] = [[&[0], &[1, 2]], [&[0, 1], &[2]]];
+    let mut out = Vec::with_capacity(64 * cout * cin);
+    for q in 0..4 {
+        let (pz, py) = (q >> 1, q & 1);
+        for co in 0..cout {
+            for ci in 0..cin {
+                let wk = &w[(co * cin + ci) * 27..][..27];
+                for az in 0..2 {
+                    for ay in 0..2 {
+                        for (px, ax) in [(0, 0), (0, 1), (1, 0), (1, 1)] {
+                            let mut sum = 0.0f64;
+                            for &kd in TAPS[pz][az] {
+                                for &kh in TAPS[py][ay] {
+                                    for &kw in TAPS[px][ax] {
+                                        sum += f64::from(wk[(kd * 3 + kh) * 3 + kw]);
+                                    }
+                                }
+                            }
+                            out.push(sum as f32);
+                        }
+                    }
+                }
+            }
+        }
+    }
+    Ok(out)
+}
+
 /// out = conv3d(upsample?(concat(x, x2)), weight) + bias + residual.
 #[allow(clippy::too_many_arguments)]
 pub fn conv3d_fused(
@@ -109,6 +151,41 @@ pub fn conv3d_fused(
     p: Conv3d,
     input: ConvInput<'_>,
     weight: &Tensor,
+    bias: Option<&Tensor>,
+    residual: Option<&Tensor>,
+    out: &Tensor,
+    kernel: ConvKernel,
+) -> Result<()> {
+    conv3d_with(rec, p, input, weight, None, bias, residual, out, kernel)
+}
+
+/// `conv3d_fused` of a nearest-2x upsampled input with the conv's folded weights too
+/// (`fold_upsample_weights`): the folded `conv3d_row4` variant where the shape allows it, else
+/// the unfolded conv with `weight`.
+#[allow(clippy::too_many_arguments)]
+pub fn conv3d_upsample_folded(
+    rec: &mut Recorder,
+    input: ConvInput<'_>,
+    weight: &Tensor,
+    folded: &Tensor,
+    bias: Option<&Tensor>,
+    residual: Option<&Tensor>,
+    out: &Tensor,
+    kernel: ConvKernel,
+) -> Result<()> {
+    if !input.upsample {
+        return Err(invalid!("conv3d: folded weights `{}` need an upsampled input", folded.label()));
+    }
+    conv3d_with(rec, Conv3d::K3, input, weight, Some(folded), bias, residual, out, kernel)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn conv3d_with(
+    rec: &mut Recorder,
+    p: Conv3d,
+    input: ConvInput<'_>,
+    weight: &Tensor,
+    folded: Option<&Tensor>,
     bias: Option<&Tensor>,
     residual: Option<&Tensor>,
     out: &Tensor,
@@ -153,15 +230,37 @@ pub fn conv3d_fused(
     if let Some(r) = residual {
         r.expect_shape(&out.shape)?;
     }
+    if let Some(f) = folded {
+        f.expect_shape(&folded_shape(cout, cin))?;
+        f.expect_float_len(f.len())?;
+    }
     let osize = od * oh * ow;
-    let flops = 2 * (b * cout * osize * cin * k * k * k) as u64;
     let bytes = 4 * (b * cin * xd * xh * xw + weight.len() + out.len() * (1 + usize::from(residual.is_some()))) as u64;
     let u = |v: usize, what: &str| spec_u32(v, what);
+    let sg = rec.context().info().subgroup_size as usize;
+    let aligned =
+        [Some(x), input.x2, Some(out), residual].into_iter().flatten().all(|t| t.view.offset.is_multiple_of(16));
+    // The folded variant visits output rows phase by phase: each phase's block of rows must be
+    // whole subgroups (8 voxels a lane), so that a subgroup's lanes share the phase's weights.
+    let folded = folded.filter(|_| {
+        matches!(kernel, ConvKernel::Igemm { .. })
+            && aligned
+            && w.is_multiple_of(8)
+            && ((od / 2) * (oh / 2) * ow).is_multiple_of(8 * sg)
+    });
+    let taps = if folded.is_some() { 8 } else { k * k * k };
+    let flops = 2 * (b * cout * osize * cin * taps) as u64;
     let label = format!(
         "conv3d k{k}s{} {cin}->{cout} {d}x{h}x{w}{}{}{}",
         p.stride,
         if cin2 > 0 { " concat" } else { "" },
-        if input.upsample { " up2" } else { "" },
+        if folded.is_some() {
+            " up2 folded"
+        } else if input.upsample {
+            " up2"
+        } else {
+            ""
+        },
         if residual.is_some() { " +res" } else { "" }
     );
     let x2 = input.x2.unwrap_or(x);
@@ -234,10 +333,8 @@ pub fn conv3d_fused(
             let full_slices = cin1.is_multiple_of(sg as usize) && cin2.is_multiple_of(sg as usize);
             // Vector rows: k3 p1, rows of whole vec4s (stored rows for the upsample, output rows of
             // 8 for the stride 2, whose input rows are twice as long).
-            let aligned = [x.view.offset, x2.view.offset, out.view.offset, residual_view.offset]
-                .iter()
-                .all(|o| o.is_multiple_of(16));
             let row = match (p, input.upsample) {
+                _ if folded.is_some() => Some((KernelId::Conv3dRow4Fold, 8)),
                 (Conv3d::K3, true) if w.is_multiple_of(8) => Some((KernelId::Conv3dRow4Up2, 8)),
                 (Conv3d::K3, false) if w.is_multiple_of(8) => Some((KernelId::Conv3dRow4Plain8, 8)),
                 (Conv3d::K3, false) if w.is_multiple_of(4) => Some((KernelId::Conv3dRow4Plain, 4)),
@@ -277,7 +374,7 @@ pub fn conv3d_fused(
                     .bind(s::DST4, &out.view)
                     .bind(s::X4, &x.view)
                     .bind(s::SKIP4, &x2.view)
-                    .bind(s::W1, &weight.view)
+                    .bind(s::W1, &folded.unwrap_or(weight).view)
                     .groups(gx, gy, gz)
             } else {
                 use slots::conv3d_igemm as s;
