@@ -26,6 +26,8 @@ layout(constant_id = 13) const bool HAS_BIAS = false;
 layout(constant_id = 14) const uint CIN1 = 1;
 layout(constant_id = 15) const bool UPSAMPLE = false;
 layout(constant_id = 16) const bool HAS_RESIDUAL = false;
+// Weight rows padded to 4 taps, (C_out, C_in, 3, 3, 4) (see conv3d_io.glsl).
+layout(constant_id = 17) const bool ROW4W = false;
 layout(local_size_x_id = 0) in;
 
 layout(set = 0, binding = 0) readonly buffer X { float data[]; } x;
@@ -52,7 +54,7 @@ void main() {
     [[unroll]] for (uint j = 0; j < COT; ++j) {
         acc[j] = 0.0;
     }
-    const uint taps = KS * KS * KS;
+    const uint wstride = ROW4W ? 4 : KS, taps = KS * KS * wstride;
     for (uint ci = 0; ci < CIN; ++ci) {
         const bool first = ci < CIN1;
         const uint xbase = first ? (batch * CIN1 + ci) * PD * PH * PW : (batch * (CIN - CIN1) + ci - CIN1) * PD * PH * PW;
@@ -67,7 +69,7 @@ void main() {
                     if (iw < 0 || iw >= int(W)) continue;
                     const uint src = xbase + ((uint(id) >> SHIFT) * PH + (uint(ih) >> SHIFT)) * PW + (uint(iw) >> SHIFT);
                     const float xv = first ? x.data[src] : x2.data[src];
-                    const uint tap = (kd * KS + kh) * KS + kw;
+                    const uint tap = (kd * KS + kh) * wstride + kw;
                     [[unroll]] for (uint j = 0; j < COT; ++j) {
                         const uint co = min(co0 + j, COUT - 1);
                         acc[j] = fma(xv, texelFetch(weight, int((co * CIN + ci) * taps + tap)).x, acc[j]);

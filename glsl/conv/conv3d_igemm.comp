@@ -71,7 +71,7 @@ void main() {
     for (uint kd = 0; kd < KS; ++kd) {
         for (uint kh = 0; kh < KS; ++kh) {
             for (uint kw = 0; kw < KS; ++kw) {
-                const uint tap = (kd * KS + kh) * KS + kw;
+                const uint tap = (kd * KS + kh) * WSTRIDE + kw;
                 uint off[TJ];
                 bool inside[TJ];
                 [[unroll]] for (uint j = 0; j < TJ; ++j) {

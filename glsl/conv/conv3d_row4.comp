@@ -44,6 +44,8 @@ layout(local_size_x_id = 0) in;
 // of a channel are one gather and one store, not four per-lane loops.
 layout(set = 0, binding = 8) uniform samplerBuffer residual4;
 layout(set = 0, binding = 9) writeonly buffer Dst4 { vec4 data[]; } dst4;
+// The weights as vec4s (rows of 4 taps, ROW4W).
+layout(set = 0, binding = 10) uniform samplerBuffer w4;
 
 // VPL: output voxels per lane; SRC4: stored vec4s a lane loads per channel and (kd, kh);
 // CENTRE / ODD: the lane's kw = 1 taps and (down2) its odd voxels from vec4s c, c2, c3, c4.
@@ -83,7 +85,10 @@ layout(set = 0, binding = 9) writeonly buffer Dst4 { vec4 data[]; } dst4;
 #define KROWS KS
 #define RW KS
 #endif
-#define WTAPS (KROWS * KROWS * RW)
+// Weight elements per (kd, kh) row as stored: RW, or 4 for rows padded (ROW4W; fold rows are
+// 4 by layout), loaded as one vec4 from w4.
+#define WROW (ROW4W ? 4u : RW)
+#define WTAPS (KROWS * KROWS * WROW)
 // Elements of t1: the lane's kw = 1 taps, or (fold) its 4 stored voxels.
 #ifdef ROW_FOLD
 #define T1N 4u
@@ -189,7 +194,12 @@ const uint NWV = (RW * TM + SG - 1) / SG;
             const uint wci = min((WOFF) + c0 + lane, CIN - 1); \
             [[unroll]] for (uint i = 0; i < TM; ++i) { \
                 const uint wb = (wrow[i] + wci) * WTAPS + tap0; \
-                [[unroll]] for (uint j = 0; j < RW; ++j) wt[j][i] = texelFetch(w1, int(wb + j)).x; \
+                if (ROW4W) { \
+                    const vec4 q = texelFetch(w4, int(wb / 4)); \
+                    [[unroll]] for (uint j = 0; j < RW; ++j) wt[j][i] = q[j]; \
+                } else { \
+                    [[unroll]] for (uint j = 0; j < RW; ++j) wt[j][i] = texelFetch(w1, int(wb + j)).x; \
+                } \
             } \
             const uint xb = (batch * (NCH) + c0) * PS4; \
             if (FULL_SLICES || c0 + SG <= (NCH)) { \
@@ -228,7 +238,7 @@ void main() {
     const bool first_in_row = ow0 == 0, last_in_row = ow0 + int(VPL) == int(OW);
     for (uint kd = 0; kd < KROWS; ++kd) {
         for (uint kh = 0; kh < KROWS; ++kh) {
-            const uint tap0 = (kd * KROWS + kh) * RW;
+            const uint tap0 = (kd * KROWS + kh) * WROW;
 #ifdef ROW_FOLD
             // Stored rows: phase 0 reads o/2 - 1 and o/2, phase 1 o/2 and o/2 + 1 (PAD = 1).
             const int sd = zl + pz + int(kd) - int(PAD), sh = yl + py + int(kh) - int(PAD);

@@ -22,6 +22,10 @@ layout(constant_id = 10) const bool FULL_SLICES = false;
 // conv3d_row4: weights spread over lanes by tap, not by input channel (fewer input channels
 // than lanes in x and in the skip, e.g. the (x, self_cond) input conv).
 layout(constant_id = 12) const bool WEIGHTS_BY_TAP = false;
+// Weight rows padded to 4 taps: k3 weights stored (C_out, C_in, 3, 3, 4), kw = 3 zero
+// (conv3d::pad_weight_rows), so that conv3d_row4 loads a (kd, kh) row's taps as one vec4 (one
+// gather instead of three: a quarter of its time at 32^3 x 64 on lavapipe).
+layout(constant_id = 13) const bool ROW4W = false;
 layout(local_size_x_id = 0) in;
 
 layout(set = 0, binding = 0) uniform samplerBuffer x1;
@@ -55,7 +59,9 @@ layout(push_constant) uniform Shape {
 #define HAS_BIAS ((shape.epilogue & 1u) != 0u)
 #define HAS_RESIDUAL ((shape.epilogue & 2u) != 0u)
 
-const uint TAPS = KS * KS * KS;
+// Weight elements per (output, input channel) and per (kd, kh) row.
+const uint WSTRIDE = ROW4W ? 4 : KS;
+const uint TAPS = KS * KS * WSTRIDE;
 const uint SHIFT = UPSAMPLE ? 1 : 0;
 // Stored extents of x / x2.
 #define PD (D >> SHIFT)

@@ -8,7 +8,8 @@ use std::collections::BTreeMap;
 
 use lasvk_engine::ops::attention::{self_attention_block, SelfAttentionScratch, SelfAttentionWeights};
 use lasvk_engine::ops::conv3d::{
-    conv3d_fused, conv3d_upsample_folded, fold_upsample_weights, folded_shape, Conv3d, ConvInput, ConvKernel,
+    conv3d_fused, conv3d_upsample_folded, fold_upsample_weights, folded_shape, pad_weight_rows, padded_shape, Conv3d,
+    ConvInput, ConvKernel,
 };
 use lasvk_engine::ops::embedding::time_embedding;
 use lasvk_engine::ops::group_norm::{group_norm_fused, GroupNorm, Modulation, NormInput};
@@ -230,7 +231,11 @@ impl OccupancyWeights {
             "occupancy U-Net",
             expected.clone(),
             source,
-            |_, shape| shape,
+            // k3 conv weights with their rows padded to 4 taps: one vec4 load a row.
+            |_, shape, values| match shape[..] {
+                [cout, cin, 3, 3, 3] => Ok((padded_shape(cout, cin).to_vec(), pad_weight_rows(&values, cout, cin)?)),
+                _ => Ok((shape, values)),
+            },
             precision,
             |_, shape| shape.len() >= 5,
             |name, shape, values| {

@@ -139,7 +139,7 @@ impl SdfUnetWeights {
             "SDF U-Net",
             config.parameters(),
             source,
-            device_shape,
+            |name, shape, values| Ok((device_shape(name, shape), values)),
             precision,
             |_, s| s.len() == 3,
             |_, _, _| Ok(None),

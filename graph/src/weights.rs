@@ -36,10 +36,11 @@ impl Precision {
 }
 
 /// Uploads `expected` (name, shape) from `source` (name -> (values, shape)); `net` names the
-/// network in errors; `device_shape` may change the shape the kernels see (same element count);
+/// network in errors; `device_layout` may change the layout the kernels see (shape and values,
+/// e.g. padded conv rows);
 /// `conv_weight` picks, by name and device shape, the tensors stored as f16 under
 /// `Precision::F16` (those only convolution kernels read). `derive` may add tensors computed
-/// from a checked one (name, device shape, values), uploaded with the others (e.g. the folded
+/// from a checked one (name, shape, values as in the source), uploaded with the others (e.g. the folded
 /// weights of an upsample conv).
 #[allow(clippy::too_many_arguments)]
 pub fn load_parameters(
@@ -47,7 +48,7 @@ pub fn load_parameters(
     net: &str,
     expected: Vec<(String, Vec<usize>)>,
     mut source: impl FnMut(&str) -> Option<(Vec<f32>, Vec<usize>)>,
-    device_shape: impl Fn(&str, Vec<usize>) -> Vec<usize>,
+    device_layout: impl Fn(&str, Vec<usize>, Vec<f32>) -> Result<(Vec<usize>, Vec<f32>)>,
     precision: Precision,
     conv_weight: impl Fn(&str, &[usize]) -> bool,
     derive: impl Fn(&str, &[usize], &[f32]) -> Result<Option<Derived>>,
@@ -62,10 +63,10 @@ pub fn load_parameters(
         if let Some(i) = values.iter().position(|v| !v.is_finite()) {
             return Err(Error::Invalid(format!("{net}: `{name}` element {i} is {}", values[i])));
         }
-        let shape = device_shape(&name, shape);
         if let Some(d) = derive(&name, &shape, &values)? {
             derived.push((d.name, d.shape, d.values));
         }
+        let (shape, values) = device_layout(&name, shape, values)?;
         parts.push((name, shape, values));
     }
     parts.extend(derived);

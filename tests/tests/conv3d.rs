@@ -4,7 +4,7 @@
 //! concat / upsample / residual composed on the CPU) and against PyTorch fixtures
 //! (nn.Conv3d after torch.cat and F.interpolate).
 
-use lasvk_engine::ops::conv3d::{conv3d, conv3d_fused, Conv3d, ConvInput, ConvKernel};
+use lasvk_engine::ops::conv3d::{conv3d, conv3d_fused, pad_weight_rows, padded_shape, Conv3d, ConvInput, ConvKernel};
 use lasvk_engine::reference;
 use lasvk_tests::{assert_close_global, round_f16, Fixture, Gpu, Rng};
 
@@ -84,9 +84,18 @@ fn conv3d_matches_reference() {
         let tb = gpu.upload(&bias, &[cout], "bias");
         // f16 weights (texel buffers of R16_SFLOAT) against the reference on the rounded
         // weights: the same f32 tolerance, since only the storage changes.
-        for (with_bias, f16) in [(false, false), (true, false), (true, true)] {
+        // k3 weights also with their rows padded to 4 taps (`pad_weight_rows`).
+        let layouts: &[bool] = if k == 3 { &[false, true] } else { &[false] };
+        for (with_bias, f16, padded) in [(false, false), (true, false), (true, true)]
+            .into_iter()
+            .flat_map(|(b, f)| layouts.iter().map(move |&p| (b, f, p)))
+        {
             let wt = if f16 { round_f16(&wt) } else { wt.clone() };
-            let tw = gpu.upload_weights(&wt, &[cout, cin, k, k, k], "weight", f16);
+            let tw = if padded {
+                gpu.upload_weights(&pad_weight_rows(&wt, cout, cin).unwrap(), &padded_shape(cout, cin), "weight", f16)
+            } else {
+                gpu.upload_weights(&wt, &[cout, cin, k, k, k], "weight", f16)
+            };
             let want =
                 reference::conv3d(&x, &wt, with_bias.then_some(&bias[..]), [b, cin, cout, d, h, w], [k, stride, pad]);
             for kernel in kernels(&gpu, cout) {
@@ -95,7 +104,7 @@ fn conv3d_matches_reference() {
                 let input = ConvInput::plain(&tx);
                 conv3d_fused(&mut rec, p, input, &tw, with_bias.then_some(&tb), None, &out, kernel).unwrap();
                 rec.finish().unwrap().run().unwrap();
-                let what = format!("conv3d {out_shape:?} {p:?} bias={with_bias} f16={f16} {kernel:?}");
+                let what = format!("conv3d {out_shape:?} {p:?} bias={with_bias} f16={f16} padded={padded} {kernel:?}");
                 assert_close_global(&what, &gpu.read(&out), &want, TOL);
             }
         }
@@ -153,14 +162,28 @@ fn conv3d_fused_stages_match_reference() {
             .zip(&res)
             .map(|(a, r)| a + r)
             .collect();
-        for (kernel, f16) in kernels(&gpu, cout).into_iter().flat_map(|k| [(k, false), (k, true)]) {
-            let (tw, want) = if f16 { (&tw16, &want16) } else { (&tw, &want) };
+        let twp =
+            (k == 3).then(|| gpu.upload(&pad_weight_rows(&wt, cout, cin).unwrap(), &padded_shape(cout, cin), "padded"));
+        let twp16 = (k == 3).then(|| {
+            gpu.upload_f16(&pad_weight_rows(&wt16, cout, cin).unwrap(), &padded_shape(cout, cin), "padded f16")
+        });
+        for (kernel, f16, padded) in kernels(&gpu, cout)
+            .into_iter()
+            .flat_map(|k| [(k, false, false), (k, true, false), (k, false, true), (k, true, true)])
+            .filter(|&(_, _, padded)| !padded || k == 3)
+        {
+            let (tw, want) = match (f16, padded) {
+                (false, false) => (&tw, &want),
+                (true, false) => (&tw16, &want16),
+                (false, true) => (twp.as_ref().unwrap(), &want),
+                (true, true) => (twp16.as_ref().unwrap(), &want16),
+            };
             let out = gpu.poisoned(&out_shape, "out");
             let mut rec = gpu.ctx().recorder("conv3d fused");
             let input = ConvInput { x: &tx, x2: Some(&tx2), upsample: up };
             conv3d_fused(&mut rec, p, input, tw, None, Some(&tr), &out, kernel).unwrap();
             rec.finish().unwrap().run().unwrap();
-            let what = format!("fused {out_shape:?} up={up} f16={f16} {kernel:?}");
+            let what = format!("fused {out_shape:?} up={up} f16={f16} padded={padded} {kernel:?}");
             assert_close_global(&what, &gpu.read(&out), want, TOL);
         }
     }

@@ -102,6 +102,21 @@ pub fn conv3d(
     conv3d_fused(rec, p, ConvInput::plain(x), weight, bias, None, out, kernel)
 }
 
+/// Shape of k3 weights with their (kd, kh) rows padded to 4 taps.
+pub fn padded_shape(cout: usize, cin: usize) -> [usize; 5] {
+    [cout, cin, 3, 3, 4]
+}
+
+/// k3 weights (C_out, C_in, 3, 3, 3) with each (kd, kh) row padded to 4 taps (kw = 3 zero):
+/// `conv3d_row4` then loads a row's three taps as one vec4 gather instead of three scalar ones.
+/// Every conv kernel reads either layout.
+pub fn pad_weight_rows(w: &[f32], cout: usize, cin: usize) -> Result<Vec<f32>> {
+    if w.len() != cout * cin * 27 {
+        return Err(invalid!("pad_weight_rows: {} values for ({cout}, {cin}, 3, 3, 3)", w.len()));
+    }
+    Ok(w.chunks_exact(3).flat_map(|row| [row[0], row[1], row[2], 0.0]).collect())
+}
+
 /// Shape of the folded weights of a k3 conv of C_in -> C_out after a nearest-2x upsample: 4
 /// (z, y) output phases, then for each (C_out, C_in) 2 x 2 stored rows x (2 x-phases x 2 taps).
 pub fn folded_shape(cout: usize, cin: usize) -> [usize; 6] {
@@ -215,7 +230,11 @@ fn conv3d_with(
     let (d, h, w) = (xd * up, xh * up, xw * up);
     let cout = weight.shape.first().copied().unwrap_or(0);
     let k = p.kernel;
-    weight.expect_shape(&[cout, cin, k, k, k])?;
+    // k3 weights may have their rows padded to 4 taps (`pad_weight_rows`).
+    let padded = k == 3 && weight.shape == [cout, cin, 3, 3, 4];
+    if !padded {
+        weight.expect_shape(&[cout, cin, k, k, k])?;
+    }
     if cout == 0 || k == 0 || p.stride == 0 || d + 2 * p.pad < k || h + 2 * p.pad < k || w + 2 * p.pad < k {
         return Err(invalid!("conv3d: invalid geometry {p:?} for `{}` {:?}", x.label(), x.shape));
     }
@@ -273,6 +292,7 @@ fn conv3d_with(
             $dispatch
                 .spec(s::KS, u(k, "kernel")?)
                 .spec(s::UPSAMPLE, u32::from(input.upsample))
+                .spec(s::ROW4W, u32::from(padded || folded.is_some()))
                 .bind(s::BIAS, bias.map_or(&x.view, |t| &t.view))
         }};
     }
@@ -375,6 +395,7 @@ fn conv3d_with(
                     .bind(s::X4, &x.view)
                     .bind(s::SKIP4, &x2.view)
                     .bind(s::W1, &folded.unwrap_or(weight).view)
+                    .bind(s::W4, &folded.unwrap_or(weight).view)
                     .groups(gx, gy, gz)
             } else {
                 use slots::conv3d_igemm as s;
