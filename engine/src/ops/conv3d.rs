@@ -138,12 +138,12 @@ pub fn fold_upsample_weights(w: &[f32], cout: usize, cin: usize) -> Result<Vec<f
         for co in 0..cout {
             for ci in 0..cin {
                 let wk = &w[(co * cin + ci) * 27..][..27];
-                for az in 0..2 {
-                    for ay in 0..2 {
+                for zs in TAPS[pz] {
+                    for ys in TAPS[py] {
                         for (px, ax) in [(0, 0), (0, 1), (1, 0), (1, 1)] {
                             let mut sum = 0.0f64;
-                            for &kd in TAPS[pz][az] {
-                                for &kh in TAPS[py][ay] {
+                            for &kd in zs {
+                                for &kh in ys {
                                     for &kw in TAPS[px][ax] {
                                         sum += f64::from(wk[(kd * 3 + kh) * 3 + kw]);
                                     }
