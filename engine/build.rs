@@ -435,11 +435,16 @@ fn generate(sources: &[Source], spv_dir: &Path, code: &mut String) {
     let mut ids = Vec::new();
     let mut statics = String::new();
     let mut modules = String::new();
+    // FNV-1a over every variant's SPIR-V: the tuning file's kernel-build key.
+    let mut build_hash: u64 = 0xcbf2_9ce4_8422_2325;
     for src in sources {
         let mut first: Option<Reflected> = None;
         for v in &src.variants {
             let spv = spv_dir.join(spv_name(src, v));
             let bytes = std::fs::read(&spv).unwrap();
+            for &byte in &bytes {
+                build_hash = (build_hash ^ u64::from(byte)).wrapping_mul(0x0100_0000_01b3);
+            }
             let what = format!("{} (variant `{}`)", src.rel, v.name);
             let r = reflect(&bytes, &what);
             let id =
@@ -527,6 +532,7 @@ fn generate(sources: &[Source], spv_dir: &Path, code: &mut String) {
         }
         writeln!(modules, "}}\n").unwrap();
     }
+    writeln!(code, "/// A hash of every kernel's SPIR-V: tuning choices are kept per kernel build.\npub const KERNEL_BUILD_HASH: &str = \"{build_hash:016x}\";\n").unwrap();
     writeln!(code, "/// Every compiled kernel variant: one per `glsl/<file>.comp` x `@variant`.").unwrap();
     writeln!(code, "#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]\npub enum KernelId {{")
         .unwrap();

@@ -22,7 +22,7 @@ pub fn main_with(run: fn() -> Result<()>) {
 /// Context for a benchmark: `LASVK_DEVICE` picks the device; validation off (it costs time).
 pub fn context() -> Context {
     let device = std::env::var("LASVK_DEVICE").ok().map(|s| s.parse::<DeviceSelector>().unwrap());
-    let config = EngineConfig { validation: false, device, pipeline_cache: None };
+    let config = EngineConfig { validation: false, device, pipeline_cache: None, ..Default::default() };
     match Context::new(&config) {
         Ok(c) => c,
         Err(e) => {

@@ -132,6 +132,7 @@ pub unsafe extern "C" fn lasvk_context_create(
             validation: o.validation != 0,
             device: device.map(|d| d.parse().unwrap_or_else(|never| match never {})),
             pipeline_cache: cache.map(Into::into),
+            ..Default::default()
         };
         let ctx = Context::new(&config)?;
         publish(out, ContextState::new(ctx, false));

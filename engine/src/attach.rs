@@ -94,6 +94,6 @@ impl Context {
             info,
             owns_device: false,
         };
-        Context::assemble(parts, pipeline_cache)
+        Context::assemble(parts, pipeline_cache, &crate::tuning::TuningConfig::default())
     }
 }

@@ -41,4 +41,6 @@ pub struct EngineConfig {
     pub device: Option<DeviceSelector>,
     /// Where to load and save the Vulkan pipeline cache; `None` keeps it in memory.
     pub pipeline_cache: Option<PathBuf>,
+    /// Kernel-variant tuning: mode and tuning file.
+    pub tuning: crate::tuning::TuningConfig,
 }

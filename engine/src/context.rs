@@ -16,6 +16,7 @@ use crate::pipeline::PipelineCache;
 /// Device state shared (through `Arc`) by every object created from a [`Context`]. It is
 /// destroyed only after the last buffer, pipeline user and command graph is gone.
 pub struct DeviceShared {
+    pub(crate) tuning: crate::tuning::Tuning,
     pub(crate) device: ash::Device,
     /// For attaching to host devices and feature queries (C ABI).
     #[allow(dead_code)]
@@ -155,12 +156,16 @@ impl Context {
         let queue = unsafe { device.get_device_queue(queue_family, 0) };
 
         let parts = DeviceParts { instance, physical, device, queue, queue_family, info, owns_device: true };
-        Context::assemble(parts, config.pipeline_cache.clone())
+        Context::assemble(parts, config.pipeline_cache.clone(), &config.tuning)
     }
 
     /// Creates the allocator and pipeline cache on a device; on failure destroys the device
     /// if it is ours.
-    pub(crate) fn assemble(parts: DeviceParts, pipeline_cache: Option<std::path::PathBuf>) -> Result<Context> {
+    pub(crate) fn assemble(
+        parts: DeviceParts,
+        pipeline_cache: Option<std::path::PathBuf>,
+        tuning: &crate::tuning::TuningConfig,
+    ) -> Result<Context> {
         let DeviceParts { instance, physical, device, queue, queue_family, info, owns_device } = parts;
         let discard = |device: &ash::Device| {
             if owns_device {
@@ -195,7 +200,9 @@ impl Context {
                 return Err(e);
             }
         };
+        let tuning = crate::tuning::Tuning::open(tuning, &info);
         let shared = DeviceShared {
+            tuning,
             device,
             physical,
             queue: Mutex::new(queue),
@@ -219,6 +226,11 @@ impl Context {
     }
 
     /// The chosen device.
+    /// The kernel-variant tuning table of this device.
+    pub fn tuning(&self) -> &crate::tuning::Tuning {
+        &self.shared.tuning
+    }
+
     pub fn info(&self) -> &DeviceInfo {
         &self.shared.info
     }

@@ -54,6 +54,8 @@ pub struct DeviceInfo {
     pub kind: DeviceKind,
     pub api_version: u32,
     pub driver_version: u32,
+    /// `VkPhysicalDeviceIDProperties::deviceUUID`: keys the tuning file.
+    pub device_uuid: [u8; 16],
     pub driver_name: String,
     pub driver_info: String,
     pub vendor_id: u32,
@@ -156,7 +158,8 @@ pub(crate) unsafe fn query(instance: &Instance, index: usize, pd: vk::PhysicalDe
         let api = base.api_version.min(instance.api_version);
         let mut subgroup = vk::PhysicalDeviceSubgroupProperties::default();
         let mut driver = vk::PhysicalDeviceDriverProperties::default();
-        let mut props2 = vk::PhysicalDeviceProperties2::default().push_next(&mut subgroup);
+        let mut id = vk::PhysicalDeviceIDProperties::default();
+        let mut props2 = vk::PhysicalDeviceProperties2::default().push_next(&mut subgroup).push_next(&mut id);
         if api >= vk::API_VERSION_1_2 {
             props2 = props2.push_next(&mut driver);
         }
@@ -200,6 +203,7 @@ pub(crate) unsafe fn query(instance: &Instance, index: usize, pd: vk::PhysicalDe
             kind: DeviceKind::from_vk(base.device_type),
             api_version: base.api_version,
             driver_version: base.driver_version,
+            device_uuid: id.device_uuid,
             driver_name,
             driver_info,
             vendor_id: base.vendor_id,
@@ -296,6 +300,7 @@ mod tests {
             kind,
             api_version: vk::API_VERSION_1_3,
             driver_version: 0,
+            device_uuid: [0; 16],
             driver_name: String::new(),
             driver_info: String::new(),
             vendor_id: 0,

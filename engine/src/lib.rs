@@ -27,6 +27,7 @@ pub mod render;
 pub mod sparse;
 mod sync;
 pub mod transfer;
+pub mod tuning;
 
 pub use attach::HostDevice;
 pub use command_graph::CommandGraph;

@@ -8,9 +8,9 @@ use std::collections::BTreeMap;
 
 use lasvk_engine::ops::attention::{self_attention_block, SelfAttentionScratch, SelfAttentionWeights};
 use lasvk_engine::ops::conv3d::{
-    conv3d_fused, conv3d_upsample_folded, fold_upsample_weights, folded_shape, pad_weight_rows, padded_shape, Conv3d,
-    ConvInput, ConvKernel,
+    fold_upsample_weights, folded_shape, pad_weight_rows, padded_shape, Conv3d, ConvInput,
 };
+use lasvk_engine::ops::conv3d_tune::conv3d_tuned;
 use lasvk_engine::ops::embedding::time_embedding;
 use lasvk_engine::ops::group_norm::{group_norm_fused, GroupNorm, Modulation, NormInput};
 use lasvk_engine::ops::linear::{linear, Linear};
@@ -337,13 +337,8 @@ impl Builder<'_> {
         let uses: Vec<V> = [Some(x), x2, residual, Some(out)].into_iter().flatten().collect();
         let folded = if upsample { Some(self.param(&folded_name(&format!("{name}.weight")))?) } else { None };
         self.p.node(&uses, move |rec, t| {
-            let kernel = ConvKernel::for_shape(rec.context().info(), cout);
             let input = ConvInput { x: t.get(x), x2: x2.map(|v| t.get(v)), upsample };
-            let (residual, out) = (residual.map(|v| t.get(v)), t.get(out));
-            match &folded {
-                Some(f) => conv3d_upsample_folded(rec, input, &w, f, Some(&bias), residual, out, kernel),
-                None => conv3d_fused(rec, p, input, &w, Some(&bias), residual, out, kernel),
-            }
+            conv3d_tuned(rec, p, input, &w, folded.as_ref(), Some(&bias), residual.map(|v| t.get(v)), t.get(out))
         });
         Ok(out)
     }

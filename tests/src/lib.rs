@@ -18,7 +18,7 @@ impl Gpu {
     /// Creates the context. `LASVK_TEST_DEVICE` (index or name substring) overrides the device.
     pub fn new() -> Gpu {
         let device = std::env::var("LASVK_TEST_DEVICE").ok().map(|s| s.parse::<DeviceSelector>().unwrap());
-        let config = EngineConfig { validation: true, device, pipeline_cache: None };
+        let config = EngineConfig { validation: true, device, pipeline_cache: None, ..Default::default() };
         let ctx = Context::new(&config).unwrap_or_else(|e| panic!("cannot create a Vulkan context: {e}"));
         assert!(ctx.validation(), "tests must run with the validation layer");
         Gpu { ctx: Some(ctx) }

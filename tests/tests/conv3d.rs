@@ -11,16 +11,18 @@ use lasvk_tests::{assert_close_global, round_f16, Fixture, Gpu, Rng};
 /// f32 accumulation over up to 27 * C_in terms against f64.
 const TOL: f64 = 1e-5;
 
-/// Both kernels where the device has subgroup shuffles, else the direct one.
+/// Every kernel where the device has subgroup shuffles, else the direct one.
 fn kernels(gpu: &Gpu, cout: usize) -> Vec<ConvKernel> {
     let mut ks = vec![ConvKernel::Direct];
     match ConvKernel::for_shape(gpu.ctx().info(), cout) {
-        ConvKernel::Direct => {}
         k @ ConvKernel::Igemm { wg, tm, .. } => {
             ks.push(k);
             // A second tiling: one column per lane, channel tile off the channel count.
             ks.push(ConvKernel::Igemm { wg, tm: tm.min(3), tj: 1 });
+            // conv3d_igemm where conv3d_row4 would run (a tuning candidate).
+            ks.push(ConvKernel::IgemmOnly { wg: wg / 2, tm, tj: 4 });
         }
+        _ => {}
     }
     ks
 }
@@ -286,8 +288,10 @@ fn conv3d_upsample_folded_matches_unfused() {
                 conv3d_upsample_folded(&mut rec, input, &tw, &tf, Some(&tb), Some(&tr), &out, kernel).unwrap();
                 let graph = rec.finish().unwrap();
                 let used_fold = graph.kernels().contains(&KernelId::Conv3dRow4Fold);
-                let expect_fold =
-                    folds && shuffles && kernel != ConvKernel::Direct && gpu.ctx().info().subgroup_size == 8;
+                let expect_fold = folds
+                    && shuffles
+                    && matches!(kernel, ConvKernel::Igemm { .. })
+                    && gpu.ctx().info().subgroup_size == 8;
                 assert_eq!(used_fold, expect_fold, "fold chosen for {out_shape:?} {kernel:?}");
                 graph.run().unwrap();
                 // f16: folded sums are rounded once more than the unfolded weights.

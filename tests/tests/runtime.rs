@@ -193,6 +193,7 @@ fn pipeline_cache_is_saved_and_reloaded() {
             validation: true,
             device: std::env::var("LASVK_TEST_DEVICE").ok().map(|s| s.parse().unwrap()),
             pipeline_cache: Some(path.clone()),
+            ..Default::default()
         };
         let ctx = lasvk_engine::Context::new(&config).unwrap();
         let x = ctx.upload(&[1.0, -2.0, 3.0], &[3], "x").unwrap();

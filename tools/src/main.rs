@@ -39,6 +39,12 @@ struct Cli {
     /// Do not read or write a pipeline cache file.
     #[arg(long, global = true)]
     no_pipeline_cache: bool,
+    /// Kernel-choice tuning file (default: tuning.json beside the pipeline cache).
+    #[arg(long, global = true, value_name = "FILE")]
+    tuning_file: Option<PathBuf>,
+    /// Use the built-in kernel choices: the tuning file is neither read nor written.
+    #[arg(long, global = true, env = "LAS_VK_NO_TUNE")]
+    no_tune: bool,
     #[command(subcommand)]
     command: Command,
 }
@@ -56,6 +62,9 @@ enum Command {
     Dataset(dataset::DatasetCommand),
     /// Generate shapes: occupancy diffusion, GPU handoff, SDF diffusion, marching cubes.
     Sample(sample::SampleArgs),
+    /// Fill the tuning file for a `sample` request ahead of time: every tuned op of its graphs
+    /// is checked against its reference variant and timed, the fastest kept.
+    Tune(sample::SampleArgs),
     /// `sample` with GPU timestamps on every dispatch: tables per stage, kernel family and
     /// layer against the device peak; `--trace` writes a Chrome / Perfetto trace.
     Profile(profile::ProfileArgs),
@@ -95,15 +104,24 @@ impl Cli {
     fn config(&self) -> EngineConfig {
         let pipeline_cache =
             if self.no_pipeline_cache { None } else { self.pipeline_cache.clone().or_else(default_cache_path) };
-        EngineConfig { validation: self.validation, device: self.device.clone(), pipeline_cache }
+        let tuning = lasvk_engine::tuning::TuningConfig {
+            mode: self.no_tune.then_some(lasvk_engine::tuning::TuneMode::Builtin),
+            path: self.tuning_file.clone().or_else(|| default_cache_dir().map(|d| d.join("tuning.json"))),
+        };
+        EngineConfig { validation: self.validation, device: self.device.clone(), pipeline_cache, tuning }
     }
 }
 
 fn default_cache_path() -> Option<PathBuf> {
+    Some(default_cache_dir()?.join("pipelines.bin"))
+}
+
+/// $XDG_CACHE_HOME/las-vk, else ~/.cache/las-vk.
+fn default_cache_dir() -> Option<PathBuf> {
     let base = std::env::var_os("XDG_CACHE_HOME")
         .map(PathBuf::from)
         .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cache")))?;
-    Some(base.join("las-vk").join("pipelines.bin"))
+    Some(base.join("las-vk"))
 }
 
 fn main() -> ExitCode {
@@ -147,6 +165,7 @@ fn run(cli: &Cli) -> Result<(), String> {
     match cli.command {
         Command::Devices => devices::print(&config).map_err(|e| e.to_string()),
         Command::Sample(ref args) => sample::run(&config, args),
+        Command::Tune(ref args) => sample::tune(&config, args),
         Command::Dataset(ref cmd) => dataset::run(cmd),
         Command::Forward(ref args) => forward::run(&config, args),
         Command::Render(ref args) => render::run(&config, args),

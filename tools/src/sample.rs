@@ -14,7 +14,7 @@ use lasvk_graph::weights::Precision;
 use crate::preview::{contact_sheet, render_mesh, sheet_columns, write_png};
 use crate::render::ImageArgs;
 
-#[derive(Args)]
+#[derive(Args, Clone)]
 pub struct SampleArgs {
     /// Shape category (text-conditioned models): chair, table, car, airplane or rifle.
     #[arg(long)]
@@ -110,6 +110,60 @@ pub fn run(config: &EngineConfig, a: &SampleArgs) -> Result<(), String> {
     run_with(config, a, &mut NoHooks)
 }
 
+/// `las-vk tune`: records the request's graphs with tuning on, so that every tuned op of it is
+/// timed now and its choice written to the tuning file; the request runs one step a stage into
+/// a temporary folder, which is removed.
+pub fn tune(config: &EngineConfig, a: &SampleArgs) -> Result<(), String> {
+    let mut config = config.clone();
+    config.tuning.mode = Some(lasvk_engine::tuning::TuneMode::Tune);
+    let Some(path) = config.tuning.path.clone() else {
+        return Err("las-vk tune: no tuning file (give --tuning-file, or set HOME or XDG_CACHE_HOME)".into());
+    };
+    let dir = std::env::temp_dir().join(format!("las-vk-tune-{}", std::process::id()));
+    let mut a = a.clone();
+    (a.steps, a.sdf_steps, a.preview, a.grid, a.out) = (1, 1, false, false, dir.clone());
+    let mut hooks = TuneHooks { bar: None };
+    let result = run_with(&config, &a, &mut hooks);
+    let _ = std::fs::remove_dir_all(&dir);
+    result?;
+    let (tuned, total) = hooks.bar.map_or((0, 0), |(bar, ctx)| {
+        bar.finish_and_clear();
+        (ctx.tuning().tuned_count(), ctx.tuning().entries().len())
+    });
+    println!("tuned {tuned} new op shapes; {total} choices in {}", path.display());
+    Ok(())
+}
+
+/// Shows each op shape as the tuner starts timing it.
+struct TuneHooks {
+    bar: Option<(ProgressBar, Context)>,
+}
+
+impl Hooks for TuneHooks {
+    fn started(&mut self, ctx: &Context) -> Result<(), String> {
+        let bar = ProgressBar::new_spinner();
+        bar.set_style(
+            ProgressStyle::with_template("{spinner} tuning [{elapsed}] {pos} shapes: {msg}")
+                .map_err(|e| e.to_string())?,
+        );
+        let b = bar.clone();
+        ctx.tuning().set_progress(Some(Box::new(move |key: &str| {
+            b.inc(1);
+            b.set_message(key.to_string());
+        })));
+        self.bar = Some((bar, ctx.clone()));
+        Ok(())
+    }
+
+    fn finished(&mut self, ctx: &Context, _t: &Timings) -> Result<(), String> {
+        ctx.tuning().set_progress(None);
+        for w in ctx.tuning().take_warnings() {
+            eprintln!("{w}");
+        }
+        Ok(())
+    }
+}
+
 pub fn run_with(config: &EngineConfig, a: &SampleArgs, hooks: &mut dyn Hooks) -> Result<(), String> {
     if let Some(c) = &a.category {
         if !CATEGORIES.contains(&c.as_str()) {
@@ -144,6 +198,9 @@ pub fn run_with(config: &EngineConfig, a: &SampleArgs, hooks: &mut dyn Hooks) ->
         a.models.iter().map(|p| ModelFile::open(p).map_err(|e| e.to_string())).collect::<Result<_, _>>()?
     };
     let ctx = Context::new(config).map_err(|e| e.to_string())?;
+    for w in ctx.tuning().take_warnings() {
+        eprintln!("{w}");
+    }
     hooks.started(&ctx)?;
     let occupancy_only = a.stage == "occupancy";
     if a.precision == Precision::F16 && !ctx.info().texel_f16 {

@@ -10,7 +10,7 @@ use lasvk_graph::pipeline::{Models, SketchRequest};
 use lasvk_graph::sketch::condition::{sketch_request, SketchImages, Split, VitSource};
 use lasvk_graph::sketch::view::SketchView;
 
-#[derive(Args, Default)]
+#[derive(Args, Clone, Default)]
 pub struct SketchArgs {
     /// Sketch image (PNG or JPEG) for sketch-conditioned models.
     #[arg(long, value_name = "PNG", conflicts_with = "category")]

@@ -70,8 +70,11 @@ impl<'a> ConvInput<'a> {
 pub enum ConvKernel {
     /// One voxel x 4 output channels per invocation; no subgroup operations.
     Direct,
-    /// Implicit GEMM: a subgroup owns `tm` output channels x (subgroup size * `tj`) voxels.
+    /// Implicit GEMM: a subgroup owns `tm` output channels x (subgroup size * `tj`) voxels; the
+    /// `conv3d_row4` variants instead where the shape allows them.
     Igemm { wg: u32, tm: u32, tj: u32 },
+    /// `conv3d_igemm` with this tiling whatever the shape (a tuning candidate).
+    IgemmOnly { wg: u32, tm: u32, tj: u32 },
 }
 
 impl ConvKernel {
@@ -195,7 +198,7 @@ pub fn conv3d_upsample_folded(
 }
 
 #[allow(clippy::too_many_arguments)]
-fn conv3d_with(
+pub(crate) fn conv3d_with(
     rec: &mut Recorder,
     p: Conv3d,
     input: ConvInput<'_>,
@@ -341,7 +344,7 @@ fn conv3d_with(
                     u(b, "batch")?,
                 )
         }
-        ConvKernel::Igemm { wg, tm, tj } => {
+        ConvKernel::Igemm { wg, tm, tj } | ConvKernel::IgemmOnly { wg, tm, tj } => {
             let info = rec.context().info();
             let sg = info.subgroup_size;
             if !info.subgroup_shuffle {
@@ -362,7 +365,7 @@ fn conv3d_with(
                 (Conv3d::K1, false) if w.is_multiple_of(8) => Some((KernelId::Conv3dRow4K1, 8)),
                 _ => None,
             }
-            .filter(|_| aligned);
+            .filter(|_| aligned && matches!(kernel, ConvKernel::Igemm { .. }));
             // Volumes smaller than a workgroup's voxels (4^3) get as many subgroups as they fill:
             // the others would compute clamped duplicates.
             let fit =
