@@ -71,10 +71,13 @@ pub struct TuningEntry {
     pub rejected: Vec<(String, String)>,
 }
 
-/// A variant the tuner may choose: `record` records it (writing the op's output).
+/// Records one variant of an op (writing the op's output).
+pub type RecordVariant<'a> = Box<dyn Fn(&mut Recorder) -> Result<()> + 'a>;
+
+/// A variant the tuner may choose.
 pub struct Candidate<'a> {
     pub name: String,
-    pub record: Box<dyn Fn(&mut Recorder) -> Result<()> + 'a>,
+    pub record: RecordVariant<'a>,
 }
 
 struct State {

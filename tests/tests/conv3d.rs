@@ -14,15 +14,12 @@ const TOL: f64 = 1e-5;
 /// Every kernel where the device has subgroup shuffles, else the direct one.
 fn kernels(gpu: &Gpu, cout: usize) -> Vec<ConvKernel> {
     let mut ks = vec![ConvKernel::Direct];
-    match ConvKernel::for_shape(gpu.ctx().info(), cout) {
-        k @ ConvKernel::Igemm { wg, tm, .. } => {
-            ks.push(k);
-            // A second tiling: one column per lane, channel tile off the channel count.
-            ks.push(ConvKernel::Igemm { wg, tm: tm.min(3), tj: 1 });
-            // conv3d_igemm where conv3d_row4 would run (a tuning candidate).
-            ks.push(ConvKernel::IgemmOnly { wg: wg / 2, tm, tj: 4 });
-        }
-        _ => {}
+    if let k @ ConvKernel::Igemm { wg, tm, .. } = ConvKernel::for_shape(gpu.ctx().info(), cout) {
+        ks.push(k);
+        // A second tiling: one column per lane, channel tile off the channel count.
+        ks.push(ConvKernel::Igemm { wg, tm: tm.min(3), tj: 1 });
+        // conv3d_igemm where conv3d_row4 would run (a tuning candidate).
+        ks.push(ConvKernel::IgemmOnly { wg: wg / 2, tm, tj: 4 });
     }
     ks
 }
