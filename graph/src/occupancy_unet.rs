@@ -151,6 +151,12 @@ impl OccupancyConfig {
         if self.text && self.sketch {
             return Err(Error::Invalid("occupancy U-Net: a model is text- or sketch-conditioned, not both".into()));
         }
+        // The cross-attention sits at 8^3 and 4^3, the middle one at the last level's grid.
+        if self.sketch && self.image_size == 8 {
+            return Err(Error::Invalid(
+                "occupancy U-Net: a sketch-conditioned model needs image_size 32 or 64, not 8".into(),
+            ));
+        }
         conv(&mut p, "input_emb".into(), 2, b, 3);
         let levels = self.levels()?;
         let mut ds = 1;
@@ -535,7 +541,8 @@ impl OccupancyForward {
 impl OccupancyConfig {
     /// The architecture recorded in a converted model file (`config.*` from the checkpoint's
     /// hyper_parameters: image_size, base_channels, attention_resolutions ("16,8" or a JSON
-    /// list), with_attention, num_heads, use_text_condition, use_sketch_condition).
+    /// list), with_attention, num_heads, use_text_condition, use_sketch_condition, vit_global,
+    /// vit_local).
     pub fn from_model(model: &crate::model_file::ModelFile) -> Result<Self> {
         let bad = |e: crate::model_file::ModelFileError| Error::Invalid(e.to_string());
         let flag = |k: &str| model.config.get(k).is_some_and(|v| v == "true" || v == "1" || v == "True");
@@ -553,13 +560,21 @@ impl OccupancyConfig {
                 })
                 .collect::<Result<_>>()?
         };
+        let sketch = flag("use_sketch_condition");
+        // Global ViT features (the class token) take another attention layout.
+        let local_only = !flag("vit_global") && (!model.config.contains_key("vit_local") || flag("vit_local"));
+        if sketch && !local_only {
+            return Err(Error::Invalid(
+                "sketch model with vit_global or without vit_local: only local ViT features (vit_local=True, vit_global=False, as the official sketch model) are supported".into(),
+            ));
+        }
         Ok(OccupancyConfig {
             image_size: model.config_usize("image_size").map_err(bad)?,
             base_channels: model.config_usize("base_channels").map_err(bad)?,
             attention_resolutions,
             num_heads: model.config_usize("num_heads").unwrap_or(4),
             text: flag("use_text_condition"),
-            sketch: flag("use_sketch_condition"),
+            sketch,
             // The ViT width is in the cross-attention's key projection.
             sketch_dim: model.tensors.get("mid_cross_attn.k.weight").map_or(OFFICIAL_SKETCH_DIM, |(s, _)| s[1]),
         })

@@ -148,7 +148,8 @@ impl Models {
     }
 }
 
-fn elevation_zero(occ: &ModelFile) -> bool {
+/// Whether a sketch model was trained with `elevation_zero` (its predefined views at elevation 0).
+pub fn elevation_zero(occ: &ModelFile) -> bool {
     occ.config
         .get("elevation_zero")
         .or_else(|| occ.info.get("elevation_zero"))

@@ -47,6 +47,12 @@ impl Fixture {
         Self::load_from("vit", "make_vit_fixtures.py", op)
     }
 
+    /// Loads `tests/fixtures/checkpoint/<op>.safetensors` (references of official-format
+    /// sketch checkpoints).
+    pub fn checkpoint(op: &str) -> Fixture {
+        Self::load_from("checkpoint", "make_official_sketch_fixtures.py", op)
+    }
+
     /// Loads `tests/fixtures/<dir>/<op>.safetensors`; a missing file names the script that makes it.
     fn load_from(dir: &str, script: &str, op: &str) -> Fixture {
         let path =

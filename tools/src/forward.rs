@@ -1,7 +1,7 @@
 //! `las-vk forward`: one denoiser forward on .npy inputs (debugging and parity checks).
 
 use std::collections::HashMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use clap::Args;
 use lasvk_engine::sparse::{CoarseCells, SparseStructure};
@@ -9,9 +9,11 @@ use lasvk_engine::{Context, EngineConfig};
 use lasvk_graph::conditioning::text_feature;
 use lasvk_graph::model_file::{ModelFile, Stage};
 use lasvk_graph::npy;
-use lasvk_graph::occupancy_unet::{OccupancyForward, OccupancyWeights, TEXT_DIM};
+use lasvk_graph::occupancy_unet::{OccupancyConfig, OccupancyForward, OccupancyWeights, SketchSetup, TEXT_DIM};
 use lasvk_graph::sdf_unet::{SdfUnetForward, SdfUnetWeights, LEVELS};
 use lasvk_graph::weights::Precision;
+
+use crate::forward_sketch::{SketchCondition, SketchForwardArgs};
 
 #[derive(Args)]
 pub struct ForwardArgs {
@@ -39,13 +41,27 @@ pub struct ForwardArgs {
     /// Output .npy (same shape as x).
     #[arg(long)]
     out: PathBuf,
+    #[command(flatten)]
+    sketch: SketchForwardArgs,
+}
+
+/// A float .npy input of flag `flag`; non-finite values fail, naming the first.
+pub(crate) fn finite_floats(path: &Path, flag: &str) -> Result<(Vec<usize>, Vec<f32>), String> {
+    let (shape, v) = npy::read(path)?.into_floats(&format!("{flag} {}", path.display()))?;
+    if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+        return Err(format!("{flag} {}: element {i} is {}, not a finite number", path.display(), v[i]));
+    }
+    Ok((shape, v))
 }
 
 fn log_snr(text: &str, batch: usize) -> Result<Vec<f32>, String> {
     if let Ok(v) = text.parse::<f32>() {
+        if !v.is_finite() {
+            return Err(format!("--log-snr {text}: not a finite number"));
+        }
         return Ok(vec![v; batch]);
     }
-    let (shape, v) = npy::read(std::path::Path::new(text))?.into_floats("--log-snr")?;
+    let (shape, v) = finite_floats(Path::new(text), "--log-snr")?;
     if shape != [batch] {
         return Err(format!("--log-snr {text}: shape {shape:?}, expected ({batch},)"));
     }
@@ -54,7 +70,7 @@ fn log_snr(text: &str, batch: usize) -> Result<Vec<f32>, String> {
 
 pub fn run(config: &EngineConfig, a: &ForwardArgs) -> Result<(), String> {
     let model = ModelFile::open(&a.model).map_err(|e| e.to_string())?;
-    let (xs, x) = npy::read(&a.x)?.into_floats("--x")?;
+    let (xs, x) = finite_floats(&a.x, "--x")?;
     let ctx = Context::new(config).map_err(|e| e.to_string())?;
     let result = match model.stage {
         Stage::Occupancy => occupancy(&ctx, &model, a, &xs, &x),
@@ -66,6 +82,48 @@ pub fn run(config: &EngineConfig, a: &ForwardArgs) -> Result<(), String> {
     ctx.shutdown().map_err(|e| e.to_string())
 }
 
+/// The condition of an occupancy forward.
+enum Condition {
+    None,
+    /// (B, 768) text features.
+    Text(Vec<f32>),
+    Sketch(SketchCondition),
+}
+
+/// The condition flags checked against the model's kind: the wrong kind's flags are named.
+fn condition(model: &ModelFile, cfg: &OccupancyConfig, a: &ForwardArgs, b: usize) -> Result<Condition, String> {
+    let text_flags = [(a.category.is_some(), "--category"), (a.text_feature.is_some(), "--text-feature")];
+    let text_given: Vec<&str> = text_flags.iter().filter_map(|&(on, f)| on.then_some(f)).collect();
+    let sketch_given = a.sketch.given();
+    let (kind, wrong) = match (cfg.sketch, cfg.text) {
+        (true, _) => ("sketch-conditioned (give --sketch-feature and a camera)", text_given),
+        (false, true) => ("text-conditioned", sketch_given),
+        (false, false) => ("unconditional", [text_given, sketch_given].concat()),
+    };
+    if !wrong.is_empty() {
+        return Err(format!("this occupancy model is {kind}: {} cannot be used", wrong.join(", ")));
+    }
+    if cfg.sketch {
+        let elevation_zero = lasvk_graph::pipeline::elevation_zero(model);
+        return a.sketch.condition(b, cfg.sketch_dim, elevation_zero).map(Condition::Sketch);
+    }
+    if !cfg.text {
+        return Ok(Condition::None);
+    }
+    match (&a.category, &a.text_feature) {
+        (Some(c), None) => Ok(Condition::Text(text_feature(c)?.repeat(b))),
+        (None, Some(p)) => {
+            let (s, v) = finite_floats(p, "--text-feature")?;
+            match s[..] {
+                [TEXT_DIM] => Ok(Condition::Text(v.repeat(b))),
+                [bb, TEXT_DIM] if bb == b => Ok(Condition::Text(v)),
+                _ => Err(format!("--text-feature {}: shape {s:?}, expected (768,) or ({b}, 768)", p.display())),
+            }
+        }
+        _ => Err("this occupancy model is text-conditioned: give --category or --text-feature".into()),
+    }
+}
+
 fn occupancy(
     ctx: &Context,
     model: &ModelFile,
@@ -73,8 +131,11 @@ fn occupancy(
     xs: &[usize],
     x: &[f32],
 ) -> Result<(Vec<usize>, Vec<f32>), String> {
-    let w = OccupancyWeights::from_model(ctx, model, Precision::F32).map_err(|e| e.to_string())?;
-    let r = w.config.image_size;
+    if a.coords.is_some() {
+        return Err("this is an occupancy model: --coords cannot be used (it is for SDF models)".into());
+    }
+    let cfg = OccupancyConfig::from_model(model).map_err(|e| e.to_string())?;
+    let r = cfg.image_size;
     let [b, 1, d, h, wd] = xs[..] else {
         return Err(format!("--x {}: shape {xs:?}, expected (B, 1, {r}, {r}, {r})", a.x.display()));
     };
@@ -83,7 +144,7 @@ fn occupancy(
     }
     let sc = match &a.self_cond {
         Some(p) => {
-            let (s, v) = npy::read(p)?.into_floats("--self-cond")?;
+            let (s, v) = finite_floats(p, "--self-cond")?;
             if s != xs {
                 return Err(format!("--self-cond {}: shape {s:?}, expected {xs:?}", p.display()));
             }
@@ -91,25 +152,27 @@ fn occupancy(
         }
         None => vec![0.0; x.len()],
     };
-    let text = match (w.config.text, &a.category, &a.text_feature) {
-        (false, None, None) => None,
-        (false, _, _) => return Err("this occupancy model is unconditional: no --category or --text-feature".into()),
-        (true, Some(c), None) => Some(text_feature(c)?.repeat(b)),
-        (true, None, Some(p)) => {
-            let (s, v) = npy::read(p)?.into_floats("--text-feature")?;
-            match s[..] {
-                [TEXT_DIM] => Some(v.repeat(b)),
-                [bb, TEXT_DIM] if bb == b => Some(v),
-                _ => return Err(format!("--text-feature {}: shape {s:?}, expected (768,) or ({b}, 768)", p.display())),
-            }
-        }
-        (true, _, _) => {
-            return Err("this occupancy model is text-conditioned: give --category or --text-feature".into())
-        }
-    };
+    let cond = condition(model, &cfg, a, b)?;
     let ls = log_snr(&a.log_snr, b)?;
-    let f = OccupancyForward::record(ctx, &w, b).map_err(|e| e.to_string())?;
-    let y = f.run(ctx, x, &sc, &ls, text.as_deref()).map_err(|e| e.to_string())?;
+    let w = OccupancyWeights::from_model(ctx, model, Precision::F32).map_err(|e| e.to_string())?;
+    let setup = match &cond {
+        Condition::Sketch(s) => s.setup,
+        _ => SketchSetup::default(),
+    };
+    let f = OccupancyForward::record_with(ctx, &w, b, setup).map_err(|e| e.to_string())?;
+    let gpu = |e: lasvk_engine::Error| e.to_string();
+    if let (Condition::Sketch(s), Some(inputs)) = (&cond, &f.sketch) {
+        ctx.write(&inputs.features, &s.features).map_err(gpu)?;
+        if let (Some(p), Some(t)) = (&s.projections, &inputs.projection) {
+            ctx.write(t, p).map_err(gpu)?;
+        }
+    }
+    ctx.poison(&f.output).map_err(gpu)?;
+    let text = match &cond {
+        Condition::Text(t) => Some(&t[..]),
+        _ => None,
+    };
+    let y = f.run(ctx, x, &sc, &ls, text).map_err(gpu)?;
     Ok((xs.to_vec(), y))
 }
 
@@ -120,6 +183,16 @@ fn sdf(
     xs: &[usize],
     x: &[f32],
 ) -> Result<(Vec<usize>, Vec<f32>), String> {
+    let occupancy_flags = [
+        (a.self_cond.is_some(), "--self-cond"),
+        (a.category.is_some(), "--category"),
+        (a.text_feature.is_some(), "--text-feature"),
+    ];
+    let extra: Vec<&str> =
+        occupancy_flags.iter().filter_map(|&(on, f)| on.then_some(f)).chain(a.sketch.given()).collect();
+    if !extra.is_empty() {
+        return Err(format!("this is an SDF model: {} cannot be used (occupancy-model flags)", extra.join(", ")));
+    }
     let w = SdfUnetWeights::from_model(ctx, model, Precision::F32).map_err(|e| e.to_string())?;
     let r0 = model.config_usize("base_size").map_err(|e| e.to_string())?;
     let res = 2 * r0 as i64;

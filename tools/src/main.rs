@@ -8,6 +8,7 @@ mod dataset;
 mod devices;
 mod eval;
 mod forward;
+mod forward_sketch;
 mod output;
 mod preview;
 mod profile;
