@@ -32,12 +32,42 @@
 #include <stdint.h>
 #include <stddef.h>
 #include <vulkan/vulkan.h>
+// LASVK_API marks every function: exported from the shared library's side when building it
+// (define LASVK_BUILDING_LIBRARY), imported on the host's (Windows DLLs need the difference).
+#ifndef LASVK_API
+#  if defined(_WIN32) && defined(LASVK_BUILDING_LIBRARY)
+#    define LASVK_API __declspec(dllexport)
+#  elif defined(_WIN32)
+#    define LASVK_API __declspec(dllimport)
+#  elif defined(__GNUC__)
+#    define LASVK_API __attribute__((visibility("default")))
+#  else
+#    define LASVK_API
+#  endif
+#endif
 
 // Version of this C API: incremented on every incompatible change to the header.
-#define LASVK_API_VERSION 1
+#define LASVK_API_VERSION 2
 
-// Host arrays in every result (`lasvk_result_mesh`).
-#define LASVK_OUTPUT_HOST 1
+// `LasvkGenerateOptions.flags`: DDIM instead of DDPM for the SDF stage (`sample --ddim`).
+#define LASVK_GENERATE_DDIM 1
+
+// `LasvkGenerateOptions.flags`: keep every connected component (`sample --keep-all`).
+#define LASVK_GENERATE_KEEP_ALL 2
+
+// `LasvkGenerateOptions.flags`: stop after the occupancy stage; the meshes are the occupied
+// voxels as cubes (`sample --stage occupancy`; no SDF model needed).
+#define LASVK_GENERATE_OCCUPANCY_ONLY 4
+
+// `LasvkGenerateOptions.flags`: leave the meshes in the grid's frame ([-1, 1]^3, the frame
+// a sketch's camera sees) instead of the unit sphere (`sample --grid-frame`).
+#define LASVK_GENERATE_GRID_FRAME 8
+
+// `LasvkLogFn` level: progress text (a stage begins, a generation ends).
+#define LASVK_LOG_INFO 1
+
+// `LasvkLogFn` level: something the host may not expect (e.g. a sketch's transparency dropped).
+#define LASVK_LOG_WARNING 2
 
 // `lasvk_models_load_precision`: every weight f32 (what `lasvk_models_load` does).
 #define LASVK_PRECISION_F32 0
@@ -45,9 +75,40 @@
 // `lasvk_models_load_precision`: convolution weights stored as f16.
 #define LASVK_PRECISION_F16 1
 
+// Host arrays in every result (`lasvk_result_mesh`).
+#define LASVK_OUTPUT_HOST 1
+
 // Vulkan vertex and index buffers on the host's device (`lasvk_result_buffers`; attached
 // contexts only).
 #define LASVK_OUTPUT_VULKAN_BUFFERS 2
+
+// `LasvkSketchImage.format`: 4 bytes a pixel, straight alpha (composited onto white, as an
+// RGBA PNG is).
+#define LASVK_PIXELS_RGBA8 1
+
+// `LasvkSketchImage.format`: 3 bytes a pixel.
+#define LASVK_PIXELS_RGB8 2
+
+// `LasvkSketchImage.format`: 1 byte a pixel (gray, replicated to RGB).
+#define LASVK_PIXELS_GRAY8 3
+
+// `LasvkGenerateOptions.view_kind`: the camera is the `view` string.
+#define LASVK_VIEW_NAMED 0
+
+// `LasvkGenerateOptions.view_kind`: a camera at `view_azimuth`, `view_elevation` degrees.
+#define LASVK_VIEW_FREE 1
+
+// `LasvkGenerateOptions.view_kind`: no camera (view-agnostic, unmasked attention).
+#define LASVK_VIEW_NONE 2
+
+// `LasvkGenerateOptions.mix`: one sketch.
+#define LASVK_MIX_NONE 0
+
+// `LasvkGenerateOptions.mix`: the second sketch gives the bottom half of the patch grid.
+#define LASVK_MIX_TOP_BOTTOM 1
+
+// `LasvkGenerateOptions.mix`: the second sketch gives the right half of the patch grid.
+#define LASVK_MIX_LEFT_RIGHT 2
 
 // What a call returns. Anything but `LASVK_OK` leaves a message for `lasvk_last_error`.
 typedef enum LasvkStatus {
@@ -79,11 +140,14 @@ typedef enum LasvkStatus {
 // Opaque context.
 typedef struct LasvkContext_T LasvkContext_T;
 
-// Opaque loaded models (both stages).
+// Opaque loaded models (both stages, or the occupancy stage alone).
 typedef struct LasvkModels_T LasvkModels_T;
 
 // Opaque generation result.
 typedef struct LasvkResult_T LasvkResult_T;
+
+// Opaque ViT on the device.
+typedef struct LasvkVit_T LasvkVit_T;
 
 // Options of `lasvk_context_create`.
 typedef struct LasvkContextOptions {
@@ -144,6 +208,84 @@ typedef struct LasvkStats {
   double pipeline_create_ms;
 } LasvkStats;
 
+// A sketch as pixels in memory, preprocessed exactly as a PNG of the same pixels.
+typedef struct LasvkSketchImage {
+  // sizeof(LasvkSketchImage).
+  uint32_t struct_size;
+  // LASVK_PIXELS_RGBA8, LASVK_PIXELS_RGB8 or LASVK_PIXELS_GRAY8.
+  uint32_t format;
+  uint32_t width;
+  uint32_t height;
+  // Bytes from the start of one row to the next (at least width x bytes per pixel).
+  uint32_t stride;
+  // Reserved, must be 0.
+  uint32_t reserved;
+  // `height` rows `stride` bytes apart (the last needs only width pixels); read during
+  // the call.
+  const uint8_t *pixels;
+} LasvkSketchImage;
+
+// A ViT handle (`lasvk_vit_load`).
+typedef struct LasvkVit_T *LasvkVit;
+
+// Called at the start of each stage (step 0) and after each step; `stage` is "occupancy",
+// "handoff", "sdf" or "mesh" (a static string). Return nonzero to cancel. May be NULL.
+typedef int32_t (*LasvkProgressFn)(void *user, const char *stage, uint32_t step, uint32_t total);
+
+// What to generate. Start from `lasvk_generate_options_init`.
+typedef struct LasvkGenerateOptions {
+  // sizeof(LasvkGenerateOptions).
+  uint32_t struct_size;
+  // LASVK_OUTPUT_* bits (default LASVK_OUTPUT_HOST).
+  uint32_t outputs;
+  // Category for text-conditioned models: "chair", "table", "car", "airplane", "rifle".
+  const char *category;
+  // The sketch for sketch-conditioned models, instead of `category`: a PNG or JPEG file,
+  // or pixels in memory (one of the two).
+  const char *sketch_path;
+  const struct LasvkSketchImage *sketch_image;
+  // LASVK_MIX_*: stitch a second sketch's patch features (`mix_path` or `mix_image`) into
+  // the bottom or right half of the first's (default LASVK_MIX_NONE).
+  uint32_t mix;
+  // LASVK_VIEW_*: how the sketch's camera is given (default LASVK_VIEW_NAMED).
+  uint32_t view_kind;
+  const char *mix_path;
+  const struct LasvkSketchImage *mix_image;
+  // LASVK_VIEW_NAMED: "left", "side-left", "front", "side-right", "right" (or "0"-"4"),
+  // "none" (view-agnostic attention) or "AZIMUTH,ELEVATION" in degrees.
+  const char *view;
+  // LASVK_VIEW_FREE: the camera's azimuth and elevation in degrees (elevation strictly
+  // between -90 and 90).
+  double view_azimuth;
+  double view_elevation;
+  // The ViT the sketch model was trained with, loaded once (`lasvk_vit_load`); or
+  // `vit_path`, a file read on every call; neither with the bundled sketch model.
+  LasvkVit vit;
+  const char *vit_path;
+  uint64_t seed;
+  // Occupancy diffusion steps (default 50) and SDF diffusion steps (default 20).
+  uint32_t steps;
+  uint32_t sdf_steps;
+  // Shapes to generate in one batch (default 1, at most 64).
+  uint32_t count;
+  // Classifier-free guidance weight (default 1: no unconditioned branch).
+  float guidance;
+  // The sketch view mask's radius in ViT patches (default 4; must exceed 0.657).
+  float kernel_size;
+  // LASVK_GENERATE_* bits (default 0).
+  uint32_t flags;
+  LasvkProgressFn progress;
+  void *progress_user;
+} LasvkGenerateOptions;
+
+typedef struct LasvkModels_T *LasvkModels;
+
+typedef struct LasvkResult_T *LasvkResult;
+
+// Receives one message (a line without a newline, valid during the call) at a LASVK_LOG_*
+// level, on the thread of the las-vk call that logs it.
+typedef void (*LasvkLogFn)(void *user, uint32_t level, const char *message);
+
 // One model file: a path, or bytes in memory (`data`, `size`, with `name` for messages).
 typedef struct LasvkModelSource {
   // sizeof(LasvkModelSource).
@@ -159,46 +301,6 @@ typedef struct LasvkModelSource {
   // Name used in error messages for `data` (may be NULL).
   const char *name;
 } LasvkModelSource;
-
-typedef struct LasvkModels_T *LasvkModels;
-
-// Called at the start of each stage (step 0) and after each step; `stage` is "occupancy",
-// "handoff", "sdf" or "mesh" (a static string). Return nonzero to cancel. May be NULL.
-typedef int32_t (*LasvkProgressFn)(void *user, const char *stage, uint32_t step, uint32_t total);
-
-// What to generate. Start from `lasvk_generate_options_init`.
-typedef struct LasvkGenerateOptions {
-  // sizeof(LasvkGenerateOptions).
-  uint32_t struct_size;
-  // LASVK_OUTPUT_* bits (default LASVK_OUTPUT_HOST).
-  uint32_t outputs;
-  // Category for text-conditioned models: "chair", "table", "car", "airplane", "rifle".
-  const char *category;
-  // Sketch image (PNG or JPEG) for sketch-conditioned models, instead of `category`.
-  const char *sketch_path;
-  // The sketch's view: "left", "side-left", "front", "side-right", "right" (or "0"-"4"),
-  // "none" (view-agnostic attention) or "AZIMUTH,ELEVATION" in degrees.
-  const char *view;
-  // The ViT file the sketch model was trained with (`las-vk convert-vit` output), read
-  // on every call with a sketch; NULL with the bundled sketch model.
-  const char *vit_path;
-  uint64_t seed;
-  // Occupancy diffusion steps (default 50) and SDF diffusion steps (default 20).
-  uint32_t steps;
-  uint32_t sdf_steps;
-  // Shapes to generate in one batch (default 1, at most 64).
-  uint32_t count;
-  // Classifier-free guidance weight (default 1: no unconditioned branch).
-  float guidance;
-  // The sketch view mask's radius in ViT patches (default 4; must exceed 0.657).
-  float kernel_size;
-  // Reserved, must be 0.
-  uint32_t reserved;
-  LasvkProgressFn progress;
-  void *progress_user;
-} LasvkGenerateOptions;
-
-typedef struct LasvkResult_T *LasvkResult;
 
 // One generated mesh as host arrays, owned by the result.
 typedef struct LasvkMesh {
@@ -241,61 +343,100 @@ extern "C" {
 #endif // __cplusplus
 
 // The API version the library was built with (compare with LASVK_API_VERSION).
-uint32_t lasvk_api_version(void);
+LASVK_API uint32_t lasvk_api_version(void);
+
+// The library's version, e.g. "0.1.0" (a static string).
+LASVK_API const char *lasvk_version(void);
 
 // The message of the last failed call on this thread ("" if none); valid until the next
 // las-vk call on this thread.
-const char *lasvk_last_error(void);
+LASVK_API const char *lasvk_last_error(void);
 
 // A status code's name, e.g. "LASVK_ERROR_INVALID_HANDLE" (a static string).
-const char *lasvk_status_name(int32_t status);
+LASVK_API const char *lasvk_status_name(int32_t status);
 
 // Creates a context on its own Vulkan instance and device.
 //
 // # Safety
 // `options` must be null or point at a LasvkContextOptions; `out` must be null or writable.
-enum LasvkStatus lasvk_context_create(const struct LasvkContextOptions *options, LasvkContext *out);
+LASVK_API
+enum LasvkStatus lasvk_context_create(const struct LasvkContextOptions *options,
+                                      LasvkContext *out);
 
 // Creates a context on the host's device.
 //
 // # Safety
 // `host` must be null or point at a LasvkHostDevice whose handles are valid and belong
 // together (see the header); `out` must be null or writable.
-enum LasvkStatus lasvk_context_attach(const struct LasvkHostDevice *host, LasvkContext *out);
+LASVK_API
+enum LasvkStatus lasvk_context_attach(const struct LasvkHostDevice *host,
+                                      LasvkContext *out);
 
 // Destroys a context and every Vulkan object las-vk created for it. Fails with
-// LASVK_ERROR_IN_USE (and destroys nothing) while models or results of the context exist or
-// a call runs on it.
+// LASVK_ERROR_IN_USE (and destroys nothing) while models, ViTs or results of the context
+// exist or a call runs on it.
 //
 // # Safety
 // Any value may be passed as the handle.
-enum LasvkStatus lasvk_context_destroy(LasvkContext context);
+LASVK_API enum LasvkStatus lasvk_context_destroy(LasvkContext context);
 
 // Asks the generation running on `context` (if any) to stop after its current step; that
 // call then returns LASVK_ERROR_CANCELLED. Callable from any thread; never waits.
 //
 // # Safety
 // Any value may be passed as the handle.
-enum LasvkStatus lasvk_cancel(LasvkContext context);
+LASVK_API enum LasvkStatus lasvk_cancel(LasvkContext context);
 
 // The counters of `context` into `stats` (whose struct_size the caller sets).
 //
 // # Safety
 // `stats` must be null or point at a LasvkStats.
-enum LasvkStatus lasvk_context_stats(LasvkContext context, struct LasvkStats *stats);
+LASVK_API enum LasvkStatus lasvk_context_stats(LasvkContext context, struct LasvkStats *stats);
 
 // The context's device name into `*name` (valid until the context is destroyed).
 //
 // # Safety
 // `name` must be null or writable.
-enum LasvkStatus lasvk_context_device_name(LasvkContext context, const char **name);
+LASVK_API enum LasvkStatus lasvk_context_device_name(LasvkContext context, const char **name);
 
-// Loads models from `count` sources (one per stage, any order); `sources` NULL and `count`
-// 0 load the bundled default model.
+// Fills `options` (whose struct_size the caller sets) with the defaults.
+//
+// # Safety
+// `options` must be null or point at a LasvkGenerateOptions.
+LASVK_API enum LasvkStatus lasvk_generate_options_init(struct LasvkGenerateOptions *options);
+
+// Generates `options.count` shapes. Blocks until done, cancelled or failed; one generation
+// at a time per context (a second concurrent call returns LASVK_ERROR_IN_USE).
+//
+// # Safety
+// `options` must be null or point at a LasvkGenerateOptions whose strings are valid for
+// the call; `out` must be null or writable.
+LASVK_API
+enum LasvkStatus lasvk_generate(LasvkContext context,
+                                LasvkModels models,
+                                const struct LasvkGenerateOptions *options,
+                                LasvkResult *out);
+
+// Sets the context's log callback (NULL: none, the default). It receives warnings and
+// progress text of every later call on the context, on the calling thread; it must not call
+// las-vk functions on the same context.
+//
+// # Safety
+// `callback` must be null or a function safe to call with `user` from any thread that calls
+// las-vk, until it is replaced or the context is destroyed.
+LASVK_API
+enum LasvkStatus lasvk_context_set_log(LasvkContext context,
+                                       LasvkLogFn callback,
+                                       void *user);
+
+// Loads models from `count` sources (one per stage, any order; an occupancy model alone
+// serves LASVK_GENERATE_OCCUPANCY_ONLY); `sources` NULL and `count` 0 load the bundled
+// default model.
 //
 // # Safety
 // `sources` must be null or point at `count` LasvkModelSource values whose paths and data
 // are valid for the call; `out` must be null or writable.
+LASVK_API
 enum LasvkStatus lasvk_models_load(LasvkContext context,
                                    const struct LasvkModelSource *sources,
                                    uint32_t count,
@@ -307,6 +448,7 @@ enum LasvkStatus lasvk_models_load(LasvkContext context,
 //
 // # Safety
 // As `lasvk_models_load`.
+LASVK_API
 enum LasvkStatus lasvk_models_load_precision(LasvkContext context,
                                              const struct LasvkModelSource *sources,
                                              uint32_t count,
@@ -319,6 +461,7 @@ enum LasvkStatus lasvk_models_load_precision(LasvkContext context,
 //
 // # Safety
 // `out` must be null or writable.
+LASVK_API
 enum LasvkStatus lasvk_models_load_bundled_sketch(LasvkContext context,
                                                   uint32_t precision,
                                                   LasvkModels *out);
@@ -327,42 +470,29 @@ enum LasvkStatus lasvk_models_load_bundled_sketch(LasvkContext context,
 //
 // # Safety
 // Any value may be passed as the handle.
-enum LasvkStatus lasvk_models_destroy(LasvkModels models);
-
-// Fills `options` (whose struct_size the caller sets) with the defaults.
-//
-// # Safety
-// `options` must be null or point at a LasvkGenerateOptions.
-enum LasvkStatus lasvk_generate_options_init(struct LasvkGenerateOptions *options);
-
-// Generates `options.count` shapes. Blocks until done, cancelled or failed; one generation
-// at a time per context (a second concurrent call returns LASVK_ERROR_IN_USE).
-//
-// # Safety
-// `options` must be null or point at a LasvkGenerateOptions whose strings are valid for
-// the call; `out` must be null or writable.
-enum LasvkStatus lasvk_generate(LasvkContext context,
-                                LasvkModels models,
-                                const struct LasvkGenerateOptions *options,
-                                LasvkResult *out);
+LASVK_API enum LasvkStatus lasvk_models_destroy(LasvkModels models);
 
 // The number of meshes in `result`.
 //
 // # Safety
 // `count` must be null or writable.
-enum LasvkStatus lasvk_result_count(LasvkResult result, uint32_t *count);
+LASVK_API enum LasvkStatus lasvk_result_count(LasvkResult result, uint32_t *count);
 
 // Mesh `index` of `result` as host arrays (valid until the result is destroyed).
 //
 // # Safety
 // `mesh` must be null or point at a LasvkMesh.
-enum LasvkStatus lasvk_result_mesh(LasvkResult result, uint32_t index, struct LasvkMesh *mesh);
+LASVK_API
+enum LasvkStatus lasvk_result_mesh(LasvkResult result,
+                                   uint32_t index,
+                                   struct LasvkMesh *mesh);
 
 // Mesh `index` of `result` as Vulkan buffers (results generated with
 // LASVK_OUTPUT_VULKAN_BUFFERS); valid until the result is destroyed.
 //
 // # Safety
 // `buffers` must be null or point at a LasvkMeshBuffers.
+LASVK_API
 enum LasvkStatus lasvk_result_buffers(LasvkResult result,
                                       uint32_t index,
                                       struct LasvkMeshBuffers *buffers);
@@ -372,7 +502,26 @@ enum LasvkStatus lasvk_result_buffers(LasvkResult result,
 //
 // # Safety
 // Any value may be passed as the handle.
-enum LasvkStatus lasvk_result_destroy(LasvkResult result);
+LASVK_API enum LasvkStatus lasvk_result_destroy(LasvkResult result);
+
+// Loads a ViT (a `las-vk convert-vit` file, or any layout it reads) from a path or from
+// bytes in memory onto the context, for any number of `lasvk_generate` calls
+// (`LasvkGenerateOptions.vit`); `heads` 0: the file's, else width / 80.
+//
+// # Safety
+// `source` must be null or point at a LasvkModelSource whose path and data are valid for
+// the call; `out` must be null or writable.
+LASVK_API
+enum LasvkStatus lasvk_vit_load(LasvkContext context,
+                                const struct LasvkModelSource *source,
+                                uint32_t heads,
+                                LasvkVit *out);
+
+// Destroys a ViT handle (generations that used it are unaffected).
+//
+// # Safety
+// Any value may be passed as the handle.
+LASVK_API enum LasvkStatus lasvk_vit_destroy(LasvkVit vit);
 
 #ifdef __cplusplus
 }  // extern "C"

@@ -86,13 +86,22 @@ pub(crate) struct ContextState {
     pub(crate) cancel: AtomicBool,
     /// Held for the whole of a generation (one at a time per context), with the counters.
     pub(crate) work: Mutex<LasvkStats>,
+    /// The host's log callback (`lasvk_context_set_log`).
+    pub(crate) log: Mutex<Option<crate::log::LogSink>>,
     device_name: CString,
 }
 
 impl ContextState {
     fn new(ctx: Context, attached: bool) -> Self {
         let device_name = CString::new(ctx.info().name.replace('\0', " ")).unwrap_or_default();
-        ContextState { ctx, attached, cancel: AtomicBool::new(false), work: Mutex::default(), device_name }
+        ContextState {
+            ctx,
+            attached,
+            cancel: AtomicBool::new(false),
+            work: Mutex::default(),
+            log: Mutex::new(None),
+            device_name,
+        }
     }
 }
 
@@ -178,8 +187,8 @@ pub unsafe extern "C" fn lasvk_context_attach(host: *const LasvkHostDevice, out:
 }
 
 /// Destroys a context and every Vulkan object las-vk created for it. Fails with
-/// LASVK_ERROR_IN_USE (and destroys nothing) while models or results of the context exist or
-/// a call runs on it.
+/// LASVK_ERROR_IN_USE (and destroys nothing) while models, ViTs or results of the context
+/// exist or a call runs on it.
 ///
 /// # Safety
 /// Any value may be passed as the handle.
@@ -187,11 +196,11 @@ pub unsafe extern "C" fn lasvk_context_attach(host: *const LasvkHostDevice, out:
 pub unsafe extern "C" fn lasvk_context_destroy(context: LasvkContext) -> LasvkStatus {
     guard("lasvk_context_destroy", || {
         let removed = handles::remove(context as u64, "context", |o| match o {
-            // One reference in the table; any other is a model, a result or a running call.
+            // One reference in the table; any other is a model, a ViT, a result or a running call.
             Object::Context(c) if Arc::strong_count(c) > 1 => fail(
                 LasvkStatus::LasvkErrorInUse,
                 format!(
-                    "{} models, results or running calls still use this context; destroy them first",
+                    "{} models, ViTs, results or running calls still use this context; destroy them first",
                     Arc::strong_count(c) - 1
                 ),
             ),

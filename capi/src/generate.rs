@@ -1,64 +1,30 @@
-//! Models, generation and its results (host arrays, or Vulkan buffers on an attached device).
+//! Generation: the options (every `las-vk sample` option has a field or a flag here) and
+//! `lasvk_generate`.
 
 use std::ffi::{c_char, c_void, CStr};
-use std::path::Path;
 use std::sync::atomic::Ordering;
 use std::sync::Arc;
 
-use ash::vk;
-use lasvk_engine::{Context, Error, Tensor};
-use lasvk_graph::model_file::ModelFile;
-use lasvk_graph::pipeline::{generate, Models, Request};
-use lasvk_graph::sketch::condition::{sketch_request, SketchImages, VitSource};
-use lasvk_graph::sketch::view::SketchView;
-use lasvk_graph::weights::Precision;
+use lasvk_engine::{Context, Error};
+use lasvk_graph::pipeline::{generate, Request};
 
-use crate::context::{context_state, ContextState, LasvkContext};
-use crate::handles::{self, Object};
-use crate::status::{check_struct, fail, guard, opt_str, out_ptr, Failure, LasvkStatus, Outcome};
-use crate::vk_types::{VkBuffer, VkFence};
+use crate::context::{context_state, LasvkContext};
+use crate::log::{LASVK_LOG_INFO, LASVK_LOG_WARNING};
+use crate::models::{models_of, LasvkModels};
+use crate::result::{publish_result, LasvkResult, LASVK_OUTPUT_HOST, LASVK_OUTPUT_VULKAN_BUFFERS};
+use crate::sketch::{sketch_condition, LasvkSketchImage, LasvkVit, LASVK_MIX_NONE, LASVK_VIEW_NAMED};
+use crate::status::{check_struct, fail, guard, opt_str, out_ptr, LasvkStatus, Outcome};
 
-/// Opaque loaded models (both stages).
-#[allow(non_camel_case_types)]
-pub struct LasvkModels_T {
-    _private: [u8; 0],
-}
-pub type LasvkModels = *mut LasvkModels_T;
-
-/// Opaque generation result.
-#[allow(non_camel_case_types)]
-pub struct LasvkResult_T {
-    _private: [u8; 0],
-}
-pub type LasvkResult = *mut LasvkResult_T;
-
-/// One model file: a path, or bytes in memory (`data`, `size`, with `name` for messages).
-#[repr(C)]
-pub struct LasvkModelSource {
-    /// sizeof(LasvkModelSource).
-    pub struct_size: u32,
-    /// Reserved, must be 0.
-    pub reserved: u32,
-    /// A .safetensors model file (las-vk's format, from `las-vk convert`); or NULL to use
-    /// `data`.
-    pub path: *const c_char,
-    /// The file's bytes (copied during the call) when `path` is NULL.
-    pub data: *const u8,
-    pub size: usize,
-    /// Name used in error messages for `data` (may be NULL).
-    pub name: *const c_char,
-}
-
-/// Host arrays in every result (`lasvk_result_mesh`).
-pub const LASVK_OUTPUT_HOST: u32 = 1;
-
-/// `lasvk_models_load_precision`: every weight f32 (what `lasvk_models_load` does).
-pub const LASVK_PRECISION_F32: u32 = 0;
-/// `lasvk_models_load_precision`: convolution weights stored as f16.
-pub const LASVK_PRECISION_F16: u32 = 1;
-/// Vulkan vertex and index buffers on the host's device (`lasvk_result_buffers`; attached
-/// contexts only).
-pub const LASVK_OUTPUT_VULKAN_BUFFERS: u32 = 2;
+/// `LasvkGenerateOptions.flags`: DDIM instead of DDPM for the SDF stage (`sample --ddim`).
+pub const LASVK_GENERATE_DDIM: u32 = 1;
+/// `LasvkGenerateOptions.flags`: keep every connected component (`sample --keep-all`).
+pub const LASVK_GENERATE_KEEP_ALL: u32 = 2;
+/// `LasvkGenerateOptions.flags`: stop after the occupancy stage; the meshes are the occupied
+/// voxels as cubes (`sample --stage occupancy`; no SDF model needed).
+pub const LASVK_GENERATE_OCCUPANCY_ONLY: u32 = 4;
+/// `LasvkGenerateOptions.flags`: leave the meshes in the grid's frame ([-1, 1]^3, the frame
+/// a sketch's camera sees) instead of the unit sphere (`sample --grid-frame`).
+pub const LASVK_GENERATE_GRID_FRAME: u32 = 8;
 
 /// Called at the start of each stage (step 0) and after each step; `stage` is "occupancy",
 /// "handoff", "sdf" or "mesh" (a static string). Return nonzero to cancel. May be NULL.
@@ -74,13 +40,27 @@ pub struct LasvkGenerateOptions {
     pub outputs: u32,
     /// Category for text-conditioned models: "chair", "table", "car", "airplane", "rifle".
     pub category: *const c_char,
-    /// Sketch image (PNG or JPEG) for sketch-conditioned models, instead of `category`.
+    /// The sketch for sketch-conditioned models, instead of `category`: a PNG or JPEG file,
+    /// or pixels in memory (one of the two).
     pub sketch_path: *const c_char,
-    /// The sketch's view: "left", "side-left", "front", "side-right", "right" (or "0"-"4"),
+    pub sketch_image: *const LasvkSketchImage,
+    /// LASVK_MIX_*: stitch a second sketch's patch features (`mix_path` or `mix_image`) into
+    /// the bottom or right half of the first's (default LASVK_MIX_NONE).
+    pub mix: u32,
+    /// LASVK_VIEW_*: how the sketch's camera is given (default LASVK_VIEW_NAMED).
+    pub view_kind: u32,
+    pub mix_path: *const c_char,
+    pub mix_image: *const LasvkSketchImage,
+    /// LASVK_VIEW_NAMED: "left", "side-left", "front", "side-right", "right" (or "0"-"4"),
     /// "none" (view-agnostic attention) or "AZIMUTH,ELEVATION" in degrees.
     pub view: *const c_char,
-    /// The ViT file the sketch model was trained with (`las-vk convert-vit` output), read
-    /// on every call with a sketch; NULL with the bundled sketch model.
+    /// LASVK_VIEW_FREE: the camera's azimuth and elevation in degrees (elevation strictly
+    /// between -90 and 90).
+    pub view_azimuth: f64,
+    pub view_elevation: f64,
+    /// The ViT the sketch model was trained with, loaded once (`lasvk_vit_load`); or
+    /// `vit_path`, a file read on every call; neither with the bundled sketch model.
+    pub vit: LasvkVit,
     pub vit_path: *const c_char,
     pub seed: u64,
     /// Occupancy diffusion steps (default 50) and SDF diffusion steps (default 20).
@@ -92,266 +72,10 @@ pub struct LasvkGenerateOptions {
     pub guidance: f32,
     /// The sketch view mask's radius in ViT patches (default 4; must exceed 0.657).
     pub kernel_size: f32,
-    /// Reserved, must be 0.
-    pub reserved: u32,
+    /// LASVK_GENERATE_* bits (default 0).
+    pub flags: u32,
     pub progress: LasvkProgressFn,
     pub progress_user: *mut c_void,
-}
-
-/// One generated mesh as host arrays, owned by the result.
-#[repr(C)]
-pub struct LasvkMesh {
-    /// sizeof(LasvkMesh), set by the caller.
-    pub struct_size: u32,
-    pub vertex_count: u32,
-    /// 3 per triangle.
-    pub index_count: u32,
-    /// Occupied 64^3 cells and SDF leaves the shape was made from.
-    pub cells: u32,
-    pub leaves: u32,
-    pub reserved: u32,
-    /// vertex_count x 3 floats (x, y, z), inside the unit sphere, y up.
-    pub positions: *const f32,
-    /// vertex_count x 3 floats, unit length.
-    pub normals: *const f32,
-    /// index_count indices, counter-clockwise triangles.
-    pub indices: *const u32,
-}
-
-/// One generated mesh as Vulkan buffers on the host's device, owned by the result.
-#[repr(C)]
-pub struct LasvkMeshBuffers {
-    /// sizeof(LasvkMeshBuffers), set by the caller.
-    pub struct_size: u32,
-    pub vertex_count: u32,
-    pub index_count: u32,
-    pub reserved: u32,
-    /// Tightly packed float3 positions and normals, and uint32 indices, from offset 0;
-    /// usable as vertex, index, storage and transfer-source buffers.
-    pub positions: VkBuffer,
-    pub normals: VkBuffer,
-    pub indices: VkBuffer,
-    /// Signalled once the buffers hold the mesh: wait on it before the first use (do not
-    /// reset or destroy it).
-    pub ready: VkFence,
-}
-
-pub(crate) struct ModelsState {
-    pub(crate) context: Arc<ContextState>,
-    pub(crate) models: Models,
-    /// The bundled sketch model, whose ViT is bundled too (`vit_path` may be NULL).
-    pub(crate) bundled_vit: bool,
-}
-
-struct HostMesh {
-    positions: Vec<f32>,
-    normals: Vec<f32>,
-    indices: Vec<u32>,
-    cells: u32,
-    leaves: u32,
-}
-
-/// The meshes' device copies and the fence that says when they are ready.
-struct DeviceMeshes {
-    ctx: Context,
-    meshes: Vec<[Tensor; 3]>,
-    ready: vk::Fence,
-}
-
-impl Drop for DeviceMeshes {
-    fn drop(&mut self) {
-        // SAFETY: the fence was created signalled on this device and never submitted, so
-        // the GPU does not use it; the buffers are freed by their own drop.
-        unsafe { self.ctx.raw_device().destroy_fence(self.ready, None) };
-    }
-}
-
-pub(crate) struct ResultState {
-    /// Keeps the context alive (and `lasvk_context_destroy` refusing) while the result lives.
-    _context: Arc<ContextState>,
-    meshes: Vec<HostMesh>,
-    device: Option<DeviceMeshes>,
-}
-
-fn models_of(handle: LasvkModels) -> Outcome<Arc<ModelsState>> {
-    match handles::get(handle as u64, "models")? {
-        Object::Models(m) => Ok(m),
-        _ => unreachable!("kind checked"),
-    }
-}
-
-fn result_of(handle: LasvkResult) -> Outcome<Arc<ResultState>> {
-    match handles::get(handle as u64, "result")? {
-        Object::Result(r) => Ok(r),
-        _ => unreachable!("kind checked"),
-    }
-}
-
-fn model_error(e: impl std::fmt::Display) -> Failure {
-    Failure(LasvkStatus::LasvkErrorModel, e.to_string())
-}
-
-/// Loads models from `count` sources (one per stage, any order); `sources` NULL and `count`
-/// 0 load the bundled default model.
-///
-/// # Safety
-/// `sources` must be null or point at `count` LasvkModelSource values whose paths and data
-/// are valid for the call; `out` must be null or writable.
-#[no_mangle]
-pub unsafe extern "C" fn lasvk_models_load(
-    context: LasvkContext,
-    sources: *const LasvkModelSource,
-    count: u32,
-    out: *mut LasvkModels,
-) -> LasvkStatus {
-    // SAFETY: the caller's contract is this function's.
-    unsafe { models_load("lasvk_models_load", context, sources, count, LASVK_PRECISION_F32, out) }
-}
-
-/// `lasvk_models_load` with a weight precision: LASVK_PRECISION_F32, or LASVK_PRECISION_F16
-/// (convolution weights stored as 16-bit floats, half the memory, results within 1e-2 of
-/// f32; needs 16-bit float texel buffers, else LASVK_ERROR_UNSUPPORTED).
-///
-/// # Safety
-/// As `lasvk_models_load`.
-#[no_mangle]
-pub unsafe extern "C" fn lasvk_models_load_precision(
-    context: LasvkContext,
-    sources: *const LasvkModelSource,
-    count: u32,
-    precision: u32,
-    out: *mut LasvkModels,
-) -> LasvkStatus {
-    // SAFETY: the caller's contract is this function's.
-    unsafe { models_load("lasvk_models_load_precision", context, sources, count, precision, out) }
-}
-
-/// Loads the bundled sketch model (its occupancy stage and the bundled SDF stage) at
-/// `precision` (as `lasvk_models_load_precision`); `lasvk_generate` with these models takes a
-/// sketch with `vit_path` NULL (the bundled ViT) or none.
-///
-/// # Safety
-/// `out` must be null or writable.
-#[no_mangle]
-pub unsafe extern "C" fn lasvk_models_load_bundled_sketch(
-    context: LasvkContext,
-    precision: u32,
-    out: *mut LasvkModels,
-) -> LasvkStatus {
-    guard("lasvk_models_load_bundled_sketch", || {
-        let precision = parse_precision(precision)?;
-        let state = context_state(context)?;
-        let files = lasvk_graph::bundled::sketch_models().map_err(model_error)?;
-        finish_load(state, &files, precision, true, out)
-    })
-}
-
-/// A LASVK_PRECISION_* value.
-fn parse_precision(precision: u32) -> Outcome<Precision> {
-    match precision {
-        LASVK_PRECISION_F32 => Ok(Precision::F32),
-        LASVK_PRECISION_F16 => Ok(Precision::F16),
-        other => fail(
-            LasvkStatus::LasvkErrorInvalidArgument,
-            format!("`precision` {other} is not LASVK_PRECISION_F32 (0) or LASVK_PRECISION_F16 (1)"),
-        ),
-    }
-}
-
-/// # Safety
-/// As `lasvk_models_load`.
-unsafe fn models_load(
-    call: &'static str,
-    context: LasvkContext,
-    sources: *const LasvkModelSource,
-    count: u32,
-    precision: u32,
-    out: *mut LasvkModels,
-) -> LasvkStatus {
-    guard(call, || {
-        let precision = parse_precision(precision)?;
-        let state = context_state(context)?;
-        let files = if sources.is_null() {
-            if count != 0 {
-                return fail(
-                    LasvkStatus::LasvkErrorInvalidArgument,
-                    format!("`sources` is null but `count` is {count}"),
-                );
-            }
-            lasvk_graph::bundled::models().map_err(model_error)?
-        } else {
-            let mut files = Vec::new();
-            for i in 0..count as usize {
-                // SAFETY: `count` readable entries (contract).
-                let src = unsafe { check_struct(sources.add(i), &format!("sources[{i}]")) }?;
-                // SAFETY: the entry's strings and data are valid (contract).
-                files.push(unsafe { load_source(src, i) }?);
-            }
-            files
-        };
-        finish_load(state, &files, precision, false, out)
-    })
-}
-
-/// Loads `files` on the context into a new models handle written to `out`.
-fn finish_load(
-    state: Arc<ContextState>,
-    files: &[ModelFile],
-    precision: Precision,
-    bundled_vit: bool,
-    out: *mut LasvkModels,
-) -> Outcome<()> {
-    if precision == Precision::F16 && !state.ctx.info().texel_f16 {
-        return fail(
-            LasvkStatus::LasvkErrorUnsupported,
-            format!("LASVK_PRECISION_F16: {} has no 16-bit float texel buffers", state.ctx.info().name),
-        );
-    }
-    let out = out_ptr(out, "models")?;
-    let models = Models::load_with(&state.ctx, files, precision).map_err(|e| {
-        if let Error::Invalid(m) = e {
-            model_error(m)
-        } else {
-            e.into()
-        }
-    })?;
-    check_validation(&state.ctx)?;
-    let id = handles::insert(Object::Models(Arc::new(ModelsState { context: state, models, bundled_vit })));
-    // SAFETY: checked non-null.
-    unsafe { *out = id as LasvkModels };
-    Ok(())
-}
-
-/// # Safety
-/// `src`'s strings and data must be valid (the caller's contract).
-unsafe fn load_source(src: &LasvkModelSource, i: usize) -> Outcome<ModelFile> {
-    if src.reserved != 0 {
-        return fail(LasvkStatus::LasvkErrorInvalidArgument, format!("`sources[{i}].reserved` must be 0"));
-    }
-    // SAFETY: string or null (contract).
-    if let Some(path) = unsafe { opt_str(src.path, "path") }? {
-        return ModelFile::open(Path::new(&path)).map_err(model_error);
-    }
-    if src.data.is_null() || src.size == 0 {
-        return fail(LasvkStatus::LasvkErrorInvalidArgument, format!("`sources[{i}]` has neither a path nor data"));
-    }
-    // SAFETY: as above.
-    let name = unsafe { opt_str(src.name, "name") }?.unwrap_or_else(|| format!("sources[{i}] (memory)"));
-    // SAFETY: `size` readable bytes at `data` (contract); copied before returning.
-    let bytes = unsafe { std::slice::from_raw_parts(src.data, src.size) };
-    ModelFile::parse(bytes, Path::new(&name)).map_err(model_error)
-}
-
-/// Destroys loaded models.
-///
-/// # Safety
-/// Any value may be passed as the handle.
-#[no_mangle]
-pub unsafe extern "C" fn lasvk_models_destroy(models: LasvkModels) -> LasvkStatus {
-    guard("lasvk_models_destroy", || {
-        handles::remove(models as u64, "models", |_| Ok(()))?;
-        Ok(())
-    })
 }
 
 /// Fills `options` (whose struct_size the caller sets) with the defaults.
@@ -368,10 +92,18 @@ pub unsafe extern "C" fn lasvk_generate_options_init(options: *mut LasvkGenerate
             outputs: LASVK_OUTPUT_HOST,
             category: std::ptr::null(),
             sketch_path: std::ptr::null(),
+            sketch_image: std::ptr::null(),
+            mix: LASVK_MIX_NONE,
+            view_kind: LASVK_VIEW_NAMED,
+            mix_path: std::ptr::null(),
+            mix_image: std::ptr::null(),
             view: std::ptr::null(),
+            view_azimuth: 0.0,
+            view_elevation: 0.0,
+            vit: std::ptr::null_mut(),
             vit_path: std::ptr::null(),
             kernel_size: 4.0,
-            reserved: 0,
+            flags: 0,
             seed: 0,
             steps: 50,
             sdf_steps: 20,
@@ -395,7 +127,7 @@ fn stage_name(stage: &str) -> &'static CStr {
     }
 }
 
-fn check_validation(ctx: &Context) -> Outcome {
+pub(crate) fn check_validation(ctx: &Context) -> Outcome {
     let messages = ctx.take_validation_messages();
     if messages.is_empty() {
         Ok(())
@@ -426,44 +158,23 @@ pub unsafe extern "C" fn lasvk_generate(
         let out = out_ptr(out, "result")?;
         // SAFETY: valid struct or null (checked).
         let o = unsafe { check_struct(options, "LasvkGenerateOptions") }?;
-        // SAFETY: strings or null (contract).
-        let (category, sketch, view, vit) = unsafe {
-            (
-                opt_str(o.category, "category")?,
-                opt_str(o.sketch_path, "sketch_path")?,
-                opt_str(o.view, "view")?,
-                opt_str(o.vit_path, "vit_path")?,
-            )
-        };
-        if o.reserved != 0 {
-            return fail(LasvkStatus::LasvkErrorInvalidArgument, "`reserved` must be 0");
+        // SAFETY: string or null (contract).
+        let category = unsafe { opt_str(o.category, "category") }?;
+        let all =
+            LASVK_GENERATE_DDIM | LASVK_GENERATE_KEEP_ALL | LASVK_GENERATE_OCCUPANCY_ONLY | LASVK_GENERATE_GRID_FRAME;
+        if o.flags & !all != 0 {
+            return fail(
+                LasvkStatus::LasvkErrorInvalidArgument,
+                format!("`flags` {:#x} has bits that are not LASVK_GENERATE_* flags", o.flags),
+            );
         }
-        let sketch_parts = match (&sketch, &view, &vit) {
-            (None, None, None) => None,
-            (Some(s), Some(v), vit) if vit.is_some() != models.bundled_vit => {
-                if category.is_some() {
-                    return fail(LasvkStatus::LasvkErrorInvalidArgument, "give `category` or `sketch_path`, not both");
-                }
-                let view: SketchView =
-                    v.parse().map_err(|e: String| Failure(LasvkStatus::LasvkErrorInvalidArgument, e))?;
-                Some((s.clone(), view, vit.clone()))
-            }
-            (_, _, Some(_)) if models.bundled_vit => {
-                return fail(
-                    LasvkStatus::LasvkErrorInvalidArgument,
-                    "the bundled sketch model comes with its own ViT: leave `vit_path` NULL",
-                )
-            }
-            _ if models.bundled_vit => {
-                return fail(LasvkStatus::LasvkErrorInvalidArgument, "a sketch needs both `sketch_path` and `view`")
-            }
-            _ => {
-                return fail(
-                    LasvkStatus::LasvkErrorInvalidArgument,
-                    "a sketch needs all three of `sketch_path`, `view` and `vit_path`",
-                )
-            }
-        };
+        let occupancy_only = o.flags & LASVK_GENERATE_OCCUPANCY_ONLY != 0;
+        if !occupancy_only && models.models.sdf.is_none() {
+            return fail(
+                LasvkStatus::LasvkErrorInvalidArgument,
+                "these models have only the occupancy stage: set LASVK_GENERATE_OCCUPANCY_ONLY, or load an SDF model too",
+            );
+        }
         let known = LASVK_OUTPUT_HOST | LASVK_OUTPUT_VULKAN_BUFFERS;
         if o.outputs & !known != 0 || o.outputs == 0 {
             return fail(
@@ -494,19 +205,15 @@ pub unsafe extern "C" fn lasvk_generate(
             return fail(LasvkStatus::LasvkErrorInUse, "a generation is already running on this context");
         };
         state.cancel.store(false, Ordering::SeqCst);
-        let sketch = match sketch_parts {
-            None => None,
-            Some((path, view, vit)) => {
-                let images = SketchImages::One(Path::new(&path));
-                let vit = match &vit {
-                    Some(p) => VitSource::File(Path::new(p)),
-                    None => lasvk_graph::bundled::sketch_vit(),
-                };
-                let (request, _warnings) =
-                    sketch_request(&state.ctx, &models.models, vit, None, images, view, o.kernel_size)
-                        .map_err(|e| Failure(LasvkStatus::LasvkErrorInvalidArgument, e))?;
+        // SAFETY: the options' strings, images and handles follow the contract.
+        let sketch = match unsafe { sketch_condition(&state, &models, o) }? {
+            Some((request, warnings)) => {
+                for w in warnings {
+                    state.log(LASVK_LOG_WARNING, &w);
+                }
                 Some(request)
             }
+            None => None,
         };
         let req = Request {
             category,
@@ -515,17 +222,24 @@ pub unsafe extern "C" fn lasvk_generate(
             steps: o.steps as usize,
             sdf_steps: o.sdf_steps as usize,
             guidance: o.guidance,
-            ddim: false,
-            keep_all: false,
-            grid_frame: false,
-            occupancy_only: false,
+            ddim: o.flags & LASVK_GENERATE_DDIM != 0,
+            keep_all: o.flags & LASVK_GENERATE_KEEP_ALL != 0,
+            grid_frame: o.flags & LASVK_GENERATE_GRID_FRAME != 0,
+            occupancy_only,
             sketch,
         };
         let (callback, user) = (o.progress, o.progress_user);
         let cancel = &state.cancel;
+        let log_state = state.clone();
         let mut progress = |stage: &str, step: usize, total: usize| {
             if cancel.load(Ordering::SeqCst) {
                 return Err(Error::Cancelled);
+            }
+            if step == 0 {
+                log_state.log(
+                    LASVK_LOG_INFO,
+                    &format!("{stage}: {total} {}", if stage == "mesh" { "shapes" } else { "steps" }),
+                );
             }
             if let Some(cb) = callback {
                 // SAFETY: the host's callback with its own user pointer (contract).
@@ -549,146 +263,19 @@ pub unsafe extern "C" fn lasvk_generate(
         stats.mesh_ms = t.mesh_s * 1e3;
         stats.peak_gpu_bytes = ctx.peak_memory();
 
-        let meshes: Vec<HostMesh> = shapes
-            .into_iter()
-            .map(|s| HostMesh {
-                positions: s.mesh.positions.iter().flatten().copied().collect(),
-                normals: s.mesh.normals.iter().flatten().copied().collect(),
-                indices: s.mesh.indices.iter().flatten().copied().collect(),
-                cells: s.cells as u32,
-                leaves: s.leaves as u32,
-            })
-            .collect();
-        let device = if want_buffers { Some(upload(ctx, &meshes)?) } else { None };
-        check_validation(ctx)?;
-        let result = ResultState { _context: state.clone(), meshes, device };
-        let id = handles::insert(Object::Result(Arc::new(result)));
-        // SAFETY: checked non-null.
-        unsafe { *out = id as LasvkResult };
-        Ok(())
-    })
-}
-
-/// Device copies of the meshes, and a fence that is signalled once they are complete (the
-/// uploads finish before this returns, so it is created signalled).
-fn upload(ctx: &Context, meshes: &[HostMesh]) -> Outcome<DeviceMeshes> {
-    let mut out = Vec::new();
-    for (i, m) in meshes.iter().enumerate() {
-        let n = m.positions.len() / 3;
-        // Empty meshes still get (minimum-size) buffers, so every handle is valid.
-        let positions = ctx.upload(&m.positions, &[n, 3], &format!("mesh {i} positions"))?;
-        let normals = ctx.upload(&m.normals, &[n, 3], &format!("mesh {i} normals"))?;
-        let indices = ctx.upload_u32(&m.indices, &[m.indices.len()], &format!("mesh {i} indices"))?;
-        out.push([positions, normals, indices]);
-    }
-    let info = vk::FenceCreateInfo::default().flags(vk::FenceCreateFlags::SIGNALED);
-    // SAFETY: plain creation on the context's live device; destroyed in DeviceMeshes::drop.
-    let ready = unsafe { ctx.raw_device().create_fence(&info, None) }
-        .map_err(|result| Failure::from(Error::Vulkan { call: "vkCreateFence", result }))?;
-    Ok(DeviceMeshes { ctx: ctx.clone(), meshes: out, ready })
-}
-
-/// The number of meshes in `result`.
-///
-/// # Safety
-/// `count` must be null or writable.
-#[no_mangle]
-pub unsafe extern "C" fn lasvk_result_count(result: LasvkResult, count: *mut u32) -> LasvkStatus {
-    guard("lasvk_result_count", || {
-        let r = result_of(result)?;
-        let count = out_ptr(count, "count")?;
-        // SAFETY: checked non-null.
-        unsafe { *count = r.meshes.len() as u32 };
-        Ok(())
-    })
-}
-
-fn mesh_index(r: &ResultState, index: u32) -> Outcome<usize> {
-    if index as usize >= r.meshes.len() {
-        return fail(
-            LasvkStatus::LasvkErrorInvalidArgument,
-            format!("mesh {index} of a result with {}", r.meshes.len()),
+        state.log(
+            LASVK_LOG_INFO,
+            &format!(
+                "{} shapes in {:.1} s (occupancy {:.1} s, handoff {:.2} s, sdf {:.1} s, mesh {:.2} s)",
+                shapes.len(),
+                t.occupancy_s + t.handoff_s + t.sdf_s + t.mesh_s,
+                t.occupancy_s,
+                t.handoff_s,
+                t.sdf_s,
+                t.mesh_s
+            ),
         );
-    }
-    Ok(index as usize)
-}
-
-/// Mesh `index` of `result` as host arrays (valid until the result is destroyed).
-///
-/// # Safety
-/// `mesh` must be null or point at a LasvkMesh.
-#[no_mangle]
-pub unsafe extern "C" fn lasvk_result_mesh(result: LasvkResult, index: u32, mesh: *mut LasvkMesh) -> LasvkStatus {
-    guard("lasvk_result_mesh", || {
-        let r = result_of(result)?;
-        // SAFETY: valid struct or null (checked).
-        unsafe { check_struct(mesh.cast_const(), "LasvkMesh") }?;
-        let m = &r.meshes[mesh_index(&r, index)?];
-        let out = LasvkMesh {
-            struct_size: size_of::<LasvkMesh>() as u32,
-            vertex_count: (m.positions.len() / 3) as u32,
-            index_count: m.indices.len() as u32,
-            cells: m.cells,
-            leaves: m.leaves,
-            reserved: 0,
-            positions: m.positions.as_ptr(),
-            normals: m.normals.as_ptr(),
-            indices: m.indices.as_ptr(),
-        };
-        // SAFETY: checked; the arrays live in the result, which the table keeps alive.
-        unsafe { mesh.write(out) };
-        Ok(())
-    })
-}
-
-/// Mesh `index` of `result` as Vulkan buffers (results generated with
-/// LASVK_OUTPUT_VULKAN_BUFFERS); valid until the result is destroyed.
-///
-/// # Safety
-/// `buffers` must be null or point at a LasvkMeshBuffers.
-#[no_mangle]
-pub unsafe extern "C" fn lasvk_result_buffers(
-    result: LasvkResult,
-    index: u32,
-    buffers: *mut LasvkMeshBuffers,
-) -> LasvkStatus {
-    guard("lasvk_result_buffers", || {
-        let r = result_of(result)?;
-        // SAFETY: valid struct or null (checked).
-        unsafe { check_struct(buffers.cast_const(), "LasvkMeshBuffers") }?;
-        let i = mesh_index(&r, index)?;
-        let Some(device) = &r.device else {
-            return fail(
-                LasvkStatus::LasvkErrorInvalidArgument,
-                "this result was generated without LASVK_OUTPUT_VULKAN_BUFFERS",
-            );
-        };
-        let [p, n, ix] = &device.meshes[i];
-        let out = LasvkMeshBuffers {
-            struct_size: size_of::<LasvkMeshBuffers>() as u32,
-            vertex_count: (r.meshes[i].positions.len() / 3) as u32,
-            index_count: r.meshes[i].indices.len() as u32,
-            reserved: 0,
-            positions: p.view.buffer.raw_handle(),
-            normals: n.view.buffer.raw_handle(),
-            indices: ix.view.buffer.raw_handle(),
-            ready: device.ready,
-        };
-        // SAFETY: checked non-null with the right size.
-        unsafe { buffers.write(out) };
-        Ok(())
-    })
-}
-
-/// Destroys a result: its host arrays, and its buffers and fence. The host must have
-/// finished every GPU use of the buffers first (las-vk does not wait for the host's work).
-///
-/// # Safety
-/// Any value may be passed as the handle.
-#[no_mangle]
-pub unsafe extern "C" fn lasvk_result_destroy(result: LasvkResult) -> LasvkStatus {
-    guard("lasvk_result_destroy", || {
-        handles::remove(result as u64, "result", |_| Ok(()))?;
+        publish_result(&state, shapes, want_buffers, out)?;
         Ok(())
     })
 }

@@ -6,7 +6,9 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, LazyLock, Mutex, MutexGuard};
 
 use crate::context::ContextState;
-use crate::generate::{ModelsState, ResultState};
+use crate::models::ModelsState;
+use crate::result::ResultState;
+use crate::sketch::VitState;
 use crate::status::{fail, LasvkStatus, Outcome};
 
 /// What a handle names.
@@ -15,6 +17,7 @@ pub(crate) enum Object {
     Context(Arc<ContextState>),
     Models(Arc<ModelsState>),
     Result(Arc<ResultState>),
+    Vit(Arc<VitState>),
 }
 
 impl Object {
@@ -23,6 +26,7 @@ impl Object {
             Object::Context(_) => "context",
             Object::Models(_) => "models",
             Object::Result(_) => "result",
+            Object::Vit(_) => "vit",
         }
     }
 }

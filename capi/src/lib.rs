@@ -24,6 +24,10 @@
 mod context;
 mod generate;
 mod handles;
+mod log;
+mod models;
+mod result;
+mod sketch;
 mod status;
 mod vk_types;
 
@@ -34,21 +38,38 @@ pub use context::{
     lasvk_context_stats, LasvkContext, LasvkContextOptions, LasvkContext_T, LasvkHostDevice, LasvkStats,
 };
 pub use generate::{
-    lasvk_generate, lasvk_generate_options_init, lasvk_models_destroy, lasvk_models_load,
-    lasvk_models_load_bundled_sketch, lasvk_models_load_precision, lasvk_result_buffers, lasvk_result_count,
-    lasvk_result_destroy, lasvk_result_mesh, LasvkGenerateOptions, LasvkMesh, LasvkMeshBuffers, LasvkModelSource,
-    LasvkModels, LasvkModels_T, LasvkProgressFn, LasvkResult, LasvkResult_T, LASVK_OUTPUT_HOST,
-    LASVK_OUTPUT_VULKAN_BUFFERS, LASVK_PRECISION_F16, LASVK_PRECISION_F32,
+    lasvk_generate, lasvk_generate_options_init, LasvkGenerateOptions, LasvkProgressFn, LASVK_GENERATE_DDIM,
+    LASVK_GENERATE_GRID_FRAME, LASVK_GENERATE_KEEP_ALL, LASVK_GENERATE_OCCUPANCY_ONLY,
+};
+pub use log::{lasvk_context_set_log, LasvkLogFn, LASVK_LOG_INFO, LASVK_LOG_WARNING};
+pub use models::{
+    lasvk_models_destroy, lasvk_models_load, lasvk_models_load_bundled_sketch, lasvk_models_load_precision,
+    LasvkModelSource, LasvkModels, LasvkModels_T, LASVK_PRECISION_F16, LASVK_PRECISION_F32,
+};
+pub use result::{
+    lasvk_result_buffers, lasvk_result_count, lasvk_result_destroy, lasvk_result_mesh, LasvkMesh, LasvkMeshBuffers,
+    LasvkResult, LasvkResult_T, LASVK_OUTPUT_HOST, LASVK_OUTPUT_VULKAN_BUFFERS,
+};
+pub use sketch::{
+    lasvk_vit_destroy, lasvk_vit_load, LasvkSketchImage, LasvkVit, LasvkVit_T, LASVK_MIX_LEFT_RIGHT, LASVK_MIX_NONE,
+    LASVK_MIX_TOP_BOTTOM, LASVK_PIXELS_GRAY8, LASVK_PIXELS_RGB8, LASVK_PIXELS_RGBA8, LASVK_VIEW_FREE, LASVK_VIEW_NAMED,
+    LASVK_VIEW_NONE,
 };
 pub use status::LasvkStatus;
 
 /// Version of this C API: incremented on every incompatible change to the header.
-pub const LASVK_API_VERSION: u32 = 1;
+pub const LASVK_API_VERSION: u32 = 2;
 
 /// The API version the library was built with (compare with LASVK_API_VERSION).
 #[no_mangle]
 pub extern "C" fn lasvk_api_version() -> u32 {
     LASVK_API_VERSION
+}
+
+/// The library's version, e.g. "0.1.0" (a static string).
+#[no_mangle]
+pub extern "C" fn lasvk_version() -> *const c_char {
+    concat!(env!("CARGO_PKG_VERSION"), "\0").as_ptr().cast()
 }
 
 /// The message of the last failed call on this thread ("" if none); valid until the next

@@ -143,7 +143,7 @@ fn wrong_struct_sizes_and_bad_options_are_errors() {
         expect(lasvk_generate(ctx, models, &o, &mut result), LasvkErrorInvalidArgument, "lasvk_context_attach");
         o = options(c"chair");
         o.sketch_path = c"chair.png".as_ptr();
-        expect(lasvk_generate(ctx, models, &o, &mut result), LasvkErrorInvalidArgument, "all three");
+        expect(lasvk_generate(ctx, models, &o, &mut result), LasvkErrorInvalidArgument, "not both");
         o.view = c"side-left".as_ptr();
         o.vit_path = c"/nonexistent/vit.safetensors".as_ptr();
         expect(lasvk_generate(ctx, models, &o, &mut result), LasvkErrorInvalidArgument, "not both");
@@ -581,10 +581,10 @@ fn sketch_generation_through_the_c_abi() {
         o.sketch_path = chair.as_ptr();
         o.view = c"side-left".as_ptr();
         o.kernel_size = 4.0;
-        expect(lasvk_generate(ctx, bundled, &o, &mut result), LasvkErrorInvalidArgument, "leave `vit_path` NULL");
+        expect(lasvk_generate(ctx, bundled, &o, &mut result), LasvkErrorInvalidArgument, "comes with its own ViT");
         o.vit_path = null();
         o.view = null();
-        expect(lasvk_generate(ctx, bundled, &o, &mut result), LasvkErrorInvalidArgument, "`sketch_path` and `view`");
+        expect(lasvk_generate(ctx, bundled, &o, &mut result), LasvkErrorInvalidArgument, "needs its `view`");
         o.view = c"side-left".as_ptr();
         (o.steps, o.sdf_steps, o.guidance) = (10, 2, 1.0);
         assert_eq!(lasvk_generate(ctx, bundled, &o, &mut result), LasvkOk, "{}", last_error());

@@ -158,6 +158,44 @@ fn resize_is_identity_at_the_same_size_and_rejects_nothing_small() {
     assert!(up.chunks_exact(3).all(|p| p == [77, 78, 79]), "{up:?}");
 }
 
+/// Pixels from memory (RGBA8, RGB8, gray8, rows padded to a larger stride) preprocess to
+/// exactly what the same pixels in a PNG file do, and bad layouts are refused by name.
+#[test]
+fn pixels_in_memory_preprocess_exactly_as_files() {
+    use lasvk_graph::sketch::preprocess::{from_pixels, PixelFormat};
+    for (name, format) in [
+        ("rgba_224", PixelFormat::Rgba8),
+        ("rgba_tall_130x330", PixelFormat::Rgba8),
+        ("rgb_320x200", PixelFormat::Rgb8),
+        ("gray_150", PixelFormat::Gray8),
+    ] {
+        let img = image::load_from_memory(&fixture_png(name)).unwrap();
+        let (w, h) = (img.width() as usize, img.height() as usize);
+        let raw = match format {
+            PixelFormat::Rgba8 => img.to_rgba8().into_raw(),
+            PixelFormat::Rgb8 => img.to_rgb8().into_raw(),
+            PixelFormat::Gray8 => img.to_luma8().into_raw(),
+        };
+        let row = w * format.bytes_per_pixel();
+        let stride = row + 5;
+        let mut padded = vec![0xA5u8; stride * h];
+        for y in 0..h {
+            padded[y * stride..y * stride + row].copy_from_slice(&raw[y * row..(y + 1) * row]);
+        }
+        let file = decode(&fixture_png(name), name).unwrap();
+        let memory = from_pixels(&padded, w, h, stride, format, name).unwrap();
+        assert_eq!(memory.rgb, file.rgb, "{name}: composited RGB");
+        let (a, b) = (normalize(&resize_and_crop(&memory)), normalize(&resize_and_crop(&file)));
+        assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()), "{name}: ViT input differs");
+    }
+    let px = vec![0u8; 64];
+    let e = from_pixels(&px, 4, 4, 3, PixelFormat::Rgb8, "s").err().unwrap();
+    assert!(e.contains("stride 3 is below"), "{e}");
+    let e = from_pixels(&px, 4, 5, 16, PixelFormat::Rgba8, "s").err().unwrap();
+    assert!(e.contains("64 bytes of pixels for 5 rows"), "{e}");
+    assert!(from_pixels(&px, 0, 4, 4, PixelFormat::Gray8, "s").err().unwrap().contains("empty"));
+}
+
 fn png_pixels(name: &str) -> (Vec<u8>, usize, usize, usize) {
     let img = image::load_from_memory(&fixture_png(name)).unwrap();
     let (w, h) = (img.width() as usize, img.height() as usize);

@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use clap::Args;
 use lasvk_engine::Context;
 use lasvk_graph::pipeline::{Models, SketchRequest};
-use lasvk_graph::sketch::condition::{sketch_request, SketchImages, Split, VitSource};
+use lasvk_graph::sketch::condition::{sketch_request, SketchImages, SketchInput, Split, VitSource};
 use lasvk_graph::sketch::view::SketchView;
 
 #[derive(Args, Default)]
@@ -73,8 +73,8 @@ pub fn request(ctx: &Context, a: &SketchArgs, models: &Models, bundled: bool) ->
             }
             return Ok(None);
         }
-        (Some(p), None) => SketchImages::One(p),
-        (_, Some((split, x, y))) => SketchImages::Mix(x, y, *split),
+        (Some(p), None) => SketchImages::One(SketchInput::File(p)),
+        (_, Some((split, x, y))) => SketchImages::Mix(SketchInput::File(x), SketchInput::File(y), *split),
     };
     let view = a
         .view

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use lasvk_engine::Context;
 
-use super::preprocess::{self, SIZE};
+use super::preprocess::{self, SketchImage, SIZE};
 use super::view::SketchView;
 use crate::pipeline::{Models, SketchRequest};
 use crate::vit::{VitForward, VitWeights};
@@ -22,10 +22,17 @@ pub enum Split {
     LeftRight,
 }
 
+/// One sketch: a PNG or JPEG file, or pixels already decoded (`preprocess::from_pixels`).
+#[derive(Clone, Copy)]
+pub enum SketchInput<'a> {
+    File(&'a Path),
+    Image(&'a SketchImage),
+}
+
 /// The sketch images of a condition: one, or two with the halves each gives.
 pub enum SketchImages<'a> {
-    One(&'a Path),
-    Mix(&'a Path, &'a Path, Split),
+    One(SketchInput<'a>),
+    Mix(SketchInput<'a>, SketchInput<'a>, Split),
 }
 
 /// Where the sketch model's ViT comes from.
@@ -38,13 +45,13 @@ pub enum VitSource<'a> {
 }
 
 impl VitSource<'_> {
-    fn name(&self) -> &Path {
+    pub fn name(&self) -> &Path {
         match self {
             VitSource::File(p) | VitSource::Bytes(_, p) => p,
         }
     }
 
-    fn open(&self, ctx: &Context, heads: Option<usize>) -> Result<VitWeights, String> {
+    pub fn open(&self, ctx: &Context, heads: Option<usize>) -> Result<VitWeights, String> {
         match *self {
             VitSource::File(p) => VitWeights::open(ctx, p, heads),
             VitSource::Bytes(b, name) => VitWeights::open_bytes(ctx, b, name, heads),
@@ -68,29 +75,49 @@ pub fn sketch_request(
         return Err("this occupancy model is not sketch-conditioned: a sketch needs a sketch model".into());
     }
     let w = vit.open(ctx, vit_heads)?;
+    sketch_request_with(ctx, models, &w, vit.name(), images, view, kernel_size)
+}
+
+/// `sketch_request` with a ViT already on the device (`vit_name` labels errors).
+pub fn sketch_request_with(
+    ctx: &Context,
+    models: &Models,
+    w: &VitWeights,
+    vit_name: &Path,
+    images: SketchImages<'_>,
+    view: SketchView,
+    kernel_size: f32,
+) -> Result<(SketchRequest, Vec<String>), String> {
+    if !models.occupancy.config.sketch {
+        return Err("this occupancy model is not sketch-conditioned: a sketch needs a sketch model".into());
+    }
     let (cfg, want) = (w.config, models.occupancy.config.sketch_dim);
     if cfg.tokens() != 1 + GRID * GRID || cfg.image_size != SIZE {
         return Err(format!(
             "{}: the ViT must see {SIZE} px as 16 x 16 patches; this one has {} tokens",
-            vit.name().display(),
+            vit_name.display(),
             cfg.tokens()
         ));
     }
     if cfg.width != want {
         return Err(format!(
             "{}: the ViT is {} wide, the sketch model reads {want}-wide features",
-            vit.name().display(),
+            vit_name.display(),
             cfg.width
         ));
     }
-    let fwd = VitForward::record(ctx, &w, 1).map_err(|e| e.to_string())?;
+    let fwd = VitForward::record(ctx, w, 1).map_err(|e| e.to_string())?;
     let mut warnings = Vec::new();
-    let mut features = |image: Option<&Path>| -> Result<Vec<f32>, String> {
+    let mut features = |image: Option<SketchInput<'_>>| -> Result<Vec<f32>, String> {
         let x = match image {
-            Some(path) => {
+            Some(SketchInput::File(path)) => {
                 let (x, w) = preprocess::preprocess(path)?;
                 warnings.extend(w);
                 x
+            }
+            Some(SketchInput::Image(img)) => {
+                warnings.extend(img.warnings.iter().cloned());
+                preprocess::normalize(&preprocess::resize_and_crop(img))
             }
             None => preprocess::normalize(&vec![255u8; SIZE * SIZE * 3]),
         };

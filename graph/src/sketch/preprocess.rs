@@ -76,6 +76,63 @@ pub fn decode(bytes: &[u8], name: &str) -> Result<SketchImage, String> {
     Ok(SketchImage { width, height, rgb, warnings })
 }
 
+/// The layout of a sketch's pixels in memory.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PixelFormat {
+    /// 4 bytes a pixel, straight (not premultiplied) alpha: composited onto white as an RGBA PNG.
+    Rgba8,
+    /// 3 bytes a pixel.
+    Rgb8,
+    /// 1 byte a pixel, replicated to RGB as PIL's convert("RGB") does.
+    Gray8,
+}
+
+impl PixelFormat {
+    pub fn bytes_per_pixel(self) -> usize {
+        match self {
+            PixelFormat::Rgba8 => 4,
+            PixelFormat::Rgb8 => 3,
+            PixelFormat::Gray8 => 1,
+        }
+    }
+}
+
+/// A sketch from pixels in memory (`height` rows, `stride` bytes apart), made into what
+/// `decode` gives for a PNG of the same pixels and colour type; `name` is used in messages.
+pub fn from_pixels(
+    pixels: &[u8],
+    width: usize,
+    height: usize,
+    stride: usize,
+    format: PixelFormat,
+    name: &str,
+) -> Result<SketchImage, String> {
+    let bpp = format.bytes_per_pixel();
+    if width == 0 || height == 0 {
+        return Err(format!("{name}: the image is empty ({width} x {height})"));
+    }
+    let row = width.checked_mul(bpp).ok_or_else(|| format!("{name}: width {width} is too large"))?;
+    if stride < row {
+        return Err(format!("{name}: stride {stride} is below width x {bpp} bytes = {row}"));
+    }
+    let needed = stride.checked_mul(height - 1).and_then(|n| n.checked_add(row));
+    if needed.is_none_or(|n| pixels.len() < n) {
+        return Err(format!("{name}: {} bytes of pixels for {height} rows of stride {stride}", pixels.len()));
+    }
+    let mut rgb = Vec::with_capacity(width * height * 3);
+    for y in 0..height {
+        let line = &pixels[y * stride..y * stride + row];
+        match format {
+            PixelFormat::Rgba8 => {
+                rgb.extend(line.chunks_exact(4).flat_map(|p| [0, 1, 2].map(|c| over_white(p[c], p[3]))))
+            }
+            PixelFormat::Rgb8 => rgb.extend_from_slice(line),
+            PixelFormat::Gray8 => rgb.extend(line.iter().flat_map(|&g| [g, g, g])),
+        }
+    }
+    Ok(SketchImage { width, height, rgb, warnings: Vec::new() })
+}
+
 /// Round half to even, as Python's round().
 fn round_half_even(v: f64) -> i64 {
     v.round_ties_even() as i64

@@ -40,6 +40,20 @@ impl SketchView {
     }
 }
 
+impl SketchView {
+    /// A camera at `azimuth` / `elevation` degrees: finite, the elevation strictly between -90
+    /// and 90 (the look-at's up vector is +y).
+    pub fn free(azimuth: f64, elevation: f64) -> Result<Self, String> {
+        if !azimuth.is_finite() || !elevation.is_finite() {
+            return Err(format!("view azimuth {azimuth} and elevation {elevation} must be finite"));
+        }
+        if elevation.abs() >= 90.0 {
+            return Err(format!("elevation {elevation} must be strictly between -90 and 90 degrees"));
+        }
+        Ok(SketchView::Custom { azimuth, elevation })
+    }
+}
+
 impl FromStr for SketchView {
     type Err = String;
     /// "left" ... "right", an index 0-4, "none", or "AZIMUTH,ELEVATION" in degrees.
@@ -66,11 +80,7 @@ impl FromStr for SketchView {
                     .filter(|x| x.is_finite())
                     .ok_or_else(|| format!("bad {what} `{v}` in view `{s}`"))
             };
-            let (azimuth, elevation) = (parse(a, "azimuth")?, parse(e, "elevation")?);
-            if elevation.abs() >= 90.0 {
-                return Err(format!("elevation {elevation} must be strictly between -90 and 90 degrees"));
-            }
-            return Ok(SketchView::Custom { azimuth, elevation });
+            return SketchView::free(parse(a, "azimuth")?, parse(e, "elevation")?);
         }
         Err(format!("unknown sketch view `{s}`: use {}, 0-4, none, or AZIMUTH,ELEVATION", VIEW_NAMES.join(", ")))
     }
