@@ -357,9 +357,11 @@ fn models_load_from_paths_and_from_memory() {
         assert_eq!(lasvk_result_mesh(result, 0, &mut mesh), LasvkStatus::LasvkOk);
         assert!(mesh.vertex_count > 0);
         assert_eq!(lasvk_result_destroy(result), LasvkStatus::LasvkOk);
-        // Only one stage given.
+        // The SDF stage alone (an occupancy model alone serves occupancy-only generation).
+        let sdf_path = std::ffi::CString::new(root.join("sdf.safetensors").to_str().unwrap()).unwrap();
+        let sdf_only = LasvkModelSource { path: sdf_path.as_ptr(), ..sources[1] };
         let mut only = null_mut();
-        expect(lasvk_models_load(ctx, sources.as_ptr().add(1), 1, &mut only), LasvkStatus::LasvkErrorModel, "one SDF");
+        expect(lasvk_models_load(ctx, &sdf_only, 1, &mut only), LasvkStatus::LasvkErrorModel, "one SDF");
     }
     destroy(ctx, models);
 }
