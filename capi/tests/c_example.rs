@@ -1,10 +1,10 @@
-//! The C examples, built against include/las_vk.h only and linked with the cdylib, under
-//! AddressSanitizer (sketch_memory.c also UndefinedBehaviorSanitizer) with the validation layer
-//! on. examples/c/attach_chair.c,
-//! runs on the default Vulkan device with the validation layer on and AddressSanitizer's leak
-//! checker, and checks the mesh it gets back (as host arrays and as Vulkan buffers). The leak
-//! check links capi/tests/keep_libraries_loaded.c, so a driver's bookkeeping held in its
-//! globals is not reported once the loader unloads it.
+//! The C examples, built against include/las_vk.h only and linked with the cdylib, run on the
+//! default Vulkan device with the validation layer on and AddressSanitizer's leak checker:
+//! examples/c/attach_chair.c checks the mesh it gets back (as host arrays and as Vulkan
+//! buffers); examples/c/sketch_memory.c (also under UndefinedBehaviorSanitizer) generates from
+//! a sketch in memory with one ViT handle. The leak check links
+//! capi/tests/keep_libraries_loaded.c, so a driver's bookkeeping held in its globals is not
+//! reported once the loader unloads it.
 
 use std::path::{Path, PathBuf};
 
