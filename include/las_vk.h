@@ -11,17 +11,17 @@
  * Thread safety: every function may be called from any thread. Generations are serialised
  * per context (a concurrent second lasvk_generate on one context returns
  * LASVK_ERROR_IN_USE); separate contexts are independent, and several may exist in one
- * process. lasvk_cancel never waits. Progress callbacks run on the thread that called
- * lasvk_generate. On an attached context las-vk submits work to the host's queue inside
+ * process. lasvk_cancel never waits. Progress and log callbacks run on the thread of the
+ * las-vk call that reports. On an attached context las-vk submits work to the host's queue inside
  * lasvk_models_load, lasvk_generate and lasvk_context_destroy: the host must not use that
  * queue from another thread during those calls (Vulkan's external synchronisation rule).
  *
  * Ownership: las-vk owns what it creates (buffers, fences, pipelines, memory, host arrays)
  * and frees it in the matching destroy call: arrays and buffers of a result stay valid until
  * lasvk_result_destroy, which the host may call only after its own GPU work reading the
- * buffers has completed. lasvk_context_destroy returns LASVK_ERROR_IN_USE while models or
- * results of the context exist. las-vk never destroys the host's instance, device or queue;
- * destroy the las-vk context before them.
+ * buffers has completed. lasvk_context_destroy returns LASVK_ERROR_IN_USE while models,
+ * ViTs or results of the context exist. las-vk never destroys the host's instance, device
+ * or queue; destroy the las-vk context before them.
  */
 
 #ifndef LAS_VK_H

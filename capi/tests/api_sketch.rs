@@ -206,7 +206,7 @@ fn one_vit_handle_pixels_in_memory_and_every_sample_option() {
         expect(lasvk_generate(ctx, models, &o, &mut null_mut()), LasvkErrorInvalidArgument, "OCCUPANCY_ONLY");
         o.flags = LASVK_GENERATE_OCCUPANCY_ONLY;
         let cubes = run(ctx, models, &o);
-        assert!(!cubes[0].is_empty() && cubes[0].len() % 3 == 0);
+        assert!(!cubes[0].is_empty() && cubes[0].len().is_multiple_of(3));
         ok(lasvk_models_destroy(models));
         ok(lasvk_context_set_log(ctx, None, null_mut()));
         ok(lasvk_context_destroy(ctx));
