@@ -2,10 +2,11 @@
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
+use std::time::Instant;
 
 use clap::Args;
 use lasvk_engine::sparse::{CoarseCells, SparseStructure};
-use lasvk_engine::{Context, EngineConfig};
+use lasvk_engine::{CommandGraph, Context, EngineConfig};
 use lasvk_graph::conditioning::text_feature;
 use lasvk_graph::model_file::{ModelFile, Stage};
 use lasvk_graph::npy;
@@ -43,6 +44,32 @@ pub struct ForwardArgs {
     out: PathBuf,
     #[command(flatten)]
     sketch: SketchForwardArgs,
+    /// After the forward (whose output is written as usual), run the same graph N more times,
+    /// timed: wall time (submit to fence) and GPU time (sum of the dispatches' timestamps).
+    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u32).range(0..=10_000))]
+    repeat: u32,
+    /// Where the timed runs go: {"forward_ms": [...], "gpu_ms": [...]} (needs --repeat).
+    #[arg(long, value_name = "FILE.json", requires = "repeat")]
+    timing: Option<PathBuf>,
+}
+
+/// `--repeat` timed runs of `graph`: wall and GPU milliseconds of each.
+fn timed_runs(graph: &CommandGraph, n: u32) -> Result<(Vec<f64>, Vec<f64>), String> {
+    let (mut wall, mut gpu) = (Vec::new(), Vec::new());
+    for _ in 0..n {
+        let t0 = Instant::now();
+        graph.run().map_err(|e| e.to_string())?;
+        wall.push(t0.elapsed().as_secs_f64() * 1e3);
+        gpu.push(graph.timings().map_err(|e| e.to_string())?.iter().map(|t| t.ns).sum::<f64>() / 1e6);
+    }
+    Ok((wall, gpu))
+}
+
+/// The forward's output and, with `--repeat`, its timed runs.
+struct Forwarded {
+    shape: Vec<usize>,
+    values: Vec<f32>,
+    runs: (Vec<f64>, Vec<f64>),
 }
 
 /// A float .npy input of flag `flag`; non-finite values fail, naming the first.
@@ -76,9 +103,22 @@ pub fn run(config: &EngineConfig, a: &ForwardArgs) -> Result<(), String> {
         Stage::Occupancy => occupancy(&ctx, &model, a, &xs, &x),
         Stage::Sdf => sdf(&ctx, &model, a, &xs, &x),
     };
-    let (shape, y) = result?;
-    npy::write_f32(&a.out, &shape, &y)?;
+    let Forwarded { shape, values, runs: (wall, gpu) } = result?;
+    npy::write_f32(&a.out, &shape, &values)?;
     println!("{}: {:?} float32", a.out.display(), shape);
+    if a.repeat > 0 {
+        let median = |v: &[f64]| {
+            let mut s = v.to_vec();
+            s.sort_by(f64::total_cmp);
+            s[s.len() / 2]
+        };
+        println!("{} timed runs: median {:.2} ms wall, {:.2} ms GPU", a.repeat, median(&wall), median(&gpu));
+        if let Some(path) = &a.timing {
+            let doc = serde_json::json!({ "forward_ms": wall, "gpu_ms": gpu });
+            crate::output::write_atomic(path, doc.to_string().as_bytes())?;
+            println!("{}: timings", path.display());
+        }
+    }
     ctx.shutdown().map_err(|e| e.to_string())
 }
 
@@ -124,13 +164,7 @@ fn condition(model: &ModelFile, cfg: &OccupancyConfig, a: &ForwardArgs, b: usize
     }
 }
 
-fn occupancy(
-    ctx: &Context,
-    model: &ModelFile,
-    a: &ForwardArgs,
-    xs: &[usize],
-    x: &[f32],
-) -> Result<(Vec<usize>, Vec<f32>), String> {
+fn occupancy(ctx: &Context, model: &ModelFile, a: &ForwardArgs, xs: &[usize], x: &[f32]) -> Result<Forwarded, String> {
     if a.coords.is_some() {
         return Err("this is an occupancy model: --coords cannot be used (it is for SDF models)".into());
     }
@@ -173,16 +207,10 @@ fn occupancy(
         _ => None,
     };
     let y = f.run(ctx, x, &sc, &ls, text).map_err(gpu)?;
-    Ok((xs.to_vec(), y))
+    Ok(Forwarded { shape: xs.to_vec(), values: y, runs: timed_runs(&f.graph, a.repeat)? })
 }
 
-fn sdf(
-    ctx: &Context,
-    model: &ModelFile,
-    a: &ForwardArgs,
-    xs: &[usize],
-    x: &[f32],
-) -> Result<(Vec<usize>, Vec<f32>), String> {
+fn sdf(ctx: &Context, model: &ModelFile, a: &ForwardArgs, xs: &[usize], x: &[f32]) -> Result<Forwarded, String> {
     let occupancy_flags = [
         (a.self_cond.is_some(), "--self-cond"),
         (a.category.is_some(), "--category"),
@@ -240,5 +268,5 @@ fn sdf(
     for (r, v) in rows.iter().zip(y_rows) {
         y[seen[r]] = v;
     }
-    Ok((vec![n, 1], y))
+    Ok(Forwarded { shape: vec![n, 1], values: y, runs: timed_runs(&f.graph, a.repeat)? })
 }

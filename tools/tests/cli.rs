@@ -390,6 +390,8 @@ fn forward_reproduces_the_reference_networks() {
         .arg(dir.join("text.npy"))
         .arg("--out")
         .arg(dir.join("occ_y.npy"))
+        .args(["--repeat", "3", "--timing"])
+        .arg(dir.join("timing.json"))
         .output()
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
@@ -397,6 +399,20 @@ fn forward_reproduces_the_reference_networks() {
     assert_eq!(y.shape, vec![2, 1, 8, 8, 8]);
     let e = max_rel(&y.floats.unwrap(), &f32s(&c["out"].1));
     assert!(e <= 1e-4, "occupancy forward: max rel error {e:.2e}");
+    // --repeat 3 --timing: three wall and three GPU times, each positive.
+    let timing: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("timing.json")).unwrap()).unwrap();
+    for key in ["forward_ms", "gpu_ms"] {
+        let v = timing[key].as_array().unwrap_or_else(|| panic!("{key} in {timing}"));
+        assert_eq!(v.len(), 3, "{key}: {timing}");
+        assert!(v.iter().all(|t| t.as_f64().is_some_and(|t| t > 0.0)), "{key}: {timing}");
+    }
+    let out = las_vk()
+        .args(["forward", "--model", "m", "--x", "x", "--log-snr", "0", "--out", "y", "--repeat", "10001"])
+        .output()
+        .unwrap();
+    let err = stderr_is_one_error_line(&out);
+    assert!(err.contains("--repeat") && err.contains("10001"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 
