@@ -122,21 +122,19 @@ pub fn tune(config: &EngineConfig, a: &SampleArgs) -> Result<(), String> {
     let dir = std::env::temp_dir().join(format!("las-vk-tune-{}", std::process::id()));
     let mut a = a.clone();
     (a.steps, a.sdf_steps, a.preview, a.grid, a.out) = (1, 1, false, false, dir.clone());
-    let mut hooks = TuneHooks { bar: None };
+    let mut hooks = TuneHooks { bar: None, counts: (0, 0) };
     let result = run_with(&config, &a, &mut hooks);
     let _ = std::fs::remove_dir_all(&dir);
     result?;
-    let (tuned, total) = hooks.bar.map_or((0, 0), |(bar, ctx)| {
-        bar.finish_and_clear();
-        (ctx.tuning().tuned_count(), ctx.tuning().entries().len())
-    });
+    let (tuned, total) = hooks.counts;
     println!("tuned {tuned} new op shapes; {total} choices in {}", path.display());
     Ok(())
 }
 
-/// Shows each op shape as the tuner starts timing it.
+/// Shows each op shape as the tuner starts timing it; counts the choices at the end.
 struct TuneHooks {
-    bar: Option<(ProgressBar, Context)>,
+    bar: Option<ProgressBar>,
+    counts: (usize, usize),
 }
 
 impl Hooks for TuneHooks {
@@ -151,12 +149,16 @@ impl Hooks for TuneHooks {
             b.inc(1);
             b.set_message(key.to_string());
         })));
-        self.bar = Some((bar, ctx.clone()));
+        self.bar = Some(bar);
         Ok(())
     }
 
     fn finished(&mut self, ctx: &Context, _t: &Timings) -> Result<(), String> {
         ctx.tuning().set_progress(None);
+        if let Some(bar) = self.bar.take() {
+            bar.finish_and_clear();
+        }
+        self.counts = (ctx.tuning().tuned_count(), ctx.tuning().entries().len());
         for w in ctx.tuning().take_warnings() {
             eprintln!("{w}");
         }
