@@ -214,6 +214,12 @@ pub fn run_with(config: &EngineConfig, a: &SampleArgs, hooks: &mut dyn Hooks) ->
         Models::load_with(&ctx, &files, a.precision)
     };
     let models = models.map_err(|e| e.to_string())?;
+    let (params, derived) = models.occupancy.bytes();
+    println!(
+        "occupancy weights: {:.1} MB on the device, {:.1} MB more derived at load (upsample convs folded)",
+        params as f64 / 1e6,
+        derived as f64 / 1e6
+    );
     let sketch = crate::sketch_input::request(&ctx, &a.sketch, &models, bundled)?;
     let req = Request {
         sketch,
