@@ -14,6 +14,7 @@ pub mod config;
 pub mod context;
 pub mod device;
 pub mod error;
+pub mod files;
 pub mod half;
 pub mod instance;
 pub mod kernels;

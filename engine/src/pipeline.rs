@@ -25,6 +25,9 @@ pub(crate) struct Pipeline {
 
 type PipelineKey = (KernelId, Vec<u32>);
 
+/// Largest pipeline cache file read (las-vk's own cache is a few MiB).
+pub const MAX_CACHE_BYTES: u64 = 256 << 20;
+
 /// Owns every pipeline and layout; destroyed explicitly by the device owner.
 pub(crate) struct PipelineCache {
     cache: vk::PipelineCache,
@@ -36,7 +39,8 @@ pub(crate) struct PipelineCache {
 
 impl PipelineCache {
     pub(crate) fn new(device: &ash::Device, path: Option<PathBuf>) -> Result<Self> {
-        let data = path.as_ref().and_then(|p| std::fs::read(p).ok()).unwrap_or_default();
+        // Best effort: a missing, damaged, oversized or non-regular file starts an empty cache.
+        let data = path.as_ref().and_then(|p| crate::files::read_limited(p, MAX_CACHE_BYTES).ok()).unwrap_or_default();
         let info = vk::PipelineCacheCreateInfo::default().initial_data(&data);
         // SAFETY: valid device; the driver checks the header of `data` and ignores a mismatch.
         let cache = match unsafe { device.create_pipeline_cache(&info, None) } {
@@ -224,10 +228,7 @@ impl PipelineCache {
         if let Some(dir) = path.parent() {
             let _ = std::fs::create_dir_all(dir);
         }
-        let tmp = path.with_extension("tmp");
-        if std::fs::write(&tmp, &data).is_ok() {
-            let _ = std::fs::rename(&tmp, path);
-        }
+        let _ = crate::files::write_atomic(path, &data);
     }
 
     /// # Safety

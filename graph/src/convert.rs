@@ -23,7 +23,7 @@ pub fn convert(ckpt: &Checkpoint, use_ema: bool, source: &str) -> Result<ModelFi
             if use_ema { "; try --no-ema" } else { "" }
         ));
     }
-    let hp = ckpt.hyper_parameters();
+    let hp = ckpt.hyper_parameters().map_err(|e| e.to_string())?;
     let sparse = hp.contains_key("upfactor") || tensors.get("input_emb.weights").is_some_and(|t| t.shape.len() == 3);
     let mut config = BTreeMap::new();
     let text = |h: &Hyper| match h {
@@ -32,8 +32,13 @@ pub fn convert(ckpt: &Checkpoint, use_ema: bool, source: &str) -> Result<ModelFi
     };
     let stage = if sparse {
         let base = match hp.get("base_channels") {
-            Some(Hyper::Int(b)) => *b as usize,
-            _ => tensors.get("input_emb.weights").map(|t| t.shape[2]).ok_or("cannot tell base_channels")?,
+            Some(Hyper::Int(b)) => {
+                usize::try_from(*b).map_err(|_| format!("model config `base_channels` = `{b}`: negative"))?
+            }
+            _ => tensors
+                .get("input_emb.weights")
+                .and_then(|t| t.shape.get(2).copied())
+                .ok_or("cannot tell base_channels")?,
         };
         config.insert("base_channels".into(), base.to_string());
         for (key, default) in
@@ -41,12 +46,10 @@ pub fn convert(ckpt: &Checkpoint, use_ema: bool, source: &str) -> Result<ModelFi
         {
             config.insert(key.into(), hp.get(key).map_or(default.to_string(), text));
         }
-        if config["upfactor"] != "2" {
-            return Err(format!("upfactor {} is not supported (the official SDF models use 2)", config["upfactor"]));
-        }
+        crate::model_config::validate(Stage::Sdf, &config)?;
         let cfg = SdfUnetConfig {
             base_channels: base,
-            time_freqs: tensors.get("time_pos_emb.weights").map_or(16, |t| t.shape[0]),
+            time_freqs: tensors.get("time_pos_emb.weights").and_then(|t| t.shape.first().copied()).unwrap_or(16),
         };
         let expected = cfg.parameters();
         for (name, shape) in &expected {
@@ -68,6 +71,7 @@ pub fn convert(ckpt: &Checkpoint, use_ema: bool, source: &str) -> Result<ModelFi
                 config.insert(k.clone(), text(v));
             }
         }
+        crate::model_config::validate(Stage::Occupancy, &config)?;
         Stage::Occupancy
     };
     let hyper_json = format!(

@@ -8,6 +8,7 @@ pub mod checkpoint;
 pub mod conditioning;
 pub mod convert;
 pub mod mesh;
+pub mod model_config;
 pub mod model_file;
 pub mod npy;
 pub mod occupancy_unet;

@@ -14,6 +14,8 @@ use safetensors::{Dtype, SafeTensors};
 
 pub const FORMAT: &str = "las-vk model";
 pub const FORMAT_VERSION: &str = "1";
+/// Largest model file read (the official models are under 200 MB in f32).
+pub const MAX_MODEL_BYTES: u64 = 4 << 30;
 
 /// Which diffusion stage a model file holds.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -82,7 +84,7 @@ impl ModelFile {
     /// Reads and checks a model file: present, safetensors, complete, our format and version,
     /// a known stage, float tensors without NaN or Inf.
     pub fn open(path: &Path) -> Result<Self, ModelFileError> {
-        let bytes = std::fs::read(path).or_else(|e| err(path, e))?;
+        let bytes = lasvk_engine::files::read_limited(path, MAX_MODEL_BYTES).or_else(|e| err(path, e))?;
         Self::parse(&bytes, path)
     }
 
@@ -150,6 +152,7 @@ impl ModelFile {
             }
             tensors.insert(name, (view.shape().to_vec(), values));
         }
+        crate::model_config::validate(stage, &config).or_else(|e| err(path, e))?;
         Ok(ModelFile { stage, config, info, tensors })
     }
 
@@ -188,12 +191,7 @@ pub fn write_safetensors(
         .map(|(n, s, b)| (n.clone(), safetensors::tensor::TensorView::new(dtype, s.clone(), b).expect("sizes match")))
         .collect();
     let bytes = safetensors::serialize(views, Some(meta)).map_err(|e| e.to_string())?;
-    let tmp = path.with_extension("tmp-partial");
-    std::fs::write(&tmp, bytes).map_err(|e| format!("{}: {e}", tmp.display()))?;
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        format!("{}: {e}", path.display())
-    })
+    lasvk_engine::files::write_atomic(path, &bytes)
 }
 
 pub use lasvk_engine::half::f32_to_f16;

@@ -22,7 +22,16 @@ fn field<'a>(header: &'a str, key: &str) -> Option<&'a str> {
 /// Reads `path`; errors name the file.
 pub fn read(path: &Path) -> Result<NpyArray, String> {
     let e = |what: String| format!("{}: {what}", path.display());
-    let bytes = std::fs::read(path).map_err(|x| e(x.to_string()))?;
+    let bytes = lasvk_engine::files::read_limited(path, MAX_NPY_BYTES).map_err(|x| e(x.to_string()))?;
+    parse(&bytes).map_err(e)
+}
+
+/// Largest .npy file read (the largest input, a 64^3 batch of 16 grids, is 16 MiB).
+pub const MAX_NPY_BYTES: u64 = 4 << 30;
+
+/// Decodes the bytes of a .npy file; errors do not name the file.
+pub fn parse(bytes: &[u8]) -> Result<NpyArray, String> {
+    let e = |what: String| what;
     if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
         return Err(e("not a .npy file".into()));
     }
@@ -47,7 +56,10 @@ pub fn read(path: &Path) -> Result<NpyArray, String> {
         .filter(|s| !s.is_empty())
         .map(|s| s.parse().map_err(|_| e(format!("bad shape ({shape_text})"))))
         .collect::<Result<_, _>>()?;
-    let n: usize = shape.iter().product();
+    let n = shape
+        .iter()
+        .try_fold(1usize, |n, &d| n.checked_mul(d))
+        .ok_or_else(|| e(format!("shape {shape:?} has more elements than memory can hold")))?;
     let data = &bytes[start + hlen..];
     let width = match descr {
         "<f4" | "<i4" | "<u4" => 4,
@@ -56,7 +68,7 @@ pub fn read(path: &Path) -> Result<NpyArray, String> {
         "|u1" | "|i1" | "|b1" => 1,
         other => return Err(e(format!("unsupported dtype {other} (use little-endian float or int)"))),
     };
-    if data.len() < n * width {
+    if n.checked_mul(width).is_none_or(|size| data.len() < size) {
         return Err(e(format!("truncated: {} data bytes for shape {shape:?}", data.len())));
     }
     let c = |i: usize| &data[i * width..(i + 1) * width];
@@ -113,9 +125,7 @@ fn write_raw(path: &Path, descr: &str, shape: &[usize], data: impl Iterator<Item
     bytes.extend_from_slice(&(header.len() as u16).to_le_bytes());
     bytes.extend_from_slice(header.as_bytes());
     bytes.extend(data);
-    let tmp = path.with_extension("npy.partial");
-    std::fs::write(&tmp, bytes).map_err(|e| format!("{}: {e}", tmp.display()))?;
-    std::fs::rename(&tmp, path).map_err(|e| format!("{}: {e}", path.display()))
+    lasvk_engine::files::write_atomic(path, &bytes)
 }
 
 #[cfg(test)]

@@ -542,26 +542,27 @@ impl OccupancyConfig {
         let attention_resolutions = if model.config.contains_key("with_attention") && !flag("with_attention") {
             Vec::new()
         } else {
+            let size = model.config_usize("image_size").map_err(bad)?;
             let text = model.config.get("attention_resolutions").map_or("16,8", String::as_str);
-            text.trim_matches(|c| c == '[' || c == ']' || c == '"')
-                .split(',')
-                .filter(|v| !v.trim().is_empty())
-                .map(|v| {
-                    v.trim()
-                        .parse()
-                        .map_err(|_| Error::Invalid(format!("attention_resolutions `{text}` is not a list of sizes")))
-                })
-                .collect::<Result<_>>()?
+            crate::model_config::attention_resolutions(text, size).map_err(Error::Invalid)?
         };
         Ok(OccupancyConfig {
             image_size: model.config_usize("image_size").map_err(bad)?,
             base_channels: model.config_usize("base_channels").map_err(bad)?,
             attention_resolutions,
-            num_heads: model.config_usize("num_heads").unwrap_or(4),
+            // Official default when absent; a present value was checked by model_config.
+            num_heads: if model.config.contains_key("num_heads") {
+                model.config_usize("num_heads").map_err(bad)?
+            } else {
+                4
+            },
             text: flag("use_text_condition"),
             sketch: flag("use_sketch_condition"),
             // The ViT width is in the cross-attention's key projection.
-            sketch_dim: model.tensors.get("mid_cross_attn.k.weight").map_or(OFFICIAL_SKETCH_DIM, |(s, _)| s[1]),
+            sketch_dim: model
+                .tensors
+                .get("mid_cross_attn.k.weight")
+                .map_or(OFFICIAL_SKETCH_DIM, |(s, _)| s.get(1).copied().unwrap_or(0)),
         })
     }
 }

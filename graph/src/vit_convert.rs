@@ -46,6 +46,15 @@ fn take(src: &mut Tensors, name: &str) -> Result<(Vec<usize>, Vec<f32>), String>
     src.remove(name).ok_or_else(|| format!("tensor `{name}` is missing"))
 }
 
+/// [`take`] of a tensor that must have `rank` dimensions.
+fn take_rank(src: &mut Tensors, name: &str, rank: usize) -> Result<(Vec<usize>, Vec<f32>), String> {
+    let t = take(src, name)?;
+    if t.0.len() != rank {
+        return Err(format!("tensor `{name}` has shape {:?}, expected {rank} dimensions", t.0));
+    }
+    Ok(t)
+}
+
 /// Number of transformer blocks: the largest N with `<prefix>N.<probe>` present, plus one.
 fn block_count(src: &Tensors, prefix: &str, probe: &str) -> usize {
     src.keys()
@@ -71,9 +80,9 @@ pub fn to_timm(mut src: Tensors) -> Result<Tensors, String> {
             }
         }
         VitLayout::OpenClip => {
-            let (s, cls) = take(&mut src, "visual.class_embedding")?;
+            let (s, cls) = take_rank(&mut src, "visual.class_embedding", 1)?;
             put("cls_token", (vec![1, 1, s[0]], cls));
-            let (s, pos) = take(&mut src, "visual.positional_embedding")?;
+            let (s, pos) = take_rank(&mut src, "visual.positional_embedding", 2)?;
             put("pos_embed", (vec![1, s[0], s[1]], pos));
             put("patch_embed.proj.weight", take(&mut src, "visual.conv1.weight")?);
             for (from, to) in [("ln_pre", "norm_pre"), ("ln_post", "norm")] {
@@ -103,9 +112,9 @@ pub fn to_timm(mut src: Tensors) -> Result<Tensors, String> {
         }
         VitLayout::HuggingFace => {
             let e = "vision_model.embeddings.";
-            let (s, cls) = take(&mut src, &format!("{e}class_embedding"))?;
+            let (s, cls) = take_rank(&mut src, &format!("{e}class_embedding"), 1)?;
             put("cls_token", (vec![1, 1, s[0]], cls));
-            let (s, pos) = take(&mut src, &format!("{e}position_embedding.weight"))?;
+            let (s, pos) = take_rank(&mut src, &format!("{e}position_embedding.weight"), 2)?;
             put("pos_embed", (vec![1, s[0], s[1]], pos));
             put("patch_embed.proj.weight", take(&mut src, &format!("{e}patch_embedding.weight"))?);
             // "pre_layrnorm" is Hugging Face's spelling.
@@ -122,7 +131,8 @@ pub fn to_timm(mut src: Tensors) -> Result<Tensors, String> {
                     let mut cols = Vec::new();
                     let mut values = Vec::new();
                     for part in ["q_proj", "k_proj", "v_proj"] {
-                        let (s, v) = take(&mut src, &format!("{b}self_attn.{part}.{p}"))?;
+                        let rank = if p == "weight" { 2 } else { 1 };
+                        let (s, v) = take_rank(&mut src, &format!("{b}self_attn.{part}.{p}"), rank)?;
                         rows += s[0];
                         cols = s[1..].to_vec();
                         values.extend(v);
@@ -193,7 +203,8 @@ pub fn write(path: &Path, t: &Tensors, cfg: &VitConfig, source: &str, half: bool
 /// las-vk's metadata if present) or a torch.save file. Returns the tensors under their names
 /// in the file and the metadata.
 pub fn read(path: &Path) -> Result<(Tensors, BTreeMap<String, String>), String> {
-    let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let bytes = lasvk_engine::files::read_limited(path, crate::checkpoint::MAX_CHECKPOINT_BYTES)
+        .map_err(|e| format!("{}: {e}", path.display()))?;
     read_bytes(bytes, path)
 }
 

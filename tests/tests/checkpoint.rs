@@ -46,7 +46,7 @@ fn reads_every_tensor_exactly() {
 #[test]
 fn reads_hyper_parameters() {
     let ckpt = Checkpoint::open(&dir().join("sdf_base2.ckpt")).unwrap();
-    let hp = ckpt.hyper_parameters();
+    let hp = ckpt.hyper_parameters().unwrap();
     assert_eq!(hp["base_channels"], Hyper::Int(2));
     assert_eq!(hp["upfactor"], Hyper::Int(2));
     assert_eq!(hp["sdf_clip_value"], Hyper::Float(0.05));

@@ -4,6 +4,7 @@
 //! read from the archive's storage files.
 
 mod pickle;
+mod tensor;
 mod zip;
 
 use std::collections::BTreeMap;
@@ -12,7 +13,8 @@ use std::path::Path;
 
 pub use lasvk_engine::half::f16_to_f32;
 
-pub use pickle::Value;
+pub use pickle::{Value, MAX_DEPTH};
+pub use tensor::MAX_RANK;
 
 /// A checkpoint that cannot be read, with what is wrong.
 #[derive(Debug)]
@@ -45,6 +47,13 @@ pub struct CkptTensor {
     pub storage: String,
 }
 
+/// Largest checkpoint file read (the official checkpoints and ViT-H are under 4 GiB).
+pub const MAX_CHECKPOINT_BYTES: u64 = 16 << 30;
+
+/// Most hyper-parameter values read (official checkpoints have about 50); a bound because
+/// shared pickle values could otherwise expand into an exponential tree.
+pub const MAX_HYPER_VALUES: usize = 100_000;
+
 /// A loaded checkpoint: the unpickled object and the archive bytes.
 pub struct Checkpoint {
     bytes: Vec<u8>,
@@ -56,7 +65,8 @@ pub struct Checkpoint {
 impl Checkpoint {
     /// Reads a checkpoint file; every error starts with the path.
     pub fn open(path: &Path) -> Result<Self> {
-        let bytes = std::fs::read(path).map_err(|e| CheckpointError::Io(format!("{}: {e}", path.display())))?;
+        let bytes = lasvk_engine::files::read_limited(path, MAX_CHECKPOINT_BYTES)
+            .map_err(|e| CheckpointError::Io(format!("{}: {e}", path.display())))?;
         Self::from_bytes(bytes).map_err(|e| CheckpointError::Format(format!("{}: {e}", path.display())))
     }
 
@@ -65,13 +75,13 @@ impl Checkpoint {
         let root = index
             .root()
             .ok_or_else(|| CheckpointError::Format("no data.pkl in the archive: not a torch.save file".into()))?;
-        if let Some((a, b)) = index.get(&format!("{root}byteorder")) {
-            if &bytes[a..b] != b"little" {
+        if let Some(order) = index.read(&bytes, &format!("{root}byteorder"))? {
+            if order != b"little" {
                 return Err(CheckpointError::Format("big-endian checkpoints are not supported".into()));
             }
         }
-        let (a, b) = index.get(&format!("{root}data.pkl")).expect("root found from data.pkl");
-        let object = pickle::load(&bytes[a..b])?;
+        let pkl = index.read(&bytes, &format!("{root}data.pkl"))?.expect("root found from data.pkl");
+        let object = pickle::load(pkl)?;
         Ok(Checkpoint { bytes, index, root, object })
     }
 
@@ -81,16 +91,17 @@ impl Checkpoint {
     }
 
     /// `hyper_parameters`, as JSON-like values.
-    pub fn hyper_parameters(&self) -> BTreeMap<String, Hyper> {
+    pub fn hyper_parameters(&self) -> Result<BTreeMap<String, Hyper>> {
         let mut out = BTreeMap::new();
+        let mut budget = MAX_HYPER_VALUES;
         if let Some(items) = self.object.get("hyper_parameters").and_then(|h| h.dict_items()) {
             for (k, v) in items {
                 if let Some(k) = k.as_str() {
-                    out.insert(k.to_string(), Hyper::from_value(&v));
+                    out.insert(k.to_string(), Hyper::from_value(&v, &mut budget)?);
                 }
             }
         }
-        out
+        Ok(out)
     }
 
     /// Names of the `state_dict` entries.
@@ -103,78 +114,49 @@ impl Checkpoint {
         sd.dict_items().ok_or_else(|| CheckpointError::Format("no `state_dict` in the checkpoint".into()))
     }
 
-    /// Every state_dict tensor whose name starts with `prefix`, with the prefix removed.
+    /// Every state_dict tensor whose name starts with `prefix`, with the prefix removed. All
+    /// of them together hold at most one element per byte of the file (tensors sharing a
+    /// storage included), so the output stays within a few times the file size.
     pub fn tensors(&self, prefix: &str) -> Result<BTreeMap<String, CkptTensor>> {
         let mut out = BTreeMap::new();
+        let mut budget = self.bytes.len();
         for (k, v) in self.state_dict()? {
             let Some(name) = k.as_str().and_then(|n| n.strip_prefix(prefix)) else { continue };
-            let t = self.tensor(&v).map_err(|e| CheckpointError::Format(format!("tensor `{prefix}{name}`: {e}")))?;
+            let named = |e: CheckpointError| CheckpointError::Format(format!("tensor `{prefix}{name}`: {e}"));
+            let t = self.tensor(&v, &mut budget).map_err(named)?;
             out.insert(name.to_string(), t);
         }
         Ok(out)
     }
 
     /// Decodes a `_rebuild_tensor_v2` (or `_rebuild_parameter`) record.
-    fn tensor(&self, v: &Value) -> Result<CkptTensor> {
+    fn tensor(&self, v: &Value, budget: &mut usize) -> Result<CkptTensor> {
         let bad = |what: &str| CheckpointError::Format(format!("unexpected tensor record ({what})"));
-        let Value::Call(func, args, _) = v else { return Err(bad("not a reduce")) };
-        let Value::Global(module, name) = func.as_ref() else { return Err(bad("no global")) };
-        let Value::Tuple(args) = args.as_ref() else { return Err(bad("arguments")) };
-        match (module.as_str(), name.as_str()) {
+        let Value::Call(call) = v else { return Err(bad("not a reduce")) };
+        let Value::Global(module, name) = &call.func else { return Err(bad("no global")) };
+        let args = call.args.as_tuple().ok_or_else(|| bad("arguments"))?;
+        match (&**module, &**name) {
             ("torch._utils", "_rebuild_parameter") => {
-                return self.tensor(args.first().ok_or_else(|| bad("parameter"))?)
+                return self.tensor(args.first().ok_or_else(|| bad("parameter"))?, budget)
             }
             ("torch._utils", "_rebuild_tensor_v2") | ("torch._utils", "_rebuild_tensor") => {}
             _ => return Err(bad(&format!("{module}.{name}"))),
         }
-        let [storage, offset, size, stride, ..] = &args[..] else { return Err(bad("argument count")) };
-        let Value::PersId(pid) = storage else { return Err(bad("storage")) };
-        let Value::Tuple(pid) = pid.as_ref() else { return Err(bad("storage id")) };
-        let [_, kind, key, _location, _numel] = &pid[..] else { return Err(bad("storage id length")) };
-        let storage = match kind {
-            Value::Global(_, n) => n.clone(),
-            Value::Str(s) => s.clone(),
-            _ => return Err(bad("storage type")),
-        };
-        let key = key.as_str().ok_or_else(|| bad("storage key"))?;
-        let ints = |v: &Value| -> Result<Vec<i64>> {
-            match v {
-                Value::Tuple(t) => t.iter().map(|x| x.as_int().ok_or_else(|| bad("shape"))).collect(),
-                _ => Err(bad("shape")),
-            }
-        };
-        let shape: Vec<usize> = ints(size)?.into_iter().map(|v| v as usize).collect();
-        let strides = ints(stride)?;
-        let offset = offset.as_int().ok_or_else(|| bad("offset"))?;
-        let (a, b) = self
-            .index
-            .get(&format!("{}data/{key}", self.root))
-            .ok_or_else(|| CheckpointError::Format(format!("storage {key} missing from the archive")))?;
-        let data = &self.bytes[a..b];
-        let (width, decode): (usize, fn(&[u8]) -> f32) = match storage.as_str() {
-            "FloatStorage" => (4, |c| f32::from_le_bytes(c.try_into().unwrap())),
-            "DoubleStorage" => (8, |c| f64::from_le_bytes(c.try_into().unwrap()) as f32),
-            "HalfStorage" => (2, |c| f16_to_f32(u16::from_le_bytes([c[0], c[1]]))),
-            "BFloat16Storage" => (2, |c| f32::from_bits(u32::from(u16::from_le_bytes([c[0], c[1]])) << 16)),
-            other => return Err(CheckpointError::Format(format!("element type {other} is not a float type"))),
-        };
-        let n: usize = shape.iter().product();
-        let mut values = Vec::with_capacity(n);
-        let mut idx = vec![0usize; shape.len()];
-        for _ in 0..n {
-            let e = offset + idx.iter().zip(&strides).map(|(&i, &s)| i as i64 * s).sum::<i64>();
-            let at = usize::try_from(e).map_err(|_| bad("negative index"))? * width;
-            let chunk = data.get(at..at + width).ok_or(CheckpointError::Truncated("tensor storage"))?;
-            values.push(decode(chunk));
-            for d in (0..shape.len()).rev() {
-                idx[d] += 1;
-                if idx[d] < shape[d] {
-                    break;
-                }
-                idx[d] = 0;
-            }
+        let record = tensor::Record::parse(args)?;
+        let n = record.numel()?;
+        if n > *budget {
+            return Err(CheckpointError::Format(format!(
+                "its {n} elements exceed what the {}-byte file can hold (shared storages repeated?)",
+                self.bytes.len()
+            )));
         }
-        Ok(CkptTensor { shape, values, storage })
+        *budget -= n;
+        let key = record.key;
+        let data = self
+            .index
+            .read(&self.bytes, &format!("{}data/{key}", self.root))?
+            .ok_or_else(|| CheckpointError::Format(format!("storage {key} missing from the archive")))?;
+        record.decode(data)
     }
 }
 
@@ -193,29 +175,46 @@ pub enum Hyper {
 }
 
 impl Hyper {
-    fn from_value(v: &Value) -> Hyper {
-        match v {
+    /// Converts `v`, counting every value against `budget`.
+    fn from_value(v: &Value, budget: &mut usize) -> Result<Hyper> {
+        *budget = budget.checked_sub(1).ok_or_else(|| {
+            CheckpointError::Format(format!("hyper_parameters hold more than {MAX_HYPER_VALUES} values"))
+        })?;
+        let list = |items: &[Value], budget: &mut usize| -> Result<Hyper> {
+            Ok(Hyper::List(items.iter().map(|x| Hyper::from_value(x, budget)).collect::<Result<_>>()?))
+        };
+        Ok(match v {
             Value::None => Hyper::Null,
             Value::Bool(b) => Hyper::Bool(*b),
             Value::Int(i) => Hyper::Int(*i),
             Value::Float(f) => Hyper::Float(*f),
-            Value::Str(s) => Hyper::Str(s.clone()),
-            Value::Tuple(t) => Hyper::List(t.iter().map(Hyper::from_value).collect()),
-            Value::List(l) => Hyper::List(l.borrow().iter().map(Hyper::from_value).collect()),
+            Value::Str(s) => Hyper::Str(s.to_string()),
+            Value::Tuple(t) => list(&t.items, budget)?,
+            Value::List(l) => list(&l.items(), budget)?,
             other => match other.dict_items() {
-                Some(items) => Hyper::Map(
-                    items.iter().filter_map(|(k, v)| Some((k.as_str()?.to_string(), Hyper::from_value(v)))).collect(),
-                ),
-                None => Hyper::Other(match other {
-                    Value::Global(m, n) => format!("{m}.{n}"),
-                    Value::Call(f, ..) | Value::Build(f, _) => match f.as_ref() {
-                        Value::Global(m, n) => format!("{m}.{n}(...)"),
+                Some(items) => {
+                    let mut map = BTreeMap::new();
+                    for (k, v) in &items {
+                        if let Some(k) = k.as_str() {
+                            map.insert(k.to_string(), Hyper::from_value(v, budget)?);
+                        }
+                    }
+                    Hyper::Map(map)
+                }
+                None => {
+                    let callee = match other {
+                        Value::Call(c) => Some(&c.func),
+                        Value::Build(b) => Some(&b.items[0]),
+                        _ => None,
+                    };
+                    Hyper::Other(match (other, callee) {
+                        (Value::Global(m, n), _) => format!("{m}.{n}"),
+                        (_, Some(Value::Global(m, n))) => format!("{m}.{n}(...)"),
                         _ => "object".into(),
-                    },
-                    _ => "object".into(),
-                }),
+                    })
+                }
             },
-        }
+        })
     }
 
     /// JSON text.

@@ -15,12 +15,7 @@ pub fn write_mesh(mesh: &Mesh, path: &Path) -> Result<(), String> {
         "glb" => glb(mesh),
         other => return Err(format!("{}: unknown mesh format `.{other}` (use .glb, .obj or .ply)", path.display())),
     };
-    let tmp = path.with_extension(format!("{ext}.partial"));
-    std::fs::write(&tmp, bytes).map_err(|e| format!("{}: {e}", tmp.display()))?;
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        format!("{}: {e}", path.display())
-    })
+    lasvk_engine::files::write_atomic(path, &bytes)
 }
 
 pub fn obj(m: &Mesh) -> Vec<u8> {

@@ -7,13 +7,17 @@ use std::path::Path;
 
 use super::Mesh;
 
-/// Reads the triangles of a mesh file; errors name the file and what is wrong.
+/// Largest mesh file read.
+pub const MAX_MESH_BYTES: u64 = 1 << 30;
+
+/// Reads the triangles of a mesh file; errors name the file and what is wrong. A file
+/// without a triangle is an error: nothing could be rendered or measured.
 pub fn read_mesh(path: &Path) -> Result<Mesh, String> {
     let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).unwrap_or_default();
     let fail = |e: String| format!("{}: {e}", path.display());
-    let bytes = std::fs::read(path).map_err(|e| fail(e.to_string()))?;
+    let bytes = lasvk_engine::files::read_limited(path, MAX_MESH_BYTES).map_err(|e| fail(e.to_string()))?;
     let mesh = match ext.as_str() {
-        "glb" | "gltf" => gltf_mesh(path).map_err(fail)?,
+        "glb" | "gltf" => super::gltf_import::read(&bytes, path).map_err(fail)?,
         "obj" => obj(&bytes).map_err(fail)?,
         "ply" => ply(&bytes).map_err(fail)?,
         other => return Err(fail(format!("unknown mesh format `.{other}` (use .glb, .gltf, .obj or .ply)"))),
@@ -25,55 +29,10 @@ pub fn read_mesh(path: &Path) -> Result<Mesh, String> {
     if mesh.positions.iter().flatten().any(|c| !c.is_finite()) {
         return Err(fail("a vertex has a non-finite coordinate".into()));
     }
-    Ok(mesh)
-}
-
-fn gltf_mesh(path: &Path) -> Result<Mesh, String> {
-    let (doc, buffers, _) = gltf::import(path).map_err(|e| format!("not a readable glTF file: {e}"))?;
-    let mut mesh = Mesh::default();
-    let scene = doc.default_scene().or_else(|| doc.scenes().next()).ok_or("the file has no scene")?;
-    let mut stack: Vec<(gltf::Node, [[f32; 4]; 4])> = scene.nodes().map(|n| (n, identity())).collect();
-    while let Some((node, parent)) = stack.pop() {
-        let world = multiply(parent, node.transform().matrix());
-        if let Some(m) = node.mesh() {
-            for prim in m.primitives() {
-                if prim.mode() != gltf::mesh::Mode::Triangles {
-                    continue;
-                }
-                let reader = prim.reader(|b| buffers.get(b.index()).map(|d| &d.0[..]));
-                let Some(positions) = reader.read_positions() else { continue };
-                let base = mesh.positions.len() as u32;
-                mesh.positions.extend(positions.map(|p| apply(&world, p)));
-                let count = mesh.positions.len() as u32 - base;
-                let idx: Vec<u32> = match reader.read_indices() {
-                    Some(i) => i.into_u32().collect(),
-                    None => (0..count).collect(),
-                };
-                mesh.indices.extend(idx.chunks_exact(3).map(|t| [base + t[0], base + t[1], base + t[2]]));
-            }
-        }
-        stack.extend(node.children().map(|c| (c, world)));
+    if mesh.indices.is_empty() {
+        return Err(fail("the mesh has no triangles".into()));
     }
     Ok(mesh)
-}
-
-fn identity() -> [[f32; 4]; 4] {
-    [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
-}
-
-/// Column-major product a * b (glTF matrices are column-major).
-fn multiply(a: [[f32; 4]; 4], b: [[f32; 4]; 4]) -> [[f32; 4]; 4] {
-    let mut c = [[0f32; 4]; 4];
-    for (j, col) in c.iter_mut().enumerate() {
-        for (i, v) in col.iter_mut().enumerate() {
-            *v = (0..4).map(|k| a[k][i] * b[j][k]).sum();
-        }
-    }
-    c
-}
-
-fn apply(m: &[[f32; 4]; 4], p: [f32; 3]) -> [f32; 3] {
-    [0, 1, 2].map(|i| m[0][i] * p[0] + m[1][i] * p[1] + m[2][i] * p[2] + m[3][i])
 }
 
 fn obj(bytes: &[u8]) -> Result<Mesh, String> {
@@ -95,8 +54,9 @@ fn obj(bytes: &[u8]) -> Result<Mesh, String> {
                 let idx: Vec<u32> = it
                     .map(|s| {
                         let i: i64 = s.split('/').next().unwrap_or("").parse().map_err(|_| bad())?;
+                        // Negative indices count back from the latest vertex (-1 is the last).
                         let i = if i < 0 { n + i } else { i - 1 };
-                        u32::try_from(i).map_err(|_| bad())
+                        u32::try_from(i).map_err(|_| format!("line {}: vertex index {s} is out of range", ln + 1))
                     })
                     .collect::<Result<_, _>>()?;
                 if idx.len() < 3 {
@@ -198,6 +158,11 @@ impl Values for Binary<'_> {
     }
 }
 
+/// A whole number from 0 to u32::MAX (a negative or fractional index is an error, not 0).
+fn index(v: f64) -> Option<u32> {
+    (v >= 0.0 && v <= f64::from(u32::MAX) && v.fract() == 0.0).then_some(v as u32)
+}
+
 fn ply(bytes: &[u8]) -> Result<Mesh, String> {
     let end = bytes.windows(11).position(|w| w == b"end_header\n").ok_or("not a PLY file (no end_header)")? + 11;
     let header = std::str::from_utf8(&bytes[..end]).map_err(|_| "PLY header is not text")?;
@@ -245,14 +210,27 @@ fn ply(bytes: &[u8]) -> Result<Mesh, String> {
     };
     let mut mesh = Mesh::default();
     for el in &elements {
+        // Every record takes at least one byte, so a larger count cannot be real.
+        if el.count > body.len() {
+            return Err(format!(
+                "element `{}` claims {} records, more than the file's {} data bytes",
+                el.name,
+                el.count,
+                body.len()
+            ));
+        }
         for _ in 0..el.count {
             let mut xyz = [0f32; 3];
             for p in &el.props {
                 match p.list {
                     Some(count_kind) => {
-                        let n = values.next(count_kind)? as usize;
-                        let idx: Vec<u32> =
-                            (0..n).map(|_| values.next(p.kind).map(|v| v as u32)).collect::<Result<_, _>>()?;
+                        let n = index(values.next(count_kind)?).ok_or("a list length is not a count")? as usize;
+                        let idx: Vec<u32> = (0..n)
+                            .map(|_| {
+                                let v = values.next(p.kind)?;
+                                index(v).ok_or_else(|| format!("face index {v} is not a vertex index"))
+                            })
+                            .collect::<Result<_, _>>()?;
                         if el.name == "face" && n >= 3 && (p.name == "vertex_indices" || p.name == "vertex_index") {
                             for k in 1..n - 1 {
                                 mesh.indices.push([idx[0], idx[k], idx[k + 1]]);

@@ -4,6 +4,7 @@
 
 pub mod cubes;
 pub mod export;
+pub mod gltf_import;
 pub mod grid;
 pub mod import;
 pub mod marching_cubes;

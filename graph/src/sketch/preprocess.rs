@@ -36,19 +36,67 @@ fn png_color_type(bytes: &[u8]) -> Option<u8> {
     (bytes.len() > 25 && bytes.starts_with(b"\x89PNG\r\n\x1a\n") && &bytes[12..16] == b"IHDR").then(|| bytes[25])
 }
 
+/// Largest sketch file read.
+pub const MAX_FILE_BYTES: u64 = 256 << 20;
+/// Longest image side accepted (the official sketches are 224).
+pub const MAX_SIDE: u32 = 8192;
+/// Most pixels accepted (checked from the header, before anything is decoded).
+pub const MAX_PIXELS: u64 = 1 << 24;
+/// Largest ratio of the long side to the short one: the short side is scaled to 224, so this
+/// bounds the resized image (at most 224 x 3584).
+pub const MAX_ASPECT: u32 = 16;
+
 /// Reads a PNG or JPEG sketch and applies `png_fill_color` + convert("RGB").
 pub fn load(path: &Path) -> Result<SketchImage, String> {
-    let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let bytes =
+        lasvk_engine::files::read_limited(path, MAX_FILE_BYTES).map_err(|e| format!("{}: {e}", path.display()))?;
     decode(&bytes, &path.display().to_string())
 }
 
-/// `load` from bytes; `name` is used in messages.
+/// Whether a JPEG stream ends: an end-of-image marker after its last scan header (neither
+/// marker can occur inside entropy-coded data, where 0xFF is always followed by 0x00 or a
+/// restart marker). The decoder fills a cut-off image with grey instead of failing.
+fn jpeg_complete(bytes: &[u8]) -> bool {
+    let last_scan = bytes.windows(2).rposition(|w| w == [0xFF, 0xDA]);
+    last_scan.is_some_and(|at| bytes[at..].windows(2).any(|w| w == [0xFF, 0xD9]))
+}
+
+/// `load` from bytes; `name` is used in messages. The size is checked from the header before
+/// any pixel is decoded, and the decoder's own allocations are limited too.
 pub fn decode(bytes: &[u8], name: &str) -> Result<SketchImage, String> {
-    let img = image::load_from_memory(bytes).map_err(|e| format!("{name}: not a readable PNG or JPEG: {e}"))?;
-    let (width, height) = (img.width() as usize, img.height() as usize);
-    if width == 0 || height == 0 {
+    let unreadable = |e: image::ImageError| format!("{name}: not a readable PNG or JPEG: {e}");
+    let reader = image::ImageReader::new(std::io::Cursor::new(bytes))
+        .with_guessed_format()
+        .map_err(|e| format!("{name}: {e}"))?;
+    let format = reader.format();
+    let (w, h) = reader.into_dimensions().map_err(unreadable)?;
+    if w == 0 || h == 0 {
         return Err(format!("{name}: the image is empty"));
     }
+    if w > MAX_SIDE || h > MAX_SIDE || u64::from(w) * u64::from(h) > MAX_PIXELS {
+        return Err(format!(
+            "{name}: {w} x {h} pixels is too large (at most {MAX_SIDE} per side and {MAX_PIXELS} pixels)"
+        ));
+    }
+    if w.max(h) / w.min(h) > MAX_ASPECT {
+        return Err(format!(
+            "{name}: {w} x {h} pixels: the long side may be at most {MAX_ASPECT} times the short side"
+        ));
+    }
+    if format == Some(image::ImageFormat::Jpeg) && !jpeg_complete(bytes) {
+        return Err(format!("{name}: truncated JPEG (no end-of-image marker after the image data)"));
+    }
+    let mut reader = image::ImageReader::new(std::io::Cursor::new(bytes))
+        .with_guessed_format()
+        .map_err(|e| format!("{name}: {e}"))?;
+    let mut limits = image::Limits::default();
+    limits.max_image_width = Some(MAX_SIDE);
+    limits.max_image_height = Some(MAX_SIDE);
+    // RGBA16 at the largest size, with room for the decoder's buffers.
+    limits.max_alloc = Some(MAX_PIXELS * 8 * 2);
+    reader.limits(limits);
+    let img = reader.decode().map_err(unreadable)?;
+    let (width, height) = (img.width() as usize, img.height() as usize);
     let mut warnings = Vec::new();
     let color = png_color_type(bytes);
     let sixteen = matches!(
