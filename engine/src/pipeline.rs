@@ -221,6 +221,10 @@ impl PipelineCache {
     /// Writes the pipeline cache to its file (temporary file, then rename); best effort.
     pub(crate) fn save(&self, device: &ash::Device) {
         let Some(path) = &self.path else { return };
+        // Never replace a device file, folder or other non-regular file with a cache.
+        if std::fs::metadata(path).is_ok_and(|m| !m.is_file()) {
+            return;
+        }
         // SAFETY: valid cache on this device.
         let Ok(data) = (unsafe { device.get_pipeline_cache_data(self.cache) }) else {
             return;

@@ -93,11 +93,13 @@ pub fn parse(bytes: &[u8]) -> Result<NpyArray, String> {
 
 impl NpyArray {
     /// The values as f32, or an error naming `what` for integer arrays.
+    /// The float values; NaN or Inf is an error (`what` names the input in messages).
     pub fn into_floats(self, what: &str) -> Result<(Vec<usize>, Vec<f32>), String> {
-        match self.floats {
-            Some(f) => Ok((self.shape, f)),
-            None => Err(format!("{what} must be a float array")),
+        let Some(f) = self.floats else { return Err(format!("{what} must be a float array")) };
+        if let Some(i) = f.iter().position(|v| !v.is_finite()) {
+            return Err(format!("{what}: element {i} is {} (inputs must be finite)", f[i]));
         }
+        Ok((self.shape, f))
     }
 }
 

@@ -118,12 +118,15 @@ impl Models {
     /// `load` with a weight precision (`Precision::F16`: convolution weights stored as f16).
     pub fn load_with(ctx: &Context, files: &[ModelFile], precision: Precision) -> Result<Self> {
         use crate::model_file::Stage;
+        // Exactly one file per stage: the CLI (`--model` twice) and the C ABI (`count` 2)
+        // accept the same sets, and a third file is never ignored silently.
         let occ = files.iter().find(|m| m.stage == Stage::Occupancy);
         let sdf = files.iter().find(|m| m.stage == Stage::Sdf);
-        let (Some(occ), Some(sdf)) = (occ, sdf) else {
-            return Err(Error::Invalid(
-                "one occupancy and one SDF model file are needed (las-vk sample: --model twice)".into(),
-            ));
+        let (Some(occ), Some(sdf), 2) = (occ, sdf, files.len()) else {
+            return Err(Error::Invalid(format!(
+                "exactly one occupancy and one SDF model file are needed, {} given (las-vk sample: --model twice)",
+                files.len()
+            )));
         };
         let image_size = occ.config_usize("image_size").map_err(|e| Error::Invalid(e.to_string()))?;
         let base_size = sdf.config_usize("base_size").map_err(|e| Error::Invalid(e.to_string()))?;

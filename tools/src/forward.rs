@@ -43,9 +43,12 @@ pub struct ForwardArgs {
 
 fn log_snr(text: &str, batch: usize) -> Result<Vec<f32>, String> {
     if let Ok(v) = text.parse::<f32>() {
+        if !v.is_finite() {
+            return Err(format!("--log-snr {text}: must be a finite number"));
+        }
         return Ok(vec![v; batch]);
     }
-    let (shape, v) = npy::read(std::path::Path::new(text))?.into_floats("--log-snr")?;
+    let (shape, v) = npy::read(std::path::Path::new(text))?.into_floats(&format!("--log-snr {text}"))?;
     if shape != [batch] {
         return Err(format!("--log-snr {text}: shape {shape:?}, expected ({batch},)"));
     }
@@ -54,7 +57,7 @@ fn log_snr(text: &str, batch: usize) -> Result<Vec<f32>, String> {
 
 pub fn run(config: &EngineConfig, a: &ForwardArgs) -> Result<(), String> {
     let model = ModelFile::open(&a.model).map_err(|e| e.to_string())?;
-    let (xs, x) = npy::read(&a.x)?.into_floats("--x")?;
+    let (xs, x) = npy::read(&a.x)?.into_floats(&format!("--x {}", a.x.display()))?;
     let ctx = Context::new(config).map_err(|e| e.to_string())?;
     let result = match model.stage {
         Stage::Occupancy => occupancy(&ctx, &model, a, &xs, &x),
@@ -83,7 +86,7 @@ fn occupancy(
     }
     let sc = match &a.self_cond {
         Some(p) => {
-            let (s, v) = npy::read(p)?.into_floats("--self-cond")?;
+            let (s, v) = npy::read(p)?.into_floats(&format!("--self-cond {}", p.display()))?;
             if s != xs {
                 return Err(format!("--self-cond {}: shape {s:?}, expected {xs:?}", p.display()));
             }
@@ -96,7 +99,7 @@ fn occupancy(
         (false, _, _) => return Err("this occupancy model is unconditional: no --category or --text-feature".into()),
         (true, Some(c), None) => Some(text_feature(c)?.repeat(b)),
         (true, None, Some(p)) => {
-            let (s, v) = npy::read(p)?.into_floats("--text-feature")?;
+            let (s, v) = npy::read(p)?.into_floats(&format!("--text-feature {}", p.display()))?;
             match s[..] {
                 [TEXT_DIM] => Some(v.repeat(b)),
                 [bb, TEXT_DIM] if bb == b => Some(v),

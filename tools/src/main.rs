@@ -3,6 +3,7 @@
 //! The CLI is the only place that reads the environment: it turns flags and variables into an
 //! `EngineConfig` and passes it down.
 
+mod bounds;
 mod convert;
 mod dataset;
 mod devices;
@@ -92,10 +93,16 @@ enum Command {
 }
 
 impl Cli {
-    fn config(&self) -> EngineConfig {
+    fn config(&self) -> Result<EngineConfig, String> {
+        if let Some(p) = &self.pipeline_cache {
+            // It is read and replaced: only a regular file (or a new one) will do.
+            if std::fs::metadata(p).is_ok_and(|m| !m.is_file()) {
+                return Err(format!("--pipeline-cache {}: not a regular file", p.display()));
+            }
+        }
         let pipeline_cache =
             if self.no_pipeline_cache { None } else { self.pipeline_cache.clone().or_else(default_cache_path) };
-        EngineConfig { validation: self.validation, device: self.device.clone(), pipeline_cache }
+        Ok(EngineConfig { validation: self.validation, device: self.device.clone(), pipeline_cache })
     }
 }
 
@@ -143,7 +150,7 @@ fn main() -> ExitCode {
 }
 
 fn run(cli: &Cli) -> Result<(), String> {
-    let config = cli.config();
+    let config = cli.config()?;
     match cli.command {
         Command::Devices => devices::print(&config).map_err(|e| e.to_string()),
         Command::Sample(ref args) => sample::run(&config, args),

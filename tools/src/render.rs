@@ -14,10 +14,10 @@ use crate::preview::{contact_sheet, render_mesh, sheet_columns, write_png};
 #[derive(Args, Clone)]
 pub struct ImageArgs {
     /// Image side in pixels (per shape).
-    #[arg(long, default_value_t = 512)]
+    #[arg(long, default_value_t = 512, value_parser = crate::bounds::count32(1, u64::from(lasvk_engine::render::MAX_SIDE)))]
     pub size: u32,
     /// Antialiasing: samples per pixel along each axis (1-4).
-    #[arg(long, default_value_t = 3)]
+    #[arg(long, default_value_t = 3, value_parser = crate::bounds::count32(1, 4))]
     pub supersample: u32,
 }
 
@@ -36,7 +36,7 @@ pub struct RenderArgs {
     #[arg(short, long, value_name = "OUT.png")]
     output: PathBuf,
     /// Contact-sheet columns (default: about the square root of the count).
-    #[arg(long)]
+    #[arg(long, value_parser = crate::bounds::count(1, crate::bounds::MAX_COLUMNS))]
     columns: Option<usize>,
     /// Camera: three-quarter, front, back, side, top, or AZIMUTH,ELEVATION in degrees (azimuth
     /// from +x, the front, toward +z).

@@ -19,21 +19,21 @@ pub struct SampleArgs {
     /// Shape category (text-conditioned models): chair, table, car, airplane or rifle.
     #[arg(long)]
     category: Option<String>,
-    /// Model files, once per stage (occupancy and SDF; each file's metadata says its stage).
+    /// Model files, once per stage (at most two) (occupancy and SDF; each file's metadata says its stage).
     /// Default: the bundled model (trained on procedural shapes; see models/README.md), or
     /// with --sketch / --mix the bundled sketch model.
-    #[arg(long = "model", value_name = "FILE")]
+    #[arg(long = "model", value_name = "FILE", num_args = 1, action = clap::ArgAction::Append)]
     models: Vec<PathBuf>,
     /// Shapes to generate (one batch).
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = crate::bounds::count(1, crate::bounds::MAX_NUM))]
     num: usize,
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Occupancy diffusion steps.
-    #[arg(long, default_value_t = 50)]
+    #[arg(long, default_value_t = 50, value_parser = crate::bounds::count(1, crate::bounds::MAX_STEPS))]
     steps: usize,
     /// SDF diffusion steps.
-    #[arg(long, default_value_t = 20)]
+    #[arg(long, default_value_t = 20, value_parser = crate::bounds::count(1, crate::bounds::MAX_STEPS))]
     sdf_steps: usize,
     /// Classifier-free guidance weight (1: no unconditioned branch).
     #[arg(long, default_value_t = 1.0)]
@@ -122,15 +122,20 @@ pub fn run_with(config: &EngineConfig, a: &SampleArgs, hooks: &mut dyn Hooks) ->
     if !(a.guidance.is_finite() && a.guidance >= 0.0) {
         return Err(format!("--guidance {} must be a finite number >= 0", a.guidance));
     }
+    if a.models.len() > 2 {
+        return Err(format!("{} --model files given: at most two (one occupancy and one SDF model)", a.models.len()));
+    }
     if a.models.len() == 1 && a.stage == "full" {
         return Err("one --model given: pass both stages (--model OCCUPANCY.safetensors --model SDF.safetensors), or none for the bundled model".into());
     }
     let opts = a.image.options(a.preview_view);
     opts.check().map_err(|e| e.to_string())?;
     std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
-    let probe = a.out.join(".las-vk-write-test");
-    std::fs::write(&probe, b"").map_err(|e| format!("{}: output folder is not writable: {e}", a.out.display()))?;
-    let _ = std::fs::remove_file(&probe);
+    // Removed when dropped; unique per process, so concurrent runs into one folder coexist.
+    let probe = lasvk_engine::files::TempFile::new(&a.out.join(".las-vk-write-test"));
+    std::fs::write(probe.path(), b"")
+        .map_err(|e| format!("{}: output folder is not writable: {e}", a.out.display()))?;
+    drop(probe);
     let bundled = a.models.is_empty();
     let files: Vec<ModelFile> = if bundled && a.sketch.given() {
         println!(

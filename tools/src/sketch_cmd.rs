@@ -201,21 +201,24 @@ pub fn eval(config: &EngineConfig, a: &EvalSketchArgs) -> Result<(), String> {
     let (mi, ms, mc) = (mean(|r| r.iou), mean(|r| r.silhouette_iou), mean(|r| r.sketch_cd));
     println!("{:<48} {mi:>8.3} {ms:>15.3} {mc:>10.4}", format!("mean of {}", rows.len()));
     if let Some(path) = &a.json {
-        let items: Vec<String> = rows
+        // serde_json writes a non-finite number as null, so the file is always valid JSON.
+        let meshes: Vec<serde_json::Value> = rows
             .iter()
             .map(|r| {
-                format!(
-                    "{{\"mesh\": {:?}, \"iou\": {:.6}, \"silhouette_iou\": {:.6}, \"sketch_cd\": {:.6}}}",
-                    r.mesh, r.iou, r.silhouette_iou, r.sketch_cd
-                )
+                serde_json::json!({
+                    "mesh": r.mesh, "iou": r.iou, "silhouette_iou": r.silhouette_iou, "sketch_cd": r.sketch_cd,
+                })
             })
             .collect();
-        let body = format!(
-            "{{\"sketch\": {:?}, \"view\": \"{}\", \"mean_iou\": {mi:.6}, \"mean_silhouette_iou\": {ms:.6}, \"mean_sketch_cd\": {mc:.6}, \"meshes\": [{}]}}\n",
-            a.sketch.display().to_string(),
-            a.view,
-            items.join(", ")
-        );
+        let doc = serde_json::json!({
+            "sketch": a.sketch.display().to_string(),
+            "view": a.view.to_string(),
+            "mean_iou": mi,
+            "mean_silhouette_iou": ms,
+            "mean_sketch_cd": mc,
+            "meshes": meshes,
+        });
+        let body = serde_json::to_string_pretty(&doc).map_err(|e| e.to_string())? + "\n";
         write_atomic(path, body.as_bytes())?;
     }
     crate::finish(ctx)

@@ -28,7 +28,7 @@ pub struct SketchArgs {
     #[arg(long, value_name = "VIT")]
     vit: Option<PathBuf>,
     /// ViT attention heads (default: the file's, else width / 80).
-    #[arg(long)]
+    #[arg(long, value_parser = crate::bounds::count(1, crate::bounds::MAX_HEADS))]
     vit_heads: Option<usize>,
     /// The view mask's radius in ViT patches (the official default).
     #[arg(long, default_value_t = 4.0)]

@@ -22,7 +22,7 @@ pub struct ConvertVitArgs {
     #[arg(long)]
     pub half: bool,
     /// Attention heads (not recorded in the checkpoints; default: width / 80, the CLIP towers').
-    #[arg(long)]
+    #[arg(long, value_parser = crate::bounds::count(1, crate::bounds::MAX_HEADS))]
     pub heads: Option<usize>,
 }
 
@@ -40,7 +40,7 @@ pub struct VitFeaturesArgs {
     #[arg(short, long, value_name = "FEATURES.npy")]
     pub output: PathBuf,
     /// Attention heads, as for convert-vit.
-    #[arg(long)]
+    #[arg(long, value_parser = crate::bounds::count(1, crate::bounds::MAX_HEADS))]
     pub heads: Option<usize>,
 }
 

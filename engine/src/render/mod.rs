@@ -66,6 +66,32 @@ impl RenderOptions {
     }
 }
 
+/// The largest square side the device can render at `supersample`: the per-sample depth and
+/// id buffers (4 bytes a sample) must fit one storage buffer.
+pub fn max_side_on(info: &crate::DeviceInfo, supersample: u32) -> u32 {
+    let samples_per_side = (f64::from(info.max_storage_buffer_range) / 4.0).sqrt() as u32;
+    (samples_per_side / supersample.max(1)).min(MAX_SIDE)
+}
+
+/// Fails (naming the bound) when the image's sample buffers exceed the device's limit.
+fn check_device_fits(ctx: &Context, opts: &RenderOptions) -> Result<()> {
+    let bytes = 4 * u64::from(opts.width * opts.supersample) * u64::from(opts.height * opts.supersample);
+    if bytes > u64::from(ctx.info().max_storage_buffer_range) {
+        let max = max_side_on(ctx.info(), opts.supersample);
+        return Err(invalid!(
+            "render: size {}x{} at supersample {} needs {bytes}-byte sample buffers, more than {}'s storage-buffer limit of {} bytes (largest size at supersample {}: {max}; at supersample 1: {})",
+            opts.width,
+            opts.height,
+            opts.supersample,
+            ctx.info().name,
+            ctx.info().max_storage_buffer_range,
+            opts.supersample,
+            max_side_on(ctx.info(), 1)
+        ));
+    }
+    Ok(())
+}
+
 /// Checks the options and the mesh's indices.
 pub fn check(mesh: &MeshView<'_>, opts: &RenderOptions) -> Result<()> {
     opts.check()?;
@@ -99,6 +125,7 @@ pub fn render_with_camera(
     opts: &RenderOptions,
 ) -> Result<Image> {
     check(mesh, opts)?;
+    check_device_fits(ctx, opts)?;
     let computed;
     let normals = if mesh.normals.is_empty() {
         computed = vertex_normals(mesh.positions, mesh.indices);

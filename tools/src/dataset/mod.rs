@@ -26,13 +26,13 @@ pub struct ProceduralArgs {
     #[arg(long)]
     out: PathBuf,
     /// Training shapes per category.
-    #[arg(long, default_value_t = 200)]
+    #[arg(long, default_value_t = 200, value_parser = crate::bounds::count(0, crate::bounds::MAX_SHAPES))]
     per_category: usize,
     /// Held-out shapes per category (indices after the training ones).
-    #[arg(long, default_value_t = 100)]
+    #[arg(long, default_value_t = 100, value_parser = crate::bounds::count(0, crate::bounds::MAX_SHAPES))]
     held_out: usize,
     /// Grid resolution (a multiple of 8).
-    #[arg(long, default_value_t = 128)]
+    #[arg(long, default_value_t = 128, value_parser = crate::bounds::count(8, crate::bounds::MAX_RES))]
     res: usize,
     #[arg(long, default_value_t = 0)]
     seed: u64,

@@ -39,7 +39,7 @@ pub struct EvalArgs {
     #[arg(long)]
     max_reference: Option<usize>,
     /// Surface points per shape.
-    #[arg(long, default_value_t = 2048)]
+    #[arg(long, default_value_t = 2048, value_parser = crate::bounds::count(1, crate::bounds::MAX_POINTS))]
     points: usize,
     /// Seed of the surface sampling.
     #[arg(long, default_value_t = 0)]
@@ -48,7 +48,7 @@ pub struct EvalArgs {
     #[arg(long, value_name = "FILE")]
     json: Option<PathBuf>,
     /// Worker threads (default: all cores).
-    #[arg(long)]
+    #[arg(long, value_parser = crate::bounds::count(1, crate::bounds::MAX_THREADS))]
     threads: Option<usize>,
 }
 
@@ -216,18 +216,25 @@ fn table(results: &BTreeMap<String, CategoryResult>, points: usize) -> String {
 }
 
 fn json(results: &BTreeMap<String, CategoryResult>, a: &EvalArgs) -> String {
-    let esc = |p: &std::path::Path| p.display().to_string().replace('\\', "\\\\").replace('"', "\\\"");
+    // JSON string literals by serde_json; non-finite numbers (an empty set) as null.
+    let esc = |p: &std::path::Path| serde_json::Value::from(p.display().to_string()).to_string();
+    let js = |s: &str| serde_json::Value::from(s).to_string();
+    let num = |v: f64, text: String| if v.is_finite() { text } else { "null".to_string() };
     let metrics = |m: SetMetrics, acc: f64| {
         format!(
-            "\"mmd_cd\": {:.6e}, \"cov_cd\": {:.4}, \"nna_cd\": {:.4}, \"category_accuracy\": {:.4}",
-            m.mmd, m.cov, m.nna, acc
+            "\"mmd_cd\": {}, \"cov_cd\": {}, \"nna_cd\": {}, \"category_accuracy\": {}",
+            num(m.mmd, format!("{:.6e}", m.mmd)),
+            num(m.cov, format!("{:.4}", m.cov)),
+            num(m.nna, format!("{:.4}", m.nna)),
+            num(acc, format!("{acc:.4}"))
         )
     };
     let mut cats = Vec::new();
     for (c, r) in results {
-        let confusion: Vec<String> = r.confusion.iter().map(|(k, v)| format!("\"{k}\": {v}")).collect();
+        let confusion: Vec<String> = r.confusion.iter().map(|(k, v)| format!("{}: {v}", js(k))).collect();
         cats.push(format!(
-            "    \"{c}\": {{\"generated\": {}, \"reference\": {}, {}, \"nearest_reference_categories\": {{{}}}}}",
+            "    {}: {{\"generated\": {}, \"reference\": {}, {}, \"nearest_reference_categories\": {{{}}}}}",
+            js(c),
             r.generated,
             r.reference,
             metrics(r.metrics, r.accuracy),
@@ -240,7 +247,7 @@ fn json(results: &BTreeMap<String, CategoryResult>, a: &EvalArgs) -> String {
         nna: mean(results, |r| r.metrics.nna),
     };
     format!(
-        "{{\n  \"generated\": \"{}\",\n  \"reference\": \"{}\",\n  \"points\": {},\n  \"distance\": \"chamfer: squared L2, mean nearest distance both ways, summed; unit-sphere normalisation\",\n  \"categories\": {{\n{}\n  }},\n  \"mean\": {{{}}}\n}}\n",
+        "{{\n  \"generated\": {},\n  \"reference\": {},\n  \"points\": {},\n  \"distance\": \"chamfer: squared L2, mean nearest distance both ways, summed; unit-sphere normalisation\",\n  \"categories\": {{\n{}\n  }},\n  \"mean\": {{{}}}\n}}\n",
         esc(&a.generated),
         esc(&a.reference),
         a.points,

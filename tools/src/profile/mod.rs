@@ -24,14 +24,14 @@ pub struct ProfileArgs {
     #[arg(long, value_name = "FILE")]
     trace: Option<PathBuf>,
     /// Rows of the per-layer table.
-    #[arg(long, default_value_t = 30)]
+    #[arg(long, default_value_t = 30, value_parser = crate::bounds::count(1, crate::bounds::MAX_TOP))]
     top: usize,
     /// Skip measuring the device peak (no % of peak columns).
     #[arg(long)]
     no_peak: bool,
     /// Unprofiled runs of the whole request first, so that the profiled run finds its
     /// pipelines compiled (0: profile a first run, shader compiles included).
-    #[arg(long, default_value_t = 1, value_name = "N")]
+    #[arg(long, default_value_t = 1, value_name = "N", value_parser = crate::bounds::count(0, crate::bounds::MAX_WARMUP))]
     warmup: usize,
 }
 
