@@ -20,6 +20,10 @@ pub fn format_bytes(n: u64) -> String {
 /// The whole content of the regular file `path`, refused beyond `max` bytes. Errors do not
 /// name the path (callers add it).
 pub fn read_limited(path: &Path, max: u64) -> io::Result<Vec<u8>> {
+    // Checked before opening: opening a FIFO would block until a writer appears.
+    if !std::fs::metadata(path)?.is_file() {
+        return Err(io::Error::new(io::ErrorKind::InvalidInput, "not a regular file"));
+    }
     let file = std::fs::File::open(path)?;
     let meta = file.metadata()?;
     if !meta.is_file() {

@@ -25,6 +25,22 @@ impl ImageArgs {
     pub fn options(&self, view: View) -> RenderOptions {
         RenderOptions { width: self.size, height: self.size, supersample: self.supersample, view }
     }
+
+    /// Fails, naming both flags and the bound, when the device cannot render this size (its
+    /// sample buffers must fit one storage buffer).
+    pub fn check_device(&self, ctx: &Context) -> Result<(), String> {
+        let max = lasvk_engine::render::max_side_on(ctx.info(), self.supersample);
+        if self.size > max {
+            return Err(format!(
+                "--size {} with --supersample {}: {} renders at most --size {max} at this supersampling (at --supersample 1: {})",
+                self.size,
+                self.supersample,
+                ctx.info().name,
+                lasvk_engine::render::max_side_on(ctx.info(), 1)
+            ));
+        }
+        Ok(())
+    }
 }
 
 #[derive(Args)]
@@ -55,6 +71,7 @@ pub fn run(config: &EngineConfig, a: &RenderArgs) -> Result<(), String> {
     }
     let meshes: Vec<_> = a.meshes.iter().map(|p| read_mesh(p)).collect::<Result<_, _>>()?;
     let ctx = Context::new(config).map_err(|e| e.to_string())?;
+    a.image.check_device(&ctx)?;
     let opts = a.image.options(a.view);
     let images: Vec<_> = meshes.iter().map(|m| render_mesh(&ctx, m, &opts)).collect::<Result<_, _>>()?;
     let image = if images.len() == 1 {

@@ -149,6 +149,9 @@ pub fn run_with(config: &EngineConfig, a: &SampleArgs, hooks: &mut dyn Hooks) ->
         a.models.iter().map(|p| ModelFile::open(p).map_err(|e| e.to_string())).collect::<Result<_, _>>()?
     };
     let ctx = Context::new(config).map_err(|e| e.to_string())?;
+    if a.preview || a.grid {
+        a.image.check_device(&ctx)?;
+    }
     hooks.started(&ctx)?;
     let occupancy_only = a.stage == "occupancy";
     if a.precision == Precision::F16 && !ctx.info().texel_f16 {

@@ -89,6 +89,13 @@ pub fn request(ctx: &Context, a: &SketchArgs, models: &Models, bundled: bool) ->
             )
         }
     };
+    let min = lasvk_engine::ops::attention::MIN_KERNEL_SIZE;
+    if !(a.kernel_size.is_finite() && a.kernel_size > min) {
+        return Err(format!(
+            "--kernel-size {}: must be a number above {min} (at or below it a voxel can see no patch)",
+            a.kernel_size
+        ));
+    }
     let (request, warnings) = sketch_request(ctx, models, vit, a.vit_heads, images, view, a.kernel_size)?;
     for w in warnings {
         eprintln!("warning: {w}");

@@ -186,7 +186,7 @@ fn sample_writes_meshes_and_rejects_bad_input() {
     let e = stderr_is_one_error_line(&sample(&["--category", "chair"]));
     assert!(e.contains("unconditional"), "{e}");
     let e = stderr_is_one_error_line(&sample(&["--steps", "0"]));
-    assert!(e.contains("at least 1"), "{e}");
+    assert!(e.contains("--steps") && e.contains("1..=1000"), "{e}");
     let e = stderr_is_one_error_line(&sample(&["--guidance=-1"]));
     assert!(e.contains("guidance"), "{e}");
     std::fs::write(dir.join("afile"), b"x").unwrap();
