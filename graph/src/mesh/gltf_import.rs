@@ -75,8 +75,36 @@ fn percent_decode(s: &str) -> Option<String> {
     String::from_utf8(out).ok()
 }
 
+/// Checks what gltf-json 1.4's validation indexes without checking: a primitive's POSITION
+/// accessor (an index beyond the accessors panics inside the crate).
+fn check_primitive_accessors(bytes: &[u8]) -> Result<(), String> {
+    let json = if bytes.starts_with(b"glTF") {
+        match gltf::Glb::from_slice(bytes) {
+            Ok(glb) => glb.json.into_owned(),
+            Err(_) => return Ok(()), // gltf reports it
+        }
+    } else {
+        bytes.to_vec()
+    };
+    let Ok(doc) = serde_json::from_slice::<serde_json::Value>(&json) else { return Ok(()) };
+    let accessors = doc.get("accessors").and_then(|a| a.as_array()).map_or(0, Vec::len);
+    let meshes = doc.get("meshes").and_then(|m| m.as_array()).into_iter().flatten();
+    let primitives = meshes.filter_map(|m| m.get("primitives")?.as_array()).flatten();
+    for p in primitives {
+        let attributes = p.get("attributes").and_then(|a| a.as_object()).into_iter().flatten();
+        let named = attributes.map(|(k, v)| (k.as_str(), v)).chain(p.get("indices").map(|i| ("indices", i)));
+        for (name, index) in named {
+            if index.as_u64().is_none_or(|i| i >= accessors as u64) {
+                return Err(format!("not a readable glTF file: primitive {name} accessor {index} does not exist"));
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Reads the triangles of the glTF document `bytes` (the file at `path`).
 pub fn read(bytes: &[u8], path: &Path) -> Result<Mesh, String> {
+    check_primitive_accessors(bytes)?;
     let gltf = gltf::Gltf::from_slice(bytes).map_err(|e| format!("not a readable glTF file: {e}"))?;
     let blob = gltf.blob.as_deref();
     let buffers: Vec<Vec<u8>> =

@@ -13,9 +13,16 @@ pub const MAX_MESH_BYTES: u64 = 1 << 30;
 /// Reads the triangles of a mesh file; errors name the file and what is wrong. A file
 /// without a triangle is an error: nothing could be rendered or measured.
 pub fn read_mesh(path: &Path) -> Result<Mesh, String> {
-    let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).unwrap_or_default();
     let fail = |e: String| format!("{}: {e}", path.display());
     let bytes = lasvk_engine::files::read_limited(path, MAX_MESH_BYTES).map_err(|e| fail(e.to_string()))?;
+    decode_mesh(&bytes, path)
+}
+
+/// [`read_mesh`] on the bytes of the file at `path` (its extension picks the format; a
+/// glTF file's external buffers are looked up beside it).
+pub fn decode_mesh(bytes: &[u8], path: &Path) -> Result<Mesh, String> {
+    let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).unwrap_or_default();
+    let fail = |e: String| format!("{}: {e}", path.display());
     let mesh = match ext.as_str() {
         "glb" | "gltf" => super::gltf_import::read(&bytes, path).map_err(fail)?,
         "obj" => obj(&bytes).map_err(fail)?,
