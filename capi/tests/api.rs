@@ -360,6 +360,19 @@ fn models_load_from_paths_and_from_memory() {
         // Only one stage given.
         let mut only = null_mut();
         expect(lasvk_models_load(ctx, sources.as_ptr().add(1), 1, &mut only), LasvkStatus::LasvkErrorModel, "one SDF");
+        // Three files: refused as the CLI refuses a third --model, never silently ignored.
+        let sdf_path = std::ffi::CString::new(root.join("sdf.safetensors").to_str().unwrap()).unwrap();
+        let by_path = |p: &std::ffi::CString| LasvkModelSource {
+            struct_size: size,
+            reserved: 0,
+            path: p.as_ptr(),
+            data: null(),
+            size: 0,
+            name: null(),
+        };
+        let three = [by_path(&occupancy), by_path(&sdf_path), by_path(&sdf_path)];
+        let mut extra = null_mut();
+        expect(lasvk_models_load(ctx, three.as_ptr(), 3, &mut extra), LasvkStatus::LasvkErrorModel, "3 given");
     }
     destroy(ctx, models);
 }
