@@ -514,15 +514,12 @@ mod tests {
         p.extend(std::iter::repeat_n(0x85, 100_000));
         p.push(b'.');
         assert!(err(&p).contains("deeper than 200 levels"));
-        // The same through lists (APPEND) and nested MARK ... TUPLE.
+        // The same through lists (each APPENDed into the one below) and MARK ... TUPLE.
         let mut p = vec![0x80, 2];
-        for _ in 0..100_000 {
-            p.extend([b']', b'2']);
-        }
+        p.extend(std::iter::repeat_n(b']', 100_000));
         p.extend(std::iter::repeat_n(b'a', 99_999));
         p.push(b'.');
-        let e = err(&p);
-        assert!(e.contains("deeper than") || e.contains("already stored"), "{e}");
+        assert!(err(&p).contains("deeper than"));
         let mut p = vec![0x80, 2];
         p.extend(std::iter::repeat_n(b'(', 100_000));
         p.extend(std::iter::repeat_n(b't', 100_000));

@@ -157,6 +157,21 @@ convert_error("pkl_frame_huge", raw(b"\x80\x04\x95" + struct.pack("<Q", 2**63) +
 convert_error("pkl_no_state_dict", raw(b"\x80\x02K\x05."), "state_dict")
 convert_error("pkl_tuple_as_root", raw(b"\x80\x02)."), "state_dict")
 
+
+
+def uni(text):
+    b = text.encode()
+    return b"X" + struct.pack("<I", len(b)) + b
+
+
+# A real tensor plus 100,000 nested tuples in hyper_parameters: without the depth limit the
+# recursive readers (Hyper, Drop) overflow the stack.
+tensor_ops = (b"ctorch._utils\n_rebuild_tensor_v2\n((" + uni("storage") + b"ctorch\nFloatStorage\n" + uni("0")
+              + uni("cpu") + b"K\x04tQK\x00K\x04\x85K\x01\x85\x89}tR")
+deep_hp = (b"\x80\x02}" + uni("state_dict") + b"}" + uni("ema_model.denoise_fn.w") + tensor_ops + b"s"
+           + uni("hyper_parameters") + b"}" + uni("k") + b"K\x00" + b"\x85" * 100_000 + b"ss.")
+convert_error("pkl_nested_in_hyper_parameters", ckpt(deep_hp, {"0": floats(4)}), "deeper than")
+
 # Tensor records.
 convert_error("tensor_negative_dim", tensor_ckpt((-1,), (1,)), "negative")
 convert_error("tensor_negative_stride", tensor_ckpt((2,), (-1,)), "negative")
