@@ -24,9 +24,9 @@ pub fn decode_mesh(bytes: &[u8], path: &Path) -> Result<Mesh, String> {
     let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).unwrap_or_default();
     let fail = |e: String| format!("{}: {e}", path.display());
     let mesh = match ext.as_str() {
-        "glb" | "gltf" => super::gltf_import::read(&bytes, path).map_err(fail)?,
-        "obj" => obj(&bytes).map_err(fail)?,
-        "ply" => ply(&bytes).map_err(fail)?,
+        "glb" | "gltf" => super::gltf_import::read(bytes, path).map_err(fail)?,
+        "obj" => obj(bytes).map_err(fail)?,
+        "ply" => ply(bytes).map_err(fail)?,
         other => return Err(fail(format!("unknown mesh format `.{other}` (use .glb, .gltf, .obj or .ply)"))),
     };
     let n = mesh.positions.len();
