@@ -366,6 +366,8 @@ for cid, data in [
 ]:
     name = put(f"{cid}.npy", data)
     case(cid, "error", name, fwd + f" --x {{c}}/{name} --log-snr 0")
+case("vit_features_out_is_folder", "error", "folder",
+     "vit-features --vit {m}/sketch_vit.safetensors --white -o {s}/folder")
 case("forward_x_fifo", "error", "fifo", fwd + " --x {s}/fifo --log-snr 0")
 case("forward_out_is_folder", "error", "folder", fwd.replace("{o}/y.npy", "{s}/folder") + " --x {c}/x_occ.npy --log-snr 0")
 
