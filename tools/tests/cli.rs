@@ -584,7 +584,7 @@ fn sample_with_a_sketch_a_view_and_a_mix() {
         "--kernel-size",
         "0.5",
     ]));
-    assert!(e.contains("kernel size 0.5 is too small"), "{e}");
+    assert!(e.contains("--kernel-size 0.5") && e.contains("0.657"), "{e}");
     let e = stderr_is_one_error_line(&sample(&["--mix", "top:a.png", "--view", "front"]));
     assert!(e.contains("--mix"), "{e}");
     let repo = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
