@@ -14,16 +14,32 @@ use crate::preview::{contact_sheet, render_mesh, sheet_columns, write_png};
 #[derive(Args, Clone)]
 pub struct ImageArgs {
     /// Image side in pixels (per shape).
-    #[arg(long, default_value_t = 512)]
+    #[arg(long, default_value_t = 512, value_parser = crate::bounds::count32(1, u64::from(lasvk_engine::render::MAX_SIDE)))]
     pub size: u32,
     /// Antialiasing: samples per pixel along each axis (1-4).
-    #[arg(long, default_value_t = 3)]
+    #[arg(long, default_value_t = 3, value_parser = crate::bounds::count32(1, 4))]
     pub supersample: u32,
 }
 
 impl ImageArgs {
     pub fn options(&self, view: View) -> RenderOptions {
         RenderOptions { width: self.size, height: self.size, supersample: self.supersample, view }
+    }
+
+    /// Fails, naming both flags and the bound, when the device cannot render this size (its
+    /// sample buffers must fit one storage buffer).
+    pub fn check_device(&self, ctx: &Context) -> Result<(), String> {
+        let max = lasvk_engine::render::max_side_on(ctx.info(), self.supersample);
+        if self.size > max {
+            return Err(format!(
+                "--size {} with --supersample {}: {} renders at most --size {max} at this supersampling (at --supersample 1: {})",
+                self.size,
+                self.supersample,
+                ctx.info().name,
+                lasvk_engine::render::max_side_on(ctx.info(), 1)
+            ));
+        }
+        Ok(())
     }
 }
 
@@ -36,7 +52,7 @@ pub struct RenderArgs {
     #[arg(short, long, value_name = "OUT.png")]
     output: PathBuf,
     /// Contact-sheet columns (default: about the square root of the count).
-    #[arg(long)]
+    #[arg(long, value_parser = crate::bounds::count(1, crate::bounds::MAX_COLUMNS))]
     columns: Option<usize>,
     /// Camera: three-quarter, front, back, side, top, or AZIMUTH,ELEVATION in degrees (azimuth
     /// from +x, the front, toward +z).
@@ -55,6 +71,7 @@ pub fn run(config: &EngineConfig, a: &RenderArgs) -> Result<(), String> {
     }
     let meshes: Vec<_> = a.meshes.iter().map(|p| read_mesh(p)).collect::<Result<_, _>>()?;
     let ctx = Context::new(config).map_err(|e| e.to_string())?;
+    a.image.check_device(&ctx)?;
     let opts = a.image.options(a.view);
     let images: Vec<_> = meshes.iter().map(|m| render_mesh(&ctx, m, &opts)).collect::<Result<_, _>>()?;
     let image = if images.len() == 1 {

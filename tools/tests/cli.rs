@@ -186,7 +186,7 @@ fn sample_writes_meshes_and_rejects_bad_input() {
     let e = stderr_is_one_error_line(&sample(&["--category", "chair"]));
     assert!(e.contains("unconditional"), "{e}");
     let e = stderr_is_one_error_line(&sample(&["--steps", "0"]));
-    assert!(e.contains("at least 1"), "{e}");
+    assert!(e.contains("--steps") && e.contains("1..=1000"), "{e}");
     let e = stderr_is_one_error_line(&sample(&["--guidance=-1"]));
     assert!(e.contains("guidance"), "{e}");
     std::fs::write(dir.join("afile"), b"x").unwrap();
@@ -600,7 +600,7 @@ fn sample_with_a_sketch_a_view_and_a_mix() {
         "--kernel-size",
         "0.5",
     ]));
-    assert!(e.contains("kernel size 0.5 is too small"), "{e}");
+    assert!(e.contains("--kernel-size 0.5") && e.contains("0.657"), "{e}");
     let e = stderr_is_one_error_line(&sample(&["--mix", "top:a.png", "--view", "front"]));
     assert!(e.contains("--mix"), "{e}");
     let repo = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
