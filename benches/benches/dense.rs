@@ -3,7 +3,9 @@
 //! copy bandwidth. `--quick` times batch 1 only; `--filter S` keeps rows whose name contains S.
 
 use lasvk_engine::ops::attention::{multi_head_attention, qkv_attention, view_mask, MhaScratch, MhaWeights};
-use lasvk_engine::ops::conv3d::{conv3d_fused, Conv3d, ConvInput, ConvKernel};
+use lasvk_engine::ops::conv3d::{
+    conv3d_fused, conv3d_upsample_folded, folded_shape, padded_shape, Conv3d, ConvInput, ConvKernel,
+};
 use lasvk_engine::ops::embedding::{position_encoding, time_embedding};
 use lasvk_engine::ops::group_norm::{group_norm_fused, GroupNorm, Modulation, NormInput};
 use lasvk_engine::ops::linear::{linear, Linear};
@@ -103,7 +105,13 @@ fn run() -> Result<()> {
         for &(label, c1, c2, cout, r, geom, up) in CONVS {
             let x = bench.tensor(&[b, c1, r, r, r], "x")?;
             let x2 = if c2 > 0 { Some(bench.tensor(&[b, c2, r, r, r], "skip")?) } else { None };
-            let w = bench.tensor(&[cout, c1 + c2, geom.kernel, geom.kernel, geom.kernel], "weight")?;
+            // As the U-Nets store them: k3 rows padded to 4 taps, upsample convs folded too.
+            let w = if geom.kernel == 3 {
+                bench.tensor(&padded_shape(cout, c1 + c2), "weight")?
+            } else {
+                bench.tensor(&[cout, c1 + c2, geom.kernel, geom.kernel, geom.kernel], "weight")?
+            };
+            let folded = if up { Some(bench.tensor(&folded_shape(cout, c1 + c2), "folded weight")?) } else { None };
             let bias = bench.tensor(&[cout], "bias")?;
             let lr = if up { 2 * r } else { r };
             let o = geom.out_size(lr);
@@ -127,7 +135,10 @@ fn run() -> Result<()> {
                 };
                 bench.time(&name, |rec| {
                     let input = ConvInput { x: &x, x2: x2.as_ref(), upsample: up };
-                    conv3d_fused(rec, geom, input, &w, Some(&bias), None, &out, kernel)
+                    match &folded {
+                        Some(f) => conv3d_upsample_folded(rec, input, &w, f, Some(&bias), None, &out, kernel),
+                        None => conv3d_fused(rec, geom, input, &w, Some(&bias), None, &out, kernel),
+                    }
                 })?;
             }
         }
