@@ -111,6 +111,10 @@ impl Instance {
         }
         // SAFETY: every pointer in `info` refers to locals that outlive the call.
         let raw = unsafe { entry.create_instance(&info, None) }.map_err(|result| match result {
+            _ if broken_driver_manifest().is_some() => Error::NoDevice(format!(
+                "vkCreateInstance failed ({result:?}): {}",
+                broken_driver_manifest().unwrap_or_default()
+            )),
             vk::Result::ERROR_INCOMPATIBLE_DRIVER => Error::NoDevice(
                 "no Vulkan driver (ICD) is installed or loadable (vkCreateInstance: \
                  ERROR_INCOMPATIBLE_DRIVER); install mesa-vulkan-drivers for the CPU driver"
@@ -190,4 +194,34 @@ impl Drop for Instance {
             }
         }
     }
+}
+
+/// The first driver manifest named by `VK_DRIVER_FILES` / `VK_ICD_FILENAMES` that is broken:
+/// missing, not a regular file, or not JSON with an `ICD` object. The loader
+/// reports such a file only as a generic error (seen: ERROR_OUT_OF_HOST_MEMORY for a garbage
+/// manifest), so the error names it instead.
+fn broken_driver_manifest() -> Option<String> {
+    let (var, list) =
+        ["VK_DRIVER_FILES", "VK_ICD_FILENAMES"].iter().find_map(|v| std::env::var_os(v).map(|l| (*v, l)))?;
+    for path in std::env::split_paths(&list) {
+        let shown = path.display();
+        let meta = match std::fs::metadata(&path) {
+            Ok(m) => m,
+            Err(e) => return Some(format!("driver manifest {shown} (from {var}): {e}")),
+        };
+        if meta.is_dir() {
+            continue;
+        }
+        if !meta.is_file() || meta.len() > 1 << 20 {
+            return Some(format!("driver manifest {shown} (from {var}) is not a regular JSON file"));
+        }
+        let text = std::fs::read_to_string(&path).unwrap_or_default();
+        let json: Option<serde_json::Value> = serde_json::from_str(&text).ok();
+        if !json.as_ref().is_some_and(|j| j.get("ICD").is_some_and(serde_json::Value::is_object)) {
+            return Some(format!(
+                "driver manifest {shown} (from {var}) is not a Vulkan ICD manifest (JSON with an \"ICD\" object)"
+            ));
+        }
+    }
+    None
 }

@@ -224,7 +224,7 @@ pub fn run_with(config: &EngineConfig, a: &SampleArgs, hooks: &mut dyn Hooks) ->
     let models = models.map_err(|e| e.to_string())?;
     let (params, derived) = models.occupancy.bytes();
     println!(
-        "occupancy weights: {:.1} MB on the device, {:.1} MB more derived at load (upsample convs folded)",
+        "weights on the device: occupancy U-Net {:.1} MB, and {:.1} MB derived at load (upsample convs folded)",
         params as f64 / 1e6,
         derived as f64 / 1e6
     );

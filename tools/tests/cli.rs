@@ -773,3 +773,19 @@ fn dataset_variant_filter_keeps_the_unfiltered_shapes() {
     assert!(e.contains("--variant sofa") && e.contains("pedestal"), "{e}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// A garbage driver manifest is named in the one-line error (the loader alone says only
+/// ERROR_OUT_OF_HOST_MEMORY or ERROR_INCOMPATIBLE_DRIVER).
+#[test]
+fn a_garbage_driver_manifest_is_named() {
+    let dir = std::env::temp_dir().join(format!("lasvk-icd-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let icd = dir.join("garbage_icd.json");
+    std::fs::write(&icd, b"\x00{ this is not json").unwrap();
+    for var in ["VK_DRIVER_FILES", "VK_ICD_FILENAMES"] {
+        let out = las_vk().env(var, &icd).arg("devices").output().unwrap();
+        let err = stderr_is_one_error_line(&out);
+        assert!(err.contains("garbage_icd.json") && err.contains(var), "{var}: {err}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
