@@ -14,7 +14,11 @@
  * process. lasvk_cancel never waits. Progress and log callbacks run on the thread of the
  * las-vk call that reports. On an attached context las-vk submits work to the host's queue inside
  * lasvk_models_load, lasvk_generate and lasvk_context_destroy: the host must not use that
- * queue from another thread during those calls (Vulkan's external synchronisation rule).
+ * queue from another thread during those calls (Vulkan's external synchronisation rule), unless
+ * it passes queue_lock / queue_unlock in LasvkHostDevice, which las-vk calls around every
+ * vkQueueSubmit and vkQueueWaitIdle on that queue so that one queue can be shared safely.
+ * An attached context uses an optional device feature (f16 weights need
+ * uniform_texel_buffer_f16) only when the host declares it in LasvkHostDevice.features.
  *
  * Ownership: las-vk owns what it creates (buffers, fences, pipelines, memory, host arrays)
  * and frees it in the matching destroy call: arrays and buffers of a result stay valid until
@@ -47,7 +51,7 @@
 #endif
 
 // Version of this C API: incremented on every incompatible change to the header.
-#define LASVK_API_VERSION 2
+#define LASVK_API_VERSION 3
 
 // `LasvkGenerateOptions.flags`: DDIM instead of DDPM for the SDF stage (`sample --ddim`).
 #define LASVK_GENERATE_DDIM 1
@@ -166,8 +170,45 @@ typedef struct LasvkContextOptions {
 // A context handle (0 / NULL is never valid).
 typedef struct LasvkContext_T *LasvkContext;
 
+// The optional device features and extensions the host enabled on its VkDevice, chained
+// from `LasvkHostDevice.features`. las-vk uses an optional feature only when it is declared
+// here; declaring one the device does not support fails the attach (LASVK_ERROR_UNSUPPORTED).
+// Each field: 0 not enabled, 1 enabled (other values are refused).
+typedef struct LasvkHostFeatures {
+  // sizeof(LasvkHostFeatures).
+  uint32_t struct_size;
+  // `VkPhysicalDeviceVulkan12Features::shaderFloat16` (or VK_KHR_shader_float16_int8).
+  uint32_t shader_float16;
+  // `storageBuffer16BitAccess` (Vulkan 1.1 / VK_KHR_16bit_storage).
+  uint32_t storage_buffer_16bit_access;
+  // las-vk may create R16_SFLOAT and R16G16B16A16_SFLOAT uniform texel buffers (needs no
+  // enabling in Vulkan, but the host opts in). Needed by LASVK_PRECISION_F16 weights.
+  uint32_t uniform_texel_buffer_f16;
+  // las-vk may use subgroup arithmetic (reductions) in compute shaders.
+  uint32_t subgroup_arithmetic;
+  // `shaderInt8`.
+  uint32_t shader_int8;
+  // `storageBuffer8BitAccess`.
+  uint32_t storage_buffer_8bit_access;
+  // Next extension struct (none defined yet): must be NULL.
+  const void *next;
+} LasvkHostFeatures;
+
+// A host queue lock or unlock callback (`LasvkHostDevice.queue_lock` / `queue_unlock`),
+// called with `queue_lock_user`.
+typedef void (*LasvkQueueLockFn)(void *user);
+
 // The host's Vulkan objects for `lasvk_context_attach`, borrowed until the context is
 // destroyed.
+//
+// Queue rule: las-vk submits its work on `queue` (inside lasvk_models_load*,
+// lasvk_generate and the destroy calls, and waits on it when the context is destroyed).
+// Without `queue_lock`, the host must not use `queue` from any other thread during those
+// calls (Vulkan's external synchronisation rule); give las-vk a queue of its own, or set `queue_lock` and `queue_unlock`, which las-vk calls (in pairs, on the
+// calling thread) around every vkQueueSubmit and vkQueueWaitIdle on `queue`, so that the
+// host can share one queue by taking the same lock around its own submits. The callbacks
+// must not call las-vk, must be callable from any thread and stay valid, with
+// `queue_lock_user`, until lasvk_context_destroy returns.
 typedef struct LasvkHostDevice {
   // sizeof(LasvkHostDevice).
   uint32_t struct_size;
@@ -184,6 +225,14 @@ typedef struct LasvkHostDevice {
   uint32_t reserved;
   // Pipeline cache file to load and save; NULL: in memory only.
   const char *pipeline_cache_path;
+  // The optional features the host enabled on `device` (NULL: none; las-vk then uses
+  // nothing optional, and LASVK_PRECISION_F16 is refused).
+  const struct LasvkHostFeatures *features;
+  // Optional queue lock callbacks (see the queue rule above): both set or both NULL.
+  LasvkQueueLockFn queue_lock;
+  LasvkQueueLockFn queue_unlock;
+  // Passed to `queue_lock` and `queue_unlock`.
+  void *queue_lock_user;
 } LasvkHostDevice;
 
 // Counters of a context: the last generation's stage times, and totals.

@@ -78,6 +78,7 @@ fn main() -> Result<(), String> {
             device: device.handle(),
             queue_family_index: family,
             queue,
+            features: Default::default(),
         };
         let outcome = (|| -> Result<(), String> {
             let ctx = Context::attach(&host, None).map_err(|e| e.to_string())?;

@@ -1,6 +1,6 @@
 //! Contexts: on las-vk's own Vulkan device, or attached to the host's.
 
-use std::ffi::{c_char, CString};
+use std::ffi::{c_char, c_void, CString};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 
@@ -8,6 +8,7 @@ use ash::vk;
 use lasvk_engine::{Context, EngineConfig, HostDevice};
 
 use crate::handles::{self, Object};
+use crate::host::{LasvkHostFeatures, LasvkQueueLockFn};
 use crate::status::{check_struct, fail, guard, opt_str, out_ptr, LasvkStatus, Outcome};
 use crate::vk_types::{PFN_vkGetInstanceProcAddr, VkDevice, VkInstance, VkPhysicalDevice, VkQueue};
 
@@ -36,6 +37,15 @@ pub struct LasvkContextOptions {
 
 /// The host's Vulkan objects for `lasvk_context_attach`, borrowed until the context is
 /// destroyed.
+///
+/// Queue rule: las-vk submits its work on `queue` (inside lasvk_models_load*,
+/// lasvk_generate and the destroy calls, and waits on it when the context is destroyed).
+/// Without `queue_lock`, the host must not use `queue` from any other thread during those
+/// calls (Vulkan's external synchronisation rule); give las-vk a queue of its own, or set `queue_lock` and `queue_unlock`, which las-vk calls (in pairs, on the
+/// calling thread) around every vkQueueSubmit and vkQueueWaitIdle on `queue`, so that the
+/// host can share one queue by taking the same lock around its own submits. The callbacks
+/// must not call las-vk, must be callable from any thread and stay valid, with
+/// `queue_lock_user`, until lasvk_context_destroy returns.
 #[repr(C)]
 pub struct LasvkHostDevice {
     /// sizeof(LasvkHostDevice).
@@ -53,6 +63,14 @@ pub struct LasvkHostDevice {
     pub reserved: u32,
     /// Pipeline cache file to load and save; NULL: in memory only.
     pub pipeline_cache_path: *const c_char,
+    /// The optional features the host enabled on `device` (NULL: none; las-vk then uses
+    /// nothing optional, and LASVK_PRECISION_F16 is refused).
+    pub features: *const LasvkHostFeatures,
+    /// Optional queue lock callbacks (see the queue rule above): both set or both NULL.
+    pub queue_lock: LasvkQueueLockFn,
+    pub queue_unlock: LasvkQueueLockFn,
+    /// Passed to `queue_lock` and `queue_unlock`.
+    pub queue_lock_user: *mut c_void,
 }
 
 /// Counters of a context: the last generation's stage times, and totals.
@@ -171,6 +189,9 @@ pub unsafe extern "C" fn lasvk_context_attach(host: *const LasvkHostDevice, out:
         }
         // SAFETY: string or null (contract).
         let cache = unsafe { opt_str(h.pipeline_cache_path, "pipeline_cache_path") }?;
+        // SAFETY: null or a LasvkHostFeatures (contract; size checked).
+        let features = unsafe { crate::host::features(h.features) }?;
+        let queue_lock = crate::host::queue_lock(h.queue_lock, h.queue_unlock, h.queue_lock_user)?;
         let host = HostDevice {
             get_instance_proc_addr: gipa,
             instance: h.instance,
@@ -179,9 +200,11 @@ pub unsafe extern "C" fn lasvk_context_attach(host: *const LasvkHostDevice, out:
             device: h.device,
             queue_family_index: h.queue_family_index,
             queue: h.queue,
+            features,
         };
-        // SAFETY: the host guarantees valid handles that outlive the context (contract).
-        let ctx = unsafe { Context::attach(&host, cache.map(Into::into)) }?;
+        // SAFETY: the host guarantees valid handles (with the declared features enabled) and
+        // callbacks that outlive the context (contract).
+        let ctx = unsafe { Context::attach_with(&host, cache.map(Into::into), queue_lock) }?;
         publish(out, ContextState::new(ctx, true));
         Ok(())
     })

@@ -14,7 +14,10 @@
 //! last-error message is per thread. On an attached context, las-vk submits to the host's
 //! queue during `lasvk_models_load`, `lasvk_generate` and `lasvk_context_destroy`: the host
 //! must not use that queue from another thread during those calls (Vulkan's external
-//! synchronisation rule), or give las-vk a queue of its own.
+//! synchronisation rule), give las-vk a queue of its own, or pass queue lock callbacks
+//! (`LasvkHostDevice.queue_lock` / `queue_unlock`) that las-vk calls around every submit and
+//! queue wait. Optional device features are used on an attached context only where the host
+//! declares them (`LasvkHostDevice.features`).
 //!
 //! Ownership: las-vk owns everything it creates (buffers, fences, pipelines, memory) and frees
 //! it in the matching destroy call; `lasvk_context_destroy` refuses while models or results
@@ -24,6 +27,7 @@
 mod context;
 mod generate;
 mod handles;
+mod host;
 mod log;
 mod models;
 mod result;
@@ -41,6 +45,7 @@ pub use generate::{
     lasvk_generate, lasvk_generate_options_init, LasvkGenerateOptions, LasvkProgressFn, LASVK_GENERATE_DDIM,
     LASVK_GENERATE_GRID_FRAME, LASVK_GENERATE_KEEP_ALL, LASVK_GENERATE_OCCUPANCY_ONLY,
 };
+pub use host::{LasvkHostFeatures, LasvkQueueLockFn};
 pub use log::{lasvk_context_set_log, LasvkLogFn, LASVK_LOG_INFO, LASVK_LOG_WARNING};
 pub use models::{
     lasvk_models_destroy, lasvk_models_load, lasvk_models_load_bundled_sketch, lasvk_models_load_precision,
@@ -58,7 +63,7 @@ pub use sketch::{
 pub use status::LasvkStatus;
 
 /// Version of this C API: incremented on every incompatible change to the header.
-pub const LASVK_API_VERSION: u32 = 2;
+pub const LASVK_API_VERSION: u32 = 3;
 
 /// The API version the library was built with (compare with LASVK_API_VERSION).
 #[no_mangle]

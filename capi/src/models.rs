@@ -175,6 +175,13 @@ fn finish_load(
     bundled_vit: bool,
     out: *mut LasvkModels,
 ) -> Outcome<()> {
+    if precision == Precision::F16 && state.attached && !state.ctx.info().texel_f16 {
+        return fail(
+            LasvkStatus::LasvkErrorUnsupported,
+            "LASVK_PRECISION_F16 on an attached context needs `uniform_texel_buffer_f16` = 1 in \
+             LasvkHostDevice.features (R16_SFLOAT / R16G16B16A16_SFLOAT uniform texel buffers)",
+        );
+    }
     if precision == Precision::F16 && !state.ctx.info().texel_f16 {
         return fail(
             LasvkStatus::LasvkErrorUnsupported,

@@ -435,6 +435,11 @@ struct Host {
 
 impl Host {
     fn new() -> Host {
+        Host::with_f16(false)
+    }
+
+    /// With `f16`: shaderFloat16 and storageBuffer16BitAccess enabled on the device.
+    fn with_f16(f16: bool) -> Host {
         use ash::vk;
         // SAFETY: plain object creation; `Host::drop` destroys in reverse order.
         unsafe {
@@ -451,9 +456,13 @@ impl Host {
             let priorities = [1.0];
             let queues =
                 [vk::DeviceQueueCreateInfo::default().queue_family_index(family).queue_priorities(&priorities)];
-            let device = instance
-                .create_device(physical, &vk::DeviceCreateInfo::default().queue_create_infos(&queues), None)
-                .unwrap();
+            let mut f11 = vk::PhysicalDeviceVulkan11Features::default().storage_buffer16_bit_access(f16);
+            let mut f12 = vk::PhysicalDeviceVulkan12Features::default().shader_float16(f16);
+            let mut create = vk::DeviceCreateInfo::default().queue_create_infos(&queues);
+            if f16 {
+                create = create.push_next(&mut f11).push_next(&mut f12);
+            }
+            let device = instance.create_device(physical, &create, None).unwrap();
             Host { entry, instance, physical, device, family }
         }
     }
@@ -471,6 +480,10 @@ impl Host {
             queue_family_index: self.family,
             reserved: 0,
             pipeline_cache_path: null(),
+            features: null(),
+            queue_lock: None,
+            queue_unlock: None,
+            queue_lock_user: null_mut(),
         }
     }
 }
@@ -611,4 +624,139 @@ fn sketch_generation_through_the_c_abi() {
     }
     destroy(ctx, models);
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+fn host_features() -> LasvkHostFeatures {
+    LasvkHostFeatures {
+        struct_size: size_of::<LasvkHostFeatures>() as u32,
+        shader_float16: 0,
+        storage_buffer_16bit_access: 0,
+        uniform_texel_buffer_f16: 0,
+        subgroup_arithmetic: 0,
+        shader_int8: 0,
+        storage_buffer_8bit_access: 0,
+        next: null(),
+    }
+}
+
+unsafe extern "C" fn no_op(_: *mut c_void) {}
+
+#[test]
+fn attach_refuses_bad_features_and_half_set_queue_locks() {
+    use LasvkStatus::*;
+    let host = Host::new();
+    let mut ctx = null_mut();
+    // SAFETY: (whole test) valid host handles; the structs are deliberately wrong where tested,
+    // and the one context made is destroyed before the host.
+    unsafe {
+        let mut features = host_features();
+        let mut h = host.description();
+        h.features = &features;
+        for size in [0, size_of::<LasvkHostFeatures>() as u32 + 8] {
+            features.struct_size = size;
+            h.features = &features;
+            expect(lasvk_context_attach(&h, &mut ctx), LasvkErrorStructSize, "LasvkHostFeatures.struct_size");
+        }
+        features = host_features();
+        features.shader_float16 = 2;
+        h.features = &features;
+        expect(
+            lasvk_context_attach(&h, &mut ctx),
+            LasvkErrorInvalidArgument,
+            "`LasvkHostFeatures.shader_float16` is 2",
+        );
+        features = host_features();
+        features.next = std::ptr::from_ref(&features).cast();
+        h.features = &features;
+        expect(lasvk_context_attach(&h, &mut ctx), LasvkErrorInvalidArgument, "LasvkHostFeatures.next");
+
+        let mut h = host.description();
+        h.queue_lock = Some(no_op);
+        expect(lasvk_context_attach(&h, &mut ctx), LasvkErrorInvalidArgument, "`queue_unlock` is NULL");
+        h.queue_lock = None;
+        h.queue_unlock = Some(no_op);
+        expect(lasvk_context_attach(&h, &mut ctx), LasvkErrorInvalidArgument, "`queue_lock` is NULL");
+        assert!(ctx.is_null(), "no context on failure");
+
+        // No features declared: f16 weights are refused, naming the field to set.
+        let h = host.description();
+        assert_eq!(lasvk_context_attach(&h, &mut ctx), LasvkOk, "{}", last_error());
+        let mut models = null_mut();
+        expect(
+            lasvk_models_load_precision(ctx, null(), 0, LASVK_PRECISION_F16, &mut models),
+            LasvkErrorUnsupported,
+            "uniform_texel_buffer_f16",
+        );
+        assert!(models.is_null());
+        assert_eq!(lasvk_context_destroy(ctx), LasvkOk, "{}", last_error());
+    }
+}
+
+/// Counts the host's queue lock calls; `depth` catches nesting or unbalanced pairs.
+#[derive(Default)]
+struct QueueLockCounts {
+    locks: AtomicU32,
+    unlocks: AtomicU32,
+    depth: std::sync::atomic::AtomicI32,
+    bad: std::sync::atomic::AtomicBool,
+}
+
+unsafe extern "C" fn count_lock(user: *mut c_void) {
+    // SAFETY: the test passes a QueueLockCounts that outlives the context.
+    let c = unsafe { &*(user as *const QueueLockCounts) };
+    c.locks.fetch_add(1, Ordering::SeqCst);
+    if c.depth.fetch_add(1, Ordering::SeqCst) != 0 {
+        c.bad.store(true, Ordering::SeqCst);
+    }
+}
+
+unsafe extern "C" fn count_unlock(user: *mut c_void) {
+    // SAFETY: as count_lock.
+    let c = unsafe { &*(user as *const QueueLockCounts) };
+    c.unlocks.fetch_add(1, Ordering::SeqCst);
+    if c.depth.fetch_sub(1, Ordering::SeqCst) != 1 {
+        c.bad.store(true, Ordering::SeqCst);
+    }
+}
+
+#[test]
+fn attached_context_with_f16_declared_generates_with_f16_weights_under_the_host_queue_lock() {
+    use LasvkStatus::*;
+    let host = Host::with_f16(true);
+    let counts = QueueLockCounts::default();
+    let mut ctx = null_mut();
+    // SAFETY: (whole test) valid host handles with the declared features enabled; `counts`
+    // outlives the context, which is destroyed before the host.
+    unsafe {
+        let mut features = host_features();
+        features.shader_float16 = 1;
+        features.storage_buffer_16bit_access = 1;
+        features.uniform_texel_buffer_f16 = 1;
+        let mut h = host.description();
+        h.features = &features;
+        h.queue_lock = Some(count_lock);
+        h.queue_unlock = Some(count_unlock);
+        h.queue_lock_user = std::ptr::from_ref(&counts).cast_mut().cast();
+        assert_eq!(lasvk_context_attach(&h, &mut ctx), LasvkOk, "{}", last_error());
+        let mut models = null_mut();
+        let status = lasvk_models_load_precision(ctx, null(), 0, LASVK_PRECISION_F16, &mut models);
+        assert_eq!(status, LasvkOk, "{}", last_error());
+        let after_load = counts.locks.load(Ordering::SeqCst);
+        assert!(after_load > 0, "loading the models submits uploads under the lock");
+        let mut result = null_mut();
+        let o = options(c"chair");
+        assert_eq!(lasvk_generate(ctx, models, &o, &mut result), LasvkOk, "{}", last_error());
+        let mut mesh: LasvkMesh = std::mem::zeroed();
+        mesh.struct_size = size_of::<LasvkMesh>() as u32;
+        assert_eq!(lasvk_result_mesh(result, 0, &mut mesh), LasvkOk);
+        assert!(mesh.vertex_count > 0);
+        assert!(counts.locks.load(Ordering::SeqCst) > after_load, "generation submits under the lock");
+        assert_eq!(counts.locks.load(Ordering::SeqCst), counts.unlocks.load(Ordering::SeqCst));
+        assert_eq!(lasvk_result_destroy(result), LasvkOk);
+        destroy(ctx, models);
+    }
+    let (locks, unlocks) = (counts.locks.load(Ordering::SeqCst), counts.unlocks.load(Ordering::SeqCst));
+    assert_eq!(locks, unlocks, "lock and unlock calls balance");
+    assert!(!counts.bad.load(Ordering::SeqCst), "a lock was nested or an unlock came without a lock");
+    assert_eq!(counts.depth.load(Ordering::SeqCst), 0);
 }

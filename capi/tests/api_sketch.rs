@@ -220,7 +220,8 @@ fn new_entry_points_reject_misuse() {
     unsafe {
         let version = CStr::from_ptr(lasvk_version()).to_str().unwrap();
         assert_eq!(version, env!("CARGO_PKG_VERSION"));
-        assert_eq!(lasvk_api_version(), 2);
+        assert_eq!(lasvk_api_version(), LASVK_API_VERSION);
+        assert_eq!(LASVK_API_VERSION, 3);
         let ctx = context();
         let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
         let mut models = null_mut();

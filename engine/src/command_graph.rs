@@ -349,8 +349,9 @@ impl CommandGraph {
         // SAFETY: the fence is unsignalled (created so, and reset after each wait); the command
         // buffer is not pending (runs are serialised by `run_lock` and each waits).
         unsafe {
-            let queue = self.shared.queue.lock().unwrap_or_else(|p| p.into_inner());
+            let queue = self.shared.lock_queue();
             device.queue_submit(*queue, &submit, self.fence).call("vkQueueSubmit")?;
+            drop(queue);
         }
         self.in_flight.store(true, Ordering::SeqCst);
         // SAFETY: waits on our own fence, then resets it for the next run.
@@ -432,8 +433,7 @@ impl Drop for CommandGraph {
         unsafe {
             let _running = self.run_lock.lock().unwrap_or_else(|p| p.into_inner());
             if self.in_flight.load(Ordering::SeqCst) {
-                let queue = self.shared.queue.lock().unwrap_or_else(|p| p.into_inner());
-                let _ = device.queue_wait_idle(*queue);
+                let _ = device.queue_wait_idle(*self.shared.lock_queue());
             }
             if self.query_pool != vk::QueryPool::null() {
                 device.destroy_query_pool(self.query_pool, None);

@@ -22,6 +22,8 @@ pub struct DeviceShared {
     #[allow(dead_code)]
     pub(crate) physical: vk::PhysicalDevice,
     pub(crate) queue: Mutex<vk::Queue>,
+    /// The host's lock around every use of `queue` (attached contexts only).
+    queue_lock: Option<Arc<dyn crate::attach::QueueLock>>,
     pub(crate) queue_family: u32,
     pub(crate) info: DeviceInfo,
     allocator: Mutex<Option<Allocator>>,
@@ -48,6 +50,15 @@ impl DeviceShared {
         self.live_bytes.fetch_sub(bytes, std::sync::atomic::Ordering::SeqCst);
     }
 
+    /// The queue, held for one submit or wait: las-vk's own mutex, then the host's lock.
+    pub(crate) fn lock_queue(&self) -> QueueGuard<'_> {
+        let queue = self.queue.lock().unwrap_or_else(|p| p.into_inner());
+        if let Some(l) = &self.queue_lock {
+            l.lock();
+        }
+        QueueGuard { queue, host: self.queue_lock.as_deref() }
+    }
+
     pub(crate) fn allocator(&self) -> AllocatorGuard<'_> {
         AllocatorGuard(self.allocator.lock().unwrap_or_else(|p| p.into_inner()))
     }
@@ -57,6 +68,27 @@ impl DeviceShared {
 pub type RunObserver = Arc<dyn Fn(&crate::record::CommandGraph, f64) + Send + Sync>;
 
 /// Locked access to the allocator.
+/// The queue while las-vk submits or waits on it; unlocks the host's lock when dropped.
+pub(crate) struct QueueGuard<'a> {
+    queue: MutexGuard<'a, vk::Queue>,
+    host: Option<&'a dyn crate::attach::QueueLock>,
+}
+
+impl std::ops::Deref for QueueGuard<'_> {
+    type Target = vk::Queue;
+    fn deref(&self) -> &vk::Queue {
+        &self.queue
+    }
+}
+
+impl Drop for QueueGuard<'_> {
+    fn drop(&mut self) {
+        if let Some(l) = self.host {
+            l.unlock();
+        }
+    }
+}
+
 pub(crate) struct AllocatorGuard<'a>(MutexGuard<'a, Option<Allocator>>);
 
 impl std::ops::Deref for AllocatorGuard<'_> {
@@ -80,7 +112,7 @@ impl Drop for DeviceShared {
             if self.owns_device {
                 let _ = self.device.device_wait_idle();
             } else {
-                let _ = self.device.queue_wait_idle(*self.queue.lock().unwrap_or_else(|p| p.into_inner()));
+                let _ = self.device.queue_wait_idle(*self.lock_queue());
             }
             self.pipelines.destroy(&self.device);
             self.allocator.lock().unwrap_or_else(|p| p.into_inner()).take();
@@ -100,6 +132,7 @@ pub(crate) struct DeviceParts {
     pub(crate) queue_family: u32,
     pub(crate) info: DeviceInfo,
     pub(crate) owns_device: bool,
+    pub(crate) queue_lock: Option<Arc<dyn crate::attach::QueueLock>>,
 }
 
 /// Entry point of the engine: one logical device with one compute queue.
@@ -155,7 +188,8 @@ impl Context {
         // SAFETY: family and index were requested above.
         let queue = unsafe { device.get_device_queue(queue_family, 0) };
 
-        let parts = DeviceParts { instance, physical, device, queue, queue_family, info, owns_device: true };
+        let parts =
+            DeviceParts { instance, physical, device, queue, queue_family, info, owns_device: true, queue_lock: None };
         Context::assemble(parts, config.pipeline_cache.clone(), &config.tuning)
     }
 
@@ -166,7 +200,7 @@ impl Context {
         pipeline_cache: Option<std::path::PathBuf>,
         tuning: &crate::tuning::TuningConfig,
     ) -> Result<Context> {
-        let DeviceParts { instance, physical, device, queue, queue_family, info, owns_device } = parts;
+        let DeviceParts { instance, physical, device, queue, queue_family, info, owns_device, queue_lock } = parts;
         let discard = |device: &ash::Device| {
             if owns_device {
                 // SAFETY: nothing las-vk created is left on the device.
@@ -206,6 +240,7 @@ impl Context {
             device,
             physical,
             queue: Mutex::new(queue),
+            queue_lock,
             queue_family,
             info,
             allocator: Mutex::new(Some(allocator)),

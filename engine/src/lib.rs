@@ -30,7 +30,7 @@ mod sync;
 pub mod transfer;
 pub mod tuning;
 
-pub use attach::HostDevice;
+pub use attach::{HostDevice, HostFeatures, QueueLock};
 pub use command_graph::CommandGraph;
 pub use config::{DeviceSelector, EngineConfig};
 pub use context::{list_devices, Context, DeviceListing, RunObserver};
