@@ -10,34 +10,13 @@ use std::ptr::{null, null_mut};
 use std::sync::Mutex;
 
 use las_vk::*;
+
+mod common;
+use common::{context, expect, last_error};
 use LasvkStatus::*;
-
-fn last_error() -> String {
-    // SAFETY: the library returns a valid NUL-terminated string.
-    unsafe { CStr::from_ptr(lasvk_last_error()) }.to_string_lossy().into_owned()
-}
-
-fn expect(status: LasvkStatus, want: LasvkStatus, needle: &str) {
-    let message = last_error();
-    assert_eq!(status, want, "message: {message}");
-    assert!(message.contains(needle), "`{message}` should mention `{needle}`");
-}
 
 fn ok(status: LasvkStatus) {
     assert_eq!(status, LasvkOk, "{}", last_error());
-}
-
-fn context() -> LasvkContext {
-    let options = LasvkContextOptions {
-        struct_size: size_of::<LasvkContextOptions>() as u32,
-        validation: 1,
-        device: null(),
-        pipeline_cache_path: null(),
-    };
-    let mut ctx = null_mut();
-    // SAFETY: valid options and output.
-    ok(unsafe { lasvk_context_create(&options, &mut ctx) });
-    ctx
 }
 
 fn source(path: &CStr) -> LasvkModelSource {
