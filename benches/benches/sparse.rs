@@ -1,5 +1,5 @@
 //! The sparse SDF stage at the official configuration (Rb = 64, base 32, leaves at 128^3) on
-//! the sphere shell of ocnn-semantics.md section 8 (13,816 cells, 110,528 leaves, 39.8 GFLOP
+//! the sphere shell of docs/spec-notes.md section 5 (13,816 cells, 110,528 leaves, 39.8 GFLOP
 //! of valid taps): structure build time, one full U-Net forward (GPU time, valid-tap GFLOP/s,
 //! % of the measured FMA peak, a per-kernel-family table), and ocnn's forward of the same
 //! U-Net on the same input and CPU (`tools/bench/ocnn_sdf_unet.py`, torch threads = cores),
@@ -16,7 +16,7 @@ use lasvk_engine::sparse::{CoarseCells, MapKind, SparseStructure, TAPS};
 use lasvk_engine::{Context, DType, Result, Tensor};
 use lasvk_graph::sdf_unet::{SdfUnetConfig, SdfUnetForward, SdfUnetWeights, LEVELS};
 
-/// The spec's shell: 64^3 voxel centres c in [-1, 1] with | |c| - 0.6 | < 1.5 / 32.
+/// The sphere shell (docs/spec-notes.md section 5): 64^3 voxel centres c in [-1, 1] with | |c| - 0.6 | < 1.5 / 32.
 fn shell_cells() -> CoarseCells {
     let r0 = 64u32;
     let mut cells = Vec::new();
@@ -121,7 +121,7 @@ fn run() -> Result<()> {
     let s = structure.expect("built");
     println!("\nstructure build (upload + GPU build + count readback, best of 3): {build_ms:.1} ms");
     println!("nodes per depth: {:?}", s.levels.iter().map(|l| (l.depth, l.count)).collect::<Vec<_>>());
-    assert_eq!(s.counts(), vec![110_528, 13_816, 2_624, 488, 152], "spec section 8 node counts");
+    assert_eq!(s.counts(), vec![110_528, 13_816, 2_624, 488, 152], "node counts of docs/spec-notes.md section 5");
 
     if args.iter().any(|a| a == "--tap-waste") {
         tap_waste(&ctx, &s, "sphere shell")?;

@@ -4,8 +4,8 @@
 // ((2i+1)/R - 1, (2j+1)/R - 1, (2k+1)/R - 1); it projects with the sample's 3x4 matrix P to
 // (u, v) = (P X)[0:2] / (P X)[2], rounded half to even and clamped to [0, 223]; its patch
 // coordinates are row = (2v + 1)/224 * 8 - 0.5, col = (2(223 - u) + 1)/224 * 8 - 0.5; patch
-// p = a * 16 + b is blocked when |(row, col) - (a, b)| > KERNEL - 1e-6. All in f32 (the spec
-// shows f32 gives the official masks for every predefined view).
+// p = a * 16 + b is blocked when |(row, col) - (a, b)| > KERNEL - 1e-6. All in f32 (f32 was
+// checked to give the official masks for every predefined view).
 // Output: bits[(b R^3 + n) * 8 + p / 32], bit p % 32. One invocation per 32 patches.
 #extension GL_GOOGLE_include_directive : require
 #include "common.glsl"

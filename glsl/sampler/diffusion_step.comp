@@ -1,5 +1,5 @@
 #version 450
-// One sampler step on every element (spec section 5), after the denoiser forward:
+// One sampler step on every element (docs/spec-notes.md section 6), after the denoiser forward:
 //   x0 = out_c (+ guidance: x0 = out_u + w (out_c - out_u), out_u the second batch half)
 //   SDF: x0 = clamp(x0, -1, 1);  occupancy with t < 0.7: x0 = sign(x0)
 //   x  = x_coef * x + x0_coef * x0 + noise_std * N(0, 1)     (noise_std 0 on the last step)

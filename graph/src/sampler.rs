@@ -1,4 +1,4 @@
-//! The official samplers (las-diffusion.md section 5) on the GPU. Each stage records three
+//! The official samplers (docs/spec-notes.md section 6) on the GPU. Each stage records three
 //! graphs once (initial noise, denoiser forward, step update) and replays them; the host only
 //! writes the per-step values (log-SNR, coefficients) into small device tensors. Noise is
 //! Philox with counter (element, step): the same seed gives the same result on the same device.

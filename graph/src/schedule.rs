@@ -1,4 +1,4 @@
-//! Noise schedules and per-step DDPM coefficients (spec: las-diffusion.md section 5).
+//! Noise schedules and per-step DDPM coefficients (docs/spec-notes.md section 6).
 //!
 //! The denoisers take the log-SNR as their time input. One step maps (x, x0) to
 //! `x_next = x_coef * x + x0_coef * x0 + noise_std * N(0, 1)`, with
@@ -135,7 +135,7 @@ mod tests {
         assert_eq!(steps.len(), 50);
         assert_eq!((steps[0].t, steps[49].t_next), (1.0, 0.0));
         assert_eq!(steps[49].noise_std, 0.0);
-        // Recompute one step from the spec's formula with independent arithmetic.
+        // Recompute one step from the formula of docs/spec-notes.md section 6 with independent arithmetic.
         let st = steps[10];
         let (x, x0) = (0.37, -0.81);
         let c = 1.0 - (s.log_snr(st.t) - s.log_snr(st.t_next)).exp();

@@ -1,4 +1,4 @@
-//! The ViT image encoder of the sketch path (vit-and-sketch.md section 1): timm's
+//! The ViT image encoder of the sketch path (docs/spec-notes.md section 10): timm's
 //! VisionTransformer `forward_features` for any width, depth, heads and patch size: patch
 //! embedding, class token, position embedding, optional norm_pre (CLIP towers), pre-LN blocks
 //! (attention, exact-erf GELU MLP), and the final norm over every token. Parameters under

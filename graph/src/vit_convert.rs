@@ -1,4 +1,4 @@
-//! ViT weight layouts (vit-and-sketch.md section 1, the key table): OpenCLIP's visual tower
+//! ViT weight layouts (docs/spec-notes.md section 10, the key layouts): OpenCLIP's visual tower
 //! and Hugging Face's CLIPVisionModel mapped onto timm's names, which `VitWeights` loads; the
 //! CLIP projection head is dropped (LAS does not use it). Also the las-vk ViT file: timm keys
 //! in safetensors, with `heads` and `eps` in the metadata, f32 or f16.

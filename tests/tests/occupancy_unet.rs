@@ -1,4 +1,4 @@
-//! The whole occupancy U-Net against a PyTorch model written from the spec
+//! The whole occupancy U-Net against a PyTorch model written from docs/spec-notes.md section 2
 //! (`tools/fixtures/make_occupancy_fixtures.py`): R = 8 text-conditioned with self-attention
 //! (2 heads, batch 2) and R = 32 unconditional with self-attention; every weight random. And
 //! the parameter list of the official category model against its checkpoint key table.
@@ -162,9 +162,9 @@ fn official_sketch_parameters_match_the_checkpoint_keys() {
     assert!((39_500_000..39_700_000).contains(&count), "{count} parameters (spec: 39.6 M)");
 }
 
-/// `shared/spec/keys/<name>.keys.tsv`: (parameter, shape), sorted.
+/// `tests/fixtures/keys/<name>.keys.tsv` (the official parameter names and shapes): (parameter, shape), sorted.
 fn key_table(name: &str) -> Vec<(String, Vec<usize>)> {
-    let tsv = format!("{}/../../shared/spec/keys/{name}.keys.tsv", env!("CARGO_MANIFEST_DIR"));
+    let tsv = format!("{}/fixtures/keys/{name}.keys.tsv", env!("CARGO_MANIFEST_DIR"));
     let text = std::fs::read_to_string(&tsv).unwrap_or_else(|e| panic!("{tsv}: {e}"));
     let mut keys: Vec<(String, Vec<usize>)> = text
         .lines()

@@ -42,7 +42,7 @@ fn sdf_unet_matches_ocnn() {
 
 #[test]
 fn sdf_unet_parameters_match_the_official_keys() {
-    let tsv = concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/spec/keys/sdf_128.keys.tsv");
+    let tsv = concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/keys/sdf_128.keys.tsv");
     let text = std::fs::read_to_string(tsv).unwrap_or_else(|e| panic!("{tsv}: {e}"));
     let mut want: Vec<(String, Vec<usize>)> = text
         .lines()

@@ -1,5 +1,5 @@
 //! The sketch path's inputs: the official projection matrices of the ten predefined views
-//! (vit-and-sketch.md section 3, to 1e-9), view parsing, and the preprocessing bit for bit
+//! (docs/spec-notes.md section 12, to 1e-9), view parsing, and the preprocessing bit for bit
 //! against Pillow 13 + torchvision (tools/fixtures/make_sketch_fixtures.py: RGBA, RGB, gray,
 //! gray+alpha and palette PNGs; identity, down- and up-scaling, tall images).
 
@@ -12,7 +12,7 @@ use lasvk_tests::Fixture;
 
 const F: f64 = 193.98969044771428;
 
-/// The spec's Projection_List (elevation 20) and Projection_List_zero, digits as printed there.
+/// The official Projection_List (elevation 20) and Projection_List_zero in float64 (docs/spec-notes.md section 12).
 #[allow(clippy::approx_constant)]
 fn official(elevation_zero: bool, view: usize) -> [[f64; 4]; 3] {
     if !elevation_zero {

@@ -1,6 +1,6 @@
 //! Property: on a fully occupied grid (every leaf and every coarse node present), the sparse
 //! stride-1 and stride-2 convolutions equal the dense Conv3d kernels (zero padding 1, torch
-//! cross-correlation) with the weight mapping of ocnn-semantics.md section 2:
+//! cross-correlation) with the weight mapping of docs/spec-notes.md section 4:
 //! w[co, ci, a, b, c] = W[9a + 3b + c, ci, co], axis a on x, b on y, c on z.
 
 use lasvk_engine::ops::conv3d::{conv3d, Conv3d};

@@ -1,4 +1,4 @@
-//! The GPU sparse structure against the CPU reference of ocnn-semantics.md on fresh random
+//! The GPU sparse structure against the CPU reference of docs/spec-notes.md section 3 on fresh random
 //! shapes (batch > 1, boundary cells with clipped leaves, several resolutions): node sets,
 //! per-sample counts, and every kernel map compared by coordinates; and determinism.
 

@@ -189,7 +189,7 @@ fn patch_embed_matches_reference() {
     gpu.finish();
 }
 
-/// The spec's key table, written from the timm side: timm tensors renamed to OpenCLIP's
+/// The key layouts of docs/spec-notes.md section 10, written from the timm side: timm tensors renamed to OpenCLIP's
 /// (`visual.*`) or Hugging Face's (`vision_model.*`, qkv split into q/k/v) layout.
 fn relayout(
     timm: &std::collections::HashMap<String, (Vec<f32>, Vec<usize>)>,

@@ -4,7 +4,7 @@
     pip install torch numpy ocnn==2.3.3
     python3 tools/bench/ocnn_sdf_unet.py [--threads 2] [--repeat 3] [--base 32] [--device cpu|cuda] [--json]
 
-Input: --cells (an (N, 4) .npy of occupied 64^3 cells), or the sphere shell of /work/shared/spec/ocnn-semantics.md section 8 (64^3 voxel centres in
+Input: --cells (an (N, 4) .npy of occupied 64^3 cells), or the sphere shell of docs/spec-notes.md section 5 (64^3 voxel centres in
 [-1, 1], |r - 0.6| < 1.5/32: 13,816 cells, 110,528 leaves at depth 7). Weights are random (the
 timing does not depend on them), batch 1, eval mode under torch.no_grad(), float32. Prints a
 human-readable summary and, with --json, a final line of JSON.

@@ -6,7 +6,7 @@
     python3 tools/train/train_occupancy.py --data data/procedural --out models/occupancy.safetensors \\
         [--res 32] [--base 16] [--steps 20000] [--batch 16] [--threads 2] [--resume ckpt.pt]
 
-The official recipe (las-diffusion.md section 8) on this repository's PyTorch U-Net
+The official recipe (docs/spec-notes.md section 9) on this repository's PyTorch U-Net
 (tools/fixtures/make_occupancy_fixtures.py, official parameter names): occupancy target
 2 * occ - 1 at resolution R, where a 128^3 cell is surface if |sdf| < 1/32 and the R^3 cell
 is the max over its sub-cells; t ~ U(0, 1), x_t = alpha x0 + sigma eps, loss MSE(f(x_t,

@@ -6,7 +6,7 @@ procedural` output.
     python3 tools/train/train_sdf.py --data data/procedural --out models/sdf.safetensors \\
         [--base 16] [--steps 20000] [--batch 4] [--threads 2] [--resume ckpt.pt]
 
-The official recipe (las-diffusion.md section 8, ocnn-semantics.md section 1.1) on this
+The official recipe (docs/spec-notes.md sections 9 and 3.1) on this
 repository's ocnn U-Net (tools/fixtures/ocnn_unet.py, official parameter names):
 - the 128^3 SDF is averaged to 64^3 (the value at the 64^3 cell centres for a linear field);
 - a 64^3 voxel is surface if |sdf| < 1/32 * (1 + U(-0.3, 0.3)) (jittered per voxel), the 32^3

@@ -21,7 +21,7 @@ targets' narrow gaps (empty cells that a 3^3 closing fills, such as the one-cell
 the bar levels of a low table at 32^3), normalised by the weights' sum.
 
 Occupancy targets, schedule, self-conditioning, loss, optimiser and EMA as train_occupancy.py
-(las-diffusion.md section 8). The condition: one of the shape's 50 sketches
+(docs/spec-notes.md section 9). The condition: one of the shape's 50 sketches
 (`<data>/sketches/<category>/<stem>/<view>_<j>.png`, preprocessed as las-vk does: white RGB,
 224 px, CLIP normalisation) through a timm ViT (patch 14, so its 16 x 16 patch grid is the
 official one; CLIP-style norm_pre, no patch bias, LayerNorm eps 1e-5), class token dropped;

@@ -14,7 +14,7 @@ use crate::record::{Dispatch, Recorder};
 
 /// Kernel sizes at or below this can leave a voxel with no visible patch (a NaN row in the
 /// official code); the largest distance from a projected voxel to its nearest patch centre is
-/// 13 sqrt(2) / 28 = 0.6566 (vit-and-sketch.md, section 4).
+/// 13 sqrt(2) / 28 = 0.6566 (docs/spec-notes.md section 13).
 pub const MIN_KERNEL_SIZE: f32 = 0.657;
 
 /// Element strides of one operand: token, channel, head, batch, and a base offset.

@@ -59,7 +59,7 @@ pub fn multi_head_attention(
     out
 }
 
-/// The official view mask (vit-and-sketch.md section 4) of an R^3 grid for one 3x4 projection,
+/// The official view mask (docs/spec-notes.md section 13) of an R^3 grid for one 3x4 projection,
 /// projected in f64: (R^3, 256), true = blocked.
 pub fn view_mask(p: &[f64; 12], r: usize, kernel_size: f64) -> Vec<bool> {
     let mut mask = Vec::with_capacity(r * r * r * 256);

@@ -1,5 +1,5 @@
 //! Plain-Rust references of the sparse structure and ops, written straight from
-//! ocnn-semantics.md: node sets per depth in ocnn's row order (batch, then Morton key with x as
+//! docs/spec-notes.md sections 3-4: node sets per depth in ocnn's row order (batch, then Morton key with x as
 //! the most significant bit), coordinate-lookup kernel maps, gather convolutions and the
 //! per-sample GroupNorm, accumulated in f64.
 
@@ -51,7 +51,7 @@ impl RefLevel {
     }
 }
 
-/// The node sets of `levels` depths, leaves first (ocnn-semantics.md 1.2 and 1.5).
+/// The node sets of `levels` depths, leaves first (docs/spec-notes.md sections 3.1 and 3.3).
 pub fn levels(cells: &CoarseCells, levels: usize) -> Vec<RefLevel> {
     let res = 2 * cells.r0;
     let leaf_depth = cells.leaf_depth();

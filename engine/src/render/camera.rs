@@ -124,7 +124,7 @@ pub fn camera_block(view: View, centre: V3, radius: f32, width: u32, height: u32
     look_at_block(eye, centre, up, lens, Look { headlight: false, base: BASE_COLOUR, background: BACKGROUND })
 }
 
-/// The camera of the official sketch renders (vit-and-sketch.md section 6): distance 2.5 from
+/// The camera of the official sketch renders (docs/spec-notes.md section 14): distance 2.5 from
 /// the origin at rotation `azimuth_deg` about +y (0: the camera on +z) and `elevation_deg`,
 /// 60 degree vertical field of view, lights at the camera, flat 0.3 grey on white.
 pub fn sketch_camera_block(azimuth_deg: f32, elevation_deg: f32, size: u32) -> [f32; CAMERA_FLOATS] {

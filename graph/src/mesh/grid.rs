@@ -1,4 +1,4 @@
-//! The dense SDF grid of one shape (ocnn-semantics.md section 6, octree2sdfgrid): +c
+//! The dense SDF grid of one shape (docs/spec-notes.md section 7, octree2sdfgrid): +c
 //! everywhere, leaf value * c at the leaves, and -c in background voxels that are enclosed by
 //! the leaves (not 6-connected to the array border).
 

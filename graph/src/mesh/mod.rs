@@ -1,4 +1,4 @@
-//! From SDF leaves to a triangle mesh (las-diffusion.md section 6): the dense SDF grid with
+//! From SDF leaves to a triangle mesh (docs/spec-notes.md section 7): the dense SDF grid with
 //! enclosed background filled, marching cubes at level 0 with gradient normals, the largest
 //! component, normalisation to the unit sphere; exports in `export`.
 

@@ -1,5 +1,5 @@
 //! Line drawings from renders, as the official training sketches were made
-//! (vit-and-sketch.md section 6): OpenCV's `Canny(rgb, 20, 180)` (3x3 Sobel with replicated
+//! (docs/spec-notes.md section 14): OpenCV's `Canny(rgb, 20, 180)` (3x3 Sobel with replicated
 //! borders, L1 magnitude, the strongest channel of colour input, OpenCV's fixed-point
 //! non-maximum suppression, hysteresis over 8-neighbours), then the result equals
 //! 255 - dilate_3x3(edges): black lines about 3 px wide on white.

@@ -1,4 +1,4 @@
-//! Sketch preprocessing exactly as the official code (vit-and-sketch.md section 2):
+//! Sketch preprocessing exactly as the official code (docs/spec-notes.md section 11):
 //! `png_fill_color` (only RGBA is composited onto white, with PIL's DIV255 rounding; gray+alpha
 //! and palette images lose their transparency, as PIL's convert("RGB") drops it), the short
 //! side to 224 with PIL's antialiased bicubic, a centre crop with Python's round-half-even

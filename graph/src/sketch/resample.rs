@@ -1,5 +1,5 @@
 //! Pillow's antialiased bicubic resize, bit for bit (`Resample.c`, the same in Pillow 8.3 and
-//! 13.0; vit-and-sketch.md section 2): per output pixel a Keys cubic (a = -0.5) widened by
+//! 13.0; docs/spec-notes.md section 11): per output pixel a Keys cubic (a = -0.5) widened by
 //! the downscale factor, weights normalised then rounded to 22-bit fixed point, each pass
 //! rounded and clipped to u8. Horizontal pass first, unless the vertical reduction is more
 //! than twice the horizontal one (Pillow 13).

@@ -1,4 +1,4 @@
-//! Sketch views and the official camera projection (vit-and-sketch.md section 3): a camera
+//! Sketch views and the official camera projection (docs/spec-notes.md section 12): a camera
 //! 2.5 units from the origin looking at it, +y up, 60 degree vertical field of view on 224 px;
 //! P = K [R | t] in the OpenGL convention (w = -depth, u mirrored), exactly as
 //! `get_P_from_transform_matrix` builds it, so the view mask undoes the mirror the same way.
