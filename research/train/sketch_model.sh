@@ -1,20 +1,20 @@
 #!/usr/bin/env bash
-# The bundled sketch model's pipeline (models/README.md records its run):
-#   tools/train/sketch_model.sh data       # las-vk dataset procedural --meshes
-#   tools/train/sketch_model.sh sketches   # 50 synthetic sketches per shape (las-vk sketch --dataset)
-#   tools/train/sketch_model.sh train      # tools/train/train_sketch.py (ViT + sketch U-Net)
-#   tools/train/sketch_model.sh extra      # more tables with 2 and 3 bar levels, merged into $AUG
-#   tools/train/sketch_model.sh finetune   # its first three fine-tuning stages
-#   tools/train/sketch_model.sh finetune-bars  # the fourth, on $AUG (`extra`; then WORK=.../finetune-bars)
-#   tools/train/sketch_model.sh extra-diverse  # 600 more tables with 1-3 bar levels, merged into $AUG2
-#   tools/train/sketch_model.sh finetune-diverse  # the fifth, on $AUG2 (then WORK=.../finetune-diverse)
-#   tools/train/sketch_model.sh extra-three  # 600 more tables with 3 bar levels, merged into $AUG3
-#   tools/train/sketch_model.sh finetune-three  # the sixth, on $AUG3
-#   tools/train/sketch_model.sh finetune-gap    # the seventh: the sixth's, with --gap-weight 2
-#   tools/train/sketch_model.sh soup     # the bundled model: the sixth and seventh averaged (then WORK=.../soup)
-#   tools/train/sketch_model.sh evaluate   # sketch held-out shapes, generate, las-vk eval-sketch
-#   tools/train/sketch_model.sh demo       # examples/sketches through the model: docs/sketch_*.png
-#   tools/train/sketch_model.sh bars       # bar levels of samples from every held-out barred table
+# The bundled sketch model's pipeline (recipe and metrics: models/README.md):
+#   research/train/sketch_model.sh data       # las-vk dataset procedural --meshes
+#   research/train/sketch_model.sh sketches   # 50 synthetic sketches per shape (las-vk sketch --dataset)
+#   research/train/sketch_model.sh train      # research/train/train_sketch.py (ViT + sketch U-Net)
+#   research/train/sketch_model.sh extra      # more tables with 2 and 3 bar levels, merged into $AUG
+#   research/train/sketch_model.sh finetune   # its first three fine-tuning stages
+#   research/train/sketch_model.sh finetune-bars  # the fourth, on $AUG (`extra`; then WORK=.../finetune-bars)
+#   research/train/sketch_model.sh extra-diverse  # 600 more tables with 1-3 bar levels, merged into $AUG2
+#   research/train/sketch_model.sh finetune-diverse  # the fifth, on $AUG2 (then WORK=.../finetune-diverse)
+#   research/train/sketch_model.sh extra-three  # 600 more tables with 3 bar levels, merged into $AUG3
+#   research/train/sketch_model.sh finetune-three  # the sixth, on $AUG3
+#   research/train/sketch_model.sh finetune-gap    # the seventh: the sixth's, with --gap-weight 2
+#   research/train/sketch_model.sh soup     # the bundled model: the sixth and seventh averaged (then WORK=.../soup)
+#   research/train/sketch_model.sh evaluate   # sketch held-out shapes, generate, las-vk eval-sketch
+#   research/train/sketch_model.sh demo       # examples/sketches through the model: docs/sketch_*.png
+#   research/train/sketch_model.sh bars       # bar levels of samples from every held-out barred table
 # Environment: LAS_VK (default: the release binary), DATA (data/procedural), WORK
 # (target/sketch), STEPS (2000), PER_CATEGORY (200), EVAL_PER_CATEGORY (20), EXTRA_TABLES (160),
 # EXTRA ($DATA-extra), AUG ($DATA-aug), DIVERSE_TABLES (600), EXTRA2 ($DATA-extra2), AUG2
@@ -49,7 +49,7 @@ draw_sketches() {
 fine_tune() {
     local out=$1 data=$2 steps=$3 lr=$4 seed=$5 init=$6 init_vit=$7; shift 7
     mkdir -p "$(dirname "$out")"
-    python3 tools/train/train_sketch.py --data "$data" --out "$out" --steps "$steps" --batch 16 --lr "$lr" \
+    python3 research/train/train_sketch.py --data "$data" --out "$out" --steps "$steps" --batch 16 --lr "$lr" \
         --threads 2 --seed "$seed" --save-every 200 "$@" --init "$init" --init-vit "$init_vit"
 }
 # merge_tables BASE EXTRA_ROOT PREFIX OUT: OUT = BASE plus EXTRA_ROOT's training tables, by
@@ -118,13 +118,13 @@ extra)
     ;;
 extra-diverse)
     # The bundled model draws the levels of its training tables' sketches and not those of
-    # held-out ones (models/README.md): DIVERSE_TABLES more four-legged tables with 1 to 3
+    # held-out ones (an earlier run, in git history): DIVERSE_TABLES more four-legged tables with 1 to 3
     # levels from a third seed, and $AUG2 = $AUG plus them.
     need_file "$AUG/table_train.lst" extra
     add_tables extra-diverse "$EXTRA2" "${DIVERSE_TABLES:-600}" 2 "$AUG" s2 "$AUG2" "bar level"
     ;;
 extra-three)
-    # Three bar levels are still drawn only on the model's own training tables (models/README.md):
+    # Three bar levels are still drawn only on the model's own training tables (an earlier run):
     # THREE_TABLES more four-legged tables with 3 levels from a fourth seed, and $AUG3 = $AUG2
     # plus them.
     need_file "$AUG2/table_train.lst" extra-diverse
@@ -132,11 +132,11 @@ extra-three)
     ;;
 train)
     mkdir -p "$WORK"
-    python3 tools/train/train_sketch.py --data "$DATA" --out "$WORK/occupancy.safetensors" --steps "$STEPS" \
+    python3 research/train/train_sketch.py --data "$DATA" --out "$WORK/occupancy.safetensors" --steps "$STEPS" \
         --batch 16 --lr 3e-4 --threads 2 --seed 0
     ;;
 finetune)
-    # The bundled model's stages 1-3 (models/README.md, training record), each starting from
+    # The bundled model's stages 1-3 (models/README.md, recipe), each starting from
     # the one before: tables drawn more often, then the tables with stacked bars, then those
     # with 2 and 3 levels most. Starts from $WORK/occupancy.safetensors (`train`), or from
     # INIT / INIT_VIT; the weights end up in $WORK/finetune/occupancy.safetensors, where
@@ -154,7 +154,7 @@ finetune)
     cp "$init_vit" "$WORK/finetune/occupancy.vit.safetensors"
     ;;
 finetune-bars)
-    # The bundled model's fourth and last stage (models/README.md, training record): from
+    # The bundled model's fourth stage (models/README.md, recipe): from
     # `finetune`'s output (or INIT / INIT_VIT), 1000 steps at lr 1e-4 on $AUG (`extra`), the
     # tables with 2 and 3 bar levels drawn 4x and 6x. Output in $WORK/finetune-bars (evaluate /
     # demo / bars take WORK=$WORK/finetune-bars).
@@ -165,7 +165,7 @@ finetune-bars)
         --oversample table:2 --oversample table/bar:3 --oversample "table/2 bar:4" --oversample "table/3 bar:6"
     ;;
 finetune-diverse)
-    # The fifth stage (models/README.md, training record): from
+    # The fifth stage (models/README.md, recipe): from
     # `finetune-bars`'s output (or INIT / INIT_VIT), 1000 steps at lr 1e-4 on $AUG2
     # (`extra-diverse`), the tables without bars drawn 3x (the barred ones are most of $AUG2's
     # tables). Output in $WORK/finetune-diverse.
@@ -176,7 +176,7 @@ finetune-diverse)
         --oversample table:3 --oversample table/bar:1
     ;;
 finetune-three)
-    # The sixth stage (models/README.md, training record): from `finetune-diverse`'s output
+    # The sixth stage (models/README.md, recipe): from `finetune-diverse`'s output
     # (or INIT / INIT_VIT), 1500 steps at lr 1e-4 on $AUG3 (`extra-three`), THREE_DRAWS.
     # Output in $WORK/finetune-three.
     init=${INIT:-$WORK/finetune-diverse/occupancy.safetensors} init_vit=${INIT_VIT:-${init%.safetensors}.vit.safetensors}
@@ -196,13 +196,13 @@ finetune-gap)
     ;;
 soup)
     # The bundled model: the sixth and seventh stages' weights averaged, ViT and U-Net alike
-    # (tools/train/blend_weights.py --t 0.5). Output in $WORK/soup.
+    # (research/train/blend_weights.py --t 0.5). Output in $WORK/soup.
     for stage in finetune-three finetune-gap; do
         need_file "$WORK/$stage/occupancy.safetensors" "$stage"
     done
     mkdir -p "$WORK/soup"
     for f in occupancy.safetensors occupancy.vit.safetensors; do
-        python3 tools/train/blend_weights.py "$WORK/finetune-three/$f" "$WORK/finetune-gap/$f" --t 0.5 -o "$WORK/soup/$f"
+        python3 research/train/blend_weights.py "$WORK/finetune-three/$f" "$WORK/finetune-gap/$f" --t 0.5 -o "$WORK/soup/$f"
     done
     ;;
 evaluate)
@@ -229,7 +229,7 @@ evaluate)
                 --json "$WORK/samples/$c/$stem/scores.json" | tail -1
         done
     done
-    python3 tools/train/sketch_scores.py --data "$DATA" --work "$WORK" --per-category "$EVAL_PER_CATEGORY"
+    python3 research/train/sketch_scores.py --data "$DATA" --work "$WORK" --per-category "$EVAL_PER_CATEGORY"
     ;;
 demo)
     # Every committed example sketch, 5 seeds each (one batch), in the grid frame so that each
@@ -249,25 +249,25 @@ demo)
         done
         "$LAS_VK" eval-sketch --sketch "examples/sketches/$name.png" --view "$view" "$out"/*.glb | tail -n 1
     done
-    # Bar levels of every bar-demo sample (tools/train/count_bar_levels.py: path, levels, bar/slab).
+    # Bar levels of every bar-demo sample (research/train/count_bar_levels.py: path, levels, bar/slab).
     for spec in table_bars_1:1 table_bars_2:2 table_bars_3:3 table_bars_3_tall:3; do
         name=${spec%%:*}
         echo "$name (the sketch's table has ${spec#*:} level(s)):"
-        python3 tools/train/count_bar_levels.py "$WORK/demo/$name"/*.glb
+        python3 research/train/count_bar_levels.py "$WORK/demo/$name"/*.glb
     done
     rows=()
     add() { rows+=(--row "$1" "examples/sketches/$2.png" "$WORK/demo/$2"); }
     add "1 bar level" table_bars_1; add "2 bar levels" table_bars_2; add "3 bar levels" table_bars_3
     add "3 bar levels, tall table" table_bars_3_tall
-    python3 tools/train/sketch_sheet.py -o docs/sketch_bars.png "${rows[@]}"
+    python3 research/train/sketch_sheet.py -o docs/sketch_bars.png "${rows[@]}"
     rows=()
     add chair chair_side-left; add table table_side-left; add car car_side-left
     add airplane airplane_side-left; add rifle rifle_side-left; add "chair, front" chair_front
-    python3 tools/train/sketch_sheet.py -o docs/sketch_examples.png "${rows[@]}"
+    python3 research/train/sketch_sheet.py -o docs/sketch_examples.png "${rows[@]}"
     rows=()
     add "chair, hand-placed strokes" chair_hand; add "table, hand-placed strokes" table_hand
     add "car, hand-placed strokes" car_hand
-    python3 tools/train/sketch_sheet.py -o docs/sketch_hand.png "${rows[@]}"
+    python3 research/train/sketch_sheet.py -o docs/sketch_hand.png "${rows[@]}"
     ;;
 bars)
     # Local control over every held-out four-legged table with bars (not only the demo's
@@ -285,7 +285,7 @@ bars)
         rm -rf "$out"
         "$LAS_VK" sample "${model[@]}" --sketch "$sketch" --view side-left --num "${BAR_SEEDS:-5}" --seed 0 \
             --guidance "${BAR_GUIDANCE:-3}" --keep-all --grid-frame --out "$out" > /dev/null
-        python3 tools/train/count_bar_levels.py "$out"/*.glb | awk -v s="$stem" -v n="$levels" -F'\t' \
+        python3 research/train/count_bar_levels.py "$out"/*.glb | awk -v s="$stem" -v n="$levels" -F'\t' \
             '{ print s "\t" n "\t" $2 "\t" $3 }' >> "$WORK/bars.tsv"
         echo "$stem ($levels): $(awk -v s="$stem" -F'\t' '$1 == s { printf "%s ", $3 }' "$WORK/bars.tsv")"
     done

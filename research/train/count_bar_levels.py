@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
 """Counts the horizontal bar levels of table meshes (the local-control demo's measure).
 
-    python3 tools/train/count_bar_levels.py MESH.glb|MESH.obj ...     # path, levels, kinds, layer count
-    python3 tools/train/count_bar_levels.py --check DATA               # the counter on the truth
+    python3 research/train/count_bar_levels.py MESH.glb|MESH.obj ...     # path, levels, kinds, layer count
+    python3 research/train/count_bar_levels.py --check DATA               # the counter on the truth
 
 Meshes in the grid frame ([-1, 1]^3, y up: the training data's frame, `las-vk sample
 --grid-frame`). The surface is sampled (area-weighted points) into a 64^3 grid of surface

@@ -2,9 +2,9 @@
 """Blend two exported models of the same layout: out = (1 - t) * A + t * B, tensor by tensor.
 
 Two fine-tunes of one starting model can be averaged into a model between them (a "model
-soup"); models/README.md records where this was tried on the sketch model.
+soup"); the bundled sketch model is one (models/README.md, recipe).
 
-    python3 tools/train/blend_weights.py A.safetensors B.safetensors --t 0.5 -o OUT.safetensors
+    python3 research/train/blend_weights.py A.safetensors B.safetensors --t 0.5 -o OUT.safetensors
 
 Both files must hold the same tensor names with the same shapes and dtypes; the output keeps
 A's metadata and is written to a temporary file and renamed.

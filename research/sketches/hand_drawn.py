@@ -7,7 +7,7 @@ of `las-vk sketch` drawings, and is drawn with a little pen wobble (seeded) as a
 line on white, the look of the official training sketches. They test how the sketch model
 copes with drawings that no renderer made: imprecise perspective, uneven lines.
 
-    python3 tools/sketches/hand_drawn.py [--out examples/sketches]
+    python3 research/sketches/hand_drawn.py [--out examples/sketches]
 """
 
 import argparse

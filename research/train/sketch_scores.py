@@ -1,11 +1,11 @@
 #!/usr/bin/env python3
-"""Per-category means of the sketch evaluation (tools/train/sketch_model.sh evaluate) as a
+"""Per-category means of the sketch evaluation (research/train/sketch_model.sh evaluate) as a
 Markdown table: the generated meshes' IoU (mask of the sketch vs mask of the mesh's own
 drawing), raw-silhouette IoU and Sketch-CD against their input sketches, and the held-out
 shapes' own raw-silhouette IoU (that metric's ceiling; their mask IoU is 1 by construction).
 A shape whose sample produced no mesh counts as IoU 0 (and is left out of Sketch-CD).
 
-    python3 tools/train/sketch_scores.py [--data data/procedural] [--work target/sketch] [--per-category 20]
+    python3 research/train/sketch_scores.py [--data data/procedural] [--work target/sketch] [--per-category 20]
 """
 
 import argparse

@@ -3,7 +3,7 @@
 
     pip install torch numpy safetensors
     las-vk dataset procedural --out data/procedural
-    python3 tools/train/train_occupancy.py --data data/procedural --out models/occupancy.safetensors \\
+    python3 research/train/train_occupancy.py --data data/procedural --out models/occupancy.safetensors \\
         [--res 32] [--base 16] [--steps 20000] [--batch 16] [--threads 2] [--resume ckpt.pt]
 
 The official recipe (docs/spec-notes.md section 9) on this repository's PyTorch U-Net
@@ -24,7 +24,7 @@ import torch
 import torch.nn.functional as F
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, os.path.join(HERE, "..", "fixtures"))
+sys.path.insert(0, os.path.join(HERE, "..", "..", "tools", "fixtures"))
 from make_occupancy_fixtures import OccupancyUNet  # noqa: E402
 
 sys.path.insert(0, HERE)
@@ -66,7 +66,7 @@ def main():
     net = OccupancyUNet(args.res, args.base, args.attention, args.heads, True)
     config = {"image_size": args.res, "base_channels": args.base, "attention_resolutions": ",".join(map(str, args.attention)),
               "with_attention": "true", "num_heads": args.heads, "use_text_condition": "true", "noise_schedule": "linear"}
-    export = lambda ema, path: export_model(ema.state_dict(), "occupancy", config, "tools/train/train_occupancy.py", path)
+    export = lambda ema, path: export_model(ema.state_dict(), "occupancy", config, "research/train/train_occupancy.py", path)
     tr = Trainer(net, OccupancyUNet(args.res, args.base, args.attention, args.heads, True), args, export)
     print(f"{len(x0_all)} shapes at {args.res}^3, {sum(p.numel() for p in net.parameters()) / 1e6:.2f} M parameters", flush=True)
     while tr.running():

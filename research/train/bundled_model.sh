@@ -2,10 +2,10 @@
 # The bundled default model, reproducibly: data, training, evaluation and previews, exactly as
 # recorded in models/README.md. Run from the repository root; each stage can run alone:
 #
-#   tools/train/bundled_model.sh data       # procedural shapes (seed 0), ~1 min, 12 GB
-#   tools/train/bundled_model.sh train      # both stages, concurrently, 1 thread each
-#   tools/train/bundled_model.sh evaluate   # 20 samples per category, eval + baseline
-#   tools/train/bundled_model.sh previews   # docs/previews/*.png
+#   research/train/bundled_model.sh data       # procedural shapes (seed 0), ~1 min, 12 GB
+#   research/train/bundled_model.sh train      # both stages, concurrently, 1 thread each
+#   research/train/bundled_model.sh evaluate   # 20 samples per category, eval + baseline
+#   research/train/bundled_model.sh previews   # docs/previews/*.png
 #
 # Environment: DATA (default data/procedural), WORK (default target/bundled: checkpoints,
 # logs, samples), GUIDANCE (default 1, as recorded in models/README.md).
@@ -29,13 +29,13 @@ train)
     # 1250 steps on the official target, then (resumed, another data seed) with the target
     # offset by half a 64^3 cell, after samples showed thin parts (wings, legs) vanishing at
     # 64^3 leaves (models/README.md).
-    python3 tools/train/train_occupancy.py --data "$DATA" --out "$WORK/occupancy.safetensors" \
+    python3 research/train/train_occupancy.py --data "$DATA" --out "$WORK/occupancy.safetensors" \
         --base 8 --attention 4 --heads 4 --batch 16 --lr 3e-4 --steps 2000 --threads 1 --seed 0 \
         --save-every 250 > "$WORK/occupancy.log" 2>&1 &
     (
-        python3 tools/train/train_sdf.py --data "$DATA" --out "$WORK/sdf.safetensors" \
+        python3 research/train/train_sdf.py --data "$DATA" --out "$WORK/sdf.safetensors" \
             --base 8 --batch 4 --lr 3e-4 --steps 1250 --threads 1 --seed 0 --save-every 250
-        python3 tools/train/train_sdf.py --data "$DATA" --out "$WORK/sdf.safetensors" \
+        python3 research/train/train_sdf.py --data "$DATA" --out "$WORK/sdf.safetensors" \
             --base 8 --batch 4 --lr 3e-4 --steps 3000 --threads 1 --seed 1 --save-every 250 \
             --surface-offset 0.015625 --resume "$WORK/sdf.safetensors.train.pt"
     ) > "$WORK/sdf.log" 2>&1 &

@@ -3,7 +3,7 @@
 procedural` output.
 
     pip install torch numpy safetensors ocnn==2.3.3
-    python3 tools/train/train_sdf.py --data data/procedural --out models/sdf.safetensors \\
+    python3 research/train/train_sdf.py --data data/procedural --out models/sdf.safetensors \\
         [--base 16] [--steps 20000] [--batch 4] [--threads 2] [--resume ckpt.pt]
 
 The official recipe (docs/spec-notes.md sections 9 and 3.1) on this
@@ -26,7 +26,7 @@ import torch
 import torch.nn.functional as F
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, os.path.join(HERE, "..", "fixtures"))
+sys.path.insert(0, os.path.join(HERE, "..", "..", "tools", "fixtures"))
 from ocnn_unet import SdfUNet  # noqa: E402
 
 sys.path.insert(0, HERE)
@@ -84,7 +84,7 @@ def main():
     net = SdfUNet(args.base, 6)
     config = {"base_channels": args.base, "base_size": R0, "upfactor": 2, "sdf_clip_value": CLIP, "noise_schedule": "linear"}
     extra = {"training.surface_offset": repr(args.surface_offset)}
-    export = lambda ema, path: export_model(ema.state_dict_official(), "sdf", config, "tools/train/train_sdf.py", path, extra)
+    export = lambda ema, path: export_model(ema.state_dict_official(), "sdf", config, "research/train/train_sdf.py", path, extra)
     tr = Trainer(net, SdfUNet(args.base, 6), args, export)
     print(f"{len(sdfs)} shapes, {sum(p.numel() for p in net.parameters()) / 1e6:.2f} M parameters", flush=True)
     while tr.running():

@@ -5,8 +5,8 @@ shipped, so the image encoder is learned here instead of the official frozen ViT
 
     pip install torch numpy safetensors timm
     las-vk dataset procedural --out data/procedural --meshes
-    tools/train/sketch_model.sh sketches        # las-vk sketch --dataset for every shape
-    python3 tools/train/train_sketch.py --data data/procedural --out target/sketch/occupancy.safetensors \\
+    research/train/sketch_model.sh sketches        # las-vk sketch --dataset for every shape
+    python3 research/train/train_sketch.py --data data/procedural --out target/sketch/occupancy.safetensors \\
         [--res 32] [--base 8] [--vit-width 64] [--vit-depth 2] [--vit-heads 2] [--steps 2000] [--batch 16]
         [--init OCC.safetensors --init-vit VIT.safetensors] [--oversample table:3] [--oversample table/bar:8]
         [--gap-weight W]
@@ -44,7 +44,7 @@ from PIL import Image
 from safetensors.torch import load_file, save_file
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, os.path.join(HERE, "..", "fixtures"))
+sys.path.insert(0, os.path.join(HERE, "..", "..", "tools", "fixtures"))
 from make_dense_fixtures import projection, view_mask  # noqa: E402
 from make_sketch_unet_fixtures import SketchUNet  # noqa: E402
 
@@ -68,7 +68,7 @@ def sketch_paths(data):
             files = [os.path.join(d, f"{v}_{j}.png") for v in range(5) for j in range(10)]
             missing = [f for f in files if not os.path.exists(f)]
             if missing:
-                raise SystemExit(f"error: {missing[0]} is missing (run tools/train/sketch_model.sh sketches)")
+                raise SystemExit(f"error: {missing[0]} is missing (run research/train/sketch_model.sh sketches)")
             out.append(files)
     return out
 
@@ -123,7 +123,7 @@ class SketchModel(torch.nn.Module):
 
 def export_vit(vit, path, heads):
     """The ViT as a las-vk ViT file (timm names, heads / eps in the metadata)."""
-    meta = {"format": "las-vk vit", "heads": str(heads), "eps": "1e-05", "source": "tools/train/train_sketch.py"}
+    meta = {"format": "las-vk vit", "heads": str(heads), "eps": "1e-05", "source": "research/train/train_sketch.py"}
     tensors = {k: v.detach().float().contiguous() for k, v in vit.state_dict().items() if not k.startswith("head")}
     tmp = path + ".partial"
     save_file(tensors, tmp, metadata=meta)
@@ -200,7 +200,7 @@ def main():
     vit_path = os.path.splitext(args.out)[0] + ".vit.safetensors"
 
     def export(ema, path):
-        export_model(ema.unet.state_dict(), "occupancy", config, "tools/train/train_sketch.py", path)
+        export_model(ema.unet.state_dict(), "occupancy", config, "research/train/train_sketch.py", path)
         export_vit(ema.vit, vit_path, args.vit_heads)
 
     tr = Trainer(net, SketchModel(args), args, export)

@@ -1,9 +1,9 @@
 #!/usr/bin/env python3
 """Contact sheet of sketch-conditioned samples: one block per input sketch, the input on the
 left, then per sample its re-drawn sketch from the input's view (top) and its shaded preview
-(bottom). Used for docs/sketch_*.png (tools/train/sketch_model.sh demo).
+(bottom). Used for docs/sketch_*.png (research/train/sketch_model.sh demo).
 
-    python3 tools/train/sketch_sheet.py -o docs/sketch_bars.png \\
+    python3 research/train/sketch_sheet.py -o docs/sketch_bars.png \\
         --row "1 bar level" examples/sketches/table_bars_1.png target/sketch/demo/table_bars_1 ...
 
 Each row's folder holds the samples' `<name>.png` previews and `<name>_sketch.png` re-drawn
