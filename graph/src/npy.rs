@@ -1,22 +1,22 @@
-//! NumPy `.npy` files (format versions 1-3, little endian, C order): f32 / f16 / f64 and
-//! integer arrays in, f32 arrays out (written through a temporary file and a rename).
+//! NumPy `.npy` files (format versions 1-3): f16 / f32 / f64, integer and bool arrays in either
+//! byte order and in C or Fortran order in, f32 and i32 arrays out (written through a
+//! temporary file and a rename). The header is a Python dict literal, parsed here as one
+//! (`header`): exactly the keys `descr`, `fortran_order` and `shape`, each once.
 
 use std::path::Path;
 
-/// An array read from a .npy file.
+mod header;
+
+use header::{Dtype, Header, Kind};
+
+/// An array read from a .npy file, in C order.
 #[derive(Clone, Debug, PartialEq)]
 pub struct NpyArray {
     pub shape: Vec<usize>,
     /// Float arrays as f32.
     pub floats: Option<Vec<f32>>,
-    /// Integer arrays as i64.
+    /// Integer and bool arrays as i64.
     pub ints: Option<Vec<i64>>,
-}
-
-fn field<'a>(header: &'a str, key: &str) -> Option<&'a str> {
-    let at = header.find(&format!("'{key}'"))? + key.len() + 2;
-    let rest = header[at..].trim_start().strip_prefix(':')?.trim_start();
-    Some(rest)
 }
 
 /// Reads `path`; errors name the file.
@@ -31,64 +31,111 @@ pub const MAX_NPY_BYTES: u64 = 4 << 30;
 
 /// Decodes the bytes of a .npy file; errors do not name the file.
 pub fn parse(bytes: &[u8]) -> Result<NpyArray, String> {
-    let e = |what: String| what;
     if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
-        return Err(e("not a .npy file".into()));
+        return Err("not a .npy file".into());
     }
-    let (hlen, start) = match bytes[6] {
-        1 => (usize::from(u16::from_le_bytes([bytes[8], bytes[9]])), 10),
-        2 | 3 if bytes.len() >= 12 => (u32::from_le_bytes(bytes[8..12].try_into().unwrap()) as usize, 12),
-        v => return Err(e(format!("unsupported .npy version {v}"))),
+    let (header_len, start) = match (bytes[6], bytes[7]) {
+        (1, 0) => (usize::from(u16::from_le_bytes([bytes[8], bytes[9]])), 10usize),
+        (2 | 3, 0) if bytes.len() >= 12 => (u32::from_le_bytes(bytes[8..12].try_into().unwrap()) as usize, 12),
+        (major, minor) => return Err(format!("unsupported .npy version {major}.{minor}")),
     };
-    let header = std::str::from_utf8(bytes.get(start..start + hlen).ok_or_else(|| e("truncated header".into()))?)
-        .map_err(|_| e("bad header".into()))?;
-    let descr = field(header, "descr").and_then(|r| r.split('\'').nth(1)).ok_or_else(|| e("no descr".into()))?;
-    if field(header, "fortran_order").is_some_and(|r| r.starts_with("True")) {
-        return Err(e("Fortran-ordered arrays are not supported (save with np.ascontiguousarray)".into()));
-    }
-    let shape_text = field(header, "shape")
-        .and_then(|r| r.strip_prefix('('))
-        .and_then(|r| r.split(')').next())
-        .ok_or_else(|| e("no shape".into()))?;
-    let shape: Vec<usize> = shape_text
-        .split(',')
-        .map(str::trim)
-        .filter(|s| !s.is_empty())
-        .map(|s| s.parse().map_err(|_| e(format!("bad shape ({shape_text})"))))
-        .collect::<Result<_, _>>()?;
+    let text = start
+        .checked_add(header_len)
+        .and_then(|end| bytes.get(start..end))
+        .ok_or_else(|| format!("truncated header ({header_len} bytes declared)"))?;
+    let text = std::str::from_utf8(text).map_err(|_| "header is not UTF-8 text".to_string())?;
+    let Header { dtype, fortran_order, shape } = header::parse(text)?;
     let n = shape
         .iter()
         .try_fold(1usize, |n, &d| n.checked_mul(d))
-        .ok_or_else(|| e(format!("shape {shape:?} has more elements than memory can hold")))?;
-    let data = &bytes[start + hlen..];
-    let width = match descr {
-        "<f4" | "<i4" | "<u4" => 4,
-        "<f2" | "<i2" | "<u2" => 2,
-        "<f8" | "<i8" | "<u8" => 8,
-        "|u1" | "|i1" | "|b1" => 1,
-        other => return Err(e(format!("unsupported dtype {other} (use little-endian float or int)"))),
-    };
-    if n.checked_mul(width).is_none_or(|size| data.len() < size) {
-        return Err(e(format!("truncated: {} data bytes for shape {shape:?}", data.len())));
+        .ok_or_else(|| format!("shape {shape:?} has more elements than memory can hold"))?;
+    let data = &bytes[start + header_len..];
+    let size = n.checked_mul(dtype.width).ok_or_else(|| format!("shape {shape:?} is too large"))?;
+    if data.len() < size {
+        return Err(format!("truncated: {} data bytes for shape {shape:?} of {}", data.len(), dtype.descr));
     }
-    let c = |i: usize| &data[i * width..(i + 1) * width];
+    if data.len() > size {
+        return Err(format!("{} bytes after the data of shape {shape:?} of {}", data.len() - size, dtype.descr));
+    }
+    let order = if fortran_order { fortran_to_c(&shape) } else { Vec::new() };
+    // Element `i` in C order: the file's element `order[i]` for Fortran-ordered arrays.
+    let at = |i: usize| {
+        let j = if fortran_order { order[i] } else { i };
+        &data[j * dtype.width..(j + 1) * dtype.width]
+    };
     let mut out = NpyArray { shape, floats: None, ints: None };
-    match descr {
-        "<f4" => out.floats = Some((0..n).map(|i| f32::from_le_bytes(c(i).try_into().unwrap())).collect()),
-        "<f8" => out.floats = Some((0..n).map(|i| f64::from_le_bytes(c(i).try_into().unwrap()) as f32).collect()),
-        "<f2" => {
-            out.floats = Some(
-                (0..n).map(|i| crate::checkpoint::f16_to_f32(u16::from_le_bytes(c(i).try_into().unwrap()))).collect(),
-            )
+    match dtype.kind {
+        Kind::Float => out.floats = Some((0..n).map(|i| dtype.float(at(i))).collect()),
+        Kind::Signed | Kind::Unsigned | Kind::Bool => {
+            out.ints = Some((0..n).map(|i| dtype.int(at(i))).collect::<Result<_, _>>()?)
         }
-        "<i4" => out.ints = Some((0..n).map(|i| i64::from(i32::from_le_bytes(c(i).try_into().unwrap()))).collect()),
-        "<u4" => out.ints = Some((0..n).map(|i| i64::from(u32::from_le_bytes(c(i).try_into().unwrap()))).collect()),
-        "<i8" | "<u8" => out.ints = Some((0..n).map(|i| i64::from_le_bytes(c(i).try_into().unwrap())).collect()),
-        "<i2" => out.ints = Some((0..n).map(|i| i64::from(i16::from_le_bytes(c(i).try_into().unwrap()))).collect()),
-        "<u2" => out.ints = Some((0..n).map(|i| i64::from(u16::from_le_bytes(c(i).try_into().unwrap()))).collect()),
-        _ => out.ints = Some(data[..n].iter().map(|&b| i64::from(b)).collect()),
     }
     Ok(out)
+}
+
+/// For each C-order index of `shape`, the Fortran-order (first axis fastest) index of the
+/// same element.
+fn fortran_to_c(shape: &[usize]) -> Vec<usize> {
+    let n: usize = shape.iter().product();
+    let mut fortran_stride = vec![1usize; shape.len()];
+    for d in 1..shape.len() {
+        fortran_stride[d] = fortran_stride[d - 1] * shape[d - 1];
+    }
+    let mut index = vec![0usize; shape.len()];
+    let mut out = Vec::with_capacity(n);
+    for _ in 0..n {
+        out.push(index.iter().zip(&fortran_stride).map(|(i, s)| i * s).sum());
+        for d in (0..shape.len()).rev() {
+            index[d] += 1;
+            if index[d] < shape[d] {
+                break;
+            }
+            index[d] = 0;
+        }
+    }
+    out
+}
+
+impl Dtype {
+    fn float(&self, b: &[u8]) -> f32 {
+        let le = self.little_endian;
+        match self.width {
+            2 => lasvk_engine::half::f16_to_f32(if le {
+                u16::from_le_bytes([b[0], b[1]])
+            } else {
+                u16::from_be_bytes([b[0], b[1]])
+            }),
+            4 => {
+                let a = b.try_into().unwrap();
+                if le {
+                    f32::from_le_bytes(a)
+                } else {
+                    f32::from_be_bytes(a)
+                }
+            }
+            _ => {
+                let a = b.try_into().unwrap();
+                (if le { f64::from_le_bytes(a) } else { f64::from_be_bytes(a) }) as f32
+            }
+        }
+    }
+
+    fn int(&self, b: &[u8]) -> Result<i64, String> {
+        let mut wide = [0u8; 8];
+        if self.little_endian {
+            wide[..b.len()].copy_from_slice(b);
+        } else {
+            wide[..b.len()].iter_mut().zip(b.iter().rev()).for_each(|(w, v)| *w = *v);
+        }
+        let raw = u64::from_le_bytes(wide);
+        let bits = 8 * self.width as u32;
+        Ok(match self.kind {
+            Kind::Bool if raw > 1 => return Err(format!("bool array holds the byte {raw}")),
+            // Sign-extend from the element's width.
+            Kind::Signed => ((raw << (64 - bits)) as i64) >> (64 - bits),
+            _ => i64::try_from(raw).map_err(|_| format!("{} value {raw} is beyond the i64 range", self.descr))?,
+        })
+    }
 }
 
 impl NpyArray {
@@ -113,12 +160,17 @@ pub fn write_i32(path: &Path, shape: &[usize], values: &[i32]) -> Result<(), Str
     write_raw(path, "<i4", shape, values.iter().flat_map(|v| v.to_le_bytes()))
 }
 
-/// A version-1 header for `descr` and `shape` (padded to 64 bytes), the data, through a
-/// temporary file.
+/// A version-1 header for `descr` and `shape` as numpy writes it (padded to a multiple of 64
+/// bytes), then the data, through a temporary file.
 fn write_raw(path: &Path, descr: &str, shape: &[usize], data: impl Iterator<Item = u8>) -> Result<(), String> {
     let dims: Vec<String> = shape.iter().map(usize::to_string).collect();
     let shape_text = if dims.len() == 1 { format!("({},)", dims[0]) } else { format!("({})", dims.join(", ")) };
     let mut header = format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': {shape_text}, }}");
+    // numpy leaves room for the first dimension to grow to 21 digits (so a header can be
+    // rewritten in place); doing the same makes the files equal numpy's byte for byte.
+    if let Some(first) = dims.first() {
+        header.extend(std::iter::repeat_n(' ', 21usize.saturating_sub(first.len())));
+    }
     while (10 + header.len() + 1) % 64 != 0 {
         header.push(' ');
     }
@@ -134,6 +186,81 @@ fn write_raw(path: &Path, descr: &str, shape: &[usize], data: impl Iterator<Item
 mod tests {
     use super::*;
 
+    /// A file of `tests/fixtures/npy/` (written by numpy: tools/fixtures/make_npy_fixtures.py).
+    fn fixture(name: &str) -> Vec<u8> {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/npy").join(name);
+        std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+    }
+
+    /// The values the fixture script writes at C-order index i.
+    fn expected_float(i: usize) -> f32 {
+        (i as f32 - 2.5) / 4.0
+    }
+    fn expected_int(code: &str, i: usize) -> i64 {
+        match &code[..1] {
+            "i" => i as i64 - 3,
+            "b" => i as i64 % 2,
+            _ => i as i64,
+        }
+    }
+
+    #[test]
+    fn numpy_files_of_every_dtype_and_order() {
+        for code in ["f2", "f4", "f8", "i1", "i2", "i4", "i8", "u1", "u2", "u4", "u8", "b1"] {
+            for (name, shape) in
+                [(format!("c_{code}_2x3.npy"), vec![2, 3]), (format!("fortran_{code}_2x3x2.npy"), vec![2, 3, 2])]
+            {
+                let a = parse(&fixture(&name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+                assert_eq!(a.shape, shape, "{name}");
+                let n = shape.iter().product::<usize>();
+                if code.starts_with('f') {
+                    let want: Vec<f32> = (0..n).map(expected_float).collect();
+                    assert_eq!(a.floats.as_deref(), Some(&want[..]), "{name}");
+                    assert!(a.ints.is_none());
+                } else {
+                    let want: Vec<i64> = (0..n).map(|i| expected_int(code, i)).collect();
+                    assert_eq!(a.ints.as_deref(), Some(&want[..]), "{name}");
+                }
+            }
+        }
+        let floats = |name: &str| parse(&fixture(name)).unwrap().floats.unwrap();
+        let six: Vec<f32> = (0..6).map(expected_float).collect();
+        for name in ["big_f4_2x3.npy", "v2_f4_2x3.npy", "v3_f4_2x3.npy"] {
+            assert_eq!(floats(name), six, "{name}");
+        }
+        assert_eq!(parse(&fixture("big_i8_3.npy")).unwrap().ints.unwrap(), vec![-3, -2, -1]);
+        let scalar = parse(&fixture("scalar_f4.npy")).unwrap();
+        assert_eq!((scalar.shape, scalar.floats.unwrap()), (vec![], vec![-0.625]));
+        let empty = parse(&fixture("empty_f4_0x3.npy")).unwrap();
+        assert_eq!((empty.shape, empty.floats.unwrap()), (vec![0, 3], vec![]));
+        assert_eq!(floats("long_f8_7.npy"), (0..7).map(expected_float).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn unsupported_numpy_files_are_refused_by_name() {
+        for (name, want) in [
+            ("u8_large.npy", "beyond the i64 range"),
+            ("structured.npy", "structured arrays"),
+            ("complex_c8.npy", "unsupported dtype <c8"),
+        ] {
+            let e = parse(&fixture(name)).unwrap_err();
+            assert!(e.contains(want), "{name}: {e}");
+        }
+    }
+
+    #[test]
+    fn written_files_equal_numpys_byte_for_byte() {
+        let dir = std::env::temp_dir().join(format!("lasvk-npy-w-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let f: Vec<f32> = (0..6).map(expected_float).collect();
+        write_f32(&dir.join("f.npy"), &[2, 3], &f).unwrap();
+        assert_eq!(std::fs::read(dir.join("f.npy")).unwrap(), fixture("c_f4_2x3.npy"));
+        let i: Vec<i32> = (0..16).map(|i| i - 3).collect();
+        write_i32(&dir.join("i.npy"), &[4, 4], &i).unwrap();
+        assert_eq!(std::fs::read(dir.join("i.npy")).unwrap(), fixture("c_i4_4x4.npy"));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
     #[test]
     fn round_trip_and_errors() {
         let dir = std::env::temp_dir().join(format!("lasvk-npy-{}", std::process::id()));
@@ -143,11 +270,20 @@ mod tests {
         let a = read(&p).unwrap();
         assert_eq!(a.shape, vec![2, 3]);
         assert_eq!(a.floats.unwrap()[5], -6.5);
+        write_f32(&p, &[1], &[0.5]).unwrap();
+        assert_eq!(read(&p).unwrap().shape, vec![1]);
         std::fs::write(dir.join("b.npy"), b"hello").unwrap();
         assert!(read(&dir.join("b.npy")).unwrap_err().contains("not a .npy file"));
-        let bytes = std::fs::read(&p).unwrap();
-        std::fs::write(dir.join("c.npy"), &bytes[..bytes.len() - 4]).unwrap();
-        assert!(read(&dir.join("c.npy")).unwrap_err().contains("truncated"));
+        let bytes = fixture("c_f4_2x3.npy");
+        let cut = |n: usize| parse(&bytes[..bytes.len() - n]).unwrap_err();
+        assert!(cut(4).contains("truncated"), "{}", cut(4));
+        assert!(cut(bytes.len() - 20).contains("truncated header"), "{}", cut(bytes.len() - 20));
+        let mut extra = bytes.clone();
+        extra.push(0);
+        assert!(parse(&extra).unwrap_err().contains("1 bytes after the data"));
+        let mut v4 = bytes.clone();
+        v4[6] = 4;
+        assert!(parse(&v4).unwrap_err().contains("unsupported .npy version 4.0"));
         let _ = std::fs::remove_dir_all(&dir);
     }
 }
