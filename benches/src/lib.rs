@@ -67,37 +67,66 @@ pub fn repo_root() -> std::path::PathBuf {
     }
 }
 
-/// Merges rows into `target/perf/summary.json` (rows with the same name are replaced).
+/// Merges rows into `target/perf/summary.json`, a JSON array with one object per line (rows
+/// with the same name are replaced; a file that does not parse is started afresh).
 pub fn write_summary(rows: &[SummaryRow]) {
     let dir = repo_root().join("target/perf");
     let _ = std::fs::create_dir_all(&dir);
-    let path = dir.join("summary.json");
-    let mut lines: Vec<String> = std::fs::read_to_string(&path)
-        .map(|s| {
-            s.lines()
-                .filter(|l| l.trim_start().starts_with('{'))
-                .map(|l| l.trim().trim_end_matches(',').to_string())
-                .collect()
-        })
-        .unwrap_or_default();
+    merge_summary(&dir.join("summary.json"), rows);
+}
+
+fn merge_summary(path: &std::path::Path, rows: &[SummaryRow]) {
+    use serde_json::{json, Value};
+    let mut entries: Vec<Value> =
+        std::fs::read_to_string(&path).ok().and_then(|s| serde_json::from_str(&s).ok()).unwrap_or_default();
+    // Four decimals, as the numbers are printed.
+    let num = |v: Option<f64>| v.filter(|v| v.is_finite()).map(|v| (v * 1e4).round() / 1e4);
     for r in rows {
-        let key = format!("\"name\": {:?}", r.name);
-        lines.retain(|l| !l.contains(&key));
-        let num = |v: Option<f64>| v.map_or("null".to_string(), |v| format!("{v:.4}"));
-        let ratio = r.reference_ms.map(|rm| rm / r.las_vk_ms);
-        lines.push(format!(
-            "{{{key}, \"las_vk_ms\": {:.4}, \"reference_ms\": {}, \"ratio\": {}, \"gflops\": {}, \"device\": {:?}}}",
-            r.las_vk_ms,
-            num(r.reference_ms),
-            num(ratio),
-            num(r.gflops),
-            r.device
-        ));
+        entries.retain(|e| e["name"] != r.name.as_str());
+        entries.push(json!({
+            "name": r.name,
+            "las_vk_ms": num(Some(r.las_vk_ms)),
+            "reference_ms": num(r.reference_ms),
+            "ratio": num(r.reference_ms.map(|rm| rm / r.las_vk_ms)),
+            "gflops": num(r.gflops),
+            "device": r.device,
+        }));
     }
+    let lines: Vec<String> = entries.iter().map(Value::to_string).collect();
     let body = format!("[\n  {}\n]\n", lines.join(",\n  "));
     let tmp = path.with_extension("json.tmp");
     if std::fs::write(&tmp, body).is_ok() {
-        let _ = std::fs::rename(&tmp, &path);
+        let _ = std::fs::rename(&tmp, path);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn summary_rows_merge_by_name() {
+        let dir = std::env::temp_dir().join(format!("lasvk-summary-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("summary.json");
+        let row = |name: &str, ms: f64, reference: Option<f64>| SummaryRow {
+            name: name.into(),
+            las_vk_ms: ms,
+            reference_ms: reference,
+            device: "llvmpipe \"quoted\"".into(),
+            gflops: None,
+        };
+        merge_summary(&path, &[row("a", 1.0, Some(2.0)), row("b \\ c", 3.123456, None)]);
+        merge_summary(&path, &[row("a", 4.0, None)]);
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert_eq!(text.lines().count(), 4, "{text}");
+        let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+        assert_eq!(v[0]["name"], "b \\ c");
+        assert_eq!(v[0]["las_vk_ms"], 3.1235);
+        assert_eq!(v[0]["reference_ms"], serde_json::Value::Null);
+        assert_eq!((v[1]["name"].as_str(), v[1]["las_vk_ms"].as_f64()), (Some("a"), Some(4.0)));
+        assert_eq!(v[1]["device"], "llvmpipe \"quoted\"");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }
 
@@ -135,7 +164,7 @@ pub fn python_reference_ms(script: &str, args: &[&str], pip: &str) -> Option<f64
         }
     }
     let json = text.lines().rev().find(|l| l.starts_with('{'))?;
-    let v = json.split("\"ms_best\":").nth(1)?.split([',', '}']).next()?.trim().parse().ok();
+    let v = serde_json::from_str::<serde_json::Value>(json).ok().and_then(|j| j["ms_best"].as_f64());
     if v.is_none() {
         println!("reference: cannot parse {json}");
     }

@@ -217,38 +217,53 @@ impl Hyper {
         })
     }
 
+    /// The value as JSON (non-finite floats become null, other objects their type name).
+    pub fn to_value(&self) -> serde_json::Value {
+        use serde_json::Value as J;
+        match self {
+            Hyper::Null => J::Null,
+            Hyper::Bool(b) => J::Bool(*b),
+            Hyper::Int(i) => J::from(*i),
+            Hyper::Float(f) => serde_json::Number::from_f64(*f).map_or(J::Null, J::Number),
+            Hyper::Str(s) | Hyper::Other(s) => J::String(s.clone()),
+            Hyper::List(l) => J::Array(l.iter().map(Hyper::to_value).collect()),
+            Hyper::Map(m) => J::Object(m.iter().map(|(k, v)| (k.clone(), v.to_value())).collect()),
+        }
+    }
+
     /// JSON text.
     pub fn to_json(&self) -> String {
-        match self {
-            Hyper::Null => "null".into(),
-            Hyper::Bool(b) => b.to_string(),
-            Hyper::Int(i) => i.to_string(),
-            Hyper::Float(f) if f.is_finite() => format!("{f:?}"),
-            Hyper::Float(_) => "null".into(),
-            Hyper::Str(s) | Hyper::Other(s) => json_string(s),
-            Hyper::List(l) => format!("[{}]", l.iter().map(Hyper::to_json).collect::<Vec<_>>().join(",")),
-            Hyper::Map(m) => {
-                format!(
-                    "{{{}}}",
-                    m.iter().map(|(k, v)| format!("{}:{}", json_string(k), v.to_json())).collect::<Vec<_>>().join(",")
-                )
-            }
-        }
+        self.to_value().to_string()
     }
 }
 
 /// A JSON string literal.
 pub fn json_string(s: &str) -> String {
-    let mut out = String::from('"');
-    for c in s.chars() {
-        match c {
-            '"' => out.push_str("\\\""),
-            '\\' => out.push_str("\\\\"),
-            '\n' => out.push_str("\\n"),
-            c if (c as u32) < 0x20 => out.push_str(&format!("\\u{:04x}", c as u32)),
-            c => out.push(c),
-        }
+    serde_json::Value::from(s).to_string()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hyper_parameters_as_json() {
+        let map = BTreeMap::from([
+            (
+                "b".to_string(),
+                Hyper::List(vec![Hyper::Int(-3), Hyper::Float(0.05), Hyper::Float(f64::NAN), Hyper::Null]),
+            ),
+            ("a \"q\"\n".to_string(), Hyper::Str("tab\there \u{1} \\".into())),
+            ("c".to_string(), Hyper::Map(BTreeMap::from([("x".to_string(), Hyper::Bool(true))]))),
+            ("d".to_string(), Hyper::Other("torch.float32".into())),
+        ]);
+        let text = Hyper::Map(map).to_json();
+        assert_eq!(
+            text,
+            r#"{"a \"q\"\n":"tab\there \u0001 \\","b":[-3,0.05,null,null],"c":{"x":true},"d":"torch.float32"}"#
+        );
+        let back: serde_json::Value = serde_json::from_str(&text).unwrap();
+        assert_eq!(back["b"][1], 0.05);
+        assert_eq!(json_string("é\u{7f}"), "\"é\u{7f}\"");
     }
-    out.push('"');
-    out
 }

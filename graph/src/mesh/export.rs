@@ -4,6 +4,8 @@
 
 use std::path::Path;
 
+use serde::Serialize;
+
 use super::Mesh;
 
 /// Writes `mesh` in the format of `path`'s extension.
@@ -77,30 +79,37 @@ pub fn glb(m: &Mesh) -> Vec<u8> {
     if nv == 0 {
         (lo, hi) = ([0.0; 3], [0.0; 3]);
     }
-    let f = |v: [f32; 3]| format!("[{:?},{:?},{:?}]", v[0], v[1], v[2]);
     let (pos_len, idx_len) = (nv * 12, m.indices.len() * 12);
-    let json = format!(
-        concat!(
-            "{{\"asset\":{{\"version\":\"2.0\",\"generator\":\"las-vk\"}},\"scene\":0,\"scenes\":[{{\"nodes\":[0]}}],",
-            "\"nodes\":[{{\"mesh\":0}}],\"meshes\":[{{\"primitives\":[{{\"attributes\":{{\"POSITION\":0,\"NORMAL\":1}},\"indices\":2,\"mode\":4}}]}}],",
-            "\"buffers\":[{{\"byteLength\":{bl}}}],\"bufferViews\":[",
-            "{{\"buffer\":0,\"byteOffset\":0,\"byteLength\":{pl},\"target\":34962}},",
-            "{{\"buffer\":0,\"byteOffset\":{pl},\"byteLength\":{pl},\"target\":34962}},",
-            "{{\"buffer\":0,\"byteOffset\":{io},\"byteLength\":{il},\"target\":34963}}],",
-            "\"accessors\":[",
-            "{{\"bufferView\":0,\"componentType\":5126,\"count\":{nv},\"type\":\"VEC3\",\"min\":{lo},\"max\":{hi}}},",
-            "{{\"bufferView\":1,\"componentType\":5126,\"count\":{nv},\"type\":\"VEC3\"}},",
-            "{{\"bufferView\":2,\"componentType\":5125,\"count\":{ni},\"type\":\"SCALAR\"}}]}}"
-        ),
-        bl = bin.len(),
-        pl = pos_len,
-        io = 2 * pos_len,
-        il = idx_len,
-        nv = nv,
-        ni = 3 * m.indices.len(),
-        lo = f(lo),
-        hi = f(hi)
-    );
+    let view = |byte_offset, byte_length, target| BufferView { buffer: 0, byte_offset, byte_length, target };
+    let accessor = |buffer_view, component_type, count, kind, bounds: Option<([f32; 3], [f32; 3])>| Accessor {
+        buffer_view,
+        component_type,
+        count,
+        kind,
+        min: bounds.map(|b| b.0),
+        max: bounds.map(|b| b.1),
+    };
+    let doc = Document {
+        asset: Asset { version: "2.0", generator: "las-vk" },
+        scene: 0,
+        scenes: [Scene { nodes: [0] }],
+        nodes: [Node { mesh: 0 }],
+        meshes: [GltfMesh {
+            primitives: [Primitive { attributes: Attributes { position: 0, normal: 1 }, indices: 2, mode: TRIANGLES }],
+        }],
+        buffers: [Buffer { byte_length: bin.len() }],
+        buffer_views: [
+            view(0, pos_len, ARRAY_BUFFER),
+            view(pos_len, pos_len, ARRAY_BUFFER),
+            view(2 * pos_len, idx_len, ELEMENT_ARRAY_BUFFER),
+        ],
+        accessors: [
+            accessor(0, FLOAT, nv, "VEC3", Some((lo, hi))),
+            accessor(1, FLOAT, nv, "VEC3", None),
+            accessor(2, UNSIGNED_INT, 3 * m.indices.len(), "SCALAR", None),
+        ],
+    };
+    let json = serde_json::to_string(&doc).expect("a glTF document of numbers and fixed strings serialises");
     let mut json = json.into_bytes();
     while json.len() % 4 != 0 {
         json.push(b' ');
@@ -120,6 +129,92 @@ pub fn glb(m: &Mesh) -> Vec<u8> {
     out.extend_from_slice(b"BIN\0");
     out.extend_from_slice(&bin);
     out
+}
+
+// glTF 2.0 constants: primitive mode, buffer-view targets, accessor component types.
+const TRIANGLES: u32 = 4;
+const ARRAY_BUFFER: u32 = 34962;
+const ELEMENT_ARRAY_BUFFER: u32 = 34963;
+const FLOAT: u32 = 5126;
+const UNSIGNED_INT: u32 = 5125;
+
+/// The JSON chunk of a .glb: one scene, one node, one mesh of one triangle primitive (fields in
+/// the order they are written).
+#[derive(Serialize)]
+struct Document {
+    asset: Asset,
+    scene: u32,
+    scenes: [Scene; 1],
+    nodes: [Node; 1],
+    meshes: [GltfMesh; 1],
+    buffers: [Buffer; 1],
+    #[serde(rename = "bufferViews")]
+    buffer_views: [BufferView; 3],
+    accessors: [Accessor; 3],
+}
+
+#[derive(Serialize)]
+struct Asset {
+    version: &'static str,
+    generator: &'static str,
+}
+
+#[derive(Serialize)]
+struct Scene {
+    nodes: [u32; 1],
+}
+
+#[derive(Serialize)]
+struct Node {
+    mesh: u32,
+}
+
+#[derive(Serialize)]
+struct GltfMesh {
+    primitives: [Primitive; 1],
+}
+
+#[derive(Serialize)]
+struct Primitive {
+    attributes: Attributes,
+    indices: u32,
+    mode: u32,
+}
+
+#[derive(Serialize)]
+#[serde(rename_all = "UPPERCASE")]
+struct Attributes {
+    position: u32,
+    normal: u32,
+}
+
+#[derive(Serialize)]
+#[serde(rename_all = "camelCase")]
+struct Buffer {
+    byte_length: usize,
+}
+
+#[derive(Serialize)]
+#[serde(rename_all = "camelCase")]
+struct BufferView {
+    buffer: u32,
+    byte_offset: usize,
+    byte_length: usize,
+    target: u32,
+}
+
+#[derive(Serialize)]
+#[serde(rename_all = "camelCase")]
+struct Accessor {
+    buffer_view: u32,
+    component_type: u32,
+    count: usize,
+    #[serde(rename = "type")]
+    kind: &'static str,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    min: Option<[f32; 3]>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    max: Option<[f32; 3]>,
 }
 
 #[cfg(test)]
@@ -143,7 +238,20 @@ mod tests {
         assert_eq!(&b[16..20], b"JSON");
         assert_eq!(jl % 4, 0);
         let json = std::str::from_utf8(&b[20..20 + jl]).unwrap();
-        assert!(json.contains("\"min\":[0.0,0.0,0.0],\"max\":[1.0,1.0,1.0]"), "{json}");
+        let want = concat!(
+            "{\"asset\":{\"version\":\"2.0\",\"generator\":\"las-vk\"},\"scene\":0,\"scenes\":[{\"nodes\":[0]}],",
+            "\"nodes\":[{\"mesh\":0}],\"meshes\":[{\"primitives\":[{\"attributes\":{\"POSITION\":0,\"NORMAL\":1},\"indices\":2,\"mode\":4}]}],",
+            "\"buffers\":[{\"byteLength\":144}],\"bufferViews\":[",
+            "{\"buffer\":0,\"byteOffset\":0,\"byteLength\":48,\"target\":34962},",
+            "{\"buffer\":0,\"byteOffset\":48,\"byteLength\":48,\"target\":34962},",
+            "{\"buffer\":0,\"byteOffset\":96,\"byteLength\":48,\"target\":34963}],",
+            "\"accessors\":[",
+            "{\"bufferView\":0,\"componentType\":5126,\"count\":4,\"type\":\"VEC3\",\"min\":[0.0,0.0,0.0],\"max\":[1.0,1.0,1.0]},",
+            "{\"bufferView\":1,\"componentType\":5126,\"count\":4,\"type\":\"VEC3\"},",
+            "{\"bufferView\":2,\"componentType\":5125,\"count\":12,\"type\":\"SCALAR\"}]}"
+        );
+        // The document as the writer has always laid it out (padding spaces after it).
+        assert_eq!(json.trim_end(), want);
         let bl = u32::from_le_bytes(b[20 + jl..24 + jl].try_into().unwrap()) as usize;
         assert_eq!(&b[24 + jl..28 + jl], b"BIN\0");
         assert_eq!(bl, 4 * 24 + 4 * 12);
