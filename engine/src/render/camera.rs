@@ -4,6 +4,8 @@
 
 use std::str::FromStr;
 
+use glam::Vec3;
+
 /// Floats in a camera block.
 pub const CAMERA_FLOATS: usize = 32;
 const FOV_Y_DEG: f32 = 30.0;
@@ -65,27 +67,10 @@ impl FromStr for View {
 
 type V3 = [f32; 3];
 
-fn sub(a: V3, b: V3) -> V3 {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-fn dot(a: V3, b: V3) -> f32 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-fn cross(a: V3, b: V3) -> V3 {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-}
-fn normalize(a: V3) -> V3 {
-    let l = dot(a, a).sqrt();
-    [a[0] / l, a[1] / l, a[2] / l]
-}
-fn combine(terms: &[(f32, V3)]) -> V3 {
-    let mut out = [0.0; 3];
-    for (w, v) in terms {
-        for d in 0..3 {
-            out[d] += w * v[d];
-        }
-    }
-    out
+/// `v / |v|`, written out so the result is the same to the bit as dividing each component by
+/// the length (glam's `normalize` multiplies by the reciprocal instead).
+fn unit(v: Vec3) -> Vec3 {
+    v / v.length()
 }
 
 /// Centre (bounding-box centre) and radius (farthest vertex) of the points; a unit sphere at
@@ -94,31 +79,28 @@ pub fn bounding_sphere(positions: &[[f32; 3]]) -> (V3, f32) {
     if positions.is_empty() {
         return ([0.0; 3], 1.0);
     }
-    let mut lo = [f32::MAX; 3];
-    let mut hi = [f32::MIN; 3];
-    for p in positions {
-        for d in 0..3 {
-            lo[d] = lo[d].min(p[d]);
-            hi[d] = hi[d].max(p[d]);
-        }
-    }
-    let c = combine(&[(0.5, lo), (0.5, hi)]);
-    let r = positions.iter().map(|&p| dot(sub(p, c), sub(p, c))).fold(0f32, f32::max).sqrt();
-    (c, if r > 0.0 { r } else { 1.0 })
+    let (lo, hi) = positions
+        .iter()
+        .map(|&p| Vec3::from_array(p))
+        .fold((Vec3::MAX, Vec3::MIN), |(lo, hi), p| (lo.min(p), hi.max(p)));
+    let c = 0.5 * lo + 0.5 * hi;
+    let r = positions.iter().map(|&p| (Vec3::from_array(p) - c).length_squared()).fold(0f32, f32::max).sqrt();
+    (c.to_array(), if r > 0.0 { r } else { 1.0 })
 }
 
 /// The camera block for `view` of a `width` x `height` image framing the sphere (centre, radius).
 pub fn camera_block(view: View, centre: V3, radius: f32, width: u32, height: u32) -> [f32; CAMERA_FLOATS] {
     let (az, el) = view.angles();
     let (az, el) = (az.to_radians(), el.to_radians());
-    let dir = [el.cos() * az.cos(), el.sin(), el.cos() * az.sin()];
+    let dir = Vec3::new(el.cos() * az.cos(), el.sin(), el.cos() * az.sin());
     let half = (FOV_Y_DEG.to_radians() / 2.0).tan();
     let aspect = width as f32 / height as f32;
     // Far enough that the sphere fits the narrower field of view.
     let fit = half * aspect.min(1.0);
     let dist = radius * (1.0 + fit * fit).sqrt() / fit * 1.04;
-    let eye = combine(&[(1.0, centre), (dist, dir)]);
-    let up = if el.abs() > 89f32.to_radians() { [-az.cos(), 0.0, -az.sin()] } else { [0.0, 1.0, 0.0] };
+    let centre = Vec3::from_array(centre);
+    let eye = centre + dist * dir;
+    let up = if el.abs() > 89f32.to_radians() { Vec3::new(-az.cos(), 0.0, -az.sin()) } else { Vec3::Y };
     let (near, far) = ((dist - 1.5 * radius).max(1e-3 * dist), dist + 1.5 * radius);
     let lens = Lens { fov_y_deg: FOV_Y_DEG, near, far, width, height };
     look_at_block(eye, centre, up, lens, Look { headlight: false, base: BASE_COLOUR, background: BACKGROUND })
@@ -129,9 +111,9 @@ pub fn camera_block(view: View, centre: V3, radius: f32, width: u32, height: u32
 /// 60 degree vertical field of view, lights at the camera, flat 0.3 grey on white.
 pub fn sketch_camera_block(azimuth_deg: f32, elevation_deg: f32, size: u32) -> [f32; CAMERA_FLOATS] {
     let (r, e) = (azimuth_deg.to_radians(), elevation_deg.to_radians());
-    let eye = [2.5 * r.sin() * e.cos(), 2.5 * e.sin(), 2.5 * r.cos() * e.cos()];
+    let eye = Vec3::new(2.5 * r.sin() * e.cos(), 2.5 * e.sin(), 2.5 * r.cos() * e.cos());
     let lens = Lens { fov_y_deg: 60.0, near: 0.05, far: 10.0, width: size, height: size };
-    look_at_block(eye, [0.0; 3], [0.0, 1.0, 0.0], lens, Look { headlight: true, base: [0.3; 3], background: [1.0; 3] })
+    look_at_block(eye, Vec3::ZERO, Vec3::Y, lens, Look { headlight: true, base: [0.3; 3], background: [1.0; 3] })
 }
 
 /// Projection of a camera block.
@@ -152,36 +134,35 @@ struct Look {
     background: V3,
 }
 
-fn look_at_block(eye: V3, target: V3, up: V3, lens: Lens, look: Look) -> [f32; CAMERA_FLOATS] {
+fn look_at_block(eye: Vec3, target: Vec3, up: Vec3, lens: Lens, look: Look) -> [f32; CAMERA_FLOATS] {
     let half = (lens.fov_y_deg.to_radians() / 2.0).tan();
     let aspect = lens.width as f32 / lens.height as f32;
-    let f = normalize(sub(target, eye));
-    let r = normalize(cross(f, up));
-    let u = cross(r, f);
+    let f = unit(target - eye);
+    let r = unit(f.cross(up));
+    let u = r.cross(f);
     let (near, far) = (lens.near, lens.far);
     let (sx, sy) = (1.0 / (half * aspect), 1.0 / half);
     let (za, zb) = (far / (near - far), near * far / (near - far));
     // proj * view with view rows (r, -r.eye), (u, -u.eye), (-f, f.eye); w = -z_view.
-    let m = [
-        [sx * r[0], sx * r[1], sx * r[2], -sx * dot(r, eye)],
-        [sy * u[0], sy * u[1], sy * u[2], -sy * dot(u, eye)],
-        [-za * f[0], -za * f[1], -za * f[2], za * dot(f, eye) + zb],
-        [f[0], f[1], f[2], -dot(f, eye)],
+    let rows = [
+        (sx * r).extend(-sx * r.dot(eye)),
+        (sy * u).extend(-sy * u.dot(eye)),
+        (-za * f).extend(za * f.dot(eye) + zb),
+        f.extend(-f.dot(eye)),
     ];
-    let back = [-f[0], -f[1], -f[2]];
+    let back = -f;
     let (key, fill) = if look.headlight {
         (back, back)
     } else {
-        (
-            normalize(combine(&[(-0.5, r), (0.8, u), (0.6, back)])),
-            normalize(combine(&[(0.7, r), (-0.1, u), (0.5, back)])),
-        )
+        (unit(-0.5 * r + 0.8 * u + 0.6 * back), unit(0.7 * r - 0.1 * u + 0.5 * back))
     };
     let mut block = [0f32; CAMERA_FLOATS];
-    for (i, row) in m.iter().enumerate() {
-        block[4 * i..4 * i + 4].copy_from_slice(row);
+    for (i, row) in rows.iter().enumerate() {
+        block[4 * i..4 * i + 4].copy_from_slice(&row.to_array());
     }
-    for (at, v) in [(16, eye), (19, key), (22, fill), (25, look.base), (28, look.background)] {
+    for (at, v) in
+        [(16, eye.to_array()), (19, key.to_array()), (22, fill.to_array()), (25, look.base), (28, look.background)]
+    {
         block[at..at + 3].copy_from_slice(&v);
     }
     block
@@ -189,15 +170,13 @@ fn look_at_block(eye: V3, target: V3, up: V3, lens: Lens, look: Look) -> [f32; C
 
 /// Area-weighted vertex normals (for meshes without their own).
 pub fn vertex_normals(positions: &[[f32; 3]], indices: &[[u32; 3]]) -> Vec<[f32; 3]> {
-    let mut n = vec![[0f32; 3]; positions.len()];
+    let mut n = vec![Vec3::ZERO; positions.len()];
     for t in indices {
-        let [a, b, c] = t.map(|v| positions[v as usize]);
-        let face = cross(sub(b, a), sub(c, a));
+        let [a, b, c] = t.map(|v| Vec3::from_array(positions[v as usize]));
+        let face = (b - a).cross(c - a);
         for &v in t {
-            for d in 0..3 {
-                n[v as usize][d] += face[d];
-            }
+            n[v as usize] += face;
         }
     }
-    n
+    n.iter().map(Vec3::to_array).collect()
 }

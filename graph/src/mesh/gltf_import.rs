@@ -9,6 +9,8 @@
 use std::collections::HashSet;
 use std::path::{Component, Path};
 
+use glam::{Mat4, Vec3};
+
 use super::Mesh;
 
 /// Largest external buffer read.
@@ -113,7 +115,7 @@ pub fn read(bytes: &[u8], path: &Path) -> Result<Mesh, String> {
     let mut mesh = Mesh::default();
     let scene = doc.default_scene().or_else(|| doc.scenes().next()).ok_or("the file has no scene")?;
     let mut visited = HashSet::new();
-    let mut stack: Vec<(gltf::Node, [[f32; 4]; 4])> = scene.nodes().map(|n| (n, identity())).collect();
+    let mut stack: Vec<(gltf::Node, Mat4)> = scene.nodes().map(|n| (n, Mat4::IDENTITY)).collect();
     while let Some((node, parent)) = stack.pop() {
         if !visited.insert(node.index()) {
             return Err(format!(
@@ -121,7 +123,7 @@ pub fn read(bytes: &[u8], path: &Path) -> Result<Mesh, String> {
                 node.index()
             ));
         }
-        let world = multiply(parent, node.transform().matrix());
+        let world = parent * Mat4::from_cols_array_2d(&node.transform().matrix());
         if let Some(m) = node.mesh() {
             for prim in m.primitives() {
                 if prim.mode() != gltf::mesh::Mode::Triangles {
@@ -135,12 +137,7 @@ pub fn read(bytes: &[u8], path: &Path) -> Result<Mesh, String> {
     Ok(mesh)
 }
 
-fn add_primitive(
-    mesh: &mut Mesh,
-    prim: &gltf::Primitive,
-    buffers: &[Vec<u8>],
-    world: &[[f32; 4]; 4],
-) -> Result<(), String> {
+fn add_primitive(mesh: &mut Mesh, prim: &gltf::Primitive, buffers: &[Vec<u8>], world: &Mat4) -> Result<(), String> {
     let too_many = || format!("the scene has more than {MAX_VERTICES} vertices or {MAX_TRIANGLES} triangles");
     let Some(accessor) = prim.get(&gltf::Semantic::Positions) else { return Ok(()) };
     let count = accessor.count();
@@ -157,7 +154,7 @@ fn add_primitive(
     let reader = prim.reader(|b| buffers.get(b.index()).map(Vec::as_slice));
     let positions = reader.read_positions().ok_or("a POSITION accessor lies outside its buffer")?;
     let base = mesh.positions.len() as u32;
-    mesh.positions.extend(positions.map(|p| apply(world, p)));
+    mesh.positions.extend(positions.map(|p| world.transform_point3(Vec3::from_array(p)).to_array()));
     let added = mesh.positions.len() as u32 - base;
     let idx: Vec<u32> = match reader.read_indices() {
         Some(i) => i.into_u32().collect(),
@@ -169,23 +166,4 @@ fn add_primitive(
     }
     mesh.indices.extend(idx.chunks_exact(3).map(|t| [base + t[0], base + t[1], base + t[2]]));
     Ok(())
-}
-
-fn identity() -> [[f32; 4]; 4] {
-    [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
-}
-
-/// Column-major product a * b (glTF matrices are column-major).
-fn multiply(a: [[f32; 4]; 4], b: [[f32; 4]; 4]) -> [[f32; 4]; 4] {
-    let mut c = [[0f32; 4]; 4];
-    for (j, col) in c.iter_mut().enumerate() {
-        for (i, v) in col.iter_mut().enumerate() {
-            *v = (0..4).map(|k| a[k][i] * b[j][k]).sum();
-        }
-    }
-    c
-}
-
-fn apply(m: &[[f32; 4]; 4], p: [f32; 3]) -> [f32; 3] {
-    [0, 1, 2].map(|i| m[0][i] * p[0] + m[1][i] * p[1] + m[2][i] * p[2] + m[3][i])
 }

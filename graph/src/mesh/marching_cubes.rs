@@ -8,6 +8,8 @@
 use std::collections::HashMap;
 use std::sync::OnceLock;
 
+use glam::Vec3;
+
 use super::grid::SdfGrid;
 use super::Mesh;
 
@@ -95,17 +97,17 @@ fn loops_of(config: usize) -> Vec<Vec<usize>> {
 pub fn marching_cubes(g: &SdfGrid) -> Mesh {
     let n = g.n;
     let scale = 2.0 / n as f32;
-    let grad = |x: usize, y: usize, z: usize| -> [f32; 3] {
+    let grad = |x: usize, y: usize, z: usize| -> Vec3 {
         let d = |a: usize, b: usize, f: &dyn Fn(usize) -> f32| (f(b) - f(a)) / ((b - a) as f32);
-        [
+        Vec3::new(
             d(x.saturating_sub(1), (x + 1).min(n - 1), &|i| g.at(i, y, z)),
             d(y.saturating_sub(1), (y + 1).min(n - 1), &|i| g.at(x, i, z)),
             d(z.saturating_sub(1), (z + 1).min(n - 1), &|i| g.at(x, y, i)),
-        ]
+        )
     };
     let mut mesh = Mesh::default();
     let mut vertex_of: HashMap<u64, u32> = HashMap::new();
-    let mut gradients: Vec<[f32; 3]> = Vec::new();
+    let mut gradients: Vec<Vec3> = Vec::new();
     for x in 0..n - 1 {
         for y in 0..n - 1 {
             for z in 0..n - 1 {
@@ -133,15 +135,12 @@ pub fn marching_cubes(g: &SdfGrid) -> Mesh {
                                 let (va, vb) = (g.at(pa[0], pa[1], pa[2]), g.at(pb[0], pb[1], pb[2]));
                                 let t = va / (va - vb);
                                 let (ga, gb) = (grad(pa[0], pa[1], pa[2]), grad(pb[0], pb[1], pb[2]));
-                                let mut p = [0f32; 3];
-                                let mut gv = [0f32; 3];
-                                for d in 0..3 {
-                                    p[d] = (pa[d] as f32 + t * (pb[d] as f32 - pa[d] as f32)) * scale - 1.0;
-                                    gv[d] = ga[d] + t * (gb[d] - ga[d]);
-                                }
-                                let len = (gv[0] * gv[0] + gv[1] * gv[1] + gv[2] * gv[2]).sqrt().max(1e-12);
-                                mesh.positions.push(p);
-                                mesh.normals.push([gv[0] / len, gv[1] / len, gv[2] / len]);
+                                let (fa, fb) = (pa.map(|v| v as f32), pb.map(|v| v as f32));
+                                let (fa, fb) = (Vec3::from_array(fa), Vec3::from_array(fb));
+                                let p = (fa + t * (fb - fa)) * scale - 1.0;
+                                let gv = ga + t * (gb - ga);
+                                mesh.positions.push(p.to_array());
+                                mesh.normals.push((gv / gv.length().max(1e-12)).to_array());
                                 gradients.push(gv);
                                 (mesh.positions.len() - 1) as u32
                             })
@@ -149,25 +148,16 @@ pub fn marching_cubes(g: &SdfGrid) -> Mesh {
                         .collect();
                     for i in 1..vs.len() - 1 {
                         let t = [vs[0], vs[i], vs[i + 1]];
-                        let p: Vec<[f32; 3]> = t.iter().map(|&v| mesh.positions[v as usize]).collect();
-                        let (u, w) = (sub(p[1], p[0]), sub(p[2], p[0]));
-                        let nrm = [u[1] * w[2] - u[2] * w[1], u[2] * w[0] - u[0] * w[2], u[0] * w[1] - u[1] * w[0]];
-                        let gsum = t.iter().fold([0f32; 3], |s, &v| {
-                            let g = gradients[v as usize];
-                            [s[0] + g[0], s[1] + g[1], s[2] + g[2]]
-                        });
-                        let dot = nrm[0] * gsum[0] + nrm[1] * gsum[1] + nrm[2] * gsum[2];
-                        mesh.indices.push(if dot >= 0.0 { t } else { [t[0], t[2], t[1]] });
+                        let [p0, p1, p2] = t.map(|v| Vec3::from_array(mesh.positions[v as usize]));
+                        let nrm = (p1 - p0).cross(p2 - p0);
+                        let gsum = t.iter().fold(Vec3::ZERO, |s, &v| s + gradients[v as usize]);
+                        mesh.indices.push(if nrm.dot(gsum) >= 0.0 { t } else { [t[0], t[2], t[1]] });
                     }
                 }
             }
         }
     }
     mesh
-}
-
-fn sub(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
 }
 
 #[cfg(test)]

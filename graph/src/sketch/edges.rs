@@ -3,6 +3,11 @@
 //! borders, L1 magnitude, the strongest channel of colour input, OpenCV's fixed-point
 //! non-maximum suppression, hysteresis over 8-neighbours), then the result equals
 //! 255 - dilate_3x3(edges): black lines about 3 px wide on white.
+//!
+//! Ported, not taken from a crate: `imageproc::edges::canny` works on one grey channel with an
+//! L2 gradient magnitude and its own suppression, so its edges differ from OpenCV's; the sketch
+//! models learnt OpenCV's exact edges, and the tests check this port against OpenCV pixel for
+//! pixel (`tests/fixtures/sketch/`).
 
 /// Canny edges of a channels-last u8 image with `c` channels: true where an edge is.
 pub fn canny(img: &[u8], w: usize, h: usize, c: usize, low: f64, high: f64) -> Vec<bool> {

@@ -3,6 +3,10 @@
 //! the downscale factor, weights normalised then rounded to 22-bit fixed point, each pass
 //! rounded and clipped to u8. Horizontal pass first, unless the vertical reduction is more
 //! than twice the horizontal one (Pillow 13).
+//!
+//! Ported, not the `image` crate's CatmullRom resize: that runs the vertical pass first into
+//! an unclamped f32 buffer and differs from Pillow by up to 26 levels on binary sketches, where
+//! the official preprocessing is Pillow's (docs/spec-notes.md section 11).
 
 const PRECISION_BITS: u32 = 22;
 

@@ -6,6 +6,8 @@
 use std::fmt;
 use std::str::FromStr;
 
+use glam::DVec3;
+
 /// The five predefined views: rotation 45 i degrees (the paper's names).
 pub const VIEW_NAMES: [&str; 5] = ["left", "side-left", "front", "side-right", "right"];
 /// Camera elevation of the predefined views (models trained with `elevation_zero` use 0).
@@ -102,21 +104,17 @@ impl fmt::Display for SketchView {
 /// f = 112 / tan(30 degrees).
 pub fn projection(azimuth: f64, elevation: f64) -> [[f64; 4]; 3] {
     let (r, e) = (azimuth.to_radians(), elevation.to_radians());
-    let eye = [DISTANCE * r.sin() * e.cos(), DISTANCE * e.sin(), DISTANCE * r.cos() * e.cos()];
-    let norm = |v: [f64; 3]| {
-        let l = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-        [v[0] / l, v[1] / l, v[2] / l]
-    };
-    let cross =
-        |a: [f64; 3], b: [f64; 3]| [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]];
+    let eye = DVec3::new(DISTANCE * r.sin() * e.cos(), DISTANCE * e.sin(), DISTANCE * r.cos() * e.cos());
+    // Divided by the length (glam's `normalize` multiplies by the reciprocal, which rounds
+    // differently).
+    let unit = |v: DVec3| v / v.length();
     // pyrr's look_at: forward = normalise(target - eye), side = normalise(forward x up),
     // up' = side x forward; the view matrix rows are side, up', -forward.
-    let forward = norm([-eye[0], -eye[1], -eye[2]]);
-    let side = norm(cross(forward, [0.0, 1.0, 0.0]));
-    let up = cross(side, forward);
-    let rot = [side, up, [-forward[0], -forward[1], -forward[2]]];
-    let dot = |a: [f64; 3], b: [f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-    let t = [-dot(rot[0], eye), -dot(rot[1], eye), -dot(rot[2], eye)];
+    let forward = unit(-eye);
+    let side = unit(forward.cross(DVec3::Y));
+    let up = side.cross(forward);
+    let rot = [side, up, -forward];
+    let t = rot.map(|row| -row.dot(eye));
     let half = IMAGE_SIZE / 2.0;
     let f = half / (std::f64::consts::PI / 6.0).tan();
     let k = [[f, 0.0, half], [0.0, f, half], [0.0, 0.0, 1.0]];
