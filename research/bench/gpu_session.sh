@@ -9,10 +9,10 @@
 #
 # `prepare` writes a stage, a self-contained copy for the device machine, and leaves this
 # checkout as it is (nothing untracked, no hooks): STAGE (default: a new temporary directory)
-# gets `git archive HEAD` without tests/fixtures (the benches do not read it, and with it the
-# tree is over the device tool's 64 MiB transfer limit), the stripped bench binaries in .gpu/,
-# the Vulkan loader packages in .gl/ and the ocnn wheel in .whl/ (the device machine has
-# PyTorch and no network). STAGE is made an empty git repository, so all of its files are
+# gets `git archive HEAD` (so commit first) without tests/fixtures (the benches do not read
+# it, and with it the tree is over the device tool's 64 MiB transfer limit), the stripped bench
+# binaries in .gpu/, the Vulkan loader packages in .gl/ and the ocnn wheel in .whl/ (the
+# device machine has PyTorch and no network). STAGE is made an empty git repository, so all of its files are
 # untracked and not ignored: they all travel. Without a GPU, `run` still works (on whatever
 # Vulkan device and torch device there are: LASVK_REFERENCE_DEVICE=cpu), which is how this
 # script is checked.
