@@ -206,7 +206,8 @@ impl Parser<'_> {
                         return Ok(literal);
                     }
                 }
-                Err(self.error("unexpected character"))
+                let c = self.s[self.at] as char;
+                Err(self.error(&format!("unexpected character {c:?}")))
             }
         }
     }
