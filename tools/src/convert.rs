@@ -15,7 +15,7 @@ pub fn run(checkpoint: &Path, output: &Path, use_ema: bool, half: bool) -> Resul
     model.write(output, half).map_err(|e| e.to_string())?;
     let params: usize = model.tensors.values().map(|(s, _)| s.iter().product::<usize>()).sum();
     let config: Vec<String> = model.config.iter().map(|(k, v)| format!("{k}={v}")).collect();
-    println!(
+    crate::say!(
         "{}: {} model, {} weights, {} tensors, {:.2} M parameters ({}), {}",
         output.display(),
         model.stage.name(),
@@ -25,6 +25,6 @@ pub fn run(checkpoint: &Path, output: &Path, use_ema: bool, half: bool) -> Resul
         if half { "f16" } else { "f32" },
         config.join(" ")
     );
-    println!("converted in {:.1} s", t0.elapsed().as_secs_f64());
+    crate::say!("converted in {:.1} s", t0.elapsed().as_secs_f64());
     Ok(())
 }

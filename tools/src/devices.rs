@@ -1,6 +1,7 @@
 //! `las-vk devices`: what Vulkan reports, and which device las-vk would pick.
 
-use lasvk_engine::{list_devices, version_string, DeviceInfo, EngineConfig, Result};
+use lasvk_engine::{list_devices, version_string, DeviceInfo, EngineConfig};
+use serde::Serialize;
 
 fn yes(b: bool) -> &'static str {
     if b {
@@ -63,12 +64,98 @@ fn describe(d: &DeviceInfo, chosen: bool) -> String {
     s
 }
 
-/// Prints every device; fails (after printing) if none can be used.
-pub fn print(config: &EngineConfig) -> Result<()> {
-    let listing = list_devices(config)?;
-    let chosen = listing.chosen.as_ref().ok().copied();
-    for (i, d) in listing.devices.iter().enumerate() {
-        print!("{}", describe(d, chosen == Some(i)));
+/// One device in `devices --json`.
+#[derive(Serialize)]
+struct DeviceJson<'a> {
+    index: usize,
+    name: &'a str,
+    kind: &'a str,
+    vulkan: String,
+    driver_name: &'a str,
+    driver_info: &'a str,
+    driver_version: u32,
+    vendor_id: u32,
+    device_id: u32,
+    subgroup_size: u32,
+    subgroup_arithmetic: bool,
+    subgroup_shuffle: bool,
+    shader_f16: bool,
+    storage_f16: bool,
+    texel_f16: bool,
+    shader_int8: bool,
+    storage_int8: bool,
+    max_shared_memory: u32,
+    max_workgroup_invocations: u32,
+    max_storage_buffer_range: u32,
+    timestamp_valid_bits: u32,
+    timestamp_period_ns: f32,
+    /// (bytes, device-local) per heap.
+    heaps: Vec<HeapJson>,
+    chosen: bool,
+    /// Why las-vk cannot use it, if it cannot.
+    unusable: Option<String>,
+}
+
+#[derive(Serialize)]
+struct HeapJson {
+    bytes: u64,
+    device_local: bool,
+}
+
+#[derive(Serialize)]
+struct ListingJson<'a> {
+    chosen: Option<usize>,
+    /// Why no device would be chosen, if none would.
+    error: Option<String>,
+    devices: Vec<DeviceJson<'a>>,
+}
+
+fn to_json(d: &DeviceInfo, chosen: bool) -> DeviceJson<'_> {
+    DeviceJson {
+        index: d.index,
+        name: &d.name,
+        kind: d.kind.name(),
+        vulkan: version_string(d.api_version),
+        driver_name: &d.driver_name,
+        driver_info: &d.driver_info,
+        driver_version: d.driver_version,
+        vendor_id: d.vendor_id,
+        device_id: d.device_id,
+        subgroup_size: d.subgroup_size,
+        subgroup_arithmetic: d.subgroup_arithmetic,
+        subgroup_shuffle: d.subgroup_shuffle,
+        shader_f16: d.shader_f16,
+        storage_f16: d.storage_f16,
+        texel_f16: d.texel_f16,
+        shader_int8: d.shader_int8,
+        storage_int8: d.storage_int8,
+        max_shared_memory: d.max_shared_memory,
+        max_workgroup_invocations: d.max_workgroup_invocations,
+        max_storage_buffer_range: d.max_storage_buffer_range,
+        timestamp_valid_bits: d.timestamp_valid_bits,
+        timestamp_period_ns: d.timestamp_period,
+        heaps: d.heaps.iter().map(|h| HeapJson { bytes: h.size, device_local: h.device_local }).collect(),
+        chosen,
+        unusable: d.unusable_reason().map(|r| r.to_string()),
     }
-    listing.chosen.map(|_| ())
+}
+
+/// Prints every device (as text, or one JSON object); fails (after printing) if none can be
+/// used.
+pub fn print(config: &EngineConfig, json: bool) -> Result<(), String> {
+    let listing = list_devices(config).map_err(|e| e.to_string())?;
+    let chosen = listing.chosen.as_ref().ok().copied();
+    if json {
+        let out = ListingJson {
+            chosen: chosen.map(|i| listing.devices[i].index),
+            error: listing.chosen.as_ref().err().map(|e| e.to_string()),
+            devices: listing.devices.iter().enumerate().map(|(i, d)| to_json(d, chosen == Some(i))).collect(),
+        };
+        println!("{}", serde_json::to_string_pretty(&out).map_err(|e| e.to_string())?);
+    } else {
+        for (i, d) in listing.devices.iter().enumerate() {
+            print!("{}", describe(d, chosen == Some(i)));
+        }
+    }
+    listing.chosen.map(|_| ()).map_err(|e| e.to_string())
 }

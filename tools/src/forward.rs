@@ -40,7 +40,7 @@ pub struct ForwardArgs {
     #[arg(long)]
     coords: Option<PathBuf>,
     /// Output .npy (same shape as x).
-    #[arg(long)]
+    #[arg(short, long)]
     out: PathBuf,
     #[command(flatten)]
     sketch: SketchForwardArgs,
@@ -105,18 +105,18 @@ pub fn run(config: &EngineConfig, a: &ForwardArgs) -> Result<(), String> {
     };
     let Forwarded { shape, values, runs: (wall, gpu) } = result?;
     npy::write_f32(&a.out, &shape, &values)?;
-    println!("{}: {:?} float32", a.out.display(), shape);
+    crate::say!("{}: {:?} float32", a.out.display(), shape);
     if a.repeat > 0 {
         let median = |v: &[f64]| {
             let mut s = v.to_vec();
             s.sort_by(f64::total_cmp);
             s[s.len() / 2]
         };
-        println!("{} timed runs: median {:.2} ms wall, {:.2} ms GPU", a.repeat, median(&wall), median(&gpu));
+        crate::say!("{} timed runs: median {:.2} ms wall, {:.2} ms GPU", a.repeat, median(&wall), median(&gpu));
         if let Some(path) = &a.timing {
             let doc = serde_json::json!({ "forward_ms": wall, "gpu_ms": gpu });
             crate::output::write_atomic(path, doc.to_string().as_bytes())?;
-            println!("{}: timings", path.display());
+            crate::say!("{}: timings", path.display());
         }
     }
     ctx.shutdown().map_err(|e| e.to_string())

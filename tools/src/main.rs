@@ -3,6 +3,7 @@
 //! The CLI is the only place that reads the environment: it turns flags and variables into an
 //! `EngineConfig` and passes it down.
 
+mod args;
 mod bounds;
 mod convert;
 mod dataset;
@@ -17,13 +18,14 @@ mod render;
 mod sample;
 mod sketch_cmd;
 mod sketch_input;
+mod ui;
 mod vit;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::error::ErrorKind;
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, Parser, Subcommand};
 use lasvk_engine::{Context, DeviceSelector, EngineConfig};
 
 #[derive(Parser)]
@@ -47,6 +49,10 @@ struct Cli {
     /// Use the built-in kernel choices: the tuning file is neither read nor written.
     #[arg(long, global = true, env = "LAS_VK_NO_TUNE")]
     no_tune: bool,
+    /// No progress bars and no summary lines; results (JSON, tables, listings), warnings and
+    /// errors still print.
+    #[arg(short, long, global = true)]
+    quiet: bool,
     #[command(subcommand)]
     command: Command,
 }
@@ -54,7 +60,11 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// List every Vulkan device, its capabilities, and which one las-vk would use.
-    Devices,
+    Devices {
+        /// One JSON object on stdout: `{"chosen": INDEX or null, "devices": [...]}`.
+        #[arg(long)]
+        json: bool,
+    },
     /// Measure the device's f32 FMA throughput and memory bandwidth (the roofline).
     BenchPeak,
     /// Run ONE denoiser forward on .npy inputs and write the output as .npy (parity checks).
@@ -92,13 +102,20 @@ enum Command {
         checkpoint: PathBuf,
         /// Output model file (written through a temporary file, then renamed).
         #[arg(short, long, value_name = "MODEL.safetensors")]
-        output: PathBuf,
+        out: PathBuf,
         /// Take the raw training weights instead of the EMA weights.
         #[arg(long)]
         no_ema: bool,
-        /// Store the weights as f16 (half the size; computed in f32).
-        #[arg(long)]
-        half: bool,
+        /// Stored weights: f32, or f16 (half the size; computed in f32).
+        #[arg(long, value_enum, default_value_t = args::PrecisionArg::F32)]
+        precision: args::PrecisionArg,
+    },
+    /// Print a shell completion script on stdout (e.g. `las-vk completions bash >
+    /// ~/.local/share/bash-completion/completions/las-vk`).
+    Completions {
+        /// The shell.
+        #[arg(value_enum)]
+        shell: clap_complete::Shell,
     },
 }
 
@@ -137,6 +154,7 @@ fn main() -> ExitCode {
     std::panic::set_hook(Box::new(|info| {
         eprintln!("error: internal error (please report): {info}");
     }));
+    ui::accept_deprecated_env();
     // Argument errors get one line too (help and version print as usual).
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
@@ -159,6 +177,7 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
+    ui::set_quiet(cli.quiet);
     match run(&cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
@@ -169,9 +188,14 @@ fn main() -> ExitCode {
 }
 
 fn run(cli: &Cli) -> Result<(), String> {
+    if let Command::Completions { shell } = cli.command {
+        clap_complete::generate(shell, &mut Cli::command(), "las-vk", &mut std::io::stdout());
+        return Ok(());
+    }
     let config = cli.config()?;
     match cli.command {
-        Command::Devices => devices::print(&config).map_err(|e| e.to_string()),
+        Command::Completions { .. } => Ok(()),
+        Command::Devices { json } => devices::print(&config, json),
         Command::Sample(ref args) => sample::run(&config, args),
         Command::Tune(ref args) => sample::tune(&config, args),
         Command::Dataset(ref cmd) => dataset::run(cmd),
@@ -183,13 +207,13 @@ fn run(cli: &Cli) -> Result<(), String> {
         Command::EvalSketch(ref args) => sketch_cmd::eval(&config, args),
         Command::ConvertVit(ref args) => vit::convert(args),
         Command::VitFeatures(ref args) => vit::features(&config, args),
-        Command::Convert { ref checkpoint, ref output, no_ema, half } => {
-            convert::run(checkpoint, output, !no_ema, half)
+        Command::Convert { ref checkpoint, ref out, no_ema, precision } => {
+            convert::run(checkpoint, out, !no_ema, precision.is_half())
         }
         Command::BenchPeak => {
             let ctx = Context::new(&config).map_err(|e| e.to_string())?;
             let info = ctx.info().clone();
-            println!("device: {} ({})", info.name, info.kind.name());
+            say!("device: {} ({})", info.name, info.kind.name());
             let peak = lasvk_engine::ops::peak::measure(&ctx).map_err(|e| e.to_string())?;
             println!("f32 FMA throughput: {:.1} GFLOP/s", peak.fma_gflops);
             println!("copy bandwidth:     {:.1} GB/s", peak.bandwidth_gbs);

@@ -9,8 +9,8 @@ use lasvk_graph::mesh::import::read_mesh;
 
 use crate::preview::{contact_sheet, render_mesh, sheet_columns, write_png};
 
-/// Image options shared by `render` and `sample --preview` (the camera is `--view` for
-/// `render`, `--preview-view` for `sample`, whose `--view` is the sketch's).
+/// Image options shared by `render` and `sample --preview` (the camera is `--camera` for
+/// `render`, `--preview-camera` for `sample`; `--view` is always a sketch's camera).
 #[derive(Args, Clone)]
 pub struct ImageArgs {
     /// Image side in pixels (per shape).
@@ -50,21 +50,21 @@ pub struct RenderArgs {
     meshes: Vec<PathBuf>,
     /// Output PNG.
     #[arg(short, long, value_name = "OUT.png")]
-    output: PathBuf,
+    out: PathBuf,
     /// Contact-sheet columns (default: about the square root of the count).
     #[arg(long, value_parser = crate::bounds::count(1, crate::bounds::MAX_COLUMNS))]
     columns: Option<usize>,
     /// Camera: three-quarter, front, back, side, top, or AZIMUTH,ELEVATION in degrees (azimuth
     /// from +x, the front, toward +z).
     #[arg(long, default_value = "three-quarter")]
-    view: View,
+    camera: View,
     #[command(flatten)]
     image: ImageArgs,
 }
 
 pub fn run(config: &EngineConfig, a: &RenderArgs) -> Result<(), String> {
-    if a.output.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() != Some("png") {
-        return Err(format!("{}: the output must be a .png file", a.output.display()));
+    if a.out.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() != Some("png") {
+        return Err(format!("{}: the output must be a .png file", a.out.display()));
     }
     if a.columns == Some(0) {
         return Err("--columns must be at least 1".into());
@@ -72,17 +72,17 @@ pub fn run(config: &EngineConfig, a: &RenderArgs) -> Result<(), String> {
     let meshes: Vec<_> = a.meshes.iter().map(|p| read_mesh(p)).collect::<Result<_, _>>()?;
     let ctx = Context::new(config).map_err(|e| e.to_string())?;
     a.image.check_device(&ctx)?;
-    let opts = a.image.options(a.view);
+    let opts = a.image.options(a.camera);
     let images: Vec<_> = meshes.iter().map(|m| render_mesh(&ctx, m, &opts)).collect::<Result<_, _>>()?;
     let image = if images.len() == 1 {
         images.into_iter().next().unwrap()
     } else {
         contact_sheet(&images, a.columns.unwrap_or_else(|| sheet_columns(meshes.len())), 8)
     };
-    write_png(&image, &a.output)?;
-    println!(
+    write_png(&image, &a.out)?;
+    crate::say!(
         "{}: {}x{} ({} mesh{})",
-        a.output.display(),
+        a.out.display(),
         image.width,
         image.height,
         meshes.len(),

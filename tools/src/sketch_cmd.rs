@@ -27,9 +27,9 @@ pub struct SketchArgs {
     view: SketchView,
     /// Output PNG (one 8-bit gray channel), or with --dataset a folder.
     #[arg(short, long, value_name = "OUT.png")]
-    output: PathBuf,
+    out: PathBuf,
     /// Write the official training set instead: 5 views x 10 sketches jittered by up to
-    /// +-22.5 degrees azimuth and +-5 degrees elevation, `<output>/<view>_<j>.png`, and
+    /// +-22.5 degrees azimuth and +-5 degrees elevation, `<out>/<view>_<j>.png`, and
     /// `cameras.tsv` with each sketch's angles.
     #[arg(long)]
     dataset: bool,
@@ -75,7 +75,7 @@ pub fn run(config: &EngineConfig, a: &SketchArgs) -> Result<(), String> {
     }
     let ctx = Context::new(config).map_err(|e| e.to_string())?;
     if a.dataset {
-        std::fs::create_dir_all(&a.output).map_err(|e| format!("{}: {e}", a.output.display()))?;
+        std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
         let mut cameras = String::from("file\tview\tazimuth\televation\n");
         for view in 0..5 {
             for j in 0..10 {
@@ -83,20 +83,20 @@ pub fn run(config: &EngineConfig, a: &SketchArgs) -> Result<(), String> {
                 let az = 45.0 * view as f64 + 22.5 * jitter(a.seed, 2 * k);
                 let el = DEFAULT_ELEVATION + 5.0 * jitter(a.seed, 2 * k + 1);
                 let name = format!("{view}_{j}.png");
-                png(&draw(&ctx, &mesh, az, el)?, &a.output.join(&name))?;
+                png(&draw(&ctx, &mesh, az, el)?, &a.out.join(&name))?;
                 cameras.push_str(&format!("{name}\t{view}\t{az:.4}\t{el:.4}\n"));
             }
         }
-        write_atomic(&a.output.join("cameras.tsv"), cameras.as_bytes())?;
-        println!("{}: 50 sketches (5 views x 10 jittered) and cameras.tsv", a.output.display());
+        write_atomic(&a.out.join("cameras.tsv"), cameras.as_bytes())?;
+        crate::say!("{}: 50 sketches (5 views x 10 jittered) and cameras.tsv", a.out.display());
     } else {
         let (az, el) = match a.view {
             SketchView::Predefined(i) => (45.0 * i as f64, DEFAULT_ELEVATION),
             SketchView::Custom { azimuth, elevation } => (azimuth, elevation),
             SketchView::None => return Err("--view none has no camera: give a view to draw from".into()),
         };
-        png(&draw(&ctx, &mesh, az, el)?, &a.output)?;
-        println!("{}: sketch from {} (azimuth {az}, elevation {el})", a.output.display(), a.view);
+        png(&draw(&ctx, &mesh, az, el)?, &a.out)?;
+        crate::say!("{}: sketch from {} (azimuth {az}, elevation {el})", a.out.display(), a.view);
     }
     crate::finish(ctx)
 }
@@ -112,9 +112,9 @@ pub struct EvalSketchArgs {
     /// Generated meshes to score against the sketch.
     #[arg(required = true)]
     meshes: Vec<PathBuf>,
-    /// Also write the scores as JSON.
-    #[arg(long, value_name = "FILE")]
-    json: Option<PathBuf>,
+    /// Also write the scores as JSON to this file (through a temporary file).
+    #[arg(short, long, value_name = "FILE.json")]
+    out: Option<PathBuf>,
     /// Also write the masks the IoU compares, as PNGs in DIR: `sketch_mask.png` and
     /// `<mesh stem>_silhouette.png` (black: inside).
     #[arg(long, value_name = "DIR")]
@@ -200,7 +200,7 @@ pub fn eval(config: &EngineConfig, a: &EvalSketchArgs) -> Result<(), String> {
     let mean = |f: fn(&Score) -> f64| rows.iter().map(f).sum::<f64>() / rows.len() as f64;
     let (mi, ms, mc) = (mean(|r| r.iou), mean(|r| r.silhouette_iou), mean(|r| r.sketch_cd));
     println!("{:<48} {mi:>8.3} {ms:>15.3} {mc:>10.4}", format!("mean of {}", rows.len()));
-    if let Some(path) = &a.json {
+    if let Some(path) = &a.out {
         // serde_json writes a non-finite number as null, so the file is always valid JSON.
         let meshes: Vec<serde_json::Value> = rows
             .iter()

@@ -27,7 +27,7 @@ pub struct SketchArgs {
     /// with --model, not with the bundled sketch model (which carries its own).
     #[arg(long, value_name = "VIT")]
     vit: Option<PathBuf>,
-    /// ViT attention heads (default: the file's, else width / 80).
+    /// ViT attention heads (default: the file's, else width / 80; as `convert-vit --vit-heads`).
     #[arg(long, value_parser = crate::bounds::count(1, crate::bounds::MAX_HEADS))]
     vit_heads: Option<usize>,
     /// The view mask's radius in ViT patches (the official default).
@@ -49,6 +49,22 @@ impl SketchArgs {
     /// Whether a sketch condition is asked for (--sketch or --mix).
     pub fn given(&self) -> bool {
         self.sketch.is_some() || self.mix.is_some()
+    }
+
+    /// The `--vit` file, if given.
+    pub fn vit_file(&self) -> Option<&std::path::Path> {
+        self.vit.as_deref()
+    }
+
+    /// The sketch condition as the settings record states it, or None without one.
+    pub fn record(&self) -> Option<crate::sample::record::SketchRecord> {
+        self.given().then(|| crate::sample::record::SketchRecord {
+            file: self.sketch.as_ref().map(|p| p.display().to_string()),
+            mix: self.mix.clone(),
+            view: self.view.map(|v| v.to_string()),
+            kernel_size: self.kernel_size,
+            vit_heads: self.vit_heads,
+        })
     }
 
     /// The output name stem: `sketch_<file stem>` (or `mix_...`).

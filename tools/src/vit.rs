@@ -17,13 +17,13 @@ pub struct ConvertVitArgs {
     pub input: PathBuf,
     /// Output file (timm names, safetensors; written through a temporary file).
     #[arg(short, long, value_name = "VIT.safetensors")]
-    pub output: PathBuf,
-    /// Store f16 weights (1.3 GB instead of 2.5 GB for ViT-H; computed in f32).
-    #[arg(long)]
-    pub half: bool,
+    pub out: PathBuf,
+    /// Stored weights: f32, or f16 (1.3 GB instead of 2.5 GB for ViT-H; computed in f32).
+    #[arg(long, value_enum, default_value_t = crate::args::PrecisionArg::F32)]
+    pub precision: crate::args::PrecisionArg,
     /// Attention heads (not recorded in the checkpoints; default: width / 80, the CLIP towers').
     #[arg(long, value_parser = crate::bounds::count(1, crate::bounds::MAX_HEADS))]
-    pub heads: Option<usize>,
+    pub vit_heads: Option<usize>,
 }
 
 #[derive(Args, Debug)]
@@ -38,10 +38,10 @@ pub struct VitFeaturesArgs {
     pub white: bool,
     /// Output .npy: (tokens, width) float32 (row 0 the class token).
     #[arg(short, long, value_name = "FEATURES.npy")]
-    pub output: PathBuf,
+    pub out: PathBuf,
     /// Attention heads, as for convert-vit.
     #[arg(long, value_parser = crate::bounds::count(1, crate::bounds::MAX_HEADS))]
-    pub heads: Option<usize>,
+    pub vit_heads: Option<usize>,
 }
 
 pub fn convert(a: &ConvertVitArgs) -> Result<(), String> {
@@ -49,21 +49,21 @@ pub fn convert(a: &ConvertVitArgs) -> Result<(), String> {
     let (tensors, _) = vit_convert::read(&a.input)?;
     let layout = VitLayout::detect(&tensors).map_or("unknown", VitLayout::name);
     let timm = vit_convert::to_timm(tensors).map_err(|e| format!("{}: {e}", a.input.display()))?;
-    let cfg = vit_convert::infer_config(&timm, a.heads, None).map_err(|e| format!("{}: {e}", a.input.display()))?;
+    let cfg = vit_convert::infer_config(&timm, a.vit_heads, None).map_err(|e| format!("{}: {e}", a.input.display()))?;
     let expected: std::collections::BTreeSet<String> = cfg.parameters().into_iter().map(|(n, _)| n).collect();
     if let Some(extra) = timm.keys().find(|k| !expected.contains(*k)) {
         return Err(format!("{}: unexpected tensor `{extra}` for {cfg:?}", a.input.display()));
     }
     let source =
         a.input.file_name().map_or_else(|| a.input.display().to_string(), |n| n.to_string_lossy().into_owned());
-    vit_convert::write(&a.output, &timm, &cfg, &source, a.half)?;
+    vit_convert::write(&a.out, &timm, &cfg, &source, a.precision.is_half())?;
     let params: usize = timm.values().map(|(s, _)| s.iter().product::<usize>()).sum();
-    println!(
+    crate::say!(
         "{}: ViT from the {layout} layout, {} tensors, {:.1} M parameters ({}); {}x{} px, patch {}, width {}, depth {}, {} heads, MLP {}, {}",
-        a.output.display(),
+        a.out.display(),
         timm.len(),
         params as f64 / 1e6,
-        if a.half { "f16" } else { "f32" },
+        a.precision.name(),
         cfg.image_size,
         cfg.image_size,
         cfg.patch,
@@ -73,7 +73,7 @@ pub fn convert(a: &ConvertVitArgs) -> Result<(), String> {
         cfg.mlp,
         if cfg.pre_norm { "norm_pre (CLIP)" } else { "patch bias" }
     );
-    println!("converted in {:.1} s", t0.elapsed().as_secs_f64());
+    crate::say!("converted in {:.1} s", t0.elapsed().as_secs_f64());
     Ok(())
 }
 
@@ -98,7 +98,7 @@ pub fn features(config: &EngineConfig, a: &VitFeaturesArgs) -> Result<(), String
     let x = input(a.sketch.as_deref())?;
     let ctx = Context::new(config).map_err(|e| e.to_string())?;
     let t0 = Instant::now();
-    let w = VitWeights::open(&ctx, &a.vit, a.heads).map_err(|e| e.to_string())?;
+    let w = VitWeights::open(&ctx, &a.vit, a.vit_heads).map_err(|e| e.to_string())?;
     let cfg = w.config;
     if cfg.image_size != SIZE {
         return Err(format!(
@@ -111,10 +111,10 @@ pub fn features(config: &EngineConfig, a: &VitFeaturesArgs) -> Result<(), String
     let t0 = Instant::now();
     let out = fwd.run(&ctx, &x).map_err(|e| e.to_string())?;
     let run_s = t0.elapsed().as_secs_f64();
-    lasvk_graph::npy::write_f32(&a.output, &[cfg.tokens(), cfg.width], &out)?;
-    println!(
+    lasvk_graph::npy::write_f32(&a.out, &[cfg.tokens(), cfg.width], &out)?;
+    crate::say!(
         "{}: ({}, {}) features; weights loaded in {load_s:.1} s, forward {run_s:.2} s",
-        a.output.display(),
+        a.out.display(),
         cfg.tokens(),
         cfg.width
     );

@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use clap::{Args, Subcommand};
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressStyle;
 
 #[derive(Subcommand)]
 pub enum DatasetCommand {
@@ -23,7 +23,7 @@ pub enum DatasetCommand {
 pub struct ProceduralArgs {
     /// Output folder: <out>/<category>/<category>_<index>.npy, plus <category>_train.lst,
     /// <category>_heldout.lst and <category>_variants.tsv (each shape's variant).
-    #[arg(long)]
+    #[arg(short, long)]
     out: PathBuf,
     /// Training shapes per category.
     #[arg(long, default_value_t = 200, value_parser = crate::bounds::count(0, crate::bounds::MAX_SHAPES))]
@@ -37,8 +37,8 @@ pub struct ProceduralArgs {
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Only these categories (comma-separated).
-    #[arg(long, value_delimiter = ',')]
-    categories: Vec<String>,
+    #[arg(long, value_enum, value_delimiter = ',')]
+    categories: Vec<crate::args::Category>,
     /// Also write each shape's surface as OBJ next to its grid (for inspection).
     #[arg(long)]
     meshes: bool,
@@ -71,14 +71,15 @@ pub fn run(cmd: &DatasetCommand) -> Result<(), String> {
             .map(|c| {
                 shapes::CATEGORIES
                     .iter()
-                    .position(|k| k == c)
-                    .ok_or_else(|| format!("unknown category `{c}` (valid: {})", shapes::CATEGORIES.join(", ")))
+                    .position(|k| *k == c.name())
+                    .ok_or_else(|| format!("unknown category `{}` (valid: {})", c.name(), shapes::CATEGORIES.join(", ")))
             })
             .collect::<Result<_, _>>()?
     };
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
     let total = (a.per_category + a.held_out) * cats.len();
-    let bar = ProgressBar::new(total as u64).with_style(
+    let bar = crate::ui::bar(
+        total as u64,
         ProgressStyle::with_template("{prefix:>9} [{bar:30}] {pos}/{len} {per_sec} {eta}")
             .unwrap()
             .progress_chars("=> "),
@@ -135,7 +136,7 @@ pub fn run(cmd: &DatasetCommand) -> Result<(), String> {
     }
     bar.finish_and_clear();
     let secs = t0.elapsed().as_secs_f64();
-    println!(
+    crate::say!(
         "{}: {total} shapes at {}^3 in {secs:.1} s ({:.1} shapes/s, {threads} threads)",
         a.out.display(),
         a.res,

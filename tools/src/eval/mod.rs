@@ -13,11 +13,14 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
+use serde::Serialize;
 use lasvk_graph::conditioning::CATEGORIES;
 
 use chamfer::chamfer;
 use metrics::{nearest, set_metrics, Distances, SetMetrics};
 use shapes::Shape;
+
+use crate::args::Split;
 
 #[derive(Args)]
 pub struct EvalArgs {
@@ -27,11 +30,11 @@ pub struct EvalArgs {
     /// Reference shapes: a procedural dataset folder (its --reference-split) or a mesh folder.
     reference: PathBuf,
     /// Split of a dataset folder given as the generated set.
-    #[arg(long, default_value = "train")]
-    generated_split: String,
+    #[arg(long, value_enum, default_value_t = Split::Train)]
+    generated_split: Split,
     /// Split of a dataset folder given as the reference set.
-    #[arg(long, default_value = "heldout")]
-    reference_split: String,
+    #[arg(long, value_enum, default_value_t = Split::Heldout)]
+    reference_split: Split,
     /// At most this many generated shapes per category (first in name order).
     #[arg(long)]
     max_generated: Option<usize>,
@@ -44,9 +47,9 @@ pub struct EvalArgs {
     /// Seed of the surface sampling.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Also write the results as JSON (through a temporary file).
-    #[arg(long, value_name = "FILE")]
-    json: Option<PathBuf>,
+    /// Also write the results as JSON to this file (through a temporary file).
+    #[arg(short, long, value_name = "FILE.json")]
+    out: Option<PathBuf>,
     /// Worker threads (default: all cores).
     #[arg(long, value_parser = crate::bounds::count(1, crate::bounds::MAX_THREADS))]
     threads: Option<usize>,
@@ -56,7 +59,7 @@ fn bar(len: usize, what: &str) -> ProgressBar {
     let style = ProgressStyle::with_template("{prefix:>12} [{bar:30}] {pos}/{len} {elapsed} (eta {eta})")
         .unwrap()
         .progress_chars("=> ");
-    ProgressBar::new(len as u64).with_style(style).with_prefix(what.to_string())
+    crate::ui::bar(len as u64, style).with_prefix(what.to_string())
 }
 
 /// Runs `f(i)` for i in 0..n on `threads` workers, in order of results.
@@ -117,8 +120,8 @@ pub fn run(a: &EvalArgs) -> Result<(), String> {
         return Err("--max-generated / --max-reference must be at least 1".into());
     }
     let threads = a.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())).max(1);
-    let gen_src = shapes::list(&a.generated, &a.generated_split, a.max_generated)?;
-    let ref_src = shapes::list(&a.reference, &a.reference_split, a.max_reference)?;
+    let gen_src = shapes::list(&a.generated, a.generated_split.name(), a.max_generated)?;
+    let ref_src = shapes::list(&a.reference, a.reference_split.name(), a.max_reference)?;
     let gen = load(&gen_src, a.points, a.seed, threads, "generated")?;
     let refs = load(&ref_src, a.points, a.seed.wrapping_add(1 << 32), threads, "reference")?;
     for g in &gen {
@@ -177,9 +180,9 @@ pub fn run(a: &EvalArgs) -> Result<(), String> {
     }
     pb.finish();
     print!("{}", table(&results, a.points));
-    if let Some(path) = &a.json {
-        crate::output::write_atomic(path, json(&results, a).as_bytes())?;
-        println!("{}: results as JSON", path.display());
+    if let Some(path) = &a.out {
+        crate::output::write_atomic(path, json(&results, a)?.as_bytes())?;
+        crate::say!("{}: results as JSON", path.display());
     }
     Ok(())
 }
@@ -215,43 +218,73 @@ fn table(results: &BTreeMap<String, CategoryResult>, points: usize) -> String {
     s
 }
 
-fn json(results: &BTreeMap<String, CategoryResult>, a: &EvalArgs) -> String {
-    // JSON string literals by serde_json; non-finite numbers (an empty set) as null.
-    let esc = |p: &std::path::Path| serde_json::Value::from(p.display().to_string()).to_string();
-    let js = |s: &str| serde_json::Value::from(s).to_string();
-    let num = |v: f64, text: String| if v.is_finite() { text } else { "null".to_string() };
-    let metrics = |m: SetMetrics, acc: f64| {
-        format!(
-            "\"mmd_cd\": {}, \"cov_cd\": {}, \"nna_cd\": {}, \"category_accuracy\": {}",
-            num(m.mmd, format!("{:.6e}", m.mmd)),
-            num(m.cov, format!("{:.4}", m.cov)),
-            num(m.nna, format!("{:.4}", m.nna)),
-            num(acc, format!("{acc:.4}"))
-        )
-    };
-    let mut cats = Vec::new();
-    for (c, r) in results {
-        let confusion: Vec<String> = r.confusion.iter().map(|(k, v)| format!("{}: {v}", js(k))).collect();
-        cats.push(format!(
-            "    {}: {{\"generated\": {}, \"reference\": {}, {}, \"nearest_reference_categories\": {{{}}}}}",
-            js(c),
-            r.generated,
-            r.reference,
-            metrics(r.metrics, r.accuracy),
-            confusion.join(", ")
-        ));
+/// A metric for JSON: non-finite (an empty set) as null.
+fn finite(v: f64) -> Option<f64> {
+    v.is_finite().then_some(v)
+}
+
+#[derive(Serialize)]
+struct MetricsJson {
+    mmd_cd: Option<f64>,
+    cov_cd: Option<f64>,
+    nna_cd: Option<f64>,
+    category_accuracy: Option<f64>,
+}
+
+impl MetricsJson {
+    fn new(m: SetMetrics, accuracy: f64) -> Self {
+        MetricsJson {
+            mmd_cd: finite(m.mmd),
+            cov_cd: finite(m.cov),
+            nna_cd: finite(m.nna),
+            category_accuracy: finite(accuracy),
+        }
     }
+}
+
+#[derive(Serialize)]
+struct CategoryJson<'a> {
+    generated: usize,
+    reference: usize,
+    #[serde(flatten)]
+    metrics: MetricsJson,
+    nearest_reference_categories: &'a BTreeMap<String, usize>,
+}
+
+#[derive(Serialize)]
+struct EvalJson<'a> {
+    generated: String,
+    reference: String,
+    points: usize,
+    distance: &'static str,
+    categories: BTreeMap<&'a str, CategoryJson<'a>>,
+    mean: MetricsJson,
+}
+
+fn json(results: &BTreeMap<String, CategoryResult>, a: &EvalArgs) -> Result<String, String> {
     let m = SetMetrics {
         mmd: mean(results, |r| r.metrics.mmd),
         cov: mean(results, |r| r.metrics.cov),
         nna: mean(results, |r| r.metrics.nna),
     };
-    format!(
-        "{{\n  \"generated\": {},\n  \"reference\": {},\n  \"points\": {},\n  \"distance\": \"chamfer: squared L2, mean nearest distance both ways, summed; unit-sphere normalisation\",\n  \"categories\": {{\n{}\n  }},\n  \"mean\": {{{}}}\n}}\n",
-        esc(&a.generated),
-        esc(&a.reference),
-        a.points,
-        cats.join(",\n"),
-        metrics(m, mean(results, |r| r.accuracy))
-    )
+    let doc = EvalJson {
+        generated: a.generated.display().to_string(),
+        reference: a.reference.display().to_string(),
+        points: a.points,
+        distance: "chamfer: squared L2, mean nearest distance both ways, summed; unit-sphere normalisation",
+        categories: results
+            .iter()
+            .map(|(c, r)| {
+                let j = CategoryJson {
+                    generated: r.generated,
+                    reference: r.reference,
+                    metrics: MetricsJson::new(r.metrics, r.accuracy),
+                    nearest_reference_categories: &r.confusion,
+                };
+                (c.as_str(), j)
+            })
+            .collect(),
+        mean: MetricsJson::new(m, mean(results, |r| r.accuracy)),
+    };
+    Ok(serde_json::to_string_pretty(&doc).map_err(|e| e.to_string())? + "\n")
 }

@@ -95,17 +95,34 @@ impl Hooks for Profiler<'_> {
         self.ctx = None;
         ctx.set_run_observer(None);
         let runs = self.collector.take()?;
-        println!("device: {}", ctx.info().name);
-        print!("{}", report::tables(&runs, t, &self.pipelines, self.peak.as_ref(), self.args.top));
+        let device = &ctx.info().name;
+        if self.args.sample.json() {
+            let summary = report::summary(device, &runs, t, &self.pipelines, self.peak.as_ref(), self.args.top);
+            println!("{}", serde_json::to_string_pretty(&summary).map_err(|e| e.to_string())?);
+        } else {
+            println!("device: {device}");
+            print!("{}", report::tables(&runs, t, &self.pipelines, self.peak.as_ref(), self.args.top));
+        }
         if let Some(path) = &self.args.trace {
-            crate::output::write_atomic(path, trace::json(&runs, &ctx.info().name, self.peak.as_ref()).as_bytes())?;
-            println!("{}: Chrome / Perfetto trace ({} graph runs)", path.display(), runs.len());
+            crate::output::write_atomic(path, trace::json(&runs, device, self.peak.as_ref())?.as_bytes())?;
+            crate::say!("{}: Chrome / Perfetto trace ({} graph runs)", path.display(), runs.len());
         }
         Ok(())
+    }
+
+    /// `--json` prints the profile summary, not the shapes' records.
+    fn shape_json(&self) -> bool {
+        false
     }
 }
 
 pub fn run(config: &EngineConfig, a: &ProfileArgs) -> Result<(), String> {
+    if a.sample.seeds_given() {
+        return Err("profile measures one batch: give --num and --seed, not --seeds".into());
+    }
+    if a.sample.json() {
+        crate::ui::summary_to_stderr();
+    }
     if let Some(t) = &a.trace {
         if t.extension().and_then(|e| e.to_str()) != Some("json") {
             return Err(format!("{}: the trace must be a .json file", t.display()));

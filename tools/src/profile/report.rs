@@ -145,3 +145,107 @@ pub fn tables(
     }
     s
 }
+
+/// One row of the JSON summary.
+#[derive(serde::Serialize)]
+pub struct RowJson {
+    pub name: String,
+    pub calls: usize,
+    pub gpu_ms: f64,
+    pub gflop: f64,
+    pub gb: f64,
+}
+
+/// One stage of the JSON summary.
+#[derive(serde::Serialize)]
+pub struct StageJson {
+    pub stage: &'static str,
+    pub runs: usize,
+    pub dispatches: usize,
+    pub gpu_ms: f64,
+    pub graph_ms: f64,
+    pub stage_ms: f64,
+    pub pipelines: usize,
+    pub compile_ms: f64,
+}
+
+/// `profile --json`: the tables' numbers as one object.
+#[derive(serde::Serialize)]
+pub struct SummaryJson {
+    pub las_vk_version: &'static str,
+    pub device: String,
+    pub peak_fma_gflops: Option<f64>,
+    pub peak_copy_gbs: Option<f64>,
+    pub gpu_ms: f64,
+    pub stages: Vec<StageJson>,
+    pub kernel_families: Vec<RowJson>,
+    /// The `--top` layers by GPU time.
+    pub layers: Vec<RowJson>,
+}
+
+fn json_rows(totals: BTreeMap<String, Total>, limit: usize) -> Vec<RowJson> {
+    let mut v: Vec<(String, Total)> = totals.into_iter().collect();
+    v.sort_by(|a, b| b.1.ns.total_cmp(&a.1.ns));
+    v.into_iter()
+        .take(limit)
+        .map(|(name, t)| RowJson {
+            name,
+            calls: t.calls,
+            gpu_ms: t.ns / 1e6,
+            gflop: t.flops as f64 / 1e9,
+            gb: t.bytes as f64 / 1e9,
+        })
+        .collect()
+}
+
+/// The summary of `tables` as JSON data.
+pub fn summary(
+    device: &str,
+    runs: &[Run],
+    timings: &Timings,
+    pipelines: &[(String, usize, u64)],
+    peak: Option<&Peak>,
+    limit: usize,
+) -> SummaryJson {
+    let stage_wall = [
+        ("occupancy", timings.occupancy_s),
+        ("handoff", timings.handoff_s),
+        ("sdf", timings.sdf_s),
+        ("mesh", timings.mesh_s),
+    ];
+    let stages = stage_wall
+        .into_iter()
+        .map(|(stage, wall_s)| {
+            let rs: Vec<&Run> = runs.iter().filter(|r| r.stage == stage).collect();
+            let (np, pns) = pipelines.iter().filter(|p| p.0 == stage).fold((0, 0), |a, p| (a.0 + p.1, a.1 + p.2));
+            StageJson {
+                stage,
+                runs: rs.len(),
+                dispatches: rs.iter().map(|r| r.dispatches.len()).sum(),
+                gpu_ms: rs.iter().flat_map(|r| &r.dispatches).map(|d| d.ns).sum::<f64>().max(0.0) / 1e6,
+                graph_ms: rs.iter().map(|r| r.wall_ns).sum::<f64>() / 1e6,
+                stage_ms: wall_s * 1e3,
+                pipelines: np,
+                compile_ms: pns as f64 / 1e6,
+            }
+        })
+        .collect();
+    let mut by_family: BTreeMap<String, Total> = BTreeMap::new();
+    let mut by_layer: BTreeMap<String, Total> = BTreeMap::new();
+    for r in runs {
+        for d in &r.dispatches {
+            by_family.entry(family(d).to_string()).or_default().add(d);
+            by_layer.entry(format!("{}: {}", r.stage, layer(&d.label))).or_default().add(d);
+        }
+    }
+    SummaryJson {
+        las_vk_version: env!("CARGO_PKG_VERSION"),
+        device: device.to_string(),
+        peak_fma_gflops: peak.map(|p| p.fma_gflops),
+        peak_copy_gbs: peak.map(|p| p.bandwidth_gbs),
+        gpu_ms: runs.iter().flat_map(|r| &r.dispatches).map(|d| d.ns).sum::<f64>() / 1e6,
+        stages,
+        kernel_families: json_rows(by_family, usize::MAX),
+        layers: json_rows(by_layer, limit),
+    }
+}
