@@ -1,20 +1,8 @@
 //! The `las-vk` binary: device listing and its errors.
 
-use std::process::Command;
+mod common;
 
-fn las_vk() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_las-vk"));
-    c.env_remove("LAS_VK_DEVICE").env("LAS_VK_VALIDATION", "true").arg("--no-pipeline-cache");
-    c
-}
-
-fn stderr_is_one_error_line(out: &std::process::Output) -> String {
-    let err = String::from_utf8_lossy(&out.stderr).to_string();
-    assert!(!out.status.success(), "expected failure, got success; stderr: {err}");
-    assert_eq!(err.trim_end().lines().count(), 1, "expected one line, got:\n{err}");
-    assert!(err.starts_with("error: ") && !err.contains("panicked"), "{err}");
-    err
-}
+use common::{fixture, las_vk, occupancy_model, stderr_is_one_error_line};
 
 #[test]
 fn devices_lists_llvmpipe_as_chosen_on_cpu_only_machines() {
@@ -51,10 +39,6 @@ fn unknown_device_lists_what_exists() {
     assert!(err.contains("no-such-gpu") && err.contains("available:"), "{err}");
 }
 
-fn fixture(name: &str) -> std::path::PathBuf {
-    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/checkpoint").join(name)
-}
-
 #[test]
 fn convert_writes_a_model_file_and_names_problems() {
     use lasvk_graph::model_file::{ModelFile, Stage};
@@ -65,7 +49,7 @@ fn convert_writes_a_model_file_and_names_problems() {
         let mut cmd = las_vk();
         cmd.arg("convert").arg(fixture("sdf_base2.ckpt")).arg("-o").arg(&out_path);
         if half {
-            cmd.arg("--half");
+            cmd.args(["--precision", "f16"]);
         }
         let out = cmd.output().unwrap();
         assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
@@ -101,34 +85,6 @@ fn convert_writes_a_model_file_and_names_problems() {
     let e = ModelFile::open(&dir.join("cut.safetensors")).unwrap_err().to_string();
     assert!(e.contains("cut.safetensors") && e.contains("truncated"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
-}
-
-/// The R = 32 unconditional occupancy fixture model as a model file.
-fn occupancy_model(path: &std::path::Path) {
-    use lasvk_graph::model_file::{ModelFile, Stage};
-    let bytes = std::fs::read(
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/unet/occupancy.safetensors"),
-    )
-    .unwrap();
-    let st = safetensors::SafeTensors::deserialize(&bytes).unwrap();
-    let mut tensors = std::collections::BTreeMap::new();
-    for (name, view) in st.tensors() {
-        if let Some(n) = name.strip_prefix("r32_uncond.param.") {
-            let v: Vec<f32> = view.data().chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect();
-            tensors.insert(n.to_string(), (view.shape().to_vec(), v));
-        }
-    }
-    let config = [
-        ("image_size", "32"),
-        ("base_channels", "4"),
-        ("attention_resolutions", "8"),
-        ("num_heads", "1"),
-        ("use_text_condition", "false"),
-    ]
-    .into_iter()
-    .map(|(k, v)| (k.to_string(), v.to_string()))
-    .collect();
-    ModelFile { stage: Stage::Occupancy, config, info: Default::default(), tensors }.write(path, false).unwrap();
 }
 
 #[test]
@@ -182,7 +138,7 @@ fn sample_writes_meshes_and_rejects_bad_input() {
     assert!(cubes.lines().filter(|l| l.starts_with("f ")).count() % 2 == 0 && cubes.contains("vn 0 0 1"), "cube faces");
     // Bad inputs: one line each, non-zero exit.
     let e = stderr_is_one_error_line(&sample(&["--category", "sofa"]));
-    assert!(e.contains("unknown category `sofa`"), "{e}");
+    assert!(e.contains("'sofa'") && e.contains("--category") && e.contains("chair, table"), "{e}");
     let e = stderr_is_one_error_line(&sample(&["--category", "chair"]));
     assert!(e.contains("unconditional"), "{e}");
     let e = stderr_is_one_error_line(&sample(&["--steps", "0"]));
@@ -244,7 +200,7 @@ fn bundled_model_samples_renders_and_evaluates() {
     assert!(!std::fs::read_dir(&dir).unwrap().any(|e| e.unwrap().file_name().to_string_lossy().contains("partial")));
     // `render` on the written meshes: one image, then a contact sheet of two.
     let render = |args: &[&str]| las_vk().arg("render").args(args).current_dir(&dir).output().unwrap();
-    let out = render(&["chair_0000_0.glb", "-o", "one.png", "--view", "front", "--size", "64"]);
+    let out = render(&["chair_0000_0.glb", "-o", "one.png", "--camera", "front", "--size", "64"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let out = render(&["chair_0000_0.glb", "chair_0000_1.glb", "-o", "two.png", "--size", "40", "--columns", "2"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
@@ -254,19 +210,17 @@ fn bundled_model_samples_renders_and_evaluates() {
     assert!(e.contains("missing.glb"), "{e}");
     let e = stderr_is_one_error_line(&render(&["chair_0000_0.glb", "-o", "x.jpg"]));
     assert!(e.contains("x.jpg"), "{e}");
-    let e = stderr_is_one_error_line(&render(&["chair_0000_0.glb", "-o", "x.png", "--view", "sideways"]));
+    let e = stderr_is_one_error_line(&render(&["chair_0000_0.glb", "-o", "x.png", "--camera", "sideways"]));
     assert!(e.contains("sideways"), "{e}");
     // `eval` of the two chairs against themselves: every nearest reference is a chair.
     let json = dir.join("eval.json");
-    let out =
-        las_vk().args(["eval"]).arg(&dir).arg(&dir).args(["--points", "256", "--json"]).arg(&json).output().unwrap();
+    let out = las_vk().args(["eval"]).arg(&dir).arg(&dir).args(["--points", "256", "-o"]).arg(&json).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let text = std::fs::read_to_string(&json).unwrap();
-    assert!(
-        text.contains("\"chair\": {\"generated\": 2, \"reference\": 2")
-            && text.contains("\"category_accuracy\": 1.0000"),
-        "{text}"
-    );
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).expect("valid JSON");
+    let chair = &v["categories"]["chair"];
+    assert_eq!((chair["generated"].as_u64(), chair["reference"].as_u64()), (Some(2), Some(2)), "{v}");
+    assert_eq!(chair["category_accuracy"].as_f64(), Some(1.0), "{v}");
+    assert_eq!(v["mean"]["category_accuracy"].as_f64(), Some(1.0), "{v}");
     let e = stderr_is_one_error_line(&las_vk().args(["eval"]).arg(&dir).arg(dir.join("nowhere")).output().unwrap());
     assert!(e.contains("nowhere"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
@@ -510,7 +464,7 @@ fn convert_vit_then_features_of_the_white_image() {
     lasvk_tests::models::write_vit(&src, 56, true);
     let vit = dir.join("vit.safetensors");
     let out =
-        las_vk().arg("convert-vit").arg(&src).arg("-o").arg(&vit).args(["--half", "--heads", "2"]).output().unwrap();
+        las_vk().arg("convert-vit").arg(&src).arg("-o").arg(&vit).args(["--precision", "f16", "--vit-heads", "2"]).output().unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     assert!(stdout.contains("OpenCLIP layout") && stdout.contains("2 heads") && stdout.contains("f16"), "{stdout}");
@@ -559,7 +513,7 @@ fn sample_with_a_sketch_a_view_and_a_mix() {
         .arg(&vit_src)
         .arg("-o")
         .arg(&vit)
-        .args(["--heads", "2"])
+        .args(["--vit-heads", "2"])
         .status()
         .unwrap()
         .success());
@@ -698,7 +652,7 @@ fn sketch_draws_a_mesh_and_a_dataset() {
         .arg(&png)
         .arg(&mesh)
         .arg(&small)
-        .arg("--json")
+        .arg("-o")
         .arg(&json)
         .arg("--masks")
         .arg(&masks)

@@ -48,10 +48,10 @@ evaluate)
         "$LAS_VK" sample --category "$c" --num 20 --seed 1 --guidance "$GUIDANCE" --out "$WORK/samples/$c"
     done
     "$LAS_VK" eval "$WORK/samples" "$DATA" --reference-split heldout --max-reference 100 \
-        --json "$WORK/eval.json" | tee "$WORK/eval.txt"
+        --out "$WORK/eval.json" | tee "$WORK/eval.txt"
     # Baseline: 20 training shapes per category against the same held-out shapes.
     "$LAS_VK" eval "$DATA" "$DATA" --generated-split train --max-generated 20 \
-        --reference-split heldout --max-reference 100 --json "$WORK/baseline.json" | tee "$WORK/baseline.txt"
+        --reference-split heldout --max-reference 100 --out "$WORK/baseline.json" | tee "$WORK/baseline.txt"
     ;;
 previews)
     build

@@ -217,7 +217,7 @@ evaluate)
             [ -f "$sketch" ] || "$LAS_VK" sketch "$DATA/$c/$stem.obj" --view side-left -o "$sketch" > /dev/null
             mkdir -p "$WORK/samples/$c/$stem"
             "$LAS_VK" eval-sketch --sketch "$sketch" --view side-left "$DATA/$c/$stem.obj" \
-                --json "$WORK/samples/$c/$stem/truth.json" > /dev/null
+                --out "$WORK/samples/$c/$stem/truth.json" > /dev/null
             # An empty occupancy grid (no shape at all) scores IoU 0: note it and go on.
             if ! "$LAS_VK" sample --model "$WORK/occupancy.safetensors" --model models/sdf.safetensors \
                 --vit "$WORK/occupancy.vit.safetensors" --sketch "$sketch" --view side-left \
@@ -226,7 +226,7 @@ evaluate)
                 continue
             fi
             "$LAS_VK" eval-sketch --sketch "$sketch" --view side-left "$WORK/samples/$c/$stem"/*.glb \
-                --json "$WORK/samples/$c/$stem/scores.json" | tail -1
+                --out "$WORK/samples/$c/$stem/scores.json" | tail -1
         done
     done
     python3 tools/train/sketch_scores.py --data "$DATA" --work "$WORK" --per-category "$EVAL_PER_CATEGORY"

@@ -424,8 +424,8 @@ for name, data, needle in images:
     case(cid + "_vit", "error", needle, f"vit-features --vit {{m}}/sketch_vit.safetensors {{c}}/{name} -o {{o}}/f.npy")
 case("img_fifo", "error", "fifo", "eval-sketch --sketch {s}/fifo --view side-left {c}/tetra.obj")
 case("img_dev_zero", "error", "zero.png", "eval-sketch --sketch {s}/zero.png --view side-left {c}/tetra.obj")
-case("sketch_jpeg_ok", "ok:json", "", "eval-sketch --sketch {c}/sketch_ok.jpg --view side-left {c}/tetra.obj --json {o}/s.json")
-case("sketch_png_ok", "ok:json", "", "eval-sketch --sketch {c}/sketch_ok.png --view side-left {c}/tetra.obj --json {o}/s.json")
+case("sketch_jpeg_ok", "ok:json", "", "eval-sketch --sketch {c}/sketch_ok.jpg --view side-left {c}/tetra.obj -o {o}/s.json")
+case("sketch_png_ok", "ok:json", "", "eval-sketch --sketch {c}/sketch_ok.png --view side-left {c}/tetra.obj -o {o}/s.json")
 
 
 # ---------------------------------------------------------------- meshes
@@ -555,8 +555,8 @@ flags = [
     ("render {c}/tetra.obj -o {o}/out.png", "--columns", ["0", "100000"]),
     ("profile", "--top", ["0", "18446744073709551615"]),
     ("profile", "--warmup", ["1000"]),
-    ("convert-vit {m}/sketch_vit.safetensors -o {o}/v.safetensors", "--heads", ["0", "1000"]),
-    ("vit-features --vit {m}/sketch_vit.safetensors --white -o {o}/f.npy", "--heads", ["0"]),
+    ("convert-vit {m}/sketch_vit.safetensors -o {o}/v.safetensors", "--vit-heads", ["0", "1000"]),
+    ("vit-features --vit {m}/sketch_vit.safetensors --white -o {o}/f.npy", "--vit-heads", ["0"]),
 ]
 for cmd, flag, values in flags:
     for v in values:
