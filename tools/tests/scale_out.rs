@@ -8,7 +8,7 @@ mod common;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use common::{fixture, las_vk, occupancy_model, stderr_is_one_error_line};
+use common::{las_vk, stderr_is_one_error_line};
 
 /// The mesh files of a folder, by name.
 fn meshes(dir: &Path) -> BTreeMap<String, Vec<u8>> {
@@ -44,14 +44,12 @@ fn shards_union_is_the_whole_request_byte_for_byte() {
     let dir = std::env::temp_dir().join(format!("lasvk-scale-out-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
-    let (occ, sdf) = (dir.join("occ.safetensors"), dir.join("sdf.safetensors"));
-    occupancy_model(&occ);
-    let out = las_vk().arg("convert").arg(fixture("sdf_base2.ckpt")).arg("-o").arg(&sdf).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    // The bundled model: its shapes have about 12 k leaves (an untrained fixture model's
+    // have 100 k, which makes the SDF stage several times slower).
     let sample = |out: &PathBuf, extra: &[&str]| {
         let mut c = las_vk();
-        c.arg("sample").arg("--model").arg(&occ).arg("--model").arg(&sdf);
-        c.args(["--steps", "2", "--sdf-steps", "2", "--format", "obj", "-o"]).arg(out).args(extra);
+        c.args(["sample", "--category", "chair", "--steps", "2", "--sdf-steps", "2", "--format", "obj", "-o"]);
+        c.arg(out).args(extra);
         let o = c.output().unwrap();
         assert!(o.status.success(), "{extra:?}: {}", String::from_utf8_lossy(&o.stderr));
         o
@@ -63,12 +61,12 @@ fn shards_union_is_the_whole_request_byte_for_byte() {
     assert!(o1.stdout.is_empty(), "--quiet: {}", String::from_utf8_lossy(&o1.stdout));
     let (a, b) = (meshes(&whole), meshes(&sharded));
     let names: Vec<&str> = a.keys().map(String::as_str).collect();
-    assert_eq!(names, ["shape_0000.obj", "shape_0001.obj", "shape_0002.obj", "shape_0003.obj"]);
+    assert_eq!(names, ["chair_0000.obj", "chair_0001.obj", "chair_0002.obj", "chair_0003.obj"]);
     assert!(a == b, "the shards' meshes differ from the whole run's");
     // A shape depends only on its seed: --seeds s makes what --num 1 --seed s makes.
     let single = dir.join("single");
     sample(&single, &["--seed", "2"]);
-    assert_eq!(std::fs::read(single.join("shape_0002_0.obj")).unwrap(), a["shape_0002.obj"]);
+    assert_eq!(std::fs::read(single.join("chair_0002_0.obj")).unwrap(), a["chair_0002.obj"]);
 
     // --json: one record per shape on stdout, the same as the sidecar and the manifest line.
     let stdout = String::from_utf8_lossy(&o.stdout);
@@ -83,10 +81,12 @@ fn shards_union_is_the_whole_request_byte_for_byte() {
     assert_eq!(r["settings"]["ddim"], false);
     assert_eq!(r["las_vk_version"], env!("CARGO_PKG_VERSION"));
     assert!(r["triangles"].as_u64().unwrap() > 0 && r["times_s"]["sdf"].as_f64().is_some(), "{r}");
-    assert_eq!(r["models"][0]["sha256"], sha256_hex(&occ).as_str());
-    assert_eq!(r["models"][1]["sha256"], sha256_hex(&sdf).as_str());
+    assert_eq!(r["category"], "chair");
+    let models = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models");
+    assert_eq!(r["models"][0]["sha256"], sha256_hex(&models.join("occupancy.safetensors")).as_str());
+    assert_eq!(r["models"][1]["sha256"], sha256_hex(&models.join("sdf.safetensors")).as_str());
     let sidecar: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(whole.join("shape_0002.json")).unwrap()).unwrap();
+        serde_json::from_slice(&std::fs::read(whole.join("chair_0002.json")).unwrap()).unwrap();
     assert_eq!(&sidecar, r);
 
     // The manifests list every shape once: the whole run's, and the two shards' together.
@@ -101,7 +101,7 @@ fn shards_union_is_the_whole_request_byte_for_byte() {
         v.sort();
         v
     };
-    let want: Vec<(u64, String)> = (0..4).map(|s| (s, format!("shape_{s:04}.obj"))).collect();
+    let want: Vec<(u64, String)> = (0..4).map(|s| (s, format!("chair_{s:04}.obj"))).collect();
     assert_eq!(files(&manifest_lines(&whole)), want);
     assert_eq!(files(&manifest_lines(&sharded)), want);
     assert!(sharded.join("manifest.shard-0-of-2.jsonl").is_file() && sharded.join("manifest.shard-1-of-2.jsonl").is_file());
@@ -110,17 +110,18 @@ fn shards_union_is_the_whole_request_byte_for_byte() {
     // --shard auto/K takes the index from the job array's variable.
     let auto = dir.join("auto");
     let mut c = las_vk();
-    c.arg("sample").arg("--model").arg(&occ).arg("--model").arg(&sdf);
-    c.args(["--steps", "2", "--sdf-steps", "2", "--format", "obj", "--seeds", "0..3", "--shard", "auto/2", "-o"]);
-    let o = c.arg(&auto).env("JOB_COMPLETION_INDEX", "1").env_remove("SLURM_ARRAY_TASK_ID").output().unwrap();
+    c.args(["sample", "--category", "chair", "--seeds", "0..3", "--shard", "auto/5", "--stage", "occupancy"]);
+    c.args(["--steps", "1", "--format", "obj", "-o"]).arg(&auto);
+    let o = c.env("JOB_COMPLETION_INDEX", "3").env_remove("SLURM_ARRAY_TASK_ID").output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert_eq!(meshes(&auto).keys().collect::<Vec<_>>(), ["shape_0001.obj", "shape_0003.obj"]);
-    assert!(auto.join("manifest.shard-1-of-2.jsonl").is_file());
+    assert_eq!(meshes(&auto).keys().collect::<Vec<_>>(), ["chair_0003.obj"]);
+    assert_eq!(manifest_lines(&auto).len(), 1);
+    assert!(auto.join("manifest.shard-3-of-5.jsonl").is_file());
 
     // Bad requests: one line each.
     let bad = |extra: &[&str]| {
         let mut c = las_vk();
-        c.arg("sample").arg("--model").arg(&occ).arg("--model").arg(&sdf).arg("-o").arg(dir.join("bad")).args(extra);
+        c.args(["sample", "--category", "chair", "-o"]).arg(dir.join("bad")).args(extra);
         stderr_is_one_error_line(&c.output().unwrap())
     };
     assert!(bad(&["--seeds", "0..3", "--shard", "2/2"]).contains("below"));
@@ -153,6 +154,6 @@ fn devices_json_and_completions() {
     for shell in ["bash", "zsh", "fish"] {
         let out = las_vk().args(["completions", shell]).output().unwrap();
         let text = String::from_utf8_lossy(&out.stdout);
-        assert!(out.status.success() && text.contains("las-vk") && text.contains("--preview-camera"), "{shell}");
+        assert!(out.status.success() && text.contains("las-vk") && text.contains("preview-camera"), "{shell}: {text}");
     }
 }
