@@ -31,8 +31,8 @@ pub struct ForwardArgs {
     #[arg(long, allow_hyphen_values = true)]
     log_snr: String,
     /// Occupancy, text models: the category whose shipped feature conditions every sample.
-    #[arg(long, conflicts_with = "text_feature")]
-    category: Option<String>,
+    #[arg(long, value_enum, conflicts_with = "text_feature")]
+    category: Option<crate::args::Category>,
     /// Occupancy, text models: text features (768,) or (B, 768).
     #[arg(long)]
     text_feature: Option<PathBuf>,
@@ -151,7 +151,7 @@ fn condition(model: &ModelFile, cfg: &OccupancyConfig, a: &ForwardArgs, b: usize
         return Ok(Condition::None);
     }
     match (&a.category, &a.text_feature) {
-        (Some(c), None) => Ok(Condition::Text(text_feature(c)?.repeat(b))),
+        (Some(c), None) => Ok(Condition::Text(text_feature(c.name())?.repeat(b))),
         (None, Some(p)) => {
             let (s, v) = finite_floats(p, "--text-feature")?;
             match s[..] {
