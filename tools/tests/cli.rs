@@ -453,6 +453,19 @@ fn profile_prints_tables_and_writes_a_valid_trace() {
         &las_vk().args(["profile", "--category", "chair", "--trace", "t.txt"]).output().unwrap(),
     );
     assert!(e.contains("t.txt"), "{e}");
+    // --json: the summary as one object on stdout (a one-step occupancy run keeps it short).
+    let out = las_vk()
+        .args(["profile", "--category", "chair", "--stage", "occupancy", "--steps", "1", "--warmup", "0", "--no-peak"])
+        .args(["--json", "-o"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object on stdout");
+    let occ = v["stages"].as_array().unwrap().iter().find(|s| s["stage"] == "occupancy").expect("occupancy stage");
+    assert!(occ["dispatches"].as_u64().unwrap() > 10 && occ["gpu_ms"].as_f64().unwrap() > 0.0, "{v}");
+    assert!(v["kernel_families"].as_array().unwrap().iter().any(|f| f["name"].as_str().is_some_and(|n| n.starts_with("conv3d"))), "{v}");
+    assert!(v["peak_fma_gflops"].is_null() && v["device"].is_string(), "{v}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

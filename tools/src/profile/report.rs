@@ -223,7 +223,7 @@ pub fn summary(
                 runs: rs.len(),
                 dispatches: rs.iter().map(|r| r.dispatches.len()).sum(),
                 gpu_ms: rs.iter().flat_map(|r| &r.dispatches).map(|d| d.ns).sum::<f64>().max(0.0) / 1e6,
-                graph_ms: rs.iter().map(|r| r.wall_ns).sum::<f64>() / 1e6,
+                graph_ms: rs.iter().map(|r| r.wall_ns).sum::<f64>().max(0.0) / 1e6,
                 stage_ms: wall_s * 1e3,
                 pipelines: np,
                 compile_ms: pns as f64 / 1e6,
