@@ -1,6 +1,6 @@
 //! Writes `las_vk.pc` (pkg-config) next to the library, e.g. `target/release/las_vk.pc`.
 //!
-//! The prefix written into it is `LASVK_PREFIX` at build time (default `/usr/local`); the
+//! The prefix written into it is `LAS_VK_PREFIX` at build time (default `/usr/local`); the
 //! README's install recipe copies the library, the header and this file under that prefix.
 
 use std::path::{Path, PathBuf};
@@ -29,8 +29,16 @@ fn profile_dir(out_dir: &Path) -> Option<PathBuf> {
 
 fn main() {
     println!("cargo:rerun-if-changed=build.rs");
+    println!("cargo:rerun-if-env-changed=LAS_VK_PREFIX");
     println!("cargo:rerun-if-env-changed=LASVK_PREFIX");
-    let prefix = std::env::var("LASVK_PREFIX").unwrap_or_else(|_| "/usr/local".into());
+    // The old spelling still works, with a warning.
+    let prefix = std::env::var("LAS_VK_PREFIX")
+        .or_else(|_| {
+            let v = std::env::var("LASVK_PREFIX")?;
+            println!("cargo:warning=LASVK_PREFIX is deprecated: set LAS_VK_PREFIX instead");
+            Ok::<_, std::env::VarError>(v)
+        })
+        .unwrap_or_else(|_| "/usr/local".into());
     let version = std::env::var("CARGO_PKG_VERSION").expect("cargo sets CARGO_PKG_VERSION");
     let out_dir = PathBuf::from(std::env::var_os("OUT_DIR").expect("cargo sets OUT_DIR"));
     let text = pc_text(&prefix, &version);

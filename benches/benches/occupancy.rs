@@ -28,7 +28,7 @@ fn run() -> Result<()> {
         .unwrap_or(2);
     let ctx = lasvk_benches::context();
     let info = ctx.info().clone();
-    let runs = std::env::var("LASVK_BENCH_RUNS").ok().and_then(|v| v.parse().ok()).unwrap_or(3);
+    let runs = lasvk_benches::env_var("BENCH_RUNS").and_then(|v| v.parse().ok()).unwrap_or(3);
     let peak = lasvk_engine::ops::peak::measure(&ctx)?;
     println!("device: {} ({}), driver {}", info.name, info.kind.name(), info.driver_info);
     println!("measured FMA peak {:.1} GFLOP/s, copy {:.1} GB/s", peak.fma_gflops, peak.bandwidth_gbs);

@@ -34,7 +34,7 @@ fn run() -> Result<()> {
     let args: Vec<String> = std::env::args().collect();
     let reference = !args.iter().any(|a| a == "--no-reference");
     let (steps, sdf_steps) = (arg(&args, "--steps", 50), arg(&args, "--sdf-steps", 20));
-    let runs = std::env::var("LASVK_BENCH_RUNS").ok().and_then(|v| v.parse().ok()).unwrap_or(3);
+    let runs = lasvk_benches::env_var("BENCH_RUNS").and_then(|v| v.parse().ok()).unwrap_or(3);
     let ctx = lasvk_benches::context();
     let info = ctx.info().clone();
     println!("device: {} ({}), driver {}", info.name, info.kind.name(), info.driver_info);

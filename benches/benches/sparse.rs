@@ -103,7 +103,7 @@ fn run() -> Result<()> {
     let ctx = lasvk_benches::context();
     let info = ctx.info().clone();
     let cpu = info.kind == lasvk_engine::DeviceKind::Cpu;
-    let runs = std::env::var("LASVK_BENCH_RUNS").ok().and_then(|v| v.parse().ok()).unwrap_or(if cpu { 3 } else { 20 });
+    let runs = lasvk_benches::env_var("BENCH_RUNS").and_then(|v| v.parse().ok()).unwrap_or(if cpu { 3 } else { 20 });
     let peak = lasvk_engine::ops::peak::measure(&ctx)?;
     println!("device: {} ({}), driver {}", info.name, info.kind.name(), info.driver_info);
     println!("measured FMA peak {:.1} GFLOP/s, copy {:.1} GB/s", peak.fma_gflops, peak.bandwidth_gbs);

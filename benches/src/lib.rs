@@ -11,6 +11,18 @@ use lasvk_engine::{CommandGraph, Context, DeviceSelector, EngineConfig, Result};
 use lasvk_graph::occupancy_unet::{OccupancyConfig, OccupancyWeights};
 use lasvk_graph::weights::Precision;
 
+/// The environment variable `LAS_VK_<name>`; the old spelling `LASVK_<name>` is still read,
+/// with a one-line deprecation warning, when the new one is unset.
+pub fn env_var(name: &str) -> Option<String> {
+    let new = format!("LAS_VK_{name}");
+    std::env::var(&new).ok().or_else(|| {
+        let old = format!("LASVK_{name}");
+        let v = std::env::var(&old).ok()?;
+        eprintln!("warning: {old} is deprecated: set {new} instead");
+        Some(v)
+    })
+}
+
 /// A benchmark's `main`: runs it and turns an error into one line and exit status 1.
 pub fn main_with(run: fn() -> Result<()>) {
     if let Err(e) = run() {
@@ -19,9 +31,9 @@ pub fn main_with(run: fn() -> Result<()>) {
     }
 }
 
-/// Context for a benchmark: `LASVK_DEVICE` picks the device; validation off (it costs time).
+/// Context for a benchmark: `LAS_VK_DEVICE` picks the device; validation off (it costs time).
 pub fn context() -> Context {
-    let device = std::env::var("LASVK_DEVICE").ok().map(|s| s.parse::<DeviceSelector>().unwrap());
+    let device = env_var("DEVICE").map(|s| s.parse::<DeviceSelector>().unwrap());
     let config = EngineConfig { validation: false, device, pipeline_cache: None, ..Default::default() };
     match Context::new(&config) {
         Ok(c) => c,
@@ -102,13 +114,13 @@ pub fn write_summary(rows: &[SummaryRow]) {
 }
 
 /// Runs a PyTorch reference script (repository-relative) with `--threads <cores> --repeat 3
-/// --device <LASVK_REFERENCE_DEVICE, default cpu> --json` plus `args`; echoes its summary and
+/// --device <LAS_VK_REFERENCE_DEVICE, default cpu> --json` plus `args`; echoes its summary and
 /// returns the `ms_best` of its last JSON line, or None with the reason printed (no python3, no
 /// torch: `pip` names the packages to install).
 pub fn python_reference_ms(script: &str, args: &[&str], pip: &str) -> Option<f64> {
     let path = repo_root().join(script);
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let device = std::env::var("LASVK_REFERENCE_DEVICE").unwrap_or_else(|_| "cpu".into());
+    let device = env_var("REFERENCE_DEVICE").unwrap_or_else(|| "cpu".into());
     println!("\nrunning the PyTorch reference {script} (--device {device}, {threads} torch threads)...");
     let out = Command::new("python3")
         .arg(&path)

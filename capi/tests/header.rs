@@ -1,4 +1,4 @@
-//! include/las_vk.h is what cbindgen generates from this crate (regenerate with LASVK_BLESS=1).
+//! include/las_vk.h is what cbindgen generates from this crate (regenerate with LAS_VK_BLESS=1).
 
 use std::path::Path;
 
@@ -14,13 +14,13 @@ fn header_is_up_to_date() {
         .expect("cbindgen runs on capi/src")
         .write(&mut generated);
     let path = crate_dir.join("../include/las_vk.h");
-    if std::env::var_os("LASVK_BLESS").is_some() {
+    if std::env::var_os("LAS_VK_BLESS").is_some() || std::env::var_os("LASVK_BLESS").is_some() {
         std::fs::write(&path, &generated).unwrap();
         return;
     }
     let committed = std::fs::read(&path).unwrap_or_default();
     assert!(
         committed == generated,
-        "include/las_vk.h is out of date with capi/src: run `LASVK_BLESS=1 cargo test -p lasvk-capi --release --test header`"
+        "include/las_vk.h is out of date with capi/src: run `LAS_VK_BLESS=1 cargo test -p lasvk-capi --release --test header`"
     );
 }

@@ -9,15 +9,27 @@ pub mod sparse;
 pub use fixtures::{Case, Fixture};
 use lasvk_engine::{Context, DeviceSelector, EngineConfig, Tensor};
 
+/// The environment variable `LAS_VK_<name>`; the old spelling `LASVK_<name>` is still read,
+/// with a one-line deprecation warning, when the new one is unset.
+pub fn env_var(name: &str) -> Option<String> {
+    let new = format!("LAS_VK_{name}");
+    std::env::var(&new).ok().or_else(|| {
+        let old = format!("LASVK_{name}");
+        let v = std::env::var(&old).ok()?;
+        eprintln!("warning: {old} is deprecated: set {new} instead");
+        Some(v)
+    })
+}
+
 /// A context with validation on. `finish` (or drop) fails the test on validation messages.
 pub struct Gpu {
     ctx: Option<Context>,
 }
 
 impl Gpu {
-    /// Creates the context. `LASVK_TEST_DEVICE` (index or name substring) overrides the device.
+    /// Creates the context. `LAS_VK_TEST_DEVICE` (index or name substring) overrides the device.
     pub fn new() -> Gpu {
-        let device = std::env::var("LASVK_TEST_DEVICE").ok().map(|s| s.parse::<DeviceSelector>().unwrap());
+        let device = env_var("TEST_DEVICE").map(|s| s.parse::<DeviceSelector>().unwrap());
         let config = EngineConfig { validation: true, device, pipeline_cache: None, ..Default::default() };
         let ctx = Context::new(&config).unwrap_or_else(|e| panic!("cannot create a Vulkan context: {e}"));
         assert!(ctx.validation(), "tests must run with the validation layer");
@@ -107,13 +119,13 @@ impl Drop for Gpu {
 pub struct Rng(u64);
 
 impl Rng {
-    /// Seeded from `LASVK_TEST_SEED` or the clock; the seed is printed so a failure can be
+    /// Seeded from `LAS_VK_TEST_SEED` or the clock; the seed is printed so a failure can be
     /// replayed (`cargo test` shows it for failing tests).
     pub fn fresh(test: &str) -> Rng {
-        let seed = std::env::var("LASVK_TEST_SEED").ok().and_then(|s| s.parse().ok()).unwrap_or_else(|| {
+        let seed = env_var("TEST_SEED").and_then(|s| s.parse().ok()).unwrap_or_else(|| {
             std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_nanos() as u64
         });
-        println!("{test}: LASVK_TEST_SEED={seed}");
+        println!("{test}: LAS_VK_TEST_SEED={seed}");
         Rng(seed)
     }
 

@@ -191,7 +191,7 @@ fn pipeline_cache_is_saved_and_reloaded() {
     for round in 0..2 {
         let config = lasvk_engine::EngineConfig {
             validation: true,
-            device: std::env::var("LASVK_TEST_DEVICE").ok().map(|s| s.parse().unwrap()),
+            device: lasvk_tests::env_var("TEST_DEVICE").map(|s| s.parse().unwrap()),
             pipeline_cache: Some(path.clone()),
             ..Default::default()
         };

@@ -16,7 +16,7 @@ use lasvk_tests::{assert_close_global, Rng};
 fn context(path: &Path, mode: TuneMode) -> Context {
     let config = EngineConfig {
         validation: true,
-        device: std::env::var("LASVK_TEST_DEVICE").ok().map(|s| s.parse().unwrap()),
+        device: lasvk_tests::env_var("TEST_DEVICE").map(|s| s.parse().unwrap()),
         pipeline_cache: None,
         tuning: TuningConfig { mode: Some(mode), path: Some(path.to_path_buf()) },
     };

@@ -464,7 +464,14 @@ fn profile_prints_tables_and_writes_a_valid_trace() {
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object on stdout");
     let occ = v["stages"].as_array().unwrap().iter().find(|s| s["stage"] == "occupancy").expect("occupancy stage");
     assert!(occ["dispatches"].as_u64().unwrap() > 10 && occ["gpu_ms"].as_f64().unwrap() > 0.0, "{v}");
-    assert!(v["kernel_families"].as_array().unwrap().iter().any(|f| f["name"].as_str().is_some_and(|n| n.starts_with("conv3d"))), "{v}");
+    assert!(
+        v["kernel_families"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|f| f["name"].as_str().is_some_and(|n| n.starts_with("conv3d"))),
+        "{v}"
+    );
     assert!(v["peak_fma_gflops"].is_null() && v["device"].is_string(), "{v}");
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -476,8 +483,14 @@ fn convert_vit_then_features_of_the_white_image() {
     let src = dir.join("open_clip.safetensors");
     lasvk_tests::models::write_vit(&src, 56, true);
     let vit = dir.join("vit.safetensors");
-    let out =
-        las_vk().arg("convert-vit").arg(&src).arg("-o").arg(&vit).args(["--precision", "f16", "--vit-heads", "2"]).output().unwrap();
+    let out = las_vk()
+        .arg("convert-vit")
+        .arg(&src)
+        .arg("-o")
+        .arg(&vit)
+        .args(["--precision", "f16", "--vit-heads", "2"])
+        .output()
+        .unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     assert!(stdout.contains("OpenCLIP layout") && stdout.contains("2 heads") && stdout.contains("f16"), "{stdout}");

@@ -104,7 +104,9 @@ fn shards_union_is_the_whole_request_byte_for_byte() {
     let want: Vec<(u64, String)> = (0..4).map(|s| (s, format!("chair_{s:04}.obj"))).collect();
     assert_eq!(files(&manifest_lines(&whole)), want);
     assert_eq!(files(&manifest_lines(&sharded)), want);
-    assert!(sharded.join("manifest.shard-0-of-2.jsonl").is_file() && sharded.join("manifest.shard-1-of-2.jsonl").is_file());
+    assert!(
+        sharded.join("manifest.shard-0-of-2.jsonl").is_file() && sharded.join("manifest.shard-1-of-2.jsonl").is_file()
+    );
     assert!(manifest_lines(&sharded).iter().all(|l| l["shard"].is_string()));
 
     // --shard auto/K takes the index from the job array's variable.

@@ -69,10 +69,9 @@ pub fn run(cmd: &DatasetCommand) -> Result<(), String> {
         a.categories
             .iter()
             .map(|c| {
-                shapes::CATEGORIES
-                    .iter()
-                    .position(|k| *k == c.name())
-                    .ok_or_else(|| format!("unknown category `{}` (valid: {})", c.name(), shapes::CATEGORIES.join(", ")))
+                shapes::CATEGORIES.iter().position(|k| *k == c.name()).ok_or_else(|| {
+                    format!("unknown category `{}` (valid: {})", c.name(), shapes::CATEGORIES.join(", "))
+                })
             })
             .collect::<Result<_, _>>()?
     };

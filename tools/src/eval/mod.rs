@@ -13,8 +13,8 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
-use serde::Serialize;
 use lasvk_graph::conditioning::CATEGORIES;
+use serde::Serialize;
 
 use chamfer::chamfer;
 use metrics::{nearest, set_metrics, Distances, SetMetrics};

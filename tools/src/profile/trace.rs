@@ -30,9 +30,25 @@ struct OtherData<'a> {
 #[serde(untagged)]
 enum Event<'a> {
     /// A process or thread name ("ph": "M").
-    Meta { name: &'static str, ph: &'static str, pid: u32, #[serde(skip_serializing_if = "Option::is_none")] tid: Option<usize>, args: NameArg },
+    Meta {
+        name: &'static str,
+        ph: &'static str,
+        pid: u32,
+        #[serde(skip_serializing_if = "Option::is_none")]
+        tid: Option<usize>,
+        args: NameArg,
+    },
     /// A dispatch ("ph": "X").
-    Complete { name: &'a str, cat: &'static str, ph: &'static str, pid: u32, tid: usize, ts: f64, dur: f64, args: DispatchArgs<'a> },
+    Complete {
+        name: &'a str,
+        cat: &'static str,
+        ph: &'static str,
+        pid: u32,
+        tid: usize,
+        ts: f64,
+        dur: f64,
+        args: DispatchArgs<'a>,
+    },
 }
 
 #[derive(Serialize)]
@@ -69,7 +85,13 @@ pub fn json(runs: &[Run], device: &str, peak: Option<&lasvk_engine::ops::peak::P
         args: NameArg { name: format!("las-vk GPU: {device}") },
     }];
     for (i, st) in stages.iter().enumerate() {
-        events.push(Event::Meta { name: "thread_name", ph: "M", pid: 1, tid: Some(i + 1), args: NameArg { name: st.to_string() } });
+        events.push(Event::Meta {
+            name: "thread_name",
+            ph: "M",
+            pid: 1,
+            tid: Some(i + 1),
+            args: NameArg { name: st.to_string() },
+        });
     }
     for r in runs {
         let tid = stages.iter().position(|s| *s == r.stage).unwrap_or(0) + 1;

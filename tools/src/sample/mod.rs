@@ -321,11 +321,7 @@ pub fn run_with(config: &EngineConfig, a: &SampleArgs, hooks: &mut dyn Hooks) ->
         b.finish();
     }
     hooks.warmed_up(&ctx);
-    let name = a
-        .category
-        .map(|c| c.name().to_string())
-        .or_else(|| a.sketch.name())
-        .unwrap_or_else(|| "shape".into());
+    let name = a.category.map(|c| c.name().to_string()).or_else(|| a.sketch.name()).unwrap_or_else(|| "shape".into());
     let settings = Settings {
         steps: a.steps,
         sdf_steps: a.sdf_steps,
@@ -365,7 +361,11 @@ pub fn run_with(config: &EngineConfig, a: &SampleArgs, hooks: &mut dyn Hooks) ->
         let peak = ctx.peak_memory();
         for (i, s) in shapes.iter().enumerate() {
             let ext = a.format.extension();
-            let file = if a.seeds.is_some() { format!("{name}_{seed:04}.{ext}") } else { format!("{name}_{seed:04}_{i}.{ext}") };
+            let file = if a.seeds.is_some() {
+                format!("{name}_{seed:04}.{ext}")
+            } else {
+                format!("{name}_{seed:04}_{i}.{ext}")
+            };
             let path: PathBuf = Path::new(&a.out).join(file);
             write_mesh(&s.mesh, &path)?;
             crate::say!(

@@ -157,7 +157,11 @@ pub fn append_line(path: &Path, line: &str) -> Result<(), String> {
     bytes.push(b'\n');
     let n = f.write(&bytes).map_err(|e| format!("{}: {e}", path.display()))?;
     if n != bytes.len() {
-        return Err(format!("{}: short write ({n} of {} bytes) appending a manifest line", path.display(), bytes.len()));
+        return Err(format!(
+            "{}: short write ({n} of {} bytes) appending a manifest line",
+            path.display(),
+            bytes.len()
+        ));
     }
     Ok(())
 }

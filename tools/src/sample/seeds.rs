@@ -25,7 +25,9 @@ impl FromStr for Seeds {
     /// `A..B` (inclusive), or a comma-separated list, or one seed.
     fn from_str(s: &str) -> Result<Self, String> {
         let num = |t: &str| {
-            t.trim().parse::<u64>().map_err(|_| format!("`{}` is not a seed (a number from 0 to {})", t.trim(), u64::MAX))
+            t.trim()
+                .parse::<u64>()
+                .map_err(|_| format!("`{}` is not a seed (a number from 0 to {})", t.trim(), u64::MAX))
         };
         if let Some((a, b)) = s.split_once("..") {
             let (a, b) = (num(a)?, num(b.strip_prefix('=').unwrap_or(b))?);
@@ -78,7 +80,10 @@ fn parse_count(k: &str) -> Result<u64, String> {
 
 fn shard(index: u64, count: u64) -> Result<Shard, String> {
     if index >= count {
-        return Err(format!("shard index {index} must be below the shard count {count} (shards are 0 to {})", count - 1));
+        return Err(format!(
+            "shard index {index} must be below the shard count {count} (shards are 0 to {})",
+            count - 1
+        ));
     }
     Ok(Shard { index, count })
 }
@@ -103,12 +108,13 @@ impl ShardSpec {
         match self {
             ShardSpec::Fixed(s) => Ok(s),
             ShardSpec::Auto { count } => {
-                let (name, value) = SHARD_INDEX_VARS
-                    .iter()
-                    .find_map(|n| var(n).map(|v| (*n, v)))
-                    .ok_or_else(|| format!("--shard auto/{count}: neither {} is set", SHARD_INDEX_VARS.join(" nor ")))?;
-                let index =
-                    value.trim().parse::<u64>().map_err(|_| format!("--shard auto: {name}=`{value}` is not a number"))?;
+                let (name, value) = SHARD_INDEX_VARS.iter().find_map(|n| var(n).map(|v| (*n, v))).ok_or_else(|| {
+                    format!("--shard auto/{count}: neither {} is set", SHARD_INDEX_VARS.join(" nor "))
+                })?;
+                let index = value
+                    .trim()
+                    .parse::<u64>()
+                    .map_err(|_| format!("--shard auto: {name}=`{value}` is not a number"))?;
                 shard(index, count).map_err(|e| format!("--shard auto/{count} ({name}={value}): {e}"))
             }
         }

@@ -49,4 +49,3 @@ pub fn occupancy_model(path: &std::path::Path) {
     .collect();
     ModelFile { stage: Stage::Occupancy, config, info: Default::default(), tensors }.write(path, false).unwrap();
 }
-
