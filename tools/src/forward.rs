@@ -31,8 +31,8 @@ pub struct ForwardArgs {
     #[arg(long, allow_hyphen_values = true)]
     log_snr: String,
     /// Occupancy, text models: the category whose shipped feature conditions every sample.
-    #[arg(long, conflicts_with = "text_feature")]
-    category: Option<String>,
+    #[arg(long, value_enum, conflicts_with = "text_feature")]
+    category: Option<crate::args::Category>,
     /// Occupancy, text models: text features (768,) or (B, 768).
     #[arg(long)]
     text_feature: Option<PathBuf>,
@@ -40,7 +40,7 @@ pub struct ForwardArgs {
     #[arg(long)]
     coords: Option<PathBuf>,
     /// Output .npy (same shape as x).
-    #[arg(long)]
+    #[arg(short, long)]
     out: PathBuf,
     #[command(flatten)]
     sketch: SketchForwardArgs,
@@ -105,18 +105,18 @@ pub fn run(config: &EngineConfig, a: &ForwardArgs) -> Result<(), String> {
     };
     let Forwarded { shape, values, runs: (wall, gpu) } = result?;
     npy::write_f32(&a.out, &shape, &values)?;
-    println!("{}: {:?} float32", a.out.display(), shape);
+    crate::say!("{}: {:?} float32", a.out.display(), shape);
     if a.repeat > 0 {
         let median = |v: &[f64]| {
             let mut s = v.to_vec();
             s.sort_by(f64::total_cmp);
             s[s.len() / 2]
         };
-        println!("{} timed runs: median {:.2} ms wall, {:.2} ms GPU", a.repeat, median(&wall), median(&gpu));
+        crate::say!("{} timed runs: median {:.2} ms wall, {:.2} ms GPU", a.repeat, median(&wall), median(&gpu));
         if let Some(path) = &a.timing {
             let doc = serde_json::json!({ "forward_ms": wall, "gpu_ms": gpu });
             crate::output::write_atomic(path, doc.to_string().as_bytes())?;
-            println!("{}: timings", path.display());
+            crate::say!("{}: timings", path.display());
         }
     }
     ctx.shutdown().map_err(|e| e.to_string())
@@ -151,7 +151,7 @@ fn condition(model: &ModelFile, cfg: &OccupancyConfig, a: &ForwardArgs, b: usize
         return Ok(Condition::None);
     }
     match (&a.category, &a.text_feature) {
-        (Some(c), None) => Ok(Condition::Text(text_feature(c)?.repeat(b))),
+        (Some(c), None) => Ok(Condition::Text(text_feature(c.name())?.repeat(b))),
         (None, Some(p)) => {
             let (s, v) = finite_floats(p, "--text-feature")?;
             match s[..] {
