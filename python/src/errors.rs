@@ -1,0 +1,36 @@
+//! Python exceptions: one class per kind of failure, each message the CLI's one-line error.
+
+use pyo3::create_exception;
+use pyo3::exceptions::PyException;
+use pyo3::PyErr;
+
+create_exception!(_las_vk, LasVkError, PyException, "Base class of every las_vk error.");
+create_exception!(_las_vk, InvalidArgument, LasVkError, "A bad argument: a value out of range, a wrong type of sketch, a missing view.");
+create_exception!(_las_vk, ModelError, LasVkError, "A model or ViT file that cannot be read or does not fit the request.");
+create_exception!(_las_vk, DeviceError, LasVkError, "No usable Vulkan device, or the device failed or lacks a feature.");
+create_exception!(_las_vk, Cancelled, LasVkError, "The generation was cancelled (progress callback or Session.cancel()).");
+
+/// The exception for an engine error.
+pub fn engine(e: lasvk_engine::Error) -> PyErr {
+    use lasvk_engine::Error as E;
+    let text = e.to_string();
+    match e {
+        E::Invalid(_) => InvalidArgument::new_err(text),
+        E::Cancelled => Cancelled::new_err("cancelled"),
+        E::NoLoader(_)
+        | E::NoDevice(_)
+        | E::DeviceNotFound { .. }
+        | E::Unsupported(_)
+        | E::Vulkan { .. }
+        | E::Alloc(_) => DeviceError::new_err(text),
+        _ => LasVkError::new_err(text),
+    }
+}
+
+pub fn invalid(text: impl Into<String>) -> PyErr {
+    InvalidArgument::new_err(text.into())
+}
+
+pub fn model(text: impl std::fmt::Display) -> PyErr {
+    ModelError::new_err(text.to_string())
+}
