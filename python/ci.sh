@@ -46,7 +46,7 @@ step "installing las_vk for Blender's Python"
 blender_py="$(blender -b --factory-startup --python-expr 'import sys; print("PYVER=%d.%d" % sys.version_info[:2])' 2>/dev/null | sed -n 's/^PYVER=//p')"
 site="$work/blender-site"
 python3 -m pip install --quiet --disable-pip-version-check --no-deps --target "$site" "$wheel"
-if ! blender -b --factory-startup --python-expr 'import numpy' >/dev/null 2>&1; then
+if ! blender -b --factory-startup --python-exit-code 1 --python-expr 'import numpy' >/dev/null 2>&1; then
     python3 -m pip install --quiet --disable-pip-version-check --target "$site" \
         --python-version "$blender_py" --implementation cp --only-binary=:all: numpy
 fi

@@ -132,8 +132,13 @@ def test_ctrl_c_stops_a_run(session):
         if step == 0 and stage == "occupancy":
             threading.Timer(0.05, os.kill, (os.getpid(), signal.SIGINT)).start()
 
-    with pytest.raises(KeyboardInterrupt):
-        session.sample(category="chair", progress=progress, steps=50, sdf_steps=2)
+    # Python's own handler, also where SIGINT was inherited ignored (a background job).
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            session.sample(category="chair", progress=progress, steps=50, sdf_steps=2)
+    finally:
+        signal.signal(signal.SIGINT, previous)
     assert all(stage == "occupancy" for stage, _ in _stages(events))
     assert len(events) <= 3
 
