@@ -5,10 +5,30 @@ use pyo3::exceptions::PyException;
 use pyo3::PyErr;
 
 create_exception!(_las_vk, LasVkError, PyException, "Base class of every las_vk error.");
-create_exception!(_las_vk, InvalidArgument, LasVkError, "A bad argument: a value out of range, a wrong type of sketch, a missing view.");
-create_exception!(_las_vk, ModelError, LasVkError, "A model or ViT file that cannot be read or does not fit the request.");
-create_exception!(_las_vk, DeviceError, LasVkError, "No usable Vulkan device, or the device failed or lacks a feature.");
-create_exception!(_las_vk, Cancelled, LasVkError, "The generation was cancelled (progress callback or Session.cancel()).");
+create_exception!(
+    _las_vk,
+    InvalidArgument,
+    LasVkError,
+    "A bad argument: a value out of range, a wrong type of sketch, a missing view."
+);
+create_exception!(
+    _las_vk,
+    ModelError,
+    LasVkError,
+    "A model or ViT file that cannot be read or does not fit the request."
+);
+create_exception!(
+    _las_vk,
+    DeviceError,
+    LasVkError,
+    "No usable Vulkan device, or the device failed or lacks a feature."
+);
+create_exception!(
+    _las_vk,
+    Cancelled,
+    LasVkError,
+    "The generation was cancelled (progress callback or Session.cancel())."
+);
 
 /// The exception for an engine error.
 pub fn engine(e: lasvk_engine::Error) -> PyErr {

@@ -17,7 +17,7 @@ pub fn to_bytes<'py>(py: Python<'py>, m: &Mesh) -> (Bound<'py, PyBytes>, Bound<'
 }
 
 fn triples<T>(bytes: &[u8], what: &str, read: fn([u8; 4]) -> T) -> PyResult<Vec<[T; 3]>> {
-    if bytes.len() % 12 != 0 {
+    if !bytes.len().is_multiple_of(12) {
         return Err(invalid(format!("mesh {what}: {} bytes is not a whole number of (x, y, z) rows", bytes.len())));
     }
     Ok(bytes
@@ -29,24 +29,14 @@ fn triples<T>(bytes: &[u8], what: &str, read: fn([u8; 4]) -> T) -> PyResult<Vec<
 /// Writes a mesh given as little-endian buffers (n x 3 f32 vertices and normals, m x 3 u32
 /// faces) in the format of `path`'s extension (.glb, .obj or .ply), atomically.
 #[pyfunction]
-pub fn write_mesh(
-    py: Python<'_>,
-    vertices: &[u8],
-    normals: &[u8],
-    faces: &[u8],
-    path: PathBuf,
-) -> PyResult<()> {
+pub fn write_mesh(py: Python<'_>, vertices: &[u8], normals: &[u8], faces: &[u8], path: PathBuf) -> PyResult<()> {
     let mesh = Mesh {
         positions: triples(vertices, "vertices", f32::from_le_bytes)?,
         normals: triples(normals, "normals", f32::from_le_bytes)?,
         indices: triples(faces, "faces", u32::from_le_bytes)?,
     };
     if mesh.normals.len() != mesh.positions.len() {
-        return Err(invalid(format!(
-            "mesh has {} vertices but {} normals",
-            mesh.positions.len(),
-            mesh.normals.len()
-        )));
+        return Err(invalid(format!("mesh has {} vertices but {} normals", mesh.positions.len(), mesh.normals.len())));
     }
     let n = mesh.positions.len() as u32;
     if let Some(bad) = mesh.indices.iter().flatten().find(|&&i| i >= n) {

@@ -38,6 +38,9 @@ enum Which {
     BundledSketch,
 }
 
+/// One of `lasvk_graph::bundled`'s model sets.
+type BundledFiles = fn() -> Result<Vec<ModelFile>, String>;
+
 struct Inner {
     custom: Option<Loaded>,
     bundled_category: Option<Loaded>,
@@ -50,7 +53,7 @@ struct Inner {
 
 impl Inner {
     fn load_bundled(&mut self, which: Which) -> PyResult<&mut Loaded> {
-        let (slot, files): (_, fn() -> Result<Vec<ModelFile>, String>) = match which {
+        let (slot, files): (_, BundledFiles) = match which {
             Which::BundledSketch => (&mut self.bundled_sketch, lasvk_graph::bundled::sketch_models),
             _ => (&mut self.bundled_category, lasvk_graph::bundled::models),
         };
@@ -127,7 +130,9 @@ impl Session {
                 )));
             }
             let custom = match &files {
-                Some(f) => Some(Loaded { models: Models::load_with(&ctx, f, precision).map_err(errors::model)?, vit: None }),
+                Some(f) => {
+                    Some(Loaded { models: Models::load_with(&ctx, f, precision).map_err(errors::model)?, vit: None })
+                }
                 None => None,
             };
             let device_name = ctx.info().name.clone();
@@ -289,7 +294,7 @@ impl Session {
                         Some(cb) => {
                             let r = cb.call1(py, (stage, step, total))?;
                             let r = r.bind(py);
-                            Ok(!(r.is_instance_of::<PyBool>() && !r.is_truthy()?))
+                            Ok(!r.is_instance_of::<PyBool>() || r.is_truthy()?)
                         }
                         None => Ok(true),
                     }

@@ -35,7 +35,9 @@ pub fn sketch(path: Option<PathBuf>, pixels: Option<(Vec<u8>, usize, usize, usiz
                 c => return Err(invalid(format!("sketch: {c} channels; give 1 (gray), 3 (RGB) or 4 (RGBA)"))),
             };
             let stride = width.saturating_mul(channels);
-            from_pixels(&bytes, width, height, stride, format, "sketch").map(|i| Some(Sketch::Image(i))).map_err(invalid)
+            from_pixels(&bytes, width, height, stride, format, "sketch")
+                .map(|i| Some(Sketch::Image(i)))
+                .map_err(invalid)
         }
     }
 }
@@ -43,7 +45,9 @@ pub fn sketch(path: Option<PathBuf>, pixels: Option<(Vec<u8>, usize, usize, usiz
 /// The sketch's camera; `kernel_size` is checked where a camera masks the attention.
 pub fn view(text: Option<&str>, kernel_size: f32) -> PyResult<SketchView> {
     let text = text.ok_or_else(|| {
-        invalid("give the sketch's view (left, side-left, front, side-right, right, 0-4, none, or (azimuth, elevation))")
+        invalid(
+            "give the sketch's view (left, side-left, front, side-right, right, 0-4, none, or (azimuth, elevation))",
+        )
     })?;
     let view: SketchView = text.parse().map_err(invalid)?;
     if view != SketchView::None && !(kernel_size.is_finite() && kernel_size > MIN_KERNEL_SIZE) {
