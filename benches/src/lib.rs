@@ -151,7 +151,7 @@ pub fn random_occupancy_weights(
 ) -> Result<OccupancyWeights> {
     let mut state = 0x1234_5678u32;
     let shapes: BTreeMap<String, Vec<usize>> = cfg.parameters()?.into_iter().collect();
-    OccupancyWeights::load_with(ctx, cfg.clone(), precision, |name| {
+    Ok(OccupancyWeights::load_with(ctx, cfg.clone(), precision, |name| {
         let shape = shapes.get(name)?;
         let n: usize = shape.iter().product();
         let scale = 1.0 / (shape.iter().skip(1).product::<usize>().max(1) as f32).sqrt();
@@ -162,7 +162,7 @@ pub fn random_occupancy_weights(
             })
             .collect();
         Some((v, shape.clone()))
-    })
+    })?)
 }
 
 /// A generated chair: the bundled occupancy model's chair (seed 0, 50 steps) at 32^3, each

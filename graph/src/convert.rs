@@ -1,29 +1,30 @@
 //! Official checkpoint -> las-vk model file: picks the EMA (default) or raw weights, finds the
 //! stage and architecture from `hyper_parameters` (and the tensors where a parameter is
-//! missing), and checks every SDF tensor name and shape against the architecture.
+//! missing), and checks every SDF tensor name and shape against the network's declaration.
 
 use std::collections::BTreeMap;
 
 use crate::checkpoint::{Checkpoint, Hyper};
+use crate::error::{Error, Result};
 use crate::model_file::{ModelFile, Stage};
 use crate::sdf_unet::SdfUnetConfig;
 
 /// Builds the model file of `ckpt`; `source` is recorded in the metadata.
-pub fn convert(ckpt: &Checkpoint, use_ema: bool, source: &str) -> Result<ModelFile, String> {
+pub fn convert(ckpt: &Checkpoint, use_ema: bool, source: &str) -> Result<ModelFile> {
     let prefix = if use_ema { "ema_model.denoise_fn." } else { "model.denoise_fn." };
-    let tensors = ckpt.tensors(prefix).map_err(|e| e.to_string())?;
+    let tensors = ckpt.tensors(prefix).map_err(|e| Error::invalid(e.to_string()))?;
     if tensors.is_empty() {
-        let names = ckpt.state_dict_names().map_err(|e| e.to_string())?;
+        let names = ckpt.state_dict_names().map_err(|e| Error::invalid(e.to_string()))?;
         let mut prefixes: Vec<String> =
             names.iter().filter_map(|n| n.split_once('.').map(|(p, _)| p.to_string())).collect();
         prefixes.dedup();
-        return Err(format!(
+        return Err(Error::invalid(format!(
             "no `{prefix}*` tensors in the checkpoint (its state_dict has {}){}",
             prefixes.join(", "),
             if use_ema { "; try --no-ema" } else { "" }
-        ));
+        )));
     }
-    let hp = ckpt.hyper_parameters().map_err(|e| e.to_string())?;
+    let hp = ckpt.hyper_parameters().map_err(|e| Error::invalid(e.to_string()))?;
     let sparse = hp.contains_key("upfactor") || tensors.get("input_emb.weights").is_some_and(|t| t.shape.len() == 3);
     let mut config = BTreeMap::new();
     let text = |h: &Hyper| match h {
@@ -33,12 +34,13 @@ pub fn convert(ckpt: &Checkpoint, use_ema: bool, source: &str) -> Result<ModelFi
     let stage = if sparse {
         let base = match hp.get("base_channels") {
             Some(Hyper::Int(b)) => {
-                usize::try_from(*b).map_err(|_| format!("model config `base_channels` = `{b}`: negative"))?
+                usize::try_from(*b)
+                .map_err(|_| Error::invalid(format!("model config `base_channels` = `{b}`: negative")))?
             }
             _ => tensors
                 .get("input_emb.weights")
                 .and_then(|t| t.shape.get(2).copied())
-                .ok_or("cannot tell base_channels")?,
+                .ok_or_else(|| Error::invalid("cannot tell base_channels"))?,
         };
         config.insert("base_channels".into(), base.to_string());
         for (key, default) in
@@ -46,24 +48,14 @@ pub fn convert(ckpt: &Checkpoint, use_ema: bool, source: &str) -> Result<ModelFi
         {
             config.insert(key.into(), hp.get(key).map_or(default.to_string(), text));
         }
-        crate::model_config::validate(Stage::Sdf, &config)?;
+        crate::model_config::validate(Stage::Sdf, &config).map_err(Error::invalid)?;
         let cfg = SdfUnetConfig {
             base_channels: base,
             time_freqs: tensors.get("time_pos_emb.weights").and_then(|t| t.shape.first().copied()).unwrap_or(16),
         };
-        let expected = cfg.parameters();
-        for (name, shape) in &expected {
-            match tensors.get(name) {
-                None => return Err(format!("tensor `{prefix}{name}` is missing")),
-                Some(t) if &t.shape != shape => {
-                    return Err(format!("tensor `{prefix}{name}` has shape {:?}, expected {shape:?}", t.shape))
-                }
-                _ => {}
-            }
-        }
-        if let Some(extra) = tensors.keys().find(|k| !expected.iter().any(|(n, _)| n == *k)) {
-            return Err(format!("unknown tensor `{prefix}{extra}` for the SDF U-Net"));
-        }
+        // Names, shapes and nothing unknown, against the network's own declaration.
+        let (_, expected) = crate::sdf_unet::SdfUnet::declare(&cfg);
+        expected.check(tensors.iter().map(|(n, t)| (n.as_str(), t.shape.as_slice())), |n| format!("{prefix}{n}"))?;
         Stage::Sdf
     } else {
         for (k, v) in &hp {
@@ -71,7 +63,7 @@ pub fn convert(ckpt: &Checkpoint, use_ema: bool, source: &str) -> Result<ModelFi
                 config.insert(k.clone(), text(v));
             }
         }
-        crate::model_config::validate(Stage::Occupancy, &config)?;
+        crate::model_config::validate(Stage::Occupancy, &config).map_err(Error::invalid)?;
         Stage::Occupancy
     };
     let hyper_json = format!(

@@ -1,13 +1,14 @@
-//! las-vk graph layer: models, memory plans, static command graphs and samplers, built on
-//! `lasvk-engine`. At this stage it holds the sampler arithmetic (the noise schedules of the
-//! official release); the U-Nets, the graph IR and the memory planner arrive with the
-//! generation-pipeline work.
+//! las-vk graph layer, built on `lasvk-engine`: the networks (declared once from the shared
+//! modules in [`nn`]), the graph IR and memory planner ([`plan`]), weights and model files,
+//! samplers, the generation pipeline, meshes and sketches.
 
 pub mod bundled;
 pub mod checkpoint;
 pub mod conditioning;
 pub mod convert;
+pub mod error;
 pub mod mesh;
+pub mod nn;
 pub mod model_config;
 pub mod model_file;
 pub mod npy;
@@ -21,3 +22,5 @@ pub mod sketch;
 pub mod vit;
 pub mod vit_convert;
 pub mod weights;
+
+pub use error::{Error, Result};

@@ -8,9 +8,11 @@
 
 use std::collections::BTreeMap;
 use std::fmt;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use safetensors::{Dtype, SafeTensors};
+
+use crate::error::{Error, Result};
 
 pub const FORMAT: &str = "las-vk model";
 pub const FORMAT_VERSION: &str = "1";
@@ -45,32 +47,25 @@ pub struct ModelFile {
     pub tensors: BTreeMap<String, (Vec<usize>, Vec<f32>)>,
 }
 
-/// A model file that cannot be used, naming the file and the problem.
-#[derive(Debug)]
-pub struct ModelFileError(pub String);
-
-impl fmt::Display for ModelFileError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(&self.0)
-    }
+fn err<T>(path: &Path, what: impl fmt::Display) -> Result<T> {
+    Err(Error::ModelFile { path: path.to_path_buf(), reason: what.to_string() })
 }
 
-impl std::error::Error for ModelFileError {}
-
-fn err<T>(path: &Path, what: impl fmt::Display) -> Result<T, ModelFileError> {
-    Err(ModelFileError(format!("{}: {what}", path.display())))
+/// A problem with the model description, outside any one file.
+fn config_err(reason: String) -> Error {
+    Error::ModelFile { path: PathBuf::new(), reason }
 }
 
 impl ModelFile {
     /// A config value, or an error naming it.
-    pub fn config_usize(&self, key: &str) -> Result<usize, ModelFileError> {
-        let v = self.config.get(key).ok_or_else(|| ModelFileError(format!("model config has no `{key}`")))?;
-        v.parse().map_err(|_| ModelFileError(format!("model config `{key}` = `{v}` is not an integer")))
+    pub fn config_usize(&self, key: &str) -> Result<usize> {
+        let v = self.config.get(key).ok_or_else(|| config_err(format!("model config has no `{key}`")))?;
+        v.parse().map_err(|_| config_err(format!("model config `{key}` = `{v}` is not an integer")))
     }
 
     /// Writes the file (f16 storage with `half`) through a temporary file and a rename, so a
     /// failure never leaves a half-written model.
-    pub fn write(&self, path: &Path, half: bool) -> Result<(), ModelFileError> {
+    pub fn write(&self, path: &Path, half: bool) -> Result<()> {
         let mut meta: BTreeMap<String, String> = self.info.clone();
         meta.insert("format".into(), FORMAT.into());
         meta.insert("format_version".into(), FORMAT_VERSION.into());
@@ -78,18 +73,18 @@ impl ModelFile {
         for (k, v) in &self.config {
             meta.insert(format!("config.{k}"), v.clone());
         }
-        write_safetensors(path, &self.tensors, meta.into_iter().collect(), half).map_err(ModelFileError)
+        write_safetensors(path, &self.tensors, meta.into_iter().collect(), half).map_err(config_err)
     }
 
     /// Reads and checks a model file: present, safetensors, complete, our format and version,
     /// a known stage, float tensors without NaN or Inf.
-    pub fn open(path: &Path) -> Result<Self, ModelFileError> {
+    pub fn open(path: &Path) -> Result<Self> {
         let bytes = lasvk_engine::files::read_limited(path, MAX_MODEL_BYTES).or_else(|e| err(path, e))?;
         Self::parse(&bytes, path)
     }
 
     /// Checks and reads a model file's bytes (`path` names it in errors).
-    pub fn parse(bytes: &[u8], path: &Path) -> Result<Self, ModelFileError> {
+    pub fn parse(bytes: &[u8], path: &Path) -> Result<Self> {
         if bytes.len() < 8 {
             return err(path, "not a safetensors file (shorter than its 8-byte header)");
         }
@@ -155,14 +150,6 @@ impl ModelFile {
         crate::model_config::validate(stage, &config).or_else(|e| err(path, e))?;
         Ok(ModelFile { stage, config, info, tensors })
     }
-
-    /// Fails on tensors no parameter of the model uses (`expected` names).
-    pub fn check_no_unknown(&self, expected: &[String]) -> Result<(), ModelFileError> {
-        match self.tensors.keys().find(|k| !expected.contains(k)) {
-            Some(k) => Err(ModelFileError(format!("model file has an unknown tensor `{k}`"))),
-            None => Ok(()),
-        }
-    }
 }
 
 /// f32 to IEEE half, round to nearest even (overflow to inf).
@@ -173,7 +160,7 @@ pub fn write_safetensors(
     tensors: &BTreeMap<String, (Vec<usize>, Vec<f32>)>,
     meta: std::collections::HashMap<String, String>,
     half: bool,
-) -> Result<(), String> {
+) -> std::result::Result<(), String> {
     let data: Vec<(String, Vec<usize>, Vec<u8>)> = tensors
         .iter()
         .map(|(name, (shape, values))| {
@@ -238,9 +225,6 @@ mod file_tests {
         m.write(&p, false).unwrap();
         let e = ModelFile::open(&p).unwrap_err().to_string();
         assert!(e.contains("`a.weight` element 2 is NaN"), "{e}");
-        // Unknown tensors.
-        let e = sample().check_no_unknown(&["b.weight".to_string()]).unwrap_err().to_string();
-        assert!(e.contains("unknown tensor `a.weight`"), "{e}");
         // Not one of ours.
         std::fs::write(
             &p,

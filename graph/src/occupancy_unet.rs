@@ -1,30 +1,36 @@
-//! The dense occupancy U-Net of LAS-Diffusion (`UNetModel`, las-diffusion.md section 3),
-//! text-conditioned, sketch-conditioned (view-aware cross-attention at 8^3 and 4^3, in
+//! The dense occupancy U-Net of LAS-Diffusion (`UNetModel`), text-conditioned,
+//! sketch-conditioned (view-aware cross-attention at 8^3 and 4^3; the condition inputs in
 //! `occupancy_cross_attention.rs`) or unconditional, with self-attention at the configured
-//! resolutions: one forward recorded once into a command graph; x_t, the self-conditioning
-//! input, the log-SNR and the condition are written into device tensors between steps.
+//! resolutions. [`OccupancyUnet::new`] is the network's parameter tree and
+//! [`OccupancyUnet::forward`] its forward, both in the order of the official code; one forward
+//! is recorded once into a command graph, and x_t, the self-conditioning input, the log-SNR
+//! and the condition are written into device tensors between steps.
 
-use std::collections::BTreeMap;
+use std::collections::BTreeSet;
 
-use lasvk_engine::ops::attention::{self_attention_block, SelfAttentionScratch, SelfAttentionWeights};
-use lasvk_engine::ops::conv3d::{
-    fold_upsample_weights, folded_shape, pad_weight_rows, padded_shape, Conv3d, ConvInput,
+use lasvk_engine::ops::conv3d::{fold_upsample_weights, folded_shape, pad_weight_rows, padded_shape, Conv3d};
+use lasvk_engine::{CommandGraph, Context, DType, Tensor};
+
+use crate::error::{Error, Result};
+use crate::nn::{
+    declare, folded_name, Builder, Conditioning, Conv, ConvExtra, CrossAttention, Mlp, Norm, ParamList, ResnetBlock,
+    Scope, SelfAttention, StackedLinears, Tensors, TimeEmbedding,
 };
-use lasvk_engine::ops::conv3d_tune::conv3d_tuned;
-use lasvk_engine::ops::embedding::time_embedding;
-use lasvk_engine::ops::group_norm::{group_norm_fused, GroupNorm, Modulation, NormInput};
-use lasvk_engine::ops::linear::{linear, Linear};
-use lasvk_engine::{Columns, CommandGraph, Context, DType, Error, Result, Tensor};
-
 use crate::plan::{Planner, V};
-use crate::weights::{load_parameters, tensor_bytes, Derived, Precision, StackedLinears};
+use crate::weights::{load_parameters, Derived, Precision};
 
 #[path = "occupancy_cross_attention.rs"]
 mod cross_attention;
 pub use cross_attention::{SketchInputs, SketchSetup};
+use cross_attention::SketchValues;
 
 /// Width of the text (CLIP) condition.
 pub const TEXT_DIM: usize = 768;
+/// ViT patch tokens the sketch cross-attention attends to (16 x 16, CLS dropped).
+pub const SKETCH_TOKENS: usize = 256;
+/// Width of the official ViT's features.
+pub const OFFICIAL_SKETCH_DIM: usize = 1280;
+const NET: &str = "occupancy U-Net";
 
 /// Hyper-parameters of the occupancy U-Net.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -42,11 +48,6 @@ pub struct OccupancyConfig {
     pub sketch_dim: usize,
 }
 
-/// ViT patch tokens the sketch cross-attention attends to (16 x 16, CLS dropped).
-pub const SKETCH_TOKENS: usize = 256;
-/// Width of the official ViT's features.
-pub const OFFICIAL_SKETCH_DIM: usize = 1280;
-
 impl OccupancyConfig {
     /// The official category model: R = 64, b = 32, attention at 16^3 and 8^3, 4 heads, text.
     pub fn official_category() -> Self {
@@ -61,151 +62,174 @@ impl OccupancyConfig {
         }
     }
 
-    /// Whether the grid r (= R / ds) has a sketch cross-attention.
-    pub(crate) fn cross_attention_at(&self, ds: usize) -> bool {
-        self.sketch && matches!(self.image_size / ds, 4 | 8)
-    }
-
-    fn multipliers(&self) -> Result<&'static [usize]> {
-        match self.image_size {
-            64 => Ok(&[1, 2, 4, 8, 8]),
-            32 => Ok(&[1, 2, 4, 8]),
-            8 => Ok(&[1, 4, 8]),
-            r => Err(Error::Invalid(format!("occupancy U-Net: image_size {r} is not one of 8, 32, 64"))),
-        }
-    }
-
     /// (c_in, c_out) per level.
     pub fn levels(&self) -> Result<Vec<(usize, usize)>> {
+        let multipliers: &[usize] = match self.image_size {
+            64 => &[1, 2, 4, 8, 8],
+            32 => &[1, 2, 4, 8],
+            8 => &[1, 4, 8],
+            r => return Err(Error::invalid(format!("{NET}: image_size {r} is not one of 8, 32, 64"))),
+        };
         let b = self.base_channels;
-        let mut ch = vec![b];
-        ch.extend(self.multipliers()?.iter().map(|m| b * m));
+        let ch: Vec<usize> = std::iter::once(b).chain(multipliers.iter().map(|m| b * m)).collect();
         Ok(ch.windows(2).map(|w| (w[0], w[1])).collect())
     }
 
+    /// Whether the grid R / ds has self-attention.
     fn attention_at(&self, ds: usize) -> bool {
         self.attention_resolutions.iter().any(|&r| r * ds == self.image_size)
+    }
+
+    /// Whether the grid R / ds has a sketch cross-attention.
+    fn cross_attention_at(&self, ds: usize) -> bool {
+        self.sketch && matches!(self.image_size / ds, 4 | 8)
     }
 
     pub fn emb_dim(&self) -> usize {
         4 * self.base_channels
     }
 
-    /// Every parameter by official name with its shape.
+    /// Every parameter by official name with its shape, in declaration order.
     pub fn parameters(&self) -> Result<Vec<(String, Vec<usize>)>> {
-        let b = self.base_channels;
-        let emb = self.emb_dim();
-        let mut p: Vec<(String, Vec<usize>)> = vec![
-            ("time_pos_emb.weights".into(), vec![b / 2]),
-            ("time_emb.0.weight".into(), vec![emb, b + 1]),
-            ("time_emb.0.bias".into(), vec![emb]),
-            ("time_emb.2.weight".into(), vec![emb, emb]),
-            ("time_emb.2.bias".into(), vec![emb]),
-        ];
-        if self.text {
-            p.push(("text_emb.0.weight".into(), vec![emb, TEXT_DIM]));
-            p.push(("text_emb.0.bias".into(), vec![emb]));
-            p.push(("text_emb.2.weight".into(), vec![emb, emb]));
-            p.push(("text_emb.2.bias".into(), vec![emb]));
+        Ok(OccupancyUnet::declare(self)?.1.shapes())
+    }
+}
+
+/// One level of the encoder or decoder: ResnetBlock (`.0`), sketch cross-attention (`.1`),
+/// self-attention (`.2`) and the resample conv (`.3`: stride 2 down, nearest 2x up).
+struct Level {
+    block: ResnetBlock,
+    cross: Option<CrossAttention>,
+    attn: Option<SelfAttention>,
+    resample: Option<Conv>,
+}
+
+impl Level {
+    fn new(s: &Scope, cfg: &OccupancyConfig, ds: usize, cin: usize, cout: usize, resample: Option<Conv3d>) -> Self {
+        let heads = cfg.num_heads;
+        Level {
+            block: ResnetBlock::new(&s.push(0), cin, cout, cfg.emb_dim(), cfg.text),
+            cross: cfg.cross_attention_at(ds).then(|| CrossAttention::new(&s.push(1), cout, cfg.sketch_dim, heads)),
+            attn: cfg.attention_at(ds).then(|| SelfAttention::new(&s.push(2), cout, heads)),
+            resample: resample.map(|op| match op {
+                Conv3d::K3S2 => Conv::new(&s.push("3.op"), cout, cout, op),
+                _ => Conv::upsampling(&s.push("3.conv"), cout, cout),
+            }),
         }
-        let conv = |p: &mut Vec<(String, Vec<usize>)>, name: String, cin: usize, cout: usize, k: usize| {
-            p.push((format!("{name}.weight"), vec![cout, cin, k, k, k]));
-            p.push((format!("{name}.bias"), vec![cout]));
-        };
-        let vec1 = |p: &mut Vec<(String, Vec<usize>)>, name: String, c: usize| {
-            p.push((format!("{name}.weight"), vec![c]));
-            p.push((format!("{name}.bias"), vec![c]));
-        };
-        let block = |p: &mut Vec<(String, Vec<usize>)>, name: &str, cin: usize, cout: usize| {
-            p.push((format!("{name}.time_mlp.1.weight"), vec![cout, emb]));
-            p.push((format!("{name}.time_mlp.1.bias"), vec![cout]));
-            if self.text {
-                p.push((format!("{name}.text_mlp.1.weight"), vec![cout, emb]));
-                p.push((format!("{name}.text_mlp.1.bias"), vec![cout]));
-            }
-            vec1(p, format!("{name}.block1.0"), cin);
-            conv(p, format!("{name}.block1.2"), cin, cout, 3);
-            vec1(p, format!("{name}.block2.0"), cout);
-            conv(p, format!("{name}.block2.3"), cout, cout, 3);
-            if cin != cout {
-                conv(p, format!("{name}.res_conv"), cin, cout, 1);
-            }
-        };
-        let attn = |p: &mut Vec<(String, Vec<usize>)>, name: &str, c: usize| {
-            vec1(p, format!("{name}.0"), c);
-            vec1(p, format!("{name}.2.norm"), c);
-            p.push((format!("{name}.2.qkv.weight"), vec![3 * c, c, 1]));
-            p.push((format!("{name}.2.qkv.bias"), vec![3 * c]));
-            p.push((format!("{name}.2.proj_out.weight"), vec![c, c, 1]));
-            p.push((format!("{name}.2.proj_out.bias"), vec![c]));
-        };
-        let cross = |p: &mut Vec<(String, Vec<usize>)>, name: &str, c: usize| {
-            vec1(p, format!("{name}.q.0"), c);
-            conv(p, format!("{name}.q.2"), c, c, 3);
-            for kv in ["k", "v"] {
-                p.push((format!("{name}.{kv}.weight"), vec![c, self.sketch_dim]));
-                p.push((format!("{name}.{kv}.bias"), vec![c]));
-            }
-            p.push((format!("{name}.attn.in_proj_weight"), vec![3 * c, c]));
-            p.push((format!("{name}.attn.in_proj_bias"), vec![3 * c]));
-            p.push((format!("{name}.attn.out_proj.weight"), vec![c, c]));
-            p.push((format!("{name}.attn.out_proj.bias"), vec![c]));
-        };
-        if self.text && self.sketch {
-            return Err(Error::Invalid("occupancy U-Net: a model is text- or sketch-conditioned, not both".into()));
+    }
+
+    /// Block, cross-attention and self-attention on h (or [h, skip]).
+    fn forward(&self, b: &mut Builder, h: V, skip: Option<V>, cond: &Conditioning, sketch: Option<&SketchValues>) -> Result<V> {
+        let mut h = self.block.forward(b, h, skip, cond)?;
+        if let Some(cross) = &self.cross {
+            h = cross.forward(b, h, SketchValues::at(sketch, b, h)?)?;
+        }
+        if let Some(attn) = &self.attn {
+            h = attn.forward(b, h)?;
+        }
+        Ok(h)
+    }
+}
+
+/// The network, module by module.
+pub struct OccupancyUnet {
+    time: TimeEmbedding,
+    text_emb: Option<Mlp>,
+    input_emb: Conv,
+    downs: Vec<Level>,
+    mid_block1: ResnetBlock,
+    mid_cross_attn: Option<CrossAttention>,
+    mid_attn: Option<SelfAttention>,
+    mid_block2: ResnetBlock,
+    ups: Vec<Level>,
+    end: Norm,
+    out: Conv,
+}
+
+impl OccupancyUnet {
+    /// The network of `cfg` and the parameters it declares.
+    pub fn declare(cfg: &OccupancyConfig) -> Result<(Self, ParamList)> {
+        declare(NET, |s| Self::new(cfg, s))
+    }
+
+    fn new(cfg: &OccupancyConfig, s: &Scope) -> Result<Self> {
+        if cfg.text && cfg.sketch {
+            return Err(Error::invalid(format!("{NET}: a model is text- or sketch-conditioned, not both")));
         }
         // The cross-attention sits at 8^3 and 4^3, the middle one at the last level's grid.
-        if self.sketch && self.image_size == 8 {
-            return Err(Error::Invalid(
-                "occupancy U-Net: a sketch-conditioned model needs image_size 32 or 64, not 8".into(),
-            ));
+        if cfg.sketch && cfg.image_size == 8 {
+            return Err(Error::invalid(format!("{NET}: a sketch-conditioned model needs image_size 32 or 64, not 8")));
         }
-        conv(&mut p, "input_emb".into(), 2, b, 3);
-        let levels = self.levels()?;
+        let (b, emb, heads) = (cfg.base_channels, cfg.emb_dim(), cfg.num_heads);
+        let levels = cfg.levels()?;
+        let time = TimeEmbedding::new(s, b / 2, emb);
+        let text_emb = cfg.text.then(|| Mlp::new(&s.push("text_emb"), TEXT_DIM, emb, emb));
+        let input_emb = Conv::new(&s.push("input_emb"), 2, b, Conv3d::K3);
+        let mut downs = Vec::new();
         let mut ds = 1;
         for (i, &(cin, cout)) in levels.iter().enumerate() {
-            block(&mut p, &format!("downs.{i}.0"), cin, cout);
-            if self.cross_attention_at(ds) {
-                cross(&mut p, &format!("downs.{i}.1"), cout);
-            }
-            if self.attention_at(ds) {
-                attn(&mut p, &format!("downs.{i}.2"), cout);
-            }
-            if i + 1 < levels.len() {
-                conv(&mut p, format!("downs.{i}.3.op"), cout, cout, 3);
-                ds *= 2;
-            }
+            let last = i + 1 == levels.len();
+            downs.push(Level::new(&s.push("downs").push(i), cfg, ds, cin, cout, (!last).then_some(Conv3d::K3S2)));
+            ds *= if last { 1 } else { 2 };
         }
-        let mid = levels.last().unwrap().1;
-        block(&mut p, "mid_block1", mid, mid);
-        if self.sketch {
-            cross(&mut p, "mid_cross_attn", mid);
-        }
-        if self.attention_at(ds) {
-            attn(&mut p, "mid_attn", mid);
-        }
-        block(&mut p, "mid_block2", mid, mid);
+        let mid = levels[levels.len() - 1].1;
+        let mid_block1 = ResnetBlock::new(&s.push("mid_block1"), mid, mid, emb, cfg.text);
+        let mid_cross_attn = cfg.sketch.then(|| CrossAttention::new(&s.push("mid_cross_attn"), mid, cfg.sketch_dim, heads));
+        let mid_attn = cfg.attention_at(ds).then(|| SelfAttention::new(&s.push("mid_attn"), mid, heads));
+        let mid_block2 = ResnetBlock::new(&s.push("mid_block2"), mid, mid, emb, cfg.text);
+        let mut ups = Vec::new();
         for (j, &(cin, cout)) in levels[1..].iter().rev().enumerate() {
-            block(&mut p, &format!("ups.{j}.0"), 2 * cout, cin);
-            if self.cross_attention_at(ds) {
-                cross(&mut p, &format!("ups.{j}.1"), cin);
-            }
-            if self.attention_at(ds) {
-                attn(&mut p, &format!("ups.{j}.2"), cin);
-            }
-            conv(&mut p, format!("ups.{j}.3.conv"), cin, cin, 3);
+            ups.push(Level::new(&s.push("ups").push(j), cfg, ds, 2 * cout, cin, Some(Conv3d::K3)));
             ds /= 2;
         }
-        vec1(&mut p, "end.0".into(), b);
-        conv(&mut p, "out".into(), b, 1, 3);
-        Ok(p)
+        let end = Norm::new(&s.push("end.0"), b, true);
+        let out = Conv::new(&s.push("out"), b, 1, Conv3d::K3);
+        Ok(OccupancyUnet { time, text_emb, input_emb, downs, mid_block1, mid_cross_attn, mid_attn, mid_block2, ups, end, out })
+    }
+
+    fn blocks(&self) -> impl Iterator<Item = &ResnetBlock> {
+        let mid = [&self.mid_block1, &self.mid_block2];
+        self.downs.iter().map(|l| &l.block).chain(mid).chain(self.ups.iter().map(|l| &l.block))
+    }
+
+    /// x0 of x_t `x` with the self-condition `self_cond`, written into `out`.
+    fn forward(&self, b: &mut Builder, x: V, self_cond: V, cond: &Conditioning, sketch: Option<&SketchValues>, out: V) -> Result<()> {
+        let mut h = self.input_emb.forward(b, x, ConvExtra { x2: Some(self_cond), ..Default::default() })?;
+        let mut skips = Vec::new();
+        for level in &self.downs {
+            h = level.forward(b, h, None, cond, sketch)?;
+            skips.push(h);
+            if let Some(down) = &level.resample {
+                h = down.forward(b, h, ConvExtra::default())?;
+            }
+        }
+        h = self.mid_block1.forward(b, h, None, cond)?;
+        if let Some(cross) = &self.mid_cross_attn {
+            h = cross.forward(b, h, SketchValues::at(sketch, b, h)?)?;
+        }
+        if let Some(attn) = &self.mid_attn {
+            h = attn.forward(b, h)?;
+        }
+        h = self.mid_block2.forward(b, h, None, cond)?;
+        for level in &self.ups {
+            let skip = skips.pop().ok_or_else(|| Error::invalid(format!("{NET}: more up levels than skips")))?;
+            h = level.forward(b, h, Some(skip), cond, sketch)?;
+            if let Some(up) = &level.resample {
+                h = up.forward(b, h, ConvExtra::default())?;
+            }
+        }
+        let h = self.end.forward(b, h, None, None, None)?;
+        self.out.forward(b, h, ConvExtra { into: Some(out), ..Default::default() })?;
+        Ok(())
     }
 }
 
 /// Parameters on the device by official name.
 pub struct OccupancyWeights {
     pub config: OccupancyConfig,
-    tensors: BTreeMap<String, Tensor>,
+    net: OccupancyUnet,
+    params: ParamList,
+    tensors: Tensors,
     /// Every ResnetBlock's `time_mlp.1` (and `text_mlp.1` for text models), stacked: one
     /// dispatch each a forward.
     time_mlps: StackedLinears,
@@ -229,13 +253,11 @@ impl OccupancyWeights {
         precision: Precision,
         source: impl FnMut(&str) -> Option<(Vec<f32>, Vec<usize>)>,
     ) -> Result<Self> {
-        let expected = config.parameters()?;
-        // Each upsample conv also gets its weights folded with the nearest-2x upsample (8 taps
-        // per output instead of 27), stored beside the parameters as `<name>.folded`.
+        let (net, params) = OccupancyUnet::declare(&config)?;
+        let upsample: BTreeSet<&str> = net.ups.iter().filter_map(|l| l.resample.as_ref()).map(|c| c.weight.name()).collect();
         let tensors = load_parameters(
             ctx,
-            "occupancy U-Net",
-            expected.clone(),
+            &params,
             source,
             // k3 conv weights with their rows padded to 4 taps: one vec4 load a row.
             |_, shape, values| match shape[..] {
@@ -244,46 +266,38 @@ impl OccupancyWeights {
             },
             precision,
             |_, shape| shape.len() >= 5,
+            // Each upsample conv also gets its weights folded with the nearest-2x upsample (8
+            // taps per output instead of 27).
             |name, shape, values| {
-                if !is_upsample_conv_weight(name) {
+                if !upsample.contains(name) {
                     return Ok(None);
                 }
                 let (cout, cin) = (shape[0], shape[1]);
-                Ok(Some(Derived {
-                    name: folded_name(name),
-                    shape: folded_shape(cout, cin).to_vec(),
-                    values: fold_upsample_weights(values, cout, cin)?,
-                }))
+                let values = fold_upsample_weights(values, cout, cin)?;
+                Ok(Some(Derived { name: folded_name(name), shape: folded_shape(cout, cin).to_vec(), values }))
             },
         )?;
-        let net = "occupancy U-Net";
-        let time_mlps = StackedLinears::new(ctx, &tensors, &expected, ".time_mlp.1", net)?;
-        let text_mlps =
-            config.text.then(|| StackedLinears::new(ctx, &tensors, &expected, ".text_mlp.1", net)).transpose()?;
-        Ok(OccupancyWeights { config, tensors, time_mlps, text_mlps })
+        let stack = |pick: &dyn Fn(&ResnetBlock) -> Option<&crate::nn::Linear>, what: &str| {
+            let layers: Vec<_> = net.blocks().filter_map(pick).collect();
+            StackedLinears::new(ctx, &tensors, &layers, &format!("{NET}.{what} (stacked)"))
+        };
+        let time_mlps = stack(&|b| Some(&b.time_mlp), "time_mlp.1")?;
+        let text_mlps = config.text.then(|| stack(&|b| b.text_mlp.as_ref(), "text_mlp.1")).transpose()?;
+        Ok(OccupancyWeights { config, net, params, tensors, time_mlps, text_mlps })
     }
 
-    fn get(&self, name: &str) -> Result<&Tensor> {
-        self.tensors.get(name).ok_or_else(|| Error::Invalid(format!("occupancy U-Net: no parameter `{name}`")))
+    /// Deterministic random weights (benchmarks: the timing does not depend on values).
+    pub fn random(ctx: &Context, config: OccupancyConfig, seed: u64, precision: Precision) -> Result<Self> {
+        let mut values = OccupancyUnet::declare(&config)?.1.random(seed);
+        Self::load_with(ctx, config, precision, |name| values.remove(name))
     }
 
     /// Device bytes of the parameters, and of the weights derived from them at load (the folded
     /// upsample convs).
     pub fn bytes(&self) -> (u64, u64) {
-        let derived = tensor_bytes(&self.tensors, |n| n.ends_with(FOLDED_SUFFIX));
-        (tensor_bytes(&self.tensors, |_| true) - derived, derived)
+        let derived = self.tensors.bytes(|n| !self.params.contains(n));
+        (self.tensors.bytes(|_| true) - derived, derived)
     }
-}
-
-const FOLDED_SUFFIX: &str = ".folded";
-
-/// `ups.<j>.3.conv.weight`: the conv after each nearest-2x upsample of the decoder.
-fn is_upsample_conv_weight(name: &str) -> bool {
-    name.strip_prefix("ups.").and_then(|r| r.strip_suffix(".3.conv.weight")).is_some_and(|j| j.parse::<usize>().is_ok())
-}
-
-fn folded_name(weight: &str) -> String {
-    format!("{weight}{FOLDED_SUFFIX}")
 }
 
 /// One recorded forward for batch `B`.
@@ -306,135 +320,6 @@ pub struct OccupancyForward {
     pub unplanned_bytes: u64,
 }
 
-struct Builder<'a> {
-    p: Planner,
-    w: &'a OccupancyWeights,
-    /// (batch, sum of C_out): every block's time (shift) and text (scale) projections, each
-    /// from one stacked Linear.
-    time_proj: V,
-    text_proj: Option<V>,
-    sketch: Option<cross_attention::SketchValues>,
-}
-
-impl Builder<'_> {
-    fn param(&self, name: &str) -> Result<Tensor> {
-        self.w.get(name).cloned()
-    }
-
-    /// Conv `name` into a new value (or into `into`).
-    #[allow(clippy::too_many_arguments)]
-    fn conv_into(
-        &mut self,
-        name: &str,
-        p: Conv3d,
-        x: V,
-        x2: Option<V>,
-        upsample: bool,
-        residual: Option<V>,
-        into: Option<V>,
-    ) -> Result<V> {
-        let w = self.param(&format!("{name}.weight"))?;
-        let bias = self.param(&format!("{name}.bias"))?;
-        let cout = w.shape[0];
-        let xs = self.p.shape(x).to_vec();
-        let r = if upsample { 2 * xs[2] } else { xs[2] };
-        let o = p.out_size(r);
-        let out = into.unwrap_or_else(|| self.p.value(&[xs[0], cout, o, o, o]));
-        let uses: Vec<V> = [Some(x), x2, residual, Some(out)].into_iter().flatten().collect();
-        let folded = if upsample { Some(self.param(&folded_name(&format!("{name}.weight")))?) } else { None };
-        self.p.node(&uses, move |rec, t| {
-            let input = ConvInput { x: t.get(x), x2: x2.map(|v| t.get(v)), upsample };
-            conv3d_tuned(rec, p, input, &w, folded.as_ref(), Some(&bias), residual.map(|v| t.get(v)), t.get(out))
-        });
-        Ok(out)
-    }
-
-    fn conv(&mut self, name: &str, p: Conv3d, x: V, x2: Option<V>, upsample: bool, residual: Option<V>) -> Result<V> {
-        self.conv_into(name, p, x, x2, upsample, residual, None)
-    }
-
-    /// GN (+ SiLU) of [x, skip], optionally modulated by per-sample (scale,) shift, each given as
-    /// (value, first column).
-    fn norm(
-        &mut self,
-        name: &str,
-        silu: bool,
-        x: V,
-        x2: Option<V>,
-        scale: Option<(V, usize)>,
-        shift: Option<(V, usize)>,
-    ) -> Result<V> {
-        let mut shape = self.p.shape(x).to_vec();
-        shape[1] += x2.map_or(0, |v| self.p.shape(v)[1]);
-        let c = shape[1];
-        let out = self.p.value(&shape);
-        let (g, b) = (self.param(&format!("{name}.weight"))?, self.param(&format!("{name}.bias"))?);
-        let uses: Vec<V> =
-            [Some(x), x2, scale.map(|s| s.0), shift.map(|s| s.0), Some(out)].into_iter().flatten().collect();
-        self.p.node(&uses, move |rec, t| {
-            let cols = |(v, start): (V, usize)| Columns { tensor: t.get(v), start };
-            let modulation = match (scale, shift) {
-                (Some(sc), Some(sh)) => Some(Modulation::ScaleShift { scale: cols(sc), shift: cols(sh) }),
-                (None, Some(sh)) => Some(Modulation::Shift(cols(sh))),
-                _ => None,
-            };
-            let input = NormInput { x: t.get(x), x2: x2.map(|v| t.get(v)), modulation };
-            group_norm_fused(rec, GroupNorm::official(c, silu), input, &g, &b, t.get(out))
-        });
-        Ok(out)
-    }
-
-    /// ResnetBlock `name` on x (or [x, skip]).
-    fn block(&mut self, name: &str, x: V, skip: Option<V>) -> Result<V> {
-        let shift = Some((self.time_proj, self.w.time_mlps.column(name)?));
-        let scale = match (self.text_proj, &self.w.text_mlps) {
-            (Some(v), Some(stacked)) => Some((v, stacked.column(name)?)),
-            _ => None,
-        };
-        let n1 = self.norm(&format!("{name}.block1.0"), true, x, skip, None, None)?;
-        let h = self.conv(&format!("{name}.block1.2"), Conv3d::K3, n1, None, false, None)?;
-        let n2 = self.norm(&format!("{name}.block2.0"), true, h, None, scale, shift)?;
-        let cin = self.p.shape(x)[1] + skip.map_or(0, |s| self.p.shape(s)[1]);
-        let cout = self.p.shape(h)[1];
-        let res =
-            if cin != cout { self.conv(&format!("{name}.res_conv"), Conv3d::K1, x, skip, false, None)? } else { x };
-        self.conv(&format!("{name}.block2.3"), Conv3d::K3, n2, None, false, Some(res))
-    }
-
-    /// Self-attention unit `name`: y = SiLU(GN(x)); y + proj_out(attn(GN'(y))).
-    fn attention(&mut self, name: &str, x: V) -> Result<V> {
-        let y = self.norm(&format!("{name}.0"), true, x, None, None, None)?;
-        let shape = self.p.shape(x).to_vec();
-        let mut qkv_shape = shape.clone();
-        qkv_shape[1] *= 3;
-        let (normed, qkv, heads, out) =
-            (self.p.value(&shape), self.p.value(&qkv_shape), self.p.value(&shape), self.p.value(&shape));
-        let g = |s: &str| self.param(&format!("{name}.2.{s}"));
-        let ws = [
-            g("norm.weight")?,
-            g("norm.bias")?,
-            g("qkv.weight")?,
-            g("qkv.bias")?,
-            g("proj_out.weight")?,
-            g("proj_out.bias")?,
-        ];
-        let nh = self.w.config.num_heads;
-        self.p.node(&[y, normed, qkv, heads, out], move |rec, t| {
-            let weights = SelfAttentionWeights {
-                norm_weight: &ws[0],
-                norm_bias: &ws[1],
-                qkv_weight: &ws[2],
-                qkv_bias: &ws[3],
-                proj_weight: &ws[4],
-                proj_bias: &ws[5],
-            };
-            let scratch = SelfAttentionScratch { normed: t.get(normed), qkv: t.get(qkv), heads: t.get(heads) };
-            self_attention_block(rec, nh, t.get(y), &weights, &scratch, t.get(out))
-        });
-        Ok(out)
-    }
-}
-
 impl OccupancyForward {
     /// Records the forward for `batch` samples, activations planned into one arena (sketch
     /// models: masked attention with the official kernel size 4).
@@ -444,14 +329,14 @@ impl OccupancyForward {
 
     /// `record` with the sketch attention's kernel size, or without the view mask.
     pub fn record_with(ctx: &Context, w: &OccupancyWeights, batch: usize, setup: SketchSetup) -> Result<Self> {
-        if setup.masked && setup.kernel_size <= lasvk_engine::ops::attention::MIN_KERNEL_SIZE {
-            return Err(Error::Invalid(format!(
-                "kernel size {} is too small: at or below {} a voxel can see no patch",
-                setup.kernel_size,
-                lasvk_engine::ops::attention::MIN_KERNEL_SIZE
+        let min = lasvk_engine::ops::attention::MIN_KERNEL_SIZE;
+        if setup.masked && setup.kernel_size <= min {
+            return Err(Error::invalid(format!(
+                "kernel size {} is too small: at or below {min} a voxel can see no patch",
+                setup.kernel_size
             )));
         }
-        let cfg = w.config.clone();
+        let cfg = &w.config;
         let r = cfg.image_size;
         let grid = [batch, 1, r, r, r];
         let x = ctx.tensor(&grid, DType::F32, "occupancy x_t")?;
@@ -459,84 +344,29 @@ impl OccupancyForward {
         let log_snr = ctx.tensor(&[batch], DType::F32, "occupancy log-SNR")?;
         let output = ctx.tensor(&grid, DType::F32, "occupancy output x0")?;
         let text = cfg.text.then(|| ctx.tensor(&[batch, TEXT_DIM], DType::F32, "text condition")).transpose()?;
-        let emb = cfg.emb_dim();
-        let mut p = Planner::new(ctx, "occupancy unet forward");
-        let (vx, vsc, vls, vout) = (p.external(&x), p.external(&self_cond), p.external(&log_snr), p.external(&output));
-        let vtext = text.as_ref().map(|t| p.external(t));
-        let pe = p.value(&[batch, cfg.base_channels + 1]);
-        {
-            let pw = w.get("time_pos_emb.weights")?.clone();
-            p.node(&[vls, pe], move |rec, t| time_embedding(rec, t.get(vls), &pw, t.get(pe)));
-        }
-        let mlp2 = |p: &mut Planner, name: &str, input: V| -> Result<V> {
-            let (t1, t2) = (p.value(&[batch, emb]), p.value(&[batch, emb]));
-            let (w0, b0) = (w.get(&format!("{name}.0.weight"))?.clone(), w.get(&format!("{name}.0.bias"))?.clone());
-            let (w2, b2) = (w.get(&format!("{name}.2.weight"))?.clone(), w.get(&format!("{name}.2.bias"))?.clone());
-            p.node(&[input, t1], move |rec, t| {
-                linear(rec, Linear { silu_in: false, silu_out: true }, t.get(input), &w0, Some(&b0), t.get(t1))
-            });
-            p.node(&[t1, t2], move |rec, t| linear(rec, Linear::default(), t.get(t1), &w2, Some(&b2), t.get(t2)));
-            Ok(t2)
-        };
-        let temb = mlp2(&mut p, "time_emb", pe)?;
-        let text_e = match vtext {
-            Some(v) => Some(mlp2(&mut p, "text_emb", v)?),
-            None => None,
-        };
-        let (sketch, sketch_v) = if cfg.sketch {
-            let (inputs, values) = cross_attention::sketch_inputs(ctx, &mut p, batch, cfg.sketch_dim, setup)?;
-            (Some(inputs), Some(values))
-        } else {
-            (None, None)
-        };
-        // SiLU, then every block's time (and text) projection in one Linear each.
-        let time_proj = w.time_mlps.project(&mut p, batch, temb);
-        let text_proj = match (text_e, &w.text_mlps) {
-            (Some(v), Some(s)) => Some(s.project(&mut p, batch, v)),
+        let mut b = Builder { p: Planner::new(ctx, "occupancy unet forward"), w: &w.tensors };
+        let (vx, vsc, vls, vout) = (b.p.external(&x), b.p.external(&self_cond), b.p.external(&log_snr), b.p.external(&output));
+        let vtext = text.as_ref().map(|t| b.p.external(t));
+        let temb = w.net.time.forward(&mut b, vls)?;
+        let text_emb = match (vtext, &w.net.text_emb) {
+            (Some(v), Some(mlp)) => Some(mlp.forward(&mut b, v)?),
             _ => None,
         };
-        let mut b = Builder { p, w, time_proj, text_proj, sketch: sketch_v };
-
-        let mut h = b.conv("input_emb", Conv3d::K3, vx, Some(vsc), false, None)?;
-        let levels = cfg.levels()?;
-        let mut skips = Vec::new();
-        let mut ds = 1;
-        for i in 0..levels.len() {
-            h = b.block(&format!("downs.{i}.0"), h, None)?;
-            if cfg.cross_attention_at(ds) {
-                h = b.cross_attention(&format!("downs.{i}.1"), h)?;
+        let (sketch, sketch_values) = match cfg.sketch {
+            true => {
+                let (inputs, values) = cross_attention::sketch_inputs(ctx, &mut b.p, batch, cfg.sketch_dim, setup)?;
+                (Some(inputs), Some(values))
             }
-            if cfg.attention_at(ds) {
-                h = b.attention(&format!("downs.{i}.2"), h)?;
-            }
-            skips.push(h);
-            if i + 1 < levels.len() {
-                h = b.conv(&format!("downs.{i}.3.op"), Conv3d::K3S2, h, None, false, None)?;
-                ds *= 2;
-            }
-        }
-        h = b.block("mid_block1", h, None)?;
-        if cfg.sketch {
-            h = b.cross_attention("mid_cross_attn", h)?;
-        }
-        if cfg.attention_at(ds) {
-            h = b.attention("mid_attn", h)?;
-        }
-        h = b.block("mid_block2", h, None)?;
-        for j in 0..levels.len() - 1 {
-            let skip = skips.pop().expect("one skip per level");
-            h = b.block(&format!("ups.{j}.0"), h, Some(skip))?;
-            if cfg.cross_attention_at(ds) {
-                h = b.cross_attention(&format!("ups.{j}.1"), h)?;
-            }
-            if cfg.attention_at(ds) {
-                h = b.attention(&format!("ups.{j}.2"), h)?;
-            }
-            h = b.conv(&format!("ups.{j}.3.conv"), Conv3d::K3, h, None, true, None)?;
-            ds /= 2;
-        }
-        let n = b.norm("end.0", true, h, None, None, None)?;
-        b.conv_into("out", Conv3d::K3, n, None, false, None, Some(vout))?;
+            false => (None, None),
+        };
+        // SiLU, then every block's time (and text) projection in one Linear each.
+        let time = (w.time_mlps.project(&mut b, temb), &w.time_mlps);
+        let text_proj = match (text_emb, &w.text_mlps) {
+            (Some(v), Some(stack)) => Some((stack.project(&mut b, v), stack)),
+            _ => None,
+        };
+        let cond = Conditioning { time, text: text_proj };
+        w.net.forward(&mut b, vx, vsc, &cond, sketch_values.as_ref(), vout)?;
         let planned = b.p.finish()?;
         Ok(OccupancyForward {
             graph: planned.graph,
@@ -566,13 +396,11 @@ impl OccupancyForward {
         match (&self.text, text) {
             (Some(t), Some(v)) => ctx.write(t, v)?,
             (None, None) => {}
-            (Some(_), None) => return Err(Error::Invalid("occupancy U-Net: this model needs a text condition".into())),
-            (None, Some(_)) => {
-                return Err(Error::Invalid("occupancy U-Net: this model takes no text condition".into()))
-            }
+            (Some(_), None) => return Err(Error::invalid(format!("{NET}: this model needs a text condition"))),
+            (None, Some(_)) => return Err(Error::invalid(format!("{NET}: this model takes no text condition"))),
         }
         self.graph.run()?;
-        ctx.read(&self.output)
+        Ok(ctx.read(&self.output)?)
     }
 }
 
@@ -582,33 +410,28 @@ impl OccupancyConfig {
     /// list), with_attention, num_heads, use_text_condition, use_sketch_condition, vit_global,
     /// vit_local).
     pub fn from_model(model: &crate::model_file::ModelFile) -> Result<Self> {
-        let bad = |e: crate::model_file::ModelFileError| Error::Invalid(e.to_string());
         let flag = |k: &str| model.config.get(k).is_some_and(|v| v == "true" || v == "1" || v == "True");
+        let image_size = model.config_usize("image_size")?;
         let attention_resolutions = if model.config.contains_key("with_attention") && !flag("with_attention") {
             Vec::new()
         } else {
-            let size = model.config_usize("image_size").map_err(bad)?;
             let text = model.config.get("attention_resolutions").map_or("16,8", String::as_str);
-            crate::model_config::attention_resolutions(text, size).map_err(Error::Invalid)?
+            crate::model_config::attention_resolutions(text, image_size).map_err(Error::invalid)?
         };
         let sketch = flag("use_sketch_condition");
         // Global ViT features (the class token) take another attention layout.
         let local_only = !flag("vit_global") && (!model.config.contains_key("vit_local") || flag("vit_local"));
         if sketch && !local_only {
-            return Err(Error::Invalid(
-                "sketch model with vit_global or without vit_local: only local ViT features (vit_local=True, vit_global=False, as the official sketch model) are supported".into(),
+            return Err(Error::invalid(
+                "sketch model with vit_global or without vit_local: only local ViT features (vit_local=True, vit_global=False, as the official sketch model) are supported",
             ));
         }
         Ok(OccupancyConfig {
-            image_size: model.config_usize("image_size").map_err(bad)?,
-            base_channels: model.config_usize("base_channels").map_err(bad)?,
+            image_size,
+            base_channels: model.config_usize("base_channels")?,
             attention_resolutions,
             // Official default when absent; a present value was checked by model_config.
-            num_heads: if model.config.contains_key("num_heads") {
-                model.config_usize("num_heads").map_err(bad)?
-            } else {
-                4
-            },
+            num_heads: if model.config.contains_key("num_heads") { model.config_usize("num_heads")? } else { 4 },
             text: flag("use_text_condition"),
             sketch,
             // The ViT width is in the cross-attention's key projection.
@@ -624,14 +447,10 @@ impl OccupancyWeights {
     /// The weights of an occupancy model file (unknown tensors fail).
     pub fn from_model(ctx: &Context, model: &crate::model_file::ModelFile, precision: Precision) -> Result<Self> {
         if model.stage != crate::model_file::Stage::Occupancy {
-            return Err(Error::Invalid(format!(
-                "model file holds a {} model, not an occupancy model",
-                model.stage.name()
-            )));
+            return Err(Error::invalid(format!("model file holds a {} model, not an occupancy model", model.stage.name())));
         }
         let config = OccupancyConfig::from_model(model)?;
-        let names: Vec<String> = config.parameters()?.into_iter().map(|(n, _)| n).collect();
-        model.check_no_unknown(&names).map_err(|e| Error::Invalid(e.to_string()))?;
+        OccupancyUnet::declare(&config)?.1.check_known(model.tensors.keys().map(String::as_str), str::to_string)?;
         Self::load_with(ctx, config, precision, |name| model.tensors.get(name).map(|(s, v)| (v.clone(), s.clone())))
     }
 }

@@ -1,13 +1,19 @@
 //! A small graph IR for the denoisers: a builder collects values (activation tensors, by shape)
-//! and nodes (recording closures that declare which values they use), in program order. `finish`
-//! computes each value's live range, packs all planned values into ONE device arena (greedy:
-//! largest first, lowest offset that does not overlap a value alive at the same time), allocates
-//! it once, and records every node into one command graph. Aliased regions are separated by the
-//! barriers the recorder derives from overlapping ranges, so reuse needs no extra care.
+//! and nodes (recording closures), in program order. A node declares what it reads and writes
+//! through a [`NodeBuilder`] (kajiya's pass builder is the model): each declaration returns a
+//! [`Slot`], and the recording closure sees only the [`NodeIo`] of its own slots, so a value
+//! it did not declare cannot be reached; a slot of another node fails the build with the
+//! node's label. `finish` computes each value's live range from the declarations, packs all
+//! planned values into ONE device arena (greedy: largest first, lowest offset that does not
+//! overlap a value alive at the same time), allocates it once, and records every node into one
+//! command graph. Aliased regions are separated by the barriers the recorder derives from
+//! overlapping ranges, so reuse needs no extra care.
 
-use lasvk_engine::{BufferView, CommandGraph, Context, DType, Location, Recorder, Result, Tensor};
+use lasvk_engine::{BufferView, CommandGraph, Context, DType, Location, Recorder, Tensor};
 
-/// A value of the graph.
+use crate::error::{Error, Result};
+
+/// A value of the graph: a handle for declaring node I/O, never a way to reach the tensor.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct V(usize);
 
@@ -24,20 +30,96 @@ struct Value {
     last: usize,
 }
 
-type RecordFn = Box<dyn FnOnce(&mut Recorder, &Resolved) -> Result<()>>;
+type RecordFn = Box<dyn FnOnce(&mut Recorder, &NodeIo) -> lasvk_engine::Result<()>>;
 
 struct Node {
-    record: RecordFn,
+    label: String,
+    /// Declared values, in slot order.
+    io: Vec<usize>,
+    record: Option<RecordFn>,
 }
 
-/// The tensors of every value, once planned.
-pub struct Resolved {
-    tensors: Vec<Tensor>,
+/// One declared read or write of a node: the only key to its tensor inside the node's
+/// recording closure.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Slot {
+    node: usize,
+    index: usize,
 }
 
-impl Resolved {
-    pub fn get(&self, v: V) -> &Tensor {
-        &self.tensors[v.0]
+/// The tensors a node declared, handed to its recording closure.
+///
+/// Only slots reach tensors; a planner value does not:
+/// ```compile_fail
+/// # fn f(p: &mut lasvk_graph::plan::Planner, v: lasvk_graph::plan::V) {
+/// let n = p.node("reads what it did not declare");
+/// n.record(move |_, io| io.get(v).map(|_| ()));
+/// # }
+/// ```
+pub struct NodeIo<'a> {
+    node: usize,
+    label: &'a str,
+    tensors: Vec<&'a Tensor>,
+    /// Set when a foreign slot was asked for: the build fails with this node's label.
+    undeclared: std::cell::Cell<bool>,
+}
+
+impl<'a> NodeIo<'a> {
+    /// The tensor of a slot this node declared.
+    pub fn get(&self, slot: Slot) -> lasvk_engine::Result<&'a Tensor> {
+        if slot.node != self.node {
+            self.undeclared.set(true);
+            return Err(lasvk_engine::Error::Invalid(format!("graph node `{}`: undeclared tensor", self.label)));
+        }
+        Ok(self.tensors[slot.index])
+    }
+
+    /// `get` of an optional slot.
+    pub fn opt(&self, slot: Option<Slot>) -> lasvk_engine::Result<Option<&'a Tensor>> {
+        slot.map(|s| self.get(s)).transpose()
+    }
+}
+
+/// Declares one node's reads and writes, then takes its recording closure.
+pub struct NodeBuilder<'p> {
+    planner: &'p mut Planner,
+    node: usize,
+}
+
+impl NodeBuilder<'_> {
+    fn declare(&mut self, v: V) -> Slot {
+        let i = self.node;
+        let val = &mut self.planner.values[v.0];
+        val.first = val.first.min(i);
+        val.last = val.last.max(i);
+        let io = &mut self.planner.nodes[i].io;
+        io.push(v.0);
+        Slot { node: i, index: io.len() - 1 }
+    }
+
+    /// A value the node reads.
+    pub fn read(&mut self, v: V) -> Slot {
+        self.declare(v)
+    }
+
+    /// A value the node writes.
+    pub fn write(&mut self, v: V) -> Slot {
+        self.declare(v)
+    }
+
+    /// `read` of an optional value.
+    pub fn read_opt(&mut self, v: Option<V>) -> Option<Slot> {
+        v.map(|v| self.declare(v))
+    }
+
+    /// The shape of a value.
+    pub fn shape(&self, v: V) -> &[usize] {
+        self.planner.shape(v)
+    }
+
+    /// The node's recording: it sees only the tensors declared above.
+    pub fn record(self, record: impl FnOnce(&mut Recorder, &NodeIo) -> lasvk_engine::Result<()> + 'static) {
+        self.planner.nodes[self.node].record = Some(Box::new(record));
     }
 }
 
@@ -52,7 +134,6 @@ pub struct Planner {
 /// A recorded, planned graph.
 pub struct Planned {
     pub graph: CommandGraph,
-    pub tensors: Resolved,
     /// Bytes of the activation arena.
     pub arena_bytes: u64,
     /// What one buffer per activation would have taken.
@@ -93,15 +174,12 @@ impl Planner {
         &self.values[v.0].shape
     }
 
-    /// A node that reads or writes `uses` when recorded.
-    pub fn node(&mut self, uses: &[V], record: impl FnOnce(&mut Recorder, &Resolved) -> Result<()> + 'static) {
-        let i = self.nodes.len();
-        for v in uses {
-            let val = &mut self.values[v.0];
-            val.first = val.first.min(i);
-            val.last = val.last.max(i);
-        }
-        self.nodes.push(Node { record: Box::new(record) });
+    /// A new node, labelled for errors: declare its reads and writes on the builder, then
+    /// give it its recording closure.
+    pub fn node(&mut self, label: impl Into<String>) -> NodeBuilder<'_> {
+        self.nodes.push(Node { label: label.into(), io: Vec::new(), record: None });
+        let node = self.nodes.len() - 1;
+        NodeBuilder { planner: self, node }
     }
 
     /// Plans the arena, allocates it and records every node.
@@ -155,11 +233,21 @@ impl Planner {
                 },
             })
             .collect();
-        let resolved = Resolved { tensors };
         let mut rec = self.ctx.recorder(&self.label);
-        for node in self.nodes {
-            (node.record)(&mut rec, &resolved)?;
+        for (i, node) in self.nodes.into_iter().enumerate() {
+            let record = node.record.ok_or_else(|| Error::invalid(format!("graph node `{}` was never recorded", node.label)))?;
+            let io = NodeIo {
+                node: i,
+                label: &node.label,
+                tensors: node.io.iter().map(|&v| &tensors[v]).collect(),
+                undeclared: std::cell::Cell::new(false),
+            };
+            let recorded = record(&mut rec, &io);
+            if io.undeclared.get() {
+                return Err(Error::UndeclaredAccess { node: node.label });
+            }
+            recorded?;
         }
-        Ok(Planned { graph: rec.finish()?, tensors: resolved, arena_bytes: arena, unplanned_bytes: unplanned })
+        Ok(Planned { graph: rec.finish()?, arena_bytes: arena, unplanned_bytes: unplanned })
     }
 }

@@ -161,7 +161,7 @@ fn use_checkpoint(bytes: Vec<u8>) -> Result<(), String> {
     let c = Checkpoint::from_bytes(bytes).map_err(|e| e.to_string())?;
     c.hyper_parameters().map_err(|e| e.to_string())?;
     c.tensors("").map_err(|e| e.to_string())?;
-    lasvk_graph::convert::convert(&c, true, "fuzz").map(drop)
+    lasvk_graph::convert::convert(&c, true, "fuzz").map(drop).map_err(|e| e.to_string())
 }
 
 #[test]

@@ -206,7 +206,7 @@ fn occupancy(ctx: &Context, model: &ModelFile, a: &ForwardArgs, xs: &[usize], x:
         Condition::Text(t) => Some(&t[..]),
         _ => None,
     };
-    let y = f.run(ctx, x, &sc, &ls, text).map_err(gpu)?;
+    let y = f.run(ctx, x, &sc, &ls, text).map_err(|e| e.to_string())?;
     Ok(Forwarded { shape: xs.to_vec(), values: y, runs: timed_runs(&f.graph, a.repeat)? })
 }
 
