@@ -33,10 +33,8 @@ pub fn convert(ckpt: &Checkpoint, use_ema: bool, source: &str) -> Result<ModelFi
     };
     let stage = if sparse {
         let base = match hp.get("base_channels") {
-            Some(Hyper::Int(b)) => {
-                usize::try_from(*b)
-                .map_err(|_| Error::invalid(format!("model config `base_channels` = `{b}`: negative")))?
-            }
+            Some(Hyper::Int(b)) => usize::try_from(*b)
+                .map_err(|_| Error::invalid(format!("model config `base_channels` = `{b}`: negative")))?,
             _ => tensors
                 .get("input_emb.weights")
                 .and_then(|t| t.shape.get(2).copied())

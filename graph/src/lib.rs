@@ -2,15 +2,16 @@
 //! modules in [`nn`]), the graph IR and memory planner ([`plan`]), weights and model files,
 //! samplers, the generation pipeline, meshes and sketches.
 
+pub mod architecture;
 pub mod bundled;
 pub mod checkpoint;
 pub mod conditioning;
 pub mod convert;
 pub mod error;
 pub mod mesh;
-pub mod nn;
 pub mod model_config;
 pub mod model_file;
+pub mod nn;
 pub mod npy;
 pub mod occupancy_unet;
 pub mod pipeline;

@@ -48,7 +48,9 @@ impl SketchValues {
         let mask = match (values.masks, b.p.shape(h)[2]) {
             (Some([m8, _]), 8) => Some(m8),
             (Some([_, m4]), 4) => Some(m4),
-            (Some(_), r) => return Err(Error::invalid(format!("sketch cross-attention at {r}^3: only at 8^3 and 4^3"))),
+            (Some(_), r) => {
+                return Err(Error::invalid(format!("sketch cross-attention at {r}^3: only at 8^3 and 4^3")))
+            }
             (None, _) => None,
         };
         Ok(CrossInputs { features: values.features, mask })

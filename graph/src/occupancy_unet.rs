@@ -11,6 +11,7 @@ use std::collections::BTreeSet;
 use lasvk_engine::ops::conv3d::{fold_upsample_weights, folded_shape, pad_weight_rows, padded_shape, Conv3d};
 use lasvk_engine::{CommandGraph, Context, DType, Tensor};
 
+pub use crate::architecture::{OccupancyConfig, OFFICIAL_SKETCH_DIM, SKETCH_TOKENS, TEXT_DIM};
 use crate::error::{Error, Result};
 use crate::nn::{
     declare, folded_name, Builder, Conditioning, Conv, ConvExtra, CrossAttention, Mlp, Norm, ParamList, ResnetBlock,
@@ -21,74 +22,12 @@ use crate::weights::{load_parameters, Derived, Precision};
 
 #[path = "occupancy_cross_attention.rs"]
 mod cross_attention;
-pub use cross_attention::{SketchInputs, SketchSetup};
 use cross_attention::SketchValues;
+pub use cross_attention::{SketchInputs, SketchSetup};
 
-/// Width of the text (CLIP) condition.
-pub const TEXT_DIM: usize = 768;
-/// ViT patch tokens the sketch cross-attention attends to (16 x 16, CLS dropped).
-pub const SKETCH_TOKENS: usize = 256;
-/// Width of the official ViT's features.
-pub const OFFICIAL_SKETCH_DIM: usize = 1280;
 const NET: &str = "occupancy U-Net";
 
-/// Hyper-parameters of the occupancy U-Net.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct OccupancyConfig {
-    /// R: 8, 32 or 64.
-    pub image_size: usize,
-    pub base_channels: usize,
-    /// Grids r with self-attention (official: 16, 8).
-    pub attention_resolutions: Vec<usize>,
-    pub num_heads: usize,
-    pub text: bool,
-    /// Sketch-conditioned: cross-attention to ViT patch features at grids 8^3 and 4^3.
-    pub sketch: bool,
-    /// Width of the ViT features a sketch model reads (1280 for the official ViT-H).
-    pub sketch_dim: usize,
-}
-
 impl OccupancyConfig {
-    /// The official category model: R = 64, b = 32, attention at 16^3 and 8^3, 4 heads, text.
-    pub fn official_category() -> Self {
-        OccupancyConfig {
-            image_size: 64,
-            base_channels: 32,
-            attention_resolutions: vec![16, 8],
-            num_heads: 4,
-            text: true,
-            sketch: false,
-            sketch_dim: OFFICIAL_SKETCH_DIM,
-        }
-    }
-
-    /// (c_in, c_out) per level.
-    pub fn levels(&self) -> Result<Vec<(usize, usize)>> {
-        let multipliers: &[usize] = match self.image_size {
-            64 => &[1, 2, 4, 8, 8],
-            32 => &[1, 2, 4, 8],
-            8 => &[1, 4, 8],
-            r => return Err(Error::invalid(format!("{NET}: image_size {r} is not one of 8, 32, 64"))),
-        };
-        let b = self.base_channels;
-        let ch: Vec<usize> = std::iter::once(b).chain(multipliers.iter().map(|m| b * m)).collect();
-        Ok(ch.windows(2).map(|w| (w[0], w[1])).collect())
-    }
-
-    /// Whether the grid R / ds has self-attention.
-    fn attention_at(&self, ds: usize) -> bool {
-        self.attention_resolutions.iter().any(|&r| r * ds == self.image_size)
-    }
-
-    /// Whether the grid R / ds has a sketch cross-attention.
-    fn cross_attention_at(&self, ds: usize) -> bool {
-        self.sketch && matches!(self.image_size / ds, 4 | 8)
-    }
-
-    pub fn emb_dim(&self) -> usize {
-        4 * self.base_channels
-    }
-
     /// Every parameter by official name with its shape, in declaration order.
     pub fn parameters(&self) -> Result<Vec<(String, Vec<usize>)>> {
         Ok(OccupancyUnet::declare(self)?.1.shapes())
@@ -119,7 +58,14 @@ impl Level {
     }
 
     /// Block, cross-attention and self-attention on h (or [h, skip]).
-    fn forward(&self, b: &mut Builder, h: V, skip: Option<V>, cond: &Conditioning, sketch: Option<&SketchValues>) -> Result<V> {
+    fn forward(
+        &self,
+        b: &mut Builder,
+        h: V,
+        skip: Option<V>,
+        cond: &Conditioning,
+        sketch: Option<&SketchValues>,
+    ) -> Result<V> {
         let mut h = self.block.forward(b, h, skip, cond)?;
         if let Some(cross) = &self.cross {
             h = cross.forward(b, h, SketchValues::at(sketch, b, h)?)?;
@@ -174,7 +120,8 @@ impl OccupancyUnet {
         }
         let mid = levels[levels.len() - 1].1;
         let mid_block1 = ResnetBlock::new(&s.push("mid_block1"), mid, mid, emb, cfg.text);
-        let mid_cross_attn = cfg.sketch.then(|| CrossAttention::new(&s.push("mid_cross_attn"), mid, cfg.sketch_dim, heads));
+        let mid_cross_attn =
+            cfg.sketch.then(|| CrossAttention::new(&s.push("mid_cross_attn"), mid, cfg.sketch_dim, heads));
         let mid_attn = cfg.attention_at(ds).then(|| SelfAttention::new(&s.push("mid_attn"), mid, heads));
         let mid_block2 = ResnetBlock::new(&s.push("mid_block2"), mid, mid, emb, cfg.text);
         let mut ups = Vec::new();
@@ -184,7 +131,19 @@ impl OccupancyUnet {
         }
         let end = Norm::new(&s.push("end.0"), b, true);
         let out = Conv::new(&s.push("out"), b, 1, Conv3d::K3);
-        Ok(OccupancyUnet { time, text_emb, input_emb, downs, mid_block1, mid_cross_attn, mid_attn, mid_block2, ups, end, out })
+        Ok(OccupancyUnet {
+            time,
+            text_emb,
+            input_emb,
+            downs,
+            mid_block1,
+            mid_cross_attn,
+            mid_attn,
+            mid_block2,
+            ups,
+            end,
+            out,
+        })
     }
 
     fn blocks(&self) -> impl Iterator<Item = &ResnetBlock> {
@@ -193,7 +152,15 @@ impl OccupancyUnet {
     }
 
     /// x0 of x_t `x` with the self-condition `self_cond`, written into `out`.
-    fn forward(&self, b: &mut Builder, x: V, self_cond: V, cond: &Conditioning, sketch: Option<&SketchValues>, out: V) -> Result<()> {
+    fn forward(
+        &self,
+        b: &mut Builder,
+        x: V,
+        self_cond: V,
+        cond: &Conditioning,
+        sketch: Option<&SketchValues>,
+        out: V,
+    ) -> Result<()> {
         let mut h = self.input_emb.forward(b, x, ConvExtra { x2: Some(self_cond), ..Default::default() })?;
         let mut skips = Vec::new();
         for level in &self.downs {
@@ -254,7 +221,8 @@ impl OccupancyWeights {
         source: impl FnMut(&str) -> Option<(Vec<f32>, Vec<usize>)>,
     ) -> Result<Self> {
         let (net, params) = OccupancyUnet::declare(&config)?;
-        let upsample: BTreeSet<&str> = net.ups.iter().filter_map(|l| l.resample.as_ref()).map(|c| c.weight.name()).collect();
+        let upsample: BTreeSet<&str> =
+            net.ups.iter().filter_map(|l| l.resample.as_ref()).map(|c| c.weight.name()).collect();
         let tensors = load_parameters(
             ctx,
             &params,
@@ -345,7 +313,8 @@ impl OccupancyForward {
         let output = ctx.tensor(&grid, DType::F32, "occupancy output x0")?;
         let text = cfg.text.then(|| ctx.tensor(&[batch, TEXT_DIM], DType::F32, "text condition")).transpose()?;
         let mut b = Builder { p: Planner::new(ctx, "occupancy unet forward"), w: &w.tensors };
-        let (vx, vsc, vls, vout) = (b.p.external(&x), b.p.external(&self_cond), b.p.external(&log_snr), b.p.external(&output));
+        let (vx, vsc, vls, vout) =
+            (b.p.external(&x), b.p.external(&self_cond), b.p.external(&log_snr), b.p.external(&output));
         let vtext = text.as_ref().map(|t| b.p.external(t));
         let temb = w.net.time.forward(&mut b, vls)?;
         let text_emb = match (vtext, &w.net.text_emb) {
@@ -404,50 +373,14 @@ impl OccupancyForward {
     }
 }
 
-impl OccupancyConfig {
-    /// The architecture recorded in a converted model file (`config.*` from the checkpoint's
-    /// hyper_parameters: image_size, base_channels, attention_resolutions ("16,8" or a JSON
-    /// list), with_attention, num_heads, use_text_condition, use_sketch_condition, vit_global,
-    /// vit_local).
-    pub fn from_model(model: &crate::model_file::ModelFile) -> Result<Self> {
-        let flag = |k: &str| model.config.get(k).is_some_and(|v| v == "true" || v == "1" || v == "True");
-        let image_size = model.config_usize("image_size")?;
-        let attention_resolutions = if model.config.contains_key("with_attention") && !flag("with_attention") {
-            Vec::new()
-        } else {
-            let text = model.config.get("attention_resolutions").map_or("16,8", String::as_str);
-            crate::model_config::attention_resolutions(text, image_size).map_err(Error::invalid)?
-        };
-        let sketch = flag("use_sketch_condition");
-        // Global ViT features (the class token) take another attention layout.
-        let local_only = !flag("vit_global") && (!model.config.contains_key("vit_local") || flag("vit_local"));
-        if sketch && !local_only {
-            return Err(Error::invalid(
-                "sketch model with vit_global or without vit_local: only local ViT features (vit_local=True, vit_global=False, as the official sketch model) are supported",
-            ));
-        }
-        Ok(OccupancyConfig {
-            image_size,
-            base_channels: model.config_usize("base_channels")?,
-            attention_resolutions,
-            // Official default when absent; a present value was checked by model_config.
-            num_heads: if model.config.contains_key("num_heads") { model.config_usize("num_heads")? } else { 4 },
-            text: flag("use_text_condition"),
-            sketch,
-            // The ViT width is in the cross-attention's key projection.
-            sketch_dim: model
-                .tensors
-                .get("mid_cross_attn.k.weight")
-                .map_or(OFFICIAL_SKETCH_DIM, |(s, _)| s.get(1).copied().unwrap_or(0)),
-        })
-    }
-}
-
 impl OccupancyWeights {
     /// The weights of an occupancy model file (unknown tensors fail).
     pub fn from_model(ctx: &Context, model: &crate::model_file::ModelFile, precision: Precision) -> Result<Self> {
         if model.stage != crate::model_file::Stage::Occupancy {
-            return Err(Error::invalid(format!("model file holds a {} model, not an occupancy model", model.stage.name())));
+            return Err(Error::invalid(format!(
+                "model file holds a {} model, not an occupancy model",
+                model.stage.name()
+            )));
         }
         let config = OccupancyConfig::from_model(model)?;
         OccupancyUnet::declare(&config)?.1.check_known(model.tensors.keys().map(String::as_str), str::to_string)?;

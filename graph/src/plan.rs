@@ -235,7 +235,8 @@ impl Planner {
             .collect();
         let mut rec = self.ctx.recorder(&self.label);
         for (i, node) in self.nodes.into_iter().enumerate() {
-            let record = node.record.ok_or_else(|| Error::invalid(format!("graph node `{}` was never recorded", node.label)))?;
+            let record =
+                node.record.ok_or_else(|| Error::invalid(format!("graph node `{}` was never recorded", node.label)))?;
             let io = NodeIo {
                 node: i,
                 label: &node.label,

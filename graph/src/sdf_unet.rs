@@ -13,6 +13,7 @@
 use lasvk_engine::sparse::{MapKind, SparseStructure};
 use lasvk_engine::{CommandGraph, Context, DType, Tensor};
 
+pub use crate::architecture::{SdfUnetConfig, LEVELS};
 use crate::error::{Error, Result};
 use crate::nn::{
     declare, Builder, Conditioning, ParamList, Scope, SparseConvLayer, SparseExtra, SparseNorm, SparseResnetBlock,
@@ -21,33 +22,9 @@ use crate::nn::{
 use crate::plan::{Planner, V};
 use crate::weights::{load_parameters, Precision};
 
-/// Depths the U-Net spans below the leaves: log2(upfactor 2) + 4 = 5 levels.
-pub const LEVELS: usize = 5;
 const NET: &str = "SDF U-Net";
 
-/// Hyper-parameters of the SDF U-Net.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct SdfUnetConfig {
-    pub base_channels: usize,
-    /// Learned sinusoidal frequencies of the time embedding (16 official).
-    pub time_freqs: usize,
-}
-
 impl SdfUnetConfig {
-    /// The official SDF model: base 32.
-    pub const OFFICIAL: SdfUnetConfig = SdfUnetConfig { base_channels: 32, time_freqs: 16 };
-
-    /// Channels per level, [b, b, 2b, 4b, 8b, 8b].
-    pub fn channels(&self) -> [usize; LEVELS + 1] {
-        let b = self.base_channels;
-        [b, b, 2 * b, 4 * b, 8 * b, 8 * b]
-    }
-
-    /// Width of the time embedding, 4b.
-    pub fn emb_dim(&self) -> usize {
-        4 * self.base_channels
-    }
-
     /// Every parameter by its official name (without `ema_model.denoise_fn.`), with the
     /// official shape, in declaration order.
     pub fn parameters(&self) -> Vec<(String, Vec<usize>)> {
@@ -91,7 +68,10 @@ impl SdfUnet {
         let ups = (0..LEVELS - 1)
             .map(|i| {
                 let (s, cin, cout) = (s.push("ups").push(i), ch[LEVELS - i], ch[LEVELS - i - 1]);
-                (SparseResnetBlock::new(&s.push(0), 2 * cin, cout, emb), SparseConvLayer::new(&s.push("1.conv"), cout, cout))
+                (
+                    SparseResnetBlock::new(&s.push(0), 2 * cin, cout, emb),
+                    SparseConvLayer::new(&s.push("1.conv"), cout, cout),
+                )
             })
             .collect();
         let end_norm = SparseNorm::new(&s.push("end_norm"), ch[0]);
@@ -183,9 +163,7 @@ impl SdfUnetWeights {
         if model.stage != crate::model_file::Stage::Sdf {
             return Err(Error::invalid(format!("model file holds a {} model, not an SDF model", model.stage.name())));
         }
-        let base = model.config_usize("base_channels")?;
-        let freqs = model.tensors.get("time_pos_emb.weights").map_or(16, |t| t.0.first().copied().unwrap_or(16));
-        let config = SdfUnetConfig { base_channels: base, time_freqs: freqs };
+        let config = SdfUnetConfig::from_model(model)?;
         SdfUnet::declare(&config).1.check_known(model.tensors.keys().map(String::as_str), str::to_string)?;
         Self::load_with(ctx, config, precision, |name| model.tensors.get(name).map(|(s, v)| (v.clone(), s.clone())))
     }

@@ -86,5 +86,4 @@ pub struct Derived {
     pub values: Vec<f32>,
 }
 
-
 pub use crate::nn::StackedLinears;

@@ -50,7 +50,10 @@ fn declared_parameters_check_missing_unknown_and_shapes() {
         Ok((conv.param("weight", [4, 2, 3, 3, 3], Init::FanIn(54)), conv.param("bias", [4], Init::Small)))
     })
     .unwrap();
-    assert_eq!(list.shapes(), vec![("ups.3.conv.weight".into(), vec![4, 2, 3, 3, 3]), ("ups.3.conv.bias".into(), vec![4])]);
+    assert_eq!(
+        list.shapes(),
+        vec![("ups.3.conv.weight".into(), vec![4, 2, 3, 3, 3]), ("ups.3.conv.bias".into(), vec![4])]
+    );
     let (w, b, x): (&[usize], &[usize], &[usize]) = (&[4, 2, 3, 3, 3], &[4], &[1]);
     list.check([("ups.3.conv.weight", w), ("ups.3.conv.bias", b)], str::to_string).unwrap();
     let e = list.check([("ups.3.conv.weight", w)], str::to_string).unwrap_err();

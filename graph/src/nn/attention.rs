@@ -49,7 +49,8 @@ impl SelfAttention {
         let shape = b.p.shape(x).to_vec();
         let mut qkv_shape = shape.clone();
         qkv_shape[1] *= 3;
-        let (normed, qkv, heads, out) = (b.p.value(&shape), b.p.value(&qkv_shape), b.p.value(&shape), b.p.value(&shape));
+        let (normed, qkv, heads, out) =
+            (b.p.value(&shape), b.p.value(&qkv_shape), b.p.value(&shape), b.p.value(&shape));
         let ws = [
             &self.attn_norm.weight,
             &self.attn_norm.bias,
@@ -152,11 +153,16 @@ impl CrossAttention {
             node.record(move |rec, io| add_position(rec, io.get(sr)?, io.get(spe)?, io.get(so)?));
             kv.push(with_pe);
         }
-        let ws = [&self.in_proj_weight, &self.in_proj_bias, &self.out_proj.weight, &self.out_proj.bias].map(|p| b.w.get(p));
+        let ws =
+            [&self.in_proj_weight, &self.in_proj_bias, &self.out_proj.weight, &self.out_proj.bias].map(|p| b.w.get(p));
         let [iw, ib, ow, ob] = ws;
         let (iw, ib, ow, ob) = (iw?, ib?, ow?, ob?);
-        let scratch =
-            [b.p.value(&[batch, n, c]), b.p.value(&[batch, tokens, c]), b.p.value(&[batch, tokens, c]), b.p.value(&[batch, n, c])];
+        let scratch = [
+            b.p.value(&[batch, n, c]),
+            b.p.value(&[batch, tokens, c]),
+            b.p.value(&[batch, tokens, c]),
+            b.p.value(&[batch, n, c]),
+        ];
         let out_t = b.p.value(&[batch, n, c]);
         let heads = self.heads;
         let mut node = b.p.node(label.as_str());

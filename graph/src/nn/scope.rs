@@ -132,7 +132,11 @@ impl ParamList {
     }
 
     /// Fails on the first of `names` that no parameter has.
-    pub fn check_known<'n>(&self, names: impl IntoIterator<Item = &'n str>, label: impl Fn(&str) -> String) -> Result<()> {
+    pub fn check_known<'n>(
+        &self,
+        names: impl IntoIterator<Item = &'n str>,
+        label: impl Fn(&str) -> String,
+    ) -> Result<()> {
         match names.into_iter().find(|n| !self.contains(n)) {
             Some(n) => Err(Error::UnknownParameter { net: self.net.clone(), name: label(n) }),
             None => Ok(()),

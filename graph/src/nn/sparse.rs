@@ -62,9 +62,7 @@ impl SparseConvLayer {
         let temb = extra.temb.map(|(v, start)| (n.read(v), start));
         n.record(move |rec, io| {
             let sample_add = match temb {
-                Some((v, start)) => {
-                    Some(SampleAdd { values: Columns { tensor: io.get(v)?, start }, coords: &coords })
-                }
+                Some((v, start)) => Some(SampleAdd { values: Columns { tensor: io.get(v)?, start }, coords: &coords }),
                 None => None,
             };
             let conv = SparseConv {
