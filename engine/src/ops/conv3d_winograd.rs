@@ -1,0 +1,199 @@
+//! Dense 3x3x3 stride-1 pad-1 convolution in the Winograd domain, F(2x2x2, 3x3x3)
+//! (`conv3d_winograd.comp`): 64 products per 2x2x2 output tile and channel pair instead of 216.
+//! The weights are transformed once, at model load (`transform_weights`, in f64); the input
+//! transform, the products and the output transform are fused in one kernel that keeps the
+//! transform domain in registers, one z slice at a time, so no transformed tensor is ever
+//! stored (whatever the device's maxStorageBufferRange). Fused like the direct kernels: the skip
+//! concat (a second input), the bias and a residual add. Upsampled inputs are not taken here:
+//! the upsample fold (`conv3d::fold_upsample_weights`) already does 8 taps a voxel there.
+
+use crate::error::{invalid, Result};
+use crate::kernels::{slots, KernelId};
+use crate::memory::Tensor;
+use crate::ops::conv3d::ConvInput;
+use crate::ops::{div_up, spec_u32};
+use crate::record::{Dispatch, Pod, Recorder};
+
+/// Push constants of conv3d_winograd (`Shape` in the kernel).
+#[repr(C)]
+#[derive(Clone, Copy)]
+struct WinogradShape {
+    cin: u32,
+    cin1: u32,
+    cout: u32,
+    /// d, h, w: input = output extents.
+    extents: [u32; 3],
+    /// Bit 0: add the bias; bit 1: add the residual.
+    epilogue: u32,
+}
+
+// SAFETY: repr(C), u32 fields only: no padding, no pointers.
+unsafe impl Pod for WinogradShape {}
+
+/// G of F(2, 3): u = G g for a 3-tap filter g.
+const G: [[f64; 3]; 4] = [[1.0, 0.0, 0.0], [0.5, 0.5, 0.5], [0.5, -0.5, 0.5], [0.0, 0.0, 1.0]];
+
+/// Shape of the transformed weights of a k3 conv C_in -> C_out: 4 z slices a, then per
+/// (C_out, C_in) the slice's 4 x 4 (b = y, c = x) values.
+pub fn transformed_shape(cout: usize, cin: usize) -> [usize; 4] {
+    [4, cout, cin, 16]
+}
+
+/// U = G g G^T along each axis of k3 weights (C_out, C_in, 3, 3, 3), or of their padded rows
+/// (C_out, C_in, 3, 3, 4; `conv3d::pad_weight_rows`), in f64, stored f32 in the layout of
+/// `transformed_shape`. 64 / 27 of the weights' memory.
+pub fn transform_weights(w: &[f32], cout: usize, cin: usize) -> Result<Vec<f32>> {
+    let row = match w.len() {
+        n if n == cout * cin * 27 => 3,
+        n if n == cout * cin * 36 => 4,
+        n => return Err(invalid!("winograd: {n} weight values for ({cout}, {cin}, 3, 3, 3)")),
+    };
+    let mut out = vec![0.0f32; 64 * cout * cin];
+    for co in 0..cout {
+        for ci in 0..cin {
+            let g = &w[(co * cin + ci) * 9 * row..][..9 * row];
+            let tap = |kd: usize, kh: usize, kw: usize| f64::from(g[(kd * 3 + kh) * row + kw]);
+            for a in 0..4 {
+                for b in 0..4 {
+                    for c in 0..4 {
+                        let mut sum = 0.0f64;
+                        for kd in 0..3 {
+                            for kh in 0..3 {
+                                for kw in 0..3 {
+                                    sum += G[a][kd] * G[b][kh] * G[c][kw] * tap(kd, kh, kw);
+                                }
+                            }
+                        }
+                        out[((a * cout + co) * cin + ci) * 16 + b * 4 + c] = sum as f32;
+                    }
+                }
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Tiling of the Winograd kernel: `wg` invocations (one output tile each), `tm` output
+/// channels a workgroup.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct WinogradTiling {
+    pub wg: u32,
+    pub tm: u32,
+}
+
+impl WinogradTiling {
+    /// The tiling for `cout` output channels with subgroups of `sg` lanes.
+    pub fn for_shape(sg: u32, cout: usize) -> Self {
+        WinogradTiling { wg: 8 * sg, tm: (cout.next_power_of_two() as u32).min(4) }
+    }
+}
+
+/// out = conv3d_k3s1p1(concat(x, x2), weight) + bias + residual, with `transformed` the
+/// weights from `transform_weights`.
+pub fn conv3d_winograd(
+    rec: &mut Recorder,
+    input: ConvInput<'_>,
+    transformed: &Tensor,
+    bias: Option<&Tensor>,
+    residual: Option<&Tensor>,
+    out: &Tensor,
+    tiling: WinogradTiling,
+) -> Result<()> {
+    let x = input.x;
+    let [b, cin1, d, h, w] = x.shape[..] else {
+        return Err(invalid!("winograd conv: `{}` must be (B, C, D, H, W), found {:?}", x.label(), x.shape));
+    };
+    if input.upsample {
+        return Err(invalid!("winograd conv: `{}` is upsampled; use the folded conv", x.label()));
+    }
+    let cin2 = match input.x2 {
+        None => 0,
+        Some(x2) => match x2.shape[..] {
+            [b2, c2, d2, h2, w2] if b2 == b && [d2, h2, w2] == [d, h, w] => c2,
+            _ => {
+                return Err(invalid!(
+                    "winograd conv: skip `{}` {:?} does not match `{}` {:?} outside the channel axis",
+                    x2.label(),
+                    x2.shape,
+                    x.label(),
+                    x.shape
+                ))
+            }
+        },
+    };
+    let cin = cin1 + cin2;
+    let cout = transformed.shape.get(1).copied().unwrap_or(0);
+    transformed.expect_shape(&transformed_shape(cout, cin))?;
+    if transformed.view.f16 {
+        return Err(invalid!("winograd conv: weights `{}` must be f32", transformed.label()));
+    }
+    if cout == 0 || cin1 == 0 || d == 0 || h == 0 || w == 0 {
+        return Err(invalid!("winograd conv: empty shape {:?} -> {cout} channels", x.shape));
+    }
+    out.expect_shape(&[b, cout, d, h, w])?;
+    x.expect_f32_len(x.len())?;
+    out.expect_f32_len(out.len())?;
+    if let Some(x2) = input.x2 {
+        x2.expect_f32_len(x2.len())?;
+    }
+    if let Some(bias) = bias {
+        bias.expect_shape(&[cout])?;
+    }
+    if let Some(r) = residual {
+        r.expect_shape(&out.shape)?;
+    }
+    let info = rec.context().info();
+    let sg = info.subgroup_size;
+    if !info.subgroup_shuffle {
+        return Err(invalid!("winograd conv: needs subgroup shuffles, which the device lacks"));
+    }
+    let WinogradTiling { wg, tm } = tiling;
+    if wg == 0 || wg % sg != 0 || tm == 0 || tm > 16 {
+        return Err(invalid!("winograd conv: bad tiling {tiling:?} for subgroup size {sg}"));
+    }
+    let u = |v: usize, what: &str| spec_u32(v, what);
+    let tiles = div_up(d, 2) * div_up(h, 2) * div_up(w, 2);
+    let shape = WinogradShape {
+        cin: u(cin, "C_in")?,
+        cin1: u(cin1, "C_in")?,
+        cout: u(cout, "C_out")?,
+        extents: [u(d, "D")?, u(h, "H")?, u(w, "W")?],
+        epilogue: u32::from(bias.is_some()) | (u32::from(residual.is_some()) << 1),
+    };
+    // FLOPs as the direct conv counts them (so that rates compare); bytes: input, weights,
+    // output (and residual) once.
+    let flops = 2 * (b * cout * d * h * w * cin * 27) as u64;
+    let bytes = 4 * (b * cin * d * h * w + transformed.len() + out.len() * (1 + usize::from(residual.is_some()))) as u64;
+    let label = format!(
+        "conv3d k3s1 {cin}->{cout} {d}x{h}x{w}{} winograd{}",
+        if cin2 > 0 { " concat" } else { "" },
+        if residual.is_some() { " +res" } else { "" }
+    );
+    let groups = |n: usize, what: &str| -> Result<u32> {
+        let g = u(n, what)?;
+        if g > 65535 {
+            return Err(invalid!("winograd conv: {g} {what} exceed 65535 workgroups"));
+        }
+        Ok(g)
+    };
+    use slots::conv3d_winograd as s;
+    let x2 = input.x2.unwrap_or(x);
+    let dispatch = Dispatch::new(KernelId::Conv3dWinograd)
+        .spec(s::WG, wg)
+        .spec(s::TM, tm)
+        .spec(s::SG, sg)
+        .spec(s::HAS_SKIP, u32::from(cin2 > 0))
+        .push(&shape)
+        .bind(s::X1, &x.view)
+        .bind(s::SKIP1, &x2.view)
+        .bind(s::W4, &transformed.view)
+        .bind(s::BIAS, bias.map_or(&x.view, |t| &t.view))
+        .bind(s::RESIDUAL, residual.map_or(&x.view, |t| &t.view))
+        .bind(s::DST, &out.view)
+        .groups(
+            groups(div_up(tiles, wg as usize), "tile groups")?,
+            groups(div_up(cout, tm as usize), "channel groups")?,
+            groups(b, "batch")?,
+        );
+    rec.dispatch(dispatch.label(label).cost(flops, bytes))
+}

@@ -1,0 +1,199 @@
+//! Winograd F(2x2x2, 3x3x3) conv (`conv3d_winograd`): against a plain f64 direct convolution
+//! written here and against the direct kernels (`conv3d_fused`, built-in choice), on odd and
+//! even extents, batch > 1, the skip concat, bias and residual, every tiling, and every
+//! (C_in, C_out) of the occupancy U-Nets' stride-1 k3 convs; outputs NaN-poisoned.
+
+use lasvk_engine::ops::conv3d::{conv3d_fused, pad_weight_rows, padded_shape, Conv3d, ConvInput, ConvKernel};
+use lasvk_engine::ops::conv3d_winograd::{conv3d_winograd, transform_weights, transformed_shape, WinogradTiling};
+use lasvk_graph::occupancy_unet::OccupancyConfig;
+use lasvk_tests::{assert_close_global, Gpu, Rng};
+
+/// max |out - ref| / max |ref|. The transforms add up to 8 inputs (B^T) and 27 weights (G, in
+/// f64 at load) before the f32 products, and A^T sums 27 products: measured <= 1.2e-6 here on
+/// the cases below, against 1e-5 for the direct kernels.
+const TOL: f64 = 1e-5;
+
+/// out = bias + residual + conv3d_k3s1p1(concat(x, x2), w), accumulated in f64.
+#[allow(clippy::too_many_arguments)]
+fn reference(
+    x: &[f32],
+    x2: &[f32],
+    w: &[f32],
+    bias: Option<&[f32]>,
+    residual: Option<&[f32]>,
+    [b, c1, c2, cout]: [usize; 4],
+    [d, h, wd]: [usize; 3],
+) -> Vec<f32> {
+    let cin = c1 + c2;
+    let s = d * h * wd;
+    let input = |n: usize, c: usize, z: usize, y: usize, xx: usize| -> f64 {
+        let i = (z * h + y) * wd + xx;
+        f64::from(if c < c1 { x[(n * c1 + c) * s + i] } else { x2[(n * c2 + c - c1) * s + i] })
+    };
+    let mut out = Vec::with_capacity(b * cout * s);
+    for n in 0..b {
+        for co in 0..cout {
+            for z in 0..d {
+                for y in 0..h {
+                    for xx in 0..wd {
+                        let mut acc = bias.map_or(0.0, |bv| f64::from(bv[co]));
+                        for ci in 0..cin {
+                            for kd in 0..3 {
+                                let Some(iz) = (z + kd).checked_sub(1).filter(|&v| v < d) else { continue };
+                                for kh in 0..3 {
+                                    let Some(iy) = (y + kh).checked_sub(1).filter(|&v| v < h) else { continue };
+                                    for kw in 0..3 {
+                                        let Some(ix) = (xx + kw).checked_sub(1).filter(|&v| v < wd) else { continue };
+                                        let wv = f64::from(w[((co * cin + ci) * 3 + kd) * 9 + kh * 3 + kw]);
+                                        acc += wv * input(n, ci, iz, iy, ix);
+                                    }
+                                }
+                            }
+                        }
+                        let o = ((n * cout + co) * d + z) * h * wd + y * wd + xx;
+                        out.push((acc + residual.map_or(0.0, |r| f64::from(r[o]))) as f32);
+                    }
+                }
+            }
+        }
+    }
+    out
+}
+
+/// One case: (B, C1, C2, C_out, D, H, W, bias, residual), every tiling in `tilings`; also the
+/// direct kernel on the same inputs.
+#[allow(clippy::type_complexity)]
+fn check(gpu: &Gpu, rng: &mut Rng, case: (usize, usize, usize, usize, usize, usize, usize, bool, bool), tilings: &[WinogradTiling]) {
+    let (b, c1, c2, cout, d, h, w, with_bias, with_res) = case;
+    let s = d * h * w;
+    let cin = c1 + c2;
+    let x = rng.vec(b * c1 * s, 1.0);
+    let x2 = rng.vec(b * c2 * s, 1.0);
+    let wt = rng.vec(cout * cin * 27, 0.5);
+    let bias = rng.vec(cout, 1.0);
+    let res = rng.vec(b * cout * s, 1.0);
+    let out_shape = [b, cout, d, h, w];
+    let want = reference(
+        &x,
+        &x2,
+        &wt,
+        with_bias.then_some(&bias[..]),
+        with_res.then_some(&res[..]),
+        [b, c1, c2, cout],
+        [d, h, w],
+    );
+    let tx = gpu.upload(&x, &[b, c1, d, h, w], "x");
+    let tx2 = (c2 > 0).then(|| gpu.upload(&x2, &[b, c2, d, h, w], "skip"));
+    let tb = gpu.upload(&bias, &[cout], "bias");
+    let tr = gpu.upload(&res, &out_shape, "residual");
+    let input = ConvInput { x: &tx, x2: tx2.as_ref(), upsample: false };
+    // The transform accepts both weight layouts; they must agree exactly.
+    let u = transform_weights(&wt, cout, cin).unwrap();
+    assert_eq!(u, transform_weights(&pad_weight_rows(&wt, cout, cin).unwrap(), cout, cin).unwrap());
+    let tu = gpu.upload(&u, &transformed_shape(cout, cin), "transformed");
+    let what = format!("winograd {out_shape:?} c1={c1} c2={c2} bias={with_bias} res={with_res}");
+    for &tiling in tilings {
+        let out = gpu.poisoned(&out_shape, "out");
+        let mut rec = gpu.ctx().recorder("winograd");
+        conv3d_winograd(&mut rec, input, &tu, with_bias.then_some(&tb), with_res.then_some(&tr), &out, tiling).unwrap();
+        rec.finish().unwrap().run().unwrap();
+        assert_close_global(&format!("{what} {tiling:?}"), &gpu.read(&out), &want, TOL);
+    }
+    // The direct kernel (built-in choice, padded rows as the U-Nets store them) on the same inputs.
+    let tw = gpu.upload(&pad_weight_rows(&wt, cout, cin).unwrap(), &padded_shape(cout, cin), "weight");
+    let out = gpu.poisoned(&out_shape, "direct out");
+    let mut rec = gpu.ctx().recorder("direct");
+    let kernel = ConvKernel::for_shape(gpu.ctx().info(), cout);
+    let (bias_t, res_t) = (with_bias.then_some(&tb), with_res.then_some(&tr));
+    conv3d_fused(&mut rec, Conv3d::K3, input, &tw, bias_t, res_t, &out, kernel).unwrap();
+    rec.finish().unwrap().run().unwrap();
+    assert_close_global(&format!("direct {what}"), &gpu.read(&out), &want, TOL);
+}
+
+fn default_tiling(gpu: &Gpu, cout: usize) -> WinogradTiling {
+    WinogradTiling::for_shape(gpu.ctx().info().subgroup_size, cout)
+}
+
+#[test]
+fn winograd_matches_reference_on_odd_shapes() {
+    let gpu = Gpu::new();
+    let mut rng = Rng::fresh("winograd_matches_reference_on_odd_shapes");
+    let sg = gpu.ctx().info().subgroup_size;
+    // Every tiling shape: channel tiles 1..8 (partial last tile), one- and 8-subgroup groups.
+    let tilings: Vec<WinogradTiling> = [(8 * sg, 1), (8 * sg, 2), (sg, 3), (8 * sg, 4), (2 * sg, 8)]
+        .into_iter()
+        .map(|(wg, tm)| WinogradTiling { wg, tm })
+        .collect();
+    let cases = [
+        // Odd extents, batch > 1, bias and residual.
+        (2, 3, 0, 5, 5, 7, 9, true, true),
+        (3, 4, 0, 3, 1, 1, 1, true, false),
+        (1, 2, 0, 7, 2, 3, 1, false, true),
+        (2, 9, 0, 6, 4, 6, 8, false, false),
+        // The skip concat (partial channel slices on both inputs).
+        (2, 5, 11, 6, 3, 5, 4, true, true),
+        // The input end: (x, self_cond), 1 + 1 channels -> 32.
+        (2, 1, 1, 32, 5, 4, 6, true, false),
+        // The output end: 32 -> 1.
+        (2, 32, 0, 1, 6, 5, 7, true, false),
+    ];
+    for case in cases {
+        check(&gpu, &mut rng, case, &tilings);
+    }
+    gpu.finish();
+}
+
+/// Every (C_in, C_out) of the stride-1 k3 convs of the official occupancy U-Nets (category,
+/// sketch; the unconditional one has the same convs) and of a bundled-size one (R 32, base 8),
+/// batch 2, odd extents; the default tiling of each.
+#[test]
+fn winograd_matches_reference_for_model_channels() {
+    let gpu = Gpu::new();
+    let mut rng = Rng::fresh("winograd_matches_reference_for_model_channels");
+    let official = OccupancyConfig::official_category();
+    let configs = [
+        OccupancyConfig { text: false, sketch: true, ..official.clone() },
+        OccupancyConfig { image_size: 32, base_channels: 8, ..official.clone() },
+        official,
+    ];
+    let mut pairs: Vec<(usize, usize)> = configs
+        .iter()
+        .flat_map(|c| c.parameters().unwrap())
+        .filter(|(name, shape)| shape.len() == 5 && shape[2] == 3 && !name.contains(".3.op") && !name.contains(".3.conv"))
+        .map(|(_, shape)| (shape[1], shape[0]))
+        .collect();
+    pairs.sort_unstable();
+    pairs.dedup();
+    assert!(pairs.contains(&(2, 32)) && pairs.contains(&(32, 1)) && pairs.contains(&(256, 256)), "{pairs:?}");
+    for (cin, cout) in pairs {
+        // The input conv reads (x, self_cond) as a concat; wide layers on a small volume.
+        let c2 = if cin == 2 { 1 } else { 0 };
+        let (d, h, w) = if cin * cout > 4096 { (2, 3, 3) } else { (3, 4, 5) };
+        check(&gpu, &mut rng, (2, cin - c2, c2, cout, d, h, w, true, cin == cout), &[default_tiling(&gpu, cout)]);
+    }
+    gpu.finish();
+}
+
+/// Bad inputs: one clear error each, no dispatch.
+#[test]
+fn winograd_rejects_bad_inputs() {
+    let gpu = Gpu::new();
+    let x = gpu.upload(&[0.0; 2 * 8], &[1, 2, 2, 2, 2], "x");
+    let u = gpu.upload(&vec![0.0; 64 * 3 * 2], &transformed_shape(3, 2), "u");
+    let wrong_u = gpu.upload(&vec![0.0; 64 * 3 * 4], &transformed_shape(3, 4), "u4");
+    let out = gpu.poisoned(&[1, 3, 2, 2, 2], "out");
+    let tiling = default_tiling(&gpu, 3);
+    let mut rec = gpu.ctx().recorder("bad");
+    let up = ConvInput { x: &x, x2: None, upsample: true };
+    let err = conv3d_winograd(&mut rec, up, &u, None, None, &out, tiling).unwrap_err().to_string();
+    assert!(err.contains("upsampled"), "{err}");
+    let err = conv3d_winograd(&mut rec, ConvInput::plain(&x), &wrong_u, None, None, &out, tiling).unwrap_err().to_string();
+    assert!(err.contains("u4"), "{err}");
+    let bad = WinogradTiling { wg: 3, tm: 4 };
+    let err = conv3d_winograd(&mut rec, ConvInput::plain(&x), &u, None, None, &out, bad).unwrap_err().to_string();
+    assert!(err.contains("tiling"), "{err}");
+    assert!(transform_weights(&[0.0; 5], 1, 1).is_err());
+    drop(rec);
+    drop((x, u, wrong_u, out));
+    gpu.finish();
+}
