@@ -1,11 +1,14 @@
 //! Every dense kernel of the official 64^3 occupancy U-Net (b = 32, channels 32..256) at its
 //! exact shapes, batch 1 and 2: GPU time, GFLOP/s, GB/s and % of the measured FMA peak and
-//! copy bandwidth. `--quick` times batch 1 only; `--filter S` keeps rows whose name contains S.
+//! copy bandwidth. `--quick` times batch 1 only; `--filter S` keeps rows whose name contains S;
+//! `--winograd` times each stride-1 k3 conv also with the Winograd kernel (channel tiles 4, 8,
+//! 16), alternating with the direct kernel for two rounds (A/B in one run).
 
 use lasvk_engine::ops::attention::{multi_head_attention, qkv_attention, view_mask, MhaScratch, MhaWeights};
 use lasvk_engine::ops::conv3d::{
     conv3d_fused, conv3d_upsample_folded, folded_shape, padded_shape, Conv3d, ConvInput, ConvKernel,
 };
+use lasvk_engine::ops::conv3d_winograd::{conv3d_winograd, transformed_shape, WinogradTiling};
 use lasvk_engine::ops::embedding::{position_encoding, time_embedding};
 use lasvk_engine::ops::group_norm::{group_norm_fused, GroupNorm, Modulation, NormInput};
 use lasvk_engine::ops::linear::{linear, Linear};
@@ -88,6 +91,7 @@ fn run() -> Result<()> {
     let args: Vec<String> = std::env::args().collect();
     let quick = args.iter().any(|a| a == "--quick");
     let sweep = args.iter().any(|a| a == "--sweep");
+    let winograd = args.iter().any(|a| a == "--winograd");
     let filter = args.iter().position(|a| a == "--filter").and_then(|i| args.get(i + 1)).cloned();
     let ctx = lasvk_benches::context();
     let info = ctx.info().clone();
@@ -126,6 +130,24 @@ fn run() -> Result<()> {
             }
             if b == 1 && kernels[0] != ConvKernel::Direct && (label.contains("32->32") || label.contains("->1")) {
                 kernels.push(ConvKernel::Direct);
+            }
+            let sg = info.subgroup_size;
+            if winograd && geom == Conv3d::K3 && !up && info.has_shuffle_kernels() {
+                let u = bench.tensor(&transformed_shape(cout, c1 + c2), "transformed weight")?;
+                for round in 0..2 {
+                    bench.time(&format!("{label} b{b} [direct r{round}]"), |rec| {
+                        let input = ConvInput { x: &x, x2: x2.as_ref(), upsample: false };
+                        conv3d_fused(rec, geom, input, &w, Some(&bias), None, &out, kernels[0])
+                    })?;
+                    for tm in [4, 8, 16] {
+                        let tiling = WinogradTiling { wg: 8 * sg, tm };
+                        bench.time(&format!("{label} b{b} [winograd tm{tm} r{round}]"), |rec| {
+                            let input = ConvInput { x: &x, x2: x2.as_ref(), upsample: false };
+                            conv3d_winograd(rec, input, &u, Some(&bias), None, &out, tiling)
+                        })?;
+                    }
+                }
+                continue;
             }
             for kernel in kernels {
                 let name = match kernel {

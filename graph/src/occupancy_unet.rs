@@ -11,6 +11,7 @@ use lasvk_engine::ops::conv3d::{
     fold_upsample_weights, folded_shape, pad_weight_rows, padded_shape, Conv3d, ConvInput,
 };
 use lasvk_engine::ops::conv3d_tune::conv3d_tuned;
+use lasvk_engine::ops::conv3d_winograd::{self, transform_weights, transformed_shape};
 use lasvk_engine::ops::embedding::time_embedding;
 use lasvk_engine::ops::group_norm::{group_norm_fused, GroupNorm, Modulation, NormInput};
 use lasvk_engine::ops::linear::{linear, Linear};
@@ -230,6 +231,7 @@ impl OccupancyWeights {
         source: impl FnMut(&str) -> Option<(Vec<f32>, Vec<usize>)>,
     ) -> Result<Self> {
         let expected = config.parameters()?;
+        let winograd = conv3d_winograd::wanted(ctx);
         // Each upsample conv also gets its weights folded with the nearest-2x upsample (8 taps
         // per output instead of 27), stored beside the parameters as `<name>.folded`.
         let tensors = load_parameters(
@@ -245,6 +247,18 @@ impl OccupancyWeights {
             precision,
             |_, shape| shape.len() >= 5,
             |name, shape, values| {
+                // Stride-1 k3 convs get Winograd weights where the tuner may pick them.
+                if winograd
+                    && shape[2..] == [3, 3, 3]
+                    && !name.ends_with(".3.op.weight")
+                    && !is_upsample_conv_weight(name)
+                {
+                    let (shape, values) = (
+                        transformed_shape(shape[0], shape[1]).to_vec(),
+                        transform_weights(values, shape[0], shape[1])?,
+                    );
+                    return Ok(Some(Derived { name: conv3d_winograd::transformed_name(name), shape, values }));
+                }
                 if !is_upsample_conv_weight(name) {
                     return Ok(None);
                 }
@@ -268,9 +282,11 @@ impl OccupancyWeights {
     }
 
     /// Device bytes of the parameters, and of the weights derived from them at load (the folded
-    /// upsample convs).
+    /// upsample convs, and the Winograd weights when tuning).
     pub fn bytes(&self) -> (u64, u64) {
-        let derived = tensor_bytes(&self.tensors, |n| n.ends_with(FOLDED_SUFFIX));
+        let derived = tensor_bytes(&self.tensors, |n| {
+            n.ends_with(FOLDED_SUFFIX) || n.ends_with(conv3d_winograd::TRANSFORMED_SUFFIX)
+        });
         (tensor_bytes(&self.tensors, |_| true) - derived, derived)
     }
 }
@@ -341,7 +357,11 @@ impl Builder<'_> {
         let o = p.out_size(r);
         let out = into.unwrap_or_else(|| self.p.value(&[xs[0], cout, o, o, o]));
         let uses: Vec<V> = [Some(x), x2, residual, Some(out)].into_iter().flatten().collect();
-        let folded = if upsample { Some(self.param(&folded_name(&format!("{name}.weight")))?) } else { None };
+        let folded = if upsample {
+            Some(self.param(&folded_name(&format!("{name}.weight")))?)
+        } else {
+            self.w.tensors.get(&conv3d_winograd::transformed_name(&format!("{name}.weight"))).cloned()
+        };
         self.p.node(&uses, move |rec, t| {
             let input = ConvInput { x: t.get(x), x2: x2.map(|v| t.get(v)), upsample };
             conv3d_tuned(rec, p, input, &w, folded.as_ref(), Some(&bias), residual.map(|v| t.get(v)), t.get(out))

@@ -63,7 +63,12 @@ fn reference(
 /// One case: (B, C1, C2, C_out, D, H, W, bias, residual), every tiling in `tilings`; also the
 /// direct kernel on the same inputs.
 #[allow(clippy::type_complexity)]
-fn check(gpu: &Gpu, rng: &mut Rng, case: (usize, usize, usize, usize, usize, usize, usize, bool, bool), tilings: &[WinogradTiling]) {
+fn check(
+    gpu: &Gpu,
+    rng: &mut Rng,
+    case: (usize, usize, usize, usize, usize, usize, usize, bool, bool),
+    tilings: &[WinogradTiling],
+) {
     let (b, c1, c2, cout, d, h, w, with_bias, with_res) = case;
     let s = d * h * w;
     let cin = c1 + c2;
@@ -159,7 +164,9 @@ fn winograd_matches_reference_for_model_channels() {
     let mut pairs: Vec<(usize, usize)> = configs
         .iter()
         .flat_map(|c| c.parameters().unwrap())
-        .filter(|(name, shape)| shape.len() == 5 && shape[2] == 3 && !name.contains(".3.op") && !name.contains(".3.conv"))
+        .filter(|(name, shape)| {
+            shape.len() == 5 && shape[2] == 3 && !name.contains(".3.op") && !name.contains(".3.conv")
+        })
         .map(|(_, shape)| (shape[1], shape[0]))
         .collect();
     pairs.sort_unstable();
@@ -187,7 +194,8 @@ fn winograd_rejects_bad_inputs() {
     let up = ConvInput { x: &x, x2: None, upsample: true };
     let err = conv3d_winograd(&mut rec, up, &u, None, None, &out, tiling).unwrap_err().to_string();
     assert!(err.contains("upsampled"), "{err}");
-    let err = conv3d_winograd(&mut rec, ConvInput::plain(&x), &wrong_u, None, None, &out, tiling).unwrap_err().to_string();
+    let err =
+        conv3d_winograd(&mut rec, ConvInput::plain(&x), &wrong_u, None, None, &out, tiling).unwrap_err().to_string();
     assert!(err.contains("u4"), "{err}");
     let bad = WinogradTiling { wg: 3, tm: 4 };
     let err = conv3d_winograd(&mut rec, ConvInput::plain(&x), &u, None, None, &out, bad).unwrap_err().to_string();
@@ -196,4 +204,58 @@ fn winograd_rejects_bad_inputs() {
     drop(rec);
     drop((x, u, wrong_u, out));
     gpu.finish();
+}
+
+/// The tuner offers the Winograd kernel when given transformed weights, checks it against the
+/// reference variant (so it appears among the timed, not the rejected, variants) and the tuned
+/// conv matches the f64 reference whichever variant won.
+#[test]
+fn winograd_is_a_checked_tuning_candidate() {
+    use lasvk_engine::ops::conv3d_tune::conv3d_tuned;
+    use lasvk_engine::tuning::{TuneMode, TuningConfig};
+    let dir = std::env::temp_dir().join(format!("lasvk-winograd-tuning-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let config = lasvk_engine::EngineConfig {
+        validation: true,
+        device: std::env::var("LASVK_TEST_DEVICE").ok().map(|s| s.parse().unwrap()),
+        pipeline_cache: None,
+        tuning: TuningConfig { mode: Some(TuneMode::Tune), path: Some(dir.join("tuning.json")) },
+    };
+    let ctx = lasvk_engine::Context::new(&config).unwrap();
+    let mut rng = Rng::fresh("winograd_is_a_checked_tuning_candidate");
+    let (b, cin, cout, [d, h, w]) = (2, 6, 5, [3, 4, 8]);
+    let x = rng.vec(b * cin * d * h * w, 1.0);
+    let wt = rng.vec(cout * cin * 27, 0.5);
+    let bias = rng.vec(cout, 1.0);
+    let res = rng.vec(b * cout * d * h * w, 1.0);
+    {
+        let tx = ctx.upload(&x, &[b, cin, d, h, w], "x").unwrap();
+        let tw = ctx.upload(&pad_weight_rows(&wt, cout, cin).unwrap(), &padded_shape(cout, cin), "w").unwrap();
+        let tu = ctx.upload(&transform_weights(&wt, cout, cin).unwrap(), &transformed_shape(cout, cin), "u").unwrap();
+        let tb = ctx.upload(&bias, &[cout], "bias").unwrap();
+        let tr = ctx.upload(&res, &[b, cout, d, h, w], "res").unwrap();
+        let out = ctx.tensor(&[b, cout, d, h, w], lasvk_engine::DType::F32, "out").unwrap();
+        ctx.poison(&out).unwrap();
+        let mut rec = ctx.recorder("tuned winograd");
+        conv3d_tuned(&mut rec, Conv3d::K3, ConvInput::plain(&tx), &tw, Some(&tu), Some(&tb), Some(&tr), &out).unwrap();
+        rec.finish().unwrap().run().unwrap();
+        let want = reference(&x, &[], &wt, Some(&bias), Some(&res), [b, cin, 0, cout], [d, h, w]);
+        assert_close_global("tuned conv", &ctx.read(&out).unwrap(), &want, TOL);
+        let entries = ctx.tuning().entries();
+        let entry = entries.values().next().unwrap();
+        assert!(entry.times_ms.iter().any(|(n, _)| n.starts_with("winograd")), "winograd timed: {entry:?}");
+        assert!(entry.rejected.is_empty(), "no correct variant rejected: {entry:?}");
+        // Winograd weights for a stride-2 conv are refused with a clear error.
+        let small = ctx.tensor(&[b, cout, 2, 2, 4], lasvk_engine::DType::F32, "small").unwrap();
+        let mut rec = ctx.recorder("bad");
+        let err = conv3d_tuned(&mut rec, Conv3d::K3S2, ConvInput::plain(&tx), &tw, Some(&tu), None, None, &small)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("Winograd"), "{err}");
+    }
+    let messages = ctx.take_validation_messages();
+    assert!(messages.is_empty(), "validation messages: {messages:?}");
+    ctx.shutdown().unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -224,7 +224,7 @@ pub fn run_with(config: &EngineConfig, a: &SampleArgs, hooks: &mut dyn Hooks) ->
     let models = models.map_err(|e| e.to_string())?;
     let (params, derived) = models.occupancy.bytes();
     println!(
-        "weights on the device: occupancy U-Net {:.1} MB, and {:.1} MB derived at load (upsample convs folded)",
+        "weights on the device: occupancy U-Net {:.1} MB, and {:.1} MB derived at load (upsample convs folded; Winograd weights when tuning)",
         params as f64 / 1e6,
         derived as f64 / 1e6
     );

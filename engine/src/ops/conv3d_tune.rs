@@ -1,13 +1,15 @@
 //! Tuned dense convolution: the kernel choice of `conv3d_fused` / `conv3d_upsample_folded` per
 //! (geometry, channels, extents, batch, precision) from the context's tuning table
 //! (`crate::tuning`). Candidates: the built-in choice (the reference: the variant the parity
-//! tests check against PyTorch), the same without the upsample fold, and `conv3d_igemm` with
-//! CPU- and GPU-shaped tilings, whatever the shape allows.
+//! tests check against PyTorch), the same without the upsample fold, `conv3d_igemm` with
+//! CPU- and GPU-shaped tilings, whatever the shape allows, and for stride-1 k3 convs given their
+//! transformed weights the Winograd kernel (`conv3d_winograd`) with channel tiles 4, 8 and 16.
 
 use crate::device::DeviceInfo;
 use crate::error::Result;
 use crate::memory::Tensor;
 use crate::ops::conv3d::{conv3d_with, Conv3d, ConvInput, ConvKernel};
+use crate::ops::conv3d_winograd::{conv3d_winograd, WinogradTiling};
 use crate::record::Recorder;
 use crate::tuning::{Candidate, TuneMode};
 
@@ -15,18 +17,40 @@ use crate::tuning::{Candidate, TuneMode};
 /// reference: both accumulate the same f32 products in other orders.
 const TOLERANCE: f64 = 1e-4;
 
+/// One variant of a convolution.
+#[derive(Clone, Copy, Debug)]
+enum Choice {
+    /// `conv3d_with` with this kernel, with the upsample fold or not.
+    Direct(ConvKernel, bool),
+    /// `conv3d_winograd` with this tiling.
+    Winograd(WinogradTiling),
+}
+
 /// Names of the variants of one convolution; the first is the built-in choice.
-fn variants(info: &DeviceInfo, cout: usize, folded: bool) -> Vec<(String, ConvKernel, bool)> {
+fn variants(info: &DeviceInfo, cout: usize, folded: bool, winograd: bool) -> Vec<(String, Choice)> {
     let builtin = ConvKernel::for_shape(info, cout);
-    let mut v = vec![("builtin".to_string(), builtin, folded)];
+    let mut v = vec![("builtin".to_string(), Choice::Direct(builtin, folded))];
     if folded {
-        v.push(("builtin-unfolded".to_string(), builtin, false));
+        v.push(("builtin-unfolded".to_string(), Choice::Direct(builtin, false)));
     }
     if info.has_shuffle_kernels() {
         let sg = info.subgroup_size;
         let tm = (cout.next_power_of_two() as u32).min(16);
         for (wg, tm, tj) in [(8 * sg, tm, 2), (4 * sg, tm, 1), (4 * sg, tm.min(8), 4), (8 * sg, (2 * tm).min(32), 1)] {
-            v.push((format!("igemm wg{wg} tm{tm} tj{tj}"), ConvKernel::IgemmOnly { wg, tm, tj }, false));
+            v.push((
+                format!("igemm wg{wg} tm{tm} tj{tj}"),
+                Choice::Direct(ConvKernel::IgemmOnly { wg, tm, tj }, false),
+            ));
+        }
+        if winograd {
+            // Channel tiles past C_out only repeat work; CPU drivers (where it was slower on
+            // every measured shape, and a candidate costs seconds) time only the best tiling.
+            let tiles: &[u32] = if info.kind == crate::device::DeviceKind::Cpu { &[8] } else { &[4, 8, 16] };
+            let mut tms: Vec<u32> = tiles.iter().map(|&t: &u32| t.min(cout.next_power_of_two() as u32)).collect();
+            tms.dedup();
+            for tm in tms {
+                v.push((format!("winograd wg{} tm{tm}", 8 * sg), Choice::Winograd(WinogradTiling { wg: 8 * sg, tm })));
+            }
         }
     }
     v
@@ -45,27 +69,42 @@ fn pseudo_random(seed: u64, n: usize) -> Vec<f32> {
         .collect()
 }
 
-/// `conv3d_fused` (or, with `folded`, `conv3d_upsample_folded`) with the kernel the tuning
-/// table picks for this shape; in `TuneMode::Tune` a new shape is tuned here on random inputs
-/// (the real weights), before it is recorded into `rec`.
+/// `conv3d_fused` (or, with `derived` folded weights, `conv3d_upsample_folded`) with the kernel
+/// the tuning table picks for this shape; in `TuneMode::Tune` a new shape is tuned here on random
+/// inputs (the real weights), before it is recorded into `rec`. `derived`: for an upsampled input
+/// the folded weights (`conv3d::fold_upsample_weights`); for a stride-1 k3 conv, optionally the
+/// Winograd-transformed weights (`conv3d_winograd::transform_weights`), which make the Winograd
+/// kernel a candidate.
 #[allow(clippy::too_many_arguments)]
 pub fn conv3d_tuned(
     rec: &mut Recorder,
     p: Conv3d,
     input: ConvInput<'_>,
     weight: &Tensor,
-    folded: Option<&Tensor>,
+    derived: Option<&Tensor>,
     bias: Option<&Tensor>,
     residual: Option<&Tensor>,
     out: &Tensor,
 ) -> Result<()> {
-    if let (Some(f), false) = (folded, input.upsample) {
-        return Err(crate::error::invalid!("conv3d: folded weights `{}` need an upsampled input", f.label()));
-    }
+    let (folded, transformed) = match derived {
+        Some(t) if input.upsample => (Some(t), None),
+        Some(t) if p == Conv3d::K3 && t.shape.len() == 4 => (None, Some(t)),
+        Some(t) => {
+            return Err(crate::error::invalid!(
+                "conv3d: derived weights `{}` {:?} are neither folded ones for an upsampled input nor \
+                 Winograd ones for a stride-1 k3 conv",
+                t.label(),
+                t.shape
+            ))
+        }
+        None => (None, None),
+    };
     let ctx = rec.context().clone();
     let info = ctx.info();
     let cout = weight.shape.first().copied().unwrap_or(1);
-    let options = variants(info, cout, folded.is_some());
+    let options = variants(info, cout, folded.is_some(), transformed.is_some());
+    // The key does not say whether Winograd weights exist: a cached Winograd choice without
+    // them falls back to the built-in one (`cached` only returns names on offer).
     let key = format!(
         "conv3d k{} s{} x{:?}{} w{:?}{}{}{}{} {}",
         p.kernel,
@@ -79,8 +118,19 @@ pub fn conv3d_tuned(
         if residual.is_some() { " res" } else { "" },
         if weight.view.f16 { "f16" } else { "f32" },
     );
+    let record = move |r: &mut Recorder, choice: Choice, input: ConvInput<'_>, res: Option<&Tensor>, out: &Tensor| {
+        match choice {
+            Choice::Direct(kernel, fold) => {
+                conv3d_with(r, p, input, weight, folded.filter(|_| fold), bias, res, out, kernel)
+            }
+            Choice::Winograd(tiling) => match transformed {
+                Some(u) => conv3d_winograd(r, input, u, bias, res, out, tiling),
+                None => Err(crate::error::invalid!("conv3d: Winograd chosen without transformed weights")),
+            },
+        }
+    };
     let tuning = ctx.tuning();
-    let names: Vec<&str> = options.iter().map(|(n, _, _)| n.as_str()).collect();
+    let names: Vec<&str> = options.iter().map(|(n, _)| n.as_str()).collect();
     let chosen = match tuning.cached(&key, &names) {
         Some(v) => v,
         None if tuning.mode() == TuneMode::Tune => {
@@ -92,14 +142,13 @@ pub fn conv3d_tuned(
             let scratch = ctx.tensor(&out.shape, out.dtype, "tuning output")?;
             let candidates: Vec<Candidate<'_>> = options
                 .iter()
-                .map(|(name, kernel, fold)| {
+                .map(|(name, choice)| {
                     let (x, x2, res, scratch) = (&x, x2.as_ref(), res.as_ref(), &scratch);
-                    let (kernel, fold) = (*kernel, *fold);
+                    let choice = *choice;
                     Candidate {
                         name: name.clone(),
                         record: Box::new(move |r: &mut Recorder| {
-                            let input = ConvInput { x, x2, upsample: input.upsample };
-                            conv3d_with(r, p, input, weight, folded.filter(|_| fold), bias, res, scratch, kernel)
+                            record(r, choice, ConvInput { x, x2, upsample: input.upsample }, res, scratch)
                         }),
                     }
                 })
@@ -108,6 +157,6 @@ pub fn conv3d_tuned(
         }
         None => names[0].to_string(),
     };
-    let (_, kernel, fold) = options.iter().find(|(n, _, _)| *n == chosen).unwrap_or(&options[0]);
-    conv3d_with(rec, p, input, weight, folded.filter(|_| *fold), bias, residual, out, *kernel)
+    let (_, choice) = options.iter().find(|(n, _)| *n == chosen).unwrap_or(&options[0]);
+    record(rec, *choice, input, residual, out)
 }

@@ -7,12 +7,14 @@
 //! concat (a second input), the bias and a residual add. Upsampled inputs are not taken here:
 //! the upsample fold (`conv3d::fold_upsample_weights`) already does 8 taps a voxel there.
 
+use crate::context::Context;
 use crate::error::{invalid, Result};
 use crate::kernels::{slots, KernelId};
 use crate::memory::Tensor;
 use crate::ops::conv3d::ConvInput;
 use crate::ops::{div_up, spec_u32};
 use crate::record::{Dispatch, Pod, Recorder};
+use crate::tuning::TuneMode;
 
 /// Push constants of conv3d_winograd (`Shape` in the kernel).
 #[repr(C)]
@@ -49,22 +51,31 @@ pub fn transform_weights(w: &[f32], cout: usize, cin: usize) -> Result<Vec<f32>>
         n => return Err(invalid!("winograd: {n} weight values for ({cout}, {cin}, 3, 3, 3)")),
     };
     let mut out = vec![0.0f32; 64 * cout * cin];
+    // Separable: G along kw, then kh, then kd (f64 throughout).
     for co in 0..cout {
         for ci in 0..cin {
             let g = &w[(co * cin + ci) * 9 * row..][..9 * row];
-            let tap = |kd: usize, kh: usize, kw: usize| f64::from(g[(kd * 3 + kh) * row + kw]);
+            let mut gx = [[[0.0f64; 4]; 3]; 3];
+            for kd in 0..3 {
+                for kh in 0..3 {
+                    for c in 0..4 {
+                        gx[kd][kh][c] = (0..3).map(|kw| G[c][kw] * f64::from(g[(kd * 3 + kh) * row + kw])).sum();
+                    }
+                }
+            }
+            let mut gy = [[[0.0f64; 4]; 4]; 3];
+            for kd in 0..3 {
+                for b in 0..4 {
+                    for c in 0..4 {
+                        gy[kd][b][c] = (0..3).map(|kh| G[b][kh] * gx[kd][kh][c]).sum();
+                    }
+                }
+            }
             for a in 0..4 {
                 for b in 0..4 {
                     for c in 0..4 {
-                        let mut sum = 0.0f64;
-                        for kd in 0..3 {
-                            for kh in 0..3 {
-                                for kw in 0..3 {
-                                    sum += G[a][kd] * G[b][kh] * G[c][kw] * tap(kd, kh, kw);
-                                }
-                            }
-                        }
-                        out[((a * cout + co) * cin + ci) * 16 + b * 4 + c] = sum as f32;
+                        let u: f64 = (0..3).map(|kd| G[a][kd] * gy[kd][b][c]).sum();
+                        out[((a * cout + co) * cin + ci) * 16 + b * 4 + c] = u as f32;
                     }
                 }
             }
@@ -72,6 +83,23 @@ pub fn transform_weights(w: &[f32], cout: usize, cin: usize) -> Result<Vec<f32>>
     }
     Ok(out)
 }
+
+/// Whether a model loaded on `ctx` should store Winograd weights for its stride-1 k3 convs: only
+/// where the tuner times new shapes (`TuneMode::Tune`) on a device with shuffles, since the
+/// built-in choice table never picks the Winograd kernel (slower than the direct kernels on
+/// every measured shape on lavapipe; docs/PERFORMANCE.md) and the weights take 64 / 27 of the
+/// conv's weight memory.
+pub fn wanted(ctx: &Context) -> bool {
+    ctx.info().has_shuffle_kernels() && ctx.tuning().mode() == TuneMode::Tune
+}
+
+/// Name under which a model stores the Winograd weights of conv weight `weight`.
+pub fn transformed_name(weight: &str) -> String {
+    format!("{weight}{TRANSFORMED_SUFFIX}")
+}
+
+/// Suffix of `transformed_name`.
+pub const TRANSFORMED_SUFFIX: &str = ".winograd";
 
 /// Tiling of the Winograd kernel: `wg` invocations (one output tile each), `tm` output
 /// channels a workgroup.
@@ -163,7 +191,8 @@ pub fn conv3d_winograd(
     // FLOPs as the direct conv counts them (so that rates compare); bytes: input, weights,
     // output (and residual) once.
     let flops = 2 * (b * cout * d * h * w * cin * 27) as u64;
-    let bytes = 4 * (b * cin * d * h * w + transformed.len() + out.len() * (1 + usize::from(residual.is_some()))) as u64;
+    let bytes =
+        4 * (b * cin * d * h * w + transformed.len() + out.len() * (1 + usize::from(residual.is_some()))) as u64;
     let label = format!(
         "conv3d k3s1 {cin}->{cout} {d}x{h}x{w}{} winograd{}",
         if cin2 > 0 { " concat" } else { "" },
