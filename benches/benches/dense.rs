@@ -1,14 +1,17 @@
 //! Every dense kernel of the official 64^3 occupancy U-Net (b = 32, channels 32..256) at its
 //! exact shapes, batch 1 and 2: GPU time, GFLOP/s, GB/s and % of the measured FMA peak and
 //! copy bandwidth. `--quick` times batch 1 only; `--filter S` keeps rows whose name contains S;
-//! `--winograd` times each stride-1 k3 conv also with the Winograd kernel (channel tiles 4, 8,
-//! 16), alternating with the direct kernel for two rounds (A/B in one run).
+//! `--winograd` times each stride-1 k3 conv also with the Winograd kernel (channel tiles 8 and
+//! 16), alternating with the direct kernel for two rounds (A/B in one run), and reports the
+//! error of both against an f64 direct convolution on random inputs and weights (at 4096
+//! sampled outputs).
 
 use lasvk_engine::ops::attention::{multi_head_attention, qkv_attention, view_mask, MhaScratch, MhaWeights};
+use lasvk_engine::ops::conv3d::pad_weight_rows;
 use lasvk_engine::ops::conv3d::{
     conv3d_fused, conv3d_upsample_folded, folded_shape, padded_shape, Conv3d, ConvInput, ConvKernel,
 };
-use lasvk_engine::ops::conv3d_winograd::{conv3d_winograd, transformed_shape, WinogradTiling};
+use lasvk_engine::ops::conv3d_winograd::{conv3d_winograd, transform_weights, transformed_shape, WinogradTiling};
 use lasvk_engine::ops::embedding::{position_encoding, time_embedding};
 use lasvk_engine::ops::group_norm::{group_norm_fused, GroupNorm, Modulation, NormInput};
 use lasvk_engine::ops::linear::{linear, Linear};
@@ -139,13 +142,22 @@ fn run() -> Result<()> {
                         let input = ConvInput { x: &x, x2: x2.as_ref(), upsample: false };
                         conv3d_fused(rec, geom, input, &w, Some(&bias), None, &out, kernels[0])
                     })?;
-                    for tm in [4, 8, 16] {
+                    for tm in [8u32, 16].map(|t| t.min(cout.next_power_of_two() as u32)) {
                         let tiling = WinogradTiling { wg: 8 * sg, tm };
                         bench.time(&format!("{label} b{b} [winograd tm{tm} r{round}]"), |rec| {
                             let input = ConvInput { x: &x, x2: x2.as_ref(), upsample: false };
                             conv3d_winograd(rec, input, &u, Some(&bias), None, &out, tiling)
                         })?;
                     }
+                }
+                if bench.filter.as_ref().is_none_or(|f| label.contains(f.as_str())) {
+                    winograd_error(
+                        &ctx,
+                        label,
+                        [b, c1, c2, cout, r],
+                        kernels[0],
+                        WinogradTiling { wg: 8 * sg, tm: 8 },
+                    )?;
                 }
                 continue;
             }
@@ -171,6 +183,89 @@ fn run() -> Result<()> {
     lasvk_benches::write_summary(&bench.rows);
     drop(bench);
     drop(ctx);
+    Ok(())
+}
+
+/// Deterministic values in [-1, 1).
+fn random(seed: u64, n: usize) -> Vec<f32> {
+    let mut x = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+    (0..n)
+        .map(|_| {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 40) as f32 / (1u64 << 23) as f32 - 1.0
+        })
+        .collect()
+}
+
+/// max |out - ref| / max |ref| of the direct and the Winograd kernel against an f64 direct
+/// convolution at 4096 sampled outputs, random inputs in [-1, 1) and weights scaled as
+/// PyTorch's default init (1 / sqrt(27 C_in)).
+fn winograd_error(
+    ctx: &Context,
+    label: &str,
+    [b, c1, c2, cout, r]: [usize; 5],
+    direct: ConvKernel,
+    tiling: WinogradTiling,
+) -> Result<()> {
+    let cin = c1 + c2;
+    let s = r * r * r;
+    let x = random(1, b * c1 * s);
+    let x2 = random(2, b * c2 * s);
+    let scale = 1.0 / ((27 * cin) as f32).sqrt();
+    let wt: Vec<f32> = random(3, cout * cin * 27).iter().map(|v| v * scale).collect();
+    let bias = random(4, cout);
+    let tx = ctx.upload(&x, &[b, c1, r, r, r], "x")?;
+    let tx2 = if c2 > 0 { Some(ctx.upload(&x2, &[b, c2, r, r, r], "skip")?) } else { None };
+    let tw = ctx.upload(&pad_weight_rows(&wt, cout, cin)?, &padded_shape(cout, cin), "w")?;
+    let tu = ctx.upload(&transform_weights(&wt, cout, cin)?, &transformed_shape(cout, cin), "u")?;
+    let tb = ctx.upload(&bias, &[cout], "bias")?;
+    let out = ctx.tensor(&[b, cout, r, r, r], DType::F32, "out")?;
+    let input = ConvInput { x: &tx, x2: tx2.as_ref(), upsample: false };
+    let mut got = Vec::new();
+    for winograd in [false, true] {
+        let mut rec = ctx.recorder("error");
+        if winograd {
+            conv3d_winograd(&mut rec, input, &tu, Some(&tb), None, &out, tiling)?;
+        } else {
+            conv3d_fused(&mut rec, Conv3d::K3, input, &tw, Some(&tb), None, &out, direct)?;
+        }
+        rec.finish()?.run()?;
+        got.push(ctx.read(&out)?);
+    }
+    let at = |n: usize, c: usize, z: isize, y: isize, xx: isize| -> f64 {
+        let ri = r as isize;
+        if z < 0 || y < 0 || xx < 0 || z >= ri || y >= ri || xx >= ri {
+            return 0.0;
+        }
+        let i = ((z * ri + y) * ri + xx) as usize;
+        f64::from(if c < c1 { x[(n * c1 + c) * s + i] } else { x2[(n * c2 + c - c1) * s + i] })
+    };
+    let (mut max_ref, mut err) = (0.0f64, [0.0f64; 2]);
+    let picks = random(5, 3 * 4096);
+    for p in picks.chunks_exact(3) {
+        let pick = |v: f32, n: usize| (((v + 1.0) * 0.5 * n as f32) as usize).min(n - 1);
+        let (n, co, o) = (pick(p[0], b), pick(p[1], cout), pick(p[2], s));
+        let (z, y, xx) = ((o / (r * r)) as isize, ((o / r) % r) as isize, (o % r) as isize);
+        let mut acc = f64::from(bias[co]);
+        for ci in 0..cin {
+            for t in 0..27 {
+                let (kd, kh, kw) = ((t / 9) as isize, ((t / 3) % 3) as isize, (t % 3) as isize);
+                acc += f64::from(wt[(co * cin + ci) * 27 + t]) * at(n, ci, z + kd - 1, y + kh - 1, xx + kw - 1);
+            }
+        }
+        let idx = (n * cout + co) * s + o;
+        max_ref = max_ref.max(acc.abs());
+        for (e, g) in err.iter_mut().zip(&got) {
+            *e = e.max((f64::from(g[idx]) - acc).abs());
+        }
+    }
+    println!(
+        "{label} b{b}: max |err| / max |ref| against f64: direct {:.2e}, winograd F(2) {:.2e}",
+        err[0] / max_ref,
+        err[1] / max_ref
+    );
     Ok(())
 }
 
