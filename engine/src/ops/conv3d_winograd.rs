@@ -181,6 +181,8 @@ pub fn conv3d_winograd(
     }
     let u = |v: usize, what: &str| spec_u32(v, what);
     let tiles = div_up(d, 2) * div_up(h, 2) * div_up(w, 2);
+    // Volumes of fewer tiles than a workgroup (4^3: 8 tiles) get as many subgroups as they fill.
+    let wg = wg.min(sg * u32::try_from(div_up(tiles, sg as usize)).unwrap_or(u32::MAX));
     let shape = WinogradShape {
         cin: u(cin, "C_in")?,
         cin1: u(cin1, "C_in")?,
