@@ -142,7 +142,7 @@ fn run() -> Result<()> {
                         let input = ConvInput { x: &x, x2: x2.as_ref(), upsample: false };
                         conv3d_fused(rec, geom, input, &w, Some(&bias), None, &out, kernels[0])
                     })?;
-                    for tm in [8u32, 16].map(|t| t.min(cout.next_power_of_two() as u32)) {
+                    for tm in [8u32, 16, 32].map(|t| t.min(cout.next_power_of_two() as u32)) {
                         let tiling = WinogradTiling { wg: 8 * sg, tm };
                         bench.time(&format!("{label} b{b} [winograd tm{tm} r{round}]"), |rec| {
                             let input = ConvInput { x: &x, x2: x2.as_ref(), upsample: false };

@@ -124,8 +124,8 @@ fn winograd_matches_reference_on_odd_shapes() {
     let gpu = Gpu::new();
     let mut rng = Rng::fresh("winograd_matches_reference_on_odd_shapes");
     let sg = gpu.ctx().info().subgroup_size;
-    // Every tiling shape: channel tiles 1..8 (partial last tile), one- and 8-subgroup groups.
-    let tilings: Vec<WinogradTiling> = [(8 * sg, 1), (8 * sg, 2), (sg, 3), (8 * sg, 4), (2 * sg, 8)]
+    // Channel tiles 1..32 (partial last tiles), one- to 8-subgroup groups.
+    let tilings: Vec<WinogradTiling> = [(8 * sg, 1), (sg, 3), (2 * sg, 8), (8 * sg, 16), (8 * sg, 32)]
         .into_iter()
         .map(|(wg, tm)| WinogradTiling { wg, tm })
         .collect();

@@ -3,7 +3,7 @@
 //! (`crate::tuning`). Candidates: the built-in choice (the reference: the variant the parity
 //! tests check against PyTorch), the same without the upsample fold, `conv3d_igemm` with
 //! CPU- and GPU-shaped tilings, whatever the shape allows, and for stride-1 k3 convs given their
-//! transformed weights the Winograd kernel (`conv3d_winograd`) with channel tiles 4, 8 and 16.
+//! transformed weights the Winograd kernel (`conv3d_winograd`) with channel tiles 4 to 32.
 
 use crate::device::DeviceInfo;
 use crate::error::Result;
@@ -43,9 +43,9 @@ fn variants(info: &DeviceInfo, cout: usize, folded: bool, winograd: bool) -> Vec
             ));
         }
         if winograd {
-            // Channel tiles past C_out only repeat work; CPU drivers (where it was slower on
-            // every measured shape, and a candidate costs seconds) time only the best tiling.
-            let tiles: &[u32] = if info.kind == crate::device::DeviceKind::Cpu { &[8] } else { &[4, 8, 16] };
+            // Channel tiles past C_out only repeat work; CPU drivers (where a candidate costs
+            // seconds) time only the two tilings that came near the direct kernel there.
+            let tiles: &[u32] = if info.kind == crate::device::DeviceKind::Cpu { &[16, 32] } else { &[4, 8, 16, 32] };
             let mut tms: Vec<u32> = tiles.iter().map(|&t: &u32| t.min(cout.next_power_of_two() as u32)).collect();
             tms.dedup();
             for tm in tms {

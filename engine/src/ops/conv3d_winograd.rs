@@ -112,7 +112,7 @@ pub struct WinogradTiling {
 impl WinogradTiling {
     /// The tiling for `cout` output channels with subgroups of `sg` lanes.
     pub fn for_shape(sg: u32, cout: usize) -> Self {
-        WinogradTiling { wg: 8 * sg, tm: (cout.next_power_of_two() as u32).min(4) }
+        WinogradTiling { wg: 8 * sg, tm: (cout.next_power_of_two() as u32).min(16) }
     }
 }
 
@@ -176,7 +176,7 @@ pub fn conv3d_winograd(
         return Err(invalid!("winograd conv: needs subgroup shuffles, which the device lacks"));
     }
     let WinogradTiling { wg, tm } = tiling;
-    if wg == 0 || wg % sg != 0 || tm == 0 || tm > 16 {
+    if wg == 0 || wg % sg != 0 || tm == 0 || tm > 32 {
         return Err(invalid!("winograd conv: bad tiling {tiling:?} for subgroup size {sg}"));
     }
     let u = |v: usize, what: &str| spec_u32(v, what);
