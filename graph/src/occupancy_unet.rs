@@ -249,6 +249,7 @@ impl OccupancyWeights {
             |name, shape, values| {
                 // Stride-1 k3 convs get Winograd weights where the tuner may pick them.
                 if winograd
+                    && shape.len() == 5
                     && shape[2..] == [3, 3, 3]
                     && !name.ends_with(".3.op.weight")
                     && !is_upsample_conv_weight(name)

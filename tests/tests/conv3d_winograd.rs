@@ -259,3 +259,79 @@ fn winograd_is_a_checked_tuning_candidate() {
     ctx.shutdown().unwrap();
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A small occupancy U-Net loaded in `TuneMode::Tune` stores Winograd weights (counted with the
+/// derived ones), tunes its convs with the Winograd candidates on offer, and its forward
+/// matches the same weights' forward with the built-in kernels only.
+#[test]
+fn tuned_occupancy_unet_matches_the_builtin_forward() {
+    use lasvk_engine::tuning::{TuneMode, TuningConfig};
+    use lasvk_graph::occupancy_unet::{OccupancyForward, OccupancyWeights};
+    let dir = std::env::temp_dir().join(format!("lasvk-winograd-unet-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let config = OccupancyConfig {
+        image_size: 8,
+        base_channels: 8,
+        attention_resolutions: vec![],
+        text: false,
+        ..OccupancyConfig::official_category()
+    };
+    let mut rng = Rng::fresh("tuned_occupancy_unet_matches_the_builtin_forward");
+    let params: Vec<(String, Vec<usize>, Vec<f32>)> = config
+        .parameters()
+        .unwrap()
+        .into_iter()
+        .map(|(n, shape)| {
+            let v = rng.vec(shape.iter().product(), 0.2);
+            (n, shape, v)
+        })
+        .collect();
+    let (b, r) = (2, 8);
+    let x = rng.vec(b * r * r * r, 1.0);
+    let sc = rng.vec(b * r * r * r, 1.0);
+    let log_snr = [1.5f32, -0.5];
+    let mut outputs = Vec::new();
+    for mode in [TuneMode::Builtin, TuneMode::Tune] {
+        let engine = lasvk_engine::EngineConfig {
+            validation: true,
+            device: std::env::var("LASVK_TEST_DEVICE").ok().map(|s| s.parse().unwrap()),
+            pipeline_cache: None,
+            tuning: TuningConfig { mode: Some(mode), path: Some(dir.join("tuning.json")) },
+        };
+        let ctx = lasvk_engine::Context::new(&engine).unwrap();
+        {
+            let source = |name: &str| params.iter().find(|(n, _, _)| n == name).map(|(_, s, v)| (v.clone(), s.clone()));
+            let weights = OccupancyWeights::load(&ctx, config.clone(), source).unwrap();
+            let (_, derived) = weights.bytes();
+            if mode == TuneMode::Tune {
+                // Winograd weights: 64 floats per (C_in, C_out) of every stride-1 k3 conv.
+                let pairs: usize = config
+                    .parameters()
+                    .unwrap()
+                    .iter()
+                    .filter(|(n, s)| {
+                        s.len() == 5 && s[2] == 3 && !n.ends_with(".3.op.weight") && !n.ends_with(".3.conv.weight")
+                    })
+                    .map(|(_, s)| s[0] * s[1])
+                    .sum();
+                assert!(derived >= 4 * 64 * pairs as u64, "derived {derived} B for {pairs} channel pairs");
+            }
+            let fwd = OccupancyForward::record(&ctx, &weights, b).unwrap();
+            outputs.push(fwd.run(&ctx, &x, &sc, &log_snr, None).unwrap());
+            if mode == TuneMode::Tune {
+                let entries = ctx.tuning().entries();
+                assert!(
+                    entries.values().any(|e| e.times_ms.iter().any(|(n, _)| n.starts_with("winograd"))),
+                    "a Winograd candidate was timed"
+                );
+                assert!(entries.values().all(|e| e.rejected.is_empty()), "no correct variant rejected: {entries:?}");
+            }
+        }
+        let messages = ctx.take_validation_messages();
+        assert!(messages.is_empty(), "validation messages: {messages:?}");
+        ctx.shutdown().unwrap();
+    }
+    assert_close_global("tuned U-Net forward", &outputs[1], &outputs[0], 1e-4);
+    let _ = std::fs::remove_dir_all(&dir);
+}
