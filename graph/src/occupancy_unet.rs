@@ -9,6 +9,7 @@
 use std::collections::BTreeSet;
 
 use lasvk_engine::ops::conv3d::{fold_upsample_weights, folded_shape, pad_weight_rows, padded_shape, Conv3d};
+use lasvk_engine::ops::conv3d_winograd::{self, transform_weights, transformed_shape};
 use lasvk_engine::{CommandGraph, Context, DType, Tensor};
 
 pub use crate::architecture::{OccupancyConfig, OFFICIAL_SKETCH_DIM, SKETCH_TOKENS, TEXT_DIM};
@@ -223,6 +224,9 @@ impl OccupancyWeights {
         let (net, params) = OccupancyUnet::declare(&config)?;
         let upsample: BTreeSet<&str> =
             net.ups.iter().filter_map(|l| l.resample.as_ref()).map(|c| c.weight.name()).collect();
+        let strided: BTreeSet<&str> =
+            net.downs.iter().filter_map(|l| l.resample.as_ref()).map(|c| c.weight.name()).collect();
+        let winograd = conv3d_winograd::wanted(ctx);
         let tensors = load_parameters(
             ctx,
             &params,
@@ -235,8 +239,15 @@ impl OccupancyWeights {
             precision,
             |_, shape| shape.len() >= 5,
             // Each upsample conv also gets its weights folded with the nearest-2x upsample (8
-            // taps per output instead of 27).
+            // taps per output instead of 27); stride-1 k3 convs get Winograd-domain weights
+            // where the tuner may pick the Winograd kernel.
             |name, shape, values| {
+                if winograd && shape.len() == 5 && shape[2..] == [3, 3, 3] && !strided.contains(name) && !upsample.contains(name) {
+                    let (cout, cin) = (shape[0], shape[1]);
+                    let values = transform_weights(values, cout, cin)?;
+                    let shape = transformed_shape(cout, cin).to_vec();
+                    return Ok(Some(Derived { name: conv3d_winograd::transformed_name(name), shape, values }));
+                }
                 if !upsample.contains(name) {
                     return Ok(None);
                 }
@@ -261,7 +272,7 @@ impl OccupancyWeights {
     }
 
     /// Device bytes of the parameters, and of the weights derived from them at load (the folded
-    /// upsample convs).
+    /// upsample convs, and the Winograd weights when tuning).
     pub fn bytes(&self) -> (u64, u64) {
         let derived = self.tensors.bytes(|n| !self.params.contains(n));
         (self.tensors.bytes(|_| true) - derived, derived)

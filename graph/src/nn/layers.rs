@@ -4,6 +4,7 @@
 
 use lasvk_engine::ops::conv3d::{Conv3d, ConvInput};
 use lasvk_engine::ops::conv3d_tune::conv3d_tuned;
+use lasvk_engine::ops::conv3d_winograd;
 use lasvk_engine::ops::embedding::time_embedding;
 use lasvk_engine::ops::group_norm::{group_norm_fused, GroupNorm, Modulation, NormInput};
 use lasvk_engine::ops::linear::{linear, Linear as LinearOp};
@@ -72,7 +73,13 @@ impl Conv {
 
     pub fn forward(&self, b: &mut Builder, x: V, extra: ConvExtra) -> Result<V> {
         let (w, bias) = (b.w.get(&self.weight)?, b.w.get(&self.bias)?);
-        let folded = self.upsample.then(|| b.w.by_name(&folded_name(self.weight.name()))).transpose()?;
+        // Weights derived at load: folded for an upsample conv, else the Winograd-domain weights
+        // when the tuner may pick that kernel.
+        let folded = if self.upsample {
+            Some(b.w.by_name(&folded_name(self.weight.name()))?)
+        } else {
+            b.w.find(&conv3d_winograd::transformed_name(self.weight.name()))
+        };
         let xs = b.p.shape(x).to_vec();
         let o = self.op.out_size(if self.upsample { 2 * xs[2] } else { xs[2] });
         let out = extra.into.unwrap_or_else(|| b.p.value(&[xs[0], self.cout, o, o, o]));

@@ -193,6 +193,11 @@ impl Tensors {
             .ok_or_else(|| Error::MissingParameter { net: self.net.clone(), name: name.to_string() })
     }
 
+    /// A tensor by name, if present (optional derived tensors).
+    pub fn find(&self, name: &str) -> Option<Tensor> {
+        self.map.get(name).cloned()
+    }
+
     /// Device bytes of the tensors whose names pass `pick`.
     pub fn bytes(&self, pick: impl Fn(&str) -> bool) -> u64 {
         self.map.iter().filter(|(n, _)| pick(n)).map(|(_, t)| t.view.size).sum()
