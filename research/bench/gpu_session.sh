@@ -14,7 +14,7 @@
 # binaries in .gpu/, the Vulkan loader packages in .gl/ and the ocnn wheel in .whl/ (the
 # device machine has PyTorch and no network). STAGE is made an empty git repository, so all of its files are
 # untracked and not ignored: they all travel. Without a GPU, `run` still works (on whatever
-# Vulkan device and torch device there are: LASVK_REFERENCE_DEVICE=cpu), which is how this
+# Vulkan device and torch device there are: LAS_VK_REFERENCE_DEVICE=cpu), which is how this
 # script is checked.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -72,15 +72,15 @@ run() {
         python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target /tmp/site .whl/*.whl
         export PYTHONPATH=/tmp/site${PYTHONPATH:+:$PYTHONPATH}
     fi
-    if [ -z "${LASVK_REFERENCE_DEVICE:-}" ]; then
-        LASVK_REFERENCE_DEVICE=$(python3 -c "import torch; print('cuda' if torch.cuda.is_available() else 'cpu')")
-        export LASVK_REFERENCE_DEVICE
+    if [ -z "${LAS_VK_REFERENCE_DEVICE:-}" ]; then
+        LAS_VK_REFERENCE_DEVICE=$(python3 -c "import torch; print('cuda' if torch.cuda.is_available() else 'cpu')")
+        export LAS_VK_REFERENCE_DEVICE
     fi
     export PYTHONUNBUFFERED=1
     {
         date -u
         nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv 2>/dev/null || echo "no nvidia-smi"
-        echo "reference device: $LASVK_REFERENCE_DEVICE"
+        echo "reference device: $LAS_VK_REFERENCE_DEVICE"
     } | tee "$out/machine.txt"
     local status=0
     step() {

@@ -146,7 +146,7 @@ mod tests {
     }
 
     /// The training targets of the sketch model (a surface band |sdf| < 1/32, max-pooled to
-    /// 32^3, tools/train/train_occupancy.py) keep stacked bar levels apart: the column through
+    /// 32^3, research/train/train_occupancy.py) keep stacked bar levels apart: the column through
     /// the middle of a bar plane crosses each level and the top as separate runs of cells.
     #[test]
     fn stacked_bar_levels_stay_separate_in_32_cube_targets() {
