@@ -4,7 +4,6 @@ use std::ffi::c_char;
 use std::path::Path;
 use std::sync::{Arc, OnceLock};
 
-use lasvk_engine::Error;
 use lasvk_graph::model_file::{ModelFile, Stage};
 use lasvk_graph::pipeline::Models;
 use lasvk_graph::vit::VitWeights;
@@ -196,7 +195,12 @@ fn finish_load(
     } else {
         Models::load_with(&state.ctx, files, precision)
     };
-    let models = models.map_err(|e| if let Error::Invalid(m) = e { model_error(m) } else { e.into() })?;
+    // A set of model files the pipeline cannot use (wrong stages, mismatched sizes) is a model
+    // error here, whatever the variant says of requests in general.
+    let models = models.map_err(|e| match e {
+        lasvk_graph::Error::InvalidInput { .. } => model_error(e),
+        other => Failure::from(other),
+    })?;
     check_validation(&state.ctx)?;
     let id = handles::insert(Object::Models(Arc::new(ModelsState {
         context: state,

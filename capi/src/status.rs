@@ -63,6 +63,29 @@ impl From<Error> for Failure {
     }
 }
 
+/// The graph layer's errors by variant: what a model file or its tensors got wrong is a model
+/// error, a request the network cannot take an invalid argument, the engine's own errors as
+/// above.
+impl From<lasvk_graph::Error> for Failure {
+    fn from(e: lasvk_graph::Error) -> Self {
+        use lasvk_graph::Error as G;
+        let status = match &e {
+            G::MissingParameter { .. }
+            | G::UnknownParameter { .. }
+            | G::ParameterShape { .. }
+            | G::NonFinite { .. }
+            | G::ModelFile { .. } => LasvkStatus::LasvkErrorModel,
+            G::InvalidInput { .. } => LasvkStatus::LasvkErrorInvalidArgument,
+            G::UndeclaredAccess { .. } => LasvkStatus::LasvkErrorInternal,
+            G::Engine(_) => {
+                let G::Engine(inner) = e else { unreachable!("matched above") };
+                return inner.into();
+            }
+        };
+        Failure(status, e.to_string())
+    }
+}
+
 thread_local! {
     static LAST_ERROR: RefCell<CString> = RefCell::new(CString::default());
 }

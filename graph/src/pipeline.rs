@@ -86,18 +86,18 @@ pub struct Models {
 
 impl Models {
     /// Loads only the occupancy model of `files` (the coarse preview).
-    pub fn load_occupancy(ctx: &Context, files: &[ModelFile]) -> Result<Self> {
+    pub fn load_occupancy(ctx: &Context, files: &[ModelFile]) -> crate::Result<Self> {
         Self::load_occupancy_with(ctx, files, Precision::F32)
     }
 
     /// `load_occupancy` with a weight precision.
-    pub fn load_occupancy_with(ctx: &Context, files: &[ModelFile], precision: Precision) -> Result<Self> {
+    pub fn load_occupancy_with(ctx: &Context, files: &[ModelFile], precision: Precision) -> crate::Result<Self> {
         let occ = files
             .iter()
             .find(|m| m.stage == crate::model_file::Stage::Occupancy)
-            .ok_or_else(|| Error::Invalid("no occupancy model file given".into()))?;
+            .ok_or_else(|| crate::Error::invalid("no occupancy model file given"))?;
         let schedule =
-            occ.config.get("noise_schedule").map_or(Ok(Schedule::Linear), |s| s.parse().map_err(Error::Invalid))?;
+            occ.config.get("noise_schedule").map_or(Ok(Schedule::Linear), |s| s.parse().map_err(crate::Error::invalid))?;
         Ok(Models {
             occupancy: OccupancyWeights::from_model(ctx, occ, precision)?,
             sdf: None,
@@ -111,32 +111,32 @@ impl Models {
 
     /// Loads one occupancy and one SDF model file, in any order; rejects mismatched stages
     /// before any GPU work.
-    pub fn load(ctx: &Context, files: &[ModelFile]) -> Result<Self> {
+    pub fn load(ctx: &Context, files: &[ModelFile]) -> crate::Result<Self> {
         Self::load_with(ctx, files, Precision::F32)
     }
 
     /// `load` with a weight precision (`Precision::F16`: convolution weights stored as f16).
-    pub fn load_with(ctx: &Context, files: &[ModelFile], precision: Precision) -> Result<Self> {
+    pub fn load_with(ctx: &Context, files: &[ModelFile], precision: Precision) -> crate::Result<Self> {
         use crate::model_file::Stage;
         // Exactly one file per stage: the CLI (`--model` twice) and the C ABI (`count` 2)
         // accept the same sets, and a third file is never ignored silently.
         let occ = files.iter().find(|m| m.stage == Stage::Occupancy);
         let sdf = files.iter().find(|m| m.stage == Stage::Sdf);
         let (Some(occ), Some(sdf), 2) = (occ, sdf, files.len()) else {
-            return Err(Error::Invalid(format!(
+            return Err(crate::Error::invalid(format!(
                 "exactly one occupancy and one SDF model file are needed, {} given (las-vk sample: --model twice)",
                 files.len()
             )));
         };
-        let image_size = occ.config_usize("image_size").map_err(|e| Error::Invalid(e.to_string()))?;
-        let base_size = sdf.config_usize("base_size").map_err(|e| Error::Invalid(e.to_string()))?;
+        let image_size = occ.config_usize("image_size")?;
+        let base_size = sdf.config_usize("base_size")?;
         if base_size != image_size {
-            return Err(Error::Invalid(format!(
+            return Err(crate::Error::invalid(format!(
                 "the SDF model's base_size {base_size} does not match the occupancy grid {image_size}"
             )));
         }
-        let schedule = |m: &ModelFile| -> Result<Schedule> {
-            m.config.get("noise_schedule").map_or(Ok(Schedule::Linear), |s| s.parse().map_err(Error::Invalid))
+        let schedule = |m: &ModelFile| -> crate::Result<Schedule> {
+            m.config.get("noise_schedule").map_or(Ok(Schedule::Linear), |s| s.parse().map_err(crate::Error::invalid))
         };
         let clip = sdf.config.get("sdf_clip_value").and_then(|v| v.parse().ok()).unwrap_or(0.05);
         Ok(Models {

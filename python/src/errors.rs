@@ -54,3 +54,12 @@ pub fn invalid(text: impl Into<String>) -> PyErr {
 pub fn model(text: impl std::fmt::Display) -> PyErr {
     ModelError::new_err(text.to_string())
 }
+
+/// The exception for a failed model load, by the graph error's variant: the engine's own
+/// failures (device, memory) keep their class; everything about the files is a ModelError.
+pub fn model_load(e: lasvk_graph::Error) -> PyErr {
+    match e {
+        lasvk_graph::Error::Engine(e) => engine(e),
+        other => model(other),
+    }
+}

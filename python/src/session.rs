@@ -59,7 +59,7 @@ impl Inner {
         };
         if slot.is_none() {
             let files = files().map_err(errors::model)?;
-            let models = Models::load_with(&self.ctx, &files, self.precision).map_err(errors::model)?;
+            let models = Models::load_with(&self.ctx, &files, self.precision).map_err(errors::model_load)?;
             *slot = Some(Loaded { models, vit: None });
         }
         Ok(slot.as_mut().expect("loaded above"))
@@ -131,7 +131,7 @@ impl Session {
             }
             let custom = match &files {
                 Some(f) => {
-                    Some(Loaded { models: Models::load_with(&ctx, f, precision).map_err(errors::model)?, vit: None })
+                    Some(Loaded { models: Models::load_with(&ctx, f, precision).map_err(errors::model_load)?, vit: None })
                 }
                 None => None,
             };
