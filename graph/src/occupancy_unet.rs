@@ -242,7 +242,12 @@ impl OccupancyWeights {
             // taps per output instead of 27); stride-1 k3 convs get Winograd-domain weights
             // where the tuner may pick the Winograd kernel.
             |name, shape, values| {
-                if winograd && shape.len() == 5 && shape[2..] == [3, 3, 3] && !strided.contains(name) && !upsample.contains(name) {
+                if winograd
+                    && shape.len() == 5
+                    && shape[2..] == [3, 3, 3]
+                    && !strided.contains(name)
+                    && !upsample.contains(name)
+                {
                     let (cout, cin) = (shape[0], shape[1]);
                     let values = transform_weights(values, cout, cin)?;
                     let shape = transformed_shape(cout, cin).to_vec();

@@ -96,8 +96,10 @@ impl Models {
             .iter()
             .find(|m| m.stage == crate::model_file::Stage::Occupancy)
             .ok_or_else(|| crate::Error::invalid("no occupancy model file given"))?;
-        let schedule =
-            occ.config.get("noise_schedule").map_or(Ok(Schedule::Linear), |s| s.parse().map_err(crate::Error::invalid))?;
+        let schedule = occ
+            .config
+            .get("noise_schedule")
+            .map_or(Ok(Schedule::Linear), |s| s.parse().map_err(crate::Error::invalid))?;
         Ok(Models {
             occupancy: OccupancyWeights::from_model(ctx, occ, precision)?,
             sdf: None,

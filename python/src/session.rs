@@ -130,9 +130,10 @@ impl Session {
                 )));
             }
             let custom = match &files {
-                Some(f) => {
-                    Some(Loaded { models: Models::load_with(&ctx, f, precision).map_err(errors::model_load)?, vit: None })
-                }
+                Some(f) => Some(Loaded {
+                    models: Models::load_with(&ctx, f, precision).map_err(errors::model_load)?,
+                    vit: None,
+                }),
                 None => None,
             };
             let device_name = ctx.info().name.clone();
