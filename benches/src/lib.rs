@@ -11,17 +11,7 @@ use lasvk_engine::{CommandGraph, Context, DeviceSelector, EngineConfig, Result};
 use lasvk_graph::occupancy_unet::{OccupancyConfig, OccupancyWeights};
 use lasvk_graph::weights::Precision;
 
-/// The environment variable `LAS_VK_<name>`; the old spelling `LASVK_<name>` is still read,
-/// with a one-line deprecation warning, when the new one is unset.
-pub fn env_var(name: &str) -> Option<String> {
-    let new = format!("LAS_VK_{name}");
-    std::env::var(&new).ok().or_else(|| {
-        let old = format!("LASVK_{name}");
-        let v = std::env::var(&old).ok()?;
-        eprintln!("warning: {old} is deprecated: set {new} instead");
-        Some(v)
-    })
-}
+pub use lasvk_engine::config::env_var;
 
 /// A benchmark's `main`: runs it and turns an error into one line and exit status 1.
 pub fn main_with(run: fn() -> Result<()>) {

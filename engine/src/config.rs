@@ -44,3 +44,15 @@ pub struct EngineConfig {
     /// Kernel-variant tuning: mode and tuning file.
     pub tuning: crate::tuning::TuningConfig,
 }
+
+/// The environment variable `LAS_VK_<name>`; the old spelling `LASVK_<name>` is still read,
+/// with a one-line deprecation warning, when the new one is unset.
+pub fn env_var(name: &str) -> Option<String> {
+    let new = format!("LAS_VK_{name}");
+    std::env::var(&new).ok().or_else(|| {
+        let old = format!("LASVK_{name}");
+        let v = std::env::var(&old).ok()?;
+        eprintln!("warning: {old} is deprecated: set {new} instead");
+        Some(v)
+    })
+}

@@ -9,17 +9,7 @@ pub mod sparse;
 pub use fixtures::{Case, Fixture};
 use lasvk_engine::{Context, DeviceSelector, EngineConfig, Tensor};
 
-/// The environment variable `LAS_VK_<name>`; the old spelling `LASVK_<name>` is still read,
-/// with a one-line deprecation warning, when the new one is unset.
-pub fn env_var(name: &str) -> Option<String> {
-    let new = format!("LAS_VK_{name}");
-    std::env::var(&new).ok().or_else(|| {
-        let old = format!("LASVK_{name}");
-        let v = std::env::var(&old).ok()?;
-        eprintln!("warning: {old} is deprecated: set {new} instead");
-        Some(v)
-    })
-}
+pub use lasvk_engine::config::env_var;
 
 /// A context with validation on. `finish` (or drop) fails the test on validation messages.
 pub struct Gpu {
