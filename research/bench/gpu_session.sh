@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The GPU benchmarks in one device call: benchmarks (a), (b) and (c) on the Vulkan GPU against
-# PyTorch CUDA on the same GPU, logs and summary.json under $OUT.
+# PyTorch CUDA on the same GPU with TF32 off, then (a) and (c) again against PyTorch's default
+# CUDA math; logs, summary.json and summary_default_math.json under $OUT.
 #
 # Here, on the build machine (x86-64, Rust, network), from the repository:
 #     research/bench/gpu_session.sh prepare [STAGE]
@@ -99,6 +100,13 @@ run() {
     step c_bundled .gpu/sample
     step c_official .gpu/sample --official --steps "${OFFICIAL_STEPS:-50}" --sdf-steps "${OFFICIAL_SDF_STEPS:-20}"
     cp target/perf/summary.json "$out/" 2>/dev/null || true
+    if [ "$LAS_VK_REFERENCE_DEVICE" = cuda ]; then
+        # The same dense benchmarks against PyTorch's default CUDA math (cuDNN may use TF32).
+        export LAS_VK_REFERENCE_CUDA_MATH=default
+        step a_occupancy_default_math .gpu/occupancy
+        step c_official_default_math .gpu/sample --official --steps "${OFFICIAL_STEPS:-50}" --sdf-steps "${OFFICIAL_SDF_STEPS:-20}"
+        cp target/perf/summary.json "$out/summary_default_math.json" 2>/dev/null || true
+    fi
     return $status
 }
 
