@@ -6,7 +6,7 @@
 //! error of both against an f64 direct convolution on random inputs and weights (at 4096
 //! sampled outputs).
 
-use lasvk_engine::ops::attention::{multi_head_attention, qkv_attention, view_mask, MhaScratch, MhaWeights};
+use lasvk_engine::ops::attention::{multi_head_attention, qkv_attention, MhaScratch, MhaWeights};
 use lasvk_engine::ops::conv3d::pad_weight_rows;
 use lasvk_engine::ops::conv3d::{
     conv3d_fused, conv3d_upsample_folded, folded_shape, padded_shape, Conv3d, ConvInput, ConvKernel,
@@ -15,6 +15,7 @@ use lasvk_engine::ops::conv3d_winograd::{conv3d_winograd, transform_weights, tra
 use lasvk_engine::ops::embedding::{position_encoding, time_embedding};
 use lasvk_engine::ops::group_norm::{group_norm_fused, GroupNorm, Modulation, NormInput};
 use lasvk_engine::ops::linear::{linear, Linear};
+use lasvk_graph::ops::view_mask::view_mask;
 
 use lasvk_engine::ops::peak::Peak;
 use lasvk_engine::{Context, DType, Recorder, Result, Tensor};

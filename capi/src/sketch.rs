@@ -5,7 +5,7 @@ use std::ffi::c_char;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use lasvk_engine::ops::attention::MIN_KERNEL_SIZE;
+use lasvk_graph::ops::view_mask::MIN_KERNEL_SIZE;
 use lasvk_graph::pipeline::SketchRequest;
 use lasvk_graph::sketch::condition::{sketch_request_with, SketchImages, SketchInput, Split, VitSource};
 use lasvk_graph::sketch::preprocess::{from_pixels, PixelFormat, SketchImage, SIZE};

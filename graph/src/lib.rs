@@ -14,6 +14,7 @@ pub mod model_file;
 pub mod nn;
 pub mod npy;
 pub mod occupancy_unet;
+pub mod ops;
 pub mod pipeline;
 pub mod plan;
 pub mod sampler;

@@ -2,12 +2,12 @@
 //! camera projection, from which the masks at 8^3 and 4^3 are computed at the start of every
 //! forward (the cross-attention units themselves are [`crate::nn::CrossAttention`]).
 
-use lasvk_engine::ops::attention::view_mask;
 use lasvk_engine::{Context, DType, Tensor};
 
 use super::SKETCH_TOKENS;
 use crate::error::{Error, Result};
 use crate::nn::{Builder, CrossInputs};
+use crate::ops::view_mask::view_mask;
 use crate::plan::{Planner, V};
 
 /// How a sketch model's forward attends: the view mask's kernel size, or no mask.

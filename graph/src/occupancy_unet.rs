@@ -313,7 +313,7 @@ impl OccupancyForward {
 
     /// `record` with the sketch attention's kernel size, or without the view mask.
     pub fn record_with(ctx: &Context, w: &OccupancyWeights, batch: usize, setup: SketchSetup) -> Result<Self> {
-        let min = lasvk_engine::ops::attention::MIN_KERNEL_SIZE;
+        let min = crate::ops::view_mask::MIN_KERNEL_SIZE;
         if setup.masked && setup.kernel_size <= min {
             return Err(Error::invalid(format!(
                 "kernel size {} is too small: at or below {min} a voxel can see no patch",

@@ -3,7 +3,7 @@
 
 use std::time::Instant;
 
-use lasvk_engine::ops::sampler::OccupiedCells;
+use crate::ops::sampler::OccupiedCells;
 use lasvk_engine::sparse::SparseStructure;
 use lasvk_engine::{Context, Error, Result};
 

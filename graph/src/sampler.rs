@@ -8,7 +8,7 @@
 //! which gives the identical result). SDF: x0 clamped to [-1, 1], no self-conditioning,
 //! DDPM or DDIM.
 
-use lasvk_engine::ops::sampler::{diffusion_step, gaussian_noise, NoiseSource, StepKind, StepParams};
+use crate::ops::sampler::{diffusion_step, gaussian_noise, NoiseSource, StepKind, StepParams};
 use lasvk_engine::transfer::StagedWrites;
 use lasvk_engine::{CommandGraph, Context, DType, Error, Result, Tensor};
 

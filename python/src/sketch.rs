@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use lasvk_engine::ops::attention::MIN_KERNEL_SIZE;
+use lasvk_graph::ops::view_mask::MIN_KERNEL_SIZE;
 use lasvk_graph::sketch::preprocess::{from_pixels, PixelFormat, SketchImage};
 use lasvk_graph::sketch::view::SketchView;
 use pyo3::prelude::*;

@@ -1,11 +1,10 @@
 //! Attention: the official legacy QKV self-attention and AttentionBlock, nn.MultiheadAttention
 //! with a boolean mask, and the view mask; against PyTorch fixtures and f64 CPU references.
 
-use lasvk_engine::ops::attention::{
-    multi_head_attention, qkv_attention, self_attention_block, view_mask, MhaScratch, MhaWeights, SelfAttentionScratch,
-    SelfAttentionWeights,
-};
+use lasvk_engine::ops::attention::{multi_head_attention, qkv_attention, MhaScratch, MhaWeights};
 use lasvk_engine::{DType, Tensor};
+use lasvk_graph::ops::self_attention::{self_attention_block, SelfAttentionScratch, SelfAttentionWeights};
+use lasvk_graph::ops::view_mask::view_mask;
 use lasvk_tests::{assert_close_global, Fixture, Gpu, Rng};
 
 /// Packs a (rows, s) 0/1 mask into rows of ceil(s/32) u32 words, as a u32 tensor.

@@ -5,8 +5,8 @@
 use std::path::{Path, PathBuf};
 
 use clap::Args;
-use lasvk_engine::ops::attention::MIN_KERNEL_SIZE;
 use lasvk_graph::occupancy_unet::{SketchSetup, SKETCH_TOKENS};
+use lasvk_graph::ops::view_mask::MIN_KERNEL_SIZE;
 use lasvk_graph::sketch::view::SketchView;
 
 use crate::forward::finite_floats;

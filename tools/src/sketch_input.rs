@@ -105,7 +105,7 @@ pub fn request(ctx: &Context, a: &SketchArgs, models: &Models, bundled: bool) ->
             )
         }
     };
-    let min = lasvk_engine::ops::attention::MIN_KERNEL_SIZE;
+    let min = lasvk_graph::ops::view_mask::MIN_KERNEL_SIZE;
     if !(a.kernel_size.is_finite() && a.kernel_size > min) {
         return Err(format!(
             "--kernel-size {}: must be a number above {min} (at or below it a voxel can see no patch)",

@@ -1,21 +1,14 @@
-//! Attention (`glsl/attention/attention.comp`, online softmax, memory O(T)) in the two layouts
-//! the U-Net uses, the official self-attention unit, nn.MultiheadAttention with a boolean mask,
-//! and the sketch model's view mask (`view_mask.comp`).
+//! Attention (`glsl/attention/attention.comp`, online softmax, memory O(T)): the legacy
+//! channel-major QKV layout, the ViT's packed token layout, and nn.MultiheadAttention with a
+//! boolean mask.
 
 use crate::device::DeviceKind;
 use crate::error::{invalid, Result};
 use crate::kernels::{slots, KernelId};
 use crate::memory::{DType, Tensor};
-use crate::ops::conv3d::{conv3d_fused, Conv3d, ConvInput, ConvKernel};
-use crate::ops::group_norm::{group_norm, GroupNorm};
 use crate::ops::linear::{linear, Linear};
 use crate::ops::{div_up, spec_u32};
 use crate::record::{Dispatch, Recorder};
-
-/// Kernel sizes at or below this can leave a voxel with no visible patch (a NaN row in the
-/// official code); the largest distance from a projected voxel to its nearest patch centre is
-/// 13 sqrt(2) / 28 = 0.6566 (docs/spec-notes.md section 13).
-pub const MIN_KERNEL_SIZE: f32 = 0.657;
 
 /// Element strides of one operand: token, channel, head, batch, and a base offset.
 #[derive(Clone, Copy)]
@@ -171,52 +164,6 @@ pub fn packed_qkv_attention(rec: &mut Recorder, heads: usize, qkv: &Tensor, out:
     attention(rec, problem, format!("vit_attention N={n} C={c} heads={heads} b={b}"))
 }
 
-/// Weights of the official AttentionBlock (`norm`, `qkv` Conv1d, `proj_out` Conv1d).
-pub struct SelfAttentionWeights<'a> {
-    pub norm_weight: &'a Tensor,
-    pub norm_bias: &'a Tensor,
-    /// (3C, C) or (3C, C, 1).
-    pub qkv_weight: &'a Tensor,
-    pub qkv_bias: &'a Tensor,
-    /// (C, C) or (C, C, 1).
-    pub proj_weight: &'a Tensor,
-    pub proj_bias: &'a Tensor,
-}
-
-/// Intermediates of the block, shaped like x (normed, heads) and (B, 3C, ...) (qkv).
-pub struct SelfAttentionScratch<'a> {
-    pub normed: &'a Tensor,
-    pub qkv: &'a Tensor,
-    pub heads: &'a Tensor,
-}
-
-/// out = x + proj_out(qkv_attention(qkv(GN(x)))), x (B, C, D, H, W): the official
-/// AttentionBlock (the U-Net applies GN + SiLU before it; x is that result).
-pub fn self_attention_block(
-    rec: &mut Recorder,
-    heads: usize,
-    x: &Tensor,
-    w: &SelfAttentionWeights<'_>,
-    scratch: &SelfAttentionScratch<'_>,
-    out: &Tensor,
-) -> Result<()> {
-    let [_, c, _, _, _] = x.shape[..] else {
-        return Err(invalid!("self_attention_block: `{}` must be (B, C, D, H, W), found {:?}", x.label(), x.shape));
-    };
-    let point = |t: &Tensor, rows: usize| t.reshape(&[rows, c, 1, 1, 1]);
-    let (qkv_w, proj_w) = (point(w.qkv_weight, 3 * c)?, point(w.proj_weight, c)?);
-    group_norm(rec, GroupNorm::official(c, false), x, w.norm_weight, w.norm_bias, scratch.normed)?;
-    let info = rec.context().info().clone();
-    let input = ConvInput::plain(scratch.normed);
-    let k3c = ConvKernel::for_shape(&info, 3 * c);
-    conv3d_fused(rec, Conv3d::K1, input, &qkv_w, Some(w.qkv_bias), None, scratch.qkv, k3c)?;
-    qkv_attention(rec, heads, scratch.qkv, scratch.heads)?;
-    let input = ConvInput::plain(scratch.heads);
-    let kc = ConvKernel::for_shape(&info, c);
-    conv3d_fused(rec, Conv3d::K1, input, &proj_w, Some(w.proj_bias), Some(x), out, kc)?;
-    Ok(())
-}
-
 /// nn.MultiheadAttention parameters (batch_first, kdim = vdim = embed dim).
 pub struct MhaWeights<'a> {
     /// (3C, C): q, k, v projection rows.
@@ -299,37 +246,4 @@ pub fn multi_head_attention(
     };
     attention(rec, problem, format!("cross_attention N={n} S={s} C={c} heads={heads} b={b}"))?;
     linear(rec, Linear::default(), &flat(scratch.heads)?, w.out_proj_weight, Some(w.out_proj_bias), &flat(out)?)
-}
-
-/// The view mask of an R^3 grid for each sample's 3x4 projection (B, 3, 4): out (B, R^3, 8)
-/// u32 bits over the 256 ViT patches, set = blocked. Kernel sizes <= 0.657 are refused (they
-/// can block every patch of a voxel, which the official code turns into NaN).
-pub fn view_mask(rec: &mut Recorder, projection: &Tensor, r: usize, kernel_size: f32, out: &Tensor) -> Result<()> {
-    if kernel_size.is_nan() || kernel_size <= MIN_KERNEL_SIZE {
-        return Err(invalid!(
-            "view mask: kernel size {kernel_size} must exceed {MIN_KERNEL_SIZE}: smaller kernels can leave a voxel with no visible patch"
-        ));
-    }
-    let [b, 3, 4] = projection.shape[..] else {
-        return Err(invalid!("view mask: `{}` must be (B, 3, 4), found {:?}", projection.label(), projection.shape));
-    };
-    projection.expect_f32_len(b * 12)?;
-    out.expect_shape(&[b, r * r * r, 8])?;
-    if out.dtype != DType::U32 || r == 0 {
-        return Err(invalid!("view mask: `{}` must be u32 bits for a non-empty grid", out.label()));
-    }
-    let threshold = (f64::from(kernel_size) - 1e-6) as f32;
-    let wg = 64u32;
-    rec.dispatch(
-        Dispatch::new(KernelId::ViewMask)
-            .spec(slots::view_mask::LOCAL_SIZE_X, wg)
-            .spec(slots::view_mask::B, spec_u32(b, "batch")?)
-            .spec(slots::view_mask::R, spec_u32(r, "grid")?)
-            .spec(slots::view_mask::THRESHOLD, threshold.to_bits())
-            .bind(slots::view_mask::PROJ, &projection.view)
-            .bind(slots::view_mask::DST, &out.view)
-            .groups(spec_u32(div_up(out.len(), wg as usize), "groups")?, 1, 1)
-            .label(format!("view_mask r={r} k={kernel_size} b={b}"))
-            .cost(8 * 32 * out.len() as u64, 4 * (out.len() + 12 * b) as u64),
-    )
 }

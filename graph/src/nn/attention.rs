@@ -5,9 +5,7 @@
 //! view mask (True = blocked; none for view-agnostic models); the output replaces x, no
 //! residual).
 
-use lasvk_engine::ops::attention::{
-    multi_head_attention, self_attention_block, MhaScratch, MhaWeights, SelfAttentionScratch, SelfAttentionWeights,
-};
+use lasvk_engine::ops::attention::{multi_head_attention, MhaScratch, MhaWeights};
 use lasvk_engine::ops::conv3d::Conv3d;
 use lasvk_engine::ops::embedding::position_encoding;
 use lasvk_engine::ops::linear::Linear as LinearOp;
@@ -17,6 +15,7 @@ use lasvk_engine::Tensor;
 use super::layers::{Builder, Conv, ConvExtra, Linear, Norm};
 use super::scope::{Init, Param, Scope};
 use crate::error::Result;
+use crate::ops::self_attention::{self_attention_block, SelfAttentionScratch, SelfAttentionWeights};
 use crate::plan::V;
 
 /// Self-attention unit: y = SiLU(GN(x)) at `.0`; y + proj_out(attn(qkv(GN'(y)))) at `.2`.

@@ -2,13 +2,12 @@
 //! truncation and Philox noise; the initial noise; and the occupancy -> SDF handoff (occupied
 //! voxels compacted into cells on the GPU).
 
-use crate::context::Context;
-use crate::error::{invalid, Result};
-use crate::kernels::{slots, KernelId};
-use crate::memory::{DType, Tensor};
-use crate::ops::scan::{Scan, SCAN_BLOCK};
-use crate::ops::{grid_stride_groups, spec_u32};
-use crate::record::{Dispatch, Recorder};
+use lasvk_engine::kernels::slots;
+use lasvk_engine::ops::scan::{Scan, SCAN_BLOCK};
+use lasvk_engine::ops::{grid_stride_groups, spec_u32};
+use lasvk_engine::{Context, DType, Dispatch, KernelId, Recorder, Result, Tensor};
+
+use super::invalid;
 
 /// Per-step values of `diffusion_step`, written into its params tensor before each replay.
 #[derive(Clone, Copy, Debug, PartialEq)]
