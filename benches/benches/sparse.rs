@@ -32,7 +32,7 @@ fn shell_cells() -> CoarseCells {
         }
     }
     if std::env::var("MORTON").is_ok() {
-        cells.sort_by_key(|c| lasvk_engine::reference::sparse::morton([c[1], c[2], c[3]], 6));
+        cells.sort_by_key(|c| lasvk_tests::reference::sparse::morton([c[1], c[2], c[3]], 6));
     }
     CoarseCells::new(64, 1, cells).expect("valid cells")
 }

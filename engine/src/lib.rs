@@ -6,7 +6,8 @@
 //!   layouts; [`kernels::slots`] names their bindings and spec constants.
 //! - [`Recorder`] / [`CommandGraph`]: record dispatches once (barriers derived from declared
 //!   accesses), replay many times, read per-dispatch GPU timestamps.
-//! - [`ops`]: typed entry points per op; [`reference`]: CPU references.
+//! - [`ops`]: typed entry points per generic op (the LAS-Diffusion units built from them live in
+//!   `lasvk-graph`); their CPU references are test code, in the `lasvk-tests` crate.
 
 pub mod attach;
 pub mod command_graph;
@@ -23,7 +24,6 @@ pub mod ops;
 mod pipeline;
 pub mod profile;
 pub mod record;
-pub mod reference;
 pub mod render;
 pub mod sparse;
 mod sync;

@@ -4,6 +4,7 @@
 
 pub mod fixtures;
 pub mod models;
+pub mod reference;
 pub mod sparse;
 
 pub use fixtures::{Case, Fixture};

@@ -258,7 +258,7 @@ fn multi_head_attention_matches_cpu_reference() {
             let (qs, ks) = (&q[i * n * c..(i + 1) * n * c], &k[i * s * c..(i + 1) * s * c]);
             let vs = &v[i * s * c..(i + 1) * s * c];
             let ms = &mask[i * n * s..(i + 1) * n * s];
-            want.extend(lasvk_engine::reference::attention::multi_head_attention(
+            want.extend(lasvk_tests::reference::attention::multi_head_attention(
                 qs,
                 ks,
                 vs,
@@ -283,7 +283,7 @@ fn cpu_view_mask_matches_official_views() {
     for case in Fixture::load("view_mask").cases() {
         let p: [f64; 12] = case.tensor_f64("projection").try_into().unwrap();
         let (want, _) = case.tensor("mask");
-        let got = lasvk_engine::reference::attention::view_mask(&p, case.usize("r"), case.f64("kernel"));
+        let got = lasvk_tests::reference::attention::view_mask(&p, case.usize("r"), case.f64("kernel"));
         let wrong = got.iter().zip(&want).filter(|(g, w)| u8::from(**g) as f32 != **w).count();
         assert_eq!(wrong, 0, "{}: {wrong} entries differ", case.id());
     }

@@ -5,7 +5,7 @@
 //! (nn.Conv3d after torch.cat and F.interpolate).
 
 use lasvk_engine::ops::conv3d::{conv3d, conv3d_fused, pad_weight_rows, padded_shape, Conv3d, ConvInput, ConvKernel};
-use lasvk_engine::reference;
+use lasvk_tests::reference;
 use lasvk_tests::{assert_close_global, round_f16, Fixture, Gpu, Rng};
 
 /// f32 accumulation over up to 27 * C_in terms against f64.

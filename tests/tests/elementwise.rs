@@ -1,7 +1,7 @@
 //! Elementwise add, mul and SiLU against the CPU reference.
 
 use lasvk_engine::ops::elementwise::{binary, unary, BinaryOp, UnaryOp};
-use lasvk_engine::reference;
+use lasvk_tests::reference;
 use lasvk_tests::{assert_close_each, Gpu, Rng};
 
 // Sizes: one element, odd, not a multiple of the workgroup, and more than 65535 groups of 256

@@ -3,7 +3,7 @@
 
 use lasvk_engine::ops::embedding::{position_encoding, time_embedding};
 use lasvk_engine::ops::linear::{linear, linear_with, Linear, LinearKernel};
-use lasvk_engine::reference;
+use lasvk_tests::reference;
 use lasvk_tests::{assert_close_global, Fixture, Gpu, Rng};
 
 #[test]

@@ -1,7 +1,7 @@
 //! SGEMM against the f64 CPU reference, every kernel variant, odd and large sizes.
 
 use lasvk_engine::ops::gemm::{gemm, GemmKernel};
-use lasvk_engine::reference;
+use lasvk_tests::reference;
 use lasvk_tests::{assert_close_global, Gpu, Rng};
 
 /// Required by the engine-foundation issue: max |out-ref| / max |ref| <= 1e-5.

@@ -2,7 +2,7 @@
 //! spatial sizes, a non-zero mean (cancellation check).
 
 use lasvk_engine::ops::group_norm::{group_norm, GroupNorm};
-use lasvk_engine::reference;
+use lasvk_tests::reference;
 use lasvk_tests::{assert_close_global, Gpu, Rng};
 
 /// f32 statistics and arithmetic against f64: max |out-ref| / max |ref| <= 1e-5.

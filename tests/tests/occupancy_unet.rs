@@ -132,7 +132,7 @@ fn occupancy_sampling_matches_pytorch() {
 
 /// The kernels' Philox noise for elements 0..n at counter word `tag`.
 fn noise_row(seed: u64, tag: u32, n: usize) -> Vec<f32> {
-    (0..n as u32).map(|i| lasvk_engine::reference::rng::noise(seed, tag, i) as f32).collect()
+    (0..n as u32).map(|i| lasvk_tests::reference::rng::noise(seed, tag, i) as f32).collect()
 }
 
 fn case_list(case: &lasvk_tests::Case, key: &str) -> Vec<usize> {

@@ -2,10 +2,10 @@
 //! ids on random triangle soups at odd sizes and several views, the shaded image from the same
 //! ids, coverage of a known square, an empty mesh, and input errors.
 
-use lasvk_engine::reference::raster;
 use lasvk_engine::render::{
     bounding_sphere, camera_block, render, render_ids, vertex_normals, MeshView, RenderOptions, View,
 };
+use lasvk_tests::reference::raster;
 use lasvk_tests::{Gpu, Rng};
 
 fn soup(rng: &mut Rng, triangles: usize) -> (Vec<[f32; 3]>, Vec<[u32; 3]>) {

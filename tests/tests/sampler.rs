@@ -3,9 +3,9 @@
 //! noise, self-condition output), and the occupancy -> SDF handoff (threshold and compaction on
 //! the GPU, then the sparse structure built from the GPU cell list).
 
-use lasvk_engine::reference::rng;
 use lasvk_engine::sparse::{CoarseCells, SparseStructure};
 use lasvk_graph::ops::sampler::{diffusion_step, gaussian_noise, NoiseSource, OccupiedCells, StepKind, StepParams};
+use lasvk_tests::reference::rng;
 use lasvk_tests::sparse::coords;
 use lasvk_tests::{assert_close_each, Gpu, Rng};
 

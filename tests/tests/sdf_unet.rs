@@ -90,7 +90,7 @@ fn sdf_sampling_matches_the_reference() {
     // Replayed with injected noise (the same values, in the structure's row order).
     let n = leaves.len();
     let row = |tag: u32| {
-        (0..n as u32).map(|i| lasvk_engine::reference::rng::noise(opts.seed, tag, i) as f32).collect::<Vec<_>>()
+        (0..n as u32).map(|i| lasvk_tests::reference::rng::noise(opts.seed, tag, i) as f32).collect::<Vec<_>>()
     };
     let mut noise = vec![row(lasvk_graph::sampler::INITIAL_NOISE_TAG)];
     noise.extend((0..opts.steps as u32).map(row));

@@ -6,9 +6,9 @@
 use lasvk_engine::ops::group_norm::GroupNorm;
 use lasvk_engine::ops::sparse_conv::{sparse_conv, SampleAdd, SparseConv, SparseInput};
 use lasvk_engine::ops::sparse_norm::{sparse_group_norm, sparse_upsample};
-use lasvk_engine::reference::sparse as reference;
 use lasvk_engine::sparse::{MapKind, SparseStructure, TAPS};
 use lasvk_engine::Columns;
+use lasvk_tests::reference::sparse as reference;
 use lasvk_tests::sparse::{coords, random_cells};
 use lasvk_tests::{assert_close_global, round_f16, Gpu, Rng};
 

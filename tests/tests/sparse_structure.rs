@@ -2,8 +2,8 @@
 //! shapes (batch > 1, boundary cells with clipped leaves, several resolutions): node sets,
 //! per-sample counts, and every kernel map compared by coordinates; and determinism.
 
-use lasvk_engine::reference::sparse as reference;
 use lasvk_engine::sparse::{CoarseCells, MapKind, SparseStructure, TAPS};
+use lasvk_tests::reference::sparse as reference;
 use lasvk_tests::sparse::{coords, map_as_coords, random_cells};
 use lasvk_tests::{Gpu, Rng};
 

@@ -8,9 +8,9 @@ use std::path::{Path, PathBuf};
 use lasvk_engine::ops::conv3d::{pad_weight_rows, padded_shape, Conv3d, ConvInput};
 use lasvk_engine::ops::conv3d_tune::conv3d_tuned;
 use lasvk_engine::ops::elementwise::BinaryOp;
-use lasvk_engine::reference;
 use lasvk_engine::tuning::{Candidate, TuneMode, TuningConfig};
 use lasvk_engine::{Context, EngineConfig};
+use lasvk_tests::reference;
 use lasvk_tests::{assert_close_global, Rng};
 
 fn context(path: &Path, mode: TuneMode) -> Context {

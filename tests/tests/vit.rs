@@ -6,8 +6,8 @@
 use lasvk_engine::ops::elementwise::{unary, UnaryOp};
 use lasvk_engine::ops::layer_norm::layer_norm;
 use lasvk_engine::ops::patch_embed::{patch_embed, PatchEmbedWeights};
-use lasvk_engine::reference;
 use lasvk_graph::vit::{VitConfig, VitForward, VitWeights};
+use lasvk_tests::reference;
 use lasvk_tests::{assert_close_global, hash_uniform, Fixture, Gpu, Rng};
 
 /// f32 against timm's f32 (different summation orders): max |out-ref| / max |ref|.

@@ -1,7 +1,7 @@
 //! Shaded mesh previews with the engine: a compute rasteriser (`glsl/render/raster.comp`:
 //! nearest depth, then the triangle id per sample) and a shading pass that averages
 //! `supersample`^2 samples per pixel (`glsl/render/shade.comp`). CPU reference:
-//! `reference::raster`.
+//! the tests crate's `reference::raster`.
 
 pub mod camera;
 

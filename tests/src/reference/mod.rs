@@ -1,5 +1,5 @@
-//! Plain-Rust CPU references for every kernel, used by tests and benchmarks. They favour
-//! clarity and accumulate in f64.
+//! Plain-Rust CPU references for every kernel, used by the tests and benchmarks (never by the
+//! product). They favour clarity and accumulate in f64.
 pub mod attention;
 pub mod raster;
 pub mod rng;

@@ -5,7 +5,7 @@
 
 use std::collections::HashMap;
 
-use crate::sparse::{clip_bounds, tap_offset, CoarseCells, MapKind, TAPS};
+use lasvk_engine::sparse::{clip_bounds, tap_offset, CoarseCells, MapKind, TAPS};
 
 /// Morton key of (x, y, z) at `depth`: bit 3j+2 is x_j, 3j+1 is y_j, 3j is z_j.
 pub fn morton(c: [u32; 3], depth: u32) -> u64 {
