@@ -24,7 +24,6 @@ pub mod ops;
 mod pipeline;
 pub mod profile;
 pub mod record;
-pub mod render;
 pub mod sparse;
 mod sync;
 pub mod transfer;

@@ -17,6 +17,7 @@ pub mod occupancy_unet;
 pub mod ops;
 pub mod pipeline;
 pub mod plan;
+pub mod render;
 pub mod sampler;
 pub mod schedule;
 pub mod sdf_unet;

@@ -2,7 +2,7 @@
 //! ids on random triangle soups at odd sizes and several views, the shaded image from the same
 //! ids, coverage of a known square, an empty mesh, and input errors.
 
-use lasvk_engine::render::{
+use lasvk_graph::render::{
     bounding_sphere, camera_block, render, render_ids, vertex_normals, MeshView, RenderOptions, View,
 };
 use lasvk_tests::reference::raster;

@@ -3,9 +3,9 @@
 
 use std::path::Path;
 
-use lasvk_engine::render::{render, Image, MeshView, RenderOptions};
 use lasvk_engine::Context;
 use lasvk_graph::mesh::Mesh;
+use lasvk_graph::render::{render, Image, MeshView, RenderOptions};
 
 /// Renders one mesh.
 pub fn render_mesh(ctx: &Context, mesh: &Mesh, opts: &RenderOptions) -> Result<Image, String> {

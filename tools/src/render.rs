@@ -3,9 +3,9 @@
 use std::path::PathBuf;
 
 use clap::Args;
-use lasvk_engine::render::{RenderOptions, View};
 use lasvk_engine::{Context, EngineConfig};
 use lasvk_graph::mesh::import::read_mesh;
+use lasvk_graph::render::{RenderOptions, View};
 
 use crate::preview::{contact_sheet, render_mesh, sheet_columns, write_png};
 
@@ -14,7 +14,7 @@ use crate::preview::{contact_sheet, render_mesh, sheet_columns, write_png};
 #[derive(Args, Clone)]
 pub struct ImageArgs {
     /// Image side in pixels (per shape).
-    #[arg(long, default_value_t = 512, value_parser = crate::bounds::count32(1, u64::from(lasvk_engine::render::MAX_SIDE)))]
+    #[arg(long, default_value_t = 512, value_parser = crate::bounds::count32(1, u64::from(lasvk_graph::render::MAX_SIDE)))]
     pub size: u32,
     /// Antialiasing: samples per pixel along each axis (1-4).
     #[arg(long, default_value_t = 3, value_parser = crate::bounds::count32(1, 4))]
@@ -29,14 +29,14 @@ impl ImageArgs {
     /// Fails, naming both flags and the bound, when the device cannot render this size (its
     /// sample buffers must fit one storage buffer).
     pub fn check_device(&self, ctx: &Context) -> Result<(), String> {
-        let max = lasvk_engine::render::max_side_on(ctx.info(), self.supersample);
+        let max = lasvk_graph::render::max_side_on(ctx.info(), self.supersample);
         if self.size > max {
             return Err(format!(
                 "--size {} with --supersample {}: {} renders at most --size {max} at this supersampling (at --supersample 1: {})",
                 self.size,
                 self.supersample,
                 ctx.info().name,
-                lasvk_engine::render::max_side_on(ctx.info(), 1)
+                lasvk_graph::render::max_side_on(ctx.info(), 1)
             ));
         }
         Ok(())

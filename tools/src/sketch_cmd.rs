@@ -6,9 +6,9 @@
 use std::path::{Path, PathBuf};
 
 use clap::Args;
-use lasvk_engine::render::{render_with_camera, sketch_camera_block, MeshView, RenderOptions, View};
 use lasvk_engine::{Context, EngineConfig};
 use lasvk_graph::mesh::import::read_mesh;
+use lasvk_graph::render::{render_with_camera, sketch_camera_block, MeshView, RenderOptions, View};
 use lasvk_graph::sketch::edges::sketch_lines;
 use lasvk_graph::sketch::view::{SketchView, DEFAULT_ELEVATION};
 

@@ -2,7 +2,7 @@
 //! inclusive edge tests, depth rule (nearest, lowest triangle id on ties) and lighting, in f32
 //! like the kernels (results may differ from the GPU on samples exactly on an edge).
 
-use lasvk_engine::render::CAMERA_FLOATS;
+use lasvk_graph::render::CAMERA_FLOATS;
 
 type V3 = [f32; 3];
 

@@ -89,7 +89,7 @@ pub struct SampleArgs {
     /// Camera of --preview and --grid: three-quarter, front, back, side, top, or
     /// AZIMUTH,ELEVATION (as `render --camera`).
     #[arg(long, default_value = "three-quarter", value_name = "CAMERA")]
-    preview_camera: lasvk_engine::render::View,
+    preview_camera: lasvk_graph::render::View,
     /// Print one JSON object per shape on stdout (the settings record; other output goes to
     /// stderr). With `profile`: the profile summary as one JSON object instead.
     #[arg(long)]

@@ -1,18 +1,19 @@
-//! Shaded mesh previews with the engine: a compute rasteriser (`glsl/render/raster.comp`:
-//! nearest depth, then the triangle id per sample) and a shading pass that averages
-//! `supersample`^2 samples per pixel (`glsl/render/shade.comp`). CPU reference:
-//! the tests crate's `reference::raster`.
+//! Shaded mesh previews on the GPU: a compute rasteriser (`glsl/render/raster.comp`: nearest
+//! depth, then the triangle id per sample) and a shading pass that averages `supersample`^2
+//! samples per pixel (`glsl/render/shade.comp`), recorded through the engine's public API.
+//! It lives beside the meshes because its cameras are the project's: the catalogue views and
+//! the official sketch renders' camera ([`camera`]). CPU reference: the tests crate's
+//! `reference::raster`.
 
 pub mod camera;
 
 pub use camera::{bounding_sphere, camera_block, sketch_camera_block, vertex_normals, View, CAMERA_FLOATS};
 
-use crate::context::Context;
-use crate::error::{invalid, Result};
-use crate::kernels::{slots, KernelId};
-use crate::memory::{DType, Tensor};
-use crate::ops::{grid_stride_groups, spec_u32};
-use crate::record::{Dispatch, Recorder};
+use lasvk_engine::kernels::slots;
+use lasvk_engine::ops::{grid_stride_groups, spec_u32};
+use lasvk_engine::{Context, DType, DeviceInfo, Dispatch, KernelId, Recorder, Result, Tensor};
+
+use crate::ops::invalid;
 
 /// Image size, antialiasing and view.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -68,7 +69,7 @@ impl RenderOptions {
 
 /// The largest square side the device can render at `supersample`: the per-sample depth and
 /// id buffers (4 bytes a sample) must fit one storage buffer.
-pub fn max_side_on(info: &crate::DeviceInfo, supersample: u32) -> u32 {
+pub fn max_side_on(info: &DeviceInfo, supersample: u32) -> u32 {
     let samples_per_side = (f64::from(info.max_storage_buffer_range) / 4.0).sqrt() as u32;
     (samples_per_side / supersample.max(1)).min(MAX_SIDE)
 }
