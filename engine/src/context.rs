@@ -1,4 +1,8 @@
-//! The logical device and everything shared by buffers, pipelines and command graphs.
+//! The logical device and everything shared by buffers, pipelines and command graphs:
+//! creating a [`Context`] (its own device; a host's is in `attach.rs`), its device info and
+//! diagnostics, and its teardown. The other concerns of `Context` have a file each:
+//! allocation in `memory.rs`, transfers in `transfer.rs`, recording in `record.rs`, the
+//! tuning table in `tuning.rs`.
 
 use std::sync::{Arc, Mutex, MutexGuard};
 
@@ -10,7 +14,6 @@ use crate::config::EngineConfig;
 use crate::device::{self, DeviceInfo};
 use crate::error::{Error, Result, VkContext};
 use crate::instance::Instance;
-use crate::memory::{Buffer, BufferView, DType, Location, Tensor};
 use crate::pipeline::PipelineCache;
 
 /// Device state shared (through `Arc`) by every object created from a [`Context`]. It is
@@ -28,8 +31,8 @@ pub struct DeviceShared {
     pub(crate) info: DeviceInfo,
     allocator: Mutex<Option<Allocator>>,
     /// Bytes of live device allocations, and the most seen since the last reset.
-    live_bytes: std::sync::atomic::AtomicU64,
-    peak_bytes: std::sync::atomic::AtomicU64,
+    pub(crate) live_bytes: std::sync::atomic::AtomicU64,
+    pub(crate) peak_bytes: std::sync::atomic::AtomicU64,
     pub(crate) pipelines: PipelineCache,
     /// Called after every command-graph run (profiling).
     pub(crate) run_observer: Mutex<Option<RunObserver>>,
@@ -261,11 +264,6 @@ impl Context {
     }
 
     /// The chosen device.
-    /// The kernel-variant tuning table of this device.
-    pub fn tuning(&self) -> &crate::tuning::Tuning {
-        &self.shared.tuning
-    }
-
     pub fn info(&self) -> &DeviceInfo {
         &self.shared.info
     }
@@ -280,44 +278,14 @@ impl Context {
         self.shared.instance.validation()
     }
 
-    /// A raw buffer.
-    pub fn buffer(&self, size: u64, location: Location, label: &str) -> Result<Buffer> {
-        Buffer::new(&self.shared, size, location, label)
+    /// Number of distinct pipelines created so far (for tests and reports).
+    pub fn pipeline_count(&self) -> usize {
+        self.shared.pipelines.len()
     }
 
-    /// An uninitialised device-local tensor.
-    pub fn tensor(&self, shape: &[usize], dtype: DType, label: &str) -> Result<Tensor> {
-        if dtype == DType::F16 && !self.shared.info.texel_f16 {
-            return Err(Error::Unsupported(format!(
-                "tensor `{label}`: {} has no 16-bit float texel buffers",
-                self.shared.info.name
-            )));
-        }
-        let len: usize = shape.iter().product();
-        // At least one 16-byte texel, so any tensor can back a 4-channel texel view.
-        let bytes = (len as u64 * dtype.size()).max(16).next_multiple_of(4);
-        let buffer = self.buffer(bytes, Location::Device, label)?;
-        let view = BufferView { f16: dtype == DType::F16, ..buffer.view() };
-        Ok(Tensor { view, shape: shape.to_vec(), dtype })
-    }
-
-    /// The most bytes of buffers alive at once since the context was created or
-    /// `reset_peak_memory` was called.
-    pub fn peak_memory(&self) -> u64 {
-        self.shared.peak_bytes.load(std::sync::atomic::Ordering::SeqCst)
-    }
-
-    /// Starts a new peak-memory measurement from the bytes alive now.
-    pub fn reset_peak_memory(&self) {
-        use std::sync::atomic::Ordering::SeqCst;
-        self.shared.peak_bytes.store(self.shared.live_bytes.load(SeqCst), SeqCst);
-    }
-
-    /// Bytes currently allocated from the device, and names of the live allocations.
-    pub fn memory_report(&self) -> (u64, Vec<String>) {
-        let report = self.shared.allocator().generate_report();
-        let names = report.allocations.iter().map(|a| format!("`{}` ({} bytes)", a.name, a.size)).collect();
-        (report.total_allocated_bytes, names)
+    /// Host time spent creating pipelines so far (shader compilation), in ns.
+    pub fn pipeline_create_ns(&self) -> u64 {
+        self.shared.pipelines.create_ns()
     }
 
     /// Ends the context: waits for the device and fails if any

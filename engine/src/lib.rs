@@ -1,7 +1,10 @@
 //! las-vk engine: the Vulkan compute runtime and its GLSL kernels. No model knowledge lives
 //! here; `lasvk-graph` builds models out of the ops.
 //!
-//! - [`Context`]: instance (optionally with validation), device choice, queue, allocator.
+//! - [`Context`]: instance (optionally with validation), device choice, queue, allocator; one
+//!   file per concern: creation, info and teardown ([`context`]), allocation ([`memory`]),
+//!   transfers ([`transfer`]), recording ([`record`]), a host's device ([`attach`]), the
+//!   tuning table ([`tuning`]).
 //! - [`KernelId`]: every kernel variant compiled from `glsl/` by `build.rs`, with reflected
 //!   layouts; [`kernels::slots`] names their bindings and spec constants.
 //! - [`Recorder`] / [`CommandGraph`]: record dispatches once (barriers derived from declared
@@ -39,15 +42,3 @@ pub use kernels::{KernelId, KernelInfo};
 pub use memory::{Buffer, BufferView, Columns, DType, Location, Tensor};
 pub use profile::DispatchTiming;
 pub use record::{Dispatch, Pod, Recorder};
-
-impl Context {
-    /// Number of distinct pipelines created so far (for tests and reports).
-    pub fn pipeline_count(&self) -> usize {
-        self.shared.pipelines.len()
-    }
-
-    /// Host time spent creating pipelines so far (shader compilation), in ns.
-    pub fn pipeline_create_ns(&self) -> u64 {
-        self.shared.pipelines.create_ns()
-    }
-}

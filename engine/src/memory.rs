@@ -1,4 +1,5 @@
-//! GPU buffers through gpu-allocator, and tensors (a buffer range with a shape and dtype).
+//! GPU buffers through gpu-allocator, tensors (a buffer range with a shape and dtype), and
+//! `Context`'s allocation entry points and memory accounting.
 
 use std::sync::{Arc, Mutex};
 
@@ -6,7 +7,7 @@ use ash::vk;
 use gpu_allocator::vulkan::{Allocation, AllocationCreateDesc, AllocationScheme};
 use gpu_allocator::MemoryLocation;
 
-use crate::context::DeviceShared;
+use crate::context::{Context, DeviceShared};
 use crate::error::{invalid, Error, Result, VkContext};
 
 /// Where a buffer lives.
@@ -309,5 +310,48 @@ impl Tensor {
             ));
         }
         Ok(())
+    }
+}
+
+/// Allocation: buffers and tensors on a context's device, and its memory accounting.
+impl Context {
+    /// A raw buffer.
+    pub fn buffer(&self, size: u64, location: Location, label: &str) -> Result<Buffer> {
+        Buffer::new(&self.shared, size, location, label)
+    }
+
+    /// An uninitialised device-local tensor.
+    pub fn tensor(&self, shape: &[usize], dtype: DType, label: &str) -> Result<Tensor> {
+        if dtype == DType::F16 && !self.shared.info.texel_f16 {
+            return Err(Error::Unsupported(format!(
+                "tensor `{label}`: {} has no 16-bit float texel buffers",
+                self.shared.info.name
+            )));
+        }
+        let len: usize = shape.iter().product();
+        // At least one 16-byte texel, so any tensor can back a 4-channel texel view.
+        let bytes = (len as u64 * dtype.size()).max(16).next_multiple_of(4);
+        let buffer = self.buffer(bytes, Location::Device, label)?;
+        let view = BufferView { f16: dtype == DType::F16, ..buffer.view() };
+        Ok(Tensor { view, shape: shape.to_vec(), dtype })
+    }
+
+    /// The most bytes of buffers alive at once since the context was created or
+    /// `reset_peak_memory` was called.
+    pub fn peak_memory(&self) -> u64 {
+        self.shared.peak_bytes.load(std::sync::atomic::Ordering::SeqCst)
+    }
+
+    /// Starts a new peak-memory measurement from the bytes alive now.
+    pub fn reset_peak_memory(&self) {
+        use std::sync::atomic::Ordering::SeqCst;
+        self.shared.peak_bytes.store(self.shared.live_bytes.load(SeqCst), SeqCst);
+    }
+
+    /// Bytes currently allocated from the device, and names of the live allocations.
+    pub fn memory_report(&self) -> (u64, Vec<String>) {
+        let report = self.shared.allocator().generate_report();
+        let names = report.allocations.iter().map(|a| format!("`{}` ({} bytes)", a.name, a.size)).collect();
+        (report.total_allocated_bytes, names)
     }
 }

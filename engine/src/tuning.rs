@@ -104,6 +104,13 @@ fn identity(info: &DeviceInfo) -> Value {
     json!({ "device_uuid": uuid, "driver_version": info.driver_version, "kernel_build": KERNEL_BUILD_HASH })
 }
 
+impl Context {
+    /// The kernel-variant tuning table of this device.
+    pub fn tuning(&self) -> &Tuning {
+        &self.shared.tuning
+    }
+}
+
 impl Tuning {
     /// Opens the tuning table for `info`: reads and validates the file, keeping a warning (and
     /// an empty table, rewritten on `save`) when it cannot be trusted.
