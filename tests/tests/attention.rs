@@ -1,11 +1,10 @@
 //! Attention: the official legacy QKV self-attention and AttentionBlock, nn.MultiheadAttention
 //! with a boolean mask, and the view mask; against PyTorch fixtures and f64 CPU references.
 
-use lasvk_engine::ops::attention::{
-    multi_head_attention, qkv_attention, self_attention_block, view_mask, MhaScratch, MhaWeights, SelfAttentionScratch,
-    SelfAttentionWeights,
-};
+use lasvk_engine::ops::attention::{multi_head_attention, qkv_attention, MhaScratch, MhaWeights};
 use lasvk_engine::{DType, Tensor};
+use lasvk_graph::ops::self_attention::{self_attention_block, SelfAttentionScratch, SelfAttentionWeights};
+use lasvk_graph::ops::view_mask::view_mask;
 use lasvk_tests::{assert_close_global, Fixture, Gpu, Rng};
 
 /// Packs a (rows, s) 0/1 mask into rows of ceil(s/32) u32 words, as a u32 tensor.
@@ -259,7 +258,7 @@ fn multi_head_attention_matches_cpu_reference() {
             let (qs, ks) = (&q[i * n * c..(i + 1) * n * c], &k[i * s * c..(i + 1) * s * c]);
             let vs = &v[i * s * c..(i + 1) * s * c];
             let ms = &mask[i * n * s..(i + 1) * n * s];
-            want.extend(lasvk_engine::reference::attention::multi_head_attention(
+            want.extend(lasvk_tests::reference::attention::multi_head_attention(
                 qs,
                 ks,
                 vs,
@@ -284,7 +283,7 @@ fn cpu_view_mask_matches_official_views() {
     for case in Fixture::load("view_mask").cases() {
         let p: [f64; 12] = case.tensor_f64("projection").try_into().unwrap();
         let (want, _) = case.tensor("mask");
-        let got = lasvk_engine::reference::attention::view_mask(&p, case.usize("r"), case.f64("kernel"));
+        let got = lasvk_tests::reference::attention::view_mask(&p, case.usize("r"), case.f64("kernel"));
         let wrong = got.iter().zip(&want).filter(|(g, w)| u8::from(**g) as f32 != **w).count();
         assert_eq!(wrong, 0, "{}: {wrong} entries differ", case.id());
     }
