@@ -14,7 +14,7 @@
 use std::time::Instant;
 
 use lasvk_engine::sparse::SparseStructure;
-use lasvk_engine::{Context, Error, Result};
+use lasvk_engine::{Context, Result};
 use lasvk_graph::occupancy_unet::OccupancyConfig;
 use lasvk_graph::pipeline::{generate, Models, Request, Timings};
 use lasvk_graph::sampler::{OccupancySampler, SampleOptions, SdfSampler};
@@ -41,7 +41,7 @@ fn run() -> Result<()> {
     if args.iter().any(|a| a == "--official") {
         return official(ctx, steps, sdf_steps, reference);
     }
-    let files = lasvk_graph::bundled::models().map_err(Error::Invalid)?;
+    let files = lasvk_graph::bundled::models()?;
     let models = Models::load(&ctx, &files)?;
     let req = Request { category: Some("chair".into()), steps, sdf_steps, ..Request::default() };
     let mut quiet = |_: &str, _: usize, _: usize| Ok(());
@@ -83,7 +83,7 @@ fn official(ctx: Context, steps: usize, sdf_steps: usize, reference: bool) -> Re
     let cfg = OccupancyConfig::official_category();
     let occ_w = lasvk_benches::random_occupancy_weights(&ctx, &cfg, Precision::F32)?;
     let sampler = OccupancySampler::new(&ctx, &occ_w, 1, 1.0)?;
-    let chair = lasvk_graph::conditioning::text_feature("chair").map_err(Error::Invalid)?;
+    let chair = lasvk_graph::conditioning::text_feature("chair")?;
     let opts = |steps| SampleOptions { steps, schedule: Schedule::Linear, seed: 0 };
     sampler.run(&ctx, &opts(1), Some(&chair), None, |_| Ok(()))?;
     let t0 = Instant::now();

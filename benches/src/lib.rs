@@ -202,11 +202,11 @@ pub fn random_occupancy_weights(
 pub fn chair_cells(ctx: &Context) -> Result<(CoarseCells, std::path::PathBuf)> {
     use lasvk_graph::pipeline::Models;
     use lasvk_graph::sampler::{OccupancySampler, SampleOptions};
-    let files = lasvk_graph::bundled::models().map_err(lasvk_engine::Error::Invalid)?;
+    let files = lasvk_graph::bundled::models()?;
     let models = Models::load_occupancy(ctx, &files)?;
     let r = models.occupancy.config.image_size;
     let sampler = OccupancySampler::new(ctx, &models.occupancy, 1, 1.0)?;
-    let chair = lasvk_graph::conditioning::text_feature("chair").map_err(lasvk_engine::Error::Invalid)?;
+    let chair = lasvk_graph::conditioning::text_feature("chair")?;
     let opts = SampleOptions { steps: 50, schedule: models.occ_schedule, seed: 0 };
     sampler.run(ctx, &opts, Some(&chair), None, |_| Ok(()))?;
     let x = sampler.final_x(ctx)?;
@@ -222,6 +222,6 @@ pub fn chair_cells(ctx: &Context) -> Result<(CoarseCells, std::path::PathBuf)> {
     let _ = std::fs::create_dir_all(&dir);
     let path = dir.join("chair_cells_64.npy");
     let flat: Vec<i32> = cells.iter().flatten().map(|&v| v as i32).collect();
-    lasvk_graph::npy::write_i32(&path, &[cells.len(), 4], &flat).map_err(lasvk_engine::Error::Invalid)?;
+    lasvk_graph::npy::write_i32(&path, &[cells.len(), 4], &flat).map_err(lasvk_graph::Error::from)?;
     Ok((CoarseCells::new(2 * r, 1, cells)?, path))
 }

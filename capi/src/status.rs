@@ -63,9 +63,10 @@ impl From<Error> for Failure {
     }
 }
 
-/// The graph layer's errors by variant: what a model file or its tensors got wrong is a model
-/// error, a request the network cannot take an invalid argument, the engine's own errors as
-/// above.
+/// The graph layer's errors by variant: what a model file, its config or its tensors got
+/// wrong (and an official checkpoint that cannot be read) is a model error; a request the
+/// network cannot take, an unknown name and a bad input file (.npy, mesh) or output path an
+/// invalid argument; the engine's own errors as above.
 impl From<lasvk_graph::Error> for Failure {
     fn from(e: lasvk_graph::Error) -> Self {
         use lasvk_graph::Error as G;
@@ -74,8 +75,12 @@ impl From<lasvk_graph::Error> for Failure {
             | G::UnknownParameter { .. }
             | G::ParameterShape { .. }
             | G::NonFinite { .. }
-            | G::ModelFile { .. } => LasvkStatus::LasvkErrorModel,
-            G::InvalidInput { .. } => LasvkStatus::LasvkErrorInvalidArgument,
+            | G::ModelFile { .. }
+            | G::ModelConfig { .. }
+            | G::Checkpoint(_) => LasvkStatus::LasvkErrorModel,
+            G::InvalidInput { .. } | G::UnknownChoice { .. } | G::Npy(_) | G::Mesh(_) | G::File(_) => {
+                LasvkStatus::LasvkErrorInvalidArgument
+            }
             G::UndeclaredAccess { .. } => LasvkStatus::LasvkErrorInternal,
             G::Engine(_) => {
                 let G::Engine(inner) = e else { unreachable!("matched above") };

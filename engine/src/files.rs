@@ -84,11 +84,36 @@ impl Drop for TempFile {
     }
 }
 
+/// An I/O error on a named file; displays as `<path>: <error>`.
+#[derive(Debug)]
+pub struct FileError {
+    pub path: PathBuf,
+    pub source: io::Error,
+}
+
+impl FileError {
+    pub fn new(path: &Path, source: io::Error) -> Self {
+        FileError { path: path.to_path_buf(), source }
+    }
+}
+
+impl std::fmt::Display for FileError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}: {}", self.path.display(), self.source)
+    }
+}
+
+impl std::error::Error for FileError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        Some(&self.source)
+    }
+}
+
 /// Writes `bytes` to `path` through a [`TempFile`]; errors name the file.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), String> {
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), FileError> {
     let tmp = TempFile::new(path);
-    std::fs::write(tmp.path(), bytes).map_err(|e| format!("{}: {e}", path.display()))?;
-    tmp.commit().map_err(|e| format!("{}: {e}", path.display()))
+    std::fs::write(tmp.path(), bytes).map_err(|e| FileError::new(path, e))?;
+    tmp.commit().map_err(|e| FileError::new(path, e))
 }
 
 #[cfg(test)]

@@ -83,7 +83,7 @@ impl OccupancyConfig {
             Vec::new()
         } else {
             let text = model.config.get("attention_resolutions").map_or("16,8", String::as_str);
-            crate::model_config::attention_resolutions(text, image_size).map_err(Error::invalid)?
+            crate::model_config::attention_resolutions(text, image_size)?
         };
         let sketch = flag("use_sketch_condition");
         // Global ViT features (the class token) take another attention layout.

@@ -3,6 +3,7 @@
 
 use std::path::Path;
 
+use crate::error::Result;
 use crate::model_file::ModelFile;
 use crate::sketch::condition::VitSource;
 
@@ -13,18 +14,18 @@ const SKETCH_VIT: &[u8] = include_bytes!("../../models/sketch_vit.safetensors");
 
 const SDF_NAME: &str = "models/sdf.safetensors (bundled)";
 
-fn parse(files: &[(&[u8], &str)]) -> Result<Vec<ModelFile>, String> {
-    files.iter().map(|(bytes, name)| ModelFile::parse(bytes, Path::new(name)).map_err(|e| e.to_string())).collect()
+fn parse(files: &[(&[u8], &str)]) -> Result<Vec<ModelFile>> {
+    files.iter().map(|(bytes, name)| ModelFile::parse(bytes, Path::new(name))).collect()
 }
 
 /// Both stages of the bundled category model.
-pub fn models() -> Result<Vec<ModelFile>, String> {
+pub fn models() -> Result<Vec<ModelFile>> {
     parse(&[(OCCUPANCY, "models/occupancy.safetensors (bundled)"), (SDF, SDF_NAME)])
 }
 
 /// The bundled sketch model: its occupancy stage and the category model's SDF stage (the SDF
 /// stage is conditioned on the occupancy grid only, so one serves both).
-pub fn sketch_models() -> Result<Vec<ModelFile>, String> {
+pub fn sketch_models() -> Result<Vec<ModelFile>> {
     parse(&[(SKETCH_OCCUPANCY, "models/sketch_occupancy.safetensors (bundled)"), (SDF, SDF_NAME)])
 }
 

@@ -21,19 +21,22 @@ fn npy(name: &str) -> &'static [u8] {
 
 /// The 768-value text feature of `category` (or of "an object"), or an error listing the
 /// valid names.
-pub fn text_feature(category: &str) -> Result<Vec<f32>, String> {
+pub fn text_feature(category: &str) -> crate::Result<Vec<f32>> {
     if category != UNCONDITIONAL && !CATEGORIES.contains(&category) {
-        return Err(format!("unknown category `{category}` (valid: {})", CATEGORIES.join(", ")));
+        return Err(crate::Error::UnknownChoice {
+            what: "category",
+            value: category.to_string(),
+            choices: format!("valid: {}", CATEGORIES.join(", ")),
+        });
     }
     let bytes = npy(category);
-    // NumPy v1 header: magic (6), version (2), header length (2), header text.
-    let header_len = usize::from(u16::from_le_bytes([bytes[8], bytes[9]]));
-    let header = std::str::from_utf8(&bytes[10..10 + header_len]).map_err(|e| e.to_string())?;
-    if !header.contains("'<f2'") || !header.contains("(768,)") {
-        return Err(format!("conditioning vector `{category}`: unexpected header {header}"));
+    let (shape, values) = crate::npy::parse(bytes)?.into_floats(category)?;
+    if shape != [768] {
+        return Err(crate::Error::invalid(format!(
+            "conditioning vector `{category}`: shape {shape:?}, expected [768]"
+        )));
     }
-    let data = &bytes[10 + header_len..];
-    Ok(data.chunks_exact(2).map(|c| crate::checkpoint::f16_to_f32(u16::from_le_bytes([c[0], c[1]]))).collect())
+    Ok(values)
 }
 
 #[cfg(test)]
@@ -48,7 +51,7 @@ mod tests {
             let norm = v.iter().map(|x| f64::from(*x).powi(2)).sum::<f64>().sqrt();
             assert!((15.0..21.0).contains(&norm), "{c}: norm {norm}");
         }
-        let e = text_feature("sofa").unwrap_err();
+        let e = text_feature("sofa").unwrap_err().to_string();
         assert!(e.contains("unknown category `sofa` (valid: chair, table, car, airplane, rifle)"), "{e}");
     }
 }

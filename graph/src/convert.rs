@@ -12,9 +12,9 @@ use crate::sdf_unet::SdfUnetConfig;
 /// Builds the model file of `ckpt`; `source` is recorded in the metadata.
 pub fn convert(ckpt: &Checkpoint, use_ema: bool, source: &str) -> Result<ModelFile> {
     let prefix = if use_ema { "ema_model.denoise_fn." } else { "model.denoise_fn." };
-    let tensors = ckpt.tensors(prefix).map_err(|e| Error::invalid(e.to_string()))?;
+    let tensors = ckpt.tensors(prefix)?;
     if tensors.is_empty() {
-        let names = ckpt.state_dict_names().map_err(|e| Error::invalid(e.to_string()))?;
+        let names = ckpt.state_dict_names()?;
         let mut prefixes: Vec<String> =
             names.iter().filter_map(|n| n.split_once('.').map(|(p, _)| p.to_string())).collect();
         prefixes.dedup();
@@ -24,7 +24,7 @@ pub fn convert(ckpt: &Checkpoint, use_ema: bool, source: &str) -> Result<ModelFi
             if use_ema { "; try --no-ema" } else { "" }
         )));
     }
-    let hp = ckpt.hyper_parameters().map_err(|e| Error::invalid(e.to_string()))?;
+    let hp = ckpt.hyper_parameters()?;
     let sparse = hp.contains_key("upfactor") || tensors.get("input_emb.weights").is_some_and(|t| t.shape.len() == 3);
     let mut config = BTreeMap::new();
     let text = |h: &Hyper| match h {
@@ -33,8 +33,12 @@ pub fn convert(ckpt: &Checkpoint, use_ema: bool, source: &str) -> Result<ModelFi
     };
     let stage = if sparse {
         let base = match hp.get("base_channels") {
-            Some(Hyper::Int(b)) => usize::try_from(*b)
-                .map_err(|_| Error::invalid(format!("model config `base_channels` = `{b}`: negative")))?,
+            Some(Hyper::Int(b)) => usize::try_from(*b).map_err(|_| Error::ModelConfig {
+                path: Default::default(),
+                key: "base_channels".into(),
+                value: Some(b.to_string()),
+                reason: "negative".into(),
+            })?,
             _ => tensors
                 .get("input_emb.weights")
                 .and_then(|t| t.shape.get(2).copied())
@@ -46,7 +50,7 @@ pub fn convert(ckpt: &Checkpoint, use_ema: bool, source: &str) -> Result<ModelFi
         {
             config.insert(key.into(), hp.get(key).map_or(default.to_string(), text));
         }
-        crate::model_config::validate(Stage::Sdf, &config).map_err(Error::invalid)?;
+        crate::model_config::validate(Stage::Sdf, &config)?;
         let cfg = SdfUnetConfig {
             base_channels: base,
             time_freqs: tensors.get("time_pos_emb.weights").and_then(|t| t.shape.first().copied()).unwrap_or(16),
@@ -61,7 +65,7 @@ pub fn convert(ckpt: &Checkpoint, use_ema: bool, source: &str) -> Result<ModelFi
                 config.insert(k.clone(), text(v));
             }
         }
-        crate::model_config::validate(Stage::Occupancy, &config).map_err(Error::invalid)?;
+        crate::model_config::validate(Stage::Occupancy, &config)?;
         Stage::Occupancy
     };
     let hyper_json = format!(

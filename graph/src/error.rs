@@ -3,7 +3,11 @@
 //! messages. `Display` gives the one line the CLI prints.
 
 use std::fmt;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+
+use lasvk_engine::files::FileError;
+
+use crate::checkpoint::CheckpointError;
 
 /// What went wrong building, loading or converting a model.
 #[derive(Debug)]
@@ -18,6 +22,21 @@ pub enum Error {
     NonFinite { net: String, name: String, index: usize, value: f32 },
     /// A model file that cannot be used (`path` empty where the file has no name).
     ModelFile { path: PathBuf, reason: String },
+    /// An architecture value (`config.<key>`) out of range or malformed; `value` is the text
+    /// given (None where the message does not repeat it), `path` the model file (empty when
+    /// the value is not from a file).
+    ModelConfig { path: PathBuf, key: String, value: Option<String>, reason: String },
+    /// A name that is not one of a setting's choices (precision, noise schedule, category);
+    /// `choices` lists them as the message shows them.
+    UnknownChoice { what: &'static str, value: String, choices: String },
+    /// An official checkpoint that cannot be read.
+    Checkpoint(CheckpointError),
+    /// A `.npy` file or array that cannot be used.
+    Npy(crate::npy::Error),
+    /// A mesh file that cannot be read or written.
+    Mesh(crate::mesh::Error),
+    /// An output file that could not be written.
+    File(FileError),
     /// A configuration or request the network cannot take.
     InvalidInput { what: String },
     /// A graph node used a tensor it did not declare.
@@ -32,6 +51,22 @@ impl Error {
     pub fn invalid(what: impl Into<String>) -> Self {
         Error::InvalidInput { what: what.into() }
     }
+
+    /// A model config error as found in the model file `path` (other errors unchanged).
+    pub fn in_model_file(self, file: &Path) -> Self {
+        match self {
+            Error::ModelConfig { path, key, value, reason } if path.as_os_str().is_empty() => {
+                Error::ModelConfig { path: file.to_path_buf(), key, value, reason }
+            }
+            other => other,
+        }
+    }
+
+    /// True for the engine's `Cancelled` (a progress callback or a cancel request stopped
+    /// the work).
+    pub fn is_cancelled(&self) -> bool {
+        matches!(self, Error::Engine(lasvk_engine::Error::Cancelled))
+    }
 }
 
 impl fmt::Display for Error {
@@ -45,6 +80,20 @@ impl fmt::Display for Error {
             Error::NonFinite { net, name, index, value } => write!(f, "{net}: `{name}` element {index} is {value}"),
             Error::ModelFile { path, reason } if path.as_os_str().is_empty() => f.write_str(reason),
             Error::ModelFile { path, reason } => write!(f, "{}: {reason}", path.display()),
+            Error::ModelConfig { path, key, value, reason } => {
+                if !path.as_os_str().is_empty() {
+                    write!(f, "{}: ", path.display())?;
+                }
+                match value {
+                    Some(v) => write!(f, "model config `{key}` = `{v}`: {reason}"),
+                    None => write!(f, "model config `{key}`: {reason}"),
+                }
+            }
+            Error::UnknownChoice { what, value, choices } => write!(f, "unknown {what} `{value}` ({choices})"),
+            Error::Checkpoint(e) => e.fmt(f),
+            Error::Npy(e) => e.fmt(f),
+            Error::Mesh(e) => e.fmt(f),
+            Error::File(e) => e.fmt(f),
             Error::InvalidInput { what } => f.write_str(what),
             Error::UndeclaredAccess { node } => {
                 write!(f, "graph node `{node}` reads or writes a tensor it did not declare")
@@ -58,6 +107,10 @@ impl std::error::Error for Error {
     fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
         match self {
             Error::Engine(e) => Some(e),
+            Error::Checkpoint(e) => Some(e),
+            Error::Npy(e) => Some(e),
+            Error::Mesh(e) => Some(e),
+            Error::File(e) => Some(e),
             _ => None,
         }
     }
@@ -66,6 +119,30 @@ impl std::error::Error for Error {
 impl From<lasvk_engine::Error> for Error {
     fn from(e: lasvk_engine::Error) -> Self {
         Error::Engine(e)
+    }
+}
+
+impl From<CheckpointError> for Error {
+    fn from(e: CheckpointError) -> Self {
+        Error::Checkpoint(e)
+    }
+}
+
+impl From<crate::npy::Error> for Error {
+    fn from(e: crate::npy::Error) -> Self {
+        Error::Npy(e)
+    }
+}
+
+impl From<crate::mesh::Error> for Error {
+    fn from(e: crate::mesh::Error) -> Self {
+        Error::Mesh(e)
+    }
+}
+
+impl From<FileError> for Error {
+    fn from(e: FileError) -> Self {
+        Error::File(e)
     }
 }
 

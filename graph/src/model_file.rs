@@ -73,7 +73,7 @@ impl ModelFile {
         for (k, v) in &self.config {
             meta.insert(format!("config.{k}"), v.clone());
         }
-        write_safetensors(path, &self.tensors, meta.into_iter().collect(), half).map_err(config_err)
+        write_safetensors(path, &self.tensors, meta.into_iter().collect(), half)
     }
 
     /// Reads and checks a model file: present, safetensors, complete, our format and version,
@@ -147,7 +147,7 @@ impl ModelFile {
             }
             tensors.insert(name, (view.shape().to_vec(), values));
         }
-        crate::model_config::validate(stage, &config).or_else(|e| err(path, e))?;
+        crate::model_config::validate(stage, &config).map_err(|e| e.in_model_file(path))?;
         Ok(ModelFile { stage, config, info, tensors })
     }
 }
@@ -160,7 +160,7 @@ pub fn write_safetensors(
     tensors: &BTreeMap<String, (Vec<usize>, Vec<f32>)>,
     meta: std::collections::HashMap<String, String>,
     half: bool,
-) -> std::result::Result<(), String> {
+) -> Result<()> {
     let data: Vec<(String, Vec<usize>, Vec<u8>)> = tensors
         .iter()
         .map(|(name, (shape, values))| {
@@ -177,8 +177,8 @@ pub fn write_safetensors(
         .iter()
         .map(|(n, s, b)| (n.clone(), safetensors::tensor::TensorView::new(dtype, s.clone(), b).expect("sizes match")))
         .collect();
-    let bytes = safetensors::serialize(views, Some(meta)).map_err(|e| e.to_string())?;
-    lasvk_engine::files::write_atomic(path, &bytes)
+    let bytes = safetensors::serialize(views, Some(meta)).map_err(|e| config_err(e.to_string()))?;
+    Ok(lasvk_engine::files::write_atomic(path, &bytes)?)
 }
 
 pub use lasvk_engine::half::f32_to_f16;

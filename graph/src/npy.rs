@@ -5,7 +5,10 @@
 
 use std::path::Path;
 
+mod error;
 mod header;
+
+pub use error::Error;
 
 use header::{Dtype, Header, Kind};
 
@@ -20,42 +23,42 @@ pub struct NpyArray {
 }
 
 /// Reads `path`; errors name the file.
-pub fn read(path: &Path) -> Result<NpyArray, String> {
-    let e = |what: String| format!("{}: {what}", path.display());
-    let bytes = lasvk_engine::files::read_limited(path, MAX_NPY_BYTES).map_err(|x| e(x.to_string()))?;
-    parse(&bytes).map_err(e)
+pub fn read(path: &Path) -> Result<NpyArray, Error> {
+    let bytes = lasvk_engine::files::read_limited(path, MAX_NPY_BYTES)
+        .map_err(|source| Error::Read { path: path.to_path_buf(), source })?;
+    parse(&bytes).map_err(|e| Error::InFile { path: path.to_path_buf(), error: Box::new(e) })
 }
 
 /// Largest .npy file read (the largest input, a 64^3 batch of 16 grids, is 16 MiB).
 pub const MAX_NPY_BYTES: u64 = 4 << 30;
 
 /// Decodes the bytes of a .npy file; errors do not name the file.
-pub fn parse(bytes: &[u8]) -> Result<NpyArray, String> {
+pub fn parse(bytes: &[u8]) -> Result<NpyArray, Error> {
     if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
-        return Err("not a .npy file".into());
+        return Err(Error::NotNpy);
     }
     let (header_len, start) = match (bytes[6], bytes[7]) {
         (1, 0) => (usize::from(u16::from_le_bytes([bytes[8], bytes[9]])), 10usize),
         (2 | 3, 0) if bytes.len() >= 12 => (u32::from_le_bytes(bytes[8..12].try_into().unwrap()) as usize, 12),
-        (major, minor) => return Err(format!("unsupported .npy version {major}.{minor}")),
+        (major, minor) => return Err(Error::Version { major, minor }),
     };
     let text = start
         .checked_add(header_len)
         .and_then(|end| bytes.get(start..end))
-        .ok_or_else(|| format!("truncated header ({header_len} bytes declared)"))?;
-    let text = std::str::from_utf8(text).map_err(|_| "header is not UTF-8 text".to_string())?;
-    let Header { dtype, fortran_order, shape } = header::parse(text)?;
+        .ok_or(Error::TruncatedHeader { declared: header_len })?;
+    let text = std::str::from_utf8(text).map_err(|_| Error::HeaderNotText)?;
+    let Header { dtype, fortran_order, shape } = header::parse(text).map_err(|e| Error::Header(e.0))?;
     let n = shape
         .iter()
         .try_fold(1usize, |n, &d| n.checked_mul(d))
-        .ok_or_else(|| format!("shape {shape:?} has more elements than memory can hold"))?;
+        .ok_or_else(|| Error::TooManyElements { shape: shape.clone() })?;
     let data = &bytes[start + header_len..];
-    let size = n.checked_mul(dtype.width).ok_or_else(|| format!("shape {shape:?} is too large"))?;
+    let size = n.checked_mul(dtype.width).ok_or_else(|| Error::TooLarge { shape: shape.clone() })?;
     if data.len() < size {
-        return Err(format!("truncated: {} data bytes for shape {shape:?} of {}", data.len(), dtype.descr));
+        return Err(Error::TruncatedData { bytes: data.len(), shape, descr: dtype.descr });
     }
     if data.len() > size {
-        return Err(format!("{} bytes after the data of shape {shape:?} of {}", data.len() - size, dtype.descr));
+        return Err(Error::TrailingData { extra: data.len() - size, shape, descr: dtype.descr });
     }
     let order = if fortran_order { fortran_to_c(&shape) } else { Vec::new() };
     // Element `i` in C order: the file's element `order[i]` for Fortran-ordered arrays.
@@ -120,7 +123,7 @@ impl Dtype {
         }
     }
 
-    fn int(&self, b: &[u8]) -> Result<i64, String> {
+    fn int(&self, b: &[u8]) -> Result<i64, Error> {
         let mut wide = [0u8; 8];
         if self.little_endian {
             wide[..b.len()].copy_from_slice(b);
@@ -130,10 +133,10 @@ impl Dtype {
         let raw = u64::from_le_bytes(wide);
         let bits = 8 * self.width as u32;
         Ok(match self.kind {
-            Kind::Bool if raw > 1 => return Err(format!("bool array holds the byte {raw}")),
+            Kind::Bool if raw > 1 => return Err(Error::BoolByte { value: raw }),
             // Sign-extend from the element's width.
             Kind::Signed => ((raw << (64 - bits)) as i64) >> (64 - bits),
-            _ => i64::try_from(raw).map_err(|_| format!("{} value {raw} is beyond the i64 range", self.descr))?,
+            _ => i64::try_from(raw).map_err(|_| Error::IntRange { descr: self.descr.clone(), value: raw })?,
         })
     }
 }
@@ -141,28 +144,28 @@ impl Dtype {
 impl NpyArray {
     /// The values as f32, or an error naming `what` for integer arrays.
     /// The float values; NaN or Inf is an error (`what` names the input in messages).
-    pub fn into_floats(self, what: &str) -> Result<(Vec<usize>, Vec<f32>), String> {
-        let Some(f) = self.floats else { return Err(format!("{what} must be a float array")) };
-        if let Some(i) = f.iter().position(|v| !v.is_finite()) {
-            return Err(format!("{what}: element {i} is {} (inputs must be finite)", f[i]));
+    pub fn into_floats(self, what: &str) -> Result<(Vec<usize>, Vec<f32>), Error> {
+        let Some(f) = self.floats else { return Err(Error::NotFloat { what: what.to_string() }) };
+        if let Some(index) = f.iter().position(|v| !v.is_finite()) {
+            return Err(Error::NonFinite { what: what.to_string(), index, value: f[index] });
         }
         Ok((self.shape, f))
     }
 }
 
 /// Writes an f32 array.
-pub fn write_f32(path: &Path, shape: &[usize], values: &[f32]) -> Result<(), String> {
+pub fn write_f32(path: &Path, shape: &[usize], values: &[f32]) -> Result<(), Error> {
     write_raw(path, "<f4", shape, values.iter().flat_map(|v| v.to_le_bytes()))
 }
 
 /// Writes an i32 array (leaf coordinates).
-pub fn write_i32(path: &Path, shape: &[usize], values: &[i32]) -> Result<(), String> {
+pub fn write_i32(path: &Path, shape: &[usize], values: &[i32]) -> Result<(), Error> {
     write_raw(path, "<i4", shape, values.iter().flat_map(|v| v.to_le_bytes()))
 }
 
 /// A version-1 header for `descr` and `shape` as numpy writes it (padded to a multiple of 64
 /// bytes), then the data, through a temporary file.
-fn write_raw(path: &Path, descr: &str, shape: &[usize], data: impl Iterator<Item = u8>) -> Result<(), String> {
+fn write_raw(path: &Path, descr: &str, shape: &[usize], data: impl Iterator<Item = u8>) -> Result<(), Error> {
     let dims: Vec<String> = shape.iter().map(usize::to_string).collect();
     let shape_text = if dims.len() == 1 { format!("({},)", dims[0]) } else { format!("({})", dims.join(", ")) };
     let mut header = format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': {shape_text}, }}");
@@ -179,7 +182,7 @@ fn write_raw(path: &Path, descr: &str, shape: &[usize], data: impl Iterator<Item
     bytes.extend_from_slice(&(header.len() as u16).to_le_bytes());
     bytes.extend_from_slice(header.as_bytes());
     bytes.extend(data);
-    lasvk_engine::files::write_atomic(path, &bytes)
+    Ok(lasvk_engine::files::write_atomic(path, &bytes)?)
 }
 
 #[cfg(test)]
@@ -243,7 +246,7 @@ mod tests {
             ("structured.npy", "structured arrays"),
             ("complex_c8.npy", "unsupported dtype <c8"),
         ] {
-            let e = parse(&fixture(name)).unwrap_err();
+            let e = parse(&fixture(name)).unwrap_err().to_string();
             assert!(e.contains(want), "{name}: {e}");
         }
     }
@@ -273,17 +276,17 @@ mod tests {
         write_f32(&p, &[1], &[0.5]).unwrap();
         assert_eq!(read(&p).unwrap().shape, vec![1]);
         std::fs::write(dir.join("b.npy"), b"hello").unwrap();
-        assert!(read(&dir.join("b.npy")).unwrap_err().contains("not a .npy file"));
+        assert!(read(&dir.join("b.npy")).unwrap_err().to_string().contains("not a .npy file"));
         let bytes = fixture("c_f4_2x3.npy");
-        let cut = |n: usize| parse(&bytes[..bytes.len() - n]).unwrap_err();
+        let cut = |n: usize| parse(&bytes[..bytes.len() - n]).unwrap_err().to_string();
         assert!(cut(4).contains("truncated"), "{}", cut(4));
         assert!(cut(bytes.len() - 20).contains("truncated header"), "{}", cut(bytes.len() - 20));
         let mut extra = bytes.clone();
         extra.push(0);
-        assert!(parse(&extra).unwrap_err().contains("1 bytes after the data"));
+        assert!(parse(&extra).unwrap_err().to_string().contains("1 bytes after the data"));
         let mut v4 = bytes.clone();
         v4[6] = 4;
-        assert!(parse(&v4).unwrap_err().contains("unsupported .npy version 4.0"));
+        assert!(parse(&v4).unwrap_err().to_string().contains("unsupported .npy version 4.0"));
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -5,9 +5,10 @@ use std::time::Instant;
 
 use lasvk_engine::ops::sampler::OccupiedCells;
 use lasvk_engine::sparse::SparseStructure;
-use lasvk_engine::{Context, Error, Result};
+use lasvk_engine::Context;
 
 use crate::conditioning::{text_feature, UNCONDITIONAL};
+use crate::error::{Error, Result};
 use crate::mesh::grid::SdfGrid;
 use crate::mesh::marching_cubes::marching_cubes;
 use crate::mesh::Mesh;
@@ -86,20 +87,17 @@ pub struct Models {
 
 impl Models {
     /// Loads only the occupancy model of `files` (the coarse preview).
-    pub fn load_occupancy(ctx: &Context, files: &[ModelFile]) -> crate::Result<Self> {
+    pub fn load_occupancy(ctx: &Context, files: &[ModelFile]) -> Result<Self> {
         Self::load_occupancy_with(ctx, files, Precision::F32)
     }
 
     /// `load_occupancy` with a weight precision.
-    pub fn load_occupancy_with(ctx: &Context, files: &[ModelFile], precision: Precision) -> crate::Result<Self> {
+    pub fn load_occupancy_with(ctx: &Context, files: &[ModelFile], precision: Precision) -> Result<Self> {
         let occ = files
             .iter()
             .find(|m| m.stage == crate::model_file::Stage::Occupancy)
-            .ok_or_else(|| crate::Error::invalid("no occupancy model file given"))?;
-        let schedule = occ
-            .config
-            .get("noise_schedule")
-            .map_or(Ok(Schedule::Linear), |s| s.parse().map_err(crate::Error::invalid))?;
+            .ok_or_else(|| Error::invalid("no occupancy model file given"))?;
+        let schedule = occ.config.get("noise_schedule").map_or(Ok(Schedule::Linear), |s| s.parse())?;
         Ok(Models {
             occupancy: OccupancyWeights::from_model(ctx, occ, precision)?,
             sdf: None,
@@ -113,19 +111,19 @@ impl Models {
 
     /// Loads one occupancy and one SDF model file, in any order; rejects mismatched stages
     /// before any GPU work.
-    pub fn load(ctx: &Context, files: &[ModelFile]) -> crate::Result<Self> {
+    pub fn load(ctx: &Context, files: &[ModelFile]) -> Result<Self> {
         Self::load_with(ctx, files, Precision::F32)
     }
 
     /// `load` with a weight precision (`Precision::F16`: convolution weights stored as f16).
-    pub fn load_with(ctx: &Context, files: &[ModelFile], precision: Precision) -> crate::Result<Self> {
+    pub fn load_with(ctx: &Context, files: &[ModelFile], precision: Precision) -> Result<Self> {
         use crate::model_file::Stage;
         // Exactly one file per stage: the CLI (`--model` twice) and the C ABI (`count` 2)
         // accept the same sets, and a third file is never ignored silently.
         let occ = files.iter().find(|m| m.stage == Stage::Occupancy);
         let sdf = files.iter().find(|m| m.stage == Stage::Sdf);
         let (Some(occ), Some(sdf), 2) = (occ, sdf, files.len()) else {
-            return Err(crate::Error::invalid(format!(
+            return Err(Error::invalid(format!(
                 "exactly one occupancy and one SDF model file are needed, {} given (las-vk sample: --model twice)",
                 files.len()
             )));
@@ -133,12 +131,12 @@ impl Models {
         let image_size = occ.config_usize("image_size")?;
         let base_size = sdf.config_usize("base_size")?;
         if base_size != image_size {
-            return Err(crate::Error::invalid(format!(
+            return Err(Error::invalid(format!(
                 "the SDF model's base_size {base_size} does not match the occupancy grid {image_size}"
             )));
         }
-        let schedule = |m: &ModelFile| -> crate::Result<Schedule> {
-            m.config.get("noise_schedule").map_or(Ok(Schedule::Linear), |s| s.parse().map_err(crate::Error::invalid))
+        let schedule = |m: &ModelFile| -> Result<Schedule> {
+            m.config.get("noise_schedule").map_or(Ok(Schedule::Linear), |s| s.parse())
         };
         let clip = sdf.config.get("sdf_clip_value").and_then(|v| v.parse().ok()).unwrap_or(0.05);
         Ok(Models {
@@ -178,9 +176,10 @@ pub struct Timings {
 }
 
 /// Progress callbacks: (stage name, step, total); each stage first reports step 0 when it
-/// begins ("occupancy", "handoff", "sdf", "mesh"). An error (`Error::Cancelled` to cancel)
-/// stops the run after the current step and is returned by `generate`.
-pub type Progress<'a> = &'a mut dyn FnMut(&str, usize, usize) -> Result<()>;
+/// begins ("occupancy", "handoff", "sdf", "mesh"). An error (`lasvk_engine::Error::Cancelled` to
+/// cancel) stops the run after the current step and is returned by `generate`, wrapped in
+/// `Error::Engine`.
+pub type Progress<'a> = &'a mut dyn FnMut(&str, usize, usize) -> lasvk_engine::Result<()>;
 
 /// Runs the whole pipeline for `req.num` shapes in one batch.
 pub fn generate(
@@ -190,28 +189,22 @@ pub fn generate(
     progress: Progress<'_>,
 ) -> Result<(Vec<Shape>, Timings)> {
     if req.num == 0 {
-        return Err(Error::Invalid("--num must be at least 1".into()));
+        return Err(Error::invalid("--num must be at least 1"));
     }
     let cfg = &models.occupancy.config;
     let (cond, uncond) = match (&req.category, &req.sketch, cfg.text, cfg.sketch) {
         (Some(c), None, true, _) => {
-            let f = text_feature(c).map_err(Error::Invalid)?;
-            (Some(f.repeat(req.num)), Some(text_feature(UNCONDITIONAL).map_err(Error::Invalid)?))
+            let f = text_feature(c)?;
+            (Some(f.repeat(req.num)), Some(text_feature(UNCONDITIONAL)?))
         }
         (None, Some(s), _, true) => (Some(s.features.clone()), Some(s.white.clone())),
-        (_, _, true, _) => {
-            return Err(Error::Invalid("this occupancy model is text-conditioned: give --category".into()))
-        }
-        (_, _, _, true) => {
-            return Err(Error::Invalid("this occupancy model is sketch-conditioned: give --sketch".into()))
-        }
+        (_, _, true, _) => return Err(Error::invalid("this occupancy model is text-conditioned: give --category")),
+        (_, _, _, true) => return Err(Error::invalid("this occupancy model is sketch-conditioned: give --sketch")),
         (Some(c), _, false, false) => {
-            return Err(Error::Invalid(format!("this occupancy model is unconditional: --category {c} cannot be used")))
+            return Err(Error::invalid(format!("this occupancy model is unconditional: --category {c} cannot be used")))
         }
         (None, Some(_), false, false) => {
-            return Err(Error::Invalid(
-                "this occupancy model is not sketch-conditioned: --sketch cannot be used".into(),
-            ))
+            return Err(Error::invalid("this occupancy model is not sketch-conditioned: --sketch cannot be used"))
         }
         (None, None, false, false) => (None, None),
     };
@@ -259,7 +252,7 @@ pub fn generate(
     rec.finish()?.run()?;
     let cells = handoff
         .cells(ctx)?
-        .ok_or_else(|| Error::Invalid("the occupancy stage produced no occupied cell: nothing to mesh".into()))?;
+        .ok_or_else(|| Error::invalid("the occupancy stage produced no occupied cell: nothing to mesh"))?;
     let s = SparseStructure::build(ctx, &cells, r, req.num, LEVELS)?;
     drop(occ);
     t.handoff_s = t0.elapsed().as_secs_f64();
@@ -267,7 +260,7 @@ pub fn generate(
 
     let t0 = Instant::now();
     progress("sdf", 0, req.sdf_steps)?;
-    let sdf_w = models.sdf.as_ref().ok_or_else(|| Error::Invalid("no SDF model loaded".into()))?;
+    let sdf_w = models.sdf.as_ref().ok_or_else(|| Error::invalid("no SDF model loaded"))?;
     let sdf = SdfSampler::new(ctx, sdf_w, &s)?;
     // Another Philox key for the second stage, so its noise is independent of the first's.
     let sdf_opts =

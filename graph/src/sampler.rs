@@ -10,7 +10,9 @@
 
 use lasvk_engine::ops::sampler::{diffusion_step, gaussian_noise, NoiseSource, StepKind, StepParams};
 use lasvk_engine::transfer::StagedWrites;
-use lasvk_engine::{CommandGraph, Context, DType, Error, Result, Tensor};
+use lasvk_engine::{CommandGraph, Context, DType, Tensor};
+
+use crate::error::{Error, Result};
 
 use crate::occupancy_unet::{OccupancyForward, OccupancyWeights, SketchSetup, TEXT_DIM};
 use crate::schedule::{Schedule, Step};
@@ -30,7 +32,7 @@ pub struct SampleOptions {
 
 fn check_steps(steps: usize) -> Result<()> {
     if steps == 0 {
-        return Err(Error::Invalid("steps must be at least 1".into()));
+        return Err(Error::invalid("steps must be at least 1"));
     }
     Ok(())
 }
@@ -39,8 +41,8 @@ fn check_steps(steps: usize) -> Result<()> {
 fn check_noise(noise: Option<InjectedNoise<'_>>, injected: Option<&Tensor>, steps: usize) -> Result<()> {
     match (noise, injected) {
         (None, _) => Ok(()),
-        (Some(_), None) => Err(Error::Invalid("this sampler was not built for injected noise".into())),
-        (Some(n), Some(t)) if n.len() != steps + 1 || n.iter().any(|v| v.len() != t.len()) => Err(Error::Invalid(
+        (Some(_), None) => Err(Error::invalid("this sampler was not built for injected noise")),
+        (Some(n), Some(t)) if n.len() != steps + 1 || n.iter().any(|v| v.len() != t.len()) => Err(Error::invalid(
             format!("injected noise: expected {} arrays of {} values (initial + one per step)", steps + 1, t.len()),
         )),
         _ => Ok(()),
@@ -94,7 +96,7 @@ impl OccupancySampler {
         setup: SketchSetup,
     ) -> Result<Self> {
         if !w.config.sketch {
-            return Err(Error::Invalid("this occupancy model is not sketch-conditioned".into()));
+            return Err(Error::invalid("this occupancy model is not sketch-conditioned"));
         }
         Self::build(ctx, w, batch, guidance, false, setup)
     }
@@ -103,12 +105,10 @@ impl OccupancySampler {
     /// every sample of the batch.
     pub fn set_projection(&self, ctx: &Context, projection: &[[f64; 4]; 3]) -> Result<()> {
         let Some(p) = self.forward.sketch.as_ref().and_then(|s| s.projection.as_ref()) else {
-            return Err(Error::Invalid(
-                "this sampler has no view mask (not a sketch model, or built without one)".into(),
-            ));
+            return Err(Error::invalid("this sampler has no view mask (not a sketch model, or built without one)"));
         };
         let one: Vec<f32> = projection.iter().flatten().map(|&v| v as f32).collect();
-        ctx.write(p, &one.repeat(p.shape[0]))
+        Ok(ctx.write(p, &one.repeat(p.shape[0]))?)
     }
 
     /// As `new`, but every noise value comes from the caller (`run_injected`), to replay a
@@ -126,7 +126,7 @@ impl OccupancySampler {
         setup: SketchSetup,
     ) -> Result<Self> {
         if !(guidance.is_finite() && guidance >= 0.0) {
-            return Err(Error::Invalid(format!("guidance {guidance} must be a finite number >= 0")));
+            return Err(Error::invalid(format!("guidance {guidance} must be a finite number >= 0")));
         }
         // At w = 1 the guided prediction is the conditional one: the other branch is skipped
         // (the official sketch sampler computes it anyway; the result differs by rounding).
@@ -152,7 +152,7 @@ impl OccupancySampler {
 
     /// Runs the whole occupancy sampler. `cond` holds one 768-value text feature per shape
     /// (text models), `uncond` the unconditioned feature; `progress(step)` after each step
-    /// (an error from it, such as `Error::Cancelled`, stops the run).
+    /// (an error from it, such as `lasvk_engine::Error::Cancelled`, stops the run).
     /// The final sample stays on the GPU in `forward.x` (first `batch` rows).
     pub fn run(
         &self,
@@ -160,7 +160,7 @@ impl OccupancySampler {
         opts: &SampleOptions,
         cond: Option<&[f32]>,
         uncond: Option<&[f32]>,
-        progress: impl FnMut(usize) -> Result<()>,
+        progress: impl FnMut(usize) -> lasvk_engine::Result<()>,
     ) -> Result<()> {
         self.run_inner(ctx, opts, cond, uncond, None, progress)
     }
@@ -184,14 +184,14 @@ impl OccupancySampler {
         cond: Option<&[f32]>,
         uncond: Option<&[f32]>,
         noise: Option<InjectedNoise<'_>>,
-        mut progress: impl FnMut(usize) -> Result<()>,
+        mut progress: impl FnMut(usize) -> lasvk_engine::Result<()>,
     ) -> Result<()> {
         check_steps(opts.steps)?;
         check_noise(noise, self.injected.as_ref(), opts.steps)?;
         if let Some(text) = &self.forward.text {
-            let cond = cond.ok_or_else(|| Error::Invalid("a text-conditioned model needs a condition".into()))?;
+            let cond = cond.ok_or_else(|| Error::invalid("a text-conditioned model needs a condition"))?;
             if cond.len() != self.batch * TEXT_DIM {
-                return Err(Error::Invalid(format!(
+                return Err(Error::invalid(format!(
                     "condition has {} values, expected {}",
                     cond.len(),
                     self.batch * TEXT_DIM
@@ -199,7 +199,7 @@ impl OccupancySampler {
             }
             let mut all = cond.to_vec();
             if self.guided {
-                let u = uncond.ok_or_else(|| Error::Invalid("guidance needs the unconditioned feature".into()))?;
+                let u = uncond.ok_or_else(|| Error::invalid("guidance needs the unconditioned feature"))?;
                 for _ in 0..self.batch {
                     all.extend_from_slice(u);
                 }
@@ -209,21 +209,21 @@ impl OccupancySampler {
             // cond: the patch features of each sample (or one sketch for all); uncond: the
             // white image's.
             let per = sketch.features.len() / sketch.features.shape[0];
-            let cond = cond.ok_or_else(|| Error::Invalid("a sketch-conditioned model needs sketch features".into()))?;
+            let cond = cond.ok_or_else(|| Error::invalid("a sketch-conditioned model needs sketch features"))?;
             let mut all = match cond.len() {
                 n if n == per => cond.repeat(self.batch),
                 n if n == per * self.batch => cond.to_vec(),
                 n => {
-                    return Err(Error::Invalid(format!(
+                    return Err(Error::invalid(format!(
                         "sketch features have {n} values, expected {per} (one sketch) or {} (one per shape)",
                         per * self.batch
                     )))
                 }
             };
             if self.guided {
-                let u = uncond.ok_or_else(|| Error::Invalid("guidance needs the white-image feature".into()))?;
+                let u = uncond.ok_or_else(|| Error::invalid("guidance needs the white-image feature"))?;
                 if u.len() != per {
-                    return Err(Error::Invalid(format!(
+                    return Err(Error::invalid(format!(
                         "the white-image feature has {} values, expected {per}",
                         u.len()
                     )));
@@ -306,7 +306,7 @@ impl SdfSampler {
         ctx: &Context,
         opts: &SampleOptions,
         ddim: bool,
-        progress: impl FnMut(usize) -> Result<()>,
+        progress: impl FnMut(usize) -> lasvk_engine::Result<()>,
     ) -> Result<()> {
         self.run_inner(ctx, opts, ddim, None, progress)
     }
@@ -329,7 +329,7 @@ impl SdfSampler {
         opts: &SampleOptions,
         ddim: bool,
         noise: Option<InjectedNoise<'_>>,
-        mut progress: impl FnMut(usize) -> Result<()>,
+        mut progress: impl FnMut(usize) -> lasvk_engine::Result<()>,
     ) -> Result<()> {
         check_steps(opts.steps)?;
         check_noise(noise, self.injected.as_ref(), opts.steps)?;
@@ -357,6 +357,6 @@ impl SdfSampler {
 
     /// The final leaf values, read back.
     pub fn leaves(&self, ctx: &Context) -> Result<Vec<f32>> {
-        ctx.read(&self.forward.input)
+        Ok(ctx.read(&self.forward.input)?)
     }
 }

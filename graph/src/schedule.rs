@@ -16,12 +16,16 @@ pub enum Schedule {
 }
 
 impl std::str::FromStr for Schedule {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = crate::Error;
+    fn from_str(s: &str) -> crate::Result<Self> {
         match s {
             "linear" => Ok(Schedule::Linear),
             "cosine" => Ok(Schedule::Cosine),
-            other => Err(format!("unknown noise schedule `{other}` (expected linear or cosine)")),
+            other => Err(crate::Error::UnknownChoice {
+                what: "noise schedule",
+                value: other.to_string(),
+                choices: "expected linear or cosine".into(),
+            }),
         }
     }
 }
@@ -149,6 +153,6 @@ mod tests {
     #[test]
     fn parses_names() {
         assert_eq!("linear".parse::<Schedule>().unwrap(), Schedule::Linear);
-        assert!("quadratic".parse::<Schedule>().unwrap_err().contains("quadratic"));
+        assert!("quadratic".parse::<Schedule>().unwrap_err().to_string().contains("quadratic"));
     }
 }

@@ -196,7 +196,7 @@ pub fn write(path: &Path, t: &Tensors, cfg: &VitConfig, source: &str, half: bool
     .into_iter()
     .map(|(k, v)| (k.to_string(), v))
     .collect();
-    crate::model_file::write_safetensors(path, t, meta, half)
+    crate::model_file::write_safetensors(path, t, meta, half).map_err(|e| e.to_string())
 }
 
 /// Reads a ViT checkpoint: safetensors (f32, f16 or bf16; any of the three layouts, with

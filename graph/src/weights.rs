@@ -20,11 +20,13 @@ pub enum Precision {
 }
 
 impl Precision {
-    pub fn parse(s: &str) -> std::result::Result<Self, String> {
+    pub fn parse(s: &str) -> Result<Self> {
         match s {
             "f32" => Ok(Precision::F32),
             "f16" => Ok(Precision::F16),
-            _ => Err(format!("unknown precision `{s}` (valid: f32, f16)")),
+            _ => {
+                Err(Error::UnknownChoice { what: "precision", value: s.to_string(), choices: "valid: f32, f16".into() })
+            }
         }
     }
 

@@ -248,7 +248,9 @@ fn npy_arrays() {
     lasvk_graph::npy::write_f32(&dir.join("a.npy"), &[2, 3, 4], &[0.25; 24]).unwrap();
     let seed = std::fs::read(dir.join("a.npy")).unwrap();
     let _ = std::fs::remove_dir_all(&dir);
-    fuzz("npy", 30, &seed, 128, |m| lasvk_graph::npy::parse(m).and_then(|a| a.into_floats("x")).map(drop));
+    fuzz("npy", 30, &seed, 128, |m| {
+        lasvk_graph::npy::parse(m).and_then(|a| a.into_floats("x")).map(drop).map_err(|e| e.to_string())
+    });
 }
 
 #[test]
@@ -276,14 +278,14 @@ fn meshes() {
         let path = dir.join(format!("t.{ext}"));
         lasvk_graph::mesh::export::write_mesh(&tetra, &path).unwrap();
         let seed = std::fs::read(&path).unwrap();
-        fuzz(ext, 50 + i as u64, &seed, seed.len(), |m| decode_mesh(m, &path).map(drop));
+        fuzz(ext, 50 + i as u64, &seed, seed.len(), |m| decode_mesh(m, &path).map(drop).map_err(|e| e.to_string()));
     }
     for (i, name) in
         ["gltf_ok_relative.gltf", "gltf_ok_data_uri.gltf", "ply_index_minus2.ply", "tetra_mixed.obj"].iter().enumerate()
     {
         let seed = corpus(name);
         let path = dir.join(name);
-        fuzz(name, 60 + i as u64, &seed, seed.len(), |m| decode_mesh(m, &path).map(drop));
+        fuzz(name, 60 + i as u64, &seed, seed.len(), |m| decode_mesh(m, &path).map(drop).map_err(|e| e.to_string()));
     }
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -47,12 +47,43 @@ pub fn engine(e: lasvk_engine::Error) -> PyErr {
     }
 }
 
-pub fn invalid(text: impl Into<String>) -> PyErr {
-    InvalidArgument::new_err(text.into())
+pub fn invalid(text: impl std::fmt::Display) -> PyErr {
+    InvalidArgument::new_err(text.to_string())
 }
 
 pub fn model(text: impl std::fmt::Display) -> PyErr {
     ModelError::new_err(text.to_string())
+}
+
+/// The exception for a graph error, by variant: a model file, its config or its tensors
+/// (and an official checkpoint) give ModelError; a request, an unknown name or a bad input
+/// file InvalidArgument; an output that cannot be written OSError; engine errors as above.
+pub fn graph(e: lasvk_graph::Error) -> PyErr {
+    use lasvk_graph::Error as G;
+    match e {
+        G::Engine(e) => engine(e),
+        G::MissingParameter { .. }
+        | G::UnknownParameter { .. }
+        | G::ParameterShape { .. }
+        | G::NonFinite { .. }
+        | G::ModelFile { .. }
+        | G::ModelConfig { .. }
+        | G::Checkpoint(_) => model(e),
+        G::Mesh(m) => mesh(m),
+        G::File(_) => pyo3::exceptions::PyOSError::new_err(e.to_string()),
+        G::InvalidInput { .. } | G::UnknownChoice { .. } | G::Npy(_) => invalid(e),
+        G::UndeclaredAccess { .. } => LasVkError::new_err(e.to_string()),
+    }
+}
+
+/// The exception for a mesh file error: an unusable file name or content is an
+/// InvalidArgument, a failed read or write an OSError.
+pub fn mesh(e: lasvk_graph::mesh::Error) -> PyErr {
+    use lasvk_graph::mesh::Error as M;
+    match e {
+        M::Read { .. } | M::Write(_) => pyo3::exceptions::PyOSError::new_err(e.to_string()),
+        _ => invalid(e),
+    }
 }
 
 /// The exception for a failed model load, by the graph error's variant: the engine's own

@@ -45,11 +45,5 @@ pub fn write_mesh(py: Python<'_>, vertices: &[u8], normals: &[u8], faces: &[u8],
     if mesh.positions.iter().flatten().any(|v| !v.is_finite()) {
         return Err(invalid("mesh vertices must be finite"));
     }
-    py.detach(|| lasvk_graph::mesh::export::write_mesh(&mesh, &path)).map_err(|e| {
-        if e.contains("unknown mesh format") {
-            invalid(e)
-        } else {
-            pyo3::exceptions::PyOSError::new_err(e)
-        }
-    })
+    py.detach(|| lasvk_graph::mesh::export::write_mesh(&mesh, &path)).map_err(crate::errors::mesh)
 }

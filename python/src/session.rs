@@ -39,7 +39,7 @@ enum Which {
 }
 
 /// One of `lasvk_graph::bundled`'s model sets.
-type BundledFiles = fn() -> Result<Vec<ModelFile>, String>;
+type BundledFiles = fn() -> lasvk_graph::Result<Vec<ModelFile>>;
 
 struct Inner {
     custom: Option<Loaded>,
@@ -321,7 +321,7 @@ impl Session {
                     messages.join(" | ")
                 )));
             }
-            let (shapes, _) = outcome.map_err(errors::engine)?;
+            let (shapes, _) = outcome.map_err(errors::graph)?;
             Ok((shapes, warnings))
         })?;
         let meshes = shapes

@@ -94,7 +94,7 @@ fn occupancy_sampling_matches_pytorch() {
         }
     };
     let cancelled = sampler.run(gpu.ctx(), &opts, Some(&run.tensor("cond").0), Some(&run.tensor("uncond").0), cancel);
-    assert!(matches!(cancelled, Err(lasvk_engine::Error::Cancelled)) && seen == 1, "{cancelled:?} after {seen}");
+    assert!(cancelled.as_ref().is_err_and(lasvk_graph::Error::is_cancelled) && seen == 1, "{cancelled:?} after {seen}");
     let mut seen = 0;
     let count = |s| {
         seen = s;

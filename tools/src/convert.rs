@@ -6,13 +6,15 @@ use std::time::Instant;
 use lasvk_graph::checkpoint::Checkpoint;
 use lasvk_graph::convert::convert;
 
-pub fn run(checkpoint: &Path, output: &Path, use_ema: bool, half: bool) -> Result<(), String> {
+use crate::error::{CliError, Result};
+
+pub fn run(checkpoint: &Path, output: &Path, use_ema: bool, half: bool) -> Result<()> {
     let t0 = Instant::now();
-    let ckpt = Checkpoint::open(checkpoint).map_err(|e| e.to_string())?;
+    let ckpt = Checkpoint::open(checkpoint)?;
     let source =
         checkpoint.file_name().map_or_else(|| checkpoint.display().to_string(), |n| n.to_string_lossy().into_owned());
-    let model = convert(&ckpt, use_ema, &source).map_err(|e| format!("{}: {e}", checkpoint.display()))?;
-    model.write(output, half).map_err(|e| e.to_string())?;
+    let model = convert(&ckpt, use_ema, &source).map_err(|e| CliError::context(checkpoint.display().to_string(), e))?;
+    model.write(output, half)?;
     let params: usize = model.tensors.values().map(|(s, _)| s.iter().product::<usize>()).sum();
     let config: Vec<String> = model.config.iter().map(|(k, v)| format!("{k}={v}")).collect();
     crate::say!(

@@ -3,6 +3,8 @@
 use lasvk_engine::{list_devices, version_string, DeviceInfo, EngineConfig};
 use serde::Serialize;
 
+use crate::error::Result;
+
 fn yes(b: bool) -> &'static str {
     if b {
         "yes"
@@ -142,8 +144,8 @@ fn to_json(d: &DeviceInfo, chosen: bool) -> DeviceJson<'_> {
 
 /// Prints every device (as text, or one JSON object); fails (after printing) if none can be
 /// used.
-pub fn print(config: &EngineConfig, json: bool) -> Result<(), String> {
-    let listing = list_devices(config).map_err(|e| e.to_string())?;
+pub fn print(config: &EngineConfig, json: bool) -> Result<()> {
+    let listing = list_devices(config)?;
     let chosen = listing.chosen.as_ref().ok().copied();
     if json {
         let out = ListingJson {
@@ -151,11 +153,11 @@ pub fn print(config: &EngineConfig, json: bool) -> Result<(), String> {
             error: listing.chosen.as_ref().err().map(|e| e.to_string()),
             devices: listing.devices.iter().enumerate().map(|(i, d)| to_json(d, chosen == Some(i))).collect(),
         };
-        println!("{}", serde_json::to_string_pretty(&out).map_err(|e| e.to_string())?);
+        println!("{}", serde_json::to_string_pretty(&out)?);
     } else {
         for (i, d) in listing.devices.iter().enumerate() {
             print!("{}", describe(d, chosen == Some(i)));
         }
     }
-    listing.chosen.map(|_| ()).map_err(|e| e.to_string())
+    Ok(listing.chosen.map(|_| ())?)
 }

@@ -14,6 +14,7 @@ use lasvk_graph::occupancy_unet::{OccupancyConfig, OccupancyForward, OccupancyWe
 use lasvk_graph::sdf_unet::{SdfUnetForward, SdfUnetWeights, LEVELS};
 use lasvk_graph::weights::Precision;
 
+use crate::error::Result;
 use crate::forward_sketch::{SketchCondition, SketchForwardArgs};
 
 #[derive(Args)]
@@ -54,13 +55,13 @@ pub struct ForwardArgs {
 }
 
 /// `--repeat` timed runs of `graph`: wall and GPU milliseconds of each.
-fn timed_runs(graph: &CommandGraph, n: u32) -> Result<(Vec<f64>, Vec<f64>), String> {
+fn timed_runs(graph: &CommandGraph, n: u32) -> Result<(Vec<f64>, Vec<f64>)> {
     let (mut wall, mut gpu) = (Vec::new(), Vec::new());
     for _ in 0..n {
         let t0 = Instant::now();
-        graph.run().map_err(|e| e.to_string())?;
+        graph.run()?;
         wall.push(t0.elapsed().as_secs_f64() * 1e3);
-        gpu.push(graph.timings().map_err(|e| e.to_string())?.iter().map(|t| t.ns).sum::<f64>() / 1e6);
+        gpu.push(graph.timings()?.iter().map(|t| t.ns).sum::<f64>() / 1e6);
     }
     Ok((wall, gpu))
 }
@@ -73,32 +74,32 @@ struct Forwarded {
 }
 
 /// A float .npy input of flag `flag`; non-finite values fail, naming the first.
-pub(crate) fn finite_floats(path: &Path, flag: &str) -> Result<(Vec<usize>, Vec<f32>), String> {
+pub(crate) fn finite_floats(path: &Path, flag: &str) -> Result<(Vec<usize>, Vec<f32>)> {
     let (shape, v) = npy::read(path)?.into_floats(&format!("{flag} {}", path.display()))?;
     if let Some(i) = v.iter().position(|x| !x.is_finite()) {
-        return Err(format!("{flag} {}: element {i} is {}, not a finite number", path.display(), v[i]));
+        return Err(format!("{flag} {}: element {i} is {}, not a finite number", path.display(), v[i]).into());
     }
     Ok((shape, v))
 }
 
-fn log_snr(text: &str, batch: usize) -> Result<Vec<f32>, String> {
+fn log_snr(text: &str, batch: usize) -> Result<Vec<f32>> {
     if let Ok(v) = text.parse::<f32>() {
         if !v.is_finite() {
-            return Err(format!("--log-snr {text}: not a finite number"));
+            return Err(format!("--log-snr {text}: not a finite number").into());
         }
         return Ok(vec![v; batch]);
     }
     let (shape, v) = finite_floats(Path::new(text), "--log-snr")?;
     if shape != [batch] {
-        return Err(format!("--log-snr {text}: shape {shape:?}, expected ({batch},)"));
+        return Err(format!("--log-snr {text}: shape {shape:?}, expected ({batch},)").into());
     }
     Ok(v)
 }
 
-pub fn run(config: &EngineConfig, a: &ForwardArgs) -> Result<(), String> {
-    let model = ModelFile::open(&a.model).map_err(|e| e.to_string())?;
+pub fn run(config: &EngineConfig, a: &ForwardArgs) -> Result<()> {
+    let model = ModelFile::open(&a.model)?;
     let (xs, x) = finite_floats(&a.x, "--x")?;
-    let ctx = Context::new(config).map_err(|e| e.to_string())?;
+    let ctx = Context::new(config)?;
     let result = match model.stage {
         Stage::Occupancy => occupancy(&ctx, &model, a, &xs, &x),
         Stage::Sdf => sdf(&ctx, &model, a, &xs, &x),
@@ -119,7 +120,7 @@ pub fn run(config: &EngineConfig, a: &ForwardArgs) -> Result<(), String> {
             crate::say!("{}: timings", path.display());
         }
     }
-    ctx.shutdown().map_err(|e| e.to_string())
+    Ok(ctx.shutdown()?)
 }
 
 /// The condition of an occupancy forward.
@@ -131,7 +132,7 @@ enum Condition {
 }
 
 /// The condition flags checked against the model's kind: the wrong kind's flags are named.
-fn condition(model: &ModelFile, cfg: &OccupancyConfig, a: &ForwardArgs, b: usize) -> Result<Condition, String> {
+fn condition(model: &ModelFile, cfg: &OccupancyConfig, a: &ForwardArgs, b: usize) -> Result<Condition> {
     let text_flags = [(a.category.is_some(), "--category"), (a.text_feature.is_some(), "--text-feature")];
     let text_given: Vec<&str> = text_flags.iter().filter_map(|&(on, f)| on.then_some(f)).collect();
     let sketch_given = a.sketch.given();
@@ -141,11 +142,11 @@ fn condition(model: &ModelFile, cfg: &OccupancyConfig, a: &ForwardArgs, b: usize
         (false, false) => ("unconditional", [text_given, sketch_given].concat()),
     };
     if !wrong.is_empty() {
-        return Err(format!("this occupancy model is {kind}: {} cannot be used", wrong.join(", ")));
+        return Err(format!("this occupancy model is {kind}: {} cannot be used", wrong.join(", ")).into());
     }
     if cfg.sketch {
         let elevation_zero = lasvk_graph::pipeline::elevation_zero(model);
-        return a.sketch.condition(b, cfg.sketch_dim, elevation_zero).map(Condition::Sketch);
+        return Ok(a.sketch.condition(b, cfg.sketch_dim, elevation_zero).map(Condition::Sketch)?);
     }
     if !cfg.text {
         return Ok(Condition::None);
@@ -157,30 +158,30 @@ fn condition(model: &ModelFile, cfg: &OccupancyConfig, a: &ForwardArgs, b: usize
             match s[..] {
                 [TEXT_DIM] => Ok(Condition::Text(v.repeat(b))),
                 [bb, TEXT_DIM] if bb == b => Ok(Condition::Text(v)),
-                _ => Err(format!("--text-feature {}: shape {s:?}, expected (768,) or ({b}, 768)", p.display())),
+                _ => Err(format!("--text-feature {}: shape {s:?}, expected (768,) or ({b}, 768)", p.display()).into()),
             }
         }
         _ => Err("this occupancy model is text-conditioned: give --category or --text-feature".into()),
     }
 }
 
-fn occupancy(ctx: &Context, model: &ModelFile, a: &ForwardArgs, xs: &[usize], x: &[f32]) -> Result<Forwarded, String> {
+fn occupancy(ctx: &Context, model: &ModelFile, a: &ForwardArgs, xs: &[usize], x: &[f32]) -> Result<Forwarded> {
     if a.coords.is_some() {
         return Err("this is an occupancy model: --coords cannot be used (it is for SDF models)".into());
     }
-    let cfg = OccupancyConfig::from_model(model).map_err(|e| e.to_string())?;
+    let cfg = OccupancyConfig::from_model(model)?;
     let r = cfg.image_size;
     let [b, 1, d, h, wd] = xs[..] else {
-        return Err(format!("--x {}: shape {xs:?}, expected (B, 1, {r}, {r}, {r})", a.x.display()));
+        return Err(format!("--x {}: shape {xs:?}, expected (B, 1, {r}, {r}, {r})", a.x.display()).into());
     };
     if [d, h, wd] != [r, r, r] || b == 0 {
-        return Err(format!("--x {}: shape {xs:?}, expected (B, 1, {r}, {r}, {r})", a.x.display()));
+        return Err(format!("--x {}: shape {xs:?}, expected (B, 1, {r}, {r}, {r})", a.x.display()).into());
     }
     let sc = match &a.self_cond {
         Some(p) => {
             let (s, v) = finite_floats(p, "--self-cond")?;
             if s != xs {
-                return Err(format!("--self-cond {}: shape {s:?}, expected {xs:?}", p.display()));
+                return Err(format!("--self-cond {}: shape {s:?}, expected {xs:?}", p.display()).into());
             }
             v
         }
@@ -188,12 +189,12 @@ fn occupancy(ctx: &Context, model: &ModelFile, a: &ForwardArgs, xs: &[usize], x:
     };
     let cond = condition(model, &cfg, a, b)?;
     let ls = log_snr(&a.log_snr, b)?;
-    let w = OccupancyWeights::from_model(ctx, model, Precision::F32).map_err(|e| e.to_string())?;
+    let w = OccupancyWeights::from_model(ctx, model, Precision::F32)?;
     let setup = match &cond {
         Condition::Sketch(s) => s.setup,
         _ => SketchSetup::default(),
     };
-    let f = OccupancyForward::record_with(ctx, &w, b, setup).map_err(|e| e.to_string())?;
+    let f = OccupancyForward::record_with(ctx, &w, b, setup)?;
     let gpu = |e: lasvk_engine::Error| e.to_string();
     if let (Condition::Sketch(s), Some(inputs)) = (&cond, &f.sketch) {
         ctx.write(&inputs.features, &s.features).map_err(gpu)?;
@@ -206,11 +207,11 @@ fn occupancy(ctx: &Context, model: &ModelFile, a: &ForwardArgs, xs: &[usize], x:
         Condition::Text(t) => Some(&t[..]),
         _ => None,
     };
-    let y = f.run(ctx, x, &sc, &ls, text).map_err(|e| e.to_string())?;
+    let y = f.run(ctx, x, &sc, &ls, text)?;
     Ok(Forwarded { shape: xs.to_vec(), values: y, runs: timed_runs(&f.graph, a.repeat)? })
 }
 
-fn sdf(ctx: &Context, model: &ModelFile, a: &ForwardArgs, xs: &[usize], x: &[f32]) -> Result<Forwarded, String> {
+fn sdf(ctx: &Context, model: &ModelFile, a: &ForwardArgs, xs: &[usize], x: &[f32]) -> Result<Forwarded> {
     let occupancy_flags = [
         (a.self_cond.is_some(), "--self-cond"),
         (a.category.is_some(), "--category"),
@@ -219,51 +220,49 @@ fn sdf(ctx: &Context, model: &ModelFile, a: &ForwardArgs, xs: &[usize], x: &[f32
     let extra: Vec<&str> =
         occupancy_flags.iter().filter_map(|&(on, f)| on.then_some(f)).chain(a.sketch.given()).collect();
     if !extra.is_empty() {
-        return Err(format!("this is an SDF model: {} cannot be used (occupancy-model flags)", extra.join(", ")));
+        return Err(format!("this is an SDF model: {} cannot be used (occupancy-model flags)", extra.join(", ")).into());
     }
-    let w = SdfUnetWeights::from_model(ctx, model, Precision::F32).map_err(|e| e.to_string())?;
-    let r0 = model.config_usize("base_size").map_err(|e| e.to_string())?;
+    let w = SdfUnetWeights::from_model(ctx, model, Precision::F32)?;
+    let r0 = model.config_usize("base_size")?;
     let res = 2 * r0 as i64;
     let path = a.coords.as_ref().ok_or("an SDF model needs --coords (N, 4) leaf rows")?;
     let c = npy::read(path)?;
     let (cs, ints) =
         (c.shape.clone(), c.ints.ok_or_else(|| format!("--coords {}: must be an integer array", path.display()))?);
-    let [n, 4] = cs[..] else { return Err(format!("--coords {}: shape {cs:?}, expected (N, 4)", path.display())) };
+    let [n, 4] = cs[..] else {
+        return Err(format!("--coords {}: shape {cs:?}, expected (N, 4)", path.display()).into());
+    };
     if xs != [n, 1] {
-        return Err(format!("--x {}: shape {xs:?}, expected ({n}, 1)", a.x.display()));
+        return Err(format!("--x {}: shape {xs:?}, expected ({n}, 1)", a.x.display()).into());
     }
     let mut leaves = Vec::with_capacity(n);
     let mut seen = HashMap::with_capacity(n);
     for (i, row) in ints.chunks_exact(4).enumerate() {
         if row[0] < 0 || row[0] > 1023 || row[1..].iter().any(|&v| v < 0 || v >= res) {
-            return Err(format!("--coords row {i} {row:?}: outside batch 0..1024 or grid 0..{res}"));
+            return Err(format!("--coords row {i} {row:?}: outside batch 0..1024 or grid 0..{res}").into());
         }
         let leaf = [row[0] as u32, row[1] as u32, row[2] as u32, row[3] as u32];
         if seen.insert(leaf, i).is_some() {
-            return Err(format!("--coords row {i} {row:?}: duplicate leaf"));
+            return Err(format!("--coords row {i} {row:?}: duplicate leaf").into());
         }
         leaves.push(leaf);
     }
     let batch = leaves.iter().map(|l| l[0] as usize).max().unwrap_or(0) + 1;
     let cells: Vec<[u32; 4]> = leaves.iter().map(|l| [l[0], l[1] >> 1, l[2] >> 1, l[3] >> 1]).collect();
-    let cells = CoarseCells::sorted(r0, batch, cells).map_err(|e| e.to_string())?;
-    let s = SparseStructure::from_cells(ctx, &cells, LEVELS).map_err(|e| e.to_string())?;
-    let rows: Vec<[u32; 4]> = ctx
-        .read_u32(&s.levels[0].coords)
-        .map_err(|e| e.to_string())?
-        .chunks_exact(4)
-        .map(|c| [c[0], c[1], c[2], c[3]])
-        .collect();
+    let cells = CoarseCells::sorted(r0, batch, cells)?;
+    let s = SparseStructure::from_cells(ctx, &cells, LEVELS)?;
+    let rows: Vec<[u32; 4]> =
+        ctx.read_u32(&s.levels[0].coords)?.chunks_exact(4).map(|c| [c[0], c[1], c[2], c[3]]).collect();
     if rows.len() != n || rows.iter().any(|r| !seen.contains_key(r)) {
         return Err(format!(
             "--coords: the {n} leaves are not a union of complete 2x2x2 blocks after ocnn's boundary clipping (their cells have {} leaves)",
             rows.len()
-        ));
+        ).into());
     }
     let x_rows: Vec<f32> = rows.iter().map(|r| x[seen[r]]).collect();
     let ls = log_snr(&a.log_snr, batch)?;
-    let f = SdfUnetForward::record(ctx, &w, &s).map_err(|e| e.to_string())?;
-    let y_rows = f.run(ctx, &x_rows, &ls).map_err(|e| e.to_string())?;
+    let f = SdfUnetForward::record(ctx, &w, &s)?;
+    let y_rows = f.run(ctx, &x_rows, &ls)?;
     let mut y = vec![0f32; n];
     for (r, v) in rows.iter().zip(y_rows) {
         y[seen[r]] = v;

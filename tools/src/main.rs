@@ -8,6 +8,7 @@ mod bounds;
 mod convert;
 mod dataset;
 mod devices;
+mod error;
 mod eval;
 mod forward;
 mod forward_sketch;
@@ -27,6 +28,8 @@ use std::process::ExitCode;
 use clap::error::ErrorKind;
 use clap::{CommandFactory, Parser, Subcommand};
 use lasvk_engine::{Context, DeviceSelector, EngineConfig};
+
+use crate::error::{CliError, Result};
 
 #[derive(Parser)]
 #[command(name = "las-vk", version, about = "LAS-Diffusion 3D shape generation on Vulkan")]
@@ -120,11 +123,11 @@ enum Command {
 }
 
 impl Cli {
-    fn config(&self) -> Result<EngineConfig, String> {
+    fn config(&self) -> Result<EngineConfig> {
         if let Some(p) = &self.pipeline_cache {
             // It is read and replaced: only a regular file (or a new one) will do.
             if std::fs::metadata(p).is_ok_and(|m| !m.is_file()) {
-                return Err(format!("--pipeline-cache {}: not a regular file", p.display()));
+                return Err(format!("--pipeline-cache {}: not a regular file", p.display()).into());
             }
         }
         let pipeline_cache =
@@ -187,7 +190,7 @@ fn main() -> ExitCode {
     }
 }
 
-fn run(cli: &Cli) -> Result<(), String> {
+fn run(cli: &Cli) -> Result<()> {
     if let Command::Completions { shell } = cli.command {
         clap_complete::generate(shell, &mut Cli::command(), "las-vk", &mut std::io::stdout());
         return Ok(());
@@ -203,18 +206,18 @@ fn run(cli: &Cli) -> Result<(), String> {
         Command::Render(ref args) => render::run(&config, args),
         Command::Eval(ref args) => eval::run(args),
         Command::Profile(ref args) => profile::run(&config, args),
-        Command::Sketch(ref args) => sketch_cmd::run(&config, args),
-        Command::EvalSketch(ref args) => sketch_cmd::eval(&config, args),
-        Command::ConvertVit(ref args) => vit::convert(args),
-        Command::VitFeatures(ref args) => vit::features(&config, args),
+        Command::Sketch(ref args) => Ok(sketch_cmd::run(&config, args)?),
+        Command::EvalSketch(ref args) => Ok(sketch_cmd::eval(&config, args)?),
+        Command::ConvertVit(ref args) => Ok(vit::convert(args)?),
+        Command::VitFeatures(ref args) => Ok(vit::features(&config, args)?),
         Command::Convert { ref checkpoint, ref out, no_ema, precision } => {
             convert::run(checkpoint, out, !no_ema, precision.is_half())
         }
         Command::BenchPeak => {
-            let ctx = Context::new(&config).map_err(|e| e.to_string())?;
+            let ctx = Context::new(&config)?;
             let info = ctx.info().clone();
             say!("device: {} ({})", info.name, info.kind.name());
-            let peak = lasvk_engine::ops::peak::measure(&ctx).map_err(|e| e.to_string())?;
+            let peak = lasvk_engine::ops::peak::measure(&ctx)?;
             println!("f32 FMA throughput: {:.1} GFLOP/s", peak.fma_gflops);
             println!("copy bandwidth:     {:.1} GB/s", peak.bandwidth_gbs);
             finish(ctx)
@@ -223,15 +226,15 @@ fn run(cli: &Cli) -> Result<(), String> {
 }
 
 /// Shuts the context down; with validation on, reports every message and fails.
-fn finish(ctx: Context) -> Result<(), String> {
+fn finish(ctx: Context) -> Result<()> {
     let messages = ctx.take_validation_messages();
     for m in &messages {
         eprintln!("validation: {m}");
     }
-    ctx.shutdown().map_err(|e| e.to_string())?;
+    ctx.shutdown()?;
     if messages.is_empty() {
         Ok(())
     } else {
-        Err(format!("{} Vulkan validation message(s)", messages.len()))
+        Err(CliError::Validation(messages.len()))
     }
 }

@@ -7,10 +7,12 @@ use lasvk_engine::render::{render, Image, MeshView, RenderOptions};
 use lasvk_engine::Context;
 use lasvk_graph::mesh::Mesh;
 
+use crate::error::{CliError, Result};
+
 /// Renders one mesh.
-pub fn render_mesh(ctx: &Context, mesh: &Mesh, opts: &RenderOptions) -> Result<Image, String> {
+pub fn render_mesh(ctx: &Context, mesh: &Mesh, opts: &RenderOptions) -> Result<Image> {
     let view = MeshView { positions: &mesh.positions, normals: &mesh.normals, indices: &mesh.indices };
-    render(ctx, &view, opts).map_err(|e| e.to_string())
+    Ok(render(ctx, &view, opts)?)
 }
 
 /// Tiles equally sized images row by row, `columns` wide, with a `gap`-pixel white border.
@@ -38,10 +40,11 @@ pub fn sheet_columns(n: usize) -> usize {
 }
 
 /// Writes a PNG (encoded in memory, then written through a temporary file).
-pub fn write_png(img: &Image, path: &Path) -> Result<(), String> {
+pub fn write_png(img: &Image, path: &Path) -> Result<()> {
     let buf = image::RgbaImage::from_raw(img.width, img.height, img.rgba.clone())
         .ok_or_else(|| format!("{}: image buffer has the wrong size", path.display()))?;
     let mut bytes = std::io::Cursor::new(Vec::new());
-    buf.write_to(&mut bytes, image::ImageFormat::Png).map_err(|e| format!("{}: {e}", path.display()))?;
-    crate::output::write_atomic(path, bytes.get_ref())
+    buf.write_to(&mut bytes, image::ImageFormat::Png)
+        .map_err(|source| CliError::Image { path: path.to_path_buf(), source })?;
+    Ok(crate::output::write_atomic(path, bytes.get_ref())?)
 }

@@ -7,6 +7,7 @@ use lasvk_engine::render::{RenderOptions, View};
 use lasvk_engine::{Context, EngineConfig};
 use lasvk_graph::mesh::import::read_mesh;
 
+use crate::error::Result;
 use crate::preview::{contact_sheet, render_mesh, sheet_columns, write_png};
 
 /// Image options shared by `render` and `sample --preview` (the camera is `--camera` for
@@ -28,7 +29,7 @@ impl ImageArgs {
 
     /// Fails, naming both flags and the bound, when the device cannot render this size (its
     /// sample buffers must fit one storage buffer).
-    pub fn check_device(&self, ctx: &Context) -> Result<(), String> {
+    pub fn check_device(&self, ctx: &Context) -> Result<()> {
         let max = lasvk_engine::render::max_side_on(ctx.info(), self.supersample);
         if self.size > max {
             return Err(format!(
@@ -37,7 +38,7 @@ impl ImageArgs {
                 self.supersample,
                 ctx.info().name,
                 lasvk_engine::render::max_side_on(ctx.info(), 1)
-            ));
+            ).into());
         }
         Ok(())
     }
@@ -62,15 +63,15 @@ pub struct RenderArgs {
     image: ImageArgs,
 }
 
-pub fn run(config: &EngineConfig, a: &RenderArgs) -> Result<(), String> {
+pub fn run(config: &EngineConfig, a: &RenderArgs) -> Result<()> {
     if a.out.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() != Some("png") {
-        return Err(format!("{}: the output must be a .png file", a.out.display()));
+        return Err(format!("{}: the output must be a .png file", a.out.display()).into());
     }
     if a.columns == Some(0) {
         return Err("--columns must be at least 1".into());
     }
     let meshes: Vec<_> = a.meshes.iter().map(|p| read_mesh(p)).collect::<Result<_, _>>()?;
-    let ctx = Context::new(config).map_err(|e| e.to_string())?;
+    let ctx = Context::new(config)?;
     a.image.check_device(&ctx)?;
     let opts = a.image.options(a.camera);
     let images: Vec<_> = meshes.iter().map(|m| render_mesh(&ctx, m, &opts)).collect::<Result<_, _>>()?;

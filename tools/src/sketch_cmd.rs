@@ -54,7 +54,7 @@ fn png(gray: &[u8], path: &Path) -> Result<(), String> {
     let img = image::GrayImage::from_raw(SIZE, SIZE, gray.to_vec()).ok_or("sketch: bad image size")?;
     let mut bytes = Vec::new();
     img.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png).map_err(|e| e.to_string())?;
-    write_atomic(path, &bytes)
+    write_atomic(path, &bytes).map_err(|e| e.to_string())
 }
 
 /// A uniform number in [-1, 1) from (seed, i) (splitmix64).
@@ -69,7 +69,7 @@ fn jitter(seed: u64, i: u64) -> f64 {
 }
 
 pub fn run(config: &EngineConfig, a: &SketchArgs) -> Result<(), String> {
-    let mesh = read_mesh(&a.mesh)?;
+    let mesh = read_mesh(&a.mesh).map_err(|e| e.to_string())?;
     if mesh.indices.is_empty() {
         return Err(format!("{}: the mesh has no triangles", a.mesh.display()));
     }
@@ -87,7 +87,7 @@ pub fn run(config: &EngineConfig, a: &SketchArgs) -> Result<(), String> {
                 cameras.push_str(&format!("{name}\t{view}\t{az:.4}\t{el:.4}\n"));
             }
         }
-        write_atomic(&a.out.join("cameras.tsv"), cameras.as_bytes())?;
+        write_atomic(&a.out.join("cameras.tsv"), cameras.as_bytes()).map_err(|e| e.to_string())?;
         crate::say!("{}: 50 sketches (5 views x 10 jittered) and cameras.tsv", a.out.display());
     } else {
         let (az, el) = match a.view {
@@ -98,7 +98,7 @@ pub fn run(config: &EngineConfig, a: &SketchArgs) -> Result<(), String> {
         png(&draw(&ctx, &mesh, az, el)?, &a.out)?;
         crate::say!("{}: sketch from {} (azimuth {az}, elevation {el})", a.out.display(), a.view);
     }
-    crate::finish(ctx)
+    Ok(crate::finish(ctx)?)
 }
 
 #[derive(Args)]
@@ -175,7 +175,7 @@ pub fn eval(config: &EngineConfig, a: &EvalSketchArgs) -> Result<(), String> {
     let mut rows = Vec::new();
     println!("{:<48} {:>8} {:>15} {:>10}", "mesh", "IoU", "silhouette IoU", "Sketch-CD");
     for path in &a.meshes {
-        let mesh = read_mesh(path)?;
+        let mesh = read_mesh(path).map_err(|e| e.to_string())?;
         if mesh.indices.is_empty() {
             return Err(format!("{}: the mesh has no triangles", path.display()));
         }
@@ -219,7 +219,7 @@ pub fn eval(config: &EngineConfig, a: &EvalSketchArgs) -> Result<(), String> {
             "meshes": meshes,
         });
         let body = serde_json::to_string_pretty(&doc).map_err(|e| e.to_string())? + "\n";
-        write_atomic(path, body.as_bytes())?;
+        write_atomic(path, body.as_bytes()).map_err(|e| e.to_string())?;
     }
-    crate::finish(ctx)
+    Ok(crate::finish(ctx)?)
 }

@@ -111,7 +111,7 @@ pub fn features(config: &EngineConfig, a: &VitFeaturesArgs) -> Result<(), String
     let t0 = Instant::now();
     let out = fwd.run(&ctx, &x).map_err(|e| e.to_string())?;
     let run_s = t0.elapsed().as_secs_f64();
-    lasvk_graph::npy::write_f32(&a.out, &[cfg.tokens(), cfg.width], &out)?;
+    lasvk_graph::npy::write_f32(&a.out, &[cfg.tokens(), cfg.width], &out).map_err(|e| e.to_string())?;
     crate::say!(
         "{}: ({}, {}) features; weights loaded in {load_s:.1} s, forward {run_s:.2} s",
         a.out.display(),
@@ -119,5 +119,5 @@ pub fn features(config: &EngineConfig, a: &VitFeaturesArgs) -> Result<(), String
         cfg.width
     );
     drop((fwd, w));
-    crate::finish(ctx)
+    Ok(crate::finish(ctx)?)
 }

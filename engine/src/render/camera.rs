@@ -41,9 +41,21 @@ impl View {
     }
 }
 
+/// A `--view` value that names no view; carries the text given.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ParseViewError(pub String);
+
+impl std::fmt::Display for ParseViewError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "view `{}`: use three-quarter, front, back, side, top or AZIMUTH,ELEVATION (degrees)", self.0)
+    }
+}
+
+impl std::error::Error for ParseViewError {}
+
 impl FromStr for View {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = ParseViewError;
+    fn from_str(s: &str) -> Result<Self, ParseViewError> {
         Ok(match s {
             "three-quarter" | "3/4" => View::ThreeQuarter,
             "front" => View::Front,
@@ -51,8 +63,7 @@ impl FromStr for View {
             "side" => View::Side,
             "top" => View::Top,
             _ => {
-                let bad =
-                    || format!("view `{s}`: use three-quarter, front, back, side, top or AZIMUTH,ELEVATION (degrees)");
+                let bad = || ParseViewError(s.to_string());
                 let (a, e) = s.split_once(',').ok_or_else(bad)?;
                 let azimuth_deg: f32 = a.trim().parse().map_err(|_| bad())?;
                 let elevation_deg: f32 = e.trim().parse().map_err(|_| bad())?;

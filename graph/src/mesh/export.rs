@@ -6,18 +6,24 @@ use std::path::Path;
 
 use serde::Serialize;
 
-use super::Mesh;
+use super::{Error, Mesh};
 
 /// Writes `mesh` in the format of `path`'s extension.
-pub fn write_mesh(mesh: &Mesh, path: &Path) -> Result<(), String> {
+pub fn write_mesh(mesh: &Mesh, path: &Path) -> Result<(), Error> {
     let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).unwrap_or_default();
     let bytes = match ext.as_str() {
         "obj" => obj(mesh),
         "ply" => ply(mesh),
         "glb" => glb(mesh),
-        other => return Err(format!("{}: unknown mesh format `.{other}` (use .glb, .obj or .ply)", path.display())),
+        other => {
+            return Err(Error::UnknownFormat {
+                path: path.to_path_buf(),
+                ext: other.to_string(),
+                formats: ".glb, .obj or .ply",
+            })
+        }
     };
-    lasvk_engine::files::write_atomic(path, &bytes)
+    Ok(lasvk_engine::files::write_atomic(path, &bytes)?)
 }
 
 pub fn obj(m: &Mesh) -> Vec<u8> {
@@ -272,7 +278,7 @@ mod tests {
 
     #[test]
     fn unknown_extension_is_an_error() {
-        let e = write_mesh(&tetra(), Path::new("/tmp/x.stl")).unwrap_err();
+        let e = write_mesh(&tetra(), Path::new("/tmp/x.stl")).unwrap_err().to_string();
         assert!(e.contains("unknown mesh format `.stl`"), "{e}");
     }
 }

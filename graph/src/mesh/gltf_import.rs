@@ -11,6 +11,7 @@ use std::path::{Component, Path};
 
 use glam::{Mat4, Vec3};
 
+use super::error::Malformed;
 use super::Mesh;
 
 /// Largest external buffer read.
@@ -21,32 +22,32 @@ pub const MAX_VERTICES: usize = 1 << 24;
 pub const MAX_TRIANGLES: usize = 1 << 25;
 
 /// The data of buffer `buffer` of the document at `path`.
-fn buffer_data(buffer: &gltf::Buffer, blob: Option<&[u8]>, path: &Path) -> Result<Vec<u8>, String> {
+fn buffer_data(buffer: &gltf::Buffer, blob: Option<&[u8]>, path: &Path) -> Result<Vec<u8>, Malformed> {
     let want = buffer.length();
     let data = match buffer.source() {
         gltf::buffer::Source::Bin => blob.ok_or("the buffer refers to a missing binary chunk")?.to_vec(),
         gltf::buffer::Source::Uri(uri) => read_uri(uri, path)?,
     };
     if data.len() < want {
-        return Err(format!("buffer {} holds {} bytes, its byteLength says {want}", buffer.index(), data.len()));
+        return Err(format!("buffer {} holds {} bytes, its byteLength says {want}", buffer.index(), data.len()).into());
     }
     Ok(data)
 }
 
 /// A `data:` URI or a relative file inside the folder of `path`.
-fn read_uri(uri: &str, path: &Path) -> Result<Vec<u8>, String> {
+fn read_uri(uri: &str, path: &Path) -> Result<Vec<u8>, Malformed> {
     if let Some(rest) = uri.strip_prefix("data:") {
         let (_, b64) = rest.split_once(";base64,").ok_or("a data: URI that is not base64")?;
-        return base64::decode(b64).map_err(|e| format!("a data: URI does not decode: {e}"));
+        return base64::decode(b64).map_err(|e| format!("a data: URI does not decode: {e}").into());
     }
     let refused = |why: &str| format!("buffer URI `{uri}` refused: {why}");
     let decoded = percent_decode(uri).ok_or_else(|| refused("bad percent escape"))?;
     if decoded.contains(':') || decoded.contains('\\') || decoded.contains('\0') {
-        return Err(refused("only relative file paths inside the glTF file's folder are read"));
+        return Err(refused("only relative file paths inside the glTF file's folder are read").into());
     }
     let rel = Path::new(&decoded);
     if !rel.components().all(|c| matches!(c, Component::Normal(_) | Component::CurDir)) {
-        return Err(refused("only relative file paths inside the glTF file's folder are read"));
+        return Err(refused("only relative file paths inside the glTF file's folder are read").into());
     }
     let folder = path.parent().unwrap_or(Path::new("."));
     let file = folder.join(rel);
@@ -54,10 +55,11 @@ fn read_uri(uri: &str, path: &Path) -> Result<Vec<u8>, String> {
     let (real_folder, real_file) = (folder.canonicalize(), file.canonicalize());
     match (real_folder, real_file) {
         (Ok(d), Ok(f)) if f.starts_with(&d) => {}
-        (Ok(_), Ok(_)) => return Err(refused("it leads outside the glTF file's folder")),
-        (_, Err(e)) | (Err(e), _) => return Err(format!("buffer `{}`: {e}", file.display())),
+        (Ok(_), Ok(_)) => return Err(refused("it leads outside the glTF file's folder").into()),
+        (_, Err(e)) | (Err(e), _) => return Err(format!("buffer `{}`: {e}", file.display()).into()),
     }
-    lasvk_engine::files::read_limited(&file, MAX_BUFFER_BYTES).map_err(|e| format!("buffer `{}`: {e}", file.display()))
+    lasvk_engine::files::read_limited(&file, MAX_BUFFER_BYTES)
+        .map_err(|e| format!("buffer `{}`: {e}", file.display()).into())
 }
 
 fn percent_decode(s: &str) -> Option<String> {
@@ -79,7 +81,7 @@ fn percent_decode(s: &str) -> Option<String> {
 
 /// Checks what gltf-json 1.4's validation indexes without checking: a primitive's POSITION
 /// accessor (an index beyond the accessors panics inside the crate).
-fn check_primitive_accessors(bytes: &[u8]) -> Result<(), String> {
+fn check_primitive_accessors(bytes: &[u8]) -> Result<(), Malformed> {
     let json = if bytes.starts_with(b"glTF") {
         match gltf::Glb::from_slice(bytes) {
             Ok(glb) => glb.json.into_owned(),
@@ -97,7 +99,9 @@ fn check_primitive_accessors(bytes: &[u8]) -> Result<(), String> {
         let named = attributes.map(|(k, v)| (k.as_str(), v)).chain(p.get("indices").map(|i| ("indices", i)));
         for (name, index) in named {
             if index.as_u64().is_none_or(|i| i >= accessors as u64) {
-                return Err(format!("not a readable glTF file: primitive {name} accessor {index} does not exist"));
+                return Err(
+                    format!("not a readable glTF file: primitive {name} accessor {index} does not exist").into()
+                );
             }
         }
     }
@@ -105,7 +109,7 @@ fn check_primitive_accessors(bytes: &[u8]) -> Result<(), String> {
 }
 
 /// Reads the triangles of the glTF document `bytes` (the file at `path`).
-pub fn read(bytes: &[u8], path: &Path) -> Result<Mesh, String> {
+pub(super) fn read(bytes: &[u8], path: &Path) -> Result<Mesh, Malformed> {
     check_primitive_accessors(bytes)?;
     let gltf = gltf::Gltf::from_slice(bytes).map_err(|e| format!("not a readable glTF file: {e}"))?;
     let blob = gltf.blob.as_deref();
@@ -121,7 +125,8 @@ pub fn read(bytes: &[u8], path: &Path) -> Result<Mesh, String> {
             return Err(format!(
                 "node {} occurs twice in the scene's hierarchy (a cycle or a shared child; glTF nodes form disjoint trees)",
                 node.index()
-            ));
+            )
+            .into());
         }
         let world = parent * Mat4::from_cols_array_2d(&node.transform().matrix());
         if let Some(m) = node.mesh() {
@@ -137,7 +142,7 @@ pub fn read(bytes: &[u8], path: &Path) -> Result<Mesh, String> {
     Ok(mesh)
 }
 
-fn add_primitive(mesh: &mut Mesh, prim: &gltf::Primitive, buffers: &[Vec<u8>], world: &Mat4) -> Result<(), String> {
+fn add_primitive(mesh: &mut Mesh, prim: &gltf::Primitive, buffers: &[Vec<u8>], world: &Mat4) -> Result<(), Malformed> {
     let too_many = || format!("the scene has more than {MAX_VERTICES} vertices or {MAX_TRIANGLES} triangles");
     let Some(accessor) = prim.get(&gltf::Semantic::Positions) else { return Ok(()) };
     let count = accessor.count();
@@ -145,11 +150,11 @@ fn add_primitive(mesh: &mut Mesh, prim: &gltf::Primitive, buffers: &[Vec<u8>], w
         return Ok(());
     }
     if mesh.positions.len() + count > MAX_VERTICES {
-        return Err(too_many());
+        return Err(too_many().into());
     }
     let index_count = prim.indices().map_or(count, |a| a.count());
     if mesh.indices.len() + index_count / 3 > MAX_TRIANGLES {
-        return Err(too_many());
+        return Err(too_many().into());
     }
     let reader = prim.reader(|b| buffers.get(b.index()).map(Vec::as_slice));
     let positions = reader.read_positions().ok_or("a POSITION accessor lies outside its buffer")?;
@@ -162,7 +167,7 @@ fn add_primitive(mesh: &mut Mesh, prim: &gltf::Primitive, buffers: &[Vec<u8>], w
         None => (0..added).collect(),
     };
     if let Some(bad) = idx.iter().find(|&&i| i >= added) {
-        return Err(format!("a primitive's index {bad} is beyond its {added} vertices"));
+        return Err(format!("a primitive's index {bad} is beyond its {added} vertices").into());
     }
     mesh.indices.extend(idx.chunks_exact(3).map(|t| [base + t[0], base + t[1], base + t[2]]));
     Ok(())

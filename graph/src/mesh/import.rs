@@ -5,45 +5,52 @@
 
 use std::path::Path;
 
-use super::Mesh;
+use super::error::Malformed;
+use super::{Error, Mesh};
 
 /// Largest mesh file read.
 pub const MAX_MESH_BYTES: u64 = 1 << 30;
 
 /// Reads the triangles of a mesh file; errors name the file and what is wrong. A file
 /// without a triangle is an error: nothing could be rendered or measured.
-pub fn read_mesh(path: &Path) -> Result<Mesh, String> {
-    let fail = |e: String| format!("{}: {e}", path.display());
-    let bytes = lasvk_engine::files::read_limited(path, MAX_MESH_BYTES).map_err(|e| fail(e.to_string()))?;
+pub fn read_mesh(path: &Path) -> Result<Mesh, Error> {
+    let bytes = lasvk_engine::files::read_limited(path, MAX_MESH_BYTES)
+        .map_err(|source| Error::Read { path: path.to_path_buf(), source })?;
     decode_mesh(&bytes, path)
 }
 
 /// [`read_mesh`] on the bytes of the file at `path` (its extension picks the format; a
 /// glTF file's external buffers are looked up beside it).
-pub fn decode_mesh(bytes: &[u8], path: &Path) -> Result<Mesh, String> {
+pub fn decode_mesh(bytes: &[u8], path: &Path) -> Result<Mesh, Error> {
     let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).unwrap_or_default();
-    let fail = |e: String| format!("{}: {e}", path.display());
+    let fail = |e: Malformed| Error::Malformed { path: path.to_path_buf(), reason: e.0 };
     let mesh = match ext.as_str() {
         "glb" | "gltf" => super::gltf_import::read(bytes, path).map_err(fail)?,
         "obj" => obj(bytes).map_err(fail)?,
         "ply" => ply(bytes).map_err(fail)?,
-        other => return Err(fail(format!("unknown mesh format `.{other}` (use .glb, .gltf, .obj or .ply)"))),
+        other => {
+            return Err(Error::UnknownFormat {
+                path: path.to_path_buf(),
+                ext: other.to_string(),
+                formats: ".glb, .gltf, .obj or .ply",
+            })
+        }
     };
     let n = mesh.positions.len();
     if let Some(t) = mesh.indices.iter().position(|t| t.iter().any(|&v| v as usize >= n)) {
-        return Err(fail(format!("face {t} refers to a vertex beyond the {n} vertices")));
+        return Err(Error::FaceOutOfRange { path: path.to_path_buf(), face: t, vertices: n });
     }
     if mesh.positions.iter().flatten().any(|c| !c.is_finite()) {
-        return Err(fail("a vertex has a non-finite coordinate".into()));
+        return Err(Error::NonFinite { path: path.to_path_buf() });
     }
     if mesh.indices.is_empty() {
-        return Err(fail("the mesh has no triangles".into()));
+        return Err(Error::NoTriangles { path: path.to_path_buf() });
     }
     Ok(mesh)
 }
 
-fn obj(bytes: &[u8]) -> Result<Mesh, String> {
-    let text = std::str::from_utf8(bytes).map_err(|_| "not a text OBJ file".to_string())?;
+fn obj(bytes: &[u8]) -> Result<Mesh, Malformed> {
+    let text = std::str::from_utf8(bytes).map_err(|_| Malformed::from("not a text OBJ file"))?;
     let mut mesh = Mesh::default();
     for (ln, line) in text.lines().enumerate() {
         let mut it = line.split_whitespace();
@@ -52,7 +59,7 @@ fn obj(bytes: &[u8]) -> Result<Mesh, String> {
             Some("v") => {
                 let c: Vec<f32> = it.take(3).map(|s| s.parse().map_err(|_| bad())).collect::<Result<_, _>>()?;
                 if c.len() != 3 {
-                    return Err(bad());
+                    return Err(bad().into());
                 }
                 mesh.positions.push([c[0], c[1], c[2]]);
             }
@@ -67,7 +74,7 @@ fn obj(bytes: &[u8]) -> Result<Mesh, String> {
                     })
                     .collect::<Result<_, _>>()?;
                 if idx.len() < 3 {
-                    return Err(bad());
+                    return Err(bad().into());
                 }
                 for k in 1..idx.len() - 1 {
                     mesh.indices.push([idx[0], idx[k], idx[k + 1]]);
@@ -92,7 +99,7 @@ enum Scalar {
 }
 
 impl Scalar {
-    fn parse(s: &str) -> Result<Scalar, String> {
+    fn parse(s: &str) -> Result<Scalar, Malformed> {
         Ok(match s {
             "char" | "int8" => Scalar::I8,
             "uchar" | "uint8" => Scalar::U8,
@@ -102,7 +109,7 @@ impl Scalar {
             "uint" | "uint32" => Scalar::U32,
             "float" | "float32" => Scalar::F32,
             "double" | "float64" => Scalar::F64,
-            _ => return Err(format!("unknown PLY type `{s}`")),
+            _ => return Err(format!("unknown PLY type `{s}`").into()),
         })
     }
     fn size(self) -> usize {
@@ -142,19 +149,19 @@ struct Element {
 
 /// Values of one element record from either encoding.
 trait Values {
-    fn next(&mut self, kind: Scalar) -> Result<f64, String>;
+    fn next(&mut self, kind: Scalar) -> Result<f64, Malformed>;
 }
 
 struct Ascii<'a>(std::str::SplitAsciiWhitespace<'a>);
 impl Values for Ascii<'_> {
-    fn next(&mut self, _: Scalar) -> Result<f64, String> {
-        self.0.next().ok_or("the data ends early")?.parse().map_err(|_| "a value is not a number".to_string())
+    fn next(&mut self, _: Scalar) -> Result<f64, Malformed> {
+        self.0.next().ok_or("the data ends early")?.parse().map_err(|_| "a value is not a number".into())
     }
 }
 
 struct Binary<'a>(&'a [u8]);
 impl Values for Binary<'_> {
-    fn next(&mut self, kind: Scalar) -> Result<f64, String> {
+    fn next(&mut self, kind: Scalar) -> Result<f64, Malformed> {
         let n = kind.size();
         if self.0.len() < n {
             return Err("truncated: the data ends early".into());
@@ -170,9 +177,9 @@ fn index(v: f64) -> Option<u32> {
     (v >= 0.0 && v <= f64::from(u32::MAX) && v.fract() == 0.0).then_some(v as u32)
 }
 
-fn ply(bytes: &[u8]) -> Result<Mesh, String> {
+fn ply(bytes: &[u8]) -> Result<Mesh, Malformed> {
     let end = bytes.windows(11).position(|w| w == b"end_header\n").ok_or("not a PLY file (no end_header)")? + 11;
-    let header = std::str::from_utf8(&bytes[..end]).map_err(|_| "PLY header is not text")?;
+    let header = std::str::from_utf8(&bytes[..end]).map_err(|_| Malformed::from("PLY header is not text"))?;
     let mut lines = header.lines();
     if lines.next() != Some("ply") {
         return Err("not a PLY file".into());
@@ -185,7 +192,7 @@ fn ply(bytes: &[u8]) -> Result<Mesh, String> {
             ["format", "ascii", _] => binary = false,
             ["format", "binary_little_endian", _] => binary = true,
             ["format", f, _] => {
-                return Err(format!("PLY format `{f}` is not supported (ascii or binary_little_endian)"))
+                return Err(format!("PLY format `{f}` is not supported (ascii or binary_little_endian)").into())
             }
             ["element", name, count] => elements.push(Element {
                 name: name.to_string(),
@@ -212,7 +219,11 @@ fn ply(bytes: &[u8]) -> Result<Mesh, String> {
         bin = Binary(body);
         &mut bin
     } else {
-        ascii = Ascii(std::str::from_utf8(body).map_err(|_| "PLY ASCII data is not text")?.split_ascii_whitespace());
+        ascii = Ascii(
+            std::str::from_utf8(body)
+                .map_err(|_| Malformed::from("PLY ASCII data is not text"))?
+                .split_ascii_whitespace(),
+        );
         &mut ascii
     };
     let mut mesh = Mesh::default();
@@ -224,7 +235,8 @@ fn ply(bytes: &[u8]) -> Result<Mesh, String> {
                 el.name,
                 el.count,
                 body.len()
-            ));
+            )
+            .into());
         }
         for _ in 0..el.count {
             let mut xyz = [0f32; 3];
@@ -235,9 +247,9 @@ fn ply(bytes: &[u8]) -> Result<Mesh, String> {
                         let idx: Vec<u32> = (0..n)
                             .map(|_| {
                                 let v = values.next(p.kind)?;
-                                index(v).ok_or_else(|| format!("face index {v} is not a vertex index"))
+                                index(v).ok_or_else(|| format!("face index {v} is not a vertex index").into())
                             })
-                            .collect::<Result<_, _>>()?;
+                            .collect::<Result<_, Malformed>>()?;
                         if el.name == "face" && n >= 3 && (p.name == "vertex_indices" || p.name == "vertex_index") {
                             for k in 1..n - 1 {
                                 mesh.indices.push([idx[0], idx[k], idx[k + 1]]);
@@ -312,10 +324,10 @@ mod tests {
         ];
         for (name, bytes, want) in cases {
             std::fs::write(dir.join(name), bytes).unwrap();
-            let e = read_mesh(&dir.join(name)).unwrap_err();
+            let e = read_mesh(&dir.join(name)).unwrap_err().to_string();
             assert!(e.contains(name) && e.contains(want), "{name}: {e}");
         }
-        assert!(read_mesh(&dir.join("missing.obj")).unwrap_err().contains("missing.obj"));
+        assert!(read_mesh(&dir.join("missing.obj")).unwrap_err().to_string().contains("missing.obj"));
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -3,11 +3,14 @@
 //! component, normalisation to the unit sphere; exports in `export`.
 
 pub mod cubes;
+mod error;
 pub mod export;
 pub mod gltf_import;
 pub mod grid;
 pub mod import;
 pub mod marching_cubes;
+
+pub use error::Error;
 
 /// An indexed triangle mesh.
 #[derive(Clone, Debug, Default, PartialEq)]

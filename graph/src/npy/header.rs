@@ -5,6 +5,22 @@
 //! anything else (a missing, repeated or unknown key, a structured or complex dtype) is a
 //! one-line error.
 
+/// Why a header was refused (the message `npy::Error::Header` carries).
+#[derive(Debug)]
+pub(super) struct Malformed(pub String);
+
+impl From<&str> for Malformed {
+    fn from(s: &str) -> Self {
+        Malformed(s.to_string())
+    }
+}
+
+impl From<String> for Malformed {
+    fn from(s: String) -> Self {
+        Malformed(s)
+    }
+}
+
 /// Nesting depth accepted in a header value (numpy's own headers use 2: a tuple in the dict).
 const MAX_DEPTH: usize = 16;
 
@@ -47,12 +63,12 @@ enum Literal {
 }
 
 /// Parses the header text (everything between the length field and the data).
-pub(super) fn parse(text: &str) -> Result<Header, String> {
+pub(super) fn parse(text: &str) -> Result<Header, Malformed> {
     let mut p = Parser { s: text.as_bytes(), at: 0 };
     let Literal::Dict(entries) = p.value(0)? else { return Err("header is not a dict".into()) };
     p.skip_space();
     if p.at != p.s.len() {
-        return Err(format!("unexpected text after the header dict at byte {}", p.at));
+        return Err(format!("unexpected text after the header dict at byte {}", p.at).into());
     }
     let (mut descr, mut fortran, mut shape) = (None, None, None);
     for (key, value) in entries {
@@ -61,10 +77,10 @@ pub(super) fn parse(text: &str) -> Result<Header, String> {
             "descr" => &mut descr,
             "fortran_order" => &mut fortran,
             "shape" => &mut shape,
-            other => return Err(format!("unknown header key '{other}'")),
+            other => return Err(format!("unknown header key '{other}'").into()),
         };
         if slot.replace(value).is_some() {
-            return Err(format!("header key '{key}' appears twice"));
+            return Err(format!("header key '{key}' appears twice").into());
         }
     }
     let dtype = match descr.ok_or("header has no 'descr'")? {
@@ -73,29 +89,31 @@ pub(super) fn parse(text: &str) -> Result<Header, String> {
     };
     let fortran_order = match fortran.ok_or("header has no 'fortran_order'")? {
         Literal::Bool(b) => b,
-        other => return Err(format!("'fortran_order' is {other:?}, not True or False")),
+        other => return Err(format!("'fortran_order' is {other:?}, not True or False").into()),
     };
     let shape = match shape.ok_or("header has no 'shape'")? {
         Literal::Seq(dims) => dims
             .into_iter()
             .map(|d| match d {
-                Literal::Int(v) => usize::try_from(v).map_err(|_| format!("shape dimension {v} is too large")),
-                other => Err(format!("shape dimension {other:?} is not a non-negative integer")),
+                Literal::Int(v) => {
+                    usize::try_from(v).map_err(|_| Malformed(format!("shape dimension {v} is too large")))
+                }
+                other => Err(Malformed(format!("shape dimension {other:?} is not a non-negative integer"))),
             })
             .collect::<Result<Vec<_>, _>>()?,
-        other => return Err(format!("'shape' is {other:?}, not a tuple")),
+        other => return Err(format!("'shape' is {other:?}, not a tuple").into()),
     };
     Ok(Header { dtype, fortran_order, shape })
 }
 
 /// `<f4`, `>i8`, `|u1`, `|b1`, ...
-fn dtype(descr: &str) -> Result<Dtype, String> {
+fn dtype(descr: &str) -> Result<Dtype, Malformed> {
     let unsupported = || format!("unsupported dtype {descr} (float, int, uint or bool arrays are read)");
     let mut chars = descr.chars();
     let little_endian = match chars.next() {
         Some('<' | '|') => true,
         Some('>') => false,
-        _ => return Err(unsupported()),
+        _ => return Err(unsupported().into()),
     };
     let rest = chars.as_str();
     let (kind, width) = match rest {
@@ -105,10 +123,10 @@ fn dtype(descr: &str) -> Result<Dtype, String> {
         "i1" | "i2" | "i4" | "i8" => (Kind::Signed, rest[1..].parse().unwrap()),
         "u1" | "u2" | "u4" | "u8" => (Kind::Unsigned, rest[1..].parse().unwrap()),
         "b1" => (Kind::Bool, 1),
-        _ => return Err(unsupported()),
+        _ => return Err(unsupported().into()),
     };
     if descr.starts_with('|') && width != 1 {
-        return Err(unsupported());
+        return Err(unsupported().into());
     }
     Ok(Dtype { descr: descr.to_string(), kind, width, little_endian })
 }
@@ -130,11 +148,11 @@ impl Parser<'_> {
         self.s.get(self.at).copied()
     }
 
-    fn error(&self, what: &str) -> String {
-        format!("bad header: {what} at byte {}", self.at)
+    fn error(&self, what: &str) -> Malformed {
+        Malformed(format!("bad header: {what} at byte {}", self.at))
     }
 
-    fn value(&mut self, depth: usize) -> Result<Literal, String> {
+    fn value(&mut self, depth: usize) -> Result<Literal, Malformed> {
         if depth > MAX_DEPTH {
             return Err(self.error("nesting too deep"));
         }
@@ -213,7 +231,7 @@ impl Parser<'_> {
     }
 
     /// After an item: true on a comma (another item may follow), false when `close` is next.
-    fn comma_or(&mut self, close: u8) -> Result<bool, String> {
+    fn comma_or(&mut self, close: u8) -> Result<bool, Malformed> {
         match self.peek() {
             Some(b',') => {
                 self.at += 1;
@@ -260,7 +278,7 @@ mod tests {
             ("[1, 2]", "not a dict"),
             (&format!("{}{}", "(".repeat(40), ")".repeat(40)), "nesting too deep"),
         ] {
-            let e = parse(text).unwrap_err();
+            let e = parse(text).unwrap_err().0;
             assert!(e.contains(want), "{text}: {e}");
         }
     }

@@ -13,6 +13,8 @@ use std::time::Instant;
 use clap::{Args, Subcommand};
 use indicatif::ProgressStyle;
 
+use crate::error::{CliError, Result};
+
 #[derive(Subcommand)]
 pub enum DatasetCommand {
     /// Write procedural shapes of the five categories as SDF grids.
@@ -58,10 +60,10 @@ pub struct ProceduralArgs {
 /// it is taken for a filter that matches nothing (the rarest variant is about 1 in 20).
 const VARIANT_SCAN_PER_SHAPE: usize = 1000;
 
-pub fn run(cmd: &DatasetCommand) -> Result<(), String> {
+pub fn run(cmd: &DatasetCommand) -> Result<()> {
     let DatasetCommand::Procedural(a) = cmd;
     if a.res == 0 || a.res % 8 != 0 {
-        return Err(format!("--res {} must be a positive multiple of 8", a.res));
+        return Err(format!("--res {} must be a positive multiple of 8", a.res).into());
     }
     let cats: Vec<usize> = if a.categories.is_empty() {
         (0..shapes::CATEGORIES.len()).collect()
@@ -88,7 +90,7 @@ pub fn run(cmd: &DatasetCommand) -> Result<(), String> {
         let name = shapes::CATEGORIES[c];
         bar.set_prefix(name);
         let dir = a.out.join(name);
-        std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+        std::fs::create_dir_all(&dir).map_err(|e| CliError::io(&dir, e))?;
         let mut lists = (String::new(), String::new());
         let mut variants = String::from("shape\tvariant\n");
         let wanted = a.per_category + a.held_out;
@@ -105,7 +107,8 @@ pub fn run(cmd: &DatasetCommand) -> Result<(), String> {
                     "--variant {}: only {kept} of the first {i} {name} shapes match (its variants: {})",
                     a.variant.join(" / "),
                     seen.join("; ")
-                ));
+                )
+                .into());
             }
             let (shape, variant) = shapes::build(c, i as u64, a.seed, options);
             seen.insert(variant);
@@ -129,9 +132,12 @@ pub fn run(cmd: &DatasetCommand) -> Result<(), String> {
             kept += 1;
             bar.inc(1);
         }
-        std::fs::write(a.out.join(format!("{name}_train.lst")), &lists.0).map_err(|e| e.to_string())?;
-        std::fs::write(a.out.join(format!("{name}_heldout.lst")), &lists.1).map_err(|e| e.to_string())?;
-        std::fs::write(a.out.join(format!("{name}_variants.tsv")), &variants).map_err(|e| e.to_string())?;
+        let path = a.out.join(format!("{name}_train.lst"));
+        std::fs::write(&path, &lists.0).map_err(|e| CliError::io(&path, e))?;
+        let path = a.out.join(format!("{name}_heldout.lst"));
+        std::fs::write(&path, &lists.1).map_err(|e| CliError::io(&path, e))?;
+        let path = a.out.join(format!("{name}_variants.tsv"));
+        std::fs::write(&path, &variants).map_err(|e| CliError::io(&path, e))?;
     }
     bar.finish_and_clear();
     let secs = t0.elapsed().as_secs_f64();
@@ -145,6 +151,6 @@ pub fn run(cmd: &DatasetCommand) -> Result<(), String> {
 }
 
 /// A (res, res, res) float32 .npy, through a temporary file.
-fn write_npy(path: &Path, res: usize, values: &[f32]) -> Result<(), String> {
-    lasvk_graph::npy::write_f32(path, &[res, res, res], values)
+fn write_npy(path: &Path, res: usize, values: &[f32]) -> Result<()> {
+    Ok(lasvk_graph::npy::write_f32(path, &[res, res, res], values)?)
 }

@@ -21,6 +21,7 @@ use metrics::{nearest, set_metrics, Distances, SetMetrics};
 use shapes::Shape;
 
 use crate::args::Split;
+use crate::error::Result;
 
 #[derive(Args)]
 pub struct EvalArgs {
@@ -90,13 +91,7 @@ fn parallel<T: Send>(n: usize, threads: usize, pb: &ProgressBar, f: impl Fn(usiz
     out.into_iter().map(|v| v.expect("every item computed")).collect()
 }
 
-fn load(
-    sources: &[shapes::Source],
-    points: usize,
-    seed: u64,
-    threads: usize,
-    what: &str,
-) -> Result<Vec<Shape>, String> {
+fn load(sources: &[shapes::Source], points: usize, seed: u64, threads: usize, what: &str) -> Result<Vec<Shape>> {
     let pb = bar(sources.len(), what);
     let shapes = parallel(sources.len(), threads, &pb, |i| sources[i].load(points, seed.wrapping_add(i as u64)));
     pb.finish();
@@ -112,7 +107,7 @@ struct CategoryResult {
     confusion: BTreeMap<String, usize>,
 }
 
-pub fn run(a: &EvalArgs) -> Result<(), String> {
+pub fn run(a: &EvalArgs) -> Result<()> {
     if a.points == 0 {
         return Err("--points must be at least 1".into());
     }
@@ -126,7 +121,7 @@ pub fn run(a: &EvalArgs) -> Result<(), String> {
     let refs = load(&ref_src, a.points, a.seed.wrapping_add(1 << 32), threads, "reference")?;
     for g in &gen {
         if !refs.iter().any(|r| r.category == g.category) {
-            return Err(format!("{}: no reference shapes of category `{}`", g.name, g.category));
+            return Err(format!("{}: no reference shapes of category `{}`", g.name, g.category).into());
         }
     }
     let by_cat = |set: &[Shape], c: &str| -> Vec<usize> { (0..set.len()).filter(|&i| set[i].category == c).collect() };
@@ -261,7 +256,7 @@ struct EvalJson<'a> {
     mean: MetricsJson,
 }
 
-fn json(results: &BTreeMap<String, CategoryResult>, a: &EvalArgs) -> Result<String, String> {
+fn json(results: &BTreeMap<String, CategoryResult>, a: &EvalArgs) -> Result<String> {
     let m = SetMetrics {
         mmd: mean(results, |r| r.metrics.mmd),
         cov: mean(results, |r| r.metrics.cov),
@@ -286,5 +281,5 @@ fn json(results: &BTreeMap<String, CategoryResult>, a: &EvalArgs) -> Result<Stri
             .collect(),
         mean: MetricsJson::new(m, mean(results, |r| r.accuracy)),
     };
-    Ok(serde_json::to_string_pretty(&doc).map_err(|e| e.to_string())? + "\n")
+    Ok(serde_json::to_string_pretty(&doc)? + "\n")
 }

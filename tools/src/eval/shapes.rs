@@ -11,6 +11,7 @@ use lasvk_graph::mesh::marching_cubes::marching_cubes;
 use lasvk_graph::mesh::Mesh;
 
 use super::chamfer::Cloud;
+use crate::error::{CliError, Result};
 
 const MESH_EXTENSIONS: [&str; 4] = ["glb", "gltf", "obj", "ply"];
 
@@ -30,12 +31,10 @@ pub struct Source {
 
 /// Lists a set: a procedural dataset's `split` when `dir` has `<category>_<split>.lst` files,
 /// else the mesh files in `dir` and its sub-folders. At most `max` per category (in order).
-pub fn list(dir: &Path, split: &str, max: Option<usize>) -> Result<Vec<Source>, String> {
-    let entries = |d: &Path| -> Result<Vec<PathBuf>, String> {
-        let mut v: Vec<PathBuf> = std::fs::read_dir(d)
-            .map_err(|e| format!("{}: {e}", d.display()))?
-            .filter_map(|e| e.ok().map(|e| e.path()))
-            .collect();
+pub fn list(dir: &Path, split: &str, max: Option<usize>) -> Result<Vec<Source>> {
+    let entries = |d: &Path| -> Result<Vec<PathBuf>> {
+        let mut v: Vec<PathBuf> =
+            std::fs::read_dir(d).map_err(|e| CliError::io(d, e))?.filter_map(|e| e.ok().map(|e| e.path())).collect();
         v.sort();
         Ok(v)
     };
@@ -50,7 +49,7 @@ pub fn list(dir: &Path, split: &str, max: Option<usize>) -> Result<Vec<Source>, 
             }
         }
         if out.is_empty() {
-            return Err(format!("{}: a dataset folder without `<category>_{split}.lst` lists", dir.display()));
+            return Err(format!("{}: a dataset folder without `<category>_{split}.lst` lists", dir.display()).into());
         }
         return Ok(out);
     }
@@ -88,25 +87,25 @@ pub fn list(dir: &Path, split: &str, max: Option<usize>) -> Result<Vec<Source>, 
         }
     }
     if out.is_empty() {
-        return Err(format!("{}: no mesh files (.glb, .gltf, .obj, .ply) and no dataset lists", dir.display()));
+        return Err(format!("{}: no mesh files (.glb, .gltf, .obj, .ply) and no dataset lists", dir.display()).into());
     }
     Ok(out)
 }
 
 impl Source {
     /// Loads, meshes if needed, normalises to the unit sphere and samples `points` points.
-    pub fn load(&self, points: usize, seed: u64) -> Result<Shape, String> {
+    pub fn load(&self, points: usize, seed: u64) -> Result<Shape> {
         let mut mesh = if self.grid {
             let (shape, values) = lasvk_graph::npy::read(&self.path)?.into_floats(&self.path.display().to_string())?;
             if shape.len() != 3 || shape[0] != shape[1] || shape[1] != shape[2] {
-                return Err(format!("{}: expected an (n, n, n) SDF grid, found {shape:?}", self.path.display()));
+                return Err(format!("{}: expected an (n, n, n) SDF grid, found {shape:?}", self.path.display()).into());
             }
             marching_cubes(&SdfGrid { n: shape[0], values })
         } else {
             read_mesh(&self.path)?
         };
         if mesh.indices.is_empty() {
-            return Err(format!("{}: the shape has no surface (no triangles)", self.path.display()));
+            return Err(format!("{}: the shape has no surface (no triangles)", self.path.display()).into());
         }
         mesh.normalise();
         Ok(Shape {

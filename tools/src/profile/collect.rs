@@ -5,6 +5,8 @@ use std::sync::{Arc, Mutex};
 
 use lasvk_engine::{DispatchTiming, RunObserver};
 
+use crate::error::Result;
+
 /// One graph run.
 pub struct Run {
     pub stage: String,
@@ -50,10 +52,10 @@ impl Collector {
     }
 
     /// Everything collected; fails if a timestamp read failed.
-    pub fn take(&self) -> Result<Vec<Run>, String> {
+    pub fn take(&self) -> Result<Vec<Run>> {
         let mut st = self.state();
         if let Some(e) = st.errors.first() {
-            return Err(format!("reading GPU timestamps: {e}"));
+            return Err(format!("reading GPU timestamps: {e}").into());
         }
         Ok(std::mem::take(&mut st.runs))
     }

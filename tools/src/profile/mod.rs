@@ -13,6 +13,7 @@ use lasvk_engine::ops::peak::Peak;
 use lasvk_engine::{Context, EngineConfig};
 use lasvk_graph::pipeline::Timings;
 
+use crate::error::Result;
 use crate::sample::{Hooks, SampleArgs};
 use collect::Collector;
 
@@ -58,9 +59,9 @@ impl Profiler<'_> {
 }
 
 impl Hooks for Profiler<'_> {
-    fn started(&mut self, ctx: &Context) -> Result<(), String> {
+    fn started(&mut self, ctx: &Context) -> Result<()> {
         if !self.args.no_peak {
-            self.peak = Some(lasvk_engine::ops::peak::measure(ctx).map_err(|e| e.to_string())?);
+            self.peak = Some(lasvk_engine::ops::peak::measure(ctx)?);
         }
         ctx.set_run_observer(Some(self.collector.observer()));
         self.mark = (ctx.pipeline_count(), ctx.pipeline_create_ns());
@@ -90,7 +91,7 @@ impl Hooks for Profiler<'_> {
         self.collector.set_stage(stage);
     }
 
-    fn finished(&mut self, ctx: &Context, t: &Timings) -> Result<(), String> {
+    fn finished(&mut self, ctx: &Context, t: &Timings) -> Result<()> {
         self.close_stage();
         self.ctx = None;
         ctx.set_run_observer(None);
@@ -98,7 +99,7 @@ impl Hooks for Profiler<'_> {
         let device = &ctx.info().name;
         if self.args.sample.json() {
             let summary = report::summary(device, &runs, t, &self.pipelines, self.peak.as_ref(), self.args.top);
-            println!("{}", serde_json::to_string_pretty(&summary).map_err(|e| e.to_string())?);
+            println!("{}", serde_json::to_string_pretty(&summary)?);
         } else {
             println!("device: {device}");
             print!("{}", report::tables(&runs, t, &self.pipelines, self.peak.as_ref(), self.args.top));
@@ -116,7 +117,7 @@ impl Hooks for Profiler<'_> {
     }
 }
 
-pub fn run(config: &EngineConfig, a: &ProfileArgs) -> Result<(), String> {
+pub fn run(config: &EngineConfig, a: &ProfileArgs) -> Result<()> {
     if a.sample.seeds_given() {
         return Err("profile measures one batch: give --num and --seed, not --seeds".into());
     }
@@ -125,7 +126,7 @@ pub fn run(config: &EngineConfig, a: &ProfileArgs) -> Result<(), String> {
     }
     if let Some(t) = &a.trace {
         if t.extension().and_then(|e| e.to_str()) != Some("json") {
-            return Err(format!("{}: the trace must be a .json file", t.display()));
+            return Err(format!("{}: the trace must be a .json file", t.display()).into());
         }
     }
     let mut p = Profiler {

@@ -5,6 +5,7 @@ use serde::Serialize;
 
 use super::collect::Run;
 use super::report::family;
+use crate::error::Result;
 
 #[derive(Serialize)]
 struct Trace<'a> {
@@ -69,7 +70,7 @@ fn us(ns: f64) -> f64 {
 }
 
 /// `peak`: the device's measured FMA throughput and copy bandwidth, stored in `otherData`.
-pub fn json(runs: &[Run], device: &str, peak: Option<&lasvk_engine::ops::peak::Peak>) -> Result<String, String> {
+pub fn json(runs: &[Run], device: &str, peak: Option<&lasvk_engine::ops::peak::Peak>) -> Result<String> {
     let mut stages: Vec<&str> = Vec::new();
     for r in runs {
         if !stages.contains(&r.stage.as_str()) {
@@ -117,5 +118,5 @@ pub fn json(runs: &[Run], device: &str, peak: Option<&lasvk_engine::ops::peak::P
         },
         trace_events: events,
     };
-    Ok(serde_json::to_string(&trace).map_err(|e| e.to_string())? + "\n")
+    Ok(serde_json::to_string(&trace)? + "\n")
 }

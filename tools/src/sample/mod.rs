@@ -14,6 +14,7 @@ use lasvk_graph::pipeline::{generate, Models, Request, Timings};
 use lasvk_graph::weights::Precision;
 
 use crate::args::{Category, MeshFormat, PrecisionArg, Stage};
+use crate::error::{CliError, Result};
 use crate::preview::{contact_sheet, render_mesh, sheet_columns, write_png};
 use crate::render::ImageArgs;
 use record::{ModelHash, Settings, ShapeRecord, Times};
@@ -113,7 +114,7 @@ impl SampleArgs {
 /// What `las-vk profile` adds to a sampling run.
 pub trait Hooks {
     /// The context exists (nothing has run yet).
-    fn started(&mut self, _ctx: &Context) -> Result<(), String> {
+    fn started(&mut self, _ctx: &Context) -> Result<()> {
         Ok(())
     }
     /// Whole unprofiled runs of the request before the one that counts (the profiler's
@@ -128,7 +129,7 @@ pub trait Hooks {
     /// A pipeline stage begins.
     fn stage(&mut self, _stage: &str) {}
     /// Generation is done (before the meshes are written).
-    fn finished(&mut self, _ctx: &Context, _t: &Timings) -> Result<(), String> {
+    fn finished(&mut self, _ctx: &Context, _t: &Timings) -> Result<()> {
         Ok(())
     }
     /// Whether `--json` prints the shapes' records (`profile --json` prints its summary instead).
@@ -140,14 +141,14 @@ pub trait Hooks {
 struct NoHooks;
 impl Hooks for NoHooks {}
 
-pub fn run(config: &EngineConfig, a: &SampleArgs) -> Result<(), String> {
+pub fn run(config: &EngineConfig, a: &SampleArgs) -> Result<()> {
     run_with(config, a, &mut NoHooks)
 }
 
 /// `las-vk tune`: records the request's graphs with tuning on, so that every tuned op of it is
 /// timed now and its choice written to the tuning file; the request runs one step a stage into
 /// a temporary folder, which is removed.
-pub fn tune(config: &EngineConfig, a: &SampleArgs) -> Result<(), String> {
+pub fn tune(config: &EngineConfig, a: &SampleArgs) -> Result<()> {
     let mut config = config.clone();
     config.tuning.mode = Some(lasvk_engine::tuning::TuneMode::Tune);
     let Some(path) = config.tuning.path.clone() else {
@@ -176,11 +177,8 @@ struct TuneHooks {
 }
 
 impl Hooks for TuneHooks {
-    fn started(&mut self, ctx: &Context) -> Result<(), String> {
-        let bar = crate::ui::spinner(
-            ProgressStyle::with_template("{spinner} tuning [{elapsed}] {pos} shapes: {msg}")
-                .map_err(|e| e.to_string())?,
-        );
+    fn started(&mut self, ctx: &Context) -> Result<()> {
+        let bar = crate::ui::spinner(ProgressStyle::with_template("{spinner} tuning [{elapsed}] {pos} shapes: {msg}")?);
         let b = bar.clone();
         ctx.tuning().set_progress(Some(Box::new(move |key: &str| {
             b.inc(1);
@@ -190,7 +188,7 @@ impl Hooks for TuneHooks {
         Ok(())
     }
 
-    fn finished(&mut self, ctx: &Context, _t: &Timings) -> Result<(), String> {
+    fn finished(&mut self, ctx: &Context, _t: &Timings) -> Result<()> {
         ctx.tuning().set_progress(None);
         if let Some(bar) = self.bar.take() {
             bar.finish_and_clear();
@@ -213,7 +211,7 @@ fn batches(a: &SampleArgs, shard: Option<Shard>) -> Vec<(u64, usize)> {
 }
 
 /// The model files of a request and their hashes.
-fn model_files(a: &SampleArgs) -> Result<(Vec<ModelFile>, Vec<ModelHash>), String> {
+fn model_files(a: &SampleArgs) -> Result<(Vec<ModelFile>, Vec<ModelHash>)> {
     if a.models.is_empty() && a.sketch.given() {
         crate::say!(
             "using the bundled sketch model (trained on procedural shapes' synthetic sketches; see models/README.md)"
@@ -224,8 +222,7 @@ fn model_files(a: &SampleArgs) -> Result<(Vec<ModelFile>, Vec<ModelHash>), Strin
         crate::say!("using the bundled model (trained on procedural shapes, not ShapeNet; see models/README.md)");
         return Ok((lasvk_graph::bundled::models()?, ModelHash::bundled_category()));
     }
-    let files: Vec<ModelFile> =
-        a.models.iter().map(|p| ModelFile::open(p).map_err(|e| e.to_string())).collect::<Result<_, _>>()?;
+    let files: Vec<ModelFile> = a.models.iter().map(|p| ModelFile::open(p)).collect::<Result<_, _>>()?;
     let mut hashes: Vec<ModelHash> =
         a.models.iter().zip(&files).map(|(p, m)| ModelHash::of_file(m.stage.name(), p)).collect::<Result<_, _>>()?;
     if let Some(vit) = a.sketch.vit_file() {
@@ -234,12 +231,14 @@ fn model_files(a: &SampleArgs) -> Result<(Vec<ModelFile>, Vec<ModelHash>), Strin
     Ok((files, hashes))
 }
 
-pub fn run_with(config: &EngineConfig, a: &SampleArgs, hooks: &mut dyn Hooks) -> Result<(), String> {
+pub fn run_with(config: &EngineConfig, a: &SampleArgs, hooks: &mut dyn Hooks) -> Result<()> {
     if !(a.guidance.is_finite() && a.guidance >= 0.0) {
-        return Err(format!("--guidance {} must be a finite number >= 0", a.guidance));
+        return Err(format!("--guidance {} must be a finite number >= 0", a.guidance).into());
     }
     if a.models.len() > 2 {
-        return Err(format!("{} --model files given: at most two (one occupancy and one SDF model)", a.models.len()));
+        return Err(
+            format!("{} --model files given: at most two (one occupancy and one SDF model)", a.models.len()).into()
+        );
     }
     if a.models.len() == 1 && a.stage == Stage::Full {
         return Err("one --model given: pass both stages (--model OCCUPANCY.safetensors --model SDF.safetensors), or none for the bundled model".into());
@@ -251,8 +250,8 @@ pub fn run_with(config: &EngineConfig, a: &SampleArgs, hooks: &mut dyn Hooks) ->
         crate::ui::summary_to_stderr();
     }
     let opts = a.image.options(a.preview_camera);
-    opts.check().map_err(|e| e.to_string())?;
-    std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
+    opts.check()?;
+    std::fs::create_dir_all(&a.out).map_err(|e| CliError::io(&a.out, e))?;
     // Removed when dropped; unique per process, so concurrent runs into one folder coexist.
     let probe = lasvk_engine::files::TempFile::new(&a.out.join(".las-vk-write-test"));
     std::fs::write(probe.path(), b"")
@@ -265,7 +264,7 @@ pub fn run_with(config: &EngineConfig, a: &SampleArgs, hooks: &mut dyn Hooks) ->
     };
     let bundled = a.models.is_empty();
     let (files, hashes) = model_files(a)?;
-    let ctx = Context::new(config).map_err(|e| e.to_string())?;
+    let ctx = Context::new(config)?;
     for w in ctx.tuning().take_warnings() {
         eprintln!("{w}");
     }
@@ -276,14 +275,14 @@ pub fn run_with(config: &EngineConfig, a: &SampleArgs, hooks: &mut dyn Hooks) ->
     let occupancy_only = a.stage == Stage::Occupancy;
     let precision = a.precision.precision();
     if precision == Precision::F16 && !ctx.info().texel_f16 {
-        return Err(format!("--precision f16: {} has no 16-bit float texel buffers (use f32)", ctx.info().name));
+        return Err(format!("--precision f16: {} has no 16-bit float texel buffers (use f32)", ctx.info().name).into());
     }
     let models = if occupancy_only {
         Models::load_occupancy_with(&ctx, &files, precision)
     } else {
         Models::load_with(&ctx, &files, precision)
     };
-    let models = models.map_err(|e| e.to_string())?;
+    let models = models?;
     let (params, derived) = models.occupancy.bytes();
     crate::say!(
         "weights on the device: occupancy U-Net {:.1} MB, and {:.1} MB derived at load (upsample convs folded; Winograd weights when tuning)",
@@ -316,7 +315,7 @@ pub fn run_with(config: &EngineConfig, a: &SampleArgs, hooks: &mut dyn Hooks) ->
             b.set_message(stage.to_string());
             Ok(())
         };
-        generate(&ctx, &models, &req, &mut stage_only).map_err(|e| format!("warm-up run: {e}"))?;
+        generate(&ctx, &models, &req, &mut stage_only).map_err(|e| CliError::context("warm-up run", e))?;
         b.inc(1);
         b.finish();
     }
@@ -353,7 +352,7 @@ pub fn run_with(config: &EngineConfig, a: &SampleArgs, hooks: &mut dyn Hooks) ->
             }
             Ok(())
         };
-        let (shapes, t) = generate(&ctx, &models, &req, &mut progress).map_err(|e| e.to_string())?;
+        let (shapes, t) = generate(&ctx, &models, &req, &mut progress)?;
         hooks.finished(&ctx, &t)?;
         if let Some((_, b)) = bar.take() {
             b.finish();
@@ -429,5 +428,5 @@ pub fn run_with(config: &EngineConfig, a: &SampleArgs, hooks: &mut dyn Hooks) ->
         crate::say!("{}: contact sheet of {} shapes", png.display(), images.len());
     }
     drop(models);
-    ctx.shutdown().map_err(|e| e.to_string())
+    Ok(ctx.shutdown()?)
 }

@@ -15,6 +15,7 @@ use serde::Serialize;
 use sha2::{Digest, Sha256};
 
 use crate::args::{PrecisionArg, Stage};
+use crate::error::{CliError, Result};
 
 /// A model file and its SHA-256.
 #[derive(Clone, Debug, Serialize)]
@@ -28,10 +29,10 @@ pub struct ModelHash {
 
 impl ModelHash {
     /// Hashes a file (streamed).
-    pub fn of_file(stage: &str, path: &Path) -> Result<Self, String> {
-        let mut f = std::fs::File::open(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    pub fn of_file(stage: &str, path: &Path) -> Result<Self> {
+        let mut f = std::fs::File::open(path).map_err(|e| CliError::io(path, e))?;
         let mut h = Sha256::new();
-        std::io::copy(&mut f, &mut h).map_err(|e| format!("{}: {e}", path.display()))?;
+        std::io::copy(&mut f, &mut h).map_err(|e| CliError::io(path, e))?;
         Ok(ModelHash { stage: stage.into(), file: path.display().to_string(), sha256: hex(&h.finalize()) })
     }
 
@@ -126,8 +127,8 @@ pub struct ShapeRecord {
 
 impl ShapeRecord {
     /// One line of JSON (no newline).
-    pub fn line(&self) -> Result<String, String> {
-        serde_json::to_string(self).map_err(|e| format!("settings record: {e}"))
+    pub fn line(&self) -> Result<String> {
+        serde_json::to_string(self).map_err(|e| CliError::context("settings record", e))
     }
 
     /// Where the record of a mesh goes: beside it, `<mesh stem>.json` (like the preview's
@@ -146,22 +147,19 @@ pub fn manifest_path(out: &Path, shard: Option<crate::sample::seeds::Shard>) -> 
 }
 
 /// Appends one line with one `write` call on an O_APPEND file.
-pub fn append_line(path: &Path, line: &str) -> Result<(), String> {
-    let mut f = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(path)
-        .map_err(|e| format!("{}: {e}", path.display()))?;
+pub fn append_line(path: &Path, line: &str) -> Result<()> {
+    let mut f = std::fs::OpenOptions::new().create(true).append(true).open(path).map_err(|e| CliError::io(path, e))?;
     let mut bytes = Vec::with_capacity(line.len() + 1);
     bytes.extend_from_slice(line.as_bytes());
     bytes.push(b'\n');
-    let n = f.write(&bytes).map_err(|e| format!("{}: {e}", path.display()))?;
+    let n = f.write(&bytes).map_err(|e| CliError::io(path, e))?;
     if n != bytes.len() {
         return Err(format!(
             "{}: short write ({n} of {} bytes) appending a manifest line",
             path.display(),
             bytes.len()
-        ));
+        )
+        .into());
     }
     Ok(())
 }
