@@ -83,7 +83,7 @@ fn main() -> Result<(), String> {
         let outcome = (|| -> Result<(), String> {
             let ctx = Context::attach(&host, None).map_err(|e| e.to_string())?;
             println!("las-vk attached to {}", ctx.info().name);
-            let files = lasvk_graph::bundled::models()?;
+            let files = lasvk_graph::bundled::models().map_err(|e| e.to_string())?;
             let models = Models::load(&ctx, &files).map_err(|e| e.to_string())?;
             let req = Request { category: Some("chair".into()), steps, sdf_steps, ..Request::default() };
             let mut progress = |stage: &str, step: usize, total: usize| {

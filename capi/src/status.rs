@@ -173,3 +173,36 @@ pub(crate) fn out_ptr<T>(ptr: *mut T, name: &str) -> Outcome<*mut T> {
     }
     Ok(ptr)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use lasvk_graph::Error as G;
+
+    fn status(e: G) -> LasvkStatus {
+        Failure::from(e).0
+    }
+
+    #[test]
+    fn graph_errors_map_by_variant() {
+        let config = G::ModelConfig {
+            path: "m.safetensors".into(),
+            key: "num_heads".into(),
+            value: Some("0".into()),
+            reason: "expected a whole number from 1 to 64".into(),
+        };
+        assert_eq!(status(config), LasvkStatus::LasvkErrorModel);
+        let missing = G::MissingParameter { net: "occupancy U-Net".into(), name: "out.weight".into() };
+        assert_eq!(status(missing), LasvkStatus::LasvkErrorModel);
+        let category = G::UnknownChoice { what: "category", value: "sofa".into(), choices: "valid: chair".into() };
+        let failure = Failure::from(category);
+        assert_eq!(
+            (failure.0, failure.1.as_str()),
+            (LasvkStatus::LasvkErrorInvalidArgument, "unknown category `sofa` (valid: chair)")
+        );
+        assert_eq!(status(G::invalid("--num must be at least 1")), LasvkStatus::LasvkErrorInvalidArgument);
+        assert_eq!(status(G::Engine(Error::Cancelled)), LasvkStatus::LasvkErrorCancelled);
+        assert_eq!(status(G::Engine(Error::Alloc("x".into()))), LasvkStatus::LasvkErrorOutOfMemory);
+        assert_eq!(status(G::UndeclaredAccess { node: "n".into() }), LasvkStatus::LasvkErrorInternal);
+    }
+}

@@ -154,3 +154,22 @@ impl From<CliError> for String {
         e.to_string()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn each_kind_prints_the_librarys_line() {
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "gone");
+        assert_eq!(CliError::io(Path::new("out/a.obj"), io).to_string(), "out/a.obj: gone");
+        let npy = lasvk_graph::npy::Error::NotFloat { what: "--x x.npy".into() };
+        let e = CliError::from(npy);
+        assert!(matches!(e, CliError::Graph(lasvk_graph::Error::Npy(_))));
+        assert_eq!(e.to_string(), "--x x.npy must be a float array");
+        let engine = CliError::from(lasvk_engine::Error::Invalid("bad shape".into()));
+        assert_eq!(CliError::context("warm-up run", engine).to_string(), "warm-up run: bad shape");
+        assert_eq!(CliError::Validation(2).to_string(), "2 Vulkan validation message(s)");
+        assert_eq!(String::from(CliError::usage("--num must be at least 1")), "--num must be at least 1");
+    }
+}
