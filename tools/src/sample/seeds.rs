@@ -7,6 +7,8 @@ use std::collections::BTreeSet;
 use std::fmt;
 use std::str::FromStr;
 
+use crate::error::CliError;
+
 /// At most this many seeds per request.
 pub const MAX_SEEDS: u64 = 1_000_000;
 /// At most this many shards.
@@ -104,7 +106,7 @@ impl FromStr for ShardSpec {
 
 impl ShardSpec {
     /// The shard; `auto` reads the first of `SHARD_INDEX_VARS` that is set (through `var`).
-    pub fn resolve(self, var: impl Fn(&str) -> Option<String>) -> Result<Shard, String> {
+    pub fn resolve(self, var: impl Fn(&str) -> Option<String>) -> crate::error::Result<Shard> {
         match self {
             ShardSpec::Fixed(s) => Ok(s),
             ShardSpec::Auto { count } => {
@@ -115,7 +117,7 @@ impl ShardSpec {
                     .trim()
                     .parse::<u64>()
                     .map_err(|_| format!("--shard auto: {name}=`{value}` is not a number"))?;
-                shard(index, count).map_err(|e| format!("--shard auto/{count} ({name}={value}): {e}"))
+                shard(index, count).map_err(|e| CliError::context(format!("--shard auto/{count} ({name}={value})"), e))
             }
         }
     }
@@ -167,7 +169,7 @@ mod tests {
         };
         assert_eq!(spec.resolve(env(&[("SLURM_ARRAY_TASK_ID", "3")])).unwrap(), Shard { index: 3, count: 4 });
         assert_eq!(spec.resolve(env(&[("JOB_COMPLETION_INDEX", "1")])).unwrap(), Shard { index: 1, count: 4 });
-        assert!(spec.resolve(env(&[("JOB_COMPLETION_INDEX", "4")])).unwrap_err().contains("below"));
-        assert!(spec.resolve(env(&[])).unwrap_err().contains("SLURM_ARRAY_TASK_ID"));
+        assert!(spec.resolve(env(&[("JOB_COMPLETION_INDEX", "4")])).unwrap_err().to_string().contains("below"));
+        assert!(spec.resolve(env(&[])).unwrap_err().to_string().contains("SLURM_ARRAY_TASK_ID"));
     }
 }
