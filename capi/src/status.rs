@@ -63,9 +63,10 @@ impl From<Error> for Failure {
     }
 }
 
-/// The graph layer's errors by variant: what a model file or its tensors got wrong is a model
-/// error, a request the network cannot take an invalid argument, the engine's own errors as
-/// above.
+/// The graph layer's errors by variant: what a model file, its config or its tensors got
+/// wrong (and an official checkpoint that cannot be read) is a model error; a request the
+/// network cannot take, an unknown name and a bad input file (.npy, mesh) or output path an
+/// invalid argument; the engine's own errors as above.
 impl From<lasvk_graph::Error> for Failure {
     fn from(e: lasvk_graph::Error) -> Self {
         use lasvk_graph::Error as G;
@@ -74,8 +75,12 @@ impl From<lasvk_graph::Error> for Failure {
             | G::UnknownParameter { .. }
             | G::ParameterShape { .. }
             | G::NonFinite { .. }
-            | G::ModelFile { .. } => LasvkStatus::LasvkErrorModel,
-            G::InvalidInput { .. } => LasvkStatus::LasvkErrorInvalidArgument,
+            | G::ModelFile { .. }
+            | G::ModelConfig { .. }
+            | G::Checkpoint(_) => LasvkStatus::LasvkErrorModel,
+            G::InvalidInput { .. } | G::UnknownChoice { .. } | G::Npy(_) | G::Mesh(_) | G::File(_) => {
+                LasvkStatus::LasvkErrorInvalidArgument
+            }
             G::UndeclaredAccess { .. } => LasvkStatus::LasvkErrorInternal,
             G::Engine(_) => {
                 let G::Engine(inner) = e else { unreachable!("matched above") };
@@ -167,4 +172,37 @@ pub(crate) fn out_ptr<T>(ptr: *mut T, name: &str) -> Outcome<*mut T> {
         return fail(LasvkStatus::LasvkErrorInvalidArgument, format!("output `{name}` is null"));
     }
     Ok(ptr)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use lasvk_graph::Error as G;
+
+    fn status(e: G) -> LasvkStatus {
+        Failure::from(e).0
+    }
+
+    #[test]
+    fn graph_errors_map_by_variant() {
+        let config = G::ModelConfig {
+            path: "m.safetensors".into(),
+            key: "num_heads".into(),
+            value: Some("0".into()),
+            reason: "expected a whole number from 1 to 64".into(),
+        };
+        assert_eq!(status(config), LasvkStatus::LasvkErrorModel);
+        let missing = G::MissingParameter { net: "occupancy U-Net".into(), name: "out.weight".into() };
+        assert_eq!(status(missing), LasvkStatus::LasvkErrorModel);
+        let category = G::UnknownChoice { what: "category", value: "sofa".into(), choices: "valid: chair".into() };
+        let failure = Failure::from(category);
+        assert_eq!(
+            (failure.0, failure.1.as_str()),
+            (LasvkStatus::LasvkErrorInvalidArgument, "unknown category `sofa` (valid: chair)")
+        );
+        assert_eq!(status(G::invalid("--num must be at least 1")), LasvkStatus::LasvkErrorInvalidArgument);
+        assert_eq!(status(G::Engine(Error::Cancelled)), LasvkStatus::LasvkErrorCancelled);
+        assert_eq!(status(G::Engine(Error::Alloc("x".into()))), LasvkStatus::LasvkErrorOutOfMemory);
+        assert_eq!(status(G::UndeclaredAccess { node: "n".into() }), LasvkStatus::LasvkErrorInternal);
+    }
 }
