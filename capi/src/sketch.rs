@@ -9,7 +9,7 @@ use lasvk_engine::ops::attention::MIN_KERNEL_SIZE;
 use lasvk_graph::pipeline::SketchRequest;
 use lasvk_graph::sketch::condition::{sketch_request_with, SketchImages, SketchInput, Split, VitSource};
 use lasvk_graph::sketch::preprocess::{from_pixels, PixelFormat, SketchImage, SIZE};
-use lasvk_graph::sketch::view::SketchView;
+use lasvk_graph::sketch::view::{SketchView, ViewError};
 use lasvk_graph::vit::VitWeights;
 
 use crate::context::{context_state, ContextState, LasvkContext};
@@ -201,7 +201,7 @@ unsafe fn sketch(path: *const c_char, image: *const LasvkSketchImage, what: &str
             let decoded = from_pixels(bytes, w, h, stride, format, &name).map_err(|e| {
                 Failure(
                     LasvkStatus::LasvkErrorInvalidArgument,
-                    if len == 0 { format!("{e} (width, height, stride)") } else { e },
+                    if len == 0 { format!("{e} (width, height, stride)") } else { e.to_string() },
                 )
             })?;
             Ok(Some(Sketch::Image(decoded)))
@@ -216,7 +216,7 @@ unsafe fn sketch(path: *const c_char, image: *const LasvkSketchImage, what: &str
 unsafe fn view(o: &LasvkGenerateOptions) -> Outcome<SketchView> {
     // SAFETY: string or null (contract).
     let text = unsafe { opt_str(o.view, "view") }?;
-    let parse = |e: String| Failure(LasvkStatus::LasvkErrorInvalidArgument, e);
+    let parse = |e: ViewError| Failure(LasvkStatus::LasvkErrorInvalidArgument, e.to_string());
     match (o.view_kind, text) {
         (LASVK_VIEW_NAMED, Some(t)) => t.parse().map_err(parse),
         (LASVK_VIEW_NAMED, None) => invalid(
@@ -327,6 +327,6 @@ pub(crate) unsafe fn sketch_condition(
     };
     let (request, warnings) =
         sketch_request_with(&state.ctx, &models.models, weights, name, images, view, o.kernel_size)
-            .map_err(|e| Failure(LasvkStatus::LasvkErrorInvalidArgument, e))?;
+            .map_err(|e| Failure(LasvkStatus::LasvkErrorInvalidArgument, e.to_string()))?;
     Ok(Some((request, warnings)))
 }

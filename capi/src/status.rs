@@ -74,8 +74,9 @@ impl From<lasvk_graph::Error> for Failure {
             | G::UnknownParameter { .. }
             | G::ParameterShape { .. }
             | G::NonFinite { .. }
-            | G::ModelFile { .. } => LasvkStatus::LasvkErrorModel,
-            G::InvalidInput { .. } => LasvkStatus::LasvkErrorInvalidArgument,
+            | G::ModelFile { .. }
+            | G::Vit { .. } => LasvkStatus::LasvkErrorModel,
+            G::InvalidInput { .. } | G::Sketch(_) => LasvkStatus::LasvkErrorInvalidArgument,
             G::UndeclaredAccess { .. } => LasvkStatus::LasvkErrorInternal,
             G::Engine(_) => {
                 let G::Engine(inner) = e else { unreachable!("matched above") };

@@ -24,6 +24,11 @@ pub enum Error {
     UndeclaredAccess { node: String },
     /// The engine failed (device, memory, an op's own checks).
     Engine(lasvk_engine::Error),
+    /// A ViT checkpoint, its tensors or its configuration (`path` empty for weights not read
+    /// from a file).
+    Vit { path: PathBuf, error: crate::vit::VitError },
+    /// A sketch image, sketch view or sketch request that cannot be used.
+    Sketch(crate::sketch::SketchError),
 }
 
 pub type Result<T, E = Error> = std::result::Result<T, E>;
@@ -50,6 +55,9 @@ impl fmt::Display for Error {
                 write!(f, "graph node `{node}` reads or writes a tensor it did not declare")
             }
             Error::Engine(e) => e.fmt(f),
+            Error::Vit { path, error } if path.as_os_str().is_empty() => error.fmt(f),
+            Error::Vit { path, error } => write!(f, "{}: {error}", path.display()),
+            Error::Sketch(e) => e.fmt(f),
         }
     }
 }
@@ -58,6 +66,8 @@ impl std::error::Error for Error {
     fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
         match self {
             Error::Engine(e) => Some(e),
+            Error::Vit { error, .. } => Some(error),
+            Error::Sketch(e) => Some(e),
             _ => None,
         }
     }

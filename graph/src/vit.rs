@@ -1,15 +1,26 @@
 //! The ViT image encoder of the sketch path (docs/spec-notes.md section 10): timm's
 //! VisionTransformer `forward_features` for any width, depth, heads and patch size: patch
 //! embedding, class token, position embedding, optional norm_pre (CLIP towers), pre-LN blocks
-//! (attention, exact-erf GELU MLP), and the final norm over every token. Parameters under
-//! timm's names; the official backbone is `vit_huge_patch14_clip_224.laion2b` (VitConfig::VIT_H14).
+//! (attention, exact-erf GELU MLP), and the final norm over every token. [`Vit::declare`]
+//! names the parameters under timm's names (the official backbone is
+//! `vit_huge_patch14_clip_224.laion2b`, [`VitConfig::VIT_H14`]); the expected list, the load
+//! and converter checks and the tensors the forward reads all come from that one walk.
+
+use std::collections::BTreeMap;
+use std::fmt;
+use std::path::{Path, PathBuf};
 
 use lasvk_engine::ops::attention::packed_qkv_attention;
 use lasvk_engine::ops::elementwise::{binary, unary, BinaryOp, UnaryOp};
-use lasvk_engine::ops::gemm::{gemm, GemmKernel};
-use lasvk_engine::ops::layer_norm::layer_norm;
 use lasvk_engine::ops::patch_embed::{patch_embed, PatchEmbedWeights};
-use lasvk_engine::{CommandGraph, Context, DType, Error, Result, Tensor};
+use lasvk_engine::{CommandGraph, Context, DType, Tensor};
+
+use crate::checkpoint::CheckpointError;
+use crate::error::{Error, Result};
+use crate::nn::{declare, transposed_name, Builder, Init, LayerNorm, Linear, Param, ParamList, Scope, Tensors};
+use crate::plan::{Planner, V};
+
+const NET: &str = "ViT";
 
 /// Architecture of one ViT.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -49,7 +60,7 @@ impl VitConfig {
         1 + self.grid() * self.grid()
     }
 
-    fn check(&self) -> Result<()> {
+    fn check(&self) -> Result<(), VitError> {
         let ok = self.patch > 0
             && self.image_size.is_multiple_of(self.patch)
             && self.heads > 0
@@ -59,79 +70,275 @@ impl VitConfig {
         if ok {
             Ok(())
         } else {
-            Err(Error::Invalid(format!("invalid ViT configuration {self:?}")))
+            Err(VitError::Config(*self))
         }
     }
 
-    /// Every parameter (timm name, shape) this configuration has.
+    /// Every parameter (timm name, shape) this configuration has, in declaration order.
     pub fn parameters(&self) -> Vec<(String, Vec<usize>)> {
-        let (c, p, h) = (self.width, self.patch, self.mlp);
-        let mut v = vec![
-            ("cls_token".to_string(), vec![1, 1, c]),
-            ("pos_embed".to_string(), vec![1, self.tokens(), c]),
-            ("patch_embed.proj.weight".to_string(), vec![c, 3, p, p]),
-        ];
-        if self.pre_norm {
-            v.push(("norm_pre.weight".into(), vec![c]));
-            v.push(("norm_pre.bias".into(), vec![c]));
-        } else {
-            v.push(("patch_embed.proj.bias".into(), vec![c]));
-        }
-        for i in 0..self.depth {
-            let b = |s: &str| format!("blocks.{i}.{s}");
-            for (name, shape) in [
-                ("norm1.weight", vec![c]),
-                ("norm1.bias", vec![c]),
-                ("attn.qkv.weight", vec![3 * c, c]),
-                ("attn.qkv.bias", vec![3 * c]),
-                ("attn.proj.weight", vec![c, c]),
-                ("attn.proj.bias", vec![c]),
-                ("norm2.weight", vec![c]),
-                ("norm2.bias", vec![c]),
-                ("mlp.fc1.weight", vec![h, c]),
-                ("mlp.fc1.bias", vec![h]),
-                ("mlp.fc2.weight", vec![c, h]),
-                ("mlp.fc2.bias", vec![c]),
-            ] {
-                v.push((b(name), shape));
+        Vit::declare(self).1.shapes()
+    }
+
+    /// Checks `found` (timm name -> shape) against the declaration: every parameter present
+    /// with its shape, nothing else (the converter's check before it writes a file); and the
+    /// configuration itself.
+    pub fn check_tensors<'n>(&self, found: impl IntoIterator<Item = (&'n str, &'n [usize])>) -> Result<(), VitError> {
+        self.check()?;
+        let params = Vit::declare(self).1;
+        let found: BTreeMap<&str, &[usize]> = found.into_iter().collect();
+        for s in params.specs() {
+            match found.get(s.name.as_str()) {
+                None => return Err(VitError::MissingParameter { name: s.name.clone() }),
+                Some(&shape) if shape != s.shape.as_slice() => {
+                    let (expected, found) = (s.shape.clone(), shape.to_vec());
+                    return Err(VitError::ParameterShape { name: s.name.clone(), expected, found });
+                }
+                Some(_) => {}
             }
         }
-        v.push(("norm.weight".into(), vec![c]));
-        v.push(("norm.bias".into(), vec![c]));
-        v
+        match found.keys().find(|n| !params.contains(n)) {
+            Some(n) => Err(VitError::UnknownParameter { name: n.to_string(), config: *self }),
+            None => Ok(()),
+        }
     }
 }
 
-/// A LayerNorm's affine parameters.
-pub struct Norm {
-    pub gamma: Tensor,
-    pub beta: Tensor,
+/// What is wrong with a ViT checkpoint, its tensors or its configuration; the file it came
+/// from is in [`Error::Vit`].
+#[derive(Debug)]
+pub enum VitError {
+    /// A parameter the configuration has is absent.
+    MissingParameter { name: String },
+    /// A parameter's shape differs from the configuration's.
+    ParameterShape { name: String, expected: Vec<usize>, found: Vec<usize> },
+    /// A parameter holds NaN or Inf.
+    NonFinite { name: String, index: usize, value: f32 },
+    /// A tensor no parameter of the configuration uses.
+    UnknownParameter { name: String, config: VitConfig },
+    /// Sizes no ViT has (heads not dividing the width, a partial patch, ...).
+    Config(VitConfig),
+    /// The checkpoint lacks a tensor its layout needs (named as in the checkpoint).
+    MissingTensor { name: String },
+    /// A checkpoint tensor has the wrong number of dimensions.
+    TensorRank { name: String, shape: Vec<usize>, rank: usize },
+    /// No patch embedding under any of the three layouts' names.
+    NotVit,
+    /// `patch_embed.proj.weight` is not (C, 3, P, P).
+    PatchShape { shape: Vec<usize> },
+    /// `pos_embed` is not a class token plus a square grid.
+    PositionTokens { tokens: usize },
+    /// A safetensors tensor of a non-float type.
+    TensorType { name: String, dtype: String },
+    /// A safetensors tensor holding NaN or Inf.
+    NonFiniteTensor { name: String, index: usize },
+    /// The file cannot be read.
+    Read(std::io::Error),
+    /// A torch.save file that cannot be read.
+    Checkpoint(CheckpointError),
+    /// Not a safetensors file (the header does not parse).
+    NotSafetensors(safetensors::SafeTensorError),
+    /// A safetensors file whose tensors do not parse.
+    Safetensors(safetensors::SafeTensorError),
 }
 
-/// One pre-LN block; Linear weights stored transposed, (IN, OUT), for the GEMM.
-pub struct VitBlock {
-    pub norm1: Norm,
-    pub qkv_t: Tensor,
-    pub qkv_bias: Tensor,
-    pub proj_t: Tensor,
-    pub proj_bias: Tensor,
-    pub norm2: Norm,
-    pub fc1_t: Tensor,
-    pub fc1_bias: Tensor,
-    pub fc2_t: Tensor,
-    pub fc2_bias: Tensor,
+impl fmt::Display for VitError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            VitError::MissingParameter { name } => write!(f, "ViT parameter `{name}` is missing"),
+            VitError::ParameterShape { name, expected, found } => {
+                write!(f, "ViT parameter `{name}` has shape {found:?}, expected {expected:?}")
+            }
+            VitError::NonFinite { name, index, value } => write!(f, "ViT parameter `{name}` element {index} is {value}"),
+            VitError::UnknownParameter { name, config } => write!(f, "unexpected tensor `{name}` for {config:?}"),
+            VitError::Config(config) => write!(f, "invalid ViT configuration {config:?}"),
+            VitError::MissingTensor { name } => write!(f, "tensor `{name}` is missing"),
+            VitError::TensorRank { name, shape, rank } => {
+                write!(f, "tensor `{name}` has shape {shape:?}, expected {rank} dimensions")
+            }
+            VitError::NotVit => f.write_str(
+                "not a ViT checkpoint in timm, OpenCLIP or Hugging Face CLIP layout (no patch embedding found)",
+            ),
+            VitError::PatchShape { shape } => {
+                write!(f, "`patch_embed.proj.weight` has shape {shape:?}, expected (C, 3, P, P)")
+            }
+            VitError::PositionTokens { tokens } => {
+                write!(f, "`pos_embed` has {tokens} tokens: not a class token plus a square patch grid")
+            }
+            VitError::TensorType { name, dtype } => write!(f, "tensor `{name}` is {dtype}, expected a float type"),
+            VitError::NonFiniteTensor { name, index } => write!(f, "tensor `{name}` has a non-finite value at {index}"),
+            VitError::Read(e) => e.fmt(f),
+            VitError::Checkpoint(e) => e.fmt(f),
+            VitError::NotSafetensors(e) => write!(f, "not safetensors: {e}"),
+            VitError::Safetensors(e) => e.fmt(f),
+        }
+    }
 }
 
-/// All ViT parameters on the GPU.
+impl std::error::Error for VitError {}
+
+impl VitError {
+    /// This error in the file `path`.
+    pub fn in_file(self, path: &Path) -> Error {
+        Error::Vit { path: path.to_path_buf(), error: self }
+    }
+}
+
+/// A ViT error of no particular file (weights given by name).
+impl From<VitError> for Error {
+    fn from(error: VitError) -> Self {
+        Error::Vit { path: PathBuf::new(), error }
+    }
+}
+
+/// timm's PatchEmbed (a stride-P conv, here one matmul per patch), the class token and the
+/// position embedding.
+struct Embedding {
+    cls: Param,
+    pos: Param,
+    proj: Param,
+    /// Only without norm_pre (CLIP towers have none).
+    bias: Option<Param>,
+}
+
+/// One pre-LN block: x + proj(attn(qkv(norm1(x)))), then + fc2(GELU(fc1(norm2(.)))).
+struct Block {
+    name: String,
+    norm1: LayerNorm,
+    qkv: Linear,
+    proj: Linear,
+    norm2: LayerNorm,
+    fc1: Linear,
+    fc2: Linear,
+}
+
+/// The network, module by module.
+pub struct Vit {
+    embed: Embedding,
+    norm_pre: Option<LayerNorm>,
+    blocks: Vec<Block>,
+    norm: LayerNorm,
+}
+
+impl Vit {
+    /// The network of `cfg` and the parameters it declares.
+    pub fn declare(cfg: &VitConfig) -> (Self, ParamList) {
+        declare(NET, |s| Ok(Self::new(cfg, s))).expect("the ViT declares each parameter once")
+    }
+
+    fn new(cfg: &VitConfig, s: &Scope) -> Self {
+        let (c, p, eps) = (cfg.width, cfg.patch, cfg.eps);
+        let proj = s.push("patch_embed.proj");
+        let embed = Embedding {
+            cls: s.param("cls_token", [1, 1, c], Init::Small),
+            pos: s.param("pos_embed", [1, cfg.tokens(), c], Init::Small),
+            proj: proj.param("weight", [c, 3, p, p], Init::FanIn(3 * p * p)),
+            bias: (!cfg.pre_norm).then(|| proj.param("bias", [c], Init::Small)),
+        };
+        let norm_pre = cfg.pre_norm.then(|| LayerNorm::new(&s.push("norm_pre"), c, eps));
+        let blocks = (0..cfg.depth)
+            .map(|i| {
+                let s = s.push("blocks").push(i);
+                Block {
+                    name: s.name().to_string(),
+                    norm1: LayerNorm::new(&s.push("norm1"), c, eps),
+                    qkv: Linear::new(&s.push("attn.qkv"), c, 3 * c),
+                    proj: Linear::new(&s.push("attn.proj"), c, c),
+                    norm2: LayerNorm::new(&s.push("norm2"), c, eps),
+                    fc1: Linear::new(&s.push("mlp.fc1"), c, cfg.mlp),
+                    fc2: Linear::new(&s.push("mlp.fc2"), cfg.mlp, c),
+                }
+            })
+            .collect();
+        Vit { embed, norm_pre, blocks, norm: LayerNorm::new(&s.push("norm"), c, eps) }
+    }
+
+    fn linears(&self) -> impl Iterator<Item = &Linear> {
+        self.blocks.iter().flat_map(|b| [&b.qkv, &b.proj, &b.fc1, &b.fc2])
+    }
+
+    /// Features (B * T, C) of `image` (B, 3, S, S) written into `out`.
+    fn forward(&self, b: &mut Builder, cfg: &VitConfig, image: V, out: V) -> Result<()> {
+        let mut x = self.embed.forward(b, cfg, image)?;
+        if let Some(n) = &self.norm_pre {
+            x = n.forward(b, x)?;
+        }
+        for block in &self.blocks {
+            x = block.forward(b, cfg, x)?;
+        }
+        self.norm.forward_into(b, x, out)
+    }
+}
+
+impl Embedding {
+    /// The tokens (B * T, C) of `image` (B, 3, S, S).
+    fn forward(&self, b: &mut Builder, cfg: &VitConfig, image: V) -> Result<V> {
+        let (batch, t, c) = (b.p.shape(image)[0], cfg.tokens(), cfg.width);
+        let out = b.p.value(&[batch * t, c]);
+        let (proj, cls, pos) = (b.w.get(&self.proj)?, b.w.get(&self.cls)?, b.w.get(&self.pos)?);
+        let bias = self.bias.as_ref().map(|p| b.w.get(p)).transpose()?;
+        let mut n = b.p.node(self.proj.name());
+        let (si, so) = (n.read(image), n.write(out));
+        n.record(move |rec, io| {
+            let w = PatchEmbedWeights { proj: &proj, bias: bias.as_ref(), cls: &cls, pos: &pos };
+            patch_embed(rec, io.get(si)?, &w, &io.get(so)?.reshape(&[batch, t, c])?)
+        });
+        Ok(out)
+    }
+}
+
+impl Block {
+    fn forward(&self, b: &mut Builder, cfg: &VitConfig, x: V) -> Result<V> {
+        let h = self.norm1.forward(b, x)?;
+        let qkv = self.qkv.forward_rows(b, h)?;
+        let heads = self.attention(b, cfg, qkv);
+        let branch = self.proj.forward_rows(b, heads)?;
+        let mid = self.add(b, x, branch);
+        let h = self.norm2.forward(b, mid)?;
+        let h = self.fc1.forward_rows(b, h)?;
+        let h = self.gelu(b, h);
+        let branch = self.fc2.forward_rows(b, h)?;
+        Ok(self.add(b, mid, branch))
+    }
+
+    /// Multi-head self-attention of packed qkv (B * T, 3C): the heads (B * T, C).
+    fn attention(&self, b: &mut Builder, cfg: &VitConfig, qkv: V) -> V {
+        let rows = b.p.shape(qkv)[0];
+        let (t, c, heads) = (cfg.tokens(), cfg.width, cfg.heads);
+        let out = b.p.value(&[rows, c]);
+        let mut n = b.p.node(format!("{}.attn", self.name));
+        let (sq, so) = (n.read(qkv), n.write(out));
+        n.record(move |rec, io| {
+            let tokens = |x: &Tensor| x.reshape(&[rows / t, t, x.shape[1]]);
+            packed_qkv_attention(rec, heads, &tokens(io.get(sq)?)?, &tokens(io.get(so)?)?)
+        });
+        out
+    }
+
+    /// The residual x + y.
+    fn add(&self, b: &mut Builder, x: V, y: V) -> V {
+        let out = b.p.value(&b.p.shape(x).to_vec());
+        let mut n = b.p.node(format!("{} residual", self.name));
+        let (sx, sy, so) = (n.read(x), n.read(y), n.write(out));
+        n.record(move |rec, io| binary(rec, BinaryOp::Add, io.get(sx)?, io.get(sy)?, io.get(so)?));
+        out
+    }
+
+    /// The MLP's exact-erf GELU.
+    fn gelu(&self, b: &mut Builder, x: V) -> V {
+        let out = b.p.value(&b.p.shape(x).to_vec());
+        let mut n = b.p.node(format!("{}.mlp.act", self.name));
+        let (sx, so) = (n.read(x), n.write(out));
+        n.record(move |rec, io| unary(rec, UnaryOp::Gelu, io.get(sx)?, io.get(so)?));
+        out
+    }
+}
+
+/// All ViT parameters on the GPU: the Linear weights transposed, (IN, OUT), for the GEMM; the
+/// class token (C) and position embedding (T, C) without timm's leading ones.
 pub struct VitWeights {
     pub config: VitConfig,
-    pub patch: Tensor,
-    pub patch_bias: Option<Tensor>,
-    pub cls: Tensor,
-    pub pos: Tensor,
-    pub norm_pre: Option<Norm>,
-    pub blocks: Vec<VitBlock>,
-    pub norm: Norm,
+    net: Vit,
+    tensors: Tensors,
 }
 
 fn transpose(v: &[f32], rows: usize, cols: usize) -> Vec<f32> {
@@ -146,60 +353,45 @@ fn transpose(v: &[f32], rows: usize, cols: usize) -> Vec<f32> {
 
 impl VitWeights {
     /// Loads every parameter of `config` through `get(timm name) -> (values, shape)`; a
-    /// missing or wrongly shaped tensor is an error that names it.
+    /// missing, wrongly shaped or non-finite tensor is an error that names it. Each tensor is
+    /// its own upload (ViT-H is 2.5 GB in f32).
     pub fn load(
         ctx: &Context,
         config: VitConfig,
         mut get: impl FnMut(&str) -> Option<(Vec<f32>, Vec<usize>)>,
     ) -> Result<Self> {
         config.check()?;
-        let shapes: std::collections::HashMap<String, Vec<usize>> = config.parameters().into_iter().collect();
-        let mut fetch = |name: &str| -> Result<Vec<f32>> {
-            let want = &shapes[name];
-            let (v, shape) = get(name).ok_or_else(|| Error::Invalid(format!("ViT parameter `{name}` is missing")))?;
-            if &shape != want || v.len() != want.iter().product::<usize>() {
-                return Err(Error::Invalid(format!("ViT parameter `{name}` has shape {shape:?}, expected {want:?}")));
+        let (net, params) = Vit::declare(&config);
+        let transposed: Vec<&str> = net.linears().map(|l| l.weight.name()).collect();
+        let mut map = BTreeMap::new();
+        for spec in params.specs() {
+            let name = spec.name.clone();
+            let (values, found) = get(&name).ok_or_else(|| VitError::MissingParameter { name: name.clone() })?;
+            if found != spec.shape || values.len() != found.iter().product::<usize>() {
+                return Err(VitError::ParameterShape { name, expected: spec.shape.clone(), found }.into());
             }
-            Ok(v)
-        };
-        let c = config.width;
-        let mut up = |name: &str, shape: &[usize]| -> Result<Tensor> { ctx.upload(&fetch(name)?, shape, name) };
-        let patch = up("patch_embed.proj.weight", &[c, 3, config.patch, config.patch])?;
-        let patch_bias = if config.pre_norm { None } else { Some(up("patch_embed.proj.bias", &[c])?) };
-        let cls = up("cls_token", &[c])?;
-        let pos = up("pos_embed", &[config.tokens(), c])?;
-        let mut norm = |prefix: &str| -> Result<Norm> {
-            Ok(Norm { gamma: up(&format!("{prefix}.weight"), &[c])?, beta: up(&format!("{prefix}.bias"), &[c])? })
-        };
-        let norm_pre = if config.pre_norm { Some(norm("norm_pre")?) } else { None };
-        let final_norm = norm("norm")?;
-        let mut blocks = Vec::new();
-        for i in 0..config.depth {
-            let b = |s: &str| format!("blocks.{i}.{s}");
-            let mut linear_t = |name: &str, out: usize, inp: usize| -> Result<Tensor> {
-                let w = fetch(&b(name))?;
-                ctx.upload(&transpose(&w, out, inp), &[inp, out], &b(name))
+            if let Some(index) = values.iter().position(|v| !v.is_finite()) {
+                return Err(VitError::NonFinite { name, index, value: values[index] }.into());
+            }
+            let (key, tensor) = match spec.shape[..] {
+                [out, inp] if transposed.contains(&name.as_str()) => {
+                    let key = transposed_name(&name);
+                    (key.clone(), ctx.upload(&transpose(&values, out, inp), &[inp, out], &key)?)
+                }
+                // cls_token (1, 1, C) and pos_embed (1, T, C).
+                [1, t, c] => {
+                    let shape = if name == net.embed.cls.name() { vec![c] } else { vec![t, c] };
+                    let t = ctx.upload(&values, &shape, &name)?;
+                    (name, t)
+                }
+                _ => {
+                    let t = ctx.upload(&values, &spec.shape, &name)?;
+                    (name, t)
+                }
             };
-            let h = config.mlp;
-            let qkv_t = linear_t("attn.qkv.weight", 3 * c, c)?;
-            let proj_t = linear_t("attn.proj.weight", c, c)?;
-            let fc1_t = linear_t("mlp.fc1.weight", h, c)?;
-            let fc2_t = linear_t("mlp.fc2.weight", c, h)?;
-            let mut vector = |name: &str, n: usize| -> Result<Tensor> { ctx.upload(&fetch(&b(name))?, &[n], &b(name)) };
-            blocks.push(VitBlock {
-                norm1: Norm { gamma: vector("norm1.weight", c)?, beta: vector("norm1.bias", c)? },
-                qkv_bias: vector("attn.qkv.bias", 3 * c)?,
-                proj_bias: vector("attn.proj.bias", c)?,
-                norm2: Norm { gamma: vector("norm2.weight", c)?, beta: vector("norm2.bias", c)? },
-                fc1_bias: vector("mlp.fc1.bias", h)?,
-                fc2_bias: vector("mlp.fc2.bias", c)?,
-                qkv_t,
-                proj_t,
-                fc1_t,
-                fc2_t,
-            });
+            map.insert(key, tensor);
         }
-        Ok(VitWeights { config, patch, patch_bias, cls, pos, norm_pre, blocks, norm: final_norm })
+        Ok(VitWeights { config, net, tensors: Tensors::new(NET, map) })
     }
 }
 
@@ -213,55 +405,19 @@ pub struct VitForward {
 }
 
 impl VitForward {
+    /// Records the forward, its activations planned into one arena.
     pub fn record(ctx: &Context, w: &VitWeights, batch: usize) -> Result<Self> {
         let cfg = w.config;
         if batch == 0 {
-            return Err(Error::Invalid("ViT batch must be at least 1".into()));
+            return Err(Error::invalid("ViT batch must be at least 1"));
         }
-        let (c, h, t) = (cfg.width, cfg.mlp, cfg.tokens());
-        let rows = batch * t;
-        let s = cfg.image_size;
-        let tensor = |shape: &[usize], label: &str| ctx.tensor(shape, DType::F32, label);
-        let image = tensor(&[batch, 3, s, s], "vit image")?;
-        let out = tensor(&[batch, t, c], "vit features")?;
-        // The residual stream: `x` between blocks, `mid` between a block's attention and MLP.
-        let stream = [tensor(&[rows, c], "vit stream a")?, tensor(&[rows, c], "vit stream b")?];
-        let normed = tensor(&[rows, c], "vit normed")?;
-        let qkv = tensor(&[rows, 3 * c], "vit qkv")?;
-        let heads = tensor(&[rows, c], "vit heads")?;
-        let branch = tensor(&[rows, c], "vit branch")?;
-        let hidden = tensor(&[rows, h], "vit mlp hidden")?;
-        let act = tensor(&[rows, h], "vit mlp act")?;
-
-        let info = ctx.info().clone();
-        let mut rec = ctx.recorder("vit forward");
-        let embed = PatchEmbedWeights { proj: &w.patch, bias: w.patch_bias.as_ref(), cls: &w.cls, pos: &w.pos };
-        let tokens3 = |x: &Tensor| x.reshape(&[batch, t, x.shape[1]]);
-        match &w.norm_pre {
-            Some(n) => {
-                patch_embed(&mut rec, &image, &embed, &tokens3(&normed)?)?;
-                layer_norm(&mut rec, cfg.eps, &normed, &n.gamma, &n.beta, &stream[0])?;
-            }
-            None => patch_embed(&mut rec, &image, &embed, &tokens3(&stream[0])?)?,
-        }
-        let lin = |rec: &mut lasvk_engine::Recorder, x: &Tensor, wt: &Tensor, b: &Tensor, y: &Tensor| {
-            gemm(rec, x, wt, Some(b), y, GemmKernel::for_shape(&info, wt.shape[1]))
-        };
-        let (x, mid) = (&stream[0], &stream[1]);
-        for blk in &w.blocks {
-            layer_norm(&mut rec, cfg.eps, x, &blk.norm1.gamma, &blk.norm1.beta, &normed)?;
-            lin(&mut rec, &normed, &blk.qkv_t, &blk.qkv_bias, &qkv)?;
-            packed_qkv_attention(&mut rec, cfg.heads, &tokens3(&qkv)?, &tokens3(&heads)?)?;
-            lin(&mut rec, &heads, &blk.proj_t, &blk.proj_bias, &branch)?;
-            binary(&mut rec, BinaryOp::Add, x, &branch, mid)?;
-            layer_norm(&mut rec, cfg.eps, mid, &blk.norm2.gamma, &blk.norm2.beta, &normed)?;
-            lin(&mut rec, &normed, &blk.fc1_t, &blk.fc1_bias, &hidden)?;
-            unary(&mut rec, UnaryOp::Gelu, &hidden, &act)?;
-            lin(&mut rec, &act, &blk.fc2_t, &blk.fc2_bias, &branch)?;
-            binary(&mut rec, BinaryOp::Add, mid, &branch, x)?;
-        }
-        layer_norm(&mut rec, cfg.eps, x, &w.norm.gamma, &w.norm.beta, &out.reshape(&[rows, c])?)?;
-        let graph = rec.finish()?;
+        let (s, t, c) = (cfg.image_size, cfg.tokens(), cfg.width);
+        let image = ctx.tensor(&[batch, 3, s, s], DType::F32, "vit image")?;
+        let out = ctx.tensor(&[batch, t, c], DType::F32, "vit features")?;
+        let mut b = Builder { p: Planner::new(ctx, "vit forward"), w: &w.tensors };
+        let (xin, xout) = (b.p.external(&image), b.p.external(&out.reshape(&[batch * t, c])?));
+        w.net.forward(&mut b, &cfg, xin, xout)?;
+        let graph = b.p.finish()?.graph;
         Ok(VitForward { batch, image, out, graph })
     }
 
@@ -269,38 +425,43 @@ impl VitForward {
     pub fn run(&self, ctx: &Context, images: &[f32]) -> Result<Vec<f32>> {
         ctx.write(&self.image, images)?;
         self.graph.run()?;
-        ctx.read(&self.out)
+        Ok(ctx.read(&self.out)?)
     }
 }
 
 impl VitWeights {
     /// Loads a ViT file in timm, OpenCLIP or Hugging Face CLIP layout (safetensors or
     /// torch.save); the configuration comes from the shapes, `heads` from the argument, the
-    /// file's metadata (las-vk ViT files) or the CLIP default (width / 80).
-    pub fn open(ctx: &Context, path: &std::path::Path, heads: Option<usize>) -> Result<Self> {
-        let (tensors, meta) = crate::vit_convert::read(path).map_err(Error::Invalid)?;
+    /// file's metadata (las-vk ViT files) or the CLIP default (width / 80). Tensors the
+    /// configuration does not use fail.
+    pub fn open(ctx: &Context, path: &Path, heads: Option<usize>) -> Result<Self> {
+        let (tensors, meta) = crate::vit_convert::read(path)?;
         Self::from_tensors(ctx, tensors, meta, path, heads)
     }
 
     /// [`VitWeights::open`] on a file's bytes in memory (the bundled ViT); `name` labels errors.
-    pub fn open_bytes(ctx: &Context, bytes: &[u8], name: &std::path::Path, heads: Option<usize>) -> Result<Self> {
-        let (tensors, meta) = crate::vit_convert::read_bytes(bytes.to_vec(), name).map_err(Error::Invalid)?;
+    pub fn open_bytes(ctx: &Context, bytes: &[u8], name: &Path, heads: Option<usize>) -> Result<Self> {
+        let (tensors, meta) = crate::vit_convert::read_bytes(bytes.to_vec(), name)?;
         Self::from_tensors(ctx, tensors, meta, name, heads)
     }
 
     fn from_tensors(
         ctx: &Context,
         tensors: crate::vit_convert::Tensors,
-        meta: std::collections::BTreeMap<String, String>,
-        path: &std::path::Path,
+        meta: BTreeMap<String, String>,
+        path: &Path,
         heads: Option<usize>,
     ) -> Result<Self> {
         use crate::vit_convert::{infer_config, to_timm};
-        let invalid = |e: String| Error::Invalid(format!("{}: {e}", path.display()));
-        let mut t = to_timm(tensors).map_err(invalid)?;
+        let mut t = to_timm(tensors).map_err(|e| e.in_file(path))?;
         let heads = heads.or_else(|| meta.get("heads").and_then(|h| h.parse().ok()));
         let eps = meta.get("eps").and_then(|e| e.parse().ok());
-        let cfg = infer_config(&t, heads, eps).map_err(invalid)?;
-        Self::load(ctx, cfg, |name| t.remove(name).map(|(s, v)| (v, s))).map_err(|e| invalid(e.to_string()))
+        let cfg = infer_config(&t, heads, eps).map_err(|e| e.in_file(path))?;
+        cfg.check_tensors(t.iter().map(|(k, (s, _))| (k.as_str(), s.as_slice()))).map_err(|e| e.in_file(path))?;
+        let in_file = |e: Error| match e {
+            Error::Vit { error, .. } => error.in_file(path),
+            other => other,
+        };
+        Self::load(ctx, cfg, |name| t.remove(name).map(|(s, v)| (v, s))).map_err(in_file)
     }
 }

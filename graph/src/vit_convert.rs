@@ -6,7 +6,8 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use crate::vit::VitConfig;
+use crate::error::{Error, Result};
+use crate::vit::{VitConfig, VitError};
 
 /// Name -> (shape, values).
 pub type Tensors = BTreeMap<String, (Vec<usize>, Vec<f32>)>;
@@ -42,15 +43,15 @@ impl VitLayout {
     }
 }
 
-fn take(src: &mut Tensors, name: &str) -> Result<(Vec<usize>, Vec<f32>), String> {
-    src.remove(name).ok_or_else(|| format!("tensor `{name}` is missing"))
+fn take(src: &mut Tensors, name: &str) -> Result<(Vec<usize>, Vec<f32>), VitError> {
+    src.remove(name).ok_or_else(|| VitError::MissingTensor { name: name.to_string() })
 }
 
 /// [`take`] of a tensor that must have `rank` dimensions.
-fn take_rank(src: &mut Tensors, name: &str, rank: usize) -> Result<(Vec<usize>, Vec<f32>), String> {
+fn take_rank(src: &mut Tensors, name: &str, rank: usize) -> Result<(Vec<usize>, Vec<f32>), VitError> {
     let t = take(src, name)?;
     if t.0.len() != rank {
-        return Err(format!("tensor `{name}` has shape {:?}, expected {rank} dimensions", t.0));
+        return Err(VitError::TensorRank { name: name.to_string(), shape: t.0, rank });
     }
     Ok(t)
 }
@@ -64,9 +65,8 @@ fn block_count(src: &Tensors, prefix: &str, probe: &str) -> usize {
 }
 
 /// The tensors under timm's names (only the vision tower; text towers and heads dropped).
-pub fn to_timm(mut src: Tensors) -> Result<Tensors, String> {
-    let layout = VitLayout::detect(&src)
-        .ok_or("not a ViT checkpoint in timm, OpenCLIP or Hugging Face CLIP layout (no patch embedding found)")?;
+pub fn to_timm(mut src: Tensors) -> Result<Tensors, VitError> {
+    let layout = VitLayout::detect(&src).ok_or(VitError::NotVit)?;
     let mut out = Tensors::new();
     let mut put = |name: &str, (shape, v): (Vec<usize>, Vec<f32>)| {
         out.insert(name.to_string(), (shape, v));
@@ -164,17 +164,18 @@ pub fn to_timm(mut src: Tensors) -> Result<Tensors, String> {
 /// The configuration of timm-named tensors; `heads` is not in the shapes (default: width /
 /// 80 when that divides, as in the CLIP towers, else width / 64); `eps` defaults to 1e-5 with
 /// norm_pre (CLIP) and timm's 1e-6 without.
-pub fn infer_config(t: &Tensors, heads: Option<usize>, eps: Option<f32>) -> Result<VitConfig, String> {
-    let shape = |n: &str| t.get(n).map(|(s, _)| s.clone()).ok_or_else(|| format!("tensor `{n}` is missing"));
+pub fn infer_config(t: &Tensors, heads: Option<usize>, eps: Option<f32>) -> Result<VitConfig, VitError> {
+    let shape =
+        |n: &str| t.get(n).map(|(s, _)| s.clone()).ok_or_else(|| VitError::MissingTensor { name: n.to_string() });
     let pe = shape("patch_embed.proj.weight")?;
     let [width, 3, patch, _] = pe[..] else {
-        return Err(format!("`patch_embed.proj.weight` has shape {pe:?}, expected (C, 3, P, P)"));
+        return Err(VitError::PatchShape { shape: pe });
     };
     let pos = shape("pos_embed")?;
     let tokens = pos.get(1).copied().unwrap_or(0);
     let grid = ((tokens.saturating_sub(1)) as f64).sqrt().round() as usize;
     if grid * grid + 1 != tokens {
-        return Err(format!("`pos_embed` has {tokens} tokens: not a class token plus a square patch grid"));
+        return Err(VitError::PositionTokens { tokens });
     }
     let depth = block_count(t, "blocks.", ".norm1.weight");
     let mlp = shape("blocks.0.mlp.fc1.weight")?[0];
@@ -186,7 +187,7 @@ pub fn infer_config(t: &Tensors, heads: Option<usize>, eps: Option<f32>) -> Resu
 
 /// Writes a las-vk ViT file (timm names, `heads` / `eps` / `source` in the metadata) through a
 /// temporary file and a rename.
-pub fn write(path: &Path, t: &Tensors, cfg: &VitConfig, source: &str, half: bool) -> Result<(), String> {
+pub fn write(path: &Path, t: &Tensors, cfg: &VitConfig, source: &str, half: bool) -> Result<()> {
     let meta: std::collections::HashMap<String, String> = [
         ("format", "las-vk vit".to_string()),
         ("heads", cfg.heads.to_string()),
@@ -196,28 +197,33 @@ pub fn write(path: &Path, t: &Tensors, cfg: &VitConfig, source: &str, half: bool
     .into_iter()
     .map(|(k, v)| (k.to_string(), v))
     .collect();
+    // The message names the file already.
     crate::model_file::write_safetensors(path, t, meta, half)
+        .map_err(|reason| Error::ModelFile { path: std::path::PathBuf::new(), reason })
 }
 
 /// Reads a ViT checkpoint: safetensors (f32, f16 or bf16; any of the three layouts, with
 /// las-vk's metadata if present) or a torch.save file. Returns the tensors under their names
 /// in the file and the metadata.
-pub fn read(path: &Path) -> Result<(Tensors, BTreeMap<String, String>), String> {
+pub fn read(path: &Path) -> Result<(Tensors, BTreeMap<String, String>)> {
     let bytes = lasvk_engine::files::read_limited(path, crate::checkpoint::MAX_CHECKPOINT_BYTES)
-        .map_err(|e| format!("{}: {e}", path.display()))?;
+        .map_err(|e| VitError::Read(e).in_file(path))?;
     read_bytes(bytes, path)
 }
 
 /// [`read`] on the bytes of a file already in memory (`path` names it in errors).
-pub fn read_bytes(bytes: Vec<u8>, path: &Path) -> Result<(Tensors, BTreeMap<String, String>), String> {
+pub fn read_bytes(bytes: Vec<u8>, path: &Path) -> Result<(Tensors, BTreeMap<String, String>)> {
+    read_tensors(bytes).map_err(|e| e.in_file(path))
+}
+
+fn read_tensors(bytes: Vec<u8>) -> Result<(Tensors, BTreeMap<String, String>), VitError> {
     if bytes.starts_with(b"PK") {
-        let ckpt = crate::checkpoint::Checkpoint::from_bytes(bytes).map_err(|e| format!("{}: {e}", path.display()))?;
-        let t = ckpt.tensors("").map_err(|e| format!("{}: {e}", path.display()))?;
+        let ckpt = crate::checkpoint::Checkpoint::from_bytes(bytes).map_err(VitError::Checkpoint)?;
+        let t = ckpt.tensors("").map_err(VitError::Checkpoint)?;
         return Ok((t.into_iter().map(|(k, v)| (k, (v.shape, v.values))).collect(), BTreeMap::new()));
     }
-    let (_, meta) = safetensors::SafeTensors::read_metadata(&bytes)
-        .map_err(|e| format!("{}: not safetensors: {e}", path.display()))?;
-    let st = safetensors::SafeTensors::deserialize(&bytes).map_err(|e| format!("{}: {e}", path.display()))?;
+    let (_, meta) = safetensors::SafeTensors::read_metadata(&bytes).map_err(VitError::NotSafetensors)?;
+    let st = safetensors::SafeTensors::deserialize(&bytes).map_err(VitError::Safetensors)?;
     let mut out = Tensors::new();
     for (name, view) in st.tensors() {
         let d = view.data();
@@ -229,10 +235,10 @@ pub fn read_bytes(bytes: Vec<u8>, path: &Path) -> Result<(Tensors, BTreeMap<Stri
             safetensors::Dtype::BF16 => {
                 d.chunks_exact(2).map(|c| f32::from_bits(u32::from(u16::from_le_bytes([c[0], c[1]])) << 16)).collect()
             }
-            other => return Err(format!("{}: tensor `{name}` is {other:?}, expected a float type", path.display())),
+            other => return Err(VitError::TensorType { name: name.to_string(), dtype: format!("{other:?}") }),
         };
-        if let Some(i) = values.iter().position(|v| !v.is_finite()) {
-            return Err(format!("{}: tensor `{name}` has a non-finite value at {i}", path.display()));
+        if let Some(index) = values.iter().position(|v| !v.is_finite()) {
+            return Err(VitError::NonFiniteTensor { name: name.to_string(), index });
         }
         out.insert(name.to_string(), (view.shape().to_vec(), values));
     }

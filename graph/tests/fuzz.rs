@@ -253,7 +253,7 @@ fn npy_arrays() {
 
 #[test]
 fn sketch_images() {
-    let decode = |m: &[u8]| lasvk_graph::sketch::preprocess::decode(m, "fuzz").map(drop);
+    let decode = |m: &[u8]| lasvk_graph::sketch::preprocess::decode(m, "fuzz").map(drop).map_err(|e| e.to_string());
     for (i, name) in ["sketch_ok.png", "sketch_ok.jpg"].iter().enumerate() {
         let seed = corpus(name);
         fuzz(name, 40 + i as u64, &seed, seed.len(), decode);

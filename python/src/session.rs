@@ -263,7 +263,7 @@ impl Session {
                         view,
                         kernel_size,
                     )
-                    .map_err(invalid)?;
+                    .map_err(|e| invalid(e.to_string()))?;
                     warnings.extend(w);
                     Some(request)
                 }

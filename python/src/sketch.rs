@@ -37,7 +37,7 @@ pub fn sketch(path: Option<PathBuf>, pixels: Option<(Vec<u8>, usize, usize, usiz
             let stride = width.saturating_mul(channels);
             from_pixels(&bytes, width, height, stride, format, "sketch")
                 .map(|i| Some(Sketch::Image(i)))
-                .map_err(invalid)
+                .map_err(|e| invalid(e.to_string()))
         }
     }
 }
@@ -49,7 +49,7 @@ pub fn view(text: Option<&str>, kernel_size: f32) -> PyResult<SketchView> {
             "give the sketch's view (left, side-left, front, side-right, right, 0-4, none, or (azimuth, elevation))",
         )
     })?;
-    let view: SketchView = text.parse().map_err(invalid)?;
+    let view: SketchView = text.parse().map_err(|e: lasvk_graph::sketch::view::ViewError| invalid(e.to_string()))?;
     if view != SketchView::None && !(kernel_size.is_finite() && kernel_size > MIN_KERNEL_SIZE) {
         return Err(invalid(format!(
             "kernel_size {kernel_size}: must be a number above {MIN_KERNEL_SIZE} (at or below it a voxel can see no patch)"

@@ -96,7 +96,7 @@ fn views_parse_by_name_index_angles_and_none() {
         ("10,95", "strictly between"),
         ("a,3", "bad azimuth"),
     ] {
-        let e = parse(bad).unwrap_err();
+        let e = parse(bad).unwrap_err().to_string();
         assert!(e.contains(why), "{bad}: {e}");
     }
     assert_eq!(SketchView::Predefined(3).to_string(), "side-right");
@@ -163,6 +163,7 @@ fn resize_is_identity_at_the_same_size_and_rejects_nothing_small() {
 #[test]
 fn pixels_in_memory_preprocess_exactly_as_files() {
     use lasvk_graph::sketch::preprocess::{from_pixels, PixelFormat};
+    use lasvk_graph::sketch::SketchError;
     for (name, format) in [
         ("rgba_224", PixelFormat::Rgba8),
         ("rgba_tall_130x330", PixelFormat::Rgba8),
@@ -190,10 +191,11 @@ fn pixels_in_memory_preprocess_exactly_as_files() {
     }
     let px = vec![0u8; 64];
     let e = from_pixels(&px, 4, 4, 3, PixelFormat::Rgb8, "s").err().unwrap();
-    assert!(e.contains("stride 3 is below"), "{e}");
-    let e = from_pixels(&px, 4, 5, 16, PixelFormat::Rgba8, "s").err().unwrap();
+    assert!(matches!(e, SketchError::Stride { stride: 3, .. }), "{e:?}");
+    assert!(e.to_string().contains("stride 3 is below"), "{e}");
+    let e = from_pixels(&px, 4, 5, 16, PixelFormat::Rgba8, "s").err().unwrap().to_string();
     assert!(e.contains("64 bytes of pixels for 5 rows"), "{e}");
-    assert!(from_pixels(&px, 0, 4, 4, PixelFormat::Gray8, "s").err().unwrap().contains("empty"));
+    assert!(from_pixels(&px, 0, 4, 4, PixelFormat::Gray8, "s").err().unwrap().to_string().contains("empty"));
 }
 
 fn png_pixels(name: &str) -> (Vec<u8>, usize, usize, usize) {

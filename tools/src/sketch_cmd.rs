@@ -160,7 +160,7 @@ pub fn eval(config: &EngineConfig, a: &EvalSketchArgs) -> Result<(), String> {
         SketchView::Custom { azimuth, elevation } => (azimuth, elevation),
         SketchView::None => return Err("--view none has no camera: give the sketch's view".into()),
     };
-    let img = lasvk_graph::sketch::preprocess::load(&a.sketch)?;
+    let img = lasvk_graph::sketch::preprocess::load(&a.sketch).map_err(|e| e.to_string())?;
     let rgb = lasvk_graph::sketch::preprocess::resize_and_crop(&img);
     let gray: Vec<u8> =
         rgb.chunks_exact(3).map(|p| ((u16::from(p[0]) + u16::from(p[1]) + u16::from(p[2])) / 3) as u8).collect();

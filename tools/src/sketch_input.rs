@@ -112,7 +112,8 @@ pub fn request(ctx: &Context, a: &SketchArgs, models: &Models, bundled: bool) ->
             a.kernel_size
         ));
     }
-    let (request, warnings) = sketch_request(ctx, models, vit, a.vit_heads, images, view, a.kernel_size)?;
+    let (request, warnings) =
+        sketch_request(ctx, models, vit, a.vit_heads, images, view, a.kernel_size).map_err(|e| e.to_string())?;
     for w in warnings {
         eprintln!("warning: {w}");
     }

@@ -7,7 +7,7 @@ use std::time::Instant;
 use clap::Args;
 use lasvk_engine::{Context, EngineConfig};
 use lasvk_graph::sketch::preprocess::{self, SIZE};
-use lasvk_graph::vit::{VitForward, VitWeights};
+use lasvk_graph::vit::{VitConfig, VitError, VitForward, VitWeights};
 use lasvk_graph::vit_convert::{self, VitLayout};
 
 #[derive(Args, Debug)]
@@ -45,15 +45,17 @@ pub struct VitFeaturesArgs {
 }
 
 pub fn convert(a: &ConvertVitArgs) -> Result<(), String> {
+    convert_file(a).map_err(|e| e.to_string())
+}
+
+fn convert_file(a: &ConvertVitArgs) -> lasvk_graph::Result<()> {
     let t0 = Instant::now();
     let (tensors, _) = vit_convert::read(&a.input)?;
     let layout = VitLayout::detect(&tensors).map_or("unknown", VitLayout::name);
-    let timm = vit_convert::to_timm(tensors).map_err(|e| format!("{}: {e}", a.input.display()))?;
-    let cfg = vit_convert::infer_config(&timm, a.vit_heads, None).map_err(|e| format!("{}: {e}", a.input.display()))?;
-    let expected: std::collections::BTreeSet<String> = cfg.parameters().into_iter().map(|(n, _)| n).collect();
-    if let Some(extra) = timm.keys().find(|k| !expected.contains(*k)) {
-        return Err(format!("{}: unexpected tensor `{extra}` for {cfg:?}", a.input.display()));
-    }
+    let in_input = |e: VitError| e.in_file(&a.input);
+    let timm = vit_convert::to_timm(tensors).map_err(in_input)?;
+    let cfg = vit_convert::infer_config(&timm, a.vit_heads, None).map_err(in_input)?;
+    cfg.check_tensors(timm.iter().map(|(k, (s, _))| (k.as_str(), s.as_slice()))).map_err(in_input)?;
     let source =
         a.input.file_name().map_or_else(|| a.input.display().to_string(), |n| n.to_string_lossy().into_owned());
     vit_convert::write(&a.out, &timm, &cfg, &source, a.precision.is_half())?;
@@ -78,7 +80,7 @@ pub fn convert(a: &ConvertVitArgs) -> Result<(), String> {
 }
 
 /// The ViT input of a sketch file, or of a white image.
-fn input(sketch: Option<&Path>) -> Result<Vec<f32>, String> {
+fn input(sketch: Option<&Path>) -> lasvk_graph::Result<Vec<f32>> {
     match sketch {
         Some(path) => {
             let (x, warnings) = preprocess::preprocess(path)?;
@@ -95,22 +97,9 @@ pub fn features(config: &EngineConfig, a: &VitFeaturesArgs) -> Result<(), String
     if a.sketch.is_none() && !a.white {
         return Err("give a sketch image or --white".into());
     }
-    let x = input(a.sketch.as_deref())?;
+    let x = input(a.sketch.as_deref()).map_err(|e| e.to_string())?;
     let ctx = Context::new(config).map_err(|e| e.to_string())?;
-    let t0 = Instant::now();
-    let w = VitWeights::open(&ctx, &a.vit, a.vit_heads).map_err(|e| e.to_string())?;
-    let cfg = w.config;
-    if cfg.image_size != SIZE {
-        return Err(format!(
-            "{}: the ViT takes {0}x{0} px images; sketches are preprocessed to {SIZE}",
-            cfg.image_size
-        ));
-    }
-    let fwd = VitForward::record(&ctx, &w, 1).map_err(|e| e.to_string())?;
-    let load_s = t0.elapsed().as_secs_f64();
-    let t0 = Instant::now();
-    let out = fwd.run(&ctx, &x).map_err(|e| e.to_string())?;
-    let run_s = t0.elapsed().as_secs_f64();
+    let (cfg, out, load_s, run_s) = encode(&ctx, a, &x).map_err(|e| e.to_string())?;
     lasvk_graph::npy::write_f32(&a.out, &[cfg.tokens(), cfg.width], &out)?;
     crate::say!(
         "{}: ({}, {}) features; weights loaded in {load_s:.1} s, forward {run_s:.2} s",
@@ -118,6 +107,25 @@ pub fn features(config: &EngineConfig, a: &VitFeaturesArgs) -> Result<(), String
         cfg.tokens(),
         cfg.width
     );
-    drop((fwd, w));
     crate::finish(ctx)
+}
+
+/// The ViT's features of the input `x`, with the seconds loading and running took.
+fn encode(ctx: &Context, a: &VitFeaturesArgs, x: &[f32]) -> lasvk_graph::Result<(VitConfig, Vec<f32>, f64, f64)> {
+    let t0 = Instant::now();
+    let w = VitWeights::open(ctx, &a.vit, a.vit_heads)?;
+    let cfg = w.config;
+    if cfg.image_size != SIZE {
+        return Err(lasvk_graph::Error::invalid(format!(
+            "{}: the ViT takes {1}x{1} px images; sketches are preprocessed to {SIZE}",
+            a.vit.display(),
+            cfg.image_size
+        )));
+    }
+    let fwd = VitForward::record(ctx, &w, 1)?;
+    let load_s = t0.elapsed().as_secs_f64();
+    let t0 = Instant::now();
+    let out = fwd.run(ctx, x)?;
+    let run_s = t0.elapsed().as_secs_f64();
+    Ok((cfg, out, load_s, run_s))
 }

@@ -9,6 +9,7 @@ mod resnet;
 mod scope;
 mod sparse;
 mod stacked;
+mod tokens;
 
 pub use attention::{CrossAttention, CrossInputs, SelfAttention};
 pub use layers::{folded_name, Builder, ColumnsOf, Conv, ConvExtra, Linear, Mlp, Norm, TimeEmbedding};
@@ -16,3 +17,4 @@ pub use resnet::{Conditioning, ResnetBlock, SparseResnetBlock};
 pub use scope::{declare, Init, Param, ParamList, Scope, Spec, Tensors};
 pub use sparse::{SparseConvLayer, SparseExtra, SparseNorm, SparsePointwise};
 pub use stacked::{stack_rows, StackedLinears};
+pub use tokens::{transposed_name, LayerNorm};

@@ -5,8 +5,10 @@ use std::path::Path;
 
 use lasvk_engine::Context;
 
+use super::error::SketchError;
 use super::preprocess::{self, SketchImage, SIZE};
 use super::view::SketchView;
+use crate::error::Result;
 use crate::pipeline::{Models, SketchRequest};
 use crate::vit::{VitForward, VitWeights};
 
@@ -51,12 +53,11 @@ impl VitSource<'_> {
         }
     }
 
-    pub fn open(&self, ctx: &Context, heads: Option<usize>) -> Result<VitWeights, String> {
+    pub fn open(&self, ctx: &Context, heads: Option<usize>) -> Result<VitWeights> {
         match *self {
             VitSource::File(p) => VitWeights::open(ctx, p, heads),
             VitSource::Bytes(b, name) => VitWeights::open_bytes(ctx, b, name, heads),
         }
-        .map_err(|e| e.to_string())
     }
 }
 
@@ -70,9 +71,9 @@ pub fn sketch_request(
     images: SketchImages<'_>,
     view: SketchView,
     kernel_size: f32,
-) -> Result<(SketchRequest, Vec<String>), String> {
+) -> Result<(SketchRequest, Vec<String>)> {
     if !models.occupancy.config.sketch {
-        return Err("this occupancy model is not sketch-conditioned: a sketch needs a sketch model".into());
+        return Err(SketchError::NotSketchModel.into());
     }
     let w = vit.open(ctx, vit_heads)?;
     sketch_request_with(ctx, models, &w, vit.name(), images, view, kernel_size)
@@ -87,28 +88,21 @@ pub fn sketch_request_with(
     images: SketchImages<'_>,
     view: SketchView,
     kernel_size: f32,
-) -> Result<(SketchRequest, Vec<String>), String> {
+) -> Result<(SketchRequest, Vec<String>)> {
     if !models.occupancy.config.sketch {
-        return Err("this occupancy model is not sketch-conditioned: a sketch needs a sketch model".into());
+        return Err(SketchError::NotSketchModel.into());
     }
     let (cfg, want) = (w.config, models.occupancy.config.sketch_dim);
+    let vit = vit_name.to_path_buf();
     if cfg.tokens() != 1 + GRID * GRID || cfg.image_size != SIZE {
-        return Err(format!(
-            "{}: the ViT must see {SIZE} px as 16 x 16 patches; this one has {} tokens",
-            vit_name.display(),
-            cfg.tokens()
-        ));
+        return Err(SketchError::VitGrid { vit, tokens: cfg.tokens() }.into());
     }
     if cfg.width != want {
-        return Err(format!(
-            "{}: the ViT is {} wide, the sketch model reads {want}-wide features",
-            vit_name.display(),
-            cfg.width
-        ));
+        return Err(SketchError::VitWidth { vit, width: cfg.width, want }.into());
     }
-    let fwd = VitForward::record(ctx, w, 1).map_err(|e| e.to_string())?;
+    let fwd = VitForward::record(ctx, w, 1)?;
     let mut warnings = Vec::new();
-    let mut features = |image: Option<SketchInput<'_>>| -> Result<Vec<f32>, String> {
+    let mut features = |image: Option<SketchInput<'_>>| -> Result<Vec<f32>> {
         let x = match image {
             Some(SketchInput::File(path)) => {
                 let (x, w) = preprocess::preprocess(path)?;
@@ -121,7 +115,7 @@ pub fn sketch_request_with(
             }
             None => preprocess::normalize(&vec![255u8; SIZE * SIZE * 3]),
         };
-        let out = fwd.run(ctx, &x).map_err(|e| e.to_string())?;
+        let out = fwd.run(ctx, &x)?;
         // The class token is dropped: the local sketch model attends to the patches only.
         Ok(out[cfg.width..].to_vec())
     };

@@ -4,7 +4,10 @@
 
 pub mod condition;
 pub mod edges;
+mod error;
 pub mod metrics;
 pub mod preprocess;
 pub mod resample;
 pub mod view;
+
+pub use error::SketchError;

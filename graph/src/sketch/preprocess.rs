@@ -6,6 +6,7 @@
 
 use std::path::Path;
 
+use super::error::SketchError;
 use super::resample::resize_bicubic;
 
 /// Side of the ViT input.
@@ -47,9 +48,9 @@ pub const MAX_PIXELS: u64 = 1 << 24;
 pub const MAX_ASPECT: u32 = 16;
 
 /// Reads a PNG or JPEG sketch and applies `png_fill_color` + convert("RGB").
-pub fn load(path: &Path) -> Result<SketchImage, String> {
-    let bytes =
-        lasvk_engine::files::read_limited(path, MAX_FILE_BYTES).map_err(|e| format!("{}: {e}", path.display()))?;
+pub fn load(path: &Path) -> Result<SketchImage, SketchError> {
+    let bytes = lasvk_engine::files::read_limited(path, MAX_FILE_BYTES)
+        .map_err(|error| SketchError::Read { name: path.display().to_string(), error })?;
     decode(&bytes, &path.display().to_string())
 }
 
@@ -63,32 +64,26 @@ fn jpeg_complete(bytes: &[u8]) -> bool {
 
 /// `load` from bytes; `name` is used in messages. The size is checked from the header before
 /// any pixel is decoded, and the decoder's own allocations are limited too.
-pub fn decode(bytes: &[u8], name: &str) -> Result<SketchImage, String> {
-    let unreadable = |e: image::ImageError| format!("{name}: not a readable PNG or JPEG: {e}");
-    let reader = image::ImageReader::new(std::io::Cursor::new(bytes))
-        .with_guessed_format()
-        .map_err(|e| format!("{name}: {e}"))?;
+pub fn decode(bytes: &[u8], name: &str) -> Result<SketchImage, SketchError> {
+    let unreadable = |error| SketchError::Unreadable { name: name.to_string(), error };
+    let read = |error| SketchError::Read { name: name.to_string(), error };
+    let reader = image::ImageReader::new(std::io::Cursor::new(bytes)).with_guessed_format().map_err(read)?;
     let format = reader.format();
     let (w, h) = reader.into_dimensions().map_err(unreadable)?;
+    let (name, width, height) = (name.to_string(), w as usize, h as usize);
     if w == 0 || h == 0 {
-        return Err(format!("{name}: the image is empty"));
+        return Err(SketchError::Empty { name, size: None });
     }
     if w > MAX_SIDE || h > MAX_SIDE || u64::from(w) * u64::from(h) > MAX_PIXELS {
-        return Err(format!(
-            "{name}: {w} x {h} pixels is too large (at most {MAX_SIDE} per side and {MAX_PIXELS} pixels)"
-        ));
+        return Err(SketchError::TooLarge { name, width, height });
     }
     if w.max(h) / w.min(h) > MAX_ASPECT {
-        return Err(format!(
-            "{name}: {w} x {h} pixels: the long side may be at most {MAX_ASPECT} times the short side"
-        ));
+        return Err(SketchError::Aspect { name, width, height });
     }
     if format == Some(image::ImageFormat::Jpeg) && !jpeg_complete(bytes) {
-        return Err(format!("{name}: truncated JPEG (no end-of-image marker after the image data)"));
+        return Err(SketchError::TruncatedJpeg { name });
     }
-    let mut reader = image::ImageReader::new(std::io::Cursor::new(bytes))
-        .with_guessed_format()
-        .map_err(|e| format!("{name}: {e}"))?;
+    let mut reader = image::ImageReader::new(std::io::Cursor::new(bytes)).with_guessed_format().map_err(read)?;
     let mut limits = image::Limits::default();
     limits.max_image_width = Some(MAX_SIDE);
     limits.max_image_height = Some(MAX_SIDE);
@@ -154,18 +149,18 @@ pub fn from_pixels(
     stride: usize,
     format: PixelFormat,
     name: &str,
-) -> Result<SketchImage, String> {
-    let bpp = format.bytes_per_pixel();
+) -> Result<SketchImage, SketchError> {
+    let (bpp, name) = (format.bytes_per_pixel(), name.to_string());
     if width == 0 || height == 0 {
-        return Err(format!("{name}: the image is empty ({width} x {height})"));
+        return Err(SketchError::Empty { name, size: Some((width, height)) });
     }
-    let row = width.checked_mul(bpp).ok_or_else(|| format!("{name}: width {width} is too large"))?;
+    let row = width.checked_mul(bpp).ok_or_else(|| SketchError::Width { name: name.clone(), width })?;
     if stride < row {
-        return Err(format!("{name}: stride {stride} is below width x {bpp} bytes = {row}"));
+        return Err(SketchError::Stride { name, stride, pixel_bytes: bpp, row });
     }
     let needed = stride.checked_mul(height - 1).and_then(|n| n.checked_add(row));
     if needed.is_none_or(|n| pixels.len() < n) {
-        return Err(format!("{name}: {} bytes of pixels for {height} rows of stride {stride}", pixels.len()));
+        return Err(SketchError::ShortPixels { name, bytes: pixels.len(), height, stride });
     }
     let mut rgb = Vec::with_capacity(width * height * 3);
     for y in 0..height {
@@ -217,7 +212,7 @@ pub fn normalize(rgb224: &[u8]) -> Vec<f32> {
 }
 
 /// The whole preprocessing: the ViT input (3, 224, 224) and the warnings.
-pub fn preprocess(path: &Path) -> Result<(Vec<f32>, Vec<String>), String> {
+pub fn preprocess(path: &Path) -> Result<(Vec<f32>, Vec<String>), SketchError> {
     let img = load(path)?;
     Ok((normalize(&resize_and_crop(&img)), img.warnings))
 }

@@ -45,21 +45,57 @@ impl SketchView {
 impl SketchView {
     /// A camera at `azimuth` / `elevation` degrees: finite, the elevation strictly between -90
     /// and 90 (the look-at's up vector is +y).
-    pub fn free(azimuth: f64, elevation: f64) -> Result<Self, String> {
+    pub fn free(azimuth: f64, elevation: f64) -> Result<Self, ViewError> {
         if !azimuth.is_finite() || !elevation.is_finite() {
-            return Err(format!("view azimuth {azimuth} and elevation {elevation} must be finite"));
+            return Err(ViewError::NotFinite { azimuth, elevation });
         }
         if elevation.abs() >= 90.0 {
-            return Err(format!("elevation {elevation} must be strictly between -90 and 90 degrees"));
+            return Err(ViewError::Elevation { elevation });
         }
         Ok(SketchView::Custom { azimuth, elevation })
     }
 }
 
+/// A view that is not one, with the value given.
+#[derive(Clone, Debug, PartialEq)]
+pub enum ViewError {
+    NotFinite { azimuth: f64, elevation: f64 },
+    /// At or beyond the poles (the look-at's up vector is +y).
+    Elevation { elevation: f64 },
+    /// A predefined view's index beyond 4.
+    Index { index: usize },
+    /// An angle of `view` ("AZIMUTH,ELEVATION") that is not a finite number.
+    Angle { what: &'static str, value: String, view: String },
+    /// Neither a name, an index, `none` nor two angles.
+    Unknown { view: String },
+}
+
+impl fmt::Display for ViewError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ViewError::NotFinite { azimuth, elevation } => {
+                write!(f, "view azimuth {azimuth} and elevation {elevation} must be finite")
+            }
+            ViewError::Elevation { elevation } => {
+                write!(f, "elevation {elevation} must be strictly between -90 and 90 degrees")
+            }
+            ViewError::Index { index } => write!(f, "sketch view index {index} is out of range (0-4)"),
+            ViewError::Angle { what, value, view } => write!(f, "bad {what} `{value}` in view `{view}`"),
+            ViewError::Unknown { view } => write!(
+                f,
+                "unknown sketch view `{view}`: use {}, 0-4, none, or AZIMUTH,ELEVATION",
+                VIEW_NAMES.join(", ")
+            ),
+        }
+    }
+}
+
+impl std::error::Error for ViewError {}
+
 impl FromStr for SketchView {
-    type Err = String;
+    type Err = ViewError;
     /// "left" ... "right", an index 0-4, "none", or "AZIMUTH,ELEVATION" in degrees.
-    fn from_str(s: &str) -> Result<Self, String> {
+    fn from_str(s: &str) -> Result<Self, ViewError> {
         let s = s.trim();
         if s.eq_ignore_ascii_case("none") {
             return Ok(SketchView::None);
@@ -71,20 +107,20 @@ impl FromStr for SketchView {
             return if i < 5 {
                 Ok(SketchView::Predefined(i))
             } else {
-                Err(format!("sketch view index {i} is out of range (0-4)"))
+                Err(ViewError::Index { index: i })
             };
         }
         if let Some((a, e)) = s.split_once(',') {
-            let parse = |v: &str, what: &str| {
+            let parse = |v: &str, what: &'static str| {
                 v.trim()
                     .parse::<f64>()
                     .ok()
                     .filter(|x| x.is_finite())
-                    .ok_or_else(|| format!("bad {what} `{v}` in view `{s}`"))
+                    .ok_or_else(|| ViewError::Angle { what, value: v.to_string(), view: s.to_string() })
             };
             return SketchView::free(parse(a, "azimuth")?, parse(e, "elevation")?);
         }
-        Err(format!("unknown sketch view `{s}`: use {}, 0-4, none, or AZIMUTH,ELEVATION", VIEW_NAMES.join(", ")))
+        Err(ViewError::Unknown { view: s.to_string() })
     }
 }
 
