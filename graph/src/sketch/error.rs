@@ -70,11 +70,9 @@ impl fmt::Display for SketchError {
                 "{}: the ViT must see {SIZE} px as 16 x 16 patches; this one has {tokens} tokens",
                 vit.display()
             ),
-            SketchError::VitWidth { vit, width, want } => write!(
-                f,
-                "{}: the ViT is {width} wide, the sketch model reads {want}-wide features",
-                vit.display()
-            ),
+            SketchError::VitWidth { vit, width, want } => {
+                write!(f, "{}: the ViT is {width} wide, the sketch model reads {want}-wide features", vit.display())
+            }
             SketchError::View(e) => e.fmt(f),
         }
     }

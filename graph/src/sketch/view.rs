@@ -59,6 +59,7 @@ impl SketchView {
 /// A view that is not one, with the value given.
 #[derive(Clone, Debug, PartialEq)]
 pub enum ViewError {
+    /// An angle that is NaN or infinite.
     NotFinite { azimuth: f64, elevation: f64 },
     /// At or beyond the poles (the look-at's up vector is +y).
     Elevation { elevation: f64 },
@@ -104,19 +105,15 @@ impl FromStr for SketchView {
             return Ok(SketchView::Predefined(i));
         }
         if let Ok(i) = s.parse::<usize>() {
-            return if i < 5 {
-                Ok(SketchView::Predefined(i))
-            } else {
-                Err(ViewError::Index { index: i })
-            };
+            return if i < 5 { Ok(SketchView::Predefined(i)) } else { Err(ViewError::Index { index: i }) };
         }
         if let Some((a, e)) = s.split_once(',') {
             let parse = |v: &str, what: &'static str| {
-                v.trim()
-                    .parse::<f64>()
-                    .ok()
-                    .filter(|x| x.is_finite())
-                    .ok_or_else(|| ViewError::Angle { what, value: v.to_string(), view: s.to_string() })
+                v.trim().parse::<f64>().ok().filter(|x| x.is_finite()).ok_or_else(|| ViewError::Angle {
+                    what,
+                    value: v.to_string(),
+                    view: s.to_string(),
+                })
             };
             return SketchView::free(parse(a, "azimuth")?, parse(e, "elevation")?);
         }
