@@ -1,7 +1,8 @@
-//! The building blocks the U-Nets and the ViT share, each declared once: a module's constructor takes a
-//! [`Scope`] and names its parameters with their shapes ([`scope`]); its `forward` records its
-//! nodes into a [`Builder`] reading the tensors loaded for those parameters. A network is its
-//! constructor (the parameter tree, top to bottom, as in the official code) plus its forward.
+//! The building blocks the networks (both U-Nets, the ViT) share, each declared once: a
+//! module's constructor takes a [`Scope`] and names its parameters with their shapes
+//! ([`scope`]); its `forward` records its nodes into a [`Builder`] reading the tensors loaded
+//! for those parameters. A network is its constructor (the parameter tree, top to bottom, as in
+//! the official code) plus its forward.
 
 mod attention;
 mod layers;
