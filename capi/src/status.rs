@@ -77,10 +77,14 @@ impl From<lasvk_graph::Error> for Failure {
             | G::NonFinite { .. }
             | G::ModelFile { .. }
             | G::ModelConfig { .. }
-            | G::Checkpoint(_) => LasvkStatus::LasvkErrorModel,
-            G::InvalidInput { .. } | G::UnknownChoice { .. } | G::Npy(_) | G::Mesh(_) | G::File(_) => {
-                LasvkStatus::LasvkErrorInvalidArgument
-            }
+            | G::Checkpoint(_)
+            | G::Vit { .. } => LasvkStatus::LasvkErrorModel,
+            G::InvalidInput { .. }
+            | G::UnknownChoice { .. }
+            | G::Npy(_)
+            | G::Mesh(_)
+            | G::File(_)
+            | G::Sketch(_) => LasvkStatus::LasvkErrorInvalidArgument,
             G::UndeclaredAccess { .. } => LasvkStatus::LasvkErrorInternal,
             G::Engine(_) => {
                 let G::Engine(inner) = e else { unreachable!("matched above") };

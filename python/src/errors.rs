@@ -68,10 +68,11 @@ pub fn graph(e: lasvk_graph::Error) -> PyErr {
         | G::NonFinite { .. }
         | G::ModelFile { .. }
         | G::ModelConfig { .. }
-        | G::Checkpoint(_) => model(e),
+        | G::Checkpoint(_)
+        | G::Vit { .. } => model(e),
         G::Mesh(m) => mesh(m),
         G::File(_) => pyo3::exceptions::PyOSError::new_err(e.to_string()),
-        G::InvalidInput { .. } | G::UnknownChoice { .. } | G::Npy(_) => invalid(e),
+        G::InvalidInput { .. } | G::UnknownChoice { .. } | G::Npy(_) | G::Sketch(_) => invalid(e),
         G::UndeclaredAccess { .. } => LasVkError::new_err(e.to_string()),
     }
 }
