@@ -1,10 +1,12 @@
-//! Winograd F(2x2x2, 3x3x3) conv (`conv3d_winograd`): against a plain f64 direct convolution
+//! Winograd F(2x2x2, 3x3x3) convs (`conv3d_winograd`, fused, and `conv3d_winograd_gemm`, three
+//! stages in z slabs): against a plain f64 direct convolution
 //! written here and against the direct kernels (`conv3d_fused`, built-in choice), on odd and
 //! even extents, batch > 1, the skip concat, bias and residual, every tiling, and every
 //! (C_in, C_out) of the occupancy U-Nets' stride-1 k3 convs; outputs NaN-poisoned.
 
 use lasvk_engine::ops::conv3d::{conv3d_fused, pad_weight_rows, padded_shape, Conv3d, ConvInput, ConvKernel};
 use lasvk_engine::ops::conv3d_winograd::{conv3d_winograd, transform_weights, transformed_shape, WinogradTiling};
+use lasvk_engine::ops::conv3d_winograd_gemm::{conv3d_winograd_gemm, GemmTiling};
 use lasvk_graph::occupancy_unet::OccupancyConfig;
 use lasvk_tests::{assert_close_global, Gpu, Rng};
 
@@ -60,14 +62,15 @@ fn reference(
     out
 }
 
-/// One case: (B, C1, C2, C_out, D, H, W, bias, residual), every tiling in `tilings`; also the
-/// direct kernel on the same inputs.
+/// One case: (B, C1, C2, C_out, D, H, W, bias, residual), every tiling in `tilings` and
+/// `gemm` (the three-stage variant); also the direct kernel on the same inputs.
 #[allow(clippy::type_complexity)]
 fn check(
     gpu: &Gpu,
     rng: &mut Rng,
     case: (usize, usize, usize, usize, usize, usize, usize, bool, bool),
     tilings: &[WinogradTiling],
+    gemm: &[GemmTiling],
 ) {
     let (b, c1, c2, cout, d, h, w, with_bias, with_res) = case;
     let s = d * h * w;
@@ -104,6 +107,14 @@ fn check(
         rec.finish().unwrap().run().unwrap();
         assert_close_global(&format!("{what} {tiling:?}"), &gpu.read(&out), &want, TOL);
     }
+    for &tiling in gemm {
+        let out = gpu.poisoned(&out_shape, "gemm out");
+        let mut rec = gpu.ctx().recorder("winograd gemm");
+        let (bias_t, res_t) = (with_bias.then_some(&tb), with_res.then_some(&tr));
+        conv3d_winograd_gemm(&mut rec, input, &tu, bias_t, res_t, &out, tiling).unwrap();
+        rec.finish().unwrap().run().unwrap();
+        assert_close_global(&format!("gemm {what} {tiling:?}"), &gpu.read(&out), &want, TOL);
+    }
     // The direct kernel (built-in choice, padded rows as the U-Nets store them) on the same inputs.
     let tw = gpu.upload(&pad_weight_rows(&wt, cout, cin).unwrap(), &padded_shape(cout, cin), "weight");
     let out = gpu.poisoned(&out_shape, "direct out");
@@ -119,6 +130,10 @@ fn default_tiling(gpu: &Gpu, cout: usize) -> WinogradTiling {
     WinogradTiling::for_shape(gpu.ctx().info().subgroup_size, cout)
 }
 
+fn default_gemm(gpu: &Gpu, cout: usize) -> GemmTiling {
+    GemmTiling::for_shape(gpu.ctx().info().subgroup_size, cout)
+}
+
 #[test]
 fn winograd_matches_reference_on_odd_shapes() {
     let gpu = Gpu::new();
@@ -128,6 +143,13 @@ fn winograd_matches_reference_on_odd_shapes() {
     let tilings: Vec<WinogradTiling> = [(8 * sg, 1), (sg, 3), (2 * sg, 8), (8 * sg, 16), (8 * sg, 32)]
         .into_iter()
         .map(|(wg, tm)| WinogradTiling { wg, tm })
+        .collect();
+    // The three-stage variant: channel tiles 1..32, one- to 8-subgroup groups, one slab for
+    // the whole volume and one z plane of tiles a slab (1-byte budget: scratch reuse across
+    // slabs and batch elements).
+    let gemm: Vec<GemmTiling> = [(8 * sg, 16, 1 << 20), (sg, 3, 1), (2 * sg, 32, 1), (8 * sg, 1, 1 << 20)]
+        .into_iter()
+        .map(|(wg, tm, slab_bytes)| GemmTiling { wg, tm, slab_bytes })
         .collect();
     let cases = [
         // Odd extents, batch > 1, bias and residual.
@@ -143,7 +165,7 @@ fn winograd_matches_reference_on_odd_shapes() {
         (2, 32, 0, 1, 6, 5, 7, true, false),
     ];
     for case in cases {
-        check(&gpu, &mut rng, case, &tilings);
+        check(&gpu, &mut rng, case, &tilings, &gemm);
     }
     gpu.finish();
 }
@@ -176,7 +198,9 @@ fn winograd_matches_reference_for_model_channels() {
         // The input conv reads (x, self_cond) as a concat; wide layers on a small volume.
         let c2 = if cin == 2 { 1 } else { 0 };
         let (d, h, w) = if cin * cout > 4096 { (2, 3, 3) } else { (3, 4, 5) };
-        check(&gpu, &mut rng, (2, cin - c2, c2, cout, d, h, w, true, cin == cout), &[default_tiling(&gpu, cout)]);
+        let mut gemm = default_gemm(&gpu, cout);
+        gemm.slab_bytes = 1;
+        check(&gpu, &mut rng, (2, cin - c2, c2, cout, d, h, w, true, cin == cout), &[default_tiling(&gpu, cout)], &[gemm]);
     }
     gpu.finish();
 }

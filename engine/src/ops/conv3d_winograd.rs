@@ -116,17 +116,24 @@ impl WinogradTiling {
     }
 }
 
-/// out = conv3d_k3s1p1(concat(x, x2), weight) + bias + residual, with `transformed` the
-/// weights from `transform_weights`.
-pub fn conv3d_winograd(
-    rec: &mut Recorder,
+/// The extents of a Winograd conv, checked: batch, channels of x and of the skip, output
+/// channels, and the (input = output) volume.
+pub(crate) struct WinogradShapes {
+    pub b: usize,
+    pub cin1: usize,
+    pub cin2: usize,
+    pub cout: usize,
+    pub dhw: [usize; 3],
+}
+
+/// Checks the tensors of `conv3d_winograd` / `conv3d_winograd_gemm` against each other.
+pub(crate) fn check_shapes(
     input: ConvInput<'_>,
     transformed: &Tensor,
     bias: Option<&Tensor>,
     residual: Option<&Tensor>,
     out: &Tensor,
-    tiling: WinogradTiling,
-) -> Result<()> {
+) -> Result<WinogradShapes> {
     let x = input.x;
     let [b, cin1, d, h, w] = x.shape[..] else {
         return Err(invalid!("winograd conv: `{}` must be (B, C, D, H, W), found {:?}", x.label(), x.shape));
@@ -170,6 +177,23 @@ pub fn conv3d_winograd(
     if let Some(r) = residual {
         r.expect_shape(&out.shape)?;
     }
+    Ok(WinogradShapes { b, cin1, cin2, cout, dhw: [d, h, w] })
+}
+
+/// out = conv3d_k3s1p1(concat(x, x2), weight) + bias + residual, with `transformed` the
+/// weights from `transform_weights`.
+pub fn conv3d_winograd(
+    rec: &mut Recorder,
+    input: ConvInput<'_>,
+    transformed: &Tensor,
+    bias: Option<&Tensor>,
+    residual: Option<&Tensor>,
+    out: &Tensor,
+    tiling: WinogradTiling,
+) -> Result<()> {
+    let WinogradShapes { b, cin1, cin2, cout, dhw: [d, h, w] } = check_shapes(input, transformed, bias, residual, out)?;
+    let cin = cin1 + cin2;
+    let x = input.x;
     let info = rec.context().info();
     let sg = info.subgroup_size;
     if !info.subgroup_shuffle {

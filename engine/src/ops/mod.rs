@@ -4,6 +4,7 @@ pub mod attention;
 pub mod conv3d;
 pub mod conv3d_tune;
 pub mod conv3d_winograd;
+pub mod conv3d_winograd_gemm;
 pub mod elementwise;
 pub mod embedding;
 pub mod gemm;

@@ -1,0 +1,229 @@
+//! Dense 3x3x3 stride-1 pad-1 convolution as three-stage Winograd F(2x2x2, 3x3x3): an input
+//! transform (`conv3d_winograd_input.comp`) into a scratch buffer, 64 batched GEMMs
+//! (`conv3d_winograd_gemm.comp`: one per transform-domain point, (C_out, C_in) x (C_in, tiles),
+//! register-tiled so each broadcast weight feeds 8 multiply-adds a lane) into a second scratch
+//! buffer, and an output transform fused with the bias and the residual
+//! (`conv3d_winograd_output.comp`). Same weights (`conv3d_winograd::transform_weights`) and the
+//! same fusions (skip concat, bias, residual) as the fused Winograd kernel. The volume is taken
+//! in slabs of whole z planes of tiles (and one batch element) so that each scratch buffer
+//! stays within `SLAB_BYTES`, far below any device's maxStorageBufferRange (128 MiB on
+//! lavapipe), whatever the layer.
+
+use crate::error::{invalid, Result};
+use crate::kernels::{slots, KernelId};
+use crate::memory::{DType, Tensor};
+use crate::ops::conv3d::ConvInput;
+use crate::ops::conv3d_winograd::{check_shapes, WinogradShapes};
+use crate::ops::{div_up, spec_u32};
+use crate::record::{Dispatch, Pod, Recorder};
+
+/// Most bytes of each of the two scratch buffers (transformed input, transformed output) by
+/// default.
+pub const SLAB_BYTES: usize = 32 << 20;
+
+/// Tiles a GEMM lane owns (`VPL` in the kernel): slabs store tiles in multiples of it.
+const TILES_PER_LANE: usize = 8;
+
+/// Push constants of conv3d_winograd_input (`Slab` in the kernel).
+#[repr(C)]
+#[derive(Clone, Copy)]
+struct InputSlab {
+    cin: u32,
+    cin1: u32,
+    extents: [u32; 3],
+    batch: u32,
+    tz0: u32,
+    ntiles: u32,
+    np: u32,
+}
+
+/// Push constants of conv3d_winograd_gemm (`Shape` in the kernel).
+#[repr(C)]
+#[derive(Clone, Copy)]
+struct GemmShape {
+    cin: u32,
+    cout: u32,
+    np: u32,
+}
+
+/// Push constants of conv3d_winograd_output (`Slab` in the kernel).
+#[repr(C)]
+#[derive(Clone, Copy)]
+struct OutputSlab {
+    cout: u32,
+    extents: [u32; 3],
+    batch: u32,
+    tz0: u32,
+    ntiles: u32,
+    np: u32,
+    epilogue: u32,
+}
+
+// SAFETY: repr(C), u32 fields only: no padding, no pointers.
+unsafe impl Pod for InputSlab {}
+// SAFETY: as above.
+unsafe impl Pod for GemmShape {}
+// SAFETY: as above.
+unsafe impl Pod for OutputSlab {}
+
+/// Tiling of the GEMM stage: `wg` invocations a workgroup (8 tiles each), `tm` output channels
+/// a subgroup; `slab_bytes`: the most bytes of each scratch buffer (the slab is at least one z
+/// plane of tiles).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct GemmTiling {
+    pub wg: u32,
+    pub tm: u32,
+    pub slab_bytes: usize,
+}
+
+impl GemmTiling {
+    /// The tiling for `cout` output channels with subgroups of `sg` lanes.
+    pub fn for_shape(sg: u32, cout: usize) -> Self {
+        GemmTiling { wg: 8 * sg, tm: (cout.next_power_of_two() as u32).min(16), slab_bytes: SLAB_BYTES }
+    }
+}
+
+/// z planes of tiles a slab holds: as many as keep `64 * channels * tiles` f32 within
+/// `slab_bytes` (at least one).
+fn slab_planes(slab_bytes: usize, channels: usize, plane_tiles: usize, planes: usize) -> usize {
+    let per_plane = 64 * channels * plane_tiles.next_multiple_of(TILES_PER_LANE) * 4;
+    (slab_bytes / per_plane.max(1)).clamp(1, planes)
+}
+
+/// out = conv3d_k3s1p1(concat(x, x2), weight) + bias + residual in three Winograd stages, with
+/// `transformed` the weights from `conv3d_winograd::transform_weights`. Allocates its two scratch
+/// buffers (each at most `tiling.slab_bytes`, or one z plane of tiles where that is more); the
+/// recorded commands keep them alive.
+pub fn conv3d_winograd_gemm(
+    rec: &mut Recorder,
+    input: ConvInput<'_>,
+    transformed: &Tensor,
+    bias: Option<&Tensor>,
+    residual: Option<&Tensor>,
+    out: &Tensor,
+    tiling: GemmTiling,
+) -> Result<()> {
+    let WinogradShapes { b, cin1, cin2, cout, dhw: [d, h, w] } = check_shapes(input, transformed, bias, residual, out)?;
+    let cin = cin1 + cin2;
+    let x = input.x;
+    let ctx = rec.context().clone();
+    let info = ctx.info();
+    let sg = info.subgroup_size;
+    if !info.subgroup_shuffle {
+        return Err(invalid!("winograd conv: needs subgroup shuffles, which the device lacks"));
+    }
+    let GemmTiling { wg, tm, slab_bytes } = tiling;
+    if wg == 0 || wg % sg != 0 || tm == 0 || tm > 32 {
+        return Err(invalid!("winograd gemm conv: bad tiling {tiling:?} for subgroup size {sg}"));
+    }
+    let u = |v: usize, what: &str| spec_u32(v, what);
+    let (td, plane_tiles) = (div_up(d, 2), div_up(h, 2) * div_up(w, 2));
+    let planes = slab_planes(slab_bytes, cin.max(cout), plane_tiles, td);
+    let np_max = (planes * plane_tiles).next_multiple_of(TILES_PER_LANE);
+    let scratch_v = ctx.tensor(&[64, cin, np_max], DType::F32, "winograd transformed input")?;
+    let scratch_y = ctx.tensor(&[64, cout, np_max], DType::F32, "winograd transformed output")?;
+    let max_bytes = u64::from(info.max_storage_buffer_range);
+    if scratch_v.view.size > max_bytes || scratch_y.view.size > max_bytes {
+        return Err(invalid!(
+            "winograd gemm conv: one z plane of {plane_tiles} tiles x {} channels exceeds the device's storage range",
+            cin.max(cout)
+        ));
+    }
+    let groups = |n: usize, what: &str| -> Result<u32> {
+        let g = u(n, what)?;
+        if g > 65535 {
+            return Err(invalid!("winograd gemm conv: {g} {what} exceed 65535 workgroups"));
+        }
+        Ok(g)
+    };
+    let extents = [u(d, "D")?, u(h, "H")?, u(w, "W")?];
+    let epilogue = u32::from(bias.is_some()) | (u32::from(residual.is_some()) << 1);
+    let x2 = input.x2.unwrap_or(x);
+    let name = format!("conv3d k3s1 {cin}->{cout} {d}x{h}x{w}{} winograd-gemm", if cin2 > 0 { " concat" } else { "" });
+    const XFORM_WG: u32 = 64;
+    for batch in 0..b {
+        for tz0 in (0..td).step_by(planes) {
+            let ntiles = planes.min(td - tz0) * plane_tiles;
+            let np = ntiles.next_multiple_of(TILES_PER_LANE);
+            let slab = |what: &str| format!("{name} b{batch} z{tz0} {what}");
+            {
+                use slots::conv3d_winograd_input as s;
+                let push = InputSlab {
+                    cin: u(cin, "C_in")?,
+                    cin1: u(cin1, "C_in")?,
+                    extents,
+                    batch: u(batch, "batch")?,
+                    tz0: u(tz0, "tile plane")?,
+                    ntiles: u(ntiles, "tiles")?,
+                    np: u(np, "tiles")?,
+                };
+                let bytes = 4 * (cin * ntiles * (27 + 64)) as u64;
+                rec.dispatch(
+                    Dispatch::new(KernelId::Conv3dWinogradInput)
+                        .spec(s::LOCAL_SIZE_X, XFORM_WG)
+                        .push(&push)
+                        .bind(s::X1, &x.view)
+                        .bind(s::SKIP1, &x2.view)
+                        .bind(s::V, &scratch_v.view)
+                        .groups(groups(div_up(np, XFORM_WG as usize), "tile groups")?, groups(cin, "channels")?, 1)
+                        .label(slab("input transform"))
+                        .cost(0, bytes),
+                )?;
+            }
+            {
+                use slots::conv3d_winograd_gemm as s;
+                let lanes = np / TILES_PER_LANE;
+                // Slabs of fewer tiles than a workgroup covers get as many subgroups as they fill.
+                let wg = wg.min(sg * u32::try_from(div_up(lanes, sg as usize)).unwrap_or(u32::MAX));
+                let push = GemmShape { cin: u(cin, "C_in")?, cout: u(cout, "C_out")?, np: u(np, "tiles")? };
+                // FLOPs as the direct conv counts them for this slab's outputs (so that rates
+                // compare); bytes: both scratch matrices and the weights once.
+                let flops = 2 * (cout * cin * 27 * 8 * ntiles) as u64;
+                let bytes = 4 * (64 * (cin + cout) * np + transformed.len()) as u64;
+                rec.dispatch(
+                    Dispatch::new(KernelId::Conv3dWinogradGemm)
+                        .spec(s::WG, wg)
+                        .spec(s::TM, tm)
+                        .spec(s::SG, sg)
+                        .push(&push)
+                        .bind(s::V4, &scratch_v.view)
+                        .bind(s::U1, &transformed.view)
+                        .bind(s::Y4, &scratch_y.view)
+                        .groups(
+                            groups(div_up(lanes, wg as usize), "tile groups")?,
+                            groups(div_up(cout, tm as usize), "channel groups")?,
+                            64,
+                        )
+                        .label(slab("products"))
+                        .cost(flops, bytes),
+                )?;
+            }
+            {
+                use slots::conv3d_winograd_output as s;
+                let push = OutputSlab {
+                    cout: u(cout, "C_out")?,
+                    extents,
+                    batch: u(batch, "batch")?,
+                    tz0: u(tz0, "tile plane")?,
+                    ntiles: u(ntiles, "tiles")?,
+                    np: u(np, "tiles")?,
+                    epilogue,
+                };
+                let bytes = 4 * (cout * ntiles * (64 + 8 * (1 + usize::from(residual.is_some())))) as u64;
+                rec.dispatch(
+                    Dispatch::new(KernelId::Conv3dWinogradOutput)
+                        .spec(s::LOCAL_SIZE_X, XFORM_WG)
+                        .push(&push)
+                        .bind(s::Y1, &scratch_y.view)
+                        .bind(s::BIAS, bias.map_or(&x.view, |t| &t.view))
+                        .bind(s::RESIDUAL, residual.map_or(&x.view, |t| &t.view))
+                        .bind(s::DST, &out.view)
+                        .groups(groups(div_up(ntiles, XFORM_WG as usize), "tile groups")?, groups(cout, "channels")?, 1)
+                        .label(slab("output transform"))
+                        .cost(0, bytes),
+                )?;
+            }
+        }
+    }
+    Ok(())
+}

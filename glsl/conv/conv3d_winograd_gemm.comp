@@ -1,0 +1,85 @@
+#version 450
+// The products of the three-stage Winograd F(2x2x2, 3x3x3) conv (conv3d_winograd_gemm.rs): for
+// each of the 64 transform-domain points p (workgroup z), y[p] (C_out, NP) = U[p] (C_out, C_in)
+// x v[p] (C_in, NP), with v from conv3d_winograd_input.comp and U the weights transformed at
+// load (layout (4 slices a, C_out, C_in, 16 = (b, c)), p = 16 a + 4 b + c). Register-tiled as
+// conv3d_row4's k1 variant: lane l owns 8 adjacent tiles (two vec4 loads per input channel)
+// and TM output channels; lane l loads the weights of input channel c0 + l, and subgroupShuffle
+// broadcasts them, so each broadcast weight feeds 8 multiply-adds, and two input channels are
+// folded into each accumulator update (half the accumulator traffic).
+#extension GL_GOOGLE_include_directive : require
+#extension GL_EXT_control_flow_attributes : require
+#extension GL_KHR_shader_subgroup_basic : require
+#extension GL_KHR_shader_subgroup_shuffle : require
+#include "common.glsl"
+
+layout(constant_id = 0) const uint WG = 64;  // multiple of SG
+layout(constant_id = 1) const uint TM = 16;  // output channels a subgroup
+layout(constant_id = 2) const uint SG = 8;   // the device's subgroup size
+layout(local_size_x_id = 0) in;
+
+layout(set = 0, binding = 0) uniform samplerBuffer v4;
+layout(set = 0, binding = 1) uniform samplerBuffer u1;
+layout(set = 0, binding = 2) writeonly buffer Dst4 { vec4 data[]; } y4;
+
+layout(push_constant) uniform Shape {
+    uint cin;
+    uint cout;
+    uint np; // tiles as stored, a multiple of 8
+} s;
+
+#define VPL 8u
+
+void main() {
+    const uint lane = gl_SubgroupInvocationID;
+    const uint p = gl_WorkGroupID.z;
+    const uint co0 = gl_WorkGroupID.y * TM;
+    const uint chunk = gl_WorkGroupID.x * WG + gl_LocalInvocationID.x;
+    // Lanes past the last tile compute a clamped duplicate (shuffles need every lane).
+    const uint n0 = min(chunk * VPL, s.np - VPL);
+    const uint np4 = s.np / 4;
+    const uint a = p / 16, bc = p % 16;
+    float acc[TM][VPL];
+    [[unroll]] for (uint i = 0; i < TM; ++i) {
+        [[unroll]] for (uint e = 0; e < VPL; ++e) acc[i][e] = 0.0;
+    }
+    for (uint c0 = 0; c0 < s.cin; c0 += SG) {
+        float wt[TM];
+        const uint wci = min(c0 + lane, s.cin - 1);
+        [[unroll]] for (uint i = 0; i < TM; ++i) {
+            const uint co = min(co0 + i, s.cout - 1);
+            wt[i] = texelFetch(u1, int(((a * s.cout + co) * s.cin + wci) * 16 + bc)).x;
+        }
+        const uint vb = (p * s.cin + c0) * np4 + n0 / 4;
+        if (c0 + SG <= s.cin) {
+            [[unroll]] for (uint kk = 0; kk < SG; kk += 2) {
+                const vec4 p0 = texelFetch(v4, int(vb + kk * np4)), p1 = texelFetch(v4, int(vb + kk * np4 + 1));
+                const vec4 q0 = texelFetch(v4, int(vb + (kk + 1) * np4)), q1 = texelFetch(v4, int(vb + (kk + 1) * np4 + 1));
+                const float va[VPL] = float[VPL](p0.x, p0.y, p0.z, p0.w, p1.x, p1.y, p1.z, p1.w);
+                const float vb2[VPL] = float[VPL](q0.x, q0.y, q0.z, q0.w, q1.x, q1.y, q1.z, q1.w);
+                [[unroll]] for (uint i = 0; i < TM; ++i) {
+                    const float wa = subgroupShuffle(wt[i], kk), wb = subgroupShuffle(wt[i], kk + 1);
+                    [[unroll]] for (uint e = 0; e < VPL; ++e) acc[i][e] = fma(wa, va[e], fma(wb, vb2[e], acc[i][e]));
+                }
+            }
+        } else {
+            for (uint kk = 0; kk < s.cin - c0; ++kk) {
+                const vec4 p0 = texelFetch(v4, int(vb + kk * np4)), p1 = texelFetch(v4, int(vb + kk * np4 + 1));
+                const float va[VPL] = float[VPL](p0.x, p0.y, p0.z, p0.w, p1.x, p1.y, p1.z, p1.w);
+                [[unroll]] for (uint i = 0; i < TM; ++i) {
+                    const float wa = subgroupShuffle(wt[i], kk);
+                    [[unroll]] for (uint e = 0; e < VPL; ++e) acc[i][e] = fma(wa, va[e], acc[i][e]);
+                }
+            }
+        }
+    }
+    if (chunk * VPL >= s.np) return;
+    [[unroll]] for (uint i = 0; i < TM; ++i) {
+        const uint co = co0 + i;
+        if (co < s.cout) {
+            const uint o4 = ((p * s.cout + co) * s.np + n0) / 4;
+            y4.data[o4] = vec4(acc[i][0], acc[i][1], acc[i][2], acc[i][3]);
+            y4.data[o4 + 1] = vec4(acc[i][4], acc[i][5], acc[i][6], acc[i][7]);
+        }
+    }
+}
