@@ -4,7 +4,11 @@
 //! `--winograd` times each stride-1 k3 conv also with the Winograd kernel (channel tiles 8 and
 //! 16), alternating with the direct kernel for two rounds (A/B in one run), and reports the
 //! error of both against an f64 direct convolution on random inputs and weights (at 4096
-//! sampled outputs).
+//! sampled outputs). `--winograd-gemm` times each stride-1 k3 conv with the direct kernel and
+//! the three-stage Winograd conv (`conv3d_winograd_gemm`, channel tiles `--gemm-tm` list,
+//! default 16), alternating for `--rounds N` rounds (default 3), and reports the error of the
+//! three-stage one against f64 as `--winograd` does. `--per-kernel` prints each row's GPU time
+//! per kernel (the stages of multi-dispatch ops).
 
 use lasvk_engine::ops::attention::{multi_head_attention, qkv_attention, view_mask, MhaScratch, MhaWeights};
 use lasvk_engine::ops::conv3d::pad_weight_rows;
@@ -12,6 +16,7 @@ use lasvk_engine::ops::conv3d::{
     conv3d_fused, conv3d_upsample_folded, folded_shape, padded_shape, Conv3d, ConvInput, ConvKernel,
 };
 use lasvk_engine::ops::conv3d_winograd::{conv3d_winograd, transform_weights, transformed_shape, WinogradTiling};
+use lasvk_engine::ops::conv3d_winograd_gemm::{conv3d_winograd_gemm, GemmTiling};
 use lasvk_engine::ops::embedding::{position_encoding, time_embedding};
 use lasvk_engine::ops::group_norm::{group_norm_fused, GroupNorm, Modulation, NormInput};
 use lasvk_engine::ops::linear::{linear, Linear};
@@ -24,6 +29,8 @@ struct Bench<'c> {
     peak: Peak,
     runs: usize,
     filter: Option<String>,
+    /// `--per-kernel`: print each timed graph's GPU time per kernel.
+    per_kernel: bool,
     rows: Vec<lasvk_benches::SummaryRow>,
 }
 
@@ -46,7 +53,21 @@ impl Bench<'_> {
         record(&mut rec)?;
         let graph = rec.finish()?;
         let ms = lasvk_benches::best_gpu_ms(&graph, self.runs)?;
-        let (flops, bytes): (u64, u64) = graph.timings()?.iter().fold((0, 0), |(f, b), t| (f + t.flops, b + t.bytes));
+        let timings = graph.timings()?;
+        let (flops, bytes): (u64, u64) = timings.iter().fold((0, 0), |(f, b), t| (f + t.flops, b + t.bytes));
+        if self.per_kernel {
+            // GPU time of the last run per kernel (a multi-dispatch op's stages).
+            let mut by_kernel: Vec<(String, f64)> = Vec::new();
+            for t in &timings {
+                let k = format!("{:?}", t.kernel);
+                match by_kernel.iter_mut().find(|(n, _)| *n == k) {
+                    Some((_, ns)) => *ns += t.ns,
+                    None => by_kernel.push((k, t.ns)),
+                }
+            }
+            let parts: Vec<String> = by_kernel.iter().map(|(k, ns)| format!("{k} {:.1} ms", ns / 1e6)).collect();
+            println!("  last run by kernel: {}", parts.join(", "));
+        }
         let gflops = flops as f64 / (ms * 1e6);
         let gbs = bytes as f64 / (ms * 1e6);
         println!(
@@ -95,6 +116,22 @@ fn run() -> Result<()> {
     let quick = args.iter().any(|a| a == "--quick");
     let sweep = args.iter().any(|a| a == "--sweep");
     let winograd = args.iter().any(|a| a == "--winograd");
+    let gemm = args.iter().any(|a| a == "--winograd-gemm");
+    let value = |flag: &str| args.iter().position(|a| a == flag).and_then(|i| args.get(i + 1)).cloned();
+    let rounds: usize = match value("--rounds") {
+        Some(v) => v.parse().ok().filter(|&n| (1..=20).contains(&n)).ok_or_else(|| {
+            lasvk_engine::Error::Invalid(format!("--rounds {v}: expected an integer in 1..=20"))
+        })?,
+        None => 3,
+    };
+    let gemm_tms: Vec<u32> = match value("--gemm-tm") {
+        Some(v) => v
+            .split(',')
+            .map(|t| t.parse().ok().filter(|&n| (1..=32).contains(&n)))
+            .collect::<Option<Vec<u32>>>()
+            .ok_or_else(|| lasvk_engine::Error::Invalid(format!("--gemm-tm {v}: expected integers in 1..=32")))?,
+        None => vec![16],
+    };
     let filter = args.iter().position(|a| a == "--filter").and_then(|i| args.get(i + 1)).cloned();
     let ctx = lasvk_benches::context();
     let info = ctx.info().clone();
@@ -105,7 +142,8 @@ fn run() -> Result<()> {
         "measured peaks: FMA {:.1} GFLOP/s, copy {:.1} GB/s (percentages below are against these)",
         peak.fma_gflops, peak.bandwidth_gbs
     );
-    let mut bench = Bench { ctx: &ctx, peak, runs: if cpu { 3 } else { 20 }, filter, rows: Vec::new() };
+    let per_kernel = args.iter().any(|a| a == "--per-kernel");
+    let mut bench = Bench { ctx: &ctx, peak, runs: if cpu { 3 } else { 20 }, filter, per_kernel, rows: Vec::new() };
     println!("\n{:<46} {:>9} {:>9} {:>7} {:>8} {:>7}", "kernel", "ms", "GFLOP/s", "%FMA", "GB/s", "%BW");
     let batches: &[usize] = if quick { &[1] } else { &[1, 2] };
     for &b in batches {
@@ -135,6 +173,26 @@ fn run() -> Result<()> {
                 kernels.push(ConvKernel::Direct);
             }
             let sg = info.subgroup_size;
+            if gemm && geom == Conv3d::K3 && !up && info.has_shuffle_kernels() {
+                let u = bench.tensor(&transformed_shape(cout, c1 + c2), "transformed weight")?;
+                for round in 0..rounds {
+                    bench.time(&format!("{label} b{b} [direct r{round}]"), |rec| {
+                        let input = ConvInput { x: &x, x2: x2.as_ref(), upsample: false };
+                        conv3d_fused(rec, geom, input, &w, Some(&bias), None, &out, kernels[0])
+                    })?;
+                    for &tm in &gemm_tms {
+                        let tiling = GemmTiling { tm: tm.min(cout.next_power_of_two() as u32), ..GemmTiling::for_shape(sg, cout) };
+                        bench.time(&format!("{label} b{b} [wino-gemm tm{} r{round}]", tiling.tm), |rec| {
+                            let input = ConvInput { x: &x, x2: x2.as_ref(), upsample: false };
+                            conv3d_winograd_gemm(rec, input, &u, Some(&bias), None, &out, tiling)
+                        })?;
+                    }
+                }
+                if bench.filter.as_ref().is_none_or(|f| label.contains(f.as_str())) {
+                    winograd_error(&ctx, label, [b, c1, c2, cout, r], kernels[0], Variant::Gemm(GemmTiling::for_shape(sg, cout)))?;
+                }
+                continue;
+            }
             if winograd && geom == Conv3d::K3 && !up && info.has_shuffle_kernels() {
                 let u = bench.tensor(&transformed_shape(cout, c1 + c2), "transformed weight")?;
                 for round in 0..2 {
@@ -156,7 +214,7 @@ fn run() -> Result<()> {
                         label,
                         [b, c1, c2, cout, r],
                         kernels[0],
-                        WinogradTiling { wg: 8 * sg, tm: 8 },
+                        Variant::Fused(WinogradTiling { wg: 8 * sg, tm: 8 }),
                     )?;
                 }
                 continue;
@@ -199,6 +257,13 @@ fn random(seed: u64, n: usize) -> Vec<f32> {
         .collect()
 }
 
+/// A Winograd conv variant.
+#[derive(Clone, Copy)]
+enum Variant {
+    Fused(WinogradTiling),
+    Gemm(GemmTiling),
+}
+
 /// max |out - ref| / max |ref| of the direct and the Winograd kernel against an f64 direct
 /// convolution at 4096 sampled outputs, random inputs in [-1, 1) and weights scaled as
 /// PyTorch's default init (1 / sqrt(27 C_in)).
@@ -207,7 +272,7 @@ fn winograd_error(
     label: &str,
     [b, c1, c2, cout, r]: [usize; 5],
     direct: ConvKernel,
-    tiling: WinogradTiling,
+    variant: Variant,
 ) -> Result<()> {
     let cin = c1 + c2;
     let s = r * r * r;
@@ -227,7 +292,10 @@ fn winograd_error(
     for winograd in [false, true] {
         let mut rec = ctx.recorder("error");
         if winograd {
-            conv3d_winograd(&mut rec, input, &tu, Some(&tb), None, &out, tiling)?;
+            match variant {
+                Variant::Fused(tiling) => conv3d_winograd(&mut rec, input, &tu, Some(&tb), None, &out, tiling)?,
+                Variant::Gemm(tiling) => conv3d_winograd_gemm(&mut rec, input, &tu, Some(&tb), None, &out, tiling)?,
+            }
         } else {
             conv3d_fused(&mut rec, Conv3d::K3, input, &tw, Some(&tb), None, &out, direct)?;
         }
@@ -262,8 +330,12 @@ fn winograd_error(
         }
     }
     println!(
-        "{label} b{b}: max |err| / max |ref| against f64: direct {:.2e}, winograd F(2) {:.2e}",
+        "{label} b{b}: max |err| / max |ref| against f64: direct {:.2e}, winograd F(2) {} {:.2e}",
         err[0] / max_ref,
+        match variant {
+            Variant::Fused(_) => "fused",
+            Variant::Gemm(_) => "three-stage",
+        },
         err[1] / max_ref
     );
     Ok(())

@@ -159,6 +159,9 @@ fn winograd_matches_reference_on_odd_shapes() {
         (2, 9, 0, 6, 4, 6, 8, false, false),
         // The skip concat (partial channel slices on both inputs).
         (2, 5, 11, 6, 3, 5, 4, true, true),
+        // Rows of whole tile quads (W % 8 == 0: the vec4 transforms), odd D and H.
+        (2, 5, 11, 6, 3, 5, 8, true, true),
+        (3, 8, 0, 9, 3, 1, 16, true, true),
         // The input end: (x, self_cond), 1 + 1 channels -> 32.
         (2, 1, 1, 32, 5, 4, 6, true, false),
         // The output end: 32 -> 1.
@@ -197,7 +200,8 @@ fn winograd_matches_reference_for_model_channels() {
     for (cin, cout) in pairs {
         // The input conv reads (x, self_cond) as a concat; wide layers on a small volume.
         let c2 = if cin == 2 { 1 } else { 0 };
-        let (d, h, w) = if cin * cout > 4096 { (2, 3, 3) } else { (3, 4, 5) };
+        // Wide layers with whole tile quads (W % 8 == 0), the others with partial ones.
+        let (d, h, w) = if cin * cout > 4096 { (2, 3, 8) } else { (3, 4, 5) };
         let mut gemm = default_gemm(&gpu, cout);
         gemm.slab_bytes = 1;
         check(&gpu, &mut rng, (2, cin - c2, c2, cout, d, h, w, true, cin == cout), &[default_tiling(&gpu, cout)], &[gemm]);

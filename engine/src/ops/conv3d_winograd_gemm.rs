@@ -141,13 +141,14 @@ pub fn conv3d_winograd_gemm(
     let x2 = input.x2.unwrap_or(x);
     let name = format!("conv3d k3s1 {cin}->{cout} {d}x{h}x{w}{} winograd-gemm", if cin2 > 0 { " concat" } else { "" });
     const XFORM_WG: u32 = 64;
+    // Rows of whole tile quads: the transforms move vec4s (4 tiles a lane).
+    let quads = w % 8 == 0;
     for batch in 0..b {
         for tz0 in (0..td).step_by(planes) {
             let ntiles = planes.min(td - tz0) * plane_tiles;
             let np = ntiles.next_multiple_of(TILES_PER_LANE);
             let slab = |what: &str| format!("{name} b{batch} z{tz0} {what}");
             {
-                use slots::conv3d_winograd_input as s;
                 let push = InputSlab {
                     cin: u(cin, "C_in")?,
                     cin1: u(cin1, "C_in")?,
@@ -158,17 +159,26 @@ pub fn conv3d_winograd_gemm(
                     np: u(np, "tiles")?,
                 };
                 let bytes = 4 * (cin * ntiles * (27 + 64)) as u64;
-                rec.dispatch(
+                let dispatch = if quads {
+                    use slots::conv3d_winograd_input4 as s;
+                    Dispatch::new(KernelId::Conv3dWinogradInput4)
+                        .spec(s::LOCAL_SIZE_X, XFORM_WG)
+                        .bind(s::X1, &x.view)
+                        .bind(s::X4, &x.view)
+                        .bind(s::SKIP1, &x2.view)
+                        .bind(s::SKIP4, &x2.view)
+                        .bind(s::V4, &scratch_v.view)
+                        .groups(groups(div_up(np / 4, XFORM_WG as usize), "tile groups")?, groups(cin, "channels")?, 1)
+                } else {
+                    use slots::conv3d_winograd_input as s;
                     Dispatch::new(KernelId::Conv3dWinogradInput)
                         .spec(s::LOCAL_SIZE_X, XFORM_WG)
-                        .push(&push)
                         .bind(s::X1, &x.view)
                         .bind(s::SKIP1, &x2.view)
                         .bind(s::V, &scratch_v.view)
                         .groups(groups(div_up(np, XFORM_WG as usize), "tile groups")?, groups(cin, "channels")?, 1)
-                        .label(slab("input transform"))
-                        .cost(0, bytes),
-                )?;
+                };
+                rec.dispatch(dispatch.push(&push).label(slab("input transform")).cost(0, bytes))?;
             }
             {
                 use slots::conv3d_winograd_gemm as s;
@@ -199,7 +209,6 @@ pub fn conv3d_winograd_gemm(
                 )?;
             }
             {
-                use slots::conv3d_winograd_output as s;
                 let push = OutputSlab {
                     cout: u(cout, "C_out")?,
                     extents,
@@ -210,18 +219,27 @@ pub fn conv3d_winograd_gemm(
                     epilogue,
                 };
                 let bytes = 4 * (cout * ntiles * (64 + 8 * (1 + usize::from(residual.is_some())))) as u64;
-                rec.dispatch(
+                let (bias_v, res_v) = (bias.map_or(&x.view, |t| &t.view), residual.map_or(&x.view, |t| &t.view));
+                let dispatch = if quads {
+                    use slots::conv3d_winograd_output4 as s;
+                    Dispatch::new(KernelId::Conv3dWinogradOutput4)
+                        .spec(s::LOCAL_SIZE_X, XFORM_WG)
+                        .bind(s::Y4, &scratch_y.view)
+                        .bind(s::BIAS, bias_v)
+                        .bind(s::RESIDUAL4, res_v)
+                        .bind(s::DST4, &out.view)
+                        .groups(groups(div_up(ntiles / 4, XFORM_WG as usize), "tile groups")?, groups(cout, "channels")?, 1)
+                } else {
+                    use slots::conv3d_winograd_output as s;
                     Dispatch::new(KernelId::Conv3dWinogradOutput)
                         .spec(s::LOCAL_SIZE_X, XFORM_WG)
-                        .push(&push)
                         .bind(s::Y1, &scratch_y.view)
-                        .bind(s::BIAS, bias.map_or(&x.view, |t| &t.view))
-                        .bind(s::RESIDUAL, residual.map_or(&x.view, |t| &t.view))
+                        .bind(s::BIAS, bias_v)
+                        .bind(s::RESIDUAL, res_v)
                         .bind(s::DST, &out.view)
                         .groups(groups(div_up(ntiles, XFORM_WG as usize), "tile groups")?, groups(cout, "channels")?, 1)
-                        .label(slab("output transform"))
-                        .cost(0, bytes),
-                )?;
+                };
+                rec.dispatch(dispatch.push(&push).label(slab("output transform")).cost(0, bytes))?;
             }
         }
     }
