@@ -9,8 +9,8 @@
 // Nothing is stored in the transform domain: lane l owns one output tile and TM output
 // channels, and visits the transform domain one z slice a (16 of the 64 products) at a time,
 // so it holds 16 * TM slice accumulators and 8 * TM outputs. The slice's inputs are the two
-// input planes that B^T's row a combines; the slice's weights (layout (4 slices a, C_out, C_in,
-// 16 = (b, c)) as vec4s) are spread over the lanes and handed out by subgroupShuffle, as in
+// input planes that B^T's row a combines; the slice's weights (layout (4 slices a, 16 = (b, c),
+// C_out, C_in), gathered as vec4s over c) are spread over the lanes and handed out by subgroupShuffle, as in
 // conv3d_row4's WEIGHTS_BY_TAP. Tiles past the volume's edge read zeros and write nothing,
 // so every extent works.
 #extension GL_GOOGLE_include_directive : require
@@ -27,7 +27,7 @@ layout(local_size_x_id = 0) in;
 
 layout(set = 0, binding = 0) uniform samplerBuffer x1;
 layout(set = 0, binding = 1) uniform samplerBuffer skip1;
-layout(set = 0, binding = 2) uniform samplerBuffer w4;
+layout(set = 0, binding = 2) uniform samplerBuffer w1;
 layout(set = 0, binding = 3) readonly buffer Bias { float data[]; } bias;
 layout(set = 0, binding = 4) readonly buffer Residual { float data[]; } residual;
 layout(set = 0, binding = 5) writeonly buffer Dst { float data[]; } dst;
@@ -75,7 +75,8 @@ const uint NWV = (NQ + SG - 1) / SG;
     vec4 wv[NWV]; \
     [[unroll]] for (uint q = 0; q < NWV; ++q) { \
         const uint f = min(q * SG + lane, NQ - 1), co = min(co0 + f / 4, COUT - 1); \
-        wv[q] = texelFetch(w4, int(((a * COUT + co) * CIN + (WCI)) * 4 + f % 4)); \
+        const int wb = int(((a * 16 + (f % 4) * 4) * COUT + co) * CIN + (WCI)), ws = int(COUT * CIN); \
+        wv[q] = vec4(texelFetch(w1, wb).x, texelFetch(w1, wb + ws).x, texelFetch(w1, wb + 2 * ws).x, texelFetch(w1, wb + 3 * ws).x); \
     } \
     [[unroll]] for (uint i = 0; i < TM; ++i) { \
         [[unroll]] for (uint b = 0; b < 4; ++b) { \

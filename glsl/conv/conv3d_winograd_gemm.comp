@@ -2,7 +2,7 @@
 // The products of the three-stage Winograd F(2x2x2, 3x3x3) conv (conv3d_winograd_gemm.rs): for
 // each of the 64 transform-domain points p (workgroup z), y[p] (C_out, NP) = U[p] (C_out, C_in)
 // x v[p] (C_in, NP), with v from conv3d_winograd_input.comp and U the weights transformed at
-// load (layout (4 slices a, C_out, C_in, 16 = (b, c)), p = 16 a + 4 b + c). Register-tiled as
+// load (layout (64 p, C_out, C_in), p = 16 a + 4 b + c). Register-tiled as
 // conv3d_row4's k1 variant: lane l owns 8 adjacent tiles (two vec4 loads per input channel)
 // and TM output channels; lane l loads the weights of input channel c0 + l, and subgroupShuffle
 // broadcasts them, so each broadcast weight feeds 8 multiply-adds, and two input channels are
@@ -38,7 +38,6 @@ void main() {
     // Lanes past the last tile compute a clamped duplicate (shuffles need every lane).
     const uint n0 = min(chunk * VPL, s.np - VPL);
     const uint np4 = s.np / 4;
-    const uint a = p / 16, bc = p % 16;
     float acc[TM][VPL];
     [[unroll]] for (uint i = 0; i < TM; ++i) {
         [[unroll]] for (uint e = 0; e < VPL; ++e) acc[i][e] = 0.0;
@@ -48,7 +47,7 @@ void main() {
         const uint wci = min(c0 + lane, s.cin - 1);
         [[unroll]] for (uint i = 0; i < TM; ++i) {
             const uint co = min(co0 + i, s.cout - 1);
-            wt[i] = texelFetch(u1, int(((a * s.cout + co) * s.cin + wci) * 16 + bc)).x;
+            wt[i] = texelFetch(u1, int((p * s.cout + co) * s.cin + wci)).x;
         }
         const uint vb = (p * s.cin + c0) * np4 + n0 / 4;
         if (c0 + SG <= s.cin) {

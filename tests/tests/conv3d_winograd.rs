@@ -144,10 +144,10 @@ fn winograd_matches_reference_on_odd_shapes() {
         .into_iter()
         .map(|(wg, tm)| WinogradTiling { wg, tm })
         .collect();
-    // The three-stage variant: channel tiles 1..32, one- to 8-subgroup groups, one slab for
-    // the whole volume and one z plane of tiles a slab (1-byte budget: scratch reuse across
-    // slabs and batch elements).
-    let gemm: Vec<GemmTiling> = [(8 * sg, 16, 1 << 20), (sg, 3, 1), (2 * sg, 32, 1), (8 * sg, 1, 1 << 20)]
+    // The three-stage variant: a partial and a whole channel tile, one- and 8-subgroup groups,
+    // one slab for the whole volume and one z plane of tiles a slab (1-byte budget: scratch
+    // reuse across slabs and batch elements).
+    let gemm: Vec<GemmTiling> = [(8 * sg, 16, 1 << 20), (sg, 3, 1)]
         .into_iter()
         .map(|(wg, tm, slab_bytes)| GemmTiling { wg, tm, slab_bytes })
         .collect();

@@ -35,10 +35,11 @@ unsafe impl Pod for WinogradShape {}
 /// G of F(2, 3): u = G g for a 3-tap filter g.
 const G: [[f64; 3]; 4] = [[1.0, 0.0, 0.0], [0.5, 0.5, 0.5], [0.5, -0.5, 0.5], [0.0, 0.0, 1.0]];
 
-/// Shape of the transformed weights of a k3 conv C_in -> C_out: 4 z slices a, then per
-/// (C_out, C_in) the slice's 4 x 4 (b = y, c = x) values.
+/// Shape of the transformed weights of a k3 conv C_in -> C_out: for each transform-domain point
+/// p = (a = z, b = y, c = x), 4 z slices a times 16 (b, c), a (C_out, C_in) matrix, input
+/// channels contiguous (8 lanes' weights of 8 input channels are one cache line).
 pub fn transformed_shape(cout: usize, cin: usize) -> [usize; 4] {
-    [4, cout, cin, 16]
+    [4, 16, cout, cin]
 }
 
 /// U = G g G^T along each axis of k3 weights (C_out, C_in, 3, 3, 3), or of their padded rows
@@ -75,7 +76,7 @@ pub fn transform_weights(w: &[f32], cout: usize, cin: usize) -> Result<Vec<f32>>
                 for b in 0..4 {
                     for c in 0..4 {
                         let u: f64 = (0..3).map(|kd| G[a][kd] * gy[kd][b][c]).sum();
-                        out[((a * cout + co) * cin + ci) * 16 + b * 4 + c] = u as f32;
+                        out[((a * 16 + b * 4 + c) * cout + co) * cin + ci] = u as f32;
                     }
                 }
             }
@@ -157,7 +158,7 @@ pub(crate) fn check_shapes(
         },
     };
     let cin = cin1 + cin2;
-    let cout = transformed.shape.get(1).copied().unwrap_or(0);
+    let cout = transformed.shape.get(2).copied().unwrap_or(0);
     transformed.expect_shape(&transformed_shape(cout, cin))?;
     if transformed.view.f16 {
         return Err(invalid!("winograd conv: weights `{}` must be f32", transformed.label()));
@@ -241,7 +242,7 @@ pub fn conv3d_winograd(
         .push(&shape)
         .bind(s::X1, &x.view)
         .bind(s::SKIP1, &x2.view)
-        .bind(s::W4, &transformed.view)
+        .bind(s::W1, &transformed.view)
         .bind(s::BIAS, bias.map_or(&x.view, |t| &t.view))
         .bind(s::RESIDUAL, residual.map_or(&x.view, |t| &t.view))
         .bind(s::DST, &out.view)
