@@ -105,6 +105,16 @@ const CONVS: &[(&str, usize, usize, usize, usize, Conv3d, bool)] = &[
     ("upsample conv 32^3->64^3 32", 32, 0, 32, 32, Conv3d::K3, true),
     ("upsample conv 16^3->32^3 64", 64, 0, 64, 16, Conv3d::K3, true),
     ("out 64^3 32->1", 32, 0, 1, 64, Conv3d::K3, false),
+    // The other stride-1 k3 shapes of the official U-Net: each level's first conv, and the up
+    // levels' second convs.
+    ("conv 16^3 64->128 (block1)", 64, 0, 128, 16, Conv3d::K3, false),
+    ("conv 8^3 128->256 (block1)", 128, 0, 256, 8, Conv3d::K3, false),
+    ("up-block conv 4^3 256+256->256 (block1)", 256, 256, 256, 4, Conv3d::K3, false),
+    ("up-block conv 8^3 256+256->128 (block1)", 256, 256, 128, 8, Conv3d::K3, false),
+    ("up-block conv 16^3 128+128->64 (block1)", 128, 128, 64, 16, Conv3d::K3, false),
+    ("up-block conv 32^3 64+64->32 (block1)", 64, 64, 32, 32, Conv3d::K3, false),
+    ("conv 8^3 128->128 (up)", 128, 0, 128, 8, Conv3d::K3, false),
+    ("conv 16^3 64->64 (up)", 64, 0, 64, 16, Conv3d::K3, false),
 ];
 
 fn main() {
@@ -119,9 +129,11 @@ fn run() -> Result<()> {
     let gemm = args.iter().any(|a| a == "--winograd-gemm");
     let value = |flag: &str| args.iter().position(|a| a == flag).and_then(|i| args.get(i + 1)).cloned();
     let rounds: usize = match value("--rounds") {
-        Some(v) => v.parse().ok().filter(|&n| (1..=20).contains(&n)).ok_or_else(|| {
-            lasvk_engine::Error::Invalid(format!("--rounds {v}: expected an integer in 1..=20"))
-        })?,
+        Some(v) => v
+            .parse()
+            .ok()
+            .filter(|&n| (1..=20).contains(&n))
+            .ok_or_else(|| lasvk_engine::Error::Invalid(format!("--rounds {v}: expected an integer in 1..=20")))?,
         None => 3,
     };
     let gemm_tms: Vec<u32> = match value("--gemm-tm") {
@@ -181,7 +193,10 @@ fn run() -> Result<()> {
                         conv3d_fused(rec, geom, input, &w, Some(&bias), None, &out, kernels[0])
                     })?;
                     for &tm in &gemm_tms {
-                        let tiling = GemmTiling { tm: tm.min(cout.next_power_of_two() as u32), ..GemmTiling::for_shape(sg, cout) };
+                        let tiling = GemmTiling {
+                            tm: tm.min(cout.next_power_of_two() as u32),
+                            ..GemmTiling::for_shape(sg, cout)
+                        };
                         bench.time(&format!("{label} b{b} [wino-gemm tm{} r{round}]", tiling.tm), |rec| {
                             let input = ConvInput { x: &x, x2: x2.as_ref(), upsample: false };
                             conv3d_winograd_gemm(rec, input, &u, Some(&bias), None, &out, tiling)
@@ -189,7 +204,13 @@ fn run() -> Result<()> {
                     }
                 }
                 if bench.filter.as_ref().is_none_or(|f| label.contains(f.as_str())) {
-                    winograd_error(&ctx, label, [b, c1, c2, cout, r], kernels[0], Variant::Gemm(GemmTiling::for_shape(sg, cout)))?;
+                    winograd_error(
+                        &ctx,
+                        label,
+                        [b, c1, c2, cout, r],
+                        kernels[0],
+                        Variant::Gemm(GemmTiling::for_shape(sg, cout)),
+                    )?;
                 }
                 continue;
             }

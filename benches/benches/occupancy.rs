@@ -4,7 +4,9 @@
 //! FMA peak, the kernel families, and PyTorch's forward of the same network on the same CPU
 //! (`tools/bench/occupancy_unet.py`, torch threads = cores) with the ratio. `--no-reference`
 //! skips PyTorch; `--batch N` changes the batch; `--f16` also times the forward with f16 conv
-//! weights (`--precision f16`); `--layers N` lists the N slowest dispatches.
+//! weights (`--precision f16`); `--layers N` lists the N slowest dispatches. `--winograd-ab`
+//! also records the forward with the built-in Winograd choices off (direct kernels only) and
+//! times the two alternately (`--rounds N`, default 3) before the reference.
 
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -41,6 +43,34 @@ fn run() -> Result<()> {
     ctx.write(&fwd.log_snr, &vec![1.5; batch])?;
     if let Some(t) = &fwd.text {
         ctx.write(t, &vec![0.01; batch * 768])?;
+    }
+    if args.iter().any(|a| a == "--winograd-ab") {
+        let rounds: usize = args
+            .iter()
+            .position(|a| a == "--rounds")
+            .and_then(|i| args.get(i + 1))
+            .and_then(|v| v.parse().ok())
+            .filter(|&n| (1..=20).contains(&n))
+            .unwrap_or(3);
+        lasvk_engine::ops::conv3d_tune::set_winograd_builtin(false);
+        let direct_w = lasvk_benches::random_occupancy_weights(&ctx, &cfg, Precision::F32)?;
+        let direct = OccupancyForward::record(&ctx, &direct_w, batch)?;
+        lasvk_engine::ops::conv3d_tune::set_winograd_builtin(true);
+        ctx.write(&direct.x, &vec![0.1; batch * r * r * r])?;
+        ctx.write(&direct.self_cond, &vec![-0.2; batch * r * r * r])?;
+        ctx.write(&direct.log_snr, &vec![1.5; batch])?;
+        if let Some(t) = &direct.text {
+            ctx.write(t, &vec![0.01; batch * 768])?;
+        }
+        for round in 0..rounds {
+            let d = lasvk_benches::best_gpu_ms(&direct.graph, runs)?;
+            let w = lasvk_benches::best_gpu_ms(&fwd.graph, runs)?;
+            println!(
+                "winograd A/B round {round}: direct kernels {d:.1} ms, built-in Winograd choices {w:.1} ms ({:.3}x)",
+                w / d
+            );
+        }
+        drop((direct, direct_w));
     }
     let gpu_ms = lasvk_benches::best_gpu_ms(&fwd.graph, runs)?;
     let t0 = Instant::now();

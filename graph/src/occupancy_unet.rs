@@ -226,7 +226,6 @@ impl OccupancyWeights {
             net.ups.iter().filter_map(|l| l.resample.as_ref()).map(|c| c.weight.name()).collect();
         let strided: BTreeSet<&str> =
             net.downs.iter().filter_map(|l| l.resample.as_ref()).map(|c| c.weight.name()).collect();
-        let winograd = conv3d_winograd::wanted(ctx);
         let tensors = load_parameters(
             ctx,
             &params,
@@ -240,13 +239,13 @@ impl OccupancyWeights {
             |_, shape| shape.len() >= 5,
             // Each upsample conv also gets its weights folded with the nearest-2x upsample (8
             // taps per output instead of 27); stride-1 k3 convs get Winograd-domain weights
-            // where the tuner may pick the Winograd kernel.
+            // where the tuner or the built-in table may pick a Winograd kernel.
             |name, shape, values| {
-                if winograd
-                    && shape.len() == 5
+                if shape.len() == 5
                     && shape[2..] == [3, 3, 3]
                     && !strided.contains(name)
                     && !upsample.contains(name)
+                    && conv3d_winograd::wanted(ctx, shape[1], shape[0])
                 {
                     let (cout, cin) = (shape[0], shape[1]);
                     let values = transform_weights(values, cout, cin)?;

@@ -204,7 +204,13 @@ fn winograd_matches_reference_for_model_channels() {
         let (d, h, w) = if cin * cout > 4096 { (2, 3, 8) } else { (3, 4, 5) };
         let mut gemm = default_gemm(&gpu, cout);
         gemm.slab_bytes = 1;
-        check(&gpu, &mut rng, (2, cin - c2, c2, cout, d, h, w, true, cin == cout), &[default_tiling(&gpu, cout)], &[gemm]);
+        check(
+            &gpu,
+            &mut rng,
+            (2, cin - c2, c2, cout, d, h, w, true, cin == cout),
+            &[default_tiling(&gpu, cout)],
+            &[gemm],
+        );
     }
     gpu.finish();
 }
@@ -362,4 +368,51 @@ fn tuned_occupancy_unet_matches_the_builtin_forward() {
     }
     assert_close_global("tuned U-Net forward", &outputs[1], &outputs[0], 1e-4);
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Without tuning, a conv whose shape is in the built-in Winograd table (8^3 256 -> 256) and whose
+/// Winograd weights are given runs the three-stage Winograd conv on CPU drivers (the direct kernel
+/// elsewhere), and matches the direct kernel within the tuner's tolerance.
+#[test]
+fn builtin_table_picks_the_three_stage_winograd_conv() {
+    use lasvk_engine::ops::conv3d_tune::conv3d_tuned;
+    use lasvk_engine::tuning::{TuneMode, TuningConfig};
+    let config = lasvk_engine::EngineConfig {
+        validation: true,
+        device: std::env::var("LASVK_TEST_DEVICE").ok().map(|s| s.parse().unwrap()),
+        pipeline_cache: None,
+        tuning: TuningConfig { mode: Some(TuneMode::Builtin), path: None },
+    };
+    let ctx = lasvk_engine::Context::new(&config).unwrap();
+    let mut rng = Rng::fresh("builtin_table_picks_the_three_stage_winograd_conv");
+    let (b, c, r) = (1, 256, 8);
+    let shape = [b, c, r, r, r];
+    let x = rng.vec(b * c * r * r * r, 1.0);
+    let wt = rng.vec(c * c * 27, 0.05);
+    let bias = rng.vec(c, 1.0);
+    {
+        let tx = ctx.upload(&x, &shape, "x").unwrap();
+        let tw = ctx.upload(&pad_weight_rows(&wt, c, c).unwrap(), &padded_shape(c, c), "w").unwrap();
+        let tu = ctx.upload(&transform_weights(&wt, c, c).unwrap(), &transformed_shape(c, c), "u").unwrap();
+        let tb = ctx.upload(&bias, &[c], "bias").unwrap();
+        let mut outputs = Vec::new();
+        let mut labels = Vec::new();
+        for transformed in [None, Some(&tu)] {
+            let out = ctx.tensor(&shape, lasvk_engine::DType::F32, "out").unwrap();
+            ctx.poison(&out).unwrap();
+            let mut rec = ctx.recorder("builtin conv");
+            conv3d_tuned(&mut rec, Conv3d::K3, ConvInput::plain(&tx), &tw, transformed, Some(&tb), None, &out).unwrap();
+            let graph = rec.finish().unwrap();
+            graph.run().unwrap();
+            labels.push(graph.timings().unwrap().iter().map(|t| t.label.clone()).collect::<Vec<_>>().join("; "));
+            outputs.push(ctx.read(&out).unwrap());
+        }
+        let cpu = ctx.info().kind == lasvk_engine::DeviceKind::Cpu && ctx.info().has_shuffle_kernels();
+        assert!(!labels[0].contains("winograd"), "{}", labels[0]);
+        assert_eq!(labels[1].contains("winograd-gemm"), cpu, "{}", labels[1]);
+        assert_close_global("built-in Winograd vs direct", &outputs[1], &outputs[0], 1e-4);
+    }
+    let messages = ctx.take_validation_messages();
+    assert!(messages.is_empty(), "validation messages: {messages:?}");
+    ctx.shutdown().unwrap();
 }

@@ -3,13 +3,17 @@
 //! (`crate::tuning`). Candidates: the built-in choice (the reference: the variant the parity
 //! tests check against PyTorch), the same without the upsample fold, `conv3d_igemm` with
 //! CPU- and GPU-shaped tilings, whatever the shape allows, and for stride-1 k3 convs given their
-//! transformed weights the Winograd kernel (`conv3d_winograd`) with channel tiles 4 to 32.
+//! transformed weights the fused Winograd kernel (`conv3d_winograd`) with channel tiles 4 to 32
+//! and the three-stage one (`conv3d_winograd_gemm`). Given transformed weights, the built-in
+//! choice of a shape in `WINOGRAD_BUILTIN` is the three-stage Winograd conv; the direct kernel
+//! stays the tuner's reference.
 
 use crate::device::DeviceInfo;
 use crate::error::Result;
 use crate::memory::Tensor;
 use crate::ops::conv3d::{conv3d_with, Conv3d, ConvInput, ConvKernel};
 use crate::ops::conv3d_winograd::{conv3d_winograd, WinogradTiling};
+use crate::ops::conv3d_winograd_gemm::{conv3d_winograd_gemm, GemmTiling};
 use crate::record::Recorder;
 use crate::tuning::{Candidate, TuneMode};
 
@@ -24,6 +28,53 @@ enum Choice {
     Direct(ConvKernel, bool),
     /// `conv3d_winograd` with this tiling.
     Winograd(WinogradTiling),
+    /// `conv3d_winograd_gemm` with this tiling.
+    WinogradGemm(GemmTiling),
+}
+
+/// (C_in, C_out, cubic extent) of the stride-1 k3 convs whose built-in choice on CPU drivers is
+/// the three-stage Winograd conv (channel tile 16), where it measured faster than the direct
+/// kernel in every round of an alternating A/B (docs/PERFORMANCE.md). C_in counts the skip.
+const WINOGRAD_BUILTIN: &[(usize, usize, usize)] = &[
+    (64, 64, 32),
+    (128, 32, 32),
+    (64, 128, 16),
+    (128, 128, 16),
+    (256, 64, 16),
+    (64, 64, 16),
+    (256, 256, 8),
+    (512, 128, 8),
+    (512, 256, 8),
+];
+
+/// Whether `WINOGRAD_BUILTIN` is consulted (on unless `set_winograd_builtin(false)`).
+static WINOGRAD_BUILTIN_ON: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(true);
+
+/// Turns the built-in Winograd choices off (or back on) for models loaded and convs recorded
+/// afterwards in this process: for same-run A/B benchmarks against the direct kernels.
+pub fn set_winograd_builtin(on: bool) {
+    WINOGRAD_BUILTIN_ON.store(on, std::sync::atomic::Ordering::SeqCst);
+}
+
+/// Whether the built-in table picks the three-stage Winograd conv for a conv C_in -> C_out on
+/// some extent on this device: where a model should store Winograd weights without tuning.
+pub fn winograd_builtin_for_channels(info: &DeviceInfo, cin: usize, cout: usize) -> bool {
+    WINOGRAD_BUILTIN_ON.load(std::sync::atomic::Ordering::SeqCst)
+        && info.kind == crate::device::DeviceKind::Cpu
+        && info.has_shuffle_kernels()
+        && WINOGRAD_BUILTIN.iter().any(|&(ci, co, _)| (ci, co) == (cin, cout))
+}
+
+/// The built-in Winograd tiling for this conv, if the table has its shape.
+fn winograd_builtin(info: &DeviceInfo, cin: usize, cout: usize, dhw: &[usize]) -> Option<GemmTiling> {
+    let cubic = dhw.len() == 3 && dhw.iter().all(|&e| e == dhw[0]);
+    (cubic && winograd_builtin_for_channels(info, cin, cout) && WINOGRAD_BUILTIN.contains(&(cin, cout, dhw[0])))
+        .then(|| GemmTiling::for_shape(info.subgroup_size, cout))
+}
+
+/// Name of the three-stage Winograd variant with channel tile `tm`.
+fn gemm_name(tm: u32) -> String {
+    format!("winograd-gemm tm{tm}")
 }
 
 /// Names of the variants of one convolution; the first is the built-in choice.
@@ -48,8 +99,14 @@ fn variants(info: &DeviceInfo, cout: usize, folded: bool, winograd: bool) -> Vec
             let tiles: &[u32] = if info.kind == crate::device::DeviceKind::Cpu { &[16, 32] } else { &[4, 8, 16, 32] };
             let mut tms: Vec<u32> = tiles.iter().map(|&t: &u32| t.min(cout.next_power_of_two() as u32)).collect();
             tms.dedup();
-            for tm in tms {
+            for &tm in &tms {
                 v.push((format!("winograd wg{} tm{tm}", 8 * sg), Choice::Winograd(WinogradTiling { wg: 8 * sg, tm })));
+            }
+            let base = GemmTiling::for_shape(sg, cout);
+            let mut gemm_tms = vec![base.tm, (2 * base.tm).min(32)];
+            gemm_tms.dedup();
+            for tm in gemm_tms {
+                v.push((gemm_name(tm), Choice::WinogradGemm(GemmTiling { tm, ..base })));
             }
         }
     }
@@ -127,6 +184,10 @@ pub fn conv3d_tuned(
                 Some(u) => conv3d_winograd(r, input, u, bias, res, out, tiling),
                 None => Err(crate::error::invalid!("conv3d: Winograd chosen without transformed weights")),
             },
+            Choice::WinogradGemm(tiling) => match transformed {
+                Some(u) => conv3d_winograd_gemm(r, input, u, bias, res, out, tiling),
+                None => Err(crate::error::invalid!("conv3d: Winograd chosen without transformed weights")),
+            },
         }
     };
     let tuning = ctx.tuning();
@@ -155,7 +216,15 @@ pub fn conv3d_tuned(
                 .collect();
             tuning.tune(&ctx, &key, &candidates, &scratch, TOLERANCE)?
         }
-        None => names[0].to_string(),
+        // Not tuned: the built-in table (the direct kernel, or where it measured slower, the
+        // three-stage Winograd conv given its weights).
+        None => {
+            let cin = weight.shape.get(1).copied().unwrap_or(0);
+            match transformed.and_then(|_| winograd_builtin(info, cin, cout, &input.x.shape[2..])) {
+                Some(t) if names.contains(&gemm_name(t.tm).as_str()) => gemm_name(t.tm),
+                _ => names[0].to_string(),
+            }
+        }
     };
     let (_, choice) = options.iter().find(|(n, _)| *n == chosen).unwrap_or(&options[0]);
     record(rec, *choice, input, residual, out)

@@ -85,13 +85,16 @@ pub fn transform_weights(w: &[f32], cout: usize, cin: usize) -> Result<Vec<f32>>
     Ok(out)
 }
 
-/// Whether a model loaded on `ctx` should store Winograd weights for its stride-1 k3 convs: only
-/// where the tuner times new shapes (`TuneMode::Tune`) on a device with shuffles, since the
-/// built-in choice table never picks the Winograd kernel (slower than the direct kernels on
-/// every measured shape on lavapipe; docs/PERFORMANCE.md) and the weights take 64 / 27 of the
-/// conv's weight memory.
-pub fn wanted(ctx: &Context) -> bool {
-    ctx.info().has_shuffle_kernels() && ctx.tuning().mode() == TuneMode::Tune
+/// Whether a model loaded on `ctx` should store Winograd weights for its stride-1 k3 conv
+/// C_in -> C_out: where the tuner times new shapes (`TuneMode::Tune`) on a device with shuffles,
+/// or where the built-in choice table picks the three-stage Winograd conv for these channels on
+/// some extent (`conv3d_tune::winograd_builtin_for_channels`), since the weights take 64 / 27 of
+/// the conv's weight memory.
+pub fn wanted(ctx: &Context, cin: usize, cout: usize) -> bool {
+    let info = ctx.info();
+    info.has_shuffle_kernels()
+        && (ctx.tuning().mode() == TuneMode::Tune
+            || crate::ops::conv3d_tune::winograd_builtin_for_channels(info, cin, cout))
 }
 
 /// Name under which a model stores the Winograd weights of conv weight `weight`.

@@ -228,7 +228,11 @@ pub fn conv3d_winograd_gemm(
                         .bind(s::BIAS, bias_v)
                         .bind(s::RESIDUAL4, res_v)
                         .bind(s::DST4, &out.view)
-                        .groups(groups(div_up(ntiles / 4, XFORM_WG as usize), "tile groups")?, groups(cout, "channels")?, 1)
+                        .groups(
+                            groups(div_up(ntiles / 4, XFORM_WG as usize), "tile groups")?,
+                            groups(cout, "channels")?,
+                            1,
+                        )
                 } else {
                     use slots::conv3d_winograd_output as s;
                     Dispatch::new(KernelId::Conv3dWinogradOutput)

@@ -74,7 +74,7 @@ impl Conv {
     pub fn forward(&self, b: &mut Builder, x: V, extra: ConvExtra) -> Result<V> {
         let (w, bias) = (b.w.get(&self.weight)?, b.w.get(&self.bias)?);
         // Weights derived at load: folded for an upsample conv, else the Winograd-domain weights
-        // when the tuner may pick that kernel.
+        // where the tuner or the built-in table may pick a Winograd kernel.
         let folded = if self.upsample {
             Some(b.w.by_name(&folded_name(self.weight.name()))?)
         } else {
