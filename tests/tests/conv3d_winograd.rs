@@ -1,10 +1,12 @@
-//! Winograd F(2x2x2, 3x3x3) conv (`conv3d_winograd`): against a plain f64 direct convolution
+//! Winograd F(2x2x2, 3x3x3) convs (`conv3d_winograd`, fused, and `conv3d_winograd_gemm`, three
+//! stages in z slabs): against a plain f64 direct convolution
 //! written here and against the direct kernels (`conv3d_fused`, built-in choice), on odd and
 //! even extents, batch > 1, the skip concat, bias and residual, every tiling, and every
 //! (C_in, C_out) of the occupancy U-Nets' stride-1 k3 convs; outputs NaN-poisoned.
 
 use lasvk_engine::ops::conv3d::{conv3d_fused, pad_weight_rows, padded_shape, Conv3d, ConvInput, ConvKernel};
 use lasvk_engine::ops::conv3d_winograd::{conv3d_winograd, transform_weights, transformed_shape, WinogradTiling};
+use lasvk_engine::ops::conv3d_winograd_gemm::{conv3d_winograd_gemm, GemmTiling};
 use lasvk_graph::occupancy_unet::OccupancyConfig;
 use lasvk_tests::{assert_close_global, Gpu, Rng};
 
@@ -60,14 +62,15 @@ fn reference(
     out
 }
 
-/// One case: (B, C1, C2, C_out, D, H, W, bias, residual), every tiling in `tilings`; also the
-/// direct kernel on the same inputs.
+/// One case: (B, C1, C2, C_out, D, H, W, bias, residual), every tiling in `tilings` and
+/// `gemm` (the three-stage variant); also the direct kernel on the same inputs.
 #[allow(clippy::type_complexity)]
 fn check(
     gpu: &Gpu,
     rng: &mut Rng,
     case: (usize, usize, usize, usize, usize, usize, usize, bool, bool),
     tilings: &[WinogradTiling],
+    gemm: &[GemmTiling],
 ) {
     let (b, c1, c2, cout, d, h, w, with_bias, with_res) = case;
     let s = d * h * w;
@@ -104,6 +107,14 @@ fn check(
         rec.finish().unwrap().run().unwrap();
         assert_close_global(&format!("{what} {tiling:?}"), &gpu.read(&out), &want, TOL);
     }
+    for &tiling in gemm {
+        let out = gpu.poisoned(&out_shape, "gemm out");
+        let mut rec = gpu.ctx().recorder("winograd gemm");
+        let (bias_t, res_t) = (with_bias.then_some(&tb), with_res.then_some(&tr));
+        conv3d_winograd_gemm(&mut rec, input, &tu, bias_t, res_t, &out, tiling).unwrap();
+        rec.finish().unwrap().run().unwrap();
+        assert_close_global(&format!("gemm {what} {tiling:?}"), &gpu.read(&out), &want, TOL);
+    }
     // The direct kernel (built-in choice, padded rows as the U-Nets store them) on the same inputs.
     let tw = gpu.upload(&pad_weight_rows(&wt, cout, cin).unwrap(), &padded_shape(cout, cin), "weight");
     let out = gpu.poisoned(&out_shape, "direct out");
@@ -119,6 +130,10 @@ fn default_tiling(gpu: &Gpu, cout: usize) -> WinogradTiling {
     WinogradTiling::for_shape(gpu.ctx().info().subgroup_size, cout)
 }
 
+fn default_gemm(gpu: &Gpu, cout: usize) -> GemmTiling {
+    GemmTiling::for_shape(gpu.ctx().info().subgroup_size, cout)
+}
+
 #[test]
 fn winograd_matches_reference_on_odd_shapes() {
     let gpu = Gpu::new();
@@ -129,6 +144,13 @@ fn winograd_matches_reference_on_odd_shapes() {
         .into_iter()
         .map(|(wg, tm)| WinogradTiling { wg, tm })
         .collect();
+    // The three-stage variant: a partial and a whole channel tile, one- and 8-subgroup groups,
+    // one slab for the whole volume and one z plane of tiles a slab (1-byte budget: scratch
+    // reuse across slabs and batch elements).
+    let gemm: Vec<GemmTiling> = [(8 * sg, 16, 1 << 20), (sg, 3, 1)]
+        .into_iter()
+        .map(|(wg, tm, slab_bytes)| GemmTiling { wg, tm, slab_bytes })
+        .collect();
     let cases = [
         // Odd extents, batch > 1, bias and residual.
         (2, 3, 0, 5, 5, 7, 9, true, true),
@@ -137,13 +159,16 @@ fn winograd_matches_reference_on_odd_shapes() {
         (2, 9, 0, 6, 4, 6, 8, false, false),
         // The skip concat (partial channel slices on both inputs).
         (2, 5, 11, 6, 3, 5, 4, true, true),
+        // Rows of whole tile quads (W % 8 == 0: the vec4 transforms), odd D and H.
+        (2, 5, 11, 6, 3, 5, 8, true, true),
+        (3, 8, 0, 9, 3, 1, 16, true, true),
         // The input end: (x, self_cond), 1 + 1 channels -> 32.
         (2, 1, 1, 32, 5, 4, 6, true, false),
         // The output end: 32 -> 1.
         (2, 32, 0, 1, 6, 5, 7, true, false),
     ];
     for case in cases {
-        check(&gpu, &mut rng, case, &tilings);
+        check(&gpu, &mut rng, case, &tilings, &gemm);
     }
     gpu.finish();
 }
@@ -175,8 +200,17 @@ fn winograd_matches_reference_for_model_channels() {
     for (cin, cout) in pairs {
         // The input conv reads (x, self_cond) as a concat; wide layers on a small volume.
         let c2 = if cin == 2 { 1 } else { 0 };
-        let (d, h, w) = if cin * cout > 4096 { (2, 3, 3) } else { (3, 4, 5) };
-        check(&gpu, &mut rng, (2, cin - c2, c2, cout, d, h, w, true, cin == cout), &[default_tiling(&gpu, cout)]);
+        // Wide layers with whole tile quads (W % 8 == 0), the others with partial ones.
+        let (d, h, w) = if cin * cout > 4096 { (2, 3, 8) } else { (3, 4, 5) };
+        let mut gemm = default_gemm(&gpu, cout);
+        gemm.slab_bytes = 1;
+        check(
+            &gpu,
+            &mut rng,
+            (2, cin - c2, c2, cout, d, h, w, true, cin == cout),
+            &[default_tiling(&gpu, cout)],
+            &[gemm],
+        );
     }
     gpu.finish();
 }
@@ -334,4 +368,51 @@ fn tuned_occupancy_unet_matches_the_builtin_forward() {
     }
     assert_close_global("tuned U-Net forward", &outputs[1], &outputs[0], 1e-4);
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Without tuning, a conv whose shape is in the built-in Winograd table (8^3 256 -> 256) and whose
+/// Winograd weights are given runs the three-stage Winograd conv on CPU drivers (the direct kernel
+/// elsewhere), and matches the direct kernel within the tuner's tolerance.
+#[test]
+fn builtin_table_picks_the_three_stage_winograd_conv() {
+    use lasvk_engine::ops::conv3d_tune::conv3d_tuned;
+    use lasvk_engine::tuning::{TuneMode, TuningConfig};
+    let config = lasvk_engine::EngineConfig {
+        validation: true,
+        device: std::env::var("LASVK_TEST_DEVICE").ok().map(|s| s.parse().unwrap()),
+        pipeline_cache: None,
+        tuning: TuningConfig { mode: Some(TuneMode::Builtin), path: None },
+    };
+    let ctx = lasvk_engine::Context::new(&config).unwrap();
+    let mut rng = Rng::fresh("builtin_table_picks_the_three_stage_winograd_conv");
+    let (b, c, r) = (1, 256, 8);
+    let shape = [b, c, r, r, r];
+    let x = rng.vec(b * c * r * r * r, 1.0);
+    let wt = rng.vec(c * c * 27, 0.05);
+    let bias = rng.vec(c, 1.0);
+    {
+        let tx = ctx.upload(&x, &shape, "x").unwrap();
+        let tw = ctx.upload(&pad_weight_rows(&wt, c, c).unwrap(), &padded_shape(c, c), "w").unwrap();
+        let tu = ctx.upload(&transform_weights(&wt, c, c).unwrap(), &transformed_shape(c, c), "u").unwrap();
+        let tb = ctx.upload(&bias, &[c], "bias").unwrap();
+        let mut outputs = Vec::new();
+        let mut labels = Vec::new();
+        for transformed in [None, Some(&tu)] {
+            let out = ctx.tensor(&shape, lasvk_engine::DType::F32, "out").unwrap();
+            ctx.poison(&out).unwrap();
+            let mut rec = ctx.recorder("builtin conv");
+            conv3d_tuned(&mut rec, Conv3d::K3, ConvInput::plain(&tx), &tw, transformed, Some(&tb), None, &out).unwrap();
+            let graph = rec.finish().unwrap();
+            graph.run().unwrap();
+            labels.push(graph.timings().unwrap().iter().map(|t| t.label.clone()).collect::<Vec<_>>().join("; "));
+            outputs.push(ctx.read(&out).unwrap());
+        }
+        let cpu = ctx.info().kind == lasvk_engine::DeviceKind::Cpu && ctx.info().has_shuffle_kernels();
+        assert!(!labels[0].contains("winograd"), "{}", labels[0]);
+        assert_eq!(labels[1].contains("winograd-gemm"), cpu, "{}", labels[1]);
+        assert_close_global("built-in Winograd vs direct", &outputs[1], &outputs[0], 1e-4);
+    }
+    let messages = ctx.take_validation_messages();
+    assert!(messages.is_empty(), "validation messages: {messages:?}");
+    ctx.shutdown().unwrap();
 }

@@ -35,10 +35,11 @@ unsafe impl Pod for WinogradShape {}
 /// G of F(2, 3): u = G g for a 3-tap filter g.
 const G: [[f64; 3]; 4] = [[1.0, 0.0, 0.0], [0.5, 0.5, 0.5], [0.5, -0.5, 0.5], [0.0, 0.0, 1.0]];
 
-/// Shape of the transformed weights of a k3 conv C_in -> C_out: 4 z slices a, then per
-/// (C_out, C_in) the slice's 4 x 4 (b = y, c = x) values.
+/// Shape of the transformed weights of a k3 conv C_in -> C_out: for each transform-domain point
+/// p = (a = z, b = y, c = x), 4 z slices a times 16 (b, c), a (C_out, C_in) matrix, input
+/// channels contiguous (8 lanes' weights of 8 input channels are one cache line).
 pub fn transformed_shape(cout: usize, cin: usize) -> [usize; 4] {
-    [4, cout, cin, 16]
+    [4, 16, cout, cin]
 }
 
 /// U = G g G^T along each axis of k3 weights (C_out, C_in, 3, 3, 3), or of their padded rows
@@ -75,7 +76,7 @@ pub fn transform_weights(w: &[f32], cout: usize, cin: usize) -> Result<Vec<f32>>
                 for b in 0..4 {
                     for c in 0..4 {
                         let u: f64 = (0..3).map(|kd| G[a][kd] * gy[kd][b][c]).sum();
-                        out[((a * cout + co) * cin + ci) * 16 + b * 4 + c] = u as f32;
+                        out[((a * 16 + b * 4 + c) * cout + co) * cin + ci] = u as f32;
                     }
                 }
             }
@@ -84,13 +85,16 @@ pub fn transform_weights(w: &[f32], cout: usize, cin: usize) -> Result<Vec<f32>>
     Ok(out)
 }
 
-/// Whether a model loaded on `ctx` should store Winograd weights for its stride-1 k3 convs: only
-/// where the tuner times new shapes (`TuneMode::Tune`) on a device with shuffles, since the
-/// built-in choice table never picks the Winograd kernel (slower than the direct kernels on
-/// every measured shape on lavapipe; docs/PERFORMANCE.md) and the weights take 64 / 27 of the
-/// conv's weight memory.
-pub fn wanted(ctx: &Context) -> bool {
-    ctx.info().has_shuffle_kernels() && ctx.tuning().mode() == TuneMode::Tune
+/// Whether a model loaded on `ctx` should store Winograd weights for its stride-1 k3 conv
+/// C_in -> C_out: where the tuner times new shapes (`TuneMode::Tune`) on a device with shuffles,
+/// or where the built-in choice table picks the three-stage Winograd conv for these channels on
+/// some extent (`conv3d_tune::winograd_builtin_for_channels`), since the weights take 64 / 27 of
+/// the conv's weight memory.
+pub fn wanted(ctx: &Context, cin: usize, cout: usize) -> bool {
+    let info = ctx.info();
+    info.has_shuffle_kernels()
+        && (ctx.tuning().mode() == TuneMode::Tune
+            || crate::ops::conv3d_tune::winograd_builtin_for_channels(info, cin, cout))
 }
 
 /// Name under which a model stores the Winograd weights of conv weight `weight`.
@@ -116,17 +120,24 @@ impl WinogradTiling {
     }
 }
 
-/// out = conv3d_k3s1p1(concat(x, x2), weight) + bias + residual, with `transformed` the
-/// weights from `transform_weights`.
-pub fn conv3d_winograd(
-    rec: &mut Recorder,
+/// The extents of a Winograd conv, checked: batch, channels of x and of the skip, output
+/// channels, and the (input = output) volume.
+pub(crate) struct WinogradShapes {
+    pub b: usize,
+    pub cin1: usize,
+    pub cin2: usize,
+    pub cout: usize,
+    pub dhw: [usize; 3],
+}
+
+/// Checks the tensors of `conv3d_winograd` / `conv3d_winograd_gemm` against each other.
+pub(crate) fn check_shapes(
     input: ConvInput<'_>,
     transformed: &Tensor,
     bias: Option<&Tensor>,
     residual: Option<&Tensor>,
     out: &Tensor,
-    tiling: WinogradTiling,
-) -> Result<()> {
+) -> Result<WinogradShapes> {
     let x = input.x;
     let [b, cin1, d, h, w] = x.shape[..] else {
         return Err(invalid!("winograd conv: `{}` must be (B, C, D, H, W), found {:?}", x.label(), x.shape));
@@ -150,7 +161,7 @@ pub fn conv3d_winograd(
         },
     };
     let cin = cin1 + cin2;
-    let cout = transformed.shape.get(1).copied().unwrap_or(0);
+    let cout = transformed.shape.get(2).copied().unwrap_or(0);
     transformed.expect_shape(&transformed_shape(cout, cin))?;
     if transformed.view.f16 {
         return Err(invalid!("winograd conv: weights `{}` must be f32", transformed.label()));
@@ -170,6 +181,23 @@ pub fn conv3d_winograd(
     if let Some(r) = residual {
         r.expect_shape(&out.shape)?;
     }
+    Ok(WinogradShapes { b, cin1, cin2, cout, dhw: [d, h, w] })
+}
+
+/// out = conv3d_k3s1p1(concat(x, x2), weight) + bias + residual, with `transformed` the
+/// weights from `transform_weights`.
+pub fn conv3d_winograd(
+    rec: &mut Recorder,
+    input: ConvInput<'_>,
+    transformed: &Tensor,
+    bias: Option<&Tensor>,
+    residual: Option<&Tensor>,
+    out: &Tensor,
+    tiling: WinogradTiling,
+) -> Result<()> {
+    let WinogradShapes { b, cin1, cin2, cout, dhw: [d, h, w] } = check_shapes(input, transformed, bias, residual, out)?;
+    let cin = cin1 + cin2;
+    let x = input.x;
     let info = rec.context().info();
     let sg = info.subgroup_size;
     if !info.subgroup_shuffle {
@@ -217,7 +245,7 @@ pub fn conv3d_winograd(
         .push(&shape)
         .bind(s::X1, &x.view)
         .bind(s::SKIP1, &x2.view)
-        .bind(s::W4, &transformed.view)
+        .bind(s::W1, &transformed.view)
         .bind(s::BIAS, bias.map_or(&x.view, |t| &t.view))
         .bind(s::RESIDUAL, residual.map_or(&x.view, |t| &t.view))
         .bind(s::DST, &out.view)
