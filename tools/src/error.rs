@@ -147,14 +147,6 @@ impl From<serde_json::Error> for CliError {
     }
 }
 
-/// For the command modules still on string errors (the ViT and sketch commands): `?` turns a
-/// typed error into its message.
-impl From<CliError> for String {
-    fn from(e: CliError) -> Self {
-        e.to_string()
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -170,6 +162,6 @@ mod tests {
         let engine = CliError::from(lasvk_engine::Error::Invalid("bad shape".into()));
         assert_eq!(CliError::context("warm-up run", engine).to_string(), "warm-up run: bad shape");
         assert_eq!(CliError::Validation(2).to_string(), "2 Vulkan validation message(s)");
-        assert_eq!(String::from(CliError::usage("--num must be at least 1")), "--num must be at least 1");
+        assert_eq!(CliError::usage("--num must be at least 1").to_string(), "--num must be at least 1");
     }
 }

@@ -146,7 +146,7 @@ fn condition(model: &ModelFile, cfg: &OccupancyConfig, a: &ForwardArgs, b: usize
     }
     if cfg.sketch {
         let elevation_zero = lasvk_graph::pipeline::elevation_zero(model);
-        return Ok(a.sketch.condition(b, cfg.sketch_dim, elevation_zero).map(Condition::Sketch)?);
+        return a.sketch.condition(b, cfg.sketch_dim, elevation_zero).map(Condition::Sketch);
     }
     if !cfg.text {
         return Ok(Condition::None);

@@ -9,6 +9,7 @@ use lasvk_graph::occupancy_unet::{SketchSetup, SKETCH_TOKENS};
 use lasvk_graph::ops::view_mask::MIN_KERNEL_SIZE;
 use lasvk_graph::sketch::view::SketchView;
 
+use crate::error::{CliError, Result};
 use crate::forward::finite_floats;
 
 /// The official view mask's radius in patches (`--kernel_size` of the official CLI).
@@ -56,7 +57,7 @@ impl SketchForwardArgs {
 
     /// The condition of a batch of `batch` for a sketch model reading `dim`-wide features;
     /// `elevation_zero` places the predefined views at elevation 0 (the model's metadata).
-    pub fn condition(&self, batch: usize, dim: usize, elevation_zero: bool) -> Result<SketchCondition, String> {
+    pub fn condition(&self, batch: usize, dim: usize, elevation_zero: bool) -> Result<SketchCondition> {
         let Some(path) = &self.sketch_feature else {
             return Err("this occupancy model is sketch-conditioned: give --sketch-feature F.npy (the ViT tokens) and --view-matrix M.npy or --view V".into());
         };
@@ -77,9 +78,9 @@ impl SketchForwardArgs {
                 return Err("--kernel-size sets the view mask's radius: it has no effect with --view none".into())
             }
             (Some(k), Some(_)) if !(k.is_finite() && k > MIN_KERNEL_SIZE) => {
-                return Err(format!(
+                return Err(CliError::usage(format!(
                     "--kernel-size {k}: must be a finite number above {MIN_KERNEL_SIZE} (at or below it a voxel can see no patch)"
-                ))
+                )))
             }
             (k, _) => k.unwrap_or(DEFAULT_KERNEL_SIZE),
         };
@@ -90,7 +91,7 @@ impl SketchForwardArgs {
 
 /// (257, C) or (B, 257, C) tokens -> (B, 256, C) patch features (the class token dropped, as the
 /// official local model does).
-fn patch_features(path: &Path, batch: usize, dim: usize) -> Result<Vec<f32>, String> {
+fn patch_features(path: &Path, batch: usize, dim: usize) -> Result<Vec<f32>> {
     let (shape, v) = finite_floats(path, "--sketch-feature")?;
     let tokens = SKETCH_TOKENS + 1;
     let per_sample = tokens * dim;
@@ -98,26 +99,26 @@ fn patch_features(path: &Path, batch: usize, dim: usize) -> Result<Vec<f32>, Str
         [t, c] if t == tokens && c == dim => vec![&v[..]; batch],
         [b, t, c] if b == batch && t == tokens && c == dim => v.chunks_exact(per_sample).collect(),
         _ => {
-            return Err(format!(
+            return Err(CliError::usage(format!(
                 "--sketch-feature {}: shape {shape:?}, expected ({tokens}, {dim}) or ({batch}, {tokens}, {dim}): the ViT's forward_features tokens, class token first, as wide as the model's features",
                 path.display()
-            ))
+            )))
         }
     };
     Ok(samples.into_iter().flat_map(|s| s[dim..].iter().copied()).collect())
 }
 
 /// (4, 4), (3, 4), (B, 4, 4) or (B, 3, 4) -> (B, 3, 4): the first three rows of each.
-fn view_matrices(path: &Path, batch: usize) -> Result<Vec<f32>, String> {
+fn view_matrices(path: &Path, batch: usize) -> Result<Vec<f32>> {
     let (shape, v) = finite_floats(path, "--view-matrix")?;
     let (count, rows) = match shape[..] {
         [r @ (3 | 4), 4] => (1, r),
         [b, r @ (3 | 4), 4] if b == batch => (b, r),
         _ => {
-            return Err(format!(
+            return Err(CliError::usage(format!(
                 "--view-matrix {}: shape {shape:?}, expected (4, 4), (3, 4), ({batch}, 4, 4) or ({batch}, 3, 4)",
                 path.display()
-            ))
+            )))
         }
     };
     let one: Vec<f32> = v.chunks_exact(rows * 4).flat_map(|m| m[..12].iter().copied()).collect();

@@ -206,10 +206,10 @@ fn run(cli: &Cli) -> Result<()> {
         Command::Render(ref args) => render::run(&config, args),
         Command::Eval(ref args) => eval::run(args),
         Command::Profile(ref args) => profile::run(&config, args),
-        Command::Sketch(ref args) => Ok(sketch_cmd::run(&config, args)?),
-        Command::EvalSketch(ref args) => Ok(sketch_cmd::eval(&config, args)?),
-        Command::ConvertVit(ref args) => Ok(vit::convert(args)?),
-        Command::VitFeatures(ref args) => Ok(vit::features(&config, args)?),
+        Command::Sketch(ref args) => sketch_cmd::run(&config, args),
+        Command::EvalSketch(ref args) => sketch_cmd::eval(&config, args),
+        Command::ConvertVit(ref args) => vit::convert(args),
+        Command::VitFeatures(ref args) => vit::features(&config, args),
         Command::Convert { ref checkpoint, ref out, no_ema, precision } => {
             convert::run(checkpoint, out, !no_ema, precision.is_half())
         }

@@ -12,6 +12,7 @@ use lasvk_graph::render::{render_with_camera, sketch_camera_block, MeshView, Ren
 use lasvk_graph::sketch::edges::sketch_lines;
 use lasvk_graph::sketch::view::{SketchView, DEFAULT_ELEVATION};
 
+use crate::error::{CliError, Result};
 use crate::output::write_atomic;
 
 /// Side of the official sketches.
@@ -39,22 +40,23 @@ pub struct SketchArgs {
 }
 
 /// Renders the mesh from (azimuth, elevation) and draws its lines: 224 x 224 gray.
-pub fn draw(ctx: &Context, mesh: &lasvk_graph::mesh::Mesh, azimuth: f64, elevation: f64) -> Result<Vec<u8>, String> {
+pub fn draw(ctx: &Context, mesh: &lasvk_graph::mesh::Mesh, azimuth: f64, elevation: f64) -> Result<Vec<u8>> {
     let block = sketch_camera_block(azimuth as f32, elevation as f32, SIZE);
     // Zero normals: the shader uses each face's own normal (flat shading, as the official renders).
     let flat = vec![[0f32; 3]; mesh.positions.len()];
     let view = MeshView { positions: &mesh.positions, normals: &flat, indices: &mesh.indices };
     let opts = RenderOptions { width: SIZE, height: SIZE, supersample: 1, view: View::Front };
-    let image = render_with_camera(ctx, &view, &block, &opts).map_err(|e| e.to_string())?;
+    let image = render_with_camera(ctx, &view, &block, &opts)?;
     let rgb: Vec<u8> = image.rgba.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect();
     Ok(sketch_lines(&rgb, SIZE as usize, SIZE as usize))
 }
 
-fn png(gray: &[u8], path: &Path) -> Result<(), String> {
+fn png(gray: &[u8], path: &Path) -> Result<()> {
     let img = image::GrayImage::from_raw(SIZE, SIZE, gray.to_vec()).ok_or("sketch: bad image size")?;
     let mut bytes = Vec::new();
-    img.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png).map_err(|e| e.to_string())?;
-    write_atomic(path, &bytes).map_err(|e| e.to_string())
+    img.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)
+        .map_err(|source| CliError::Image { path: path.to_path_buf(), source })?;
+    Ok(write_atomic(path, &bytes)?)
 }
 
 /// A uniform number in [-1, 1) from (seed, i) (splitmix64).
@@ -68,14 +70,14 @@ fn jitter(seed: u64, i: u64) -> f64 {
     (x >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
 }
 
-pub fn run(config: &EngineConfig, a: &SketchArgs) -> Result<(), String> {
-    let mesh = read_mesh(&a.mesh).map_err(|e| e.to_string())?;
+pub fn run(config: &EngineConfig, a: &SketchArgs) -> Result<()> {
+    let mesh = read_mesh(&a.mesh)?;
     if mesh.indices.is_empty() {
-        return Err(format!("{}: the mesh has no triangles", a.mesh.display()));
+        return Err(CliError::bad_file(&a.mesh, "the mesh has no triangles"));
     }
-    let ctx = Context::new(config).map_err(|e| e.to_string())?;
+    let ctx = Context::new(config)?;
     if a.dataset {
-        std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
+        std::fs::create_dir_all(&a.out).map_err(|e| CliError::io(&a.out, e))?;
         let mut cameras = String::from("file\tview\tazimuth\televation\n");
         for view in 0..5 {
             for j in 0..10 {
@@ -87,7 +89,7 @@ pub fn run(config: &EngineConfig, a: &SketchArgs) -> Result<(), String> {
                 cameras.push_str(&format!("{name}\t{view}\t{az:.4}\t{el:.4}\n"));
             }
         }
-        write_atomic(&a.out.join("cameras.tsv"), cameras.as_bytes()).map_err(|e| e.to_string())?;
+        write_atomic(&a.out.join("cameras.tsv"), cameras.as_bytes())?;
         crate::say!("{}: 50 sketches (5 views x 10 jittered) and cameras.tsv", a.out.display());
     } else {
         let (az, el) = match a.view {
@@ -98,7 +100,7 @@ pub fn run(config: &EngineConfig, a: &SketchArgs) -> Result<(), String> {
         png(&draw(&ctx, &mesh, az, el)?, &a.out)?;
         crate::say!("{}: sketch from {} (azimuth {az}, elevation {el})", a.out.display(), a.view);
     }
-    Ok(crate::finish(ctx)?)
+    crate::finish(ctx)
 }
 
 #[derive(Args)]
@@ -121,22 +123,17 @@ pub struct EvalSketchArgs {
     masks: Option<PathBuf>,
 }
 
-fn mask_png(mask: &[bool], path: &Path) -> Result<(), String> {
+fn mask_png(mask: &[bool], path: &Path) -> Result<()> {
     png(&mask.iter().map(|&m| if m { 0 } else { 255 }).collect::<Vec<u8>>(), path)
 }
 
 /// Pixels the mesh covers from the sketch camera.
-fn silhouette(
-    ctx: &Context,
-    mesh: &lasvk_graph::mesh::Mesh,
-    azimuth: f64,
-    elevation: f64,
-) -> Result<Vec<bool>, String> {
+fn silhouette(ctx: &Context, mesh: &lasvk_graph::mesh::Mesh, azimuth: f64, elevation: f64) -> Result<Vec<bool>> {
     let block = sketch_camera_block(azimuth as f32, elevation as f32, SIZE);
     let flat = vec![[0f32; 3]; mesh.positions.len()];
     let view = MeshView { positions: &mesh.positions, normals: &flat, indices: &mesh.indices };
     let opts = RenderOptions { width: SIZE, height: SIZE, supersample: 1, view: View::Front };
-    let image = render_with_camera(ctx, &view, &block, &opts).map_err(|e| e.to_string())?;
+    let image = render_with_camera(ctx, &view, &block, &opts)?;
     // The background is pure white; the flat 0.3 grey shading never reaches it.
     Ok(image.rgba.chunks_exact(4).map(|p| p[..3] != [255, 255, 255]).collect())
 }
@@ -153,14 +150,14 @@ struct Score {
 }
 
 /// Silhouette IoU and Sketch-CD of each mesh against the sketch.
-pub fn eval(config: &EngineConfig, a: &EvalSketchArgs) -> Result<(), String> {
+pub fn eval(config: &EngineConfig, a: &EvalSketchArgs) -> Result<()> {
     use lasvk_graph::sketch::metrics::{chamfer_2d, iou, line_points, shape_mask};
     let (az, el) = match a.view {
         SketchView::Predefined(i) => (45.0 * i as f64, DEFAULT_ELEVATION),
         SketchView::Custom { azimuth, elevation } => (azimuth, elevation),
         SketchView::None => return Err("--view none has no camera: give the sketch's view".into()),
     };
-    let img = lasvk_graph::sketch::preprocess::load(&a.sketch).map_err(|e| e.to_string())?;
+    let img = lasvk_graph::sketch::preprocess::load(&a.sketch).map_err(lasvk_graph::Error::from)?;
     let rgb = lasvk_graph::sketch::preprocess::resize_and_crop(&img);
     let gray: Vec<u8> =
         rgb.chunks_exact(3).map(|p| ((u16::from(p[0]) + u16::from(p[1]) + u16::from(p[2])) / 3) as u8).collect();
@@ -168,16 +165,16 @@ pub fn eval(config: &EngineConfig, a: &EvalSketchArgs) -> Result<(), String> {
     let mask = shape_mask(&gray, n, n);
     let lines = line_points(&gray, n, n);
     if let Some(dir) = &a.masks {
-        std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+        std::fs::create_dir_all(dir).map_err(|e| CliError::io(dir, e))?;
         mask_png(&mask, &dir.join("sketch_mask.png"))?;
     }
-    let ctx = Context::new(config).map_err(|e| e.to_string())?;
+    let ctx = Context::new(config)?;
     let mut rows = Vec::new();
     println!("{:<48} {:>8} {:>15} {:>10}", "mesh", "IoU", "silhouette IoU", "Sketch-CD");
     for path in &a.meshes {
-        let mesh = read_mesh(path).map_err(|e| e.to_string())?;
+        let mesh = read_mesh(path)?;
         if mesh.indices.is_empty() {
-            return Err(format!("{}: the mesh has no triangles", path.display()));
+            return Err(CliError::bad_file(path, "the mesh has no triangles"));
         }
         // The mesh's own sketch, masked the same way: both sides of the IoU then go through the
         // same lines and fill (a held-out shape scores 1 against its own sketch).
@@ -218,8 +215,8 @@ pub fn eval(config: &EngineConfig, a: &EvalSketchArgs) -> Result<(), String> {
             "mean_sketch_cd": mc,
             "meshes": meshes,
         });
-        let body = serde_json::to_string_pretty(&doc).map_err(|e| e.to_string())? + "\n";
-        write_atomic(path, body.as_bytes()).map_err(|e| e.to_string())?;
+        let body = serde_json::to_string_pretty(&doc)? + "\n";
+        write_atomic(path, body.as_bytes())?;
     }
-    Ok(crate::finish(ctx)?)
+    crate::finish(ctx)
 }

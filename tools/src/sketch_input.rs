@@ -10,6 +10,8 @@ use lasvk_graph::pipeline::{Models, SketchRequest};
 use lasvk_graph::sketch::condition::{sketch_request, SketchImages, SketchInput, Split, VitSource};
 use lasvk_graph::sketch::view::SketchView;
 
+use crate::error::{CliError, Result};
+
 #[derive(Args, Clone, Default)]
 pub struct SketchArgs {
     /// Sketch image (PNG or JPEG) for sketch-conditioned models.
@@ -35,13 +37,14 @@ pub struct SketchArgs {
     kernel_size: f32,
 }
 
-fn parse_mix(spec: &str) -> Result<(Split, PathBuf, PathBuf), String> {
+/// `--mix`'s halves, checked when the command runs (so the error is the command's one line).
+fn parse_mix(spec: &str) -> Result<(Split, PathBuf, PathBuf)> {
     let parts: Vec<(&str, &str)> = spec.split(',').filter_map(|p| p.split_once(':')).collect();
     let find = |k: &str| parts.iter().find(|(n, _)| n.trim() == k).map(|(_, p)| PathBuf::from(p.trim()));
     match (find("top"), find("bottom"), find("left"), find("right")) {
         (Some(a), Some(b), None, None) if parts.len() == 2 => Ok((Split::TopBottom, a, b)),
         (None, None, Some(a), Some(b)) if parts.len() == 2 => Ok((Split::LeftRight, a, b)),
-        _ => Err(format!("--mix `{spec}`: give top:A.png,bottom:B.png or left:A.png,right:B.png")),
+        _ => Err(CliError::usage(format!("--mix `{spec}`: give top:A.png,bottom:B.png or left:A.png,right:B.png"))),
     }
 }
 
@@ -80,7 +83,7 @@ impl SketchArgs {
 
 /// The sketch condition of `a`, or None when no sketch is given. `bundled`: the models are
 /// the bundled sketch model, whose ViT is bundled too.
-pub fn request(ctx: &Context, a: &SketchArgs, models: &Models, bundled: bool) -> Result<Option<SketchRequest>, String> {
+pub fn request(ctx: &Context, a: &SketchArgs, models: &Models, bundled: bool) -> Result<Option<SketchRequest>> {
     let mix = a.mix.as_deref().map(parse_mix).transpose()?;
     let images = match (&a.sketch, &mix) {
         (None, None) => {
@@ -107,13 +110,12 @@ pub fn request(ctx: &Context, a: &SketchArgs, models: &Models, bundled: bool) ->
     };
     let min = lasvk_graph::ops::view_mask::MIN_KERNEL_SIZE;
     if !(a.kernel_size.is_finite() && a.kernel_size > min) {
-        return Err(format!(
+        return Err(CliError::usage(format!(
             "--kernel-size {}: must be a number above {min} (at or below it a voxel can see no patch)",
             a.kernel_size
-        ));
+        )));
     }
-    let (request, warnings) =
-        sketch_request(ctx, models, vit, a.vit_heads, images, view, a.kernel_size).map_err(|e| e.to_string())?;
+    let (request, warnings) = sketch_request(ctx, models, vit, a.vit_heads, images, view, a.kernel_size)?;
     for w in warnings {
         eprintln!("warning: {w}");
     }
@@ -128,7 +130,7 @@ mod tests {
     fn mix_specs() {
         assert_eq!(parse_mix("top:a.png,bottom:b.png").unwrap(), (Split::TopBottom, "a.png".into(), "b.png".into()));
         assert_eq!(parse_mix("right: b.png, left: a.png").unwrap(), (Split::LeftRight, "a.png".into(), "b.png".into()));
-        assert!(parse_mix("top:a.png,left:b.png").unwrap_err().contains("top:A.png"));
+        assert!(parse_mix("top:a.png,left:b.png").unwrap_err().to_string().contains("top:A.png"));
         assert!(parse_mix("top:a.png").is_err());
     }
 }

@@ -10,6 +10,8 @@ use lasvk_graph::sketch::preprocess::{self, SIZE};
 use lasvk_graph::vit::{VitConfig, VitError, VitForward, VitWeights};
 use lasvk_graph::vit_convert::{self, VitLayout};
 
+use crate::error::Result;
+
 #[derive(Args, Debug)]
 pub struct ConvertVitArgs {
     /// The ViT checkpoint: safetensors or a torch.save file (.bin / .pt), in timm, OpenCLIP
@@ -44,11 +46,7 @@ pub struct VitFeaturesArgs {
     pub vit_heads: Option<usize>,
 }
 
-pub fn convert(a: &ConvertVitArgs) -> Result<(), String> {
-    convert_file(a).map_err(|e| e.to_string())
-}
-
-fn convert_file(a: &ConvertVitArgs) -> lasvk_graph::Result<()> {
+pub fn convert(a: &ConvertVitArgs) -> Result<()> {
     let t0 = Instant::now();
     let (tensors, _) = vit_convert::read(&a.input)?;
     let layout = VitLayout::detect(&tensors).map_or("unknown", VitLayout::name);
@@ -93,21 +91,21 @@ fn input(sketch: Option<&Path>) -> lasvk_graph::Result<Vec<f32>> {
     }
 }
 
-pub fn features(config: &EngineConfig, a: &VitFeaturesArgs) -> Result<(), String> {
+pub fn features(config: &EngineConfig, a: &VitFeaturesArgs) -> Result<()> {
     if a.sketch.is_none() && !a.white {
         return Err("give a sketch image or --white".into());
     }
-    let x = input(a.sketch.as_deref()).map_err(|e| e.to_string())?;
-    let ctx = Context::new(config).map_err(|e| e.to_string())?;
-    let (cfg, out, load_s, run_s) = encode(&ctx, a, &x).map_err(|e| e.to_string())?;
-    lasvk_graph::npy::write_f32(&a.out, &[cfg.tokens(), cfg.width], &out).map_err(|e| e.to_string())?;
+    let x = input(a.sketch.as_deref())?;
+    let ctx = Context::new(config)?;
+    let (cfg, out, load_s, run_s) = encode(&ctx, a, &x)?;
+    lasvk_graph::npy::write_f32(&a.out, &[cfg.tokens(), cfg.width], &out)?;
     crate::say!(
         "{}: ({}, {}) features; weights loaded in {load_s:.1} s, forward {run_s:.2} s",
         a.out.display(),
         cfg.tokens(),
         cfg.width
     );
-    Ok(crate::finish(ctx)?)
+    crate::finish(ctx)
 }
 
 /// The ViT's features of the input `x`, with the seconds loading and running took.
