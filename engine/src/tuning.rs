@@ -123,9 +123,8 @@ impl Tuning {
                 Ok(Some(entries)) => state.entries = entries,
                 Ok(None) => {}
                 Err(why) => {
-                    state
-                        .warnings
-                        .push(format!("warning: tuning file {} ignored ({why}); it will be rewritten", path.display()));
+                    let ignored = IgnoredFile { path: path.clone(), why };
+                    state.warnings.push(format!("warning: {ignored}; it will be rewritten"));
                     state.dirty = true;
                 }
             }
@@ -287,36 +286,87 @@ fn tune(ctx: &Context, key: &str, candidates: &[Candidate<'_>], out: &Tensor, to
     Ok(entry)
 }
 
+/// Why a tuning file cannot be trusted (and is ignored, then rewritten).
+#[derive(Debug)]
+enum Untrusted {
+    /// The file exists but cannot be read.
+    Io(std::io::Error),
+    NotRegularFile,
+    TooLarge {
+        bytes: u64,
+    },
+    NotJson(serde_json::Error),
+    /// `format` or `format_version` is not this build's.
+    WrongFormat,
+    /// The `identity` (device UUID, driver version, kernel build) is another's.
+    OtherIdentity,
+    NoEntries,
+    /// The entry `key` has no `variant`.
+    NoVariant {
+        key: String,
+    },
+}
+
+impl std::fmt::Display for Untrusted {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Untrusted::Io(e) => e.fmt(f),
+            Untrusted::NotRegularFile => f.write_str("not a regular file"),
+            Untrusted::TooLarge { bytes } => {
+                write!(f, "{bytes} bytes, more than the {MAX_FILE_BYTES} a tuning file may have")
+            }
+            Untrusted::NotJson(e) => write!(f, "not JSON: {e}"),
+            Untrusted::WrongFormat => write!(f, "not a version {FORMAT_VERSION} {FORMAT} file"),
+            Untrusted::OtherIdentity => f.write_str("made for another device, driver or kernel build"),
+            Untrusted::NoEntries => f.write_str("no entries"),
+            Untrusted::NoVariant { key } => write!(f, "entry `{key}` has no variant"),
+        }
+    }
+}
+
+/// A tuning file ignored, with the reason: the warning `Tuning::open` keeps.
+#[derive(Debug)]
+struct IgnoredFile {
+    path: PathBuf,
+    why: Untrusted,
+}
+
+impl std::fmt::Display for IgnoredFile {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "tuning file {} ignored ({})", self.path.display(), self.why)
+    }
+}
+
 /// Ok(None): no file yet. Err: a file that cannot be trusted, with the reason.
-fn read_file(path: &Path, identity: &Value) -> std::result::Result<Option<BTreeMap<String, TuningEntry>>, String> {
+fn read_file(path: &Path, identity: &Value) -> std::result::Result<Option<BTreeMap<String, TuningEntry>>, Untrusted> {
     let meta = match std::fs::metadata(path) {
         Ok(m) => m,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
-        Err(e) => return Err(e.to_string()),
+        Err(e) => return Err(Untrusted::Io(e)),
     };
     if !meta.is_file() {
-        return Err("not a regular file".into());
+        return Err(Untrusted::NotRegularFile);
     }
     if meta.len() > MAX_FILE_BYTES {
-        return Err(format!("{} bytes, more than the {MAX_FILE_BYTES} a tuning file may have", meta.len()));
+        return Err(Untrusted::TooLarge { bytes: meta.len() });
     }
-    let text = std::fs::read_to_string(path).map_err(|e| e.to_string())?;
-    let doc: Value = serde_json::from_str(&text).map_err(|e| format!("not JSON: {e}"))?;
+    let text = std::fs::read_to_string(path).map_err(Untrusted::Io)?;
+    let doc: Value = serde_json::from_str(&text).map_err(Untrusted::NotJson)?;
     if doc.get("format").and_then(Value::as_str) != Some(FORMAT)
         || doc.get("format_version").and_then(Value::as_u64) != Some(FORMAT_VERSION)
     {
-        return Err(format!("not a version {FORMAT_VERSION} {FORMAT} file"));
+        return Err(Untrusted::WrongFormat);
     }
     if doc.get("identity") != Some(identity) {
-        return Err("made for another device, driver or kernel build".into());
+        return Err(Untrusted::OtherIdentity);
     }
     let Some(entries) = doc.get("entries").and_then(Value::as_object) else {
-        return Err("no entries".into());
+        return Err(Untrusted::NoEntries);
     };
     let mut out = BTreeMap::new();
     for (key, e) in entries {
         let variant =
-            e.get("variant").and_then(Value::as_str).ok_or_else(|| format!("entry `{key}` has no variant"))?;
+            e.get("variant").and_then(Value::as_str).ok_or_else(|| Untrusted::NoVariant { key: key.clone() })?;
         let pairs = |field: &str| -> Vec<(String, Value)> {
             e.get(field)
                 .and_then(Value::as_object)
