@@ -13,7 +13,7 @@ use crate::kernels::{DescriptorKind, KernelId, TexelFormat};
 use crate::memory::Buffer;
 use crate::pipeline::{descriptor_type, Pipeline};
 use crate::profile::DispatchTiming;
-use crate::record::{texel_range, Command};
+use crate::record::Command;
 use crate::sync::{Barrier, BufferAccess, HazardTracker, Stage};
 
 /// What the profiler knows about one recorded dispatch.
@@ -152,7 +152,7 @@ impl CommandGraph {
                             let kind = kind.unwrap_or(DescriptorKind::Storage);
                             let texel = match kind {
                                 DescriptorKind::Texel(format) => {
-                                    let range = texel_range(view, format);
+                                    let range = crate::warmup::view_range(view, format, self.shared.info.max_texel_buffer_elements);
                                     let info = vk::BufferViewCreateInfo::default()
                                         .buffer(view.raw())
                                         .format(vk_format(format, view.f16))
@@ -456,7 +456,7 @@ impl Drop for CommandGraph {
 
 /// The view format: f16 views of float bindings read 16-bit floats (the checks in `dispatch`
 /// refuse f16 views of integer bindings).
-fn vk_format(format: TexelFormat, f16: bool) -> vk::Format {
+pub(crate) fn vk_format(format: TexelFormat, f16: bool) -> vk::Format {
     match format {
         TexelFormat::R32F if f16 => vk::Format::R16_SFLOAT,
         TexelFormat::Rgba32F if f16 => vk::Format::R16G16B16A16_SFLOAT,

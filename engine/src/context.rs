@@ -226,7 +226,8 @@ impl Context {
                 return Err(Error::Alloc(e.to_string()));
             }
         };
-        let pipelines = match PipelineCache::new(&device, pipeline_cache) {
+        let warmup = crate::warmup::Warmup::new(&info, owns_device);
+        let pipelines = match PipelineCache::new(&device, pipeline_cache, warmup) {
             Ok(p) => p,
             Err(e) => {
                 drop(allocator);

@@ -29,6 +29,7 @@ pub mod sparse;
 mod sync;
 pub mod transfer;
 pub mod tuning;
+pub mod warmup;
 
 pub use attach::{HostDevice, HostFeatures, QueueLock};
 pub use command_graph::CommandGraph;

@@ -35,10 +35,11 @@ pub(crate) struct PipelineCache {
     layouts: Mutex<HashMap<KernelId, Arc<KernelLayout>>>,
     pipelines: Mutex<HashMap<PipelineKey, Arc<Pipeline>>>,
     create_ns: std::sync::atomic::AtomicU64,
+    pub(crate) warmup: crate::warmup::Warmup,
 }
 
 impl PipelineCache {
-    pub(crate) fn new(device: &ash::Device, path: Option<PathBuf>) -> Result<Self> {
+    pub(crate) fn new(device: &ash::Device, path: Option<PathBuf>, warmup: crate::warmup::Warmup) -> Result<Self> {
         // Best effort: a missing, damaged, oversized or non-regular file starts an empty cache.
         let data = path.as_ref().and_then(|p| crate::files::read_limited(p, MAX_CACHE_BYTES).ok()).unwrap_or_default();
         let info = vk::PipelineCacheCreateInfo::default().initial_data(&data);
@@ -56,6 +57,7 @@ impl PipelineCache {
             layouts: Mutex::default(),
             pipelines: Mutex::default(),
             create_ns: Default::default(),
+            warmup,
         })
     }
 
@@ -131,30 +133,7 @@ impl PipelineCache {
             return Ok(p.clone());
         }
         let layout = self.layout(device, kernel)?;
-        let code = ash::util::read_spv(&mut std::io::Cursor::new(info.spirv))
-            .map_err(|e| invalid!("kernel {}: bad embedded SPIR-V: {e}", info.name))?;
-        // SAFETY: `code` is SPIR-V validated by spirv-val at build time.
-        let module = unsafe { device.create_shader_module(&vk::ShaderModuleCreateInfo::default().code(&code), None) }
-            .call("vkCreateShaderModule")?;
-        let entries: Vec<vk::SpecializationMapEntry> = info
-            .spec_constants
-            .iter()
-            .enumerate()
-            .map(|(i, s)| vk::SpecializationMapEntry::default().constant_id(s.id.0).offset(4 * i as u32).size(4))
-            .collect();
-        let data: Vec<u8> = spec.iter().flat_map(|v| v.to_ne_bytes()).collect();
-        let spec_info = vk::SpecializationInfo::default().map_entries(&entries).data(&data);
-        let stage = vk::PipelineShaderStageCreateInfo::default()
-            .stage(vk::ShaderStageFlags::COMPUTE)
-            .module(module)
-            .name(c"main")
-            .specialization_info(&spec_info);
-        let create = [vk::ComputePipelineCreateInfo::default().stage(stage).layout(layout.pipeline_layout)];
-        // SAFETY: module, layout and cache are valid; the create info points at live locals.
-        let result = unsafe { device.create_compute_pipelines(self.cache, &create, None) };
-        // SAFETY: the module is no longer needed once the pipeline exists (or failed).
-        unsafe { device.destroy_shader_module(module, None) };
-        let raw = result.map_err(|(_, result)| crate::Error::Vulkan { call: "vkCreateComputePipelines", result })?[0];
+        let raw = create_raw(device, self.cache, info, spec, layout.pipeline_layout)?;
         let mut pipelines = self.pipelines.lock().unwrap_or_else(|p| p.into_inner());
         if let Some(p) = pipelines.get(&key) {
             // Another thread created it meanwhile: keep theirs (graphs may hold it).
@@ -252,6 +231,40 @@ impl PipelineCache {
             device.destroy_pipeline_cache(self.cache, None);
         }
     }
+}
+
+/// Creates the compute pipeline of `info` with `spec` values on `device` (no bookkeeping).
+pub(crate) fn create_raw(
+    device: &ash::Device,
+    cache: vk::PipelineCache,
+    info: &KernelInfo,
+    spec: &[u32],
+    layout: vk::PipelineLayout,
+) -> Result<vk::Pipeline> {
+    let code = ash::util::read_spv(&mut std::io::Cursor::new(info.spirv))
+        .map_err(|e| invalid!("kernel {}: bad embedded SPIR-V: {e}", info.name))?;
+    // SAFETY: `code` is SPIR-V validated by spirv-val at build time.
+    let module = unsafe { device.create_shader_module(&vk::ShaderModuleCreateInfo::default().code(&code), None) }
+        .call("vkCreateShaderModule")?;
+    let entries: Vec<vk::SpecializationMapEntry> = info
+        .spec_constants
+        .iter()
+        .enumerate()
+        .map(|(i, s)| vk::SpecializationMapEntry::default().constant_id(s.id.0).offset(4 * i as u32).size(4))
+        .collect();
+    let data: Vec<u8> = spec.iter().flat_map(|v| v.to_ne_bytes()).collect();
+    let spec_info = vk::SpecializationInfo::default().map_entries(&entries).data(&data);
+    let stage = vk::PipelineShaderStageCreateInfo::default()
+        .stage(vk::ShaderStageFlags::COMPUTE)
+        .module(module)
+        .name(c"main")
+        .specialization_info(&spec_info);
+    let create = [vk::ComputePipelineCreateInfo::default().stage(stage).layout(layout)];
+    // SAFETY: module, layout and cache are valid; the create info points at live locals.
+    let result = unsafe { device.create_compute_pipelines(cache, &create, None) };
+    // SAFETY: the module is no longer needed once the pipeline exists (or failed).
+    unsafe { device.destroy_shader_module(module, None) };
+    Ok(result.map_err(|(_, result)| crate::Error::Vulkan { call: "vkCreateComputePipelines", result })?[0])
 }
 
 pub(crate) fn descriptor_type(kind: DescriptorKind) -> vk::DescriptorType {

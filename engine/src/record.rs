@@ -296,6 +296,15 @@ impl Recorder {
             })
             .collect();
         let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let dispatches: Vec<&Dispatch> = self
+            .commands
+            .iter()
+            .filter_map(|c| match c {
+                Command::Dispatch { d, .. } => Some(d),
+                _ => None,
+            })
+            .collect();
+        shared.pipelines.warmup.run(&shared, &dispatches, threads);
         let mut pipelines = shared.pipelines.get_many(&shared.device, &keys, threads)?.into_iter();
         let commands: Vec<Command> = self
             .commands

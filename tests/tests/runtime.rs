@@ -227,3 +227,40 @@ fn peak_memory_tracks_the_high_water_mark() {
     drop(c);
     gpu.finish();
 }
+
+/// The compile warm-up (lavapipe: new pipelines compiled on throw-away devices before a graph
+/// first runs) gives the same bits as no warm-up, leaves no validation message and nothing
+/// alive, and is dispatched for each new pipeline variant once.
+#[test]
+fn compile_warmup_changes_no_result() {
+    use lasvk_engine::ops::conv3d::{conv3d_fused, Conv3d, ConvInput, ConvKernel};
+    let mut rng = Rng::fresh("compile_warmup_changes_no_result");
+    let (b, cin, cout, d, h, w) = (2, 3, 5, 4, 3, 5);
+    let x = rng.vec(b * cin * d * h * w, 1.0);
+    let wt = rng.vec(cout * cin * 27, 0.5);
+    let bias = rng.vec(cout, 1.0);
+    let p = Conv3d { kernel: 3, stride: 1, pad: 1 };
+    let mut results = Vec::new();
+    for warm in [true, false] {
+        let gpu = Gpu::new();
+        let on = gpu.ctx().set_compile_warmup(warm);
+        assert!(warm || !on, "the warm-up cannot be turned off");
+        let tx = gpu.upload(&x, &[b, cin, d, h, w], "x");
+        let tw = gpu.upload(&wt, &[cout, cin, 3, 3, 3], "weight");
+        let tb = gpu.upload(&bias, &[cout], "bias");
+        let out = gpu.poisoned(&[b, cout, d, h, w], "out");
+        for run in 0..2 {
+            let mut rec = gpu.ctx().recorder("conv3d");
+            conv3d_fused(&mut rec, p, ConvInput::plain(&tx), &tw, Some(&tb), None, &out, ConvKernel::Direct).unwrap();
+            rec.finish().unwrap().run().unwrap();
+            // The second graph's pipeline is known: nothing more is warmed up.
+            let want = usize::from(on);
+            assert_eq!(gpu.ctx().compile_warmup_count(), want, "warm-up dispatches after graph {run}");
+        }
+        gpu.assert_clean();
+        results.push(gpu.read(&out).iter().map(|v| v.to_bits()).collect::<Vec<u32>>());
+        drop((tx, tw, tb, out));
+        gpu.finish();
+    }
+    assert_eq!(results[0], results[1], "the warm-up changed the result");
+}
