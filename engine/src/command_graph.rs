@@ -46,6 +46,8 @@ pub struct CommandGraph {
     keep_pipelines: Vec<Arc<Pipeline>>,
     run_lock: Mutex<()>,
     in_flight: AtomicBool,
+    /// Pipeline variants to compile on warm-up devices before the first run (lavapipe).
+    pub(crate) warmup: Mutex<crate::warmup::Pending>,
 }
 
 fn memory_barrier(device: &ash::Device, cmd: vk::CommandBuffer, b: Barrier) {
@@ -72,6 +74,7 @@ impl CommandGraph {
             keep_pipelines: Vec::new(),
             run_lock: Mutex::new(()),
             in_flight: AtomicBool::new(false),
+            warmup: Mutex::default(),
         }
     }
 
@@ -343,6 +346,7 @@ impl CommandGraph {
 
     fn submit_and_wait(&self) -> Result<()> {
         let _running = self.run_lock.lock().unwrap_or_else(|p| p.into_inner());
+        crate::warmup::before_first_run(&self.shared, &self.warmup);
         let device = &self.shared.device;
         let cmds = [self.cmd];
         let submit = [vk::SubmitInfo::default().command_buffers(&cmds)];

@@ -304,7 +304,7 @@ impl Recorder {
                 _ => None,
             })
             .collect();
-        shared.pipelines.warmup.run(&shared, &dispatches, threads);
+        *graph.warmup.get_mut().unwrap_or_else(|p| p.into_inner()) = shared.pipelines.warmup.plan(&shared, &dispatches);
         let mut pipelines = shared.pipelines.get_many(&shared.device, &keys, threads)?.into_iter();
         let commands: Vec<Command> = self
             .commands

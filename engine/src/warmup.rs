@@ -78,40 +78,57 @@ impl Warmup {
         }
     }
 
-    /// Compiles the variants of `dispatches` not compiled before, on up to `threads` warm-up
+    /// The variants of `dispatches` not warmed up yet, for [`before_first_run`] (empty when
+    /// the warm-up is off).
+    pub(crate) fn plan(&self, shared: &crate::context::DeviceShared, dispatches: &[&Dispatch]) -> Pending {
+        if !self.enabled.load(Ordering::Relaxed) {
+            return Pending::default();
+        }
+        let done = self.done.lock().unwrap_or_else(|p| p.into_inner());
+        let mut keys: Vec<VariantKey> = Vec::new();
+        for d in dispatches {
+            let key = variant_key(d, shared.info.max_texel_buffer_elements);
+            if !done.contains(&key) && !keys.contains(&key) {
+                keys.push(key);
+            }
+        }
+        Pending(keys)
+    }
+
+    /// Compiles the variants of `pending` not compiled before, on up to `threads` warm-up
     /// devices at once. Best effort: a failure only means the graph compiles them itself.
-    pub(crate) fn run(&self, shared: &crate::context::DeviceShared, dispatches: &[&Dispatch], threads: usize) {
+    fn run(&self, shared: &crate::context::DeviceShared, pending: Pending, threads: usize) {
         if !self.enabled.load(Ordering::Relaxed) {
             return;
         }
-        let todo: Vec<(VariantKey, &Dispatch)> = {
+        let todo: Vec<VariantKey> = {
             let mut done = self.done.lock().unwrap_or_else(|p| p.into_inner());
-            let mut todo = Vec::new();
-            for d in dispatches {
-                let key = variant_key(d, shared.info.max_texel_buffer_elements);
-                if done.insert(key.clone()) {
-                    todo.push((key, *d));
-                }
-            }
-            todo
+            pending.0.into_iter().filter(|k| done.insert(k.clone())).collect()
         };
         let workers = threads.min(todo.len());
         if workers == 0 {
             return;
         }
         let next = AtomicUsize::new(0);
+        let trace = crate::config::env_var("WARMUP_TRACE").is_some_and(|v| !matches!(v.as_str(), "" | "0" | "false"));
         std::thread::scope(|scope| {
             for _ in 0..workers {
                 scope.spawn(|| {
                     let Ok(worker) = Worker::new(shared) else { return };
                     loop {
                         let i = next.fetch_add(1, Ordering::Relaxed);
-                        let Some((key, _)) = todo.get(i) else { break };
+                        let Some(key) = todo.get(i) else { break };
                         let t = std::time::Instant::now();
                         let r = worker.compile(key);
                         self.compiles.fetch_add(1, Ordering::Relaxed);
-                        if std::env::var_os("LAS_VK_WARMUP_TRACE").is_some() {
-                            eprintln!("warmup {} {:?} {:?} {:.3} {:?}", key.kernel.info().name, key.spec, key.texels.iter().map(|t| (t.format.as_raw(), t.buffer_pot, t.range_mid_zero)).collect::<Vec<_>>(), t.elapsed().as_secs_f64(), r.as_ref().err());
+                        if trace {
+                            let what = r.as_ref().err().map_or(String::new(), |e| format!(" (failed: {e})"));
+                            eprintln!(
+                                "warm-up: {} {:?}: {:.3} s{what}",
+                                key.kernel.info().name,
+                                key.spec,
+                                t.elapsed().as_secs_f64()
+                            );
                         }
                         if r.is_err() {
                             break;
@@ -144,6 +161,21 @@ impl crate::Context {
     pub fn compile_warmup_count(&self) -> usize {
         self.shared.pipelines.warmup.compiles.load(Ordering::Relaxed)
     }
+}
+
+/// Pipeline variants a command graph needs compiled before its first run.
+#[derive(Default)]
+pub(crate) struct Pending(Vec<VariantKey>);
+
+/// Warms up what a graph still needs (once: `pending` is emptied), on all cores. Called
+/// under the graph's run lock, before its first submission.
+pub(crate) fn before_first_run(shared: &crate::context::DeviceShared, pending: &Mutex<Pending>) {
+    let keys = std::mem::take(&mut *pending.lock().unwrap_or_else(|p| p.into_inner()));
+    if keys.0.is_empty() {
+        return;
+    }
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    shared.pipelines.warmup.run(shared, keys, threads);
 }
 
 fn variant_key(d: &Dispatch, max_texels: u32) -> VariantKey {

@@ -203,7 +203,7 @@ const uint NWV = (RW * TM + SG - 1) / SG;
             } \
             const uint xb = (batch * (NCH) + c0) * PS4; \
             if (FULL_SLICES || c0 + SG <= (NCH)) { \
-                [[unroll]] for (uint kk = 0; kk < SG; ++kk) { LOAD4(BUF, xb + kk * PS4) STEP4(kk, WEIGHT_BY_CHANNEL) } \
+                [[dont_unroll]] for (uint kk = 0; kk < SG; ++kk) { LOAD4(BUF, xb + kk * PS4) STEP4(kk, WEIGHT_BY_CHANNEL) } \
             } else { \
                 for (uint kk = 0; kk < (NCH) - c0; ++kk) { LOAD4(BUF, xb + kk * PS4) STEP4(kk, WEIGHT_BY_CHANNEL) } \
             } \
