@@ -111,9 +111,10 @@ pub struct SparseTiling {
 impl SparseTiling {
     /// The tiling for `cout` output channels on this device.
     pub fn for_shape(info: &DeviceInfo, cout: usize) -> Self {
-        // Measured on lavapipe (benches/sparse --sweep): 32 channels x 4 rows per lane keeps
-        // the most FMAs per gathered load without spilling the accumulators.
-        let tm = (cout.next_power_of_two() as u32).clamp(1, 32);
+        // 16 channels x 4 rows per lane on CPU devices: 32 x 4 keeps slightly more FMAs per
+        // gathered load (benches/sparse --sweep), but its three extra pipelines cost about
+        // 20 s of LLVM on a 2-core first run, and a warm sample measured no slower with 16.
+        let tm = (cout.next_power_of_two() as u32).clamp(1, 16);
         match info.kind {
             DeviceKind::Cpu => SparseTiling { wg: 8 * info.subgroup_size, tm, tj: 4 },
             _ => SparseTiling { wg: 4 * info.subgroup_size, tm: tm.min(16), tj: 1 },
