@@ -155,7 +155,11 @@ impl CommandGraph {
                             let kind = kind.unwrap_or(DescriptorKind::Storage);
                             let texel = match kind {
                                 DescriptorKind::Texel(format) => {
-                                    let range = crate::warmup::view_range(view, format, self.shared.info.max_texel_buffer_elements);
+                                    let range = crate::warmup::view_range(
+                                        view,
+                                        format,
+                                        self.shared.info.max_texel_buffer_elements,
+                                    );
                                     let info = vk::BufferViewCreateInfo::default()
                                         .buffer(view.raw())
                                         .format(vk_format(format, view.f16))

@@ -63,7 +63,10 @@ impl Buffer {
             // Hosts of the C ABI bind generated meshes directly.
             | vk::BufferUsageFlags::VERTEX_BUFFER
             | vk::BufferUsageFlags::INDEX_BUFFER;
-        let info = vk::BufferCreateInfo::default().size(crate::warmup::buffer_size(size)).usage(usage).sharing_mode(vk::SharingMode::EXCLUSIVE);
+        let info = vk::BufferCreateInfo::default()
+            .size(crate::warmup::buffer_size(size))
+            .usage(usage)
+            .sharing_mode(vk::SharingMode::EXCLUSIVE);
         let device = &shared.device;
         // SAFETY: valid device and create info.
         let raw = unsafe { device.create_buffer(&info, None) }.call("vkCreateBuffer")?;

@@ -292,7 +292,7 @@ impl<'a> Worker<'a> {
     unsafe fn init(&mut self) -> Result<()> {
         let d = &self.device;
         let family = self.shared.queue_family;
-        // SAFETY (block): valid device; every handle made here is destroyed in `destroy`.
+        // SAFETY: valid device; every handle made here is destroyed in `destroy`.
         unsafe {
             self.queue = d.get_device_queue(family, 0);
             self.pool = d
@@ -343,7 +343,7 @@ impl<'a> Worker<'a> {
         let d = &self.device;
         let info = key.kernel.info();
         let mut scratch = Scratch::default();
-        // SAFETY (block): valid device; every handle goes into `scratch`, destroyed below
+        // SAFETY: valid device; every handle goes into `scratch`, destroyed below
         // after the fence wait (or on error, when nothing made here is in flight).
         let result = unsafe {
             (|| -> Result<()> {
@@ -359,7 +359,10 @@ impl<'a> Worker<'a> {
                     })
                     .collect();
                 scratch.set_layout = d
-                    .create_descriptor_set_layout(&vk::DescriptorSetLayoutCreateInfo::default().bindings(&bindings), None)
+                    .create_descriptor_set_layout(
+                        &vk::DescriptorSetLayoutCreateInfo::default().bindings(&bindings),
+                        None,
+                    )
                     .call("vkCreateDescriptorSetLayout")?;
                 let ranges = [vk::PushConstantRange::default()
                     .stage_flags(vk::ShaderStageFlags::COMPUTE)
@@ -370,10 +373,15 @@ impl<'a> Worker<'a> {
                     pl = pl.push_constant_ranges(&ranges);
                 }
                 scratch.layout = d.create_pipeline_layout(&pl, None).call("vkCreatePipelineLayout")?;
-                scratch.pipeline = crate::pipeline::create_raw(d, vk::PipelineCache::null(), info, &key.spec, scratch.layout)?;
+                scratch.pipeline =
+                    crate::pipeline::create_raw(d, vk::PipelineCache::null(), info, &key.spec, scratch.layout)?;
 
                 let mut sizes = vec![];
-                for ty in [vk::DescriptorType::STORAGE_BUFFER, vk::DescriptorType::UNIFORM_BUFFER, vk::DescriptorType::UNIFORM_TEXEL_BUFFER] {
+                for ty in [
+                    vk::DescriptorType::STORAGE_BUFFER,
+                    vk::DescriptorType::UNIFORM_BUFFER,
+                    vk::DescriptorType::UNIFORM_TEXEL_BUFFER,
+                ] {
                     let n = bindings.iter().filter(|b| b.descriptor_type == ty).count() as u32;
                     if n > 0 {
                         sizes.push(vk::DescriptorPoolSize { ty, descriptor_count: n });
@@ -382,7 +390,10 @@ impl<'a> Worker<'a> {
                 let mut set = vk::DescriptorSet::null();
                 if !bindings.is_empty() {
                     scratch.desc_pool = d
-                        .create_descriptor_pool(&vk::DescriptorPoolCreateInfo::default().max_sets(1).pool_sizes(&sizes), None)
+                        .create_descriptor_pool(
+                            &vk::DescriptorPoolCreateInfo::default().max_sets(1).pool_sizes(&sizes),
+                            None,
+                        )
                         .call("vkCreateDescriptorPool")?;
                     set = d
                         .allocate_descriptor_sets(
