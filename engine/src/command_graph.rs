@@ -13,7 +13,7 @@ use crate::kernels::{DescriptorKind, KernelId, TexelFormat};
 use crate::memory::Buffer;
 use crate::pipeline::{descriptor_type, Pipeline};
 use crate::profile::DispatchTiming;
-use crate::record::{texel_range, Command};
+use crate::record::Command;
 use crate::sync::{Barrier, BufferAccess, HazardTracker, Stage};
 
 /// What the profiler knows about one recorded dispatch.
@@ -46,6 +46,8 @@ pub struct CommandGraph {
     keep_pipelines: Vec<Arc<Pipeline>>,
     run_lock: Mutex<()>,
     in_flight: AtomicBool,
+    /// Pipeline variants to compile on warm-up devices before the first run (lavapipe).
+    pub(crate) warmup: Mutex<crate::warmup::Pending>,
 }
 
 fn memory_barrier(device: &ash::Device, cmd: vk::CommandBuffer, b: Barrier) {
@@ -72,6 +74,7 @@ impl CommandGraph {
             keep_pipelines: Vec::new(),
             run_lock: Mutex::new(()),
             in_flight: AtomicBool::new(false),
+            warmup: Mutex::default(),
         }
     }
 
@@ -152,7 +155,11 @@ impl CommandGraph {
                             let kind = kind.unwrap_or(DescriptorKind::Storage);
                             let texel = match kind {
                                 DescriptorKind::Texel(format) => {
-                                    let range = texel_range(view, format);
+                                    let range = crate::warmup::view_range(
+                                        view,
+                                        format,
+                                        self.shared.info.max_texel_buffer_elements,
+                                    );
                                     let info = vk::BufferViewCreateInfo::default()
                                         .buffer(view.raw())
                                         .format(vk_format(format, view.f16))
@@ -343,6 +350,7 @@ impl CommandGraph {
 
     fn submit_and_wait(&self) -> Result<()> {
         let _running = self.run_lock.lock().unwrap_or_else(|p| p.into_inner());
+        crate::warmup::before_first_run(&self.shared, &self.warmup);
         let device = &self.shared.device;
         let cmds = [self.cmd];
         let submit = [vk::SubmitInfo::default().command_buffers(&cmds)];
@@ -456,7 +464,7 @@ impl Drop for CommandGraph {
 
 /// The view format: f16 views of float bindings read 16-bit floats (the checks in `dispatch`
 /// refuse f16 views of integer bindings).
-fn vk_format(format: TexelFormat, f16: bool) -> vk::Format {
+pub(crate) fn vk_format(format: TexelFormat, f16: bool) -> vk::Format {
     match format {
         TexelFormat::R32F if f16 => vk::Format::R16_SFLOAT,
         TexelFormat::Rgba32F if f16 => vk::Format::R16G16B16A16_SFLOAT,

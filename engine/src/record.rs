@@ -296,6 +296,15 @@ impl Recorder {
             })
             .collect();
         let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let dispatches: Vec<&Dispatch> = self
+            .commands
+            .iter()
+            .filter_map(|c| match c {
+                Command::Dispatch { d, .. } => Some(d),
+                _ => None,
+            })
+            .collect();
+        *graph.warmup.get_mut().unwrap_or_else(|p| p.into_inner()) = shared.pipelines.warmup.plan(&shared, &dispatches);
         let mut pipelines = shared.pipelines.get_many(&shared.device, &keys, threads)?.into_iter();
         let commands: Vec<Command> = self
             .commands
