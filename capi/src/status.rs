@@ -79,12 +79,9 @@ impl From<lasvk_graph::Error> for Failure {
             | G::ModelConfig { .. }
             | G::Checkpoint(_)
             | G::Vit { .. } => LasvkStatus::LasvkErrorModel,
-            G::InvalidInput { .. }
-            | G::UnknownChoice { .. }
-            | G::Npy(_)
-            | G::Mesh(_)
-            | G::File(_)
-            | G::Sketch(_) => LasvkStatus::LasvkErrorInvalidArgument,
+            G::InvalidInput { .. } | G::UnknownChoice { .. } | G::Npy(_) | G::Mesh(_) | G::File(_) | G::Sketch(_) => {
+                LasvkStatus::LasvkErrorInvalidArgument
+            }
             G::UndeclaredAccess { .. } => LasvkStatus::LasvkErrorInternal,
             G::Engine(_) => {
                 let G::Engine(inner) = e else { unreachable!("matched above") };
