@@ -152,7 +152,6 @@ impl ModelFile {
     }
 }
 
-/// f32 to IEEE half, round to nearest even (overflow to inf).
 /// Writes `tensors` (name -> (shape, values)) as f16 or f32 safetensors with `meta`, through
 /// a temporary file and a rename, so a failure never leaves a half-written file.
 pub fn write_safetensors(

@@ -38,6 +38,8 @@ impl OccupancyConfig {
 /// One level of the encoder or decoder: ResnetBlock (`.0`), sketch cross-attention (`.1`),
 /// self-attention (`.2`) and the resample conv (`.3`: stride 2 down, nearest 2x up).
 struct Level {
+    /// The level's downsampling factor: its block runs on a (resolution / ds)^3 grid.
+    ds: usize,
     block: ResnetBlock,
     cross: Option<CrossAttention>,
     attn: Option<SelfAttention>,
@@ -48,6 +50,7 @@ impl Level {
     fn new(s: &Scope, cfg: &OccupancyConfig, ds: usize, cin: usize, cout: usize, resample: Option<Conv3d>) -> Self {
         let heads = cfg.num_heads;
         Level {
+            ds,
             block: ResnetBlock::new(&s.push(0), cin, cout, cfg.emb_dim(), cfg.text),
             cross: cfg.cross_attention_at(ds).then(|| CrossAttention::new(&s.push(1), cout, cfg.sketch_dim, heads)),
             attn: cfg.attention_at(ds).then(|| SelfAttention::new(&s.push(2), cout, heads)),
@@ -94,6 +97,17 @@ pub struct OccupancyUnet {
 }
 
 impl OccupancyUnet {
+    /// The grid extent each level's (and the middle's) convs run at, by parameter-name prefix,
+    /// for a network of resolution `r`; the input and output convs run at `r`.
+    fn conv_extents(&self, r: usize) -> Vec<(String, usize)> {
+        let mut out: Vec<(String, usize)> =
+            self.downs.iter().enumerate().map(|(i, l)| (format!("downs.{i}."), r / l.ds)).collect();
+        out.extend(self.ups.iter().enumerate().map(|(j, l)| (format!("ups.{j}."), r / l.ds)));
+        let deepest = self.downs.last().map_or(1, |l| l.ds);
+        out.push(("mid_".to_string(), r / deepest));
+        out
+    }
+
     /// The network of `cfg` and the parameters it declares.
     pub fn declare(cfg: &OccupancyConfig) -> Result<(Self, ParamList)> {
         declare(NET, |s| Self::new(cfg, s))
@@ -226,6 +240,10 @@ impl OccupancyWeights {
             net.ups.iter().filter_map(|l| l.resample.as_ref()).map(|c| c.weight.name()).collect();
         let strided: BTreeSet<&str> =
             net.downs.iter().filter_map(|l| l.resample.as_ref()).map(|c| c.weight.name()).collect();
+        let extents = net.conv_extents(config.image_size);
+        let extent_of = |name: &str| {
+            extents.iter().find(|(prefix, _)| name.starts_with(prefix.as_str())).map_or(config.image_size, |&(_, e)| e)
+        };
         let tensors = load_parameters(
             ctx,
             &params,
@@ -245,7 +263,7 @@ impl OccupancyWeights {
                     && shape[2..] == [3, 3, 3]
                     && !strided.contains(name)
                     && !upsample.contains(name)
-                    && conv3d_winograd::wanted(ctx, shape[1], shape[0])
+                    && conv3d_winograd::wanted(ctx, shape[1], shape[0], extent_of(name))
                 {
                     let (cout, cin) = (shape[0], shape[1]);
                     let values = transform_weights(values, cout, cin)?;

@@ -65,10 +65,16 @@ pub fn winograd_builtin_for_channels(info: &DeviceInfo, cin: usize, cout: usize)
         && WINOGRAD_BUILTIN.iter().any(|&(ci, co, _)| (ci, co) == (cin, cout))
 }
 
+/// Whether the built-in table picks the three-stage Winograd conv for a conv C_in -> C_out on
+/// a cubic `extent`^3 grid on this device.
+pub fn winograd_builtin_for_shape(info: &DeviceInfo, cin: usize, cout: usize, extent: usize) -> bool {
+    winograd_builtin_for_channels(info, cin, cout) && WINOGRAD_BUILTIN.contains(&(cin, cout, extent))
+}
+
 /// The built-in Winograd tiling for this conv, if the table has its shape.
 fn winograd_builtin(info: &DeviceInfo, cin: usize, cout: usize, dhw: &[usize]) -> Option<GemmTiling> {
     let cubic = dhw.len() == 3 && dhw.iter().all(|&e| e == dhw[0]);
-    (cubic && winograd_builtin_for_channels(info, cin, cout) && WINOGRAD_BUILTIN.contains(&(cin, cout, dhw[0])))
+    (cubic && winograd_builtin_for_shape(info, cin, cout, dhw[0]))
         .then(|| GemmTiling::for_shape(info.subgroup_size, cout))
 }
 

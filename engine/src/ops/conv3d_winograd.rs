@@ -86,15 +86,15 @@ pub fn transform_weights(w: &[f32], cout: usize, cin: usize) -> Result<Vec<f32>>
 }
 
 /// Whether a model loaded on `ctx` should store Winograd weights for its stride-1 k3 conv
-/// C_in -> C_out: where the tuner times new shapes (`TuneMode::Tune`) on a device with shuffles,
-/// or where the built-in choice table picks the three-stage Winograd conv for these channels on
-/// some extent (`conv3d_tune::winograd_builtin_for_channels`), since the weights take 64 / 27 of
-/// the conv's weight memory.
-pub fn wanted(ctx: &Context, cin: usize, cout: usize) -> bool {
+/// C_in -> C_out on an `extent`^3 grid: where the tuner times new shapes (`TuneMode::Tune`) on a
+/// device with shuffles, or where the built-in choice table picks the three-stage Winograd conv
+/// for that shape (`conv3d_tune::winograd_builtin_for_shape`); nowhere else, since the weights
+/// take 64 / 27 of the conv's weight memory.
+pub fn wanted(ctx: &Context, cin: usize, cout: usize, extent: usize) -> bool {
     let info = ctx.info();
     info.has_shuffle_kernels()
         && (ctx.tuning().mode() == TuneMode::Tune
-            || crate::ops::conv3d_tune::winograd_builtin_for_channels(info, cin, cout))
+            || crate::ops::conv3d_tune::winograd_builtin_for_shape(info, cin, cout, extent))
 }
 
 /// Name under which a model stores the Winograd weights of conv weight `weight`.
