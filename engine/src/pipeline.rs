@@ -67,17 +67,7 @@ impl PipelineCache {
             return Ok(l.clone());
         }
         let info = kernel.info();
-        let bindings: Vec<vk::DescriptorSetLayoutBinding> = info
-            .bindings
-            .iter()
-            .map(|b| {
-                vk::DescriptorSetLayoutBinding::default()
-                    .binding(b.binding)
-                    .descriptor_type(descriptor_type(b.kind))
-                    .descriptor_count(1)
-                    .stage_flags(vk::ShaderStageFlags::COMPUTE)
-            })
-            .collect();
+        let bindings = layout_bindings(info);
         // SAFETY: valid device; `bindings` outlives the call.
         let set_layout = unsafe {
             device.create_descriptor_set_layout(&vk::DescriptorSetLayoutCreateInfo::default().bindings(&bindings), None)
@@ -265,6 +255,21 @@ pub(crate) fn create_raw(
     // SAFETY: the module is no longer needed once the pipeline exists (or failed).
     unsafe { device.destroy_shader_module(module, None) };
     Ok(result.map_err(|(_, result)| crate::Error::Vulkan { call: "vkCreateComputePipelines", result })?[0])
+}
+
+/// The descriptor-set layout bindings of a kernel, from its reflected bindings: one
+/// descriptor each, compute stage.
+pub(crate) fn layout_bindings(info: &KernelInfo) -> Vec<vk::DescriptorSetLayoutBinding<'static>> {
+    info.bindings
+        .iter()
+        .map(|b| {
+            vk::DescriptorSetLayoutBinding::default()
+                .binding(b.binding)
+                .descriptor_type(descriptor_type(b.kind))
+                .descriptor_count(1)
+                .stage_flags(vk::ShaderStageFlags::COMPUTE)
+        })
+        .collect()
 }
 
 pub(crate) fn descriptor_type(kind: DescriptorKind) -> vk::DescriptorType {

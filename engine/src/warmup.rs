@@ -347,17 +347,7 @@ impl<'a> Worker<'a> {
         // after the fence wait (or on error, when nothing made here is in flight).
         let result = unsafe {
             (|| -> Result<()> {
-                let bindings: Vec<vk::DescriptorSetLayoutBinding> = info
-                    .bindings
-                    .iter()
-                    .map(|b| {
-                        vk::DescriptorSetLayoutBinding::default()
-                            .binding(b.binding)
-                            .descriptor_type(crate::pipeline::descriptor_type(b.kind))
-                            .descriptor_count(1)
-                            .stage_flags(vk::ShaderStageFlags::COMPUTE)
-                    })
-                    .collect();
+                let bindings = crate::pipeline::layout_bindings(info);
                 scratch.set_layout = d
                     .create_descriptor_set_layout(
                         &vk::DescriptorSetLayoutCreateInfo::default().bindings(&bindings),
