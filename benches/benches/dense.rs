@@ -6,7 +6,7 @@
 //! error of both against an f64 direct convolution on random inputs and weights (at 4096
 //! sampled outputs). `--winograd-gemm` times each stride-1 k3 conv with the direct kernel and
 //! the three-stage Winograd conv (`conv3d_winograd_gemm`, channel tiles `--gemm-tm` list,
-//! default 16), alternating for `--rounds N` rounds (default 3), and reports the error of the
+//! default 16; scratch slabs `--slab-kib` list), alternating for `--rounds N` rounds (default 3), and reports the error of the
 //! three-stage one against f64 as `--winograd` does. `--per-kernel` prints each row's GPU time
 //! per kernel (the stages of multi-dispatch ops).
 
@@ -145,6 +145,15 @@ fn run() -> Result<()> {
             .ok_or_else(|| lasvk_engine::Error::Invalid(format!("--gemm-tm {v}: expected integers in 1..=32")))?,
         None => vec![16],
     };
+    // Scratch slab sizes of the three-stage conv to time (KiB); default: the built-in one.
+    let slab_kibs: Vec<usize> = match value("--slab-kib") {
+        Some(v) => v
+            .split(',')
+            .map(|t| t.parse().ok().filter(|&n| (64..=131072).contains(&n)))
+            .collect::<Option<Vec<usize>>>()
+            .ok_or_else(|| lasvk_engine::Error::Invalid(format!("--slab-kib {v}: expected integers in 64..=131072")))?,
+        None => vec![lasvk_engine::ops::conv3d_winograd_gemm::SLAB_BYTES >> 10],
+    };
     let filter = args.iter().position(|a| a == "--filter").and_then(|i| args.get(i + 1)).cloned();
     let ctx = lasvk_benches::context();
     let info = ctx.info().clone();
@@ -193,12 +202,13 @@ fn run() -> Result<()> {
                         let input = ConvInput { x: &x, x2: x2.as_ref(), upsample: false };
                         conv3d_fused(rec, geom, input, &w, Some(&bias), None, &out, kernels[0])
                     })?;
-                    for &tm in &gemm_tms {
+                    for (&tm, &kib) in gemm_tms.iter().flat_map(|tm| slab_kibs.iter().map(move |k| (tm, k))) {
                         let tiling = GemmTiling {
                             tm: tm.min(cout.next_power_of_two() as u32),
+                            slab_bytes: kib << 10,
                             ..GemmTiling::for_shape(sg, cout)
                         };
-                        bench.time(&format!("{label} b{b} [wino-gemm tm{} r{round}]", tiling.tm), |rec| {
+                        bench.time(&format!("{label} b{b} [wino-gemm tm{} slab{kib}K r{round}]", tiling.tm), |rec| {
                             let input = ConvInput { x: &x, x2: x2.as_ref(), upsample: false };
                             conv3d_winograd_gemm(rec, input, &u, Some(&bias), None, &out, tiling)
                         })?;
