@@ -6,7 +6,7 @@
 //! error of both against an f64 direct convolution on random inputs and weights (at 4096
 //! sampled outputs). `--winograd-gemm` times each stride-1 k3 conv with the direct kernel and
 //! the three-stage Winograd conv (`conv3d_winograd_gemm`, channel tiles `--gemm-tm` list,
-//! default 16; scratch slabs `--slab-kib` list), alternating for `--rounds N` rounds (default 3), and reports the error of the
+//! default 16; scratch slabs `--slab-kib` list; `--f4` also F(4x4x4, 3x3x3)), alternating for `--rounds N` rounds (default 3), and reports the error of the
 //! three-stage one against f64 as `--winograd` does. `--per-kernel` prints each row's GPU time
 //! per kernel (the stages of multi-dispatch ops).
 
@@ -15,7 +15,9 @@ use lasvk_engine::ops::conv3d::pad_weight_rows;
 use lasvk_engine::ops::conv3d::{
     conv3d_fused, conv3d_upsample_folded, folded_shape, padded_shape, Conv3d, ConvInput, ConvKernel,
 };
-use lasvk_engine::ops::conv3d_winograd::{conv3d_winograd, transform_weights, transformed_shape, WinogradTiling};
+use lasvk_engine::ops::conv3d_winograd::{
+    conv3d_winograd, transform_weights_of, transformed_shape, transformed_shape_of, WinogradTile, WinogradTiling,
+};
 use lasvk_engine::ops::conv3d_winograd_gemm::{conv3d_winograd_gemm, GemmTiling};
 use lasvk_engine::ops::embedding::{position_encoding, time_embedding};
 use lasvk_engine::ops::group_norm::{group_norm_fused, GroupNorm, Modulation, NormInput};
@@ -128,6 +130,7 @@ fn run() -> Result<()> {
     let sweep = args.iter().any(|a| a == "--sweep");
     let winograd = args.iter().any(|a| a == "--winograd");
     let gemm = args.iter().any(|a| a == "--winograd-gemm");
+    let f4 = args.iter().any(|a| a == "--f4");
     let value = |flag: &str| args.iter().position(|a| a == flag).and_then(|i| args.get(i + 1)).cloned();
     let rounds: usize = match value("--rounds") {
         Some(v) => v
@@ -197,6 +200,7 @@ fn run() -> Result<()> {
             let sg = info.subgroup_size;
             if gemm && geom == Conv3d::K3 && !up && info.has_shuffle_kernels() {
                 let u = bench.tensor(&transformed_shape(cout, c1 + c2), "transformed weight")?;
+                let u4 = bench.tensor(&transformed_shape_of(WinogradTile::F4, cout, c1 + c2), "F(4) weight")?;
                 for round in 0..rounds {
                     bench.time(&format!("{label} b{b} [direct r{round}]"), |rec| {
                         let input = ConvInput { x: &x, x2: x2.as_ref(), upsample: false };
@@ -208,10 +212,19 @@ fn run() -> Result<()> {
                             slab_bytes: kib << 10,
                             ..GemmTiling::for_shape(sg, cout)
                         };
-                        bench.time(&format!("{label} b{b} [wino-gemm tm{} slab{kib}K r{round}]", tiling.tm), |rec| {
-                            let input = ConvInput { x: &x, x2: x2.as_ref(), upsample: false };
-                            conv3d_winograd_gemm(rec, input, &u, Some(&bias), None, &out, tiling)
-                        })?;
+                        for (tile, u) in [(WinogradTile::F2, &u), (WinogradTile::F4, &u4)] {
+                            if tile == WinogradTile::F4 && !f4 {
+                                continue;
+                            }
+                            let t = if tile == WinogradTile::F4 { " f4" } else { "" };
+                            bench.time(
+                                &format!("{label} b{b} [wino-gemm{t} tm{} slab{kib}K r{round}]", tiling.tm),
+                                |rec| {
+                                    let input = ConvInput { x: &x, x2: x2.as_ref(), upsample: false };
+                                    conv3d_winograd_gemm(rec, input, u, Some(&bias), None, &out, tiling)
+                                },
+                            )?;
+                        }
                     }
                 }
                 if bench.filter.as_ref().is_none_or(|f| label.contains(f.as_str())) {
@@ -220,8 +233,17 @@ fn run() -> Result<()> {
                         label,
                         [b, c1, c2, cout, r],
                         kernels[0],
-                        Variant::Gemm(GemmTiling::for_shape(sg, cout)),
+                        Variant::Gemm(GemmTiling::for_shape(sg, cout), WinogradTile::F2),
                     )?;
+                    if f4 {
+                        winograd_error(
+                            &ctx,
+                            label,
+                            [b, c1, c2, cout, r],
+                            kernels[0],
+                            Variant::Gemm(GemmTiling::for_shape(sg, cout), WinogradTile::F4),
+                        )?;
+                    }
                 }
                 continue;
             }
@@ -293,7 +315,7 @@ fn random(seed: u64, n: usize) -> Vec<f32> {
 #[derive(Clone, Copy)]
 enum Variant {
     Fused(WinogradTiling),
-    Gemm(GemmTiling),
+    Gemm(GemmTiling, WinogradTile),
 }
 
 /// max |out - ref| / max |ref| of the direct and the Winograd kernel against an f64 direct
@@ -316,7 +338,11 @@ fn winograd_error(
     let tx = ctx.upload(&x, &[b, c1, r, r, r], "x")?;
     let tx2 = if c2 > 0 { Some(ctx.upload(&x2, &[b, c2, r, r, r], "skip")?) } else { None };
     let tw = ctx.upload(&pad_weight_rows(&wt, cout, cin)?, &padded_shape(cout, cin), "w")?;
-    let tu = ctx.upload(&transform_weights(&wt, cout, cin)?, &transformed_shape(cout, cin), "u")?;
+    let tile = match variant {
+        Variant::Fused(_) => WinogradTile::F2,
+        Variant::Gemm(_, tile) => tile,
+    };
+    let tu = ctx.upload(&transform_weights_of(tile, &wt, cout, cin)?, &transformed_shape_of(tile, cout, cin), "u")?;
     let tb = ctx.upload(&bias, &[cout], "bias")?;
     let out = ctx.tensor(&[b, cout, r, r, r], DType::F32, "out")?;
     let input = ConvInput { x: &tx, x2: tx2.as_ref(), upsample: false };
@@ -326,7 +352,7 @@ fn winograd_error(
         if winograd {
             match variant {
                 Variant::Fused(tiling) => conv3d_winograd(&mut rec, input, &tu, Some(&tb), None, &out, tiling)?,
-                Variant::Gemm(tiling) => conv3d_winograd_gemm(&mut rec, input, &tu, Some(&tb), None, &out, tiling)?,
+                Variant::Gemm(tiling, _) => conv3d_winograd_gemm(&mut rec, input, &tu, Some(&tb), None, &out, tiling)?,
             }
         } else {
             conv3d_fused(&mut rec, Conv3d::K3, input, &tw, Some(&tb), None, &out, direct)?;
@@ -362,11 +388,12 @@ fn winograd_error(
         }
     }
     println!(
-        "{label} b{b}: max |err| / max |ref| against f64: direct {:.2e}, winograd F(2) {} {:.2e}",
+        "{label} b{b}: max |err| / max |ref| against f64: direct {:.2e}, winograd {} {} {:.2e}",
         err[0] / max_ref,
+        if tile == WinogradTile::F4 { "F(4)" } else { "F(2)" },
         match variant {
             Variant::Fused(_) => "fused",
-            Variant::Gemm(_) => "three-stage",
+            Variant::Gemm(..) => "three-stage",
         },
         err[1] / max_ref
     );

@@ -9,7 +9,7 @@
 use std::collections::BTreeSet;
 
 use lasvk_engine::ops::conv3d::{fold_upsample_weights, folded_shape, pad_weight_rows, padded_shape, Conv3d};
-use lasvk_engine::ops::conv3d_winograd::{self, transform_weights, transformed_shape};
+use lasvk_engine::ops::conv3d_winograd::{self, transform_weights_of, transformed_shape_of};
 use lasvk_engine::{CommandGraph, Context, DType, Tensor};
 
 pub use crate::architecture::{OccupancyConfig, OFFICIAL_SKETCH_DIM, SKETCH_TOKENS, TEXT_DIM};
@@ -259,15 +259,16 @@ impl OccupancyWeights {
             // taps per output instead of 27); stride-1 k3 convs get Winograd-domain weights
             // where the tuner or the built-in table may pick a Winograd kernel.
             |name, shape, values| {
-                if shape.len() == 5
+                let winograd = (shape.len() == 5
                     && shape[2..] == [3, 3, 3]
                     && !strided.contains(name)
-                    && !upsample.contains(name)
-                    && conv3d_winograd::wanted(ctx, shape[1], shape[0], extent_of(name))
-                {
+                    && !upsample.contains(name))
+                .then(|| conv3d_winograd::wanted(ctx, shape[1], shape[0], extent_of(name)))
+                .flatten();
+                if let Some(tile) = winograd {
                     let (cout, cin) = (shape[0], shape[1]);
-                    let values = transform_weights(values, cout, cin)?;
-                    let shape = transformed_shape(cout, cin).to_vec();
+                    let values = transform_weights_of(tile, values, cout, cin)?;
+                    let shape = transformed_shape_of(tile, cout, cin).to_vec();
                     return Ok(Some(Derived { name: conv3d_winograd::transformed_name(name), shape, values }));
                 }
                 if !upsample.contains(name) {

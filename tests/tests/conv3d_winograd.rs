@@ -1,11 +1,14 @@
 //! Winograd F(2x2x2, 3x3x3) convs (`conv3d_winograd`, fused, and `conv3d_winograd_gemm`, three
-//! stages in z slabs): against a plain f64 direct convolution
+//! stages in z slabs, also with F(4x4x4, 3x3x3) weights): against a plain f64 direct convolution
 //! written here and against the direct kernels (`conv3d_fused`, built-in choice), on odd and
 //! even extents, batch > 1, the skip concat, bias and residual, every tiling, and every
 //! (C_in, C_out) of the occupancy U-Nets' stride-1 k3 convs; outputs NaN-poisoned.
 
 use lasvk_engine::ops::conv3d::{conv3d_fused, pad_weight_rows, padded_shape, Conv3d, ConvInput, ConvKernel};
-use lasvk_engine::ops::conv3d_winograd::{conv3d_winograd, transform_weights, transformed_shape, WinogradTiling};
+use lasvk_engine::ops::conv3d_winograd::{
+    conv3d_winograd, transform_weights, transform_weights_of, transformed_shape, transformed_shape_of, WinogradTile,
+    WinogradTiling,
+};
 use lasvk_engine::ops::conv3d_winograd_gemm::{conv3d_winograd_gemm, GemmTiling};
 use lasvk_graph::occupancy_unet::OccupancyConfig;
 use lasvk_tests::{assert_close_global, Gpu, Rng};
@@ -14,6 +17,11 @@ use lasvk_tests::{assert_close_global, Gpu, Rng};
 /// f64 at load) before the f32 products, and A^T sums 27 products: measured <= 1.2e-6 here on
 /// the cases below, against 1e-5 for the direct kernels.
 const TOL: f64 = 1e-5;
+
+/// The same for F(4x4x4, 3x3x3): its transforms multiply by up to 8 (A^T) and 5 (B^T) per axis,
+/// so its rounding error is about 10x F(2)'s (measured <= 2e-5 on the official layer shapes with
+/// their weight scale, docs/PERFORMANCE.md); the f32 tolerance of the ops.
+const TOL_F4: f64 = 1e-4;
 
 /// out = bias + residual + conv3d_k3s1p1(concat(x, x2), w), accumulated in f64.
 #[allow(clippy::too_many_arguments)]
@@ -107,13 +115,20 @@ fn check(
         rec.finish().unwrap().run().unwrap();
         assert_close_global(&format!("{what} {tiling:?}"), &gpu.read(&out), &want, TOL);
     }
+    let u4 = transform_weights_of(WinogradTile::F4, &wt, cout, cin).unwrap();
+    let padded = pad_weight_rows(&wt, cout, cin).unwrap();
+    assert_eq!(u4, transform_weights_of(WinogradTile::F4, &padded, cout, cin).unwrap());
+    let tu4 = gpu.upload(&u4, &transformed_shape_of(WinogradTile::F4, cout, cin), "transformed f4");
     for &tiling in gemm {
-        let out = gpu.poisoned(&out_shape, "gemm out");
-        let mut rec = gpu.ctx().recorder("winograd gemm");
-        let (bias_t, res_t) = (with_bias.then_some(&tb), with_res.then_some(&tr));
-        conv3d_winograd_gemm(&mut rec, input, &tu, bias_t, res_t, &out, tiling).unwrap();
-        rec.finish().unwrap().run().unwrap();
-        assert_close_global(&format!("gemm {what} {tiling:?}"), &gpu.read(&out), &want, TOL);
+        for (weights, tol) in [(&tu, TOL), (&tu4, TOL_F4)] {
+            let out = gpu.poisoned(&out_shape, "gemm out");
+            let mut rec = gpu.ctx().recorder("winograd gemm");
+            let (bias_t, res_t) = (with_bias.then_some(&tb), with_res.then_some(&tr));
+            conv3d_winograd_gemm(&mut rec, input, weights, bias_t, res_t, &out, tiling).unwrap();
+            rec.finish().unwrap().run().unwrap();
+            let tile = if tol == TOL { "F(2)" } else { "F(4)" };
+            assert_close_global(&format!("gemm {tile} {what} {tiling:?}"), &gpu.read(&out), &want, tol);
+        }
     }
     // The direct kernel (built-in choice, padded rows as the U-Nets store them) on the same inputs.
     let tw = gpu.upload(&pad_weight_rows(&wt, cout, cin).unwrap(), &padded_shape(cout, cin), "weight");
@@ -159,9 +174,11 @@ fn winograd_matches_reference_on_odd_shapes() {
         (2, 9, 0, 6, 4, 6, 8, false, false),
         // The skip concat (partial channel slices on both inputs).
         (2, 5, 11, 6, 3, 5, 4, true, true),
-        // Rows of whole tile quads (W % 8 == 0: the vec4 transforms), odd D and H.
+        // Rows of whole tile quads (W % 8 == 0 for F(2), W % 16 == 0 for F(4): the vec4
+        // transforms), odd D and H.
         (2, 5, 11, 6, 3, 5, 8, true, true),
         (3, 8, 0, 9, 3, 1, 16, true, true),
+        (2, 3, 2, 5, 5, 6, 32, true, true),
         // The input end: (x, self_cond), 1 + 1 channels -> 32.
         (2, 1, 1, 32, 5, 4, 6, true, false),
         // The output end: 32 -> 1.
@@ -235,8 +252,12 @@ fn winograd_rejects_bad_inputs() {
     let err = conv3d_winograd(&mut rec, ConvInput::plain(&x), &u, None, None, &out, bad).unwrap_err().to_string();
     assert!(err.contains("tiling"), "{err}");
     assert!(transform_weights(&[0.0; 5], 1, 1).is_err());
+    // The fused kernel has no F(4) variant.
+    let u4 = gpu.upload(&vec![0.0; 216 * 3 * 2], &transformed_shape_of(WinogradTile::F4, 3, 2), "u f4");
+    let err = conv3d_winograd(&mut rec, ConvInput::plain(&x), &u4, None, None, &out, tiling).unwrap_err().to_string();
+    assert!(err.contains("F(2)") && err.contains("u f4"), "{err}");
     drop(rec);
-    drop((x, u, wrong_u, out));
+    drop((x, u, u4, wrong_u, out));
     gpu.finish();
 }
 
@@ -370,9 +391,10 @@ fn tuned_occupancy_unet_matches_the_builtin_forward() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// Without tuning, a conv whose shape is in the built-in Winograd table (8^3 256 -> 256) and whose
-/// Winograd weights are given runs the three-stage Winograd conv on CPU drivers (the direct kernel
-/// elsewhere), and matches the direct kernel within the tuner's tolerance.
+/// Without tuning, a conv whose shape is in the built-in Winograd table (8^3 256 -> 256 with F(2)
+/// weights, 16^3 64 -> 64 with F(4) ones) and whose Winograd weights are given runs the
+/// three-stage Winograd conv on CPU drivers (the direct kernel elsewhere), and matches the direct
+/// kernel within the tuner's tolerance.
 #[test]
 fn builtin_table_picks_the_three_stage_winograd_conv() {
     use lasvk_engine::ops::conv3d_tune::conv3d_tuned;
@@ -385,15 +407,16 @@ fn builtin_table_picks_the_three_stage_winograd_conv() {
     };
     let ctx = lasvk_engine::Context::new(&config).unwrap();
     let mut rng = Rng::fresh("builtin_table_picks_the_three_stage_winograd_conv");
-    let (b, c, r) = (1, 256, 8);
-    let shape = [b, c, r, r, r];
-    let x = rng.vec(b * c * r * r * r, 1.0);
-    let wt = rng.vec(c * c * 27, 0.05);
-    let bias = rng.vec(c, 1.0);
-    {
+    for (c, r, tile) in [(256, 8, WinogradTile::F2), (64, 16, WinogradTile::F4)] {
+        let b = 1;
+        let shape = [b, c, r, r, r];
+        let x = rng.vec(b * c * r * r * r, 1.0);
+        let wt = rng.vec(c * c * 27, 0.05);
+        let bias = rng.vec(c, 1.0);
         let tx = ctx.upload(&x, &shape, "x").unwrap();
         let tw = ctx.upload(&pad_weight_rows(&wt, c, c).unwrap(), &padded_shape(c, c), "w").unwrap();
-        let tu = ctx.upload(&transform_weights(&wt, c, c).unwrap(), &transformed_shape(c, c), "u").unwrap();
+        let u = transform_weights_of(tile, &wt, c, c).unwrap();
+        let tu = ctx.upload(&u, &transformed_shape_of(tile, c, c), "u").unwrap();
         let tb = ctx.upload(&bias, &[c], "bias").unwrap();
         let mut outputs = Vec::new();
         let mut labels = Vec::new();
@@ -410,7 +433,8 @@ fn builtin_table_picks_the_three_stage_winograd_conv() {
         let cpu = ctx.info().kind == lasvk_engine::DeviceKind::Cpu && ctx.info().has_shuffle_kernels();
         assert!(!labels[0].contains("winograd"), "{}", labels[0]);
         assert_eq!(labels[1].contains("winograd-gemm"), cpu, "{}", labels[1]);
-        assert_close_global("built-in Winograd vs direct", &outputs[1], &outputs[0], 1e-4);
+        assert_eq!(labels[1].contains("winograd-gemm f4"), cpu && tile == WinogradTile::F4, "{}", labels[1]);
+        assert_close_global(&format!("built-in Winograd {tile:?} vs direct"), &outputs[1], &outputs[0], 1e-4);
     }
     let messages = ctx.take_validation_messages();
     assert!(messages.is_empty(), "validation messages: {messages:?}");

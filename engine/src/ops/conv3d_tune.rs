@@ -12,7 +12,7 @@ use crate::device::DeviceInfo;
 use crate::error::Result;
 use crate::memory::Tensor;
 use crate::ops::conv3d::{conv3d_with, Conv3d, ConvInput, ConvKernel};
-use crate::ops::conv3d_winograd::{conv3d_winograd, WinogradTiling};
+use crate::ops::conv3d_winograd::{conv3d_winograd, WinogradTile, WinogradTiling};
 use crate::ops::conv3d_winograd_gemm::{conv3d_winograd_gemm, GemmTiling};
 use crate::record::Recorder;
 use crate::tuning::{Candidate, TuneMode};
@@ -32,19 +32,25 @@ enum Choice {
     WinogradGemm(GemmTiling),
 }
 
-/// (C_in, C_out, cubic extent) of the stride-1 k3 convs whose built-in choice on CPU drivers is
-/// the three-stage Winograd conv (channel tile 16), where it measured faster than the direct
-/// kernel in every round of an alternating A/B (docs/PERFORMANCE.md). C_in counts the skip.
-const WINOGRAD_BUILTIN: &[(usize, usize, usize)] = &[
-    (64, 64, 32),
-    (128, 32, 32),
-    (64, 128, 16),
-    (128, 128, 16),
-    (256, 64, 16),
-    (64, 64, 16),
-    (256, 256, 8),
-    (512, 128, 8),
-    (512, 256, 8),
+/// (C_in, C_out, cubic extent, tile) of the stride-1 k3 convs whose built-in choice on CPU
+/// drivers is the three-stage Winograd conv (channel tile 16), where it measured faster than the
+/// direct kernel in an alternating A/B (docs/PERFORMANCE.md). C_in counts the skip.
+const WINOGRAD_BUILTIN: &[(usize, usize, usize, WinogradTile)] = &[
+    // F(4) from 64^3 down to 16^3: 0.4-0.8x the direct kernel's time there.
+    (32, 32, 64, WinogradTile::F4),
+    (32, 64, 32, WinogradTile::F4),
+    (64, 64, 32, WinogradTile::F4),
+    (128, 32, 32, WinogradTile::F4),
+    (64, 128, 16, WinogradTile::F4),
+    (128, 128, 16, WinogradTile::F4),
+    (256, 64, 16, WinogradTile::F4),
+    (64, 64, 16, WinogradTile::F4),
+    // F(2) at 8^3, where a volume is 8 F(4) tiles (too few for the products' lanes) and F(2)
+    // is 0.55-0.9x the direct kernel.
+    (128, 256, 8, WinogradTile::F2),
+    (256, 256, 8, WinogradTile::F2),
+    (512, 128, 8, WinogradTile::F2),
+    (512, 256, 8, WinogradTile::F2),
 ];
 
 /// Whether `WINOGRAD_BUILTIN` is consulted (on unless `set_winograd_builtin(false)`).
@@ -56,35 +62,39 @@ pub fn set_winograd_builtin(on: bool) {
     WINOGRAD_BUILTIN_ON.store(on, std::sync::atomic::Ordering::SeqCst);
 }
 
-/// Whether the built-in table picks the three-stage Winograd conv for a conv C_in -> C_out on
-/// some extent on this device: where a model should store Winograd weights without tuning.
-pub fn winograd_builtin_for_channels(info: &DeviceInfo, cin: usize, cout: usize) -> bool {
-    WINOGRAD_BUILTIN_ON.load(std::sync::atomic::Ordering::SeqCst)
+/// The Winograd tile the built-in table picks (for the three-stage conv) for a conv C_in -> C_out
+/// on a cubic `extent`^3 grid on this device, if any: where a model should store Winograd
+/// weights without tuning.
+pub fn winograd_builtin_tile(info: &DeviceInfo, cin: usize, cout: usize, extent: usize) -> Option<WinogradTile> {
+    let on = WINOGRAD_BUILTIN_ON.load(std::sync::atomic::Ordering::SeqCst)
         && info.kind == crate::device::DeviceKind::Cpu
-        && info.has_shuffle_kernels()
-        && WINOGRAD_BUILTIN.iter().any(|&(ci, co, _)| (ci, co) == (cin, cout))
+        && info.has_shuffle_kernels();
+    WINOGRAD_BUILTIN.iter().find(|&&(ci, co, e, _)| on && (ci, co, e) == (cin, cout, extent)).map(|&(.., tile)| tile)
 }
 
-/// Whether the built-in table picks the three-stage Winograd conv for a conv C_in -> C_out on
-/// a cubic `extent`^3 grid on this device.
-pub fn winograd_builtin_for_shape(info: &DeviceInfo, cin: usize, cout: usize, extent: usize) -> bool {
-    winograd_builtin_for_channels(info, cin, cout) && WINOGRAD_BUILTIN.contains(&(cin, cout, extent))
-}
-
-/// The built-in Winograd tiling for this conv, if the table has its shape.
-fn winograd_builtin(info: &DeviceInfo, cin: usize, cout: usize, dhw: &[usize]) -> Option<GemmTiling> {
+/// The built-in Winograd tiling for this conv, if the table has its shape and `tile` is its tile.
+fn winograd_builtin(
+    info: &DeviceInfo,
+    cin: usize,
+    cout: usize,
+    dhw: &[usize],
+    tile: WinogradTile,
+) -> Option<GemmTiling> {
     let cubic = dhw.len() == 3 && dhw.iter().all(|&e| e == dhw[0]);
-    (cubic && winograd_builtin_for_shape(info, cin, cout, dhw[0]))
+    (cubic && winograd_builtin_tile(info, cin, cout, dhw[0]) == Some(tile))
         .then(|| GemmTiling::for_shape(info.subgroup_size, cout))
 }
 
 /// Name of the three-stage Winograd variant with channel tile `tm`.
-fn gemm_name(tm: u32) -> String {
-    format!("winograd-gemm tm{tm}")
+fn gemm_name(tile: WinogradTile, tm: u32) -> String {
+    match tile {
+        WinogradTile::F2 => format!("winograd-gemm tm{tm}"),
+        WinogradTile::F4 => format!("winograd-gemm f4 tm{tm}"),
+    }
 }
 
 /// Names of the variants of one convolution; the first is the built-in choice.
-fn variants(info: &DeviceInfo, cout: usize, folded: bool, winograd: bool) -> Vec<(String, Choice)> {
+fn variants(info: &DeviceInfo, cout: usize, folded: bool, winograd: Option<WinogradTile>) -> Vec<(String, Choice)> {
     let builtin = ConvKernel::for_shape(info, cout);
     let mut v = vec![("builtin".to_string(), Choice::Direct(builtin, folded))];
     if folded {
@@ -99,7 +109,7 @@ fn variants(info: &DeviceInfo, cout: usize, folded: bool, winograd: bool) -> Vec
                 Choice::Direct(ConvKernel::IgemmOnly { wg, tm, tj }, false),
             ));
         }
-        if winograd {
+        if winograd == Some(WinogradTile::F2) {
             // Channel tiles past C_out only repeat work; CPU drivers (where a candidate costs
             // seconds) time only the two tilings that came near the direct kernel there.
             let tiles: &[u32] = if info.kind == crate::device::DeviceKind::Cpu { &[16, 32] } else { &[4, 8, 16, 32] };
@@ -108,11 +118,13 @@ fn variants(info: &DeviceInfo, cout: usize, folded: bool, winograd: bool) -> Vec
             for &tm in &tms {
                 v.push((format!("winograd wg{} tm{tm}", 8 * sg), Choice::Winograd(WinogradTiling { wg: 8 * sg, tm })));
             }
+        }
+        if let Some(tile) = winograd {
             let base = GemmTiling::for_shape(sg, cout);
             let mut gemm_tms = vec![base.tm, (2 * base.tm).min(32)];
             gemm_tms.dedup();
             for tm in gemm_tms {
-                v.push((gemm_name(tm), Choice::WinogradGemm(GemmTiling { tm, ..base })));
+                v.push((gemm_name(tile, tm), Choice::WinogradGemm(GemmTiling { tm, ..base })));
             }
         }
     }
@@ -165,7 +177,8 @@ pub fn conv3d_tuned(
     let ctx = rec.context().clone();
     let info = ctx.info();
     let cout = weight.shape.first().copied().unwrap_or(1);
-    let options = variants(info, cout, folded.is_some(), transformed.is_some());
+    let tile = transformed.and_then(|t| WinogradTile::of_transformed(&t.shape));
+    let options = variants(info, cout, folded.is_some(), tile);
     // The key does not say whether Winograd weights exist: a cached Winograd choice without
     // them falls back to the built-in one (`cached` only returns names on offer).
     let key = format!(
@@ -226,8 +239,10 @@ pub fn conv3d_tuned(
         // three-stage Winograd conv given its weights).
         None => {
             let cin = weight.shape.get(1).copied().unwrap_or(0);
-            match transformed.and_then(|_| winograd_builtin(info, cin, cout, &input.x.shape[2..])) {
-                Some(t) if names.contains(&gemm_name(t.tm).as_str()) => gemm_name(t.tm),
+            let builtin =
+                tile.and_then(|tile| Some((tile, winograd_builtin(info, cin, cout, &input.x.shape[2..], tile)?)));
+            match builtin {
+                Some((tile, t)) if names.contains(&gemm_name(tile, t.tm).as_str()) => gemm_name(tile, t.tm),
                 _ => names[0].to_string(),
             }
         }

@@ -32,51 +32,118 @@ struct WinogradShape {
 // SAFETY: repr(C), u32 fields only: no padding, no pointers.
 unsafe impl Pod for WinogradShape {}
 
-/// G of F(2, 3): u = G g for a 3-tap filter g.
-const G: [[f64; 3]; 4] = [[1.0, 0.0, 0.0], [0.5, 0.5, 0.5], [0.5, -0.5, 0.5], [0.0, 0.0, 1.0]];
+/// Output tile of a Winograd transform of a 3x3x3 conv: F(2x2x2, 3x3x3) (4^3 transform-domain
+/// points a tile, 64 products for 8 outputs) or F(4x4x4, 3x3x3) (6^3 points, 216 products for 64
+/// outputs: 2.37x fewer than F(2)'s, at about 10x its rounding error, still far inside f32
+/// tolerances: docs/PERFORMANCE.md).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum WinogradTile {
+    F2,
+    F4,
+}
+
+impl WinogradTile {
+    /// Outputs a tile along each axis.
+    pub fn edge(self) -> usize {
+        match self {
+            WinogradTile::F2 => 2,
+            WinogradTile::F4 => 4,
+        }
+    }
+
+    /// Transform-domain points along each axis (edge + 2).
+    pub fn alpha(self) -> usize {
+        self.edge() + 2
+    }
+
+    /// Transform-domain points a tile (alpha^3).
+    pub fn points(self) -> usize {
+        self.alpha().pow(3)
+    }
+
+    /// The tile of transformed weights of shape `transformed_shape_of(tile, ..)`.
+    pub fn of_transformed(shape: &[usize]) -> Option<Self> {
+        match shape {
+            [4, 16, _, _] => Some(WinogradTile::F2),
+            [6, 36, _, _] => Some(WinogradTile::F4),
+            _ => None,
+        }
+    }
+
+    /// G: u = G g for a 3-tap filter g (one row a transform-domain point).
+    fn g(self) -> &'static [[f64; 3]] {
+        match self {
+            WinogradTile::F2 => &G2,
+            WinogradTile::F4 => &G4,
+        }
+    }
+}
+
+/// G of F(2, 3) (interpolation points 0, 1, -1, infinity).
+const G2: [[f64; 3]; 4] = [[1.0, 0.0, 0.0], [0.5, 0.5, 0.5], [0.5, -0.5, 0.5], [0.0, 0.0, 1.0]];
+
+/// G of F(4, 3) (interpolation points 0, 1, -1, 2, -2, infinity), matching B^T and A^T in
+/// conv3d_winograd_f4_input.comp / _output.comp.
+const G4: [[f64; 3]; 6] = [
+    [1.0 / 4.0, 0.0, 0.0],
+    [-1.0 / 6.0, -1.0 / 6.0, -1.0 / 6.0],
+    [-1.0 / 6.0, 1.0 / 6.0, -1.0 / 6.0],
+    [1.0 / 24.0, 1.0 / 12.0, 1.0 / 6.0],
+    [1.0 / 24.0, -1.0 / 12.0, 1.0 / 6.0],
+    [0.0, 0.0, 1.0],
+];
+
+/// Shape of the F(2) transformed weights of a k3 conv C_in -> C_out (`transformed_shape_of`).
+pub fn transformed_shape(cout: usize, cin: usize) -> [usize; 4] {
+    transformed_shape_of(WinogradTile::F2, cout, cin)
+}
 
 /// Shape of the transformed weights of a k3 conv C_in -> C_out: for each transform-domain point
-/// p = (a = z, b = y, c = x), 4 z slices a times 16 (b, c), a (C_out, C_in) matrix, input
+/// p = (a = z, b = y, c = x), alpha z slices times alpha^2 (b, c), a (C_out, C_in) matrix, input
 /// channels contiguous (8 lanes' weights of 8 input channels are one cache line).
-pub fn transformed_shape(cout: usize, cin: usize) -> [usize; 4] {
-    [4, 16, cout, cin]
+pub fn transformed_shape_of(tile: WinogradTile, cout: usize, cin: usize) -> [usize; 4] {
+    let a = tile.alpha();
+    [a, a * a, cout, cin]
+}
+
+/// F(2) weights: `transform_weights_of(WinogradTile::F2, ..)`.
+pub fn transform_weights(w: &[f32], cout: usize, cin: usize) -> Result<Vec<f32>> {
+    transform_weights_of(WinogradTile::F2, w, cout, cin)
 }
 
 /// U = G g G^T along each axis of k3 weights (C_out, C_in, 3, 3, 3), or of their padded rows
 /// (C_out, C_in, 3, 3, 4; `conv3d::pad_weight_rows`), in f64, stored f32 in the layout of
-/// `transformed_shape`. 64 / 27 of the weights' memory.
-pub fn transform_weights(w: &[f32], cout: usize, cin: usize) -> Result<Vec<f32>> {
+/// `transformed_shape_of`: 64 / 27 (F(2)) or 216 / 27 (F(4)) of the weights' memory.
+pub fn transform_weights_of(tile: WinogradTile, w: &[f32], cout: usize, cin: usize) -> Result<Vec<f32>> {
     let row = match w.len() {
         n if n == cout * cin * 27 => 3,
         n if n == cout * cin * 36 => 4,
         n => return Err(invalid!("winograd: {n} weight values for ({cout}, {cin}, 3, 3, 3)")),
     };
-    let mut out = vec![0.0f32; 64 * cout * cin];
+    let (g, a) = (tile.g(), tile.alpha());
+    let mut out = vec![0.0f32; tile.points() * cout * cin];
     // Separable: G along kw, then kh, then kd (f64 throughout).
+    let (mut gx, mut gy) = (vec![0.0f64; 9 * a], vec![0.0f64; 3 * a * a]);
     for co in 0..cout {
         for ci in 0..cin {
-            let g = &w[(co * cin + ci) * 9 * row..][..9 * row];
-            let mut gx = [[[0.0f64; 4]; 3]; 3];
+            let w = &w[(co * cin + ci) * 9 * row..][..9 * row];
+            for kdh in 0..9 {
+                for c in 0..a {
+                    gx[kdh * a + c] = (0..3).map(|kw| g[c][kw] * f64::from(w[kdh * row + kw])).sum();
+                }
+            }
             for kd in 0..3 {
-                for kh in 0..3 {
-                    for c in 0..4 {
-                        gx[kd][kh][c] = (0..3).map(|kw| G[c][kw] * f64::from(g[(kd * 3 + kh) * row + kw])).sum();
+                for b in 0..a {
+                    for c in 0..a {
+                        gy[(kd * a + b) * a + c] = (0..3).map(|kh| g[b][kh] * gx[(kd * 3 + kh) * a + c]).sum();
                     }
                 }
             }
-            let mut gy = [[[0.0f64; 4]; 4]; 3];
-            for kd in 0..3 {
-                for b in 0..4 {
-                    for c in 0..4 {
-                        gy[kd][b][c] = (0..3).map(|kh| G[b][kh] * gx[kd][kh][c]).sum();
-                    }
-                }
-            }
-            for a in 0..4 {
-                for b in 0..4 {
-                    for c in 0..4 {
-                        let u: f64 = (0..3).map(|kd| G[a][kd] * gy[kd][b][c]).sum();
-                        out[((a * 16 + b * 4 + c) * cout + co) * cin + ci] = u as f32;
+            for (pa, ga) in g.iter().enumerate() {
+                for b in 0..a {
+                    for c in 0..a {
+                        let u: f64 = (0..3).map(|kd| ga[kd] * gy[(kd * a + b) * a + c]).sum();
+                        out[(((pa * a + b) * a + c) * cout + co) * cin + ci] = u as f32;
                     }
                 }
             }
@@ -85,16 +152,19 @@ pub fn transform_weights(w: &[f32], cout: usize, cin: usize) -> Result<Vec<f32>>
     Ok(out)
 }
 
-/// Whether a model loaded on `ctx` should store Winograd weights for its stride-1 k3 conv
-/// C_in -> C_out on an `extent`^3 grid: where the tuner times new shapes (`TuneMode::Tune`) on a
-/// device with shuffles, or where the built-in choice table picks the three-stage Winograd conv
-/// for that shape (`conv3d_tune::winograd_builtin_for_shape`); nowhere else, since the weights
-/// take 64 / 27 of the conv's weight memory.
-pub fn wanted(ctx: &Context, cin: usize, cout: usize, extent: usize) -> bool {
+/// Which Winograd weights, if any, a model loaded on `ctx` should store for its stride-1 k3 conv
+/// C_in -> C_out on an `extent`^3 grid: the tile the built-in choice table picks for that shape
+/// (`conv3d_tune::winograd_builtin_tile`); elsewhere F(2) where the tuner times new shapes
+/// (`TuneMode::Tune`) on a device with shuffles (it then offers the fused and the three-stage
+/// kernel); nowhere else, since the weights take 64 / 27 (F(2)) or 216 / 27 (F(4)) of the conv's
+/// weight memory.
+pub fn wanted(ctx: &Context, cin: usize, cout: usize, extent: usize) -> Option<WinogradTile> {
     let info = ctx.info();
-    info.has_shuffle_kernels()
-        && (ctx.tuning().mode() == TuneMode::Tune
-            || crate::ops::conv3d_tune::winograd_builtin_for_shape(info, cin, cout, extent))
+    if !info.has_shuffle_kernels() {
+        return None;
+    }
+    crate::ops::conv3d_tune::winograd_builtin_tile(info, cin, cout, extent)
+        .or((ctx.tuning().mode() == TuneMode::Tune).then_some(WinogradTile::F2))
 }
 
 /// Name under which a model stores the Winograd weights of conv weight `weight`.
@@ -123,6 +193,7 @@ impl WinogradTiling {
 /// The extents of a Winograd conv, checked: batch, channels of x and of the skip, output
 /// channels, and the (input = output) volume.
 pub(crate) struct WinogradShapes {
+    pub tile: WinogradTile,
     pub b: usize,
     pub cin1: usize,
     pub cin2: usize,
@@ -162,7 +233,8 @@ pub(crate) fn check_shapes(
     };
     let cin = cin1 + cin2;
     let cout = transformed.shape.get(2).copied().unwrap_or(0);
-    transformed.expect_shape(&transformed_shape(cout, cin))?;
+    let tile = WinogradTile::of_transformed(&transformed.shape).unwrap_or(WinogradTile::F2);
+    transformed.expect_shape(&transformed_shape_of(tile, cout, cin))?;
     if transformed.view.f16 {
         return Err(invalid!("winograd conv: weights `{}` must be f32", transformed.label()));
     }
@@ -181,7 +253,7 @@ pub(crate) fn check_shapes(
     if let Some(r) = residual {
         r.expect_shape(&out.shape)?;
     }
-    Ok(WinogradShapes { b, cin1, cin2, cout, dhw: [d, h, w] })
+    Ok(WinogradShapes { tile, b, cin1, cin2, cout, dhw: [d, h, w] })
 }
 
 /// out = conv3d_k3s1p1(concat(x, x2), weight) + bias + residual, with `transformed` the
@@ -195,7 +267,14 @@ pub fn conv3d_winograd(
     out: &Tensor,
     tiling: WinogradTiling,
 ) -> Result<()> {
-    let WinogradShapes { b, cin1, cin2, cout, dhw: [d, h, w] } = check_shapes(input, transformed, bias, residual, out)?;
+    let WinogradShapes { tile, b, cin1, cin2, cout, dhw: [d, h, w] } =
+        check_shapes(input, transformed, bias, residual, out)?;
+    if tile != WinogradTile::F2 {
+        return Err(invalid!(
+            "winograd conv: the fused kernel takes F(2) weights, `{}` are {tile:?}",
+            transformed.label()
+        ));
+    }
     let cin = cin1 + cin2;
     let x = input.x;
     let info = rec.context().info();

@@ -1,5 +1,7 @@
-//! Dense 3x3x3 stride-1 pad-1 convolution as three-stage Winograd F(2x2x2, 3x3x3): an input
-//! transform (`conv3d_winograd_input.comp`) into a scratch buffer, 64 batched GEMMs
+//! Dense 3x3x3 stride-1 pad-1 convolution as three-stage Winograd F(2x2x2, 3x3x3) or
+//! F(4x4x4, 3x3x3), whichever the transformed weights are for: an input transform
+//! (`conv3d_winograd_input.comp`, `conv3d_winograd_f4_input.comp`) into a scratch buffer, 64 or
+//! 216 batched GEMMs
 //! (`conv3d_winograd_gemm.comp`: one per transform-domain point, (C_out, C_in) x (C_in, tiles),
 //! register-tiled so each broadcast weight feeds 8 multiply-adds a lane) into a second scratch
 //! buffer, and an output transform fused with the bias and the residual
@@ -13,7 +15,7 @@ use crate::error::{invalid, Result};
 use crate::kernels::{slots, KernelId};
 use crate::memory::{DType, Tensor};
 use crate::ops::conv3d::ConvInput;
-use crate::ops::conv3d_winograd::{check_shapes, WinogradShapes};
+use crate::ops::conv3d_winograd::{check_shapes, WinogradShapes, WinogradTile};
 use crate::ops::{div_up, spec_u32};
 use crate::record::{Dispatch, Pod, Recorder};
 
@@ -83,10 +85,10 @@ impl GemmTiling {
     }
 }
 
-/// z planes of tiles a slab holds: as many as keep `64 * channels * tiles` f32 within
+/// z planes of tiles a slab holds: as many as keep `points * channels * tiles` f32 within
 /// `slab_bytes` (at least one).
-fn slab_planes(slab_bytes: usize, channels: usize, plane_tiles: usize, planes: usize) -> usize {
-    let per_plane = 64 * channels * plane_tiles.next_multiple_of(TILES_PER_LANE) * 4;
+fn slab_planes(slab_bytes: usize, points: usize, channels: usize, plane_tiles: usize, planes: usize) -> usize {
+    let per_plane = points * channels * plane_tiles.next_multiple_of(TILES_PER_LANE) * 4;
     (slab_bytes / per_plane.max(1)).clamp(1, planes)
 }
 
@@ -103,7 +105,8 @@ pub fn conv3d_winograd_gemm(
     out: &Tensor,
     tiling: GemmTiling,
 ) -> Result<()> {
-    let WinogradShapes { b, cin1, cin2, cout, dhw: [d, h, w] } = check_shapes(input, transformed, bias, residual, out)?;
+    let WinogradShapes { tile, b, cin1, cin2, cout, dhw: [d, h, w] } =
+        check_shapes(input, transformed, bias, residual, out)?;
     let cin = cin1 + cin2;
     let x = input.x;
     let ctx = rec.context().clone();
@@ -117,11 +120,12 @@ pub fn conv3d_winograd_gemm(
         return Err(invalid!("winograd gemm conv: bad tiling {tiling:?} for subgroup size {sg}"));
     }
     let u = |v: usize, what: &str| spec_u32(v, what);
-    let (td, plane_tiles) = (div_up(d, 2), div_up(h, 2) * div_up(w, 2));
-    let planes = slab_planes(slab_bytes, cin.max(cout), plane_tiles, td);
+    let (m, points) = (tile.edge(), tile.points());
+    let (td, plane_tiles) = (div_up(d, m), div_up(h, m) * div_up(w, m));
+    let planes = slab_planes(slab_bytes, points, cin.max(cout), plane_tiles, td);
     let np_max = (planes * plane_tiles).next_multiple_of(TILES_PER_LANE);
-    let scratch_v = ctx.tensor(&[64, cin, np_max], DType::F32, "winograd transformed input")?;
-    let scratch_y = ctx.tensor(&[64, cout, np_max], DType::F32, "winograd transformed output")?;
+    let scratch_v = ctx.tensor(&[points, cin, np_max], DType::F32, "winograd transformed input")?;
+    let scratch_y = ctx.tensor(&[points, cout, np_max], DType::F32, "winograd transformed output")?;
     let max_bytes = u64::from(info.max_storage_buffer_range);
     if scratch_v.view.size > max_bytes || scratch_y.view.size > max_bytes {
         return Err(invalid!(
@@ -139,10 +143,16 @@ pub fn conv3d_winograd_gemm(
     let extents = [u(d, "D")?, u(h, "H")?, u(w, "W")?];
     let epilogue = u32::from(bias.is_some()) | (u32::from(residual.is_some()) << 1);
     let x2 = input.x2.unwrap_or(x);
-    let name = format!("conv3d k3s1 {cin}->{cout} {d}x{h}x{w}{} winograd-gemm", if cin2 > 0 { " concat" } else { "" });
+    let name = format!(
+        "conv3d k3s1 {cin}->{cout} {d}x{h}x{w}{} winograd-gemm{}",
+        if cin2 > 0 { " concat" } else { "" },
+        if tile == WinogradTile::F4 { " f4" } else { "" }
+    );
     const XFORM_WG: u32 = 64;
     // Rows of whole tile quads: the transforms move vec4s (4 tiles a lane).
-    let quads = w % 8 == 0;
+    let quads = w % (4 * m) == 0;
+    let f4 = tile == WinogradTile::F4;
+    let pts = points as u32;
     for batch in 0..b {
         for tz0 in (0..td).step_by(planes) {
             let ntiles = planes.min(td - tz0) * plane_tiles;
@@ -158,26 +168,52 @@ pub fn conv3d_winograd_gemm(
                     ntiles: u(ntiles, "tiles")?,
                     np: u(np, "tiles")?,
                 };
-                let bytes = 4 * (cin * ntiles * (27 + 64)) as u64;
-                let dispatch = if quads {
-                    use slots::conv3d_winograd_input4 as s;
-                    Dispatch::new(KernelId::Conv3dWinogradInput4)
-                        .spec(s::LOCAL_SIZE_X, XFORM_WG)
-                        .bind(s::X1, &x.view)
-                        .bind(s::X4, &x.view)
-                        .bind(s::SKIP1, &x2.view)
-                        .bind(s::SKIP4, &x2.view)
-                        .bind(s::V4, &scratch_v.view)
-                        .groups(groups(div_up(np / 4, XFORM_WG as usize), "tile groups")?, groups(cin, "channels")?, 1)
-                } else {
-                    use slots::conv3d_winograd_input as s;
-                    Dispatch::new(KernelId::Conv3dWinogradInput)
-                        .spec(s::LOCAL_SIZE_X, XFORM_WG)
-                        .bind(s::X1, &x.view)
-                        .bind(s::SKIP1, &x2.view)
-                        .bind(s::V, &scratch_v.view)
-                        .groups(groups(div_up(np, XFORM_WG as usize), "tile groups")?, groups(cin, "channels")?, 1)
+                let bytes = 4 * (cin * ntiles * ((m + 2) * (m + 2) * (m + 2) + points)) as u64;
+                let dispatch = match (quads, f4) {
+                    (true, false) => {
+                        use slots::conv3d_winograd_input4 as s;
+                        Dispatch::new(KernelId::Conv3dWinogradInput4)
+                            .spec(s::LOCAL_SIZE_X, XFORM_WG)
+                            .bind(s::X1, &x.view)
+                            .bind(s::X4, &x.view)
+                            .bind(s::SKIP1, &x2.view)
+                            .bind(s::SKIP4, &x2.view)
+                            .bind(s::V4, &scratch_v.view)
+                    }
+                    (true, true) => {
+                        use slots::conv3d_winograd_f4_input4 as s;
+                        Dispatch::new(KernelId::Conv3dWinogradF4Input4)
+                            .spec(s::LOCAL_SIZE_X, XFORM_WG)
+                            .bind(s::X1, &x.view)
+                            .bind(s::X4, &x.view)
+                            .bind(s::SKIP1, &x2.view)
+                            .bind(s::SKIP4, &x2.view)
+                            .bind(s::V4, &scratch_v.view)
+                    }
+                    (false, false) => {
+                        use slots::conv3d_winograd_input as s;
+                        Dispatch::new(KernelId::Conv3dWinogradInput)
+                            .spec(s::LOCAL_SIZE_X, XFORM_WG)
+                            .bind(s::X1, &x.view)
+                            .bind(s::SKIP1, &x2.view)
+                            .bind(s::V, &scratch_v.view)
+                    }
+                    (false, true) => {
+                        use slots::conv3d_winograd_f4_input as s;
+                        Dispatch::new(KernelId::Conv3dWinogradF4Input)
+                            .spec(s::LOCAL_SIZE_X, XFORM_WG)
+                            .bind(s::X1, &x.view)
+                            .bind(s::SKIP1, &x2.view)
+                            .bind(s::V, &scratch_v.view)
+                    }
                 };
+                // A quad kernel's invocation takes 4 tiles.
+                let lanes = if quads { np / 4 } else { np };
+                let dispatch = dispatch.groups(
+                    groups(div_up(lanes, XFORM_WG as usize), "tile groups")?,
+                    groups(cin, "channels")?,
+                    1,
+                );
                 rec.dispatch(dispatch.push(&push).label(slab("input transform")).cost(0, bytes))?;
             }
             {
@@ -188,8 +224,8 @@ pub fn conv3d_winograd_gemm(
                 let push = GemmShape { cin: u(cin, "C_in")?, cout: u(cout, "C_out")?, np: u(np, "tiles")? };
                 // FLOPs as the direct conv counts them for this slab's outputs (so that rates
                 // compare); bytes: both scratch matrices and the weights once.
-                let flops = 2 * (cout * cin * 27 * 8 * ntiles) as u64;
-                let bytes = 4 * (64 * (cin + cout) * np + transformed.len()) as u64;
+                let flops = 2 * (cout * cin * 27 * m * m * m * ntiles) as u64;
+                let bytes = 4 * (points * (cin + cout) * np + transformed.len()) as u64;
                 rec.dispatch(
                     Dispatch::new(KernelId::Conv3dWinogradGemm)
                         .spec(s::WG, wg)
@@ -202,7 +238,7 @@ pub fn conv3d_winograd_gemm(
                         .groups(
                             groups(div_up(lanes, wg as usize), "tile groups")?,
                             groups(div_up(cout, tm as usize), "channel groups")?,
-                            64,
+                            pts,
                         )
                         .label(slab("products"))
                         .cost(flops, bytes),
@@ -218,31 +254,52 @@ pub fn conv3d_winograd_gemm(
                     np: u(np, "tiles")?,
                     epilogue,
                 };
-                let bytes = 4 * (cout * ntiles * (64 + 8 * (1 + usize::from(residual.is_some())))) as u64;
+                let bytes = 4 * (cout * ntiles * (points + m * m * m * (1 + usize::from(residual.is_some())))) as u64;
                 let (bias_v, res_v) = (bias.map_or(&x.view, |t| &t.view), residual.map_or(&x.view, |t| &t.view));
-                let dispatch = if quads {
-                    use slots::conv3d_winograd_output4 as s;
-                    Dispatch::new(KernelId::Conv3dWinogradOutput4)
-                        .spec(s::LOCAL_SIZE_X, XFORM_WG)
-                        .bind(s::Y4, &scratch_y.view)
-                        .bind(s::BIAS, bias_v)
-                        .bind(s::RESIDUAL4, res_v)
-                        .bind(s::DST4, &out.view)
-                        .groups(
-                            groups(div_up(ntiles / 4, XFORM_WG as usize), "tile groups")?,
-                            groups(cout, "channels")?,
-                            1,
-                        )
-                } else {
-                    use slots::conv3d_winograd_output as s;
-                    Dispatch::new(KernelId::Conv3dWinogradOutput)
-                        .spec(s::LOCAL_SIZE_X, XFORM_WG)
-                        .bind(s::Y1, &scratch_y.view)
-                        .bind(s::BIAS, bias_v)
-                        .bind(s::RESIDUAL, res_v)
-                        .bind(s::DST, &out.view)
-                        .groups(groups(div_up(ntiles, XFORM_WG as usize), "tile groups")?, groups(cout, "channels")?, 1)
+                let dispatch = match (quads, f4) {
+                    (true, false) => {
+                        use slots::conv3d_winograd_output4 as s;
+                        Dispatch::new(KernelId::Conv3dWinogradOutput4)
+                            .spec(s::LOCAL_SIZE_X, XFORM_WG)
+                            .bind(s::Y4, &scratch_y.view)
+                            .bind(s::BIAS, bias_v)
+                            .bind(s::RESIDUAL4, res_v)
+                            .bind(s::DST4, &out.view)
+                    }
+                    (true, true) => {
+                        use slots::conv3d_winograd_f4_output4 as s;
+                        Dispatch::new(KernelId::Conv3dWinogradF4Output4)
+                            .spec(s::LOCAL_SIZE_X, XFORM_WG)
+                            .bind(s::Y4, &scratch_y.view)
+                            .bind(s::BIAS, bias_v)
+                            .bind(s::RESIDUAL4, res_v)
+                            .bind(s::DST4, &out.view)
+                    }
+                    (false, false) => {
+                        use slots::conv3d_winograd_output as s;
+                        Dispatch::new(KernelId::Conv3dWinogradOutput)
+                            .spec(s::LOCAL_SIZE_X, XFORM_WG)
+                            .bind(s::Y1, &scratch_y.view)
+                            .bind(s::BIAS, bias_v)
+                            .bind(s::RESIDUAL, res_v)
+                            .bind(s::DST, &out.view)
+                    }
+                    (false, true) => {
+                        use slots::conv3d_winograd_f4_output as s;
+                        Dispatch::new(KernelId::Conv3dWinogradF4Output)
+                            .spec(s::LOCAL_SIZE_X, XFORM_WG)
+                            .bind(s::Y1, &scratch_y.view)
+                            .bind(s::BIAS, bias_v)
+                            .bind(s::RESIDUAL, res_v)
+                            .bind(s::DST, &out.view)
+                    }
                 };
+                let lanes = if quads { ntiles / 4 } else { ntiles };
+                let dispatch = dispatch.groups(
+                    groups(div_up(lanes, XFORM_WG as usize), "tile groups")?,
+                    groups(cout, "channels")?,
+                    1,
+                );
                 rec.dispatch(dispatch.push(&push).label(slab("output transform")).cost(0, bytes))?;
             }
         }

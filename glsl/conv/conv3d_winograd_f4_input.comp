@@ -1,0 +1,88 @@
+#version 450
+// Input transform of the three-stage Winograd F(4x4x4, 3x3x3) conv (conv3d_winograd_gemm.rs):
+// for one slab of output tiles (whole z planes of 4x4x4 tiles, one batch element) and one input
+// channel, each invocation turns its tile's 6x6x6 input patch d (pad 1, zeros outside) into
+// V = B^T d B along each axis and stores its 216 values at v[(p * CIN + ci) * NP + n],
+// p = 36 z + 6 y + x: for each transform-domain point a (C_in, NP) matrix with the slab's tiles
+// contiguous, as the products read them. Tiles n in [NTILES, NP) store zeros.
+//   B^T = [4 0 -5 0 1 0; 0 -4 -4 1 1 0; 0 4 -4 -1 1 0; 0 -2 -1 2 1 0; 0 2 -1 -2 1 0; 0 4 0 -5 0 1]
+// (interpolation points 0, 1, -1, 2, -2 and infinity).
+// Skip concat: channels [0, CIN1) from x, [CIN1, CIN) from skip (one channel a workgroup row,
+// so the choice is uniform).
+#extension GL_GOOGLE_include_directive : require
+#extension GL_EXT_control_flow_attributes : require
+#include "common.glsl"
+
+layout(local_size_x_id = 0) in; // set by the op
+
+layout(set = 0, binding = 0) uniform samplerBuffer x1;
+layout(set = 0, binding = 1) uniform samplerBuffer skip1;
+layout(set = 0, binding = 2) writeonly buffer Dst { float data[]; } v;
+
+layout(push_constant) uniform Slab {
+    uint cin;   // total input channels (x and skip)
+    uint cin1;  // channels of x
+    uint d, h, w;
+    uint batch;  // the batch element of this slab
+    uint tz0;    // first z plane of tiles in the slab
+    uint ntiles; // tiles in the slab
+    uint np;     // tiles as stored (ntiles rounded up to a multiple of 8)
+} s;
+
+// B^T applied to one 6-vector.
+#define BT6(r0, r1, r2, r3, r4, r5, o0, o1, o2, o3, o4, o5) { \
+    const float a13 = r1 + r2, s13 = r1 - r2, d31 = r3 - r1, d42 = r4 - r2; \
+    o0 = 4.0 * r0 - 5.0 * r2 + r4; \
+    o1 = (r3 + r4) - 4.0 * a13; \
+    o2 = (r4 - r3) + 4.0 * s13; \
+    o3 = d42 + 2.0 * d31; \
+    o4 = d42 - 2.0 * d31; \
+    o5 = 4.0 * r1 - 5.0 * r3 + r5; }
+
+void main() {
+    const uint n = gl_GlobalInvocationID.x;
+    const uint ci = gl_WorkGroupID.y;
+    if (n >= s.np) return;
+    const uint TH = (s.h + 3) / 4, TW = (s.w + 3) / 4;
+    float dd[6][6][6];
+    const bool tile_ok = n < s.ntiles;
+    const int tz = int(s.tz0 + n / (TH * TW)), ty = int((n / TW) % TH), tx = int(n % TW);
+    const uint plane = s.d * s.h * s.w;
+    const bool from_x = ci < s.cin1;
+    const int base = int(from_x ? (s.batch * s.cin1 + ci) * plane : (s.batch * (s.cin - s.cin1) + ci - s.cin1) * plane);
+    [[unroll]] for (uint k = 0; k < 6; ++k) {
+        const int iz = 4 * tz - 1 + int(k);
+        [[unroll]] for (uint j = 0; j < 6; ++j) {
+            const int iy = 4 * ty - 1 + int(j);
+            const bool row_ok = tile_ok && iz >= 0 && iz < int(s.d) && iy >= 0 && iy < int(s.h);
+            const int row = (clamp(iz, 0, int(s.d) - 1) * int(s.h) + clamp(iy, 0, int(s.h) - 1)) * int(s.w);
+            [[unroll]] for (uint i = 0; i < 6; ++i) {
+                const int ix = 4 * tx - 1 + int(i);
+                const bool ok = row_ok && ix >= 0 && ix < int(s.w);
+                const int at = base + row + clamp(ix, 0, int(s.w) - 1);
+                const float val = from_x ? texelFetch(x1, at).x : texelFetch(skip1, at).x;
+                dd[k][j][i] = ok ? val : 0.0;
+            }
+        }
+    }
+    // B^T along x, then y, then z.
+    [[unroll]] for (uint k = 0; k < 6; ++k) {
+        [[unroll]] for (uint j = 0; j < 6; ++j) {
+            const float r0 = dd[k][j][0], r1 = dd[k][j][1], r2 = dd[k][j][2], r3 = dd[k][j][3], r4 = dd[k][j][4], r5 = dd[k][j][5];
+            BT6(r0, r1, r2, r3, r4, r5, dd[k][j][0], dd[k][j][1], dd[k][j][2], dd[k][j][3], dd[k][j][4], dd[k][j][5])
+        }
+        [[unroll]] for (uint i = 0; i < 6; ++i) {
+            const float r0 = dd[k][0][i], r1 = dd[k][1][i], r2 = dd[k][2][i], r3 = dd[k][3][i], r4 = dd[k][4][i], r5 = dd[k][5][i];
+            BT6(r0, r1, r2, r3, r4, r5, dd[k][0][i], dd[k][1][i], dd[k][2][i], dd[k][3][i], dd[k][4][i], dd[k][5][i])
+        }
+    }
+    [[unroll]] for (uint j = 0; j < 6; ++j) {
+        [[unroll]] for (uint i = 0; i < 6; ++i) {
+            const float r0 = dd[0][j][i], r1 = dd[1][j][i], r2 = dd[2][j][i], r3 = dd[3][j][i], r4 = dd[4][j][i], r5 = dd[5][j][i];
+            BT6(r0, r1, r2, r3, r4, r5, dd[0][j][i], dd[1][j][i], dd[2][j][i], dd[3][j][i], dd[4][j][i], dd[5][j][i])
+        }
+    }
+    const uint stride = s.cin * s.np;
+    [[unroll]] for (uint p = 0; p < 216; ++p)
+        v.data[p * stride + ci * s.np + n] = dd[p / 36][(p / 6) % 6][p % 6];
+}

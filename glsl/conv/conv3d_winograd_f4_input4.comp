@@ -1,0 +1,96 @@
+#version 450
+// conv3d_winograd_f4_input.comp for rows of whole quads of F(4) tiles (W % 16 == 0): each
+// invocation transforms 4 adjacent tiles along x, the components of its vec4s. Per input row of
+// the 6x6x18 patch it loads four aligned vec4s and the voxels left and right of them, and it
+// stores each transform-domain value of its 4 tiles as one vec4 (v[(p * CIN + ci) * NP + 4 q ..]).
+#extension GL_GOOGLE_include_directive : require
+#extension GL_EXT_control_flow_attributes : require
+#include "common.glsl"
+
+layout(local_size_x_id = 0) in; // set by the op
+
+layout(set = 0, binding = 0) uniform samplerBuffer x1;
+layout(set = 0, binding = 1) uniform samplerBuffer x4;
+layout(set = 0, binding = 2) uniform samplerBuffer skip1;
+layout(set = 0, binding = 3) uniform samplerBuffer skip4;
+layout(set = 0, binding = 4) writeonly buffer Dst4 { vec4 data[]; } v4;
+
+layout(push_constant) uniform Slab {
+    uint cin;   // total input channels (x and skip)
+    uint cin1;  // channels of x
+    uint d, h, w;
+    uint batch;  // the batch element of this slab
+    uint tz0;    // first z plane of tiles in the slab
+    uint ntiles; // tiles in the slab (a multiple of 4)
+    uint np;     // tiles as stored (ntiles rounded up to a multiple of 8)
+} s;
+
+// B^T (conv3d_winograd_f4_input.comp) applied to 6 vec4s.
+#define BT6(r0, r1, r2, r3, r4, r5, o0, o1, o2, o3, o4, o5) { \
+    const vec4 a13 = r1 + r2, s13 = r1 - r2, d31 = r3 - r1, d42 = r4 - r2; \
+    o0 = 4.0 * r0 - 5.0 * r2 + r4; \
+    o1 = (r3 + r4) - 4.0 * a13; \
+    o2 = (r4 - r3) + 4.0 * s13; \
+    o3 = d42 + 2.0 * d31; \
+    o4 = d42 - 2.0 * d31; \
+    o5 = 4.0 * r1 - 5.0 * r3 + r5; }
+
+void main() {
+    const uint q = gl_GlobalInvocationID.x;
+    const uint ci = gl_WorkGroupID.y;
+    if (4 * q >= s.np) return;
+    const uint TH = (s.h + 3) / 4, TQ = s.w / 16; // tile rows; quads a tile row
+    const uint n = 4 * q;
+    const bool quad_ok = n < s.ntiles;
+    const int tz = int(s.tz0 + n / (TH * 4 * TQ)), ty = int((q / TQ) % TH), qx = int(q % TQ);
+    const uint plane = s.d * s.h * s.w;
+    const bool from_x = ci < s.cin1;
+    const int base = int(from_x ? (s.batch * s.cin1 + ci) * plane : (s.batch * (s.cin - s.cin1) + ci - s.cin1) * plane);
+    const bool lo_in = qx > 0, hi_in = qx + 1 < int(TQ);
+    // dd[k][j][i]: patch row (z k, y j), x tap i of each of the 4 tiles (components).
+    vec4 dd[6][6][6];
+    [[unroll]] for (uint k = 0; k < 6; ++k) {
+        const int iz = 4 * tz - 1 + int(k);
+        [[unroll]] for (uint j = 0; j < 6; ++j) {
+            const int iy = 4 * ty - 1 + int(j);
+            const bool row_ok = quad_ok && iz >= 0 && iz < int(s.d) && iy >= 0 && iy < int(s.h);
+            const int row = base + (clamp(iz, 0, int(s.d) - 1) * int(s.h) + clamp(iy, 0, int(s.h) - 1)) * int(s.w) + 16 * qx;
+            vec4 c[4] = vec4[4](vec4(0.0), vec4(0.0), vec4(0.0), vec4(0.0));
+            float lo = 0.0, hi = 0.0;
+            if (row_ok) {
+                [[unroll]] for (uint t = 0; t < 4; ++t)
+                    c[t] = from_x ? texelFetch(x4, row / 4 + int(t)) : texelFetch(skip4, row / 4 + int(t));
+                const int lo_at = lo_in ? row - 1 : row, hi_at = hi_in ? row + 16 : row;
+                lo = lo_in ? (from_x ? texelFetch(x1, lo_at).x : texelFetch(skip1, lo_at).x) : 0.0;
+                hi = hi_in ? (from_x ? texelFetch(x1, hi_at).x : texelFetch(skip1, hi_at).x) : 0.0;
+            }
+            // Tile t reads voxels 4t - 1 .. 4t + 4 of the quad's 16.
+            dd[k][j][0] = vec4(lo, c[0].w, c[1].w, c[2].w);
+            dd[k][j][1] = vec4(c[0].x, c[1].x, c[2].x, c[3].x);
+            dd[k][j][2] = vec4(c[0].y, c[1].y, c[2].y, c[3].y);
+            dd[k][j][3] = vec4(c[0].z, c[1].z, c[2].z, c[3].z);
+            dd[k][j][4] = vec4(c[0].w, c[1].w, c[2].w, c[3].w);
+            dd[k][j][5] = vec4(c[1].x, c[2].x, c[3].x, hi);
+        }
+    }
+    // B^T along x, then y, then z, for the 4 tiles at once.
+    [[unroll]] for (uint k = 0; k < 6; ++k) {
+        [[unroll]] for (uint j = 0; j < 6; ++j) {
+            const vec4 r0 = dd[k][j][0], r1 = dd[k][j][1], r2 = dd[k][j][2], r3 = dd[k][j][3], r4 = dd[k][j][4], r5 = dd[k][j][5];
+            BT6(r0, r1, r2, r3, r4, r5, dd[k][j][0], dd[k][j][1], dd[k][j][2], dd[k][j][3], dd[k][j][4], dd[k][j][5])
+        }
+        [[unroll]] for (uint i = 0; i < 6; ++i) {
+            const vec4 r0 = dd[k][0][i], r1 = dd[k][1][i], r2 = dd[k][2][i], r3 = dd[k][3][i], r4 = dd[k][4][i], r5 = dd[k][5][i];
+            BT6(r0, r1, r2, r3, r4, r5, dd[k][0][i], dd[k][1][i], dd[k][2][i], dd[k][3][i], dd[k][4][i], dd[k][5][i])
+        }
+    }
+    [[unroll]] for (uint j = 0; j < 6; ++j) {
+        [[unroll]] for (uint i = 0; i < 6; ++i) {
+            const vec4 r0 = dd[0][j][i], r1 = dd[1][j][i], r2 = dd[2][j][i], r3 = dd[3][j][i], r4 = dd[4][j][i], r5 = dd[5][j][i];
+            BT6(r0, r1, r2, r3, r4, r5, dd[0][j][i], dd[1][j][i], dd[2][j][i], dd[3][j][i], dd[4][j][i], dd[5][j][i])
+        }
+    }
+    const uint stride4 = s.cin * s.np / 4;
+    [[unroll]] for (uint p = 0; p < 216; ++p)
+        v4.data[p * stride4 + ci * (s.np / 4) + q] = dd[p / 36][(p / 6) % 6][p % 6];
+}
