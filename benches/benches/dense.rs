@@ -118,6 +118,7 @@ const CONVS: &[(&str, usize, usize, usize, usize, Conv3d, bool)] = &[
     ("up-block conv 32^3 64+64->32 (block1)", 64, 64, 32, 32, Conv3d::K3, false),
     ("conv 8^3 128->128 (up)", 128, 0, 128, 8, Conv3d::K3, false),
     ("conv 16^3 64->64 (up)", 64, 0, 64, 16, Conv3d::K3, false),
+    ("conv 32^3 32->32 (up)", 32, 0, 32, 32, Conv3d::K3, false),
 ];
 
 fn main() {

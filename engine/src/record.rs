@@ -133,12 +133,14 @@ pub struct Recorder {
     label: String,
     commands: Vec<Command<()>>,
     timestamps: bool,
+    /// Scratch buffers shared by the commands of this graph, one per name (`scratch`).
+    scratch: Vec<(&'static str, crate::memory::Buffer)>,
 }
 
 impl Context {
     /// Starts recording a command graph.
     pub fn recorder(&self, label: &str) -> Recorder {
-        Recorder { ctx: self.clone(), label: label.to_string(), commands: Vec::new(), timestamps: true }
+        Recorder { ctx: self.clone(), label: label.to_string(), commands: Vec::new(), timestamps: true, scratch: Vec::new() }
     }
 }
 
@@ -151,6 +153,32 @@ impl Recorder {
 
     pub fn context(&self) -> &Context {
         &self.ctx
+    }
+
+    /// An f32 tensor of `shape` at the start of this graph's scratch buffer `name`: every op of
+    /// the graph that asks for the same name gets the same memory (the buffer grows to the
+    /// largest request; a smaller one already handed out stays alive with its commands). Ops
+    /// use it for intermediates that live within one op, such as the Winograd conv's transformed
+    /// tensors; the barriers derived from the declared accesses order the reuses.
+    pub fn scratch(&mut self, name: &'static str, shape: &[usize]) -> Result<crate::memory::Tensor> {
+        let bytes = (shape.iter().product::<usize>() as u64 * 4).max(16);
+        let slot = self.scratch.iter().position(|(n, _)| *n == name);
+        let buffer = match slot {
+            Some(i) if self.scratch[i].1.size() >= bytes => self.scratch[i].1.clone(),
+            _ => {
+                let buffer = self.ctx.buffer(bytes, crate::memory::Location::Device, name)?;
+                match slot {
+                    Some(i) => self.scratch[i].1 = buffer.clone(),
+                    None => self.scratch.push((name, buffer.clone())),
+                }
+                buffer
+            }
+        };
+        Ok(crate::memory::Tensor {
+            view: BufferView { buffer, offset: 0, size: bytes, f16: false },
+            shape: shape.to_vec(),
+            dtype: crate::memory::DType::F32,
+        })
     }
 
     fn check_view(&self, v: &BufferView, what: &str) -> Result<()> {

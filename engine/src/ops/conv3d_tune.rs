@@ -38,6 +38,7 @@ enum Choice {
 const WINOGRAD_BUILTIN: &[(usize, usize, usize, WinogradTile)] = &[
     // F(4) from 64^3 down to 16^3: 0.4-0.8x the direct kernel's time there.
     (32, 32, 64, WinogradTile::F4),
+    (32, 32, 32, WinogradTile::F4),
     (32, 64, 32, WinogradTile::F4),
     (64, 64, 32, WinogradTile::F4),
     (128, 32, 32, WinogradTile::F4),

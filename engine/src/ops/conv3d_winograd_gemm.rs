@@ -13,7 +13,7 @@
 
 use crate::error::{invalid, Result};
 use crate::kernels::{slots, KernelId};
-use crate::memory::{DType, Tensor};
+use crate::memory::Tensor;
 use crate::ops::conv3d::ConvInput;
 use crate::ops::conv3d_winograd::{check_shapes, WinogradShapes, WinogradTile};
 use crate::ops::{div_up, spec_u32};
@@ -93,9 +93,10 @@ fn slab_planes(slab_bytes: usize, points: usize, channels: usize, plane_tiles: u
 }
 
 /// out = conv3d_k3s1p1(concat(x, x2), weight) + bias + residual in three Winograd stages, with
-/// `transformed` the weights from `conv3d_winograd::transform_weights`. Allocates its two scratch
-/// buffers (each at most `tiling.slab_bytes`, or one z plane of tiles where that is more); the
-/// recorded commands keep them alive.
+/// `transformed` the weights from `conv3d_winograd::transform_weights_of`. Its two scratch
+/// tensors (each at most `tiling.slab_bytes`, or one z plane of tiles where that is more) are the
+/// graph's shared scratch (`Recorder::scratch`): every Winograd conv of one graph uses the same
+/// two buffers, as large as its largest slab.
 pub fn conv3d_winograd_gemm(
     rec: &mut Recorder,
     input: ConvInput<'_>,
@@ -124,8 +125,8 @@ pub fn conv3d_winograd_gemm(
     let (td, plane_tiles) = (div_up(d, m), div_up(h, m) * div_up(w, m));
     let planes = slab_planes(slab_bytes, points, cin.max(cout), plane_tiles, td);
     let np_max = (planes * plane_tiles).next_multiple_of(TILES_PER_LANE);
-    let scratch_v = ctx.tensor(&[points, cin, np_max], DType::F32, "winograd transformed input")?;
-    let scratch_y = ctx.tensor(&[points, cout, np_max], DType::F32, "winograd transformed output")?;
+    let scratch_v = rec.scratch("winograd transformed input", &[points, cin, np_max])?;
+    let scratch_y = rec.scratch("winograd transformed output", &[points, cout, np_max])?;
     let max_bytes = u64::from(info.max_storage_buffer_range);
     if scratch_v.view.size > max_bytes || scratch_y.view.size > max_bytes {
         return Err(invalid!(
