@@ -6,7 +6,9 @@
 //! skips PyTorch; `--batch N` changes the batch; `--f16` also times the forward with f16 conv
 //! weights (`--precision f16`); `--layers N` lists the N slowest dispatches. `--winograd-ab`
 //! also records the forward with the built-in Winograd choices off (direct kernels only) and
-//! times the two alternately (`--rounds N`, default 3) before the reference.
+//! times the two alternately (`--rounds N`, default 3) before the reference, and prints how far
+//! apart their outputs are. `--interleave N` alternates las-vk and PyTorch for N rounds instead
+//! of one PyTorch run at the end.
 
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -70,6 +72,11 @@ fn run() -> Result<()> {
                 w / d
             );
         }
+        // The two weight sets hold the same (seeded) values, so the forwards must agree.
+        let (a, b) = (ctx.read(&direct.output)?, ctx.read(&fwd.output)?);
+        let max_ref = a.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+        let max_diff = a.iter().zip(&b).fold(0.0f32, |m, (x, y)| m.max((x - y).abs()));
+        println!("winograd A/B: max |Winograd - direct| / max |direct| = {:.2e}", max_diff / max_ref);
         drop((direct, direct_w));
     }
     let gpu_ms = lasvk_benches::best_gpu_ms(&fwd.graph, runs)?;
@@ -135,7 +142,36 @@ fn run() -> Result<()> {
         println!("f16 conv weights: best GPU {gpu16:.1} ms against f32 {gpu32:.1} ms (measured again after f16)");
         drop((f16, w16));
     }
-    let reference_ms = if reference {
+    // `--interleave N`: N rounds of las-vk (best of the runs) then PyTorch (a fresh process,
+    // best of 3), so that both see the same stretch of a machine whose speed drifts; the
+    // per-round ratios and their median.
+    let interleave: usize = args
+        .iter()
+        .position(|a| a == "--interleave")
+        .and_then(|i| args.get(i + 1))
+        .and_then(|v| v.parse().ok())
+        .filter(|&n| (1..=20).contains(&n))
+        .unwrap_or(0);
+    let mut ratios = Vec::new();
+    for round in 0..interleave {
+        let ms = lasvk_benches::best_gpu_ms(&fwd.graph, runs)?;
+        let b = batch.to_string();
+        let Some(rm) =
+            lasvk_benches::python_reference_ms("tools/bench/occupancy_unet.py", &["--batch", &b], "torch numpy")
+        else {
+            break;
+        };
+        println!(
+            "interleaved round {round}: las-vk {ms:.1} ms GPU, PyTorch {rm:.1} ms: PyTorch / las-vk {:.2}x",
+            rm / ms
+        );
+        ratios.push(rm / ms);
+    }
+    if !ratios.is_empty() {
+        ratios.sort_by(f64::total_cmp);
+        println!("interleaved: median PyTorch / las-vk {:.2}x over {} rounds", ratios[ratios.len() / 2], ratios.len());
+    }
+    let reference_ms = if reference && interleave == 0 {
         let b = batch.to_string();
         lasvk_benches::python_reference_ms("tools/bench/occupancy_unet.py", &["--batch", &b], "torch numpy")
     } else {

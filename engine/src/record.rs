@@ -140,7 +140,13 @@ pub struct Recorder {
 impl Context {
     /// Starts recording a command graph.
     pub fn recorder(&self, label: &str) -> Recorder {
-        Recorder { ctx: self.clone(), label: label.to_string(), commands: Vec::new(), timestamps: true, scratch: Vec::new() }
+        Recorder {
+            ctx: self.clone(),
+            label: label.to_string(),
+            commands: Vec::new(),
+            timestamps: true,
+            scratch: Vec::new(),
+        }
     }
 }
 
