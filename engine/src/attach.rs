@@ -145,6 +145,9 @@ impl Context {
         info.subgroup_arithmetic = f.subgroup_arithmetic;
         info.shader_int8 = f.shader_int8;
         info.storage_int8 = f.storage_buffer_8bit_access;
+        // The host's device enables what the host chose; las-vk does not ask for
+        // VK_KHR_cooperative_matrix there.
+        info.cooperative_matrix = false;
 
         // SAFETY: the caller guarantees `device` was created from `physical_device`.
         let device = unsafe { ash::Device::load(instance.raw.fp_v1_0(), host.device) };

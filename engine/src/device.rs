@@ -72,6 +72,11 @@ pub struct DeviceInfo {
     /// R16_SFLOAT and R16G16B16A16_SFLOAT uniform texel buffers: kernels that read weights
     /// through texel fetches can take them stored as f16 (`Precision::F16Weights`).
     pub texel_f16: bool,
+    /// VK_KHR_cooperative_matrix with a subgroup-scope 16x16x16 f16 x f16 + f32 -> f32
+    /// configuration, and the features its kernels need (`cooperativeMatrix`, `shaderFloat16`,
+    /// `vulkanMemoryModel`; Vulkan 1.2): enabled on the device, and the cooperative-matrix conv
+    /// variant becomes a tuning candidate.
+    pub cooperative_matrix: bool,
     /// `shaderInt8`.
     pub shader_int8: bool,
     /// `storageBuffer8BitAccess`.
@@ -181,6 +186,11 @@ pub(crate) unsafe fn query(instance: &Instance, index: usize, pd: vk::PhysicalDe
             f16_storage.storage_buffer16_bit_access
         } == vk::TRUE;
 
+        let cooperative_matrix = api >= vk::API_VERSION_1_2
+            && f12.shader_float16 == vk::TRUE
+            && f12.vulkan_memory_model == vk::TRUE
+            && cooperative_matrix_f16(instance, pd);
+
         let texel_f16 = [vk::Format::R16_SFLOAT, vk::Format::R16G16B16A16_SFLOAT].iter().all(|&f| {
             inst.get_physical_device_format_properties(pd, f)
                 .buffer_features
@@ -216,6 +226,7 @@ pub(crate) unsafe fn query(instance: &Instance, index: usize, pd: vk::PhysicalDe
             shader_f16: f12.shader_float16 == vk::TRUE,
             storage_f16,
             texel_f16,
+            cooperative_matrix,
             shader_int8: f12.shader_int8 == vk::TRUE,
             storage_int8: f12.storage_buffer8_bit_access == vk::TRUE,
             max_shared_memory: limits.max_compute_shared_memory_size,
@@ -232,6 +243,40 @@ pub(crate) unsafe fn query(instance: &Instance, index: usize, pd: vk::PhysicalDe
             compute_queue_family: family,
             timestamp_valid_bits: family.map_or(0, |f| families[f as usize].timestamp_valid_bits),
         }
+    }
+}
+
+/// Whether `pd` has VK_KHR_cooperative_matrix with its `cooperativeMatrix` feature and a
+/// subgroup-scope 16x16x16 configuration of f16 A and B, f32 C and result.
+///
+/// # Safety
+/// `pd` must be a physical device of `instance`.
+unsafe fn cooperative_matrix_f16(instance: &Instance, pd: vk::PhysicalDevice) -> bool {
+    let inst = &instance.raw;
+    // SAFETY: the caller guarantees `pd`; the chained struct lives through the call.
+    unsafe {
+        let Ok(extensions) = inst.enumerate_device_extension_properties(pd) else { return false };
+        let name = ash::khr::cooperative_matrix::NAME;
+        if !extensions.iter().any(|e| e.extension_name_as_c_str() == Ok(name)) {
+            return false;
+        }
+        let mut coop = vk::PhysicalDeviceCooperativeMatrixFeaturesKHR::default();
+        let mut feats2 = vk::PhysicalDeviceFeatures2::default().push_next(&mut coop);
+        inst.get_physical_device_features2(pd, &mut feats2);
+        if coop.cooperative_matrix != vk::TRUE {
+            return false;
+        }
+        let ext = ash::khr::cooperative_matrix::Instance::new(&instance.entry, inst);
+        let Ok(configs) = ext.get_physical_device_cooperative_matrix_properties(pd) else { return false };
+        configs.iter().any(|c| {
+            (c.m_size, c.n_size, c.k_size) == (16, 16, 16)
+                && c.a_type == vk::ComponentTypeKHR::FLOAT16
+                && c.b_type == vk::ComponentTypeKHR::FLOAT16
+                && c.c_type == vk::ComponentTypeKHR::FLOAT32
+                && c.result_type == vk::ComponentTypeKHR::FLOAT32
+                && c.scope == vk::ScopeKHR::SUBGROUP
+                && c.saturating_accumulation == vk::FALSE
+        })
     }
 }
 
@@ -311,6 +356,7 @@ mod tests {
             shader_f16: false,
             storage_f16: false,
             texel_f16: false,
+            cooperative_matrix: false,
             shader_int8: false,
             storage_int8: false,
             max_shared_memory: 32768,

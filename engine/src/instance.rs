@@ -17,7 +17,7 @@ pub type MessageLog = Arc<Mutex<Vec<String>>>;
 /// host's instance, only borrows it.
 pub struct Instance {
     /// Keeps libvulkan loaded for as long as the instance exists.
-    _entry: ash::Entry,
+    pub(crate) entry: ash::Entry,
     pub(crate) raw: ash::Instance,
     debug: Option<(ash::ext::debug_utils::Instance, vk::DebugUtilsMessengerEXT)>,
     /// Keeps the callback's user data alive for as long as the messenger exists.
@@ -137,7 +137,7 @@ impl Instance {
         } else {
             None
         };
-        Ok(Instance { _entry: entry, raw, debug, messages, api_version, owned: true })
+        Ok(Instance { entry, raw, debug, messages, api_version, owned: true })
     }
 
     /// Borrows a host's instance: loads its functions through the host's
@@ -167,7 +167,7 @@ impl Instance {
                 crate::device::version_string(api_version)
             )));
         }
-        Ok(Instance { _entry: entry, raw, debug: None, messages: MessageLog::default(), api_version, owned: false })
+        Ok(Instance { entry, raw, debug: None, messages: MessageLog::default(), api_version, owned: false })
     }
 
     /// Takes every validation message reported so far.

@@ -98,6 +98,8 @@ pub struct KernelInfo {
     /// Sorted by id.
     pub spec_constants: &'static [SpecConstInfo],
     pub local_size: [LocalDim; 3],
+    /// Uses cooperative matrices: runs only where `DeviceInfo::cooperative_matrix` holds.
+    pub cooperative_matrix: bool,
 }
 
 impl KernelInfo {

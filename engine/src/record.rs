@@ -7,7 +7,7 @@ use std::sync::Arc;
 
 pub use crate::command_graph::CommandGraph;
 use crate::context::Context;
-use crate::error::{invalid, Result};
+use crate::error::{invalid, Error, Result};
 use crate::kernels::{DescriptorKind, KernelId, Slot, SpecId, TexelFormat};
 use crate::memory::BufferView;
 use crate::pipeline::Pipeline;
@@ -174,6 +174,12 @@ impl Recorder {
         let info = d.kernel.info();
         let dev = &self.ctx.shared.info;
         let what = format!("dispatch `{}` ({})", d.label, info.name);
+        if info.cooperative_matrix && !dev.cooperative_matrix {
+            return Err(Error::Unsupported(format!(
+                "{what}: needs VK_KHR_cooperative_matrix (16x16x16 f16, f32 accumulation), which {} lacks",
+                dev.name
+            )));
+        }
         d.bindings.sort_by_key(|(s, _)| *s);
         let bound: Vec<u32> = d.bindings.iter().map(|(s, _)| s.0).collect();
         let declared: Vec<u32> = info.bindings.iter().map(|b| b.binding).collect();

@@ -78,6 +78,9 @@ pub type RecordVariant<'a> = Box<dyn Fn(&mut Recorder) -> Result<()> + 'a>;
 pub struct Candidate<'a> {
     pub name: String,
     pub record: RecordVariant<'a>,
+    /// The check's tolerance for this variant where it differs from the op's (a variant with
+    /// f16 operands: cooperative matrices); None: the op's.
+    pub tolerance: Option<f64>,
 }
 
 struct State {
@@ -194,7 +197,8 @@ impl Tuning {
     }
 
     /// Tunes `key`: the fastest of `candidates` whose output matches `candidates[0]`'s (the
-    /// reference) within `tol` (max |difference| / max |reference|); every candidate writes
+    /// reference) within `tol`, or the candidate's own tolerance (max |difference| / max
+    /// |reference|); every candidate writes
     /// `out`. The choice is kept and the file saved.
     pub fn tune(
         &self,
@@ -270,7 +274,7 @@ fn tune(ctx: &Context, key: &str, candidates: &[Candidate<'_>], out: &Tensor, to
             .map(|(a, b)| if a.is_finite() { f64::from((a - b).abs()) } else { f64::INFINITY })
             .fold(0.0f64, f64::max)
             / scale;
-        if err > tol {
+        if err > c.tolerance.unwrap_or(tol) {
             entry.rejected.push((c.name.clone(), format!("relative error {err:.2e} against `{}`", candidates[0].name)));
             continue;
         }

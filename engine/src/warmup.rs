@@ -261,10 +261,16 @@ impl<'a> Worker<'a> {
         let mut f12 = vk::PhysicalDeviceVulkan12Features::default()
             .shader_float16(info.shader_f16)
             .shader_int8(info.shader_int8)
-            .storage_buffer8_bit_access(info.storage_int8);
+            .storage_buffer8_bit_access(info.storage_int8)
+            .vulkan_memory_model(info.cooperative_matrix);
+        let mut coop = vk::PhysicalDeviceCooperativeMatrixFeaturesKHR::default().cooperative_matrix(true);
+        let coop_ext = [ash::khr::cooperative_matrix::NAME.as_ptr()];
         let mut create = vk::DeviceCreateInfo::default().queue_create_infos(&queues);
         if info.api_version >= vk::API_VERSION_1_2 && shared.instance.api_version >= vk::API_VERSION_1_2 {
             create = create.push_next(&mut f11).push_next(&mut f12);
+            if info.cooperative_matrix {
+                create = create.push_next(&mut coop).enabled_extension_names(&coop_ext);
+            }
         }
         // SAFETY: the physical device belongs to the instance; the create info points at
         // live locals.

@@ -2,11 +2,13 @@
 //! stages in z slabs): against a plain f64 direct convolution
 //! written here and against the direct kernels (`conv3d_fused`, built-in choice), on odd and
 //! even extents, batch > 1, the skip concat, bias and residual, every tiling, and every
-//! (C_in, C_out) of the occupancy U-Nets' stride-1 k3 convs; outputs NaN-poisoned.
+//! (C_in, C_out) of the occupancy U-Nets' stride-1 k3 convs; outputs NaN-poisoned. The
+//! cooperative-matrix products (`conv3d_winograd_coop`) are checked where the device has them
+//! and refused with a clear error where it does not (lavapipe).
 
 use lasvk_engine::ops::conv3d::{conv3d_fused, pad_weight_rows, padded_shape, Conv3d, ConvInput, ConvKernel};
 use lasvk_engine::ops::conv3d_winograd::{conv3d_winograd, transform_weights, transformed_shape, WinogradTiling};
-use lasvk_engine::ops::conv3d_winograd_gemm::{conv3d_winograd_gemm, GemmTiling};
+use lasvk_engine::ops::conv3d_winograd_gemm::{conv3d_winograd_coop, conv3d_winograd_gemm, GemmTiling, COOP_TOLERANCE};
 use lasvk_graph::occupancy_unet::OccupancyConfig;
 use lasvk_tests::{assert_close_global, Gpu, Rng};
 
@@ -415,4 +417,102 @@ fn builtin_table_picks_the_three_stage_winograd_conv() {
     let messages = ctx.take_validation_messages();
     assert!(messages.is_empty(), "validation messages: {messages:?}");
     ctx.shutdown().unwrap();
+}
+
+/// The cooperative-matrix products: on devices with VK_KHR_cooperative_matrix (16x16x16 f16,
+/// f32 accumulation) against the f64 reference at `COOP_TOLERANCE` on odd extents, batch > 1,
+/// partial 16-channel and 64-tile blocks, the skip concat, bias and residual, and two slab
+/// sizes; elsewhere refused with an unsupported-device error, recording nothing.
+#[test]
+fn winograd_coop_matches_reference_or_is_refused() {
+    let gpu = Gpu::new();
+    let ctx = gpu.ctx();
+    let mut rng = Rng::fresh("winograd_coop_matches_reference_or_is_refused");
+    let cases = [
+        (2, 3, 0, 5, 5, 7, 9, true, true),
+        (2, 5, 11, 6, 3, 5, 8, true, true),
+        (1, 40, 0, 33, 4, 6, 10, false, true),
+        (2, 1, 1, 32, 5, 4, 6, true, false),
+        (2, 32, 0, 1, 6, 5, 7, true, false),
+    ];
+    for (b, c1, c2, cout, d, h, w, with_bias, with_res) in cases {
+        let (s, cin) = (d * h * w, c1 + c2);
+        let x = rng.vec(b * c1 * s, 1.0);
+        let x2 = rng.vec(b * c2 * s, 1.0);
+        let wt = rng.vec(cout * cin * 27, 0.5);
+        let bias = rng.vec(cout, 1.0);
+        let res = rng.vec(b * cout * s, 1.0);
+        let out_shape = [b, cout, d, h, w];
+        let tx = gpu.upload(&x, &[b, c1, d, h, w], "x");
+        let tx2 = (c2 > 0).then(|| gpu.upload(&x2, &[b, c2, d, h, w], "skip"));
+        let tb = gpu.upload(&bias, &[cout], "bias");
+        let tr = gpu.upload(&res, &out_shape, "residual");
+        let input = ConvInput { x: &tx, x2: tx2.as_ref(), upsample: false };
+        let tu = gpu.upload(&transform_weights(&wt, cout, cin).unwrap(), &transformed_shape(cout, cin), "u");
+        let (bias_t, res_t) = (with_bias.then_some(&tb), with_res.then_some(&tr));
+        if !ctx.info().cooperative_matrix {
+            let out = gpu.poisoned(&out_shape, "coop out");
+            let mut rec = ctx.recorder("coop");
+            let err = conv3d_winograd_coop(&mut rec, input, &tu, bias_t, res_t, &out, 1 << 20).unwrap_err().to_string();
+            assert!(err.contains("unsupported device") && err.contains("cooperative_matrix"), "{err}");
+            assert_eq!(rec.finish().unwrap().dispatch_count(), 0);
+            eprintln!("{}: no VK_KHR_cooperative_matrix: only the refusal checked", ctx.info().name);
+            break;
+        }
+        let want =
+            reference(&x, &x2, &wt, bias_t.map(|_| &bias[..]), res_t.map(|_| &res[..]), [b, c1, c2, cout], [d, h, w]);
+        for slab_bytes in [1 << 20, 1] {
+            let out = gpu.poisoned(&out_shape, "coop out");
+            let mut rec = ctx.recorder("coop");
+            conv3d_winograd_coop(&mut rec, input, &tu, bias_t, res_t, &out, slab_bytes).unwrap();
+            rec.finish().unwrap().run().unwrap();
+            let what = format!("coop {out_shape:?} c1={c1} c2={c2} slab={slab_bytes}");
+            assert_close_global(&what, &gpu.read(&out), &want, COOP_TOLERANCE);
+        }
+    }
+    gpu.finish();
+}
+
+/// The tuner offers the cooperative-matrix variant only for f16 weights with Winograd weights
+/// on devices that have the extension: never on this one unless it reports it.
+#[test]
+fn coop_variant_is_a_candidate_only_where_the_device_has_it() {
+    use lasvk_engine::ops::conv3d_tune::candidate_names;
+    let gpu = Gpu::new();
+    let coop = |names: Vec<String>| names.iter().any(|n| n.contains("coop"));
+    let here = gpu.ctx().info().clone();
+    assert_eq!(coop(candidate_names(&here, 32, false, true, true)), here.cooperative_matrix);
+    let mut with = here.clone();
+    with.cooperative_matrix = true;
+    let mut without = here;
+    without.cooperative_matrix = false;
+    for (cout, folded) in [(1, false), (32, false), (64, true)] {
+        assert!(coop(candidate_names(&with, cout, folded, true, true)));
+        assert!(!coop(candidate_names(&with, cout, folded, true, false)), "f32 weights: no coop");
+        assert!(!coop(candidate_names(&with, cout, folded, false, true)), "no Winograd weights: no coop");
+        assert!(!coop(candidate_names(&without, cout, folded, true, true)));
+    }
+    gpu.finish();
+}
+
+/// The cooperative-matrix kernel is in the registry like every other: validated at build,
+/// layouts reflected (texel inputs, storage output, push constants, workgroup size from its
+/// spec constant), and marked as needing the extension.
+#[test]
+fn coop_kernel_is_reflected_and_marked() {
+    use lasvk_engine::kernels::{Access, DescriptorKind, KernelId, LocalDim, TexelFormat};
+    let info = KernelId::Conv3dWinogradCoop.info();
+    assert!(info.cooperative_matrix);
+    let bindings: Vec<_> = info.bindings.iter().map(|b| (b.binding, b.name, b.kind, b.access)).collect();
+    assert_eq!(
+        bindings,
+        [
+            (0, "v1", DescriptorKind::Texel(TexelFormat::R32F), Access::Read),
+            (1, "u1", DescriptorKind::Texel(TexelFormat::R32F), Access::Read),
+            (2, "y1", DescriptorKind::Storage, Access::Write),
+        ]
+    );
+    assert_eq!(info.push_constant_size, 12);
+    assert!(matches!(info.local_size[0], LocalDim::Spec(id) if info.spec_constants[0].id == id));
+    assert!(KernelId::ALL.iter().filter(|k| k.info().cooperative_matrix).all(|k| *k == KernelId::Conv3dWinogradCoop));
 }

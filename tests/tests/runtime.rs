@@ -103,7 +103,13 @@ fn every_kernel_builds_a_pipeline() {
     // Every kernel twice in one graph (never run): finish() makes each pipeline once, the new
     // ones on several threads.
     let mut rec = ctx.recorder("registry");
-    for &k in KernelId::ALL.iter().chain(KernelId::ALL) {
+    // Cooperative-matrix kernels only where the device has them (refused elsewhere).
+    let kernels: Vec<KernelId> = KernelId::ALL
+        .iter()
+        .copied()
+        .filter(|k| ctx.info().cooperative_matrix || !k.info().cooperative_matrix)
+        .collect();
+    for &k in kernels.iter().chain(&kernels) {
         let info = k.info();
         assert!(!info.bindings.is_empty(), "{}: no bindings reflected", info.name);
         let mut d = Dispatch::new(k).push_bytes(&vec![0u8; info.push_constant_size as usize]);
@@ -114,8 +120,8 @@ fn every_kernel_builds_a_pipeline() {
     }
     assert_eq!(ctx.pipeline_count(), before, "recording makes no pipeline");
     let graph = rec.finish().unwrap();
-    assert_eq!(graph.dispatch_count(), 2 * KernelId::ALL.len());
-    assert_eq!(ctx.pipeline_count() - before, KernelId::ALL.len(), "one pipeline per (kernel, spec values)");
+    assert_eq!(graph.dispatch_count(), 2 * kernels.len());
+    assert_eq!(ctx.pipeline_count() - before, kernels.len(), "one pipeline per (kernel, spec values)");
     drop(graph);
     drop(scratch);
     gpu.finish();

@@ -158,23 +158,28 @@ fn reject_wrong_variants(ctx: &Context) {
     let bump = ctx.upload(&vec![0.01; out.len()], &out.shape, "bump").unwrap();
     let conv =
         |rec: &mut lasvk_engine::Recorder| lasvk_engine::ops::conv3d::conv3d(rec, Conv3d::K3, &x, &w, None, &out);
+    let bumped = |rec: &mut lasvk_engine::Recorder| {
+        lasvk_engine::ops::conv3d::conv3d(rec, Conv3d::K3, &x, &w, None, &tmp)?;
+        lasvk_engine::ops::elementwise::binary(rec, BinaryOp::Add, &tmp, &bump, &out)
+    };
     let candidates = [
-        Candidate { name: "reference".into(), record: Box::new(conv) },
+        Candidate { name: "reference".into(), record: Box::new(conv), tolerance: None },
         // Far faster and wrong: zeros.
-        Candidate { name: "zeros".into(), record: Box::new(|rec: &mut lasvk_engine::Recorder| rec.fill(&out.view, 0)) },
-        // Right values plus an error above the tolerance.
         Candidate {
-            name: "off by 1e-2".into(),
-            record: Box::new(|rec: &mut lasvk_engine::Recorder| {
-                lasvk_engine::ops::conv3d::conv3d(rec, Conv3d::K3, &x, &w, None, &tmp)?;
-                lasvk_engine::ops::elementwise::binary(rec, BinaryOp::Add, &tmp, &bump, &out)
-            }),
+            name: "zeros".into(),
+            record: Box::new(|rec: &mut lasvk_engine::Recorder| rec.fill(&out.view, 0)),
+            tolerance: None,
         },
+        // Right values plus an error above the tolerance.
+        Candidate { name: "off by 1e-2".into(), record: Box::new(&bumped), tolerance: None },
+        // The same error within the candidate's own tolerance (as f16-operand variants have).
+        Candidate { name: "off by 1e-2, own tolerance".into(), record: Box::new(&bumped), tolerance: Some(0.5) },
     ];
     let chosen = ctx.tuning().tune(ctx, "test op", &candidates, &out, 1e-4).unwrap();
-    assert_eq!(chosen, "reference");
+    assert!(["reference", "off by 1e-2, own tolerance"].contains(&chosen.as_str()), "{chosen}");
     let entry = ctx.tuning().entries()["test op"].clone();
     let rejected: Vec<&str> = entry.rejected.iter().map(|(n, _)| n.as_str()).collect();
     assert_eq!(rejected, ["off by 1e-2", "zeros"], "{entry:?}");
+    assert!(entry.times_ms.iter().any(|(n, _)| n == "off by 1e-2, own tolerance"), "{entry:?}");
     assert!(entry.rejected.iter().all(|(_, why)| why.contains("relative error")), "{entry:?}");
 }

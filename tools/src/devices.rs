@@ -40,6 +40,7 @@ fn describe(d: &DeviceInfo, chosen: bool) -> String {
         yes(d.shader_int8),
         yes(d.storage_int8)
     );
+    s += &format!("    cooperative matrices (16x16x16 f16, f32 accumulation): {}\n", yes(d.cooperative_matrix));
     s += &format!(
         "    max shared memory {} KiB, max workgroup invocations {}, max storage buffer range {} MiB\n",
         d.max_shared_memory / 1024,
@@ -86,6 +87,8 @@ struct DeviceJson<'a> {
     texel_f16: bool,
     shader_int8: bool,
     storage_int8: bool,
+    /// VK_KHR_cooperative_matrix with a 16x16x16 f16 x f16 -> f32 subgroup configuration.
+    cooperative_matrix: bool,
     max_shared_memory: u32,
     max_workgroup_invocations: u32,
     max_storage_buffer_range: u32,
@@ -131,6 +134,7 @@ fn to_json(d: &DeviceInfo, chosen: bool) -> DeviceJson<'_> {
         texel_f16: d.texel_f16,
         shader_int8: d.shader_int8,
         storage_int8: d.storage_int8,
+        cooperative_matrix: d.cooperative_matrix,
         max_shared_memory: d.max_shared_memory,
         max_workgroup_invocations: d.max_workgroup_invocations,
         max_storage_buffer_range: d.max_storage_buffer_range,

@@ -4,7 +4,9 @@
 //! tests check against PyTorch), the same without the upsample fold, `conv3d_igemm` with
 //! CPU- and GPU-shaped tilings, whatever the shape allows, and for stride-1 k3 convs given their
 //! transformed weights the fused Winograd kernel (`conv3d_winograd`) with channel tiles 4 to 32
-//! and the three-stage one (`conv3d_winograd_gemm`). Given transformed weights, the built-in
+//! and the three-stage one (`conv3d_winograd_gemm`), and with f16 weights on devices with
+//! cooperative matrices (`DeviceInfo::cooperative_matrix`) the three-stage one with its products
+//! on them (`conv3d_winograd_coop`, checked at its own f16 tolerance). Given transformed weights, the built-in
 //! choice of a shape in `WINOGRAD_BUILTIN` is the three-stage Winograd conv; the direct kernel
 //! stays the tuner's reference.
 
@@ -13,7 +15,7 @@ use crate::error::Result;
 use crate::memory::Tensor;
 use crate::ops::conv3d::{conv3d_with, Conv3d, ConvInput, ConvKernel};
 use crate::ops::conv3d_winograd::{conv3d_winograd, WinogradTiling};
-use crate::ops::conv3d_winograd_gemm::{conv3d_winograd_gemm, GemmTiling};
+use crate::ops::conv3d_winograd_gemm::{conv3d_winograd_coop, conv3d_winograd_gemm, GemmTiling, COOP_TOLERANCE};
 use crate::record::Recorder;
 use crate::tuning::{Candidate, TuneMode};
 
@@ -30,6 +32,8 @@ enum Choice {
     Winograd(WinogradTiling),
     /// `conv3d_winograd_gemm` with this tiling.
     WinogradGemm(GemmTiling),
+    /// `conv3d_winograd_coop` (cooperative matrices, f16 operands) with this slab size.
+    WinogradCoop(usize),
 }
 
 /// (C_in, C_out, cubic extent) of the stride-1 k3 convs whose built-in choice on CPU drivers is
@@ -83,8 +87,13 @@ fn gemm_name(tm: u32) -> String {
     format!("winograd-gemm tm{tm}")
 }
 
-/// Names of the variants of one convolution; the first is the built-in choice.
-fn variants(info: &DeviceInfo, cout: usize, folded: bool, winograd: bool) -> Vec<(String, Choice)> {
+/// Name of the cooperative-matrix variant.
+const COOP_NAME: &str = "winograd-coop f16";
+
+/// Names of the variants of one convolution; the first is the built-in choice. `f16`: the
+/// weights are stored as f16 (`--precision f16`), which makes the cooperative-matrix variant a
+/// candidate on devices that have them.
+fn variants(info: &DeviceInfo, cout: usize, folded: bool, winograd: bool, f16: bool) -> Vec<(String, Choice)> {
     let builtin = ConvKernel::for_shape(info, cout);
     let mut v = vec![("builtin".to_string(), Choice::Direct(builtin, folded))];
     if folded {
@@ -116,7 +125,17 @@ fn variants(info: &DeviceInfo, cout: usize, folded: bool, winograd: bool) -> Vec
             }
         }
     }
+    if winograd && f16 && info.cooperative_matrix {
+        v.push((COOP_NAME.to_string(), Choice::WinogradCoop(crate::ops::conv3d_winograd_gemm::SLAB_BYTES)));
+    }
     v
+}
+
+/// Names of the variants the tuner weighs for a convolution with `cout` output channels on
+/// `info`: with the upsample fold (`folded`), Winograd weights (`winograd`) and f16 weights
+/// (`f16`) or not. The first is the built-in choice.
+pub fn candidate_names(info: &DeviceInfo, cout: usize, folded: bool, winograd: bool, f16: bool) -> Vec<String> {
+    variants(info, cout, folded, winograd, f16).into_iter().map(|(n, _)| n).collect()
 }
 
 /// Deterministic values in [-1, 1) for the tuning inputs.
@@ -165,7 +184,7 @@ pub fn conv3d_tuned(
     let ctx = rec.context().clone();
     let info = ctx.info();
     let cout = weight.shape.first().copied().unwrap_or(1);
-    let options = variants(info, cout, folded.is_some(), transformed.is_some());
+    let options = variants(info, cout, folded.is_some(), transformed.is_some(), weight.view.f16);
     // The key does not say whether Winograd weights exist: a cached Winograd choice without
     // them falls back to the built-in one (`cached` only returns names on offer).
     let key = format!(
@@ -194,6 +213,10 @@ pub fn conv3d_tuned(
                 Some(u) => conv3d_winograd_gemm(r, input, u, bias, res, out, tiling),
                 None => Err(crate::error::invalid!("conv3d: Winograd chosen without transformed weights")),
             },
+            Choice::WinogradCoop(slab_bytes) => match transformed {
+                Some(u) => conv3d_winograd_coop(r, input, u, bias, res, out, slab_bytes),
+                None => Err(crate::error::invalid!("conv3d: Winograd chosen without transformed weights")),
+            },
         }
     };
     let tuning = ctx.tuning();
@@ -217,6 +240,7 @@ pub fn conv3d_tuned(
                         record: Box::new(move |r: &mut Recorder| {
                             record(r, choice, ConvInput { x, x2, upsample: input.upsample }, res, scratch)
                         }),
+                        tolerance: matches!(choice, Choice::WinogradCoop(_)).then_some(COOP_TOLERANCE),
                     }
                 })
                 .collect();

@@ -90,6 +90,15 @@ fn slab_planes(slab_bytes: usize, channels: usize, plane_tiles: usize, planes: u
     (slab_bytes / per_plane.max(1)).clamp(1, planes)
 }
 
+/// How the 64 products of one slab are computed.
+#[derive(Clone, Copy, Debug)]
+enum Products {
+    /// `conv3d_winograd_gemm.comp` with this tiling's `wg` and `tm`.
+    Shuffle(GemmTiling),
+    /// `conv3d_winograd_coop.comp`: cooperative matrices, f16 operands, f32 accumulation.
+    Coop,
+}
+
 /// out = conv3d_k3s1p1(concat(x, x2), weight) + bias + residual in three Winograd stages, with
 /// `transformed` the weights from `conv3d_winograd::transform_weights`. Allocates its two scratch
 /// buffers (each at most `tiling.slab_bytes`, or one z plane of tiles where that is more); the
@@ -103,18 +112,66 @@ pub fn conv3d_winograd_gemm(
     out: &Tensor,
     tiling: GemmTiling,
 ) -> Result<()> {
+    stages(rec, input, transformed, bias, residual, out, Products::Shuffle(tiling), tiling.slab_bytes)
+}
+
+/// As `conv3d_winograd_gemm`, with the products on cooperative matrices (f16 operands, f32
+/// accumulation; `DeviceInfo::cooperative_matrix`): the f16 rounding of the transformed
+/// input and weights makes it less exact than the f32 variants (`COOP_TOLERANCE`).
+pub fn conv3d_winograd_coop(
+    rec: &mut Recorder,
+    input: ConvInput<'_>,
+    transformed: &Tensor,
+    bias: Option<&Tensor>,
+    residual: Option<&Tensor>,
+    out: &Tensor,
+    slab_bytes: usize,
+) -> Result<()> {
+    stages(rec, input, transformed, bias, residual, out, Products::Coop, slab_bytes)
+}
+
+/// Output channels and tiles of one workgroup of `conv3d_winograd_coop.comp` (`T`, `BN`).
+const COOP_TILE: (usize, usize) = (16, 64);
+
+/// Relative error of the cooperative-matrix variant against the f32 reference a tuning check
+/// allows: both operands are rounded to f16 (2^-11 relative), and the Winograd transforms add
+/// up to 64 such terms per output.
+pub const COOP_TOLERANCE: f64 = 5e-3;
+
+#[allow(clippy::too_many_arguments)]
+fn stages(
+    rec: &mut Recorder,
+    input: ConvInput<'_>,
+    transformed: &Tensor,
+    bias: Option<&Tensor>,
+    residual: Option<&Tensor>,
+    out: &Tensor,
+    products: Products,
+    slab_bytes: usize,
+) -> Result<()> {
     let WinogradShapes { b, cin1, cin2, cout, dhw: [d, h, w] } = check_shapes(input, transformed, bias, residual, out)?;
     let cin = cin1 + cin2;
     let x = input.x;
     let ctx = rec.context().clone();
     let info = ctx.info();
     let sg = info.subgroup_size;
-    if !info.subgroup_shuffle {
-        return Err(invalid!("winograd conv: needs subgroup shuffles, which the device lacks"));
-    }
-    let GemmTiling { wg, tm, slab_bytes } = tiling;
-    if wg == 0 || wg % sg != 0 || tm == 0 || tm > 32 {
-        return Err(invalid!("winograd gemm conv: bad tiling {tiling:?} for subgroup size {sg}"));
+    match products {
+        Products::Shuffle(tiling) => {
+            if !info.subgroup_shuffle {
+                return Err(invalid!("winograd conv: needs subgroup shuffles, which the device lacks"));
+            }
+            let GemmTiling { wg, tm, .. } = tiling;
+            if wg == 0 || wg % sg != 0 || tm == 0 || tm > 32 {
+                return Err(invalid!("winograd gemm conv: bad tiling {tiling:?} for subgroup size {sg}"));
+            }
+        }
+        Products::Coop if !info.cooperative_matrix => {
+            return Err(crate::error::Error::Unsupported(format!(
+                "winograd coop conv: {} has no VK_KHR_cooperative_matrix 16x16x16 f16 configuration",
+                info.name
+            )))
+        }
+        Products::Coop => {}
     }
     let u = |v: usize, what: &str| spec_u32(v, what);
     let (td, plane_tiles) = (div_up(d, 2), div_up(h, 2) * div_up(w, 2));
@@ -180,7 +237,27 @@ pub fn conv3d_winograd_gemm(
                 };
                 rec.dispatch(dispatch.push(&push).label(slab("input transform")).cost(0, bytes))?;
             }
-            {
+            if let Products::Coop = products {
+                use slots::conv3d_winograd_coop as s;
+                let push = GemmShape { cin: u(cin, "C_in")?, cout: u(cout, "C_out")?, np: u(np, "tiles")? };
+                let flops = 2 * (cout * cin * 27 * 8 * ntiles) as u64;
+                let bytes = 4 * (64 * (cin + cout) * np + transformed.len()) as u64;
+                rec.dispatch(
+                    Dispatch::new(KernelId::Conv3dWinogradCoop)
+                        .spec(s::SG, sg)
+                        .push(&push)
+                        .bind(s::V1, &scratch_v.view)
+                        .bind(s::U1, &transformed.view)
+                        .bind(s::Y1, &scratch_y.view)
+                        .groups(
+                            groups(div_up(np, COOP_TILE.1), "tile groups")?,
+                            groups(div_up(cout, COOP_TILE.0), "channel groups")?,
+                            64,
+                        )
+                        .label(slab("products (cooperative matrices)"))
+                        .cost(flops, bytes),
+                )?;
+            } else if let Products::Shuffle(GemmTiling { wg, tm, .. }) = products {
                 use slots::conv3d_winograd_gemm as s;
                 let lanes = np / TILES_PER_LANE;
                 // Slabs of fewer tiles than a workgroup covers get as many subgroups as they fill.
