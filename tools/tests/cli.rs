@@ -18,6 +18,12 @@ fn devices_lists_llvmpipe_as_chosen_on_cpu_only_machines() {
     if lavapipe_installed {
         assert!(text.contains("llvmpipe"), "{text}");
     }
+    // Mesa 22.3's lavapipe has no VK_KHR_cooperative_matrix.
+    assert!(text.contains("cooperative matrices (16x16x16 f16, f32 accumulation):"), "{text}");
+    let lavapipe = text.lines().skip_while(|l| !l.contains("llvmpipe")).take(8).collect::<Vec<_>>().join("\n");
+    if !lavapipe.is_empty() {
+        assert!(lavapipe.contains("f32 accumulation): no"), "{lavapipe}");
+    }
 }
 
 #[test]
