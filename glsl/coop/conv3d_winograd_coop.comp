@@ -7,14 +7,15 @@
 // transformed weights (64 p, C_out, C_in) (f32 or f16 texels), y (64 p, C_out, NP) f32.
 // A workgroup is one subgroup and owns 16 output channels x 16 NB tiles: each step stages a
 // 16-channel slice of U and v in shared memory as f16 (zero past C_in, C_out and NP), then
-// multiplies; the result goes through shared memory so that edges are stored in bounds.
+// multiplies; the result goes through shared memory so that edges are stored in bounds. Where
+// the driver splits the workgroup into smaller subgroups, only the first one multiplies.
 // Compiled with glslang >= 13 (engine/build.rs, `@compiler glslang`); never run on a device
 // that has the extension here (lavapipe has none).
 // @compiler glslang
-#extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_control_flow_attributes : require
 #extension GL_KHR_cooperative_matrix : require
 #extension GL_KHR_memory_scope_semantics : require
+#extension GL_KHR_shader_subgroup_basic : require
 #extension GL_EXT_shader_explicit_arithmetic_types_float16 : require
 
 layout(constant_id = 0) const uint SG = 32; // workgroup size: the device's subgroup size
@@ -43,6 +44,7 @@ void main() {
     const uint p = gl_WorkGroupID.z;
     const uint co0 = gl_WorkGroupID.y * T;
     const uint n0 = gl_WorkGroupID.x * BN;
+    const bool first = gl_SubgroupID == 0u;
     coopmat<float, gl_ScopeSubgroup, T, T, gl_MatrixUseAccumulator> acc[NB];
     [[unroll]] for (uint j = 0; j < NB; ++j) {
         acc[j] = coopmat<float, gl_ScopeSubgroup, T, T, gl_MatrixUseAccumulator>(0.0);
@@ -59,17 +61,21 @@ void main() {
             sb[i] = float16_t(x);
         }
         barrier();
-        coopmat<float16_t, gl_ScopeSubgroup, T, T, gl_MatrixUseA> a;
-        coopMatLoad(a, sa, 0, T, gl_CooperativeMatrixLayoutRowMajor);
-        [[unroll]] for (uint j = 0; j < NB; ++j) {
-            coopmat<float16_t, gl_ScopeSubgroup, T, T, gl_MatrixUseB> b;
-            coopMatLoad(b, sb, j * T, BN, gl_CooperativeMatrixLayoutRowMajor);
-            acc[j] = coopMatMulAdd(a, b, acc[j]);
+        if (first) {
+            coopmat<float16_t, gl_ScopeSubgroup, T, T, gl_MatrixUseA> a;
+            coopMatLoad(a, sa, 0, T, gl_CooperativeMatrixLayoutRowMajor);
+            [[unroll]] for (uint j = 0; j < NB; ++j) {
+                coopmat<float16_t, gl_ScopeSubgroup, T, T, gl_MatrixUseB> b;
+                coopMatLoad(b, sb, j * T, BN, gl_CooperativeMatrixLayoutRowMajor);
+                acc[j] = coopMatMulAdd(a, b, acc[j]);
+            }
         }
         barrier();
     }
-    [[unroll]] for (uint j = 0; j < NB; ++j) {
-        coopMatStore(acc[j], sc, j * T, BN, gl_CooperativeMatrixLayoutRowMajor);
+    if (first) {
+        [[unroll]] for (uint j = 0; j < NB; ++j) {
+            coopMatStore(acc[j], sc, j * T, BN, gl_CooperativeMatrixLayoutRowMajor);
+        }
     }
     barrier();
     for (uint i = lane; i < T * BN; i += SG) {

@@ -134,8 +134,9 @@ pub fn conv3d_winograd_coop(
 const COOP_TILE: (usize, usize) = (16, 64);
 
 /// Relative error of the cooperative-matrix variant against the f32 reference a tuning check
-/// allows: both operands are rounded to f16 (2^-11 relative), and the Winograd transforms add
-/// up to 64 such terms per output.
+/// allows: both operands are rounded to f16 (2^-11 relative), and the transforms sum up to 64
+/// such products per output. A NumPy emulation of that rounding (f16 weights, C_in 2 to 512)
+/// gave 6-7e-4 against an f64 direct conv; no device has run the kernel yet.
 pub const COOP_TOLERANCE: f64 = 5e-3;
 
 #[allow(clippy::too_many_arguments)]
