@@ -118,6 +118,16 @@ fn every_kernel_builds_a_pipeline() {
         }
         rec.dispatch(d).unwrap_or_else(|e| panic!("{}: {e}", info.name));
     }
+    if !ctx.info().cooperative_matrix {
+        // Refused when recorded, before any pipeline is made.
+        let k = KernelId::Conv3dWinogradCoop;
+        let mut d = Dispatch::new(k).push_bytes(&vec![0u8; k.info().push_constant_size as usize]);
+        for b in k.info().bindings {
+            d = d.bind(lasvk_engine::kernels::Slot(b.binding), &scratch.view());
+        }
+        let err = rec.dispatch(d).unwrap_err().to_string();
+        assert!(err.contains("unsupported device") && err.contains("VK_KHR_cooperative_matrix"), "{err}");
+    }
     assert_eq!(ctx.pipeline_count(), before, "recording makes no pipeline");
     let graph = rec.finish().unwrap();
     assert_eq!(graph.dispatch_count(), 2 * kernels.len());
