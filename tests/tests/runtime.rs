@@ -103,7 +103,13 @@ fn every_kernel_builds_a_pipeline() {
     // Every kernel twice in one graph (never run): finish() makes each pipeline once, the new
     // ones on several threads.
     let mut rec = ctx.recorder("registry");
-    for &k in KernelId::ALL.iter().chain(KernelId::ALL) {
+    // Cooperative-matrix kernels only where the device has them (refused elsewhere).
+    let kernels: Vec<KernelId> = KernelId::ALL
+        .iter()
+        .copied()
+        .filter(|k| ctx.info().cooperative_matrix || !k.info().cooperative_matrix)
+        .collect();
+    for &k in kernels.iter().chain(&kernels) {
         let info = k.info();
         assert!(!info.bindings.is_empty(), "{}: no bindings reflected", info.name);
         let mut d = Dispatch::new(k).push_bytes(&vec![0u8; info.push_constant_size as usize]);
@@ -112,10 +118,20 @@ fn every_kernel_builds_a_pipeline() {
         }
         rec.dispatch(d).unwrap_or_else(|e| panic!("{}: {e}", info.name));
     }
+    if !ctx.info().cooperative_matrix {
+        // Refused when recorded, before any pipeline is made.
+        let k = KernelId::Conv3dWinogradCoop;
+        let mut d = Dispatch::new(k).push_bytes(&vec![0u8; k.info().push_constant_size as usize]);
+        for b in k.info().bindings {
+            d = d.bind(lasvk_engine::kernels::Slot(b.binding), &scratch.view());
+        }
+        let err = rec.dispatch(d).unwrap_err().to_string();
+        assert!(err.contains("unsupported device") && err.contains("VK_KHR_cooperative_matrix"), "{err}");
+    }
     assert_eq!(ctx.pipeline_count(), before, "recording makes no pipeline");
     let graph = rec.finish().unwrap();
-    assert_eq!(graph.dispatch_count(), 2 * KernelId::ALL.len());
-    assert_eq!(ctx.pipeline_count() - before, KernelId::ALL.len(), "one pipeline per (kernel, spec values)");
+    assert_eq!(graph.dispatch_count(), 2 * kernels.len());
+    assert_eq!(ctx.pipeline_count() - before, kernels.len(), "one pipeline per (kernel, spec values)");
     drop(graph);
     drop(scratch);
     gpu.finish();
