@@ -5,8 +5,9 @@
 // load (layout (64 p, C_out, C_in), p = 16 a + 4 b + c). Register-tiled as
 // conv3d_row4's k1 variant: lane l owns 8 adjacent tiles (two vec4 loads per input channel)
 // and TM output channels; lane l loads the weights of input channel c0 + l, and subgroupShuffle
-// broadcasts them, so each broadcast weight feeds 8 multiply-adds, and two input channels are
-// folded into each accumulator update (half the accumulator traffic).
+// broadcasts them, so each broadcast weight feeds 8 multiply-adds, and four input channels are
+// folded into each accumulator update (a quarter of the accumulator traffic: 12-20 % faster than
+// two, the accumulators being spilled). SG must be a multiple of 4.
 #extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_control_flow_attributes : require
 #extension GL_KHR_shader_subgroup_basic : require
@@ -51,14 +52,21 @@ void main() {
         }
         const uint vb = (p * s.cin + c0) * np4 + n0 / 4;
         if (c0 + SG <= s.cin) {
-            [[unroll]] for (uint kk = 0; kk < SG; kk += 2) {
-                const vec4 p0 = texelFetch(v4, int(vb + kk * np4)), p1 = texelFetch(v4, int(vb + kk * np4 + 1));
-                const vec4 q0 = texelFetch(v4, int(vb + (kk + 1) * np4)), q1 = texelFetch(v4, int(vb + (kk + 1) * np4 + 1));
-                const float va[VPL] = float[VPL](p0.x, p0.y, p0.z, p0.w, p1.x, p1.y, p1.z, p1.w);
-                const float vb2[VPL] = float[VPL](q0.x, q0.y, q0.z, q0.w, q1.x, q1.y, q1.z, q1.w);
+            [[unroll]] for (uint kk = 0; kk < SG; kk += 4) {
+                vec4 lo[4], hi[4];
+                [[unroll]] for (uint j = 0; j < 4; ++j) {
+                    lo[j] = texelFetch(v4, int(vb + (kk + j) * np4));
+                    hi[j] = texelFetch(v4, int(vb + (kk + j) * np4 + 1));
+                }
                 [[unroll]] for (uint i = 0; i < TM; ++i) {
-                    const float wa = subgroupShuffle(wt[i], kk), wb = subgroupShuffle(wt[i], kk + 1);
-                    [[unroll]] for (uint e = 0; e < VPL; ++e) acc[i][e] = fma(wa, va[e], fma(wb, vb2[e], acc[i][e]));
+                    const float w0 = subgroupShuffle(wt[i], kk), w1 = subgroupShuffle(wt[i], kk + 1);
+                    const float w2 = subgroupShuffle(wt[i], kk + 2), w3 = subgroupShuffle(wt[i], kk + 3);
+                    [[unroll]] for (uint e = 0; e < VPL; ++e) {
+                        const uint c = e & 3u;
+                        const float v0 = e < 4u ? lo[0][c] : hi[0][c], v1 = e < 4u ? lo[1][c] : hi[1][c];
+                        const float v2 = e < 4u ? lo[2][c] : hi[2][c], v3 = e < 4u ? lo[3][c] : hi[3][c];
+                        acc[i][e] = fma(w0, v0, fma(w1, v1, fma(w2, v2, fma(w3, v3, acc[i][e]))));
+                    }
                 }
             }
         } else {
