@@ -208,10 +208,13 @@ fn run() -> Result<()> {
                             slab_bytes: kib << 10,
                             ..GemmTiling::for_shape(sg, cout)
                         };
-                        bench.time(&format!("{label} b{b} [wino-gemm tm{} slab{kib}K r{round}]", tiling.tm), |rec| {
-                            let input = ConvInput { x: &x, x2: x2.as_ref(), upsample: false };
-                            conv3d_winograd_gemm(rec, input, &u, Some(&bias), None, &out, tiling)
-                        })?;
+                        bench.time(
+                            &format!("{label} b{b} [wino-gemm tm{} slab{kib}K r{round}]", tiling.tm),
+                            |rec| {
+                                let input = ConvInput { x: &x, x2: x2.as_ref(), upsample: false };
+                                conv3d_winograd_gemm(rec, input, &u, Some(&bias), None, &out, tiling)
+                            },
+                        )?;
                     }
                 }
                 if bench.filter.as_ref().is_none_or(|f| label.contains(f.as_str())) {

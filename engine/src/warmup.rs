@@ -111,6 +111,7 @@ impl Warmup {
         }
         let next = AtomicUsize::new(0);
         let trace = crate::config::env_var("WARMUP_TRACE").is_some_and(|v| !matches!(v.as_str(), "" | "0" | "false"));
+        let start = std::time::Instant::now();
         std::thread::scope(|scope| {
             for _ in 0..workers {
                 scope.spawn(|| {
@@ -140,6 +141,9 @@ impl Warmup {
                 });
             }
         });
+        if trace {
+            eprintln!("warm-up: {} variants on {workers} devices: {:.3} s", todo.len(), start.elapsed().as_secs_f64());
+        }
     }
 }
 

@@ -65,9 +65,14 @@ const EPILOGUE_BIAS: u32 = 1;
 const EPILOGUE_RESIDUAL: u32 = 2;
 const EPILOGUE_SAMPLE_ADD: u32 = 4;
 const VISIT_IN_ORDER: u32 = 8;
+const LAYOUT_SKIP: u32 = 16;
+const LAYOUT_TORCH_WEIGHT: u32 = 32;
+const LAYOUT_VEC4_X: u32 = 64;
+const LAYOUT_VEC4_W: u32 = 128;
 
-/// The kernel's push constants (`Shape` in sparse_conv.comp): shapes are runtime values so
-/// that one pipeline serves every level (CPU drivers compile each specialization with LLVM).
+/// The kernel's push constants (`Shape` in sparse_conv.comp): shapes, taps and load layouts are
+/// runtime values so that one pipeline serves every conv of a tiling at every level (CPU
+/// drivers compile each specialization with LLVM).
 #[repr(C)]
 #[derive(Clone, Copy)]
 struct SparseConvShape {
@@ -79,9 +84,10 @@ struct SparseConvShape {
     /// Row width and first column of the sample-add vectors.
     add_stride: u32,
     add_offset: u32,
+    taps: u32,
 }
 
-// SAFETY: repr(C), seven u32 fields: no padding, no pointers.
+// SAFETY: repr(C), eight u32 fields: no padding, no pointers.
 unsafe impl Pod for SparseConvShape {}
 
 /// Taps and epilogue of one sparse convolution.
@@ -227,7 +233,11 @@ pub fn sparse_conv_tiled(
     let epilogue = flag(conv.bias.is_some(), EPILOGUE_BIAS)
         | flag(conv.residual.is_some(), EPILOGUE_RESIDUAL)
         | flag(conv.sample_add.is_some(), EPILOGUE_SAMPLE_ADD)
-        | flag(conv.order.is_some(), VISIT_IN_ORDER);
+        | flag(conv.order.is_some(), VISIT_IN_ORDER)
+        | flag(cin2 > 0, LAYOUT_SKIP)
+        | flag(taps == 1, LAYOUT_TORCH_WEIGHT)
+        | flag(vec4_x, LAYOUT_VEC4_X)
+        | flag(vec4_w, LAYOUT_VEC4_W);
     let shape = SparseConvShape {
         rows: u(n, "rows")?,
         cin: u(cin, "C_in")?,
@@ -236,21 +246,17 @@ pub fn sparse_conv_tiled(
         epilogue,
         add_stride: u(add_stride, "sample-add width")?,
         add_offset: u(conv.sample_add.map_or(0, |a| a.values.start), "sample-add column")?,
+        taps: taps as u32,
     };
     let full_slices = cin1.is_multiple_of(sg as usize) && cin2.is_multiple_of(sg as usize);
     use slots::sparse_conv as s;
     rec.dispatch(
         Dispatch::new(KernelId::SparseConv)
             .spec(s::WG, wg)
-            .spec(s::TAPS, taps as u32)
-            .spec(s::HAS_SKIP, u32::from(cin2 > 0))
             .spec(s::FULL_SLICES, u32::from(full_slices))
             .spec(s::TM, tm)
             .spec(s::TJ, tj)
             .spec(s::SG, sg)
-            .spec(s::TORCH_WEIGHT, u32::from(taps == 1))
-            .spec(s::VEC4_X, u32::from(vec4_x))
-            .spec(s::VEC4_W, u32::from(vec4_w))
             .spec(s::FLAT_TAPS, u32::from(taps == TAPS && cin == 1))
             .push(&shape)
             .bind(s::X1, &input.x.view)
