@@ -17,14 +17,24 @@
 #include "common.glsl"
 
 layout(constant_id = 0) const uint WG = 64;
-layout(constant_id = 1) const uint C = 4;
-layout(constant_id = 2) const uint C1 = 4;
 layout(constant_id = 3) const uint ROWS = 32;
-layout(constant_id = 4) const uint CHUNKS = 1;  // chunk capacity per sample
-layout(constant_id = 5) const uint G = 1;
-layout(constant_id = 6) const uint BATCH = 1;
 layout(constant_id = 7) const float EPS = 1e-5;
 layout(local_size_x_id = 0) in;
+
+// Shapes are push constants: one pipeline serves every level (CPU drivers compile each
+// specialization with LLVM).
+layout(push_constant) uniform Shape {
+    uint c;       // channels of x and x2 together
+    uint c1;      // channels of x
+    uint chunks;  // chunk capacity per sample
+    uint g;       // groups
+    uint batch;
+} shape;
+#define C shape.c
+#define C1 shape.c1
+#define CHUNKS shape.chunks
+#define G shape.g
+#define BATCH shape.batch
 
 layout(set = 0, binding = 0) uniform samplerBuffer x4;
 layout(set = 0, binding = 1) uniform samplerBuffer skip4;
@@ -36,8 +46,8 @@ layout(set = 0, binding = 5) writeonly buffer Stats { vec4 data[]; } stats;
 // [0]: workgroups done in this run; zero before the dispatch, zero again after it.
 layout(set = 0, binding = 6) coherent buffer Ticket { uint data[]; } ticket;
 
-const uint NQ = C / 4u;
-const uint C2 = C - C1;
+#define NQ (C / 4u)
+#define C2 (C - C1)
 
 shared bool last_group;
 
