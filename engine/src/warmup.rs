@@ -101,10 +101,12 @@ impl Warmup {
         if !self.enabled.load(Ordering::Relaxed) {
             return;
         }
-        let todo: Vec<VariantKey> = {
+        let mut todo: Vec<VariantKey> = {
             let mut done = self.done.lock().unwrap_or_else(|p| p.into_inner());
             pending.0.into_iter().filter(|k| done.insert(k.clone())).collect()
         };
+        // Longest compiles first, so that the last ones to finish are short.
+        todo.sort_by_key(|k| std::cmp::Reverse(compile_cost(k)));
         let workers = threads.min(todo.len());
         if workers == 0 {
             return;
@@ -180,6 +182,15 @@ pub(crate) fn before_first_run(shared: &crate::context::DeviceShared, pending: &
     }
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
     shared.pipelines.warmup.run(shared, keys, threads);
+}
+
+/// A guess at a variant's LLVM time, to order the compiles: the SPIR-V size times the output
+/// channels of its register tile (spec constant `TM`, where it has one), since the unrolled
+/// FMA tiles of the conv kernels grow with both.
+fn compile_cost(key: &VariantKey) -> usize {
+    let info = key.kernel.info();
+    let tile = info.spec_constants.iter().position(|s| s.name == "TM").and_then(|i| key.spec.get(i));
+    info.spirv.len() * tile.map_or(1, |&tm| tm.max(1) as usize)
 }
 
 fn variant_key(d: &Dispatch, max_texels: u32) -> VariantKey {

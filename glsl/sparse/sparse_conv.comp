@@ -59,7 +59,8 @@ layout(push_constant) uniform Shape {
 #define CIN shape.cin
 #define CIN1 shape.cin1
 #define COUT shape.cout
-#define TAPS shape.taps
+// FLAT_TAPS convs are always 3x3x3: a constant keeps their tap slices' bounds constant.
+#define TAPS (FLAT_TAPS ? 27u : shape.taps)
 #define HAS_BIAS ((shape.epilogue & EPILOGUE_BIAS) != 0u)
 #define HAS_RESIDUAL ((shape.epilogue & EPILOGUE_RESIDUAL) != 0u)
 #define HAS_SAMPLE_ADD ((shape.epilogue & EPILOGUE_SAMPLE_ADD) != 0u)
