@@ -8,13 +8,11 @@
 // so even an outlier x0 spoils only its own invocation's share. Inputs are read through uniform texel buffers (vector gathers on CPU drivers,
 // where storage-buffer loads of per-lane addresses become per-lane loops), four voxels per
 // fetch where S % 4 == 0 and the views are 16-byte aligned (VEC4).
-// Channels, groups and the spatial size are push constants (Shape), so one pipeline serves every
-// level of a U-Net (CPU drivers compile each specialization with LLVM).
 // Fused input stages, all fixed when a graph is built (spec constants):
 // - skip concat: channels [0, C1) come from x, [C1, C) from x2 (C2 = C - C1 > 0), no copy;
 // - ResnetBlock modulation before the statistics: MODULATE 1: h + shift[b, c];
 //   MODULATE 2: h * scale[b, c] + shift[b, c] (the text-conditioned block). The per-sample
-//   vectors are columns of wider rows (push constants in Shape): all blocks' time-MLP
+//   vectors are columns of wider rows (push constants ModulationLayout): all blocks' time-MLP
 //   outputs come from one Linear, and blocks that differ only in their columns share a pipeline.
 // @variant plain
 // @variant silu APPLY_SILU
@@ -23,7 +21,11 @@
 #include "common.glsl"
 
 layout(constant_id = 0) const uint WG = 256;  // power of two
+layout(constant_id = 1) const uint C = 1;     // total channels
+layout(constant_id = 2) const uint S = 1;
+layout(constant_id = 3) const uint G = 1;
 layout(constant_id = 4) const float EPS = 1e-5;
+layout(constant_id = 5) const uint C1 = 1;    // channels of x; C - C1 come from x2
 layout(constant_id = 6) const uint MODULATE = 0;
 layout(constant_id = 7) const bool VEC4 = false;  // S % 4 == 0, x / x2 views 16-byte aligned
 layout(local_size_x_id = 0) in;
@@ -41,20 +43,12 @@ layout(set = 0, binding = 6) writeonly buffer Dst { float data[]; } dst;
 // The same output as vec4s (VEC4): one store a lane instead of four.
 layout(set = 0, binding = 9) writeonly buffer Dst4 { vec4 data[]; } dst4;
 
-layout(push_constant) uniform Shape {
+layout(push_constant) uniform ModulationLayout {
     uint scale_stride;  // row width of `scale`; channel c of sample b at b * stride + offset + c
     uint scale_offset;
     uint shift_stride;
     uint shift_offset;
-    uint c;   // total channels
-    uint s;   // voxels per channel
-    uint g;   // groups
-    uint c1;  // channels of x; C - C1 come from x2
 } ml;
-#define C ml.c
-#define S ml.s
-#define G ml.g
-#define C1 ml.c1
 
 shared vec3 partial[WG];
 

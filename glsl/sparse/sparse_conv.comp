@@ -22,17 +22,20 @@
 #extension GL_KHR_shader_subgroup_shuffle : require
 #include "common.glsl"
 
-// Shapes, the tap count, the load layouts and the epilogue switches are push constants, not
-// specialization constants: CPU drivers compile every specialization with LLVM (one to three
-// seconds for this kernel), and these only enter index math and uniform branches, so one
-// pipeline serves every conv of a tile size (3x3x3 and Conv1x1, with and without the skip) at
-// every level of the U-Net. What stays specialised sizes register arrays or doubles the FMA code.
+// Shapes and epilogue switches are push constants, not specialization constants: CPU drivers
+// compile every specialization with LLVM (about a second for this kernel), and these only
+// enter index math and uniform branches, so one pipeline serves every level of the U-Net.
 layout(constant_id = 0) const uint WG = 64;   // multiple of SG
+layout(constant_id = 1) const uint TAPS = 27;
+layout(constant_id = 2) const bool HAS_SKIP = false;  // x2 present (CIN > CIN1)
 // Every channel slice is SG wide (CIN1 and CIN - CIN1 multiples of SG): no partial slices.
 layout(constant_id = 3) const bool FULL_SLICES = false;
 layout(constant_id = 4) const uint TM = 16;
 layout(constant_id = 5) const uint TJ = 1;
 layout(constant_id = 6) const uint SG = 8;   // must equal the device's subgroup size
+layout(constant_id = 7) const bool TORCH_WEIGHT = false;
+layout(constant_id = 8) const bool VEC4_X = false;  // CIN1 and CIN - CIN1 multiples of 4
+layout(constant_id = 9) const bool VEC4_W = false;  // COUT and TM multiples of 4, ocnn layout
 // One input channel (the input embedding): slices run over taps instead of channels, so a
 // slice of SG taps costs one weight load per lane instead of SG.
 layout(constant_id = 10) const bool FLAT_TAPS = false;
@@ -41,34 +44,23 @@ const uint EPILOGUE_BIAS = 1u, EPILOGUE_RESIDUAL = 2u, EPILOGUE_SAMPLE_ADD = 4u;
 // Rows visited in the order of `order` (engine/src/sparse/order.rs): subgroups then hold rows
 // with the same neighbours, so fewer taps run for rows that lack them.
 const uint VISIT_IN_ORDER = 8u;
-// Layout bits of `epilogue`: x2 present (CIN > CIN1); Conv1x1 weights in nn.Linear's
-// (COUT, CIN) layout; CIN1 and CIN - CIN1 multiples of 4 (vec4 feature loads); COUT and TM
-// multiples of 4 with the ocnn layout (vec4 weight loads).
-const uint LAYOUT_SKIP = 16u, LAYOUT_TORCH_WEIGHT = 32u, LAYOUT_VEC4_X = 64u, LAYOUT_VEC4_W = 128u;
 layout(push_constant) uniform Shape {
     uint rows;      // output rows
     uint cin;       // channels of x and x2 together
     uint cin1;      // channels of x
     uint cout;
-    uint epilogue;  // EPILOGUE_*, VISIT_IN_ORDER and LAYOUT_* bits
+    uint epilogue;  // EPILOGUE_* bits
     uint add_stride;  // the sample-add vectors: C_out columns from add_offset of rows this wide
     uint add_offset;
-    uint taps;      // 27: through `map`; 1: Conv1x1 (the row itself)
 } shape;
 #define N shape.rows
 #define CIN shape.cin
 #define CIN1 shape.cin1
 #define COUT shape.cout
-// FLAT_TAPS convs are always 3x3x3: a constant keeps their tap slices' bounds constant.
-#define TAPS (FLAT_TAPS ? 27u : shape.taps)
 #define HAS_BIAS ((shape.epilogue & EPILOGUE_BIAS) != 0u)
 #define HAS_RESIDUAL ((shape.epilogue & EPILOGUE_RESIDUAL) != 0u)
 #define HAS_SAMPLE_ADD ((shape.epilogue & EPILOGUE_SAMPLE_ADD) != 0u)
 #define HAS_ORDER ((shape.epilogue & VISIT_IN_ORDER) != 0u)
-#define HAS_SKIP ((shape.epilogue & LAYOUT_SKIP) != 0u)
-#define TORCH_WEIGHT ((shape.epilogue & LAYOUT_TORCH_WEIGHT) != 0u)
-#define VEC4_X ((shape.epilogue & LAYOUT_VEC4_X) != 0u)
-#define VEC4_W ((shape.epilogue & LAYOUT_VEC4_W) != 0u)
 layout(local_size_x_id = 0) in;
 
 // Inputs are read through uniform texel buffers (texelFetch): CPU drivers turn those into
@@ -201,8 +193,7 @@ void main() {
         bool ok[TJ];
         bool any_ok = false;
         [[unroll]] for (uint j = 0; j < TJ; ++j) {
-            int nb = int(row[j]);
-            if (TAPS != 1u) nb = texelFetch(map, int(row[j] * TAPS + tap)).x;
+            const int nb = TAPS == 1u ? int(row[j]) : texelFetch(map, int(row[j] * TAPS + tap)).x;
             ok[j] = nb >= 0;
             src[j] = ok[j] ? uint(nb) : 0u;
             any_ok = any_ok || ok[j];

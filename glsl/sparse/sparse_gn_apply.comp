@@ -7,19 +7,17 @@
 #include "common.glsl"
 
 layout(constant_id = 0) const uint WG = 64;
+layout(constant_id = 1) const uint C = 4;
+layout(constant_id = 2) const uint C1 = 4;
+layout(constant_id = 3) const uint G = 1;
 layout(local_size_x_id = 0) in;
 
-// Shapes are push constants: one pipeline serves every level (CPU drivers compile each
-// specialization with LLVM).
+// The row count is a push constant, so one pipeline serves every level of the same channels
+// (CPU drivers compile each specialization with LLVM). The channels stay specialised: they
+// divide the element index (constant divisors become shifts and multiplies, 2.5x faster).
 layout(push_constant) uniform Shape {
-    uint c;   // channels of x and x2 together
-    uint c1;  // channels of x
-    uint g;   // groups
-    uint n;   // rows, all samples
+    uint n;  // rows, all samples
 } shape;
-#define C shape.c
-#define C1 shape.c1
-#define G shape.g
 #define N shape.n
 
 layout(set = 0, binding = 0) uniform samplerBuffer x4;
@@ -30,9 +28,9 @@ layout(set = 0, binding = 4) uniform usamplerBuffer coords4;
 layout(set = 0, binding = 5) uniform samplerBuffer stats4;  // (mu, rstd, 0, 0) per (sample, group)
 layout(set = 0, binding = 6) writeonly buffer Dst { vec4 data[]; } dst;
 
-#define NQ (C / 4u)
-#define C2 (C - C1)
-#define CG (C / G)
+const uint NQ = C / 4u;
+const uint C2 = C - C1;
+const uint CG = C / G;
 
 void main() {
     GRID_STRIDE_LOOP(i, N * NQ, WG) {

@@ -17,23 +17,21 @@
 #include "common.glsl"
 
 layout(constant_id = 0) const uint WG = 64;
+layout(constant_id = 1) const uint C = 4;
+layout(constant_id = 2) const uint C1 = 4;
 layout(constant_id = 3) const uint ROWS = 32;
+layout(constant_id = 5) const uint G = 1;
 layout(constant_id = 7) const float EPS = 1e-5;
 layout(local_size_x_id = 0) in;
 
-// Shapes are push constants: one pipeline serves every level (CPU drivers compile each
-// specialization with LLVM).
+// The chunk capacity and the batch are push constants, so one pipeline serves every level of
+// the same channels (CPU drivers compile each specialization with LLVM); the channels divide
+// indices and stay specialised (as in sparse_gn_apply.comp).
 layout(push_constant) uniform Shape {
-    uint c;       // channels of x and x2 together
-    uint c1;      // channels of x
     uint chunks;  // chunk capacity per sample
-    uint g;       // groups
     uint batch;
 } shape;
-#define C shape.c
-#define C1 shape.c1
 #define CHUNKS shape.chunks
-#define G shape.g
 #define BATCH shape.batch
 
 layout(set = 0, binding = 0) uniform samplerBuffer x4;
@@ -46,8 +44,8 @@ layout(set = 0, binding = 5) writeonly buffer Stats { vec4 data[]; } stats;
 // [0]: workgroups done in this run; zero before the dispatch, zero again after it.
 layout(set = 0, binding = 6) coherent buffer Ticket { uint data[]; } ticket;
 
-#define NQ (C / 4u)
-#define C2 (C - C1)
+const uint NQ = C / 4u;
+const uint C2 = C - C1;
 
 shared bool last_group;
 

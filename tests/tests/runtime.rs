@@ -133,7 +133,7 @@ fn dispatch_checks_layout() {
         d = d.bind(lasvk_engine::kernels::Slot(b.binding), &buf.view());
     }
     let err = rec.dispatch(d).unwrap_err().to_string();
-    assert!(err.contains("4 push-constant bytes given, kernel declares 32"), "{err}");
+    assert!(err.contains("4 push-constant bytes given, kernel declares 28"), "{err}");
     // Missing binding.
     let err =
         rec.dispatch(Dispatch::new(KernelId::BinaryAdd).bind(slots::binary::X, &buf.view())).unwrap_err().to_string();

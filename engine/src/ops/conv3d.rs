@@ -354,10 +354,6 @@ pub(crate) fn conv3d_with(
                 return Err(invalid!("conv3d: bad tiling {kernel:?} for subgroup size {sg}"));
             }
             let full_slices = cin1.is_multiple_of(sg as usize) && cin2.is_multiple_of(sg as usize);
-            // 1x1 convs always take the skip path (a loop over no channels without a skip): most
-            // of a U-Net's are skip projections, and one pipeline fewer saves about a second of
-            // LLVM on a CPU device's first run.
-            let has_skip = u32::from(cin2 > 0 || k == 1);
             // Vector rows: k3 p1, rows of whole vec4s (stored rows for the upsample, output rows of
             // 8 for the stride 2, whose input rows are twice as long).
             let row = match (p, input.upsample) {
@@ -389,7 +385,11 @@ pub(crate) fn conv3d_with(
                     .spec(s::WG, wg)
                     .spec(s::TM, tm)
                     .spec(s::SG, sg)
-                    .spec(s::HAS_SKIP, has_skip)
+                    // 1x1 row kernels always take the skip path (a loop over no channels without
+                    // a skip): most of a U-Net's 1x1 convs are skip projections, and one
+                    // pipeline fewer saves about a second of LLVM on a CPU device's first run
+                    // (measured no slower; conv3d_igemm was 20 % slower that way, so it is not).
+                    .spec(s::HAS_SKIP, u32::from(cin2 > 0 || id == KernelId::Conv3dRow4K1))
                     .spec(s::FULL_SLICES, u32::from(full_slices))
                     .spec(s::UPSAMPLE, u32::from(input.upsample))
                     .spec(s::STRIDE, u(p.stride, "stride")?)
@@ -415,7 +415,7 @@ pub(crate) fn conv3d_with(
                     .spec(s::TJ, tj)
                     .spec(s::STRIDE, u(p.stride, "stride")?)
                     .spec(s::PAD, u(p.pad, "pad")?)
-                    .spec(s::HAS_SKIP, has_skip)
+                    .spec(s::HAS_SKIP, u32::from(cin2 > 0))
                     .spec(s::FULL_SLICES, u32::from(full_slices))
                     .push(&shape);
                 shared!(d, conv3d_igemm)

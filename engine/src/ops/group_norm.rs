@@ -38,24 +38,19 @@ pub enum Modulation<'a> {
     ScaleShift { scale: Columns<'a>, shift: Columns<'a> },
 }
 
-/// The kernel's push constants (`Shape` in group_norm.comp): where the modulation vectors sit
-/// and the shape, so that blocks reading different columns of one fused time-MLP output, and
-/// every level of a U-Net, share a pipeline.
+/// Where the modulation vectors sit (`ModulationLayout` in group_norm.comp): push constants, so
+/// that blocks reading different columns of one fused time-MLP output share a pipeline.
 #[repr(C)]
 #[derive(Clone, Copy, Default)]
-struct NormShape {
+struct ModulationLayout {
     scale_stride: u32,
     scale_offset: u32,
     shift_stride: u32,
     shift_offset: u32,
-    channels: u32,
-    spatial: u32,
-    groups: u32,
-    channels1: u32,
 }
 
-// SAFETY: repr(C), eight u32 fields: no padding, no pointers.
-unsafe impl Pod for NormShape {}
+// SAFETY: repr(C), four u32 fields: no padding, no pointers.
+unsafe impl Pod for ModulationLayout {}
 
 /// Inputs of a GroupNorm: `x`, optionally concatenated with `x2` along channels, optionally
 /// modulated.
@@ -129,13 +124,7 @@ pub fn group_norm_fused(
         Some(Modulation::Shift(shift)) => (1, None, Some(shift)),
         Some(Modulation::ScaleShift { scale, shift }) => (2, Some(scale), Some(shift)),
     };
-    let mut layout = NormShape {
-        channels: spec_u32(c, "channels")?,
-        spatial: spec_u32(s, "spatial size")?,
-        groups: spec_u32(p.groups, "groups")?,
-        channels1: spec_u32(c1, "channels")?,
-        ..NormShape::default()
-    };
+    let mut layout = ModulationLayout::default();
     if let Some(sh) = shift {
         layout.shift_stride = spec_u32(sh.width_for(b, c)?, "modulation width")?;
         layout.shift_offset = spec_u32(sh.start, "modulation column")?;
@@ -158,7 +147,11 @@ pub fn group_norm_fused(
     rec.dispatch(
         Dispatch::new(kernel)
             .spec(slots::group_norm::WG, wg)
+            .spec(slots::group_norm::C, spec_u32(c, "channels")?)
+            .spec(slots::group_norm::S, spec_u32(s, "spatial size")?)
+            .spec(slots::group_norm::G, spec_u32(p.groups, "groups")?)
             .spec(slots::group_norm::EPS, p.eps.to_bits())
+            .spec(slots::group_norm::C1, spec_u32(c1, "channels")?)
             .spec(slots::group_norm::MODULATE, mode)
             .spec(slots::group_norm::VEC4, u32::from(vec4))
             .bind(slots::group_norm::X1, &x.view)

@@ -65,14 +65,9 @@ const EPILOGUE_BIAS: u32 = 1;
 const EPILOGUE_RESIDUAL: u32 = 2;
 const EPILOGUE_SAMPLE_ADD: u32 = 4;
 const VISIT_IN_ORDER: u32 = 8;
-const LAYOUT_SKIP: u32 = 16;
-const LAYOUT_TORCH_WEIGHT: u32 = 32;
-const LAYOUT_VEC4_X: u32 = 64;
-const LAYOUT_VEC4_W: u32 = 128;
 
-/// The kernel's push constants (`Shape` in sparse_conv.comp): shapes, taps and load layouts are
-/// runtime values so that one pipeline serves every conv of a tiling at every level (CPU
-/// drivers compile each specialization with LLVM).
+/// The kernel's push constants (`Shape` in sparse_conv.comp): shapes are runtime values so
+/// that one pipeline serves every level (CPU drivers compile each specialization with LLVM).
 #[repr(C)]
 #[derive(Clone, Copy)]
 struct SparseConvShape {
@@ -84,10 +79,9 @@ struct SparseConvShape {
     /// Row width and first column of the sample-add vectors.
     add_stride: u32,
     add_offset: u32,
-    taps: u32,
 }
 
-// SAFETY: repr(C), eight u32 fields: no padding, no pointers.
+// SAFETY: repr(C), seven u32 fields: no padding, no pointers.
 unsafe impl Pod for SparseConvShape {}
 
 /// Taps and epilogue of one sparse convolution.
@@ -106,6 +100,9 @@ pub struct SparseConv<'a> {
     pub order: Option<&'a Tensor>,
 }
 
+/// Outputs (rows x channels) from which a sparse conv on a CPU device takes the 16-channel tile.
+const CPU_TM16_OUTPUTS: usize = 1 << 18;
+
 /// Tiling: a subgroup owns `tm` output channels x (subgroup size * `tj`) rows.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct SparseTiling {
@@ -115,14 +112,21 @@ pub struct SparseTiling {
 }
 
 impl SparseTiling {
-    /// The tiling for `cout` output channels on this device.
-    pub fn for_shape(info: &DeviceInfo, cout: usize) -> Self {
-        // 16 channels x 4 rows per lane on CPU devices: 32 x 4 keeps slightly more FMAs per
-        // gathered load (benches/sparse --sweep), but its three extra pipelines cost about
-        // 20 s of LLVM on a 2-core first run, and a warm sample measured no slower with 16.
+    /// The tiling for `rows` output rows of `cout` channels on this device.
+    pub fn for_shape(info: &DeviceInfo, rows: usize, cout: usize) -> Self {
         let tm = (cout.next_power_of_two() as u32).clamp(1, 16);
         match info.kind {
-            DeviceKind::Cpu => SparseTiling { wg: 8 * info.subgroup_size, tm, tj: 4 },
+            // CPU devices: 16 channels x 4 rows per lane where the conv has at least
+            // `CPU_TM16_OUTPUTS` outputs or 128 channels, 8 x 4 below (32 x 4 keeps slightly more FMAs per
+            // gathered load, benches/sparse --sweep, but costs three more pipelines). Each tile
+            // size is a set of pipelines (one to two seconds of LLVM each on a first run), and
+            // small convs gain little from the wider tile: the bundled model's 16- to
+            // 64-channel levels have at most 1410 rows, so its SDF stage compiles no 16-wide
+            // tile. The tile does not change the order of any output's FMAs.
+            DeviceKind::Cpu => {
+                let tm = if cout >= 128 || rows * cout >= CPU_TM16_OUTPUTS { tm } else { tm.min(8) };
+                SparseTiling { wg: 8 * info.subgroup_size, tm, tj: 4 }
+            }
             _ => SparseTiling { wg: 4 * info.subgroup_size, tm: tm.min(16), tj: 1 },
         }
     }
@@ -137,8 +141,8 @@ pub fn sparse_conv(
     weight: &Tensor,
     out: &Tensor,
 ) -> Result<()> {
-    let cout = out.shape.get(1).copied().unwrap_or(0);
-    let tiling = SparseTiling::for_shape(rec.context().info(), cout);
+    let (rows, cout) = (out.shape.first().copied().unwrap_or(0), out.shape.get(1).copied().unwrap_or(0));
+    let tiling = SparseTiling::for_shape(rec.context().info(), rows, cout);
     sparse_conv_tiled(rec, conv, input, weight, out, tiling)
 }
 
@@ -233,11 +237,7 @@ pub fn sparse_conv_tiled(
     let epilogue = flag(conv.bias.is_some(), EPILOGUE_BIAS)
         | flag(conv.residual.is_some(), EPILOGUE_RESIDUAL)
         | flag(conv.sample_add.is_some(), EPILOGUE_SAMPLE_ADD)
-        | flag(conv.order.is_some(), VISIT_IN_ORDER)
-        | flag(cin2 > 0, LAYOUT_SKIP)
-        | flag(taps == 1, LAYOUT_TORCH_WEIGHT)
-        | flag(vec4_x, LAYOUT_VEC4_X)
-        | flag(vec4_w, LAYOUT_VEC4_W);
+        | flag(conv.order.is_some(), VISIT_IN_ORDER);
     let shape = SparseConvShape {
         rows: u(n, "rows")?,
         cin: u(cin, "C_in")?,
@@ -246,17 +246,21 @@ pub fn sparse_conv_tiled(
         epilogue,
         add_stride: u(add_stride, "sample-add width")?,
         add_offset: u(conv.sample_add.map_or(0, |a| a.values.start), "sample-add column")?,
-        taps: taps as u32,
     };
     let full_slices = cin1.is_multiple_of(sg as usize) && cin2.is_multiple_of(sg as usize);
     use slots::sparse_conv as s;
     rec.dispatch(
         Dispatch::new(KernelId::SparseConv)
             .spec(s::WG, wg)
+            .spec(s::TAPS, taps as u32)
+            .spec(s::HAS_SKIP, u32::from(cin2 > 0))
             .spec(s::FULL_SLICES, u32::from(full_slices))
             .spec(s::TM, tm)
             .spec(s::TJ, tj)
             .spec(s::SG, sg)
+            .spec(s::TORCH_WEIGHT, u32::from(taps == 1))
+            .spec(s::VEC4_X, u32::from(vec4_x))
+            .spec(s::VEC4_W, u32::from(vec4_w))
             .spec(s::FLAT_TAPS, u32::from(taps == TAPS && cin == 1))
             .push(&shape)
             .bind(s::X1, &input.x.view)

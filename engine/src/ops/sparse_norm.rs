@@ -14,33 +14,17 @@ use crate::sparse::SparseLevel;
 /// Rows per chunk of the chunked statistics pass.
 const GN_ROWS: usize = 32;
 
-/// Push constants of sparse_gn_stats.comp (`Shape`): shapes are runtime values so that one
-/// pipeline serves every level.
+/// Push constants of sparse_gn_stats.comp (`Shape`): the sizes that change from level to level
+/// of the same channels, so that those levels share a pipeline.
 #[repr(C)]
 #[derive(Clone, Copy)]
 struct StatsShape {
-    channels: u32,
-    channels1: u32,
     chunks: u32,
-    groups: u32,
     batch: u32,
 }
 
-// SAFETY: repr(C), five u32 fields: no padding, no pointers.
+// SAFETY: repr(C), two u32 fields: no padding, no pointers.
 unsafe impl Pod for StatsShape {}
-
-/// Push constants of sparse_gn_apply.comp (`Shape`).
-#[repr(C)]
-#[derive(Clone, Copy)]
-struct ApplyShape {
-    channels: u32,
-    channels1: u32,
-    groups: u32,
-    rows: u32,
-}
-
-// SAFETY: repr(C), four u32 fields: no padding, no pointers.
-unsafe impl Pod for ApplyShape {}
 
 /// out (rows, C) = GN(concat(x, x2)) * gamma + beta (then SiLU), statistics per sample over that
 /// sample's rows of `level` (the structure level the rows belong to).
@@ -103,15 +87,12 @@ pub fn sparse_group_norm(
             rec.dispatch(
                 Dispatch::new(KernelId::SparseGnStats)
                     .spec(s::WG, 64)
+                    .spec(s::C, u(c, "channels")?)
+                    .spec(s::C1, u(c1, "channels")?)
                     .spec(s::ROWS, GN_ROWS as u32)
+                    .spec(s::G, u(p.groups, "groups")?)
                     .spec(s::EPS, p.eps.to_bits())
-                    .push(&StatsShape {
-                        channels: u(c, "channels")?,
-                        channels1: u(c1, "channels")?,
-                        chunks: u(chunks, "chunks")?,
-                        groups: u(p.groups, "groups")?,
-                        batch: u(batch, "batch")?,
-                    })
+                    .push(&StatsShape { chunks: u(chunks, "chunks")?, batch: u(batch, "batch")? })
                     .bind(s::X4, &input.x.view)
                     .bind(s::SKIP4, &x2.view)
                     .bind(s::SAMPLE_COUNT, &level.sample_counts.view)
@@ -129,12 +110,10 @@ pub fn sparse_group_norm(
         return rec.dispatch(
             Dispatch::new(kernel)
                 .spec(s::WG, 64)
-                .push(&ApplyShape {
-                    channels: u(c, "channels")?,
-                    channels1: u(c1, "channels")?,
-                    groups: u(p.groups, "groups")?,
-                    rows: u(n, "rows")?,
-                })
+                .spec(s::C, u(c, "channels")?)
+                .spec(s::C1, u(c1, "channels")?)
+                .spec(s::G, u(p.groups, "groups")?)
+                .push(&u(n, "rows")?)
                 .bind(s::X4, &input.x.view)
                 .bind(s::SKIP4, &x2.view)
                 .bind(s::GAMMA4, &gamma.view)
