@@ -4,7 +4,9 @@
 //! the nearest upsample; odd channel counts, batch > 1, poisoned outputs.
 
 use lasvk_engine::ops::group_norm::GroupNorm;
-use lasvk_engine::ops::sparse_conv::{sparse_conv, SampleAdd, SparseConv, SparseInput};
+use lasvk_engine::ops::sparse_conv::{
+    sparse_conv, sparse_conv_tiled, SampleAdd, SparseConv, SparseInput, SparseTiling,
+};
 use lasvk_engine::ops::sparse_norm::{sparse_group_norm, sparse_upsample};
 use lasvk_engine::sparse::{MapKind, SparseStructure, TAPS};
 use lasvk_engine::Columns;
@@ -118,7 +120,19 @@ fn sparse_conv_matches_reference() {
             "depth {} {kind:?} {c1}+{c2}->{cout} bias={has_bias} add={has_add} res={has_res} f16={f16}",
             level.depth
         );
-        assert_close_global(&what, &gpu.read(&out), &want, TOL);
+        let got = gpu.read(&out);
+        assert_close_global(&what, &got, &want, TOL);
+        // The 16-channel tile (CPU devices take 8 below 2^18 outputs): each output's FMAs in the
+        // same order, so the same bits.
+        if cout >= 16 {
+            let wide = SparseTiling { tm: 16, ..SparseTiling::for_shape(gpu.ctx().info(), n, cout) };
+            let out16 = gpu.poisoned(&[n, cout], "out, 16-channel tile");
+            let mut rec = gpu.ctx().recorder("sparse conv, 16-channel tile");
+            sparse_conv_tiled(&mut rec, &conv, SparseInput { x: &tx, x2: tx2.as_ref() }, &tw, &out16, wide).unwrap();
+            rec.finish().unwrap().run().unwrap();
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&gpu.read(&out16)), bits(&got), "{what}: 16-channel tile");
+        }
     }
     drop(s);
     gpu.finish();
