@@ -10,8 +10,15 @@ layout(constant_id = 0) const uint WG = 64;
 layout(constant_id = 1) const uint C = 4;
 layout(constant_id = 2) const uint C1 = 4;
 layout(constant_id = 3) const uint G = 1;
-layout(constant_id = 4) const uint N = 1;  // rows, all samples
 layout(local_size_x_id = 0) in;
+
+// The row count is a push constant, so one pipeline serves every level of the same channels
+// (CPU drivers compile each specialization with LLVM). The channels stay specialised: they
+// divide the element index (constant divisors become shifts and multiplies, 2.5x faster).
+layout(push_constant) uniform Shape {
+    uint n;  // rows, all samples
+} shape;
+#define N shape.n
 
 layout(set = 0, binding = 0) uniform samplerBuffer x4;
 layout(set = 0, binding = 1) uniform samplerBuffer skip4;

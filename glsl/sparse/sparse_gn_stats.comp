@@ -20,11 +20,19 @@ layout(constant_id = 0) const uint WG = 64;
 layout(constant_id = 1) const uint C = 4;
 layout(constant_id = 2) const uint C1 = 4;
 layout(constant_id = 3) const uint ROWS = 32;
-layout(constant_id = 4) const uint CHUNKS = 1;  // chunk capacity per sample
 layout(constant_id = 5) const uint G = 1;
-layout(constant_id = 6) const uint BATCH = 1;
 layout(constant_id = 7) const float EPS = 1e-5;
 layout(local_size_x_id = 0) in;
+
+// The chunk capacity and the batch are push constants, so one pipeline serves every level of
+// the same channels (CPU drivers compile each specialization with LLVM); the channels divide
+// indices and stay specialised (as in sparse_gn_apply.comp).
+layout(push_constant) uniform Shape {
+    uint chunks;  // chunk capacity per sample
+    uint batch;
+} shape;
+#define CHUNKS shape.chunks
+#define BATCH shape.batch
 
 layout(set = 0, binding = 0) uniform samplerBuffer x4;
 layout(set = 0, binding = 1) uniform samplerBuffer skip4;

@@ -385,7 +385,11 @@ pub(crate) fn conv3d_with(
                     .spec(s::WG, wg)
                     .spec(s::TM, tm)
                     .spec(s::SG, sg)
-                    .spec(s::HAS_SKIP, u32::from(cin2 > 0))
+                    // 1x1 row kernels always take the skip path (a loop over no channels without
+                    // a skip): most of a U-Net's 1x1 convs are skip projections, and one
+                    // pipeline fewer saves about a second of LLVM on a CPU device's first run
+                    // (measured no slower; conv3d_igemm was 20 % slower that way, so it is not).
+                    .spec(s::HAS_SKIP, u32::from(cin2 > 0 || id == KernelId::Conv3dRow4K1))
                     .spec(s::FULL_SLICES, u32::from(full_slices))
                     .spec(s::UPSAMPLE, u32::from(input.upsample))
                     .spec(s::STRIDE, u(p.stride, "stride")?)

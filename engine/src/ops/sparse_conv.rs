@@ -100,6 +100,9 @@ pub struct SparseConv<'a> {
     pub order: Option<&'a Tensor>,
 }
 
+/// Outputs (rows x channels) from which a sparse conv on a CPU device takes the 16-channel tile.
+const CPU_TM16_OUTPUTS: usize = 1 << 18;
+
 /// Tiling: a subgroup owns `tm` output channels x (subgroup size * `tj`) rows.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct SparseTiling {
@@ -109,14 +112,21 @@ pub struct SparseTiling {
 }
 
 impl SparseTiling {
-    /// The tiling for `cout` output channels on this device.
-    pub fn for_shape(info: &DeviceInfo, cout: usize) -> Self {
-        // 16 channels x 4 rows per lane on CPU devices: 32 x 4 keeps slightly more FMAs per
-        // gathered load (benches/sparse --sweep), but its three extra pipelines cost about
-        // 20 s of LLVM on a 2-core first run, and a warm sample measured no slower with 16.
+    /// The tiling for `rows` output rows of `cout` channels on this device.
+    pub fn for_shape(info: &DeviceInfo, rows: usize, cout: usize) -> Self {
         let tm = (cout.next_power_of_two() as u32).clamp(1, 16);
         match info.kind {
-            DeviceKind::Cpu => SparseTiling { wg: 8 * info.subgroup_size, tm, tj: 4 },
+            // CPU devices: 16 channels x 4 rows per lane where the conv has at least
+            // `CPU_TM16_OUTPUTS` outputs or 128 channels, 8 x 4 below (32 x 4 keeps slightly more FMAs per
+            // gathered load, benches/sparse --sweep, but costs three more pipelines). Each tile
+            // size is a set of pipelines (one to two seconds of LLVM each on a first run), and
+            // small convs gain little from the wider tile: the bundled model's 16- to
+            // 64-channel levels have at most 1410 rows, so its SDF stage compiles no 16-wide
+            // tile. The tile does not change the order of any output's FMAs.
+            DeviceKind::Cpu => {
+                let tm = if cout >= 128 || rows * cout >= CPU_TM16_OUTPUTS { tm } else { tm.min(8) };
+                SparseTiling { wg: 8 * info.subgroup_size, tm, tj: 4 }
+            }
             _ => SparseTiling { wg: 4 * info.subgroup_size, tm: tm.min(16), tj: 1 },
         }
     }
@@ -131,8 +141,8 @@ pub fn sparse_conv(
     weight: &Tensor,
     out: &Tensor,
 ) -> Result<()> {
-    let cout = out.shape.get(1).copied().unwrap_or(0);
-    let tiling = SparseTiling::for_shape(rec.context().info(), cout);
+    let (rows, cout) = (out.shape.first().copied().unwrap_or(0), out.shape.get(1).copied().unwrap_or(0));
+    let tiling = SparseTiling::for_shape(rec.context().info(), rows, cout);
     sparse_conv_tiled(rec, conv, input, weight, out, tiling)
 }
 

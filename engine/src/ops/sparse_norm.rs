@@ -8,11 +8,23 @@ use crate::memory::{DType, Tensor};
 use crate::ops::group_norm::GroupNorm;
 use crate::ops::sparse_conv::SparseInput;
 use crate::ops::{div_up, grid_stride_groups, spec_u32};
-use crate::record::{Dispatch, Recorder};
+use crate::record::{Dispatch, Pod, Recorder};
 use crate::sparse::SparseLevel;
 
 /// Rows per chunk of the chunked statistics pass.
 const GN_ROWS: usize = 32;
+
+/// Push constants of sparse_gn_stats.comp (`Shape`): the sizes that change from level to level
+/// of the same channels, so that those levels share a pipeline.
+#[repr(C)]
+#[derive(Clone, Copy)]
+struct StatsShape {
+    chunks: u32,
+    batch: u32,
+}
+
+// SAFETY: repr(C), two u32 fields: no padding, no pointers.
+unsafe impl Pod for StatsShape {}
 
 /// out (rows, C) = GN(concat(x, x2)) * gamma + beta (then SiLU), statistics per sample over that
 /// sample's rows of `level` (the structure level the rows belong to).
@@ -78,10 +90,9 @@ pub fn sparse_group_norm(
                     .spec(s::C, u(c, "channels")?)
                     .spec(s::C1, u(c1, "channels")?)
                     .spec(s::ROWS, GN_ROWS as u32)
-                    .spec(s::CHUNKS, u(chunks, "chunks")?)
                     .spec(s::G, u(p.groups, "groups")?)
-                    .spec(s::BATCH, u(batch, "batch")?)
                     .spec(s::EPS, p.eps.to_bits())
+                    .push(&StatsShape { chunks: u(chunks, "chunks")?, batch: u(batch, "batch")? })
                     .bind(s::X4, &input.x.view)
                     .bind(s::SKIP4, &x2.view)
                     .bind(s::SAMPLE_COUNT, &level.sample_counts.view)
@@ -102,7 +113,7 @@ pub fn sparse_group_norm(
                 .spec(s::C, u(c, "channels")?)
                 .spec(s::C1, u(c1, "channels")?)
                 .spec(s::G, u(p.groups, "groups")?)
-                .spec(s::N, u(n, "rows")?)
+                .push(&u(n, "rows")?)
                 .bind(s::X4, &input.x.view)
                 .bind(s::SKIP4, &x2.view)
                 .bind(s::GAMMA4, &gamma.view)
