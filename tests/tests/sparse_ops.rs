@@ -122,16 +122,16 @@ fn sparse_conv_matches_reference() {
         );
         let got = gpu.read(&out);
         assert_close_global(&what, &got, &want, TOL);
-        // The 16-channel tile (CPU devices take 8 below 2^18 outputs): each output's FMAs in the
-        // same order, so the same bits.
-        if cout >= 16 {
-            let wide = SparseTiling { tm: 16, ..SparseTiling::for_shape(gpu.ctx().info(), n, cout) };
-            let out16 = gpu.poisoned(&[n, cout], "out, 16-channel tile");
-            let mut rec = gpu.ctx().recorder("sparse conv, 16-channel tile");
-            sparse_conv_tiled(&mut rec, &conv, SparseInput { x: &tx, x2: tx2.as_ref() }, &tw, &out16, wide).unwrap();
+        // The 16- and 32-channel tiles (CPU devices take 8 below 2^18 outputs and 128
+        // channels, up to 32 above): each output's FMAs in the same order, so the same bits.
+        for tm in [16u32, 32].into_iter().filter(|&tm| cout >= tm as usize) {
+            let wide = SparseTiling { tm, ..SparseTiling::for_shape(gpu.ctx().info(), n, cout) };
+            let out_tm = gpu.poisoned(&[n, cout], "out, wide tile");
+            let mut rec = gpu.ctx().recorder("sparse conv, wide tile");
+            sparse_conv_tiled(&mut rec, &conv, SparseInput { x: &tx, x2: tx2.as_ref() }, &tw, &out_tm, wide).unwrap();
             rec.finish().unwrap().run().unwrap();
             let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-            assert_eq!(bits(&gpu.read(&out16)), bits(&got), "{what}: 16-channel tile");
+            assert_eq!(bits(&gpu.read(&out_tm)), bits(&got), "{what}: {tm}-channel tile");
         }
     }
     drop(s);
