@@ -295,7 +295,7 @@ impl OccupancyWeights {
     }
 
     /// Device bytes of the parameters, and of the weights derived from them at load (the folded
-    /// upsample convs, and the Winograd weights when tuning).
+    /// upsample convs, and the Winograd weights where the built-in table or the tuner uses them).
     pub fn bytes(&self) -> (u64, u64) {
         let derived = self.tensors.bytes(|n| !self.params.contains(n));
         (self.tensors.bytes(|_| true) - derived, derived)

@@ -285,7 +285,7 @@ pub fn run_with(config: &EngineConfig, a: &SampleArgs, hooks: &mut dyn Hooks) ->
     let models = models?;
     let (params, derived) = models.occupancy.bytes();
     crate::say!(
-        "weights on the device: occupancy U-Net {:.1} MB, and {:.1} MB derived at load (upsample convs folded; Winograd weights when tuning)",
+        "weights on the device: occupancy U-Net {:.1} MB, and {:.1} MB derived at load (upsample convs folded; Winograd weights where the built-in table or the tuner uses them)",
         params as f64 / 1e6,
         derived as f64 / 1e6
     );
