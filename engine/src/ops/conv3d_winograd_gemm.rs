@@ -26,6 +26,38 @@ pub const SLAB_BYTES: usize = 32 << 20;
 /// Tiles a GEMM lane owns (`VPL` in the kernel): slabs store tiles in multiples of it.
 const TILES_PER_LANE: usize = 8;
 
+/// The F(4) transform kernels have the bindings and workgroup-size constant of their F(2)
+/// counterparts, so the op binds both through the F(2) slot names.
+const _: () = {
+    use slots::*;
+    const fn same(a: crate::kernels::Slot, b: crate::kernels::Slot) -> bool {
+        a.0 == b.0
+    }
+    assert!(
+        same(conv3d_winograd_input::X1, conv3d_winograd_f4_input::X1)
+            && same(conv3d_winograd_input::SKIP1, conv3d_winograd_f4_input::SKIP1)
+            && same(conv3d_winograd_input::V, conv3d_winograd_f4_input::V)
+            && same(conv3d_winograd_input4::X1, conv3d_winograd_f4_input4::X1)
+            && same(conv3d_winograd_input4::X4, conv3d_winograd_f4_input4::X4)
+            && same(conv3d_winograd_input4::SKIP1, conv3d_winograd_f4_input4::SKIP1)
+            && same(conv3d_winograd_input4::SKIP4, conv3d_winograd_f4_input4::SKIP4)
+            && same(conv3d_winograd_input4::V4, conv3d_winograd_f4_input4::V4)
+            && same(conv3d_winograd_output::Y1, conv3d_winograd_f4_output::Y1)
+            && same(conv3d_winograd_output::BIAS, conv3d_winograd_f4_output::BIAS)
+            && same(conv3d_winograd_output::RESIDUAL, conv3d_winograd_f4_output::RESIDUAL)
+            && same(conv3d_winograd_output::DST, conv3d_winograd_f4_output::DST)
+            && same(conv3d_winograd_output4::Y4, conv3d_winograd_f4_output4::Y4)
+            && same(conv3d_winograd_output4::BIAS, conv3d_winograd_f4_output4::BIAS)
+            && same(conv3d_winograd_output4::RESIDUAL4, conv3d_winograd_f4_output4::RESIDUAL4)
+            && same(conv3d_winograd_output4::DST4, conv3d_winograd_f4_output4::DST4)
+            && conv3d_winograd_input::LOCAL_SIZE_X.0 == conv3d_winograd_f4_input::LOCAL_SIZE_X.0
+            && conv3d_winograd_input4::LOCAL_SIZE_X.0 == conv3d_winograd_f4_input4::LOCAL_SIZE_X.0
+            && conv3d_winograd_output::LOCAL_SIZE_X.0 == conv3d_winograd_f4_output::LOCAL_SIZE_X.0
+            && conv3d_winograd_output4::LOCAL_SIZE_X.0 == conv3d_winograd_f4_output4::LOCAL_SIZE_X.0,
+        "an F(4) Winograd transform kernel binds differently from its F(2) counterpart"
+    );
+};
+
 /// Push constants of conv3d_winograd_input (`Slab` in the kernel).
 #[repr(C)]
 #[derive(Clone, Copy)]
@@ -235,43 +267,23 @@ fn stages(
                     np: u(np, "tiles")?,
                 };
                 let bytes = 4 * (cin * ntiles * ((m + 2) * (m + 2) * (m + 2) + points)) as u64;
-                let dispatch = match (quads, f4) {
-                    (true, false) => {
-                        use slots::conv3d_winograd_input4 as s;
-                        Dispatch::new(KernelId::Conv3dWinogradInput4)
-                            .spec(s::LOCAL_SIZE_X, XFORM_WG)
-                            .bind(s::X1, &x.view)
-                            .bind(s::X4, &x.view)
-                            .bind(s::SKIP1, &x2.view)
-                            .bind(s::SKIP4, &x2.view)
-                            .bind(s::V4, &scratch_v.view)
-                    }
-                    (true, true) => {
-                        use slots::conv3d_winograd_f4_input4 as s;
-                        Dispatch::new(KernelId::Conv3dWinogradF4Input4)
-                            .spec(s::LOCAL_SIZE_X, XFORM_WG)
-                            .bind(s::X1, &x.view)
-                            .bind(s::X4, &x.view)
-                            .bind(s::SKIP1, &x2.view)
-                            .bind(s::SKIP4, &x2.view)
-                            .bind(s::V4, &scratch_v.view)
-                    }
-                    (false, false) => {
-                        use slots::conv3d_winograd_input as s;
-                        Dispatch::new(KernelId::Conv3dWinogradInput)
-                            .spec(s::LOCAL_SIZE_X, XFORM_WG)
-                            .bind(s::X1, &x.view)
-                            .bind(s::SKIP1, &x2.view)
-                            .bind(s::V, &scratch_v.view)
-                    }
-                    (false, true) => {
-                        use slots::conv3d_winograd_f4_input as s;
-                        Dispatch::new(KernelId::Conv3dWinogradF4Input)
-                            .spec(s::LOCAL_SIZE_X, XFORM_WG)
-                            .bind(s::X1, &x.view)
-                            .bind(s::SKIP1, &x2.view)
-                            .bind(s::V, &scratch_v.view)
-                    }
+                // The F(4) kernels bind as their F(2) counterparts (checked at compile time).
+                let dispatch = if quads {
+                    use slots::conv3d_winograd_input4 as s;
+                    Dispatch::new(if f4 { KernelId::Conv3dWinogradF4Input4 } else { KernelId::Conv3dWinogradInput4 })
+                        .spec(s::LOCAL_SIZE_X, XFORM_WG)
+                        .bind(s::X1, &x.view)
+                        .bind(s::X4, &x.view)
+                        .bind(s::SKIP1, &x2.view)
+                        .bind(s::SKIP4, &x2.view)
+                        .bind(s::V4, &scratch_v.view)
+                } else {
+                    use slots::conv3d_winograd_input as s;
+                    Dispatch::new(if f4 { KernelId::Conv3dWinogradF4Input } else { KernelId::Conv3dWinogradInput })
+                        .spec(s::LOCAL_SIZE_X, XFORM_WG)
+                        .bind(s::X1, &x.view)
+                        .bind(s::SKIP1, &x2.view)
+                        .bind(s::V, &scratch_v.view)
                 };
                 // A quad kernel's invocation takes 4 tiles.
                 let lanes = if quads { np / 4 } else { np };
@@ -342,43 +354,22 @@ fn stages(
                 };
                 let bytes = 4 * (cout * ntiles * (points + m * m * m * (1 + usize::from(residual.is_some())))) as u64;
                 let (bias_v, res_v) = (bias.map_or(&x.view, |t| &t.view), residual.map_or(&x.view, |t| &t.view));
-                let dispatch = match (quads, f4) {
-                    (true, false) => {
-                        use slots::conv3d_winograd_output4 as s;
-                        Dispatch::new(KernelId::Conv3dWinogradOutput4)
-                            .spec(s::LOCAL_SIZE_X, XFORM_WG)
-                            .bind(s::Y4, &scratch_y.view)
-                            .bind(s::BIAS, bias_v)
-                            .bind(s::RESIDUAL4, res_v)
-                            .bind(s::DST4, &out.view)
-                    }
-                    (true, true) => {
-                        use slots::conv3d_winograd_f4_output4 as s;
-                        Dispatch::new(KernelId::Conv3dWinogradF4Output4)
-                            .spec(s::LOCAL_SIZE_X, XFORM_WG)
-                            .bind(s::Y4, &scratch_y.view)
-                            .bind(s::BIAS, bias_v)
-                            .bind(s::RESIDUAL4, res_v)
-                            .bind(s::DST4, &out.view)
-                    }
-                    (false, false) => {
-                        use slots::conv3d_winograd_output as s;
-                        Dispatch::new(KernelId::Conv3dWinogradOutput)
-                            .spec(s::LOCAL_SIZE_X, XFORM_WG)
-                            .bind(s::Y1, &scratch_y.view)
-                            .bind(s::BIAS, bias_v)
-                            .bind(s::RESIDUAL, res_v)
-                            .bind(s::DST, &out.view)
-                    }
-                    (false, true) => {
-                        use slots::conv3d_winograd_f4_output as s;
-                        Dispatch::new(KernelId::Conv3dWinogradF4Output)
-                            .spec(s::LOCAL_SIZE_X, XFORM_WG)
-                            .bind(s::Y1, &scratch_y.view)
-                            .bind(s::BIAS, bias_v)
-                            .bind(s::RESIDUAL, res_v)
-                            .bind(s::DST, &out.view)
-                    }
+                let dispatch = if quads {
+                    use slots::conv3d_winograd_output4 as s;
+                    Dispatch::new(if f4 { KernelId::Conv3dWinogradF4Output4 } else { KernelId::Conv3dWinogradOutput4 })
+                        .spec(s::LOCAL_SIZE_X, XFORM_WG)
+                        .bind(s::Y4, &scratch_y.view)
+                        .bind(s::BIAS, bias_v)
+                        .bind(s::RESIDUAL4, res_v)
+                        .bind(s::DST4, &out.view)
+                } else {
+                    use slots::conv3d_winograd_output as s;
+                    Dispatch::new(if f4 { KernelId::Conv3dWinogradF4Output } else { KernelId::Conv3dWinogradOutput })
+                        .spec(s::LOCAL_SIZE_X, XFORM_WG)
+                        .bind(s::Y1, &scratch_y.view)
+                        .bind(s::BIAS, bias_v)
+                        .bind(s::RESIDUAL, res_v)
+                        .bind(s::DST, &out.view)
                 };
                 let lanes = if quads { ntiles / 4 } else { ntiles };
                 let dispatch = dispatch.groups(
