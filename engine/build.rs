@@ -215,12 +215,7 @@ fn compile_glslang(
                 .map_err(|e| format!("{what}: no glslang >= 13 and no committed {}: {e}", committed.display()))?;
         }
     }
-    let o = Command::new(spirv_val)
-        .arg("--target-env")
-        .arg(TARGET_ENV)
-        .arg(spv)
-        .output()
-        .map_err(|e| format!("cannot run spirv-val: {e}"))?;
+    let o = spirv_val_output(spirv_val, spv)?;
     if !o.status.success() {
         let text = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
         // spirv-val before 2023.2 does not know SPV_KHR_cooperative_matrix's capability.
@@ -284,6 +279,16 @@ fn spv_name(src: &Source, v: &Variant) -> String {
     format!("{}__{}.spv", src.stem, v.name)
 }
 
+/// spirv-val's verdict on `spv` for the kernels' target environment.
+fn spirv_val_output(spirv_val: &Path, spv: &Path) -> Result<std::process::Output, String> {
+    Command::new(spirv_val)
+        .arg("--target-env")
+        .arg(TARGET_ENV)
+        .arg(spv)
+        .output()
+        .map_err(|e| format!("cannot run spirv-val: {e}"))
+}
+
 fn compile(glslc: &Path, spirv_val: &Path, root: &Path, src: &Source, v: &Variant, spv: &Path) -> Result<(), String> {
     let mut cmd = Command::new(glslc);
     cmd.arg("-fshader-stage=compute")
@@ -308,12 +313,7 @@ fn compile(glslc: &Path, spirv_val: &Path, root: &Path, src: &Source, v: &Varian
             String::from_utf8_lossy(&o.stderr)
         ));
     }
-    let o = Command::new(spirv_val)
-        .arg("--target-env")
-        .arg(TARGET_ENV)
-        .arg(spv)
-        .output()
-        .map_err(|e| format!("cannot run spirv-val: {e}"))?;
+    let o = spirv_val_output(spirv_val, spv)?;
     if !o.status.success() {
         return Err(format!(
             "{} (variant `{}`): spirv-val rejected the SPIR-V:\n{}{}",
