@@ -24,6 +24,11 @@ fn main() {
 fn run() -> Result<()> {
     let args: Vec<String> = std::env::args().collect();
     let reference = !args.iter().any(|a| a == "--no-reference");
+    // The value of a round-count flag, when given and in 1..=20.
+    let count = |flag: &str| -> Option<usize> {
+        let value = args.iter().position(|a| a == flag).and_then(|i| args.get(i + 1))?;
+        value.parse().ok().filter(|n| (1..=20).contains(n))
+    };
     let batch: usize = args
         .iter()
         .position(|a| a == "--batch")
@@ -47,13 +52,7 @@ fn run() -> Result<()> {
         ctx.write(t, &vec![0.01; batch * 768])?;
     }
     if args.iter().any(|a| a == "--winograd-ab") {
-        let rounds: usize = args
-            .iter()
-            .position(|a| a == "--rounds")
-            .and_then(|i| args.get(i + 1))
-            .and_then(|v| v.parse().ok())
-            .filter(|&n| (1..=20).contains(&n))
-            .unwrap_or(3);
+        let rounds = count("--rounds").unwrap_or(3);
         lasvk_engine::ops::conv3d_tune::set_winograd_builtin(false);
         let direct_w = lasvk_benches::random_occupancy_weights(&ctx, &cfg, Precision::F32)?;
         let direct = OccupancyForward::record(&ctx, &direct_w, batch)?;
@@ -145,13 +144,7 @@ fn run() -> Result<()> {
     // `--interleave N`: N rounds of las-vk (best of the runs) then PyTorch (a fresh process,
     // best of 3), so that both see the same stretch of a machine whose speed drifts; the
     // per-round ratios and their median.
-    let interleave: usize = args
-        .iter()
-        .position(|a| a == "--interleave")
-        .and_then(|i| args.get(i + 1))
-        .and_then(|v| v.parse().ok())
-        .filter(|&n| (1..=20).contains(&n))
-        .unwrap_or(0);
+    let interleave = count("--interleave").unwrap_or(0);
     let mut ratios = Vec::new();
     for round in 0..interleave {
         let ms = lasvk_benches::best_gpu_ms(&fwd.graph, runs)?;

@@ -169,32 +169,8 @@ impl Context {
         let (physical, info) = devices.into_iter().nth(chosen).expect("chosen index is valid");
         let queue_family = info.compute_queue_family.expect("usable device has a compute queue");
 
-        let priorities = [1.0f32];
-        let queues =
-            [vk::DeviceQueueCreateInfo::default().queue_family_index(queue_family).queue_priorities(&priorities)];
-        // Features las-vk uses when present.
-        let mut f11 = vk::PhysicalDeviceVulkan11Features::default().storage_buffer16_bit_access(info.storage_f16);
-        let mut f12 = vk::PhysicalDeviceVulkan12Features::default()
-            .shader_float16(info.shader_f16)
-            .shader_int8(info.shader_int8)
-            .storage_buffer8_bit_access(info.storage_int8)
-            .vulkan_memory_model(info.cooperative_matrix);
-        let mut f16_storage =
-            vk::PhysicalDevice16BitStorageFeatures::default().storage_buffer16_bit_access(info.storage_f16);
-        let mut coop = vk::PhysicalDeviceCooperativeMatrixFeaturesKHR::default().cooperative_matrix(true);
-        let coop_ext = [ash::khr::cooperative_matrix::NAME.as_ptr()];
-        let mut create = vk::DeviceCreateInfo::default().queue_create_infos(&queues);
-        if info.api_version >= vk::API_VERSION_1_2 && instance.api_version >= vk::API_VERSION_1_2 {
-            create = create.push_next(&mut f11).push_next(&mut f12);
-            // Only where `device::query` found it (never on lavapipe).
-            if info.cooperative_matrix {
-                create = create.push_next(&mut coop).enabled_extension_names(&coop_ext);
-            }
-        } else {
-            create = create.push_next(&mut f16_storage);
-        }
-        // SAFETY: `physical` belongs to `instance`; the create info points at live locals.
-        let device = unsafe { instance.raw.create_device(physical, &create, None) }.call("vkCreateDevice")?;
+        // SAFETY: `physical` belongs to `instance`.
+        let device = unsafe { device::create_device(&instance, physical, &info, queue_family) }?;
         // SAFETY: family and index were requested above.
         let queue = unsafe { device.get_device_queue(queue_family, 0) };
 

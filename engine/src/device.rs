@@ -280,6 +280,45 @@ unsafe fn cooperative_matrix_f16(instance: &Instance, pd: vk::PhysicalDevice) ->
     }
 }
 
+/// Creates a logical device on `physical` (described by `info`) with one queue of
+/// `queue_family` and the features las-vk uses where present: 16-bit storage, f16 and int8
+/// arithmetic, 8-bit storage, and VK_KHR_cooperative_matrix with the Vulkan memory model where
+/// `query` found a usable configuration (never on lavapipe). The context's device and the
+/// compile warm-up's devices are made here, so that their kernels compile the same way.
+///
+/// # Safety
+/// `physical` must be a physical device of `instance`.
+pub(crate) unsafe fn create_device(
+    instance: &Instance,
+    physical: vk::PhysicalDevice,
+    info: &DeviceInfo,
+    queue_family: u32,
+) -> Result<ash::Device> {
+    let priorities = [1.0f32];
+    let queues = [vk::DeviceQueueCreateInfo::default().queue_family_index(queue_family).queue_priorities(&priorities)];
+    let mut f11 = vk::PhysicalDeviceVulkan11Features::default().storage_buffer16_bit_access(info.storage_f16);
+    let mut f12 = vk::PhysicalDeviceVulkan12Features::default()
+        .shader_float16(info.shader_f16)
+        .shader_int8(info.shader_int8)
+        .storage_buffer8_bit_access(info.storage_int8)
+        .vulkan_memory_model(info.cooperative_matrix);
+    let mut f16_storage =
+        vk::PhysicalDevice16BitStorageFeatures::default().storage_buffer16_bit_access(info.storage_f16);
+    let mut coop = vk::PhysicalDeviceCooperativeMatrixFeaturesKHR::default().cooperative_matrix(true);
+    let coop_ext = [ash::khr::cooperative_matrix::NAME.as_ptr()];
+    let mut create = vk::DeviceCreateInfo::default().queue_create_infos(&queues);
+    if info.api_version >= vk::API_VERSION_1_2 && instance.api_version >= vk::API_VERSION_1_2 {
+        create = create.push_next(&mut f11).push_next(&mut f12);
+        if info.cooperative_matrix {
+            create = create.push_next(&mut coop).enabled_extension_names(&coop_ext);
+        }
+    } else {
+        create = create.push_next(&mut f16_storage);
+    }
+    // SAFETY: the caller guarantees `physical`; the create info points at live locals.
+    unsafe { instance.raw.create_device(physical, &create, None) }.call("vkCreateDevice")
+}
+
 /// Prefers a compute family with timestamps; any compute family otherwise.
 fn choose_queue_family(families: &[vk::QueueFamilyProperties]) -> Option<u32> {
     let compute = |f: &vk::QueueFamilyProperties| f.queue_flags.contains(vk::QueueFlags::COMPUTE) && f.queue_count > 0;

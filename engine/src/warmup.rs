@@ -264,32 +264,12 @@ struct Worker<'a> {
 
 impl<'a> Worker<'a> {
     fn new(shared: &'a crate::context::DeviceShared) -> Result<Self> {
-        let instance = &shared.instance.raw;
-        let priorities = [1.0f32];
-        let queues = [vk::DeviceQueueCreateInfo::default()
-            .queue_family_index(shared.queue_family)
-            .queue_priorities(&priorities)];
         // The same features as the context's device: f16 views and 16-bit storage kernels
         // must compile the same way.
-        let info = &shared.info;
-        let mut f11 = vk::PhysicalDeviceVulkan11Features::default().storage_buffer16_bit_access(info.storage_f16);
-        let mut f12 = vk::PhysicalDeviceVulkan12Features::default()
-            .shader_float16(info.shader_f16)
-            .shader_int8(info.shader_int8)
-            .storage_buffer8_bit_access(info.storage_int8)
-            .vulkan_memory_model(info.cooperative_matrix);
-        let mut coop = vk::PhysicalDeviceCooperativeMatrixFeaturesKHR::default().cooperative_matrix(true);
-        let coop_ext = [ash::khr::cooperative_matrix::NAME.as_ptr()];
-        let mut create = vk::DeviceCreateInfo::default().queue_create_infos(&queues);
-        if info.api_version >= vk::API_VERSION_1_2 && shared.instance.api_version >= vk::API_VERSION_1_2 {
-            create = create.push_next(&mut f11).push_next(&mut f12);
-            if info.cooperative_matrix {
-                create = create.push_next(&mut coop).enabled_extension_names(&coop_ext);
-            }
-        }
-        // SAFETY: the physical device belongs to the instance; the create info points at
-        // live locals.
-        let device = unsafe { instance.create_device(shared.physical, &create, None) }.call("vkCreateDevice")?;
+        // SAFETY: the physical device belongs to the instance.
+        let device = unsafe {
+            crate::device::create_device(&shared.instance, shared.physical, &shared.info, shared.queue_family)
+        }?;
         let mut w = Worker {
             shared,
             device,
