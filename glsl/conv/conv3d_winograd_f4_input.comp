@@ -2,9 +2,9 @@
 // Input transform of the three-stage Winograd F(4x4x4, 3x3x3) conv (conv3d_winograd_gemm.rs):
 // for one slab of output tiles (whole z planes of 4x4x4 tiles, one batch element) and one input
 // channel, each invocation turns its tile's 6x6x6 input patch d (pad 1, zeros outside) into
-// V = B^T d B along each axis and stores its 216 values at v[(p * CIN + ci) * NP + n],
-// p = 36 z + 6 y + x: for each transform-domain point a (C_in, NP) matrix with the slab's tiles
-// contiguous, as the products read them. Tiles n in [NTILES, NP) store zeros.
+// V = B^T d B along each axis and stores its 216 values (p = 36 z + 6 y + x) at
+// v[wino_index(ci, p, n)] (winograd_layout.glsl): one contiguous run of the tile's block.
+// Tiles n in [NTILES, NP) store zeros.
 //   B^T = [4 0 -5 0 1 0; 0 -4 -4 1 1 0; 0 4 -4 -1 1 0; 0 -2 -1 2 1 0; 0 2 -1 -2 1 0; 0 4 0 -5 0 1]
 // (interpolation points 0, 1, -1, 2, -2 and infinity).
 // Skip concat: channels [0, CIN1) from x, [CIN1, CIN) from skip (one channel a workgroup row,
@@ -12,6 +12,7 @@
 #extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_control_flow_attributes : require
 #include "common.glsl"
+#include "winograd_layout.glsl"
 
 layout(local_size_x_id = 0) in; // set by the op
 
@@ -26,7 +27,7 @@ layout(push_constant) uniform Slab {
     uint batch;  // the batch element of this slab
     uint tz0;    // first z plane of tiles in the slab
     uint ntiles; // tiles in the slab
-    uint np;     // tiles as stored (ntiles rounded up to a multiple of 8)
+    uint np;     // tiles as stored (winograd_layout.glsl)
 } s;
 
 // B^T applied to one 6-vector.
@@ -82,7 +83,7 @@ void main() {
             BT6(r0, r1, r2, r3, r4, r5, dd[0][j][i], dd[1][j][i], dd[2][j][i], dd[3][j][i], dd[4][j][i], dd[5][j][i])
         }
     }
-    const uint stride = s.cin * s.np;
+    const uint at = wino_index(ci, 0u, n, 216u, s.np), tb = wino_block(s.np);
     [[unroll]] for (uint p = 0; p < 216; ++p)
-        v.data[p * stride + ci * s.np + n] = dd[p / 36][(p / 6) % 6][p % 6];
+        v.data[at + p * tb] = dd[p / 36][(p / 6) % 6][p % 6];
 }

@@ -2,10 +2,11 @@
 // conv3d_winograd_f4_input.comp for rows of whole quads of F(4) tiles (W % 16 == 0): each
 // invocation transforms 4 adjacent tiles along x, the components of its vec4s. Per input row of
 // the 6x6x18 patch it loads four aligned vec4s and the voxels left and right of them, and it
-// stores each transform-domain value of its 4 tiles as one vec4 (v[(p * CIN + ci) * NP + 4 q ..]).
+// stores each transform-domain value of its 4 tiles as one vec4 (at wino_index(ci, p, 4 q)).
 #extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_control_flow_attributes : require
 #include "common.glsl"
+#include "winograd_layout.glsl"
 
 layout(local_size_x_id = 0) in; // set by the op
 
@@ -90,7 +91,8 @@ void main() {
             BT6(r0, r1, r2, r3, r4, r5, dd[0][j][i], dd[1][j][i], dd[2][j][i], dd[3][j][i], dd[4][j][i], dd[5][j][i])
         }
     }
-    const uint stride4 = s.cin * s.np / 4;
+    // Quads never straddle a block (blocks hold a multiple of 8 tiles).
+    const uint at4 = wino_index(ci, 0u, 4u * q, 216u, s.np) / 4u, tb4 = wino_block(s.np) / 4u;
     [[unroll]] for (uint p = 0; p < 216; ++p)
-        v4.data[p * stride4 + ci * (s.np / 4) + q] = dd[p / 36][(p / 6) % 6][p % 6];
+        v4.data[at4 + p * tb4] = dd[p / 36][(p / 6) % 6][p % 6];
 }

@@ -1,13 +1,14 @@
 #version 450
 // Output transform of the three-stage Winograd F(4x4x4, 3x3x3) conv (conv3d_winograd_gemm.rs):
 // for one slab of output tiles and one output channel, each invocation reads its tile's 216
-// transform-domain sums m[p] = y[(p * COUT + co) * NP + n] (the products' output), and writes
+// transform-domain sums m[p] = y[wino_index(co, p, n)] (the products' output), and writes
 // the 4x4x4 outputs A^T m A along each axis, plus bias and residual; outputs past the volume's
 // edge (extents not a multiple of 4) are not written.
 //   A^T = [1 1 1 1 1 0; 0 1 -1 2 -2 0; 0 1 1 4 4 0; 0 1 -1 8 -8 1].
 #extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_control_flow_attributes : require
 #include "common.glsl"
+#include "winograd_layout.glsl"
 
 layout(local_size_x_id = 0) in; // set by the op
 
@@ -41,9 +42,9 @@ void main() {
     const uint TH = (s.h + 3) / 4, TW = (s.w + 3) / 4;
     const uint tz = s.tz0 + n / (TH * TW), ty = (n / TW) % TH, tx = n % TW;
     float m[6][6][6];
-    const uint stride = s.cout * s.np;
+    const uint at = wino_index(co, 0u, n, 216u, s.np), tb = wino_block(s.np);
     [[unroll]] for (uint p = 0; p < 216; ++p)
-        m[p / 36][(p / 6) % 6][p % 6] = texelFetch(y1, int(p * stride + co * s.np + n)).x;
+        m[p / 36][(p / 6) % 6][p % 6] = texelFetch(y1, int(at + p * tb)).x;
     // A^T along x, then y, then z (into the first four entries of each axis).
     [[unroll]] for (uint k = 0; k < 6; ++k) {
         [[unroll]] for (uint j = 0; j < 6; ++j) {

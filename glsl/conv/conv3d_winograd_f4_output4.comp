@@ -6,6 +6,7 @@
 #extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_control_flow_attributes : require
 #include "common.glsl"
+#include "winograd_layout.glsl"
 
 layout(local_size_x_id = 0) in; // set by the op
 
@@ -40,9 +41,9 @@ void main() {
     const uint n = 4 * q;
     const uint tz = s.tz0 + n / (TH * 4 * TQ), ty = (q / TQ) % TH, qx = q % TQ;
     vec4 m[6][6][6];
-    const uint stride4 = s.cout * s.np / 4;
+    const uint at4 = wino_index(co, 0u, 4u * q, 216u, s.np) / 4u, tb4 = wino_block(s.np) / 4u;
     [[unroll]] for (uint p = 0; p < 216; ++p)
-        m[p / 36][(p / 6) % 6][p % 6] = texelFetch(y4, int(p * stride4 + co * (s.np / 4) + q));
+        m[p / 36][(p / 6) % 6][p % 6] = texelFetch(y4, int(at4 + p * tb4));
     // A^T along x, then y, then z (into the first four entries of each axis), 4 tiles at once.
     [[unroll]] for (uint k = 0; k < 6; ++k) {
         [[unroll]] for (uint j = 0; j < 6; ++j) {

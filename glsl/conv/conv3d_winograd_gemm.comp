@@ -1,8 +1,10 @@
 #version 450
-// The products of the three-stage Winograd F(2x2x2, 3x3x3) conv (conv3d_winograd_gemm.rs): for
-// each of the 64 transform-domain points p (workgroup z), y[p] (C_out, NP) = U[p] (C_out, C_in)
-// x v[p] (C_in, NP), with v from conv3d_winograd_input.comp and U the weights transformed at
-// load (layout (64 p, C_out, C_in), p = 16 a + 4 b + c). Register-tiled as
+// The products of the three-stage Winograd F(2x2x2, 3x3x3) or F(4x4x4, 3x3x3) conv
+// (conv3d_winograd_gemm.rs): for each of the 64 or 216 transform-domain points p (workgroup z),
+// y[p] (C_out, NP) = U[p] (C_out, C_in) x v[p] (C_in, NP), with v from the input transform
+// and U the weights transformed at load (layout (points, C_out, C_in)). v and y are laid out as
+// winograd_layout.glsl says: the tiles of one (channel, point) lie in contiguous blocks of up
+// to 64, which a subgroup reads or writes whole. Register-tiled as
 // conv3d_row4's k1 variant: lane l owns 8 adjacent tiles (two vec4 loads per input channel)
 // and TM output channels; lane l loads the weights of input channel c0 + l, and subgroupShuffle
 // broadcasts them, so each broadcast weight feeds 8 multiply-adds, and four input channels are
@@ -13,6 +15,7 @@
 #extension GL_KHR_shader_subgroup_basic : require
 #extension GL_KHR_shader_subgroup_shuffle : require
 #include "common.glsl"
+#include "winograd_layout.glsl"
 
 layout(constant_id = 0) const uint WG = 64;  // multiple of SG
 layout(constant_id = 1) const uint TM = 16;  // output channels a subgroup
@@ -26,7 +29,8 @@ layout(set = 0, binding = 2) writeonly buffer Dst4 { vec4 data[]; } y4;
 layout(push_constant) uniform Shape {
     uint cin;
     uint cout;
-    uint np; // tiles as stored, a multiple of 8
+    uint np; // tiles as stored (winograd_layout.glsl)
+    uint points; // transform-domain points: 64 (F(2)) or 216 (F(4))
 } s;
 
 #define VPL 8u
@@ -38,7 +42,8 @@ void main() {
     const uint chunk = gl_WorkGroupID.x * WG + gl_LocalInvocationID.x;
     // Lanes past the last tile compute a clamped duplicate (shuffles need every lane).
     const uint n0 = min(chunk * VPL, s.np - VPL);
-    const uint np4 = s.np / 4;
+    // Consecutive input channels of one point and tile, in vec4s.
+    const uint cs4 = wino_channel_stride(s.points, s.np) / 4;
     float acc[TM][VPL];
     [[unroll]] for (uint i = 0; i < TM; ++i) {
         [[unroll]] for (uint e = 0; e < VPL; ++e) acc[i][e] = 0.0;
@@ -50,13 +55,13 @@ void main() {
             const uint co = min(co0 + i, s.cout - 1);
             wt[i] = texelFetch(u1, int((p * s.cout + co) * s.cin + wci)).x;
         }
-        const uint vb = (p * s.cin + c0) * np4 + n0 / 4;
+        const uint vb = wino_index(c0, p, n0, s.points, s.np) / 4;
         if (c0 + SG <= s.cin) {
             [[unroll]] for (uint kk = 0; kk < SG; kk += 4) {
                 vec4 lo[4], hi[4];
                 [[unroll]] for (uint j = 0; j < 4; ++j) {
-                    lo[j] = texelFetch(v4, int(vb + (kk + j) * np4));
-                    hi[j] = texelFetch(v4, int(vb + (kk + j) * np4 + 1));
+                    lo[j] = texelFetch(v4, int(vb + (kk + j) * cs4));
+                    hi[j] = texelFetch(v4, int(vb + (kk + j) * cs4 + 1));
                 }
                 [[unroll]] for (uint i = 0; i < TM; ++i) {
                     const float w0 = subgroupShuffle(wt[i], kk), w1 = subgroupShuffle(wt[i], kk + 1);
@@ -71,7 +76,7 @@ void main() {
             }
         } else {
             for (uint kk = 0; kk < s.cin - c0; ++kk) {
-                const vec4 p0 = texelFetch(v4, int(vb + kk * np4)), p1 = texelFetch(v4, int(vb + kk * np4 + 1));
+                const vec4 p0 = texelFetch(v4, int(vb + kk * cs4)), p1 = texelFetch(v4, int(vb + kk * cs4 + 1));
                 const float va[VPL] = float[VPL](p0.x, p0.y, p0.z, p0.w, p1.x, p1.y, p1.z, p1.w);
                 [[unroll]] for (uint i = 0; i < TM; ++i) {
                     const float wa = subgroupShuffle(wt[i], kk);
@@ -84,7 +89,7 @@ void main() {
     [[unroll]] for (uint i = 0; i < TM; ++i) {
         const uint co = co0 + i;
         if (co < s.cout) {
-            const uint o4 = ((p * s.cout + co) * s.np + n0) / 4;
+            const uint o4 = wino_index(co, p, n0, s.points, s.np) / 4;
             y4.data[o4] = vec4(acc[i][0], acc[i][1], acc[i][2], acc[i][3]);
             y4.data[o4 + 1] = vec4(acc[i][4], acc[i][5], acc[i][6], acc[i][7]);
         }

@@ -2,15 +2,16 @@
 // Input transform of the three-stage Winograd F(2x2x2, 3x3x3) conv (conv3d_winograd_gemm.rs):
 // for one slab of output tiles (whole z planes of tiles, one batch element) and one input
 // channel, each invocation turns its tile's 4x4x4 input patch d (pad 1, zeros outside) into
-// V = B^T d B along each axis and stores its 64 values at v[(p * CIN + ci) * NP + n]: for each
-// transform-domain point p, a (C_in, NP) matrix with the slab's tiles n contiguous, which the
-// products read as vec4s. Tiles n in [NTILES, NP) (padding to whole vec4 pairs) store zeros.
+// V = B^T d B along each axis and stores its 64 values at v[wino_index(ci, p, n)]
+// (winograd_layout.glsl): one contiguous run of the tile's block. Tiles n in [NTILES, NP)
+// (padding) store zeros.
 //   B^T = [1 0 -1 0; 0 1 1 0; 0 -1 1 0; 0 1 0 -1].
 // Skip concat: channels [0, CIN1) from x, [CIN1, CIN) from skip (one channel a workgroup row,
 // so the choice is uniform).
 #extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_control_flow_attributes : require
 #include "common.glsl"
+#include "winograd_layout.glsl"
 
 layout(local_size_x_id = 0) in; // set by the op
 
@@ -25,7 +26,7 @@ layout(push_constant) uniform Slab {
     uint batch;  // the batch element of this slab
     uint tz0;    // first z plane of tiles in the slab
     uint ntiles; // tiles in the slab
-    uint np;     // tiles as stored (ntiles rounded up to a multiple of 8)
+    uint np;     // tiles as stored (winograd_layout.glsl)
 } s;
 
 void main() {
@@ -71,7 +72,7 @@ void main() {
             dd[0][j][i] = r0 - r2; dd[1][j][i] = r1 + r2; dd[2][j][i] = r2 - r1; dd[3][j][i] = r1 - r3;
         }
     }
-    const uint stride = s.cin * s.np;
+    const uint at = wino_index(ci, 0u, n, 64u, s.np), tb = wino_block(s.np);
     [[unroll]] for (uint p = 0; p < 64; ++p)
-        v.data[p * stride + ci * s.np + n] = dd[p / 16][(p / 4) % 4][p % 4];
+        v.data[at + p * tb] = dd[p / 16][(p / 4) % 4][p % 4];
 }

@@ -2,11 +2,12 @@
 // conv3d_winograd_input.comp for rows of whole tile quads (W % 8 == 0): each invocation
 // transforms 4 adjacent tiles along x, the components of its vec4s. Per input row of the 4x4x10
 // patch it loads two aligned vec4s and the voxels left and right of them, and it stores each
-// transform-domain value of its 4 tiles as one vec4 (v[(p * CIN + ci) * NP + 4 q ..]), a quarter
+// transform-domain value of its 4 tiles as one vec4 (at wino_index(ci, p, 4 q)), a quarter
 // of the loads and stores of the scalar kernel.
 #extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_control_flow_attributes : require
 #include "common.glsl"
+#include "winograd_layout.glsl"
 
 layout(local_size_x_id = 0) in; // set by the op
 
@@ -23,7 +24,7 @@ layout(push_constant) uniform Slab {
     uint batch;  // the batch element of this slab
     uint tz0;    // first z plane of tiles in the slab
     uint ntiles; // tiles in the slab (a multiple of 4)
-    uint np;     // tiles as stored (ntiles rounded up to a multiple of 8)
+    uint np;     // tiles as stored (winograd_layout.glsl)
 } s;
 
 void main() {
@@ -79,7 +80,8 @@ void main() {
             dd[0][j][i] = r0 - r2; dd[1][j][i] = r1 + r2; dd[2][j][i] = r2 - r1; dd[3][j][i] = r1 - r3;
         }
     }
-    const uint stride4 = s.cin * s.np / 4;
+    // Quads never straddle a block (blocks hold a multiple of 8 tiles).
+    const uint at4 = wino_index(ci, 0u, 4u * q, 64u, s.np) / 4u, tb4 = wino_block(s.np) / 4u;
     [[unroll]] for (uint p = 0; p < 64; ++p)
-        v4.data[p * stride4 + ci * (s.np / 4) + q] = dd[p / 16][(p / 4) % 4][p % 4];
+        v4.data[at4 + p * tb4] = dd[p / 16][(p / 4) % 4][p % 4];
 }

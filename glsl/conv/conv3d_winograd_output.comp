@@ -1,13 +1,14 @@
 #version 450
 // Output transform of the three-stage Winograd F(2x2x2, 3x3x3) conv (conv3d_winograd_gemm.rs):
 // for one slab of output tiles and one output channel, each invocation reads its tile's 64
-// transform-domain sums m[p] = y[(p * COUT + co) * NP + n] (the products' output), and writes
+// transform-domain sums m[p] = y[wino_index(co, p, n)] (the products' output), and writes
 // the 2x2x2 outputs A^T m A along each axis, plus bias and residual; outputs past the volume's
 // edge (odd extents) are not written.
 //   A^T = [1 1 1 0; 0 1 -1 -1].
 #extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_control_flow_attributes : require
 #include "common.glsl"
+#include "winograd_layout.glsl"
 
 layout(local_size_x_id = 0) in; // set by the op
 
@@ -33,9 +34,9 @@ void main() {
     const uint TH = (s.h + 1) / 2, TW = (s.w + 1) / 2;
     const uint tz = s.tz0 + n / (TH * TW), ty = (n / TW) % TH, tx = n % TW;
     float m[4][4][4];
-    const uint stride = s.cout * s.np;
+    const uint at = wino_index(co, 0u, n, 64u, s.np), tb = wino_block(s.np);
     [[unroll]] for (uint p = 0; p < 64; ++p)
-        m[p / 16][(p / 4) % 4][p % 4] = texelFetch(y1, int(p * stride + co * s.np + n)).x;
+        m[p / 16][(p / 4) % 4][p % 4] = texelFetch(y1, int(at + p * tb)).x;
     // A^T along x, then y, then z (into the first two entries of each axis).
     [[unroll]] for (uint k = 0; k < 4; ++k) {
         [[unroll]] for (uint j = 0; j < 4; ++j) {

@@ -6,6 +6,7 @@
 #extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_control_flow_attributes : require
 #include "common.glsl"
+#include "winograd_layout.glsl"
 
 layout(local_size_x_id = 0) in; // set by the op
 
@@ -32,9 +33,9 @@ void main() {
     const uint n = 4 * q;
     const uint tz = s.tz0 + n / (TH * 4 * TQ), ty = (q / TQ) % TH, qx = q % TQ;
     vec4 m[4][4][4];
-    const uint stride4 = s.cout * s.np / 4;
+    const uint at4 = wino_index(co, 0u, 4u * q, 64u, s.np) / 4u, tb4 = wino_block(s.np) / 4u;
     [[unroll]] for (uint p = 0; p < 64; ++p)
-        m[p / 16][(p / 4) % 4][p % 4] = texelFetch(y4, int(p * stride4 + co * (s.np / 4) + q));
+        m[p / 16][(p / 4) % 4][p % 4] = texelFetch(y4, int(at4 + p * tb4));
     // A^T along x, then y (into the first two entries of each axis), for the 4 tiles at once.
     [[unroll]] for (uint k = 0; k < 4; ++k) {
         [[unroll]] for (uint j = 0; j < 4; ++j) {

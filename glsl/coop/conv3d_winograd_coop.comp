@@ -3,8 +3,9 @@
 // cooperative matrices (VK_KHR_cooperative_matrix): for each transform-domain point p
 // (workgroup z), y[p] (C_out, NP) = U[p] (C_out, C_in) x v[p] (C_in, NP), with f16 operands
 // and f32 accumulation in 16x16x16 subgroup-scope matrices. Same inputs and output layout as
-// conv3d_winograd_gemm.comp: v (64 p, C_in, NP) f32 from conv3d_winograd_input.comp, U the
-// transformed weights (64 p, C_out, C_in) (f32 or f16 texels), y (64 p, C_out, NP) f32.
+// conv3d_winograd_gemm.comp: v (C_in, 64 p, NP) f32 from conv3d_winograd_input.comp and y
+// (C_out, 64 p, NP) f32 laid out as winograd_layout.glsl says, U the transformed weights
+// (64 p, C_out, C_in) (f32 or f16 texels).
 // A workgroup is one subgroup and owns 16 output channels x 16 NB tiles: each step stages a
 // 16-channel slice of U and v in shared memory as f16 (zero past C_in, C_out and NP), then
 // multiplies; the result goes through shared memory so that edges are stored in bounds. Where
@@ -17,6 +18,8 @@
 #extension GL_KHR_memory_scope_semantics : require
 #extension GL_KHR_shader_subgroup_basic : require
 #extension GL_EXT_shader_explicit_arithmetic_types_float16 : require
+#extension GL_GOOGLE_include_directive : require
+#include "winograd_layout.glsl"
 
 layout(constant_id = 0) const uint SG = 32; // workgroup size: the device's subgroup size
 layout(local_size_x_id = 0) in;
@@ -29,6 +32,7 @@ layout(push_constant) uniform Shape {
     uint cin;
     uint cout;
     uint np; // tiles as stored
+    uint points; // transform-domain points (64: F(2) weights only)
 } s;
 
 #define T 16u  // matrix side (M = N = K)
@@ -57,7 +61,7 @@ void main() {
         }
         for (uint i = lane; i < T * BN; i += SG) {
             const uint ci = k0 + i / BN, n = n0 + i % BN;
-            const float x = ci < s.cin && n < s.np ? texelFetch(v1, int((p * s.cin + ci) * s.np + n)).x : 0.0;
+            const float x = ci < s.cin && n < s.np ? texelFetch(v1, int(wino_index(ci, p, n, s.points, s.np))).x : 0.0;
             sb[i] = float16_t(x);
         }
         barrier();
@@ -80,6 +84,6 @@ void main() {
     barrier();
     for (uint i = lane; i < T * BN; i += SG) {
         const uint co = co0 + i / BN, n = n0 + i % BN;
-        if (co < s.cout && n < s.np) y1.data[(p * s.cout + co) * s.np + n] = sc[i];
+        if (co < s.cout && n < s.np) y1.data[wino_index(co, p, n, s.points, s.np)] = sc[i];
     }
 }

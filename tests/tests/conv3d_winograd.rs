@@ -164,7 +164,9 @@ fn winograd_matches_reference_on_odd_shapes() {
     // The three-stage variant: a partial and a whole channel tile, one- and 8-subgroup groups,
     // one slab for the whole volume and one z plane of tiles a slab (1-byte budget: scratch
     // reuse across slabs and batch elements).
-    let gemm: Vec<GemmTiling> = [(8 * sg, 16, 1 << 20), (sg, 3, 1)]
+    // A 96 KiB budget: slabs of one or two z planes of tiles with a partial last slab (the
+    // 36-tile F(4) case), and F(2) slabs of a plane of 80 tiles (two blocks, one partial).
+    let gemm: Vec<GemmTiling> = [(8 * sg, 16, 1 << 20), (sg, 3, 1), (2 * sg, 8, 96 << 10)]
         .into_iter()
         .map(|(wg, tm, slab_bytes)| GemmTiling { wg, tm, slab_bytes })
         .collect();
@@ -181,6 +183,12 @@ fn winograd_matches_reference_on_odd_shapes() {
         (2, 5, 11, 6, 3, 5, 8, true, true),
         (3, 8, 0, 9, 3, 1, 16, true, true),
         (2, 3, 2, 5, 5, 6, 32, true, true),
+        // Slabs of more than one 64-tile block of the scratch layout, not a whole number of
+        // blocks: F(4) 3 x 3 x 8 = 72 tiles (quads, then single tiles), 3 x 3 x 4 = 36 (one
+        // block); F(2) 400, 450 and 200 tiles.
+        (2, 3, 2, 4, 9, 10, 32, true, true),
+        (1, 3, 0, 5, 9, 12, 30, false, true),
+        (1, 2, 0, 3, 9, 10, 16, true, false),
         // The input end: (x, self_cond), 1 + 1 channels -> 32.
         (2, 1, 1, 32, 5, 4, 6, true, false),
         // The output end: 32 -> 1.
@@ -536,7 +544,7 @@ fn coop_kernel_is_reflected_and_marked() {
             (2, "y1", DescriptorKind::Storage, Access::Write),
         ]
     );
-    assert_eq!(info.push_constant_size, 12);
+    assert_eq!(info.push_constant_size, 16);
     assert!(matches!(info.local_size[0], LocalDim::Spec(id) if info.spec_constants[0].id == id));
     assert!(KernelId::ALL.iter().filter(|k| k.info().cooperative_matrix).all(|k| *k == KernelId::Conv3dWinogradCoop));
 }

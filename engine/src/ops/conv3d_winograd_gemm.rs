@@ -23,8 +23,27 @@ use crate::record::{Dispatch, Pod, Recorder};
 /// default.
 pub const SLAB_BYTES: usize = 32 << 20;
 
-/// Tiles a GEMM lane owns (`VPL` in the kernel): slabs store tiles in multiples of it.
+/// Tiles a GEMM lane owns (`VPL` in the kernel).
 const TILES_PER_LANE: usize = 8;
+
+/// Tiles of one block of the scratch layout (`WINO_BLOCK` in glsl/include/winograd_layout.glsl):
+/// a block holds one (channel, point)'s tiles contiguously, and a transform lane's values of all
+/// points one block apart, so that its stores form one stream.
+const LAYOUT_BLOCK: usize = 64;
+
+/// Floats between consecutive channels' matrices beyond `points * np` (`WINO_CHANNEL_PAD`): a
+/// power-of-two channel stride maps a GEMM subgroup's reads onto a few cache sets.
+const CHANNEL_PAD: usize = 16;
+
+/// Tiles a slab of `ntiles` stores: a multiple of a GEMM lane's 8 up to one block, of whole
+/// blocks above (the layout's `NP`).
+fn stored_tiles(ntiles: usize) -> usize {
+    if ntiles <= LAYOUT_BLOCK {
+        ntiles.next_multiple_of(TILES_PER_LANE)
+    } else {
+        ntiles.next_multiple_of(LAYOUT_BLOCK)
+    }
+}
 
 /// The F(4) transform kernels have the bindings and workgroup-size constant of their F(2)
 /// counterparts, so the op binds both through the F(2) slot names.
@@ -78,6 +97,7 @@ struct GemmShape {
     cin: u32,
     cout: u32,
     np: u32,
+    points: u32,
 }
 
 /// Push constants of conv3d_winograd_output (`Slab` in the kernel).
@@ -120,11 +140,16 @@ impl GemmTiling {
 /// z planes of tiles a slab holds: as many as keep `points * channels * tiles` f32 within
 /// `slab_bytes` (at least one).
 fn slab_planes(slab_bytes: usize, points: usize, channels: usize, plane_tiles: usize, planes: usize) -> usize {
-    let per_plane = points * channels * plane_tiles.next_multiple_of(TILES_PER_LANE) * 4;
-    (slab_bytes / per_plane.max(1)).clamp(1, planes)
+    let bytes = |k: usize| (points * stored_tiles(k * plane_tiles) + CHANNEL_PAD) * channels * 4;
+    let mut k = (slab_bytes / bytes(1).max(1)).clamp(1, planes);
+    // Rounding a slab's tiles up to whole blocks can take it past the estimate.
+    while k > 1 && bytes(k) > slab_bytes {
+        k -= 1;
+    }
+    k
 }
 
-/// How the 64 products of one slab are computed.
+/// How the products of one slab are computed.
 #[derive(Clone, Copy, Debug)]
 enum Products {
     /// `conv3d_winograd_gemm.comp` with this tiling's `wg` and `tm`.
@@ -221,9 +246,10 @@ fn stages(
     let (m, points) = (tile.edge(), tile.points());
     let (td, plane_tiles) = (div_up(d, m), div_up(h, m) * div_up(w, m));
     let planes = slab_planes(slab_bytes, points, cin.max(cout), plane_tiles, td);
-    let np_max = (planes * plane_tiles).next_multiple_of(TILES_PER_LANE);
-    let scratch_v = rec.scratch("winograd transformed input", &[points, cin, np_max])?;
-    let scratch_y = rec.scratch("winograd transformed output", &[points, cout, np_max])?;
+    let np_max = stored_tiles(planes * plane_tiles);
+    let channel_stride = points * np_max + CHANNEL_PAD;
+    let scratch_v = rec.scratch("winograd transformed input", &[cin, channel_stride])?;
+    let scratch_y = rec.scratch("winograd transformed output", &[cout, channel_stride])?;
     let max_bytes = u64::from(info.max_storage_buffer_range);
     if scratch_v.view.size > max_bytes || scratch_y.view.size > max_bytes {
         return Err(invalid!(
@@ -254,7 +280,7 @@ fn stages(
     for batch in 0..b {
         for tz0 in (0..td).step_by(planes) {
             let ntiles = planes.min(td - tz0) * plane_tiles;
-            let np = ntiles.next_multiple_of(TILES_PER_LANE);
+            let np = stored_tiles(ntiles);
             let slab = |what: &str| format!("{name} b{batch} z{tz0} {what}");
             {
                 let push = InputSlab {
@@ -296,7 +322,8 @@ fn stages(
             }
             if let Products::Coop = products {
                 use slots::conv3d_winograd_coop as s;
-                let push = GemmShape { cin: u(cin, "C_in")?, cout: u(cout, "C_out")?, np: u(np, "tiles")? };
+                let push =
+                    GemmShape { cin: u(cin, "C_in")?, cout: u(cout, "C_out")?, np: u(np, "tiles")?, points: pts };
                 let flops = 2 * (cout * cin * 27 * m * m * m * ntiles) as u64;
                 let bytes = 4 * (points * (cin + cout) * np + transformed.len()) as u64;
                 rec.dispatch(
@@ -319,7 +346,8 @@ fn stages(
                 let lanes = np / TILES_PER_LANE;
                 // Slabs of fewer tiles than a workgroup covers get as many subgroups as they fill.
                 let wg = wg.min(sg * u32::try_from(div_up(lanes, sg as usize)).unwrap_or(u32::MAX));
-                let push = GemmShape { cin: u(cin, "C_in")?, cout: u(cout, "C_out")?, np: u(np, "tiles")? };
+                let push =
+                    GemmShape { cin: u(cin, "C_in")?, cout: u(cout, "C_out")?, np: u(np, "tiles")?, points: pts };
                 // FLOPs as the direct conv counts them for this slab's outputs (so that rates
                 // compare); bytes: both scratch matrices and the weights once.
                 let flops = 2 * (cout * cin * 27 * m * m * m * ntiles) as u64;
