@@ -99,6 +99,19 @@ float load(uint b, uint c, uint s, vec2 m) {
     return MODULATE == 0 ? v : v * m.x + m.y;
 }
 
+// The invocations visit a channel's n elements (vec4s or voxels) in runs: each group of RUN
+// consecutive invocations owns one contiguous range, interleaved within the group. CPU drivers
+// run a workgroup's subgroups one after another, so each subgroup streams through its own range
+// (a subgroup striding over the whole channel, WG elements a step, made GroupNorm at 64^3 a
+// quarter slower on lavapipe); on GPUs a group's loads stay contiguous.
+const uint RUN = 8u;
+
+// This invocation's first element and the end of its range (step RUN).
+uvec2 run_of(uint t, uint n) {
+    const uint span = div_up(div_up(n, WG / RUN), RUN) * RUN;
+    return uvec2((t / RUN) * span + t % RUN, min(n, (t / RUN + 1u) * span));
+}
+
 void main() {
     const uint b = gl_WorkGroupID.x / G;
     const uint cg = C / G;
@@ -107,29 +120,30 @@ void main() {
     const float len = float(cg * S);
     const uint S4 = S / 4;
 
-    // This invocation's first value (channel c0, voxel t), if it has any.
+    // This invocation's first value (channel c0), if it has any.
     const uint per_channel = VEC4 ? S4 : S;
-    const float x0 = t < per_channel ? load(b, c0, VEC4 ? 4u * t : t, modulation(b, c0)) : 0.0;
+    const uvec2 run = run_of(t, per_channel);
+    const float x0 = run.x < run.y ? load(b, c0, VEC4 ? 4u * run.x : run.x, modulation(b, c0)) : 0.0;
     vec2 sums = vec2(0.0);  // (sum d, sum d^2), d = x - x0
     for (uint c = c0; c < c0 + cg; ++c) {
         const vec2 m = modulation(b, c);
         if (VEC4) {
             vec4 acc = vec4(0.0), acc2 = vec4(0.0);
-            for (uint k = t; k < S4; k += WG) {
+            for (uint k = run.x; k < run.y; k += RUN) {
                 const vec4 d = load4(b, c, k, m) - x0;
                 acc += d;
                 acc2 += d * d;
             }
             sums += vec2((acc.x + acc.y) + (acc.z + acc.w), (acc2.x + acc2.y) + (acc2.z + acc2.w));
         } else {
-            for (uint i = t; i < S; i += WG) {
+            for (uint i = run.x; i < run.y; i += RUN) {
                 const float d = load(b, c, i, m) - x0;
                 sums += vec2(d, d * d);
             }
         }
     }
     // Values this invocation read: cg channels x its share of the voxels.
-    const uint mine = t < per_channel ? (per_channel - 1u - t) / WG + 1u : 0u;
+    const uint mine = run.x < run.y ? (run.y - 1u - run.x) / RUN + 1u : 0u;
     const float count = float(cg * mine * (VEC4 ? 4u : 1u));
     const vec3 own = count > 0.0 ? vec3(count, x0 + sums.x / count, max(sums.y - sums.x * sums.x / count, 0.0))
                                  : vec3(0.0);
@@ -143,7 +157,7 @@ void main() {
         const float o = beta.data[c];
         const uint base = (b * C + c) * S;
         if (VEC4) {
-            for (uint k = t; k < S4; k += WG) {
+            for (uint k = run.x; k < run.y; k += RUN) {
                 vec4 v = (load4(b, c, k, m) - mean) * a + o;
 #ifdef APPLY_SILU
                 v = v / (1.0 + exp(-v));
@@ -151,7 +165,7 @@ void main() {
                 dst4.data[base / 4 + k] = v;
             }
         } else {
-            for (uint i = t; i < S; i += WG) {
+            for (uint i = run.x; i < run.y; i += RUN) {
                 float v = (load(b, c, i, m) - mean) * a + o;
 #ifdef APPLY_SILU
                 v = silu(v);

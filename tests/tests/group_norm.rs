@@ -21,6 +21,10 @@ fn group_norm_matches_reference() {
         (1, 32, &[32, 32, 32], 32, false),
         (2, 32, &[5, 3, 7], 32, true),
         (1, 16, &[16, 16, 16], 8, true),
+        // Invocation ranges (runs of 8) that do not divide the channel: 90 vec4s over 16 runs
+        // of 8 (the last partial, four empty), 819 voxels over 32 runs of 32.
+        (2, 12, &[6, 5, 12], 4, false),
+        (2, 8, &[9, 7, 13], 2, true),
     ];
     for &(b, c, spatial, groups, outlier) in cases {
         let s: usize = spatial.iter().product();
