@@ -40,7 +40,7 @@ enum Choice {
 /// drivers is the three-stage Winograd conv (channel tile 16), where it measured faster than the
 /// direct kernel in an alternating A/B (docs/PERFORMANCE.md). C_in counts the skip.
 const WINOGRAD_BUILTIN: &[(usize, usize, usize, WinogradTile)] = &[
-    // F(4) from 64^3 down to 16^3: 0.4-0.8x the direct kernel's time there.
+    // F(4) from 64^3 down to 16^3: 0.4-0.65x the direct kernel's time there.
     (32, 32, 64, WinogradTile::F4),
     (32, 32, 32, WinogradTile::F4),
     (32, 64, 32, WinogradTile::F4),
@@ -51,7 +51,8 @@ const WINOGRAD_BUILTIN: &[(usize, usize, usize, WinogradTile)] = &[
     (256, 64, 16, WinogradTile::F4),
     (64, 64, 16, WinogradTile::F4),
     // F(2) at 8^3, where a volume is 8 F(4) tiles (too few for the products' lanes) and F(2)
-    // is 0.55-0.9x the direct kernel.
+    // is 0.6-0.8x the direct kernel.
+    (128, 128, 8, WinogradTile::F2),
     (128, 256, 8, WinogradTile::F2),
     (256, 256, 8, WinogradTile::F2),
     (512, 128, 8, WinogradTile::F2),
