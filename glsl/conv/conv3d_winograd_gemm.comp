@@ -7,9 +7,9 @@
 // to 64, which a subgroup reads or writes whole. Register-tiled as
 // conv3d_row4's k1 variant: lane l owns 8 adjacent tiles (two vec4 loads per input channel)
 // and TM output channels; lane l loads the weights of input channel c0 + l, and subgroupShuffle
-// broadcasts them, so each broadcast weight feeds 8 multiply-adds, and four input channels are
-// folded into each accumulator update (a quarter of the accumulator traffic: 12-20 % faster than
-// two, the accumulators being spilled). SG must be a multiple of 4.
+// broadcasts them, so each broadcast weight feeds 8 multiply-adds, and FOLD input channels are
+// folded into each accumulator update (the accumulators are spilled on CPU drivers). SG must be
+// a multiple of 4.
 #extension GL_GOOGLE_include_directive : require
 #extension GL_EXT_control_flow_attributes : require
 #extension GL_KHR_shader_subgroup_basic : require
@@ -34,6 +34,9 @@ layout(push_constant) uniform Shape {
 } s;
 
 #define VPL 8u
+// Input channels folded into one accumulator update: 8 (a quarter of the spilled accumulators'
+// loads and stores of folding 2, and 5-10 % faster than folding 4), or 4 on 4-lane subgroups.
+const uint FOLD = SG >= 8u ? 8u : 4u;
 
 void main() {
     const uint lane = gl_SubgroupInvocationID;
@@ -57,20 +60,20 @@ void main() {
         }
         const uint vb = wino_index(c0, p, n0, s.points, s.np) / 4;
         if (c0 + SG <= s.cin) {
-            [[unroll]] for (uint kk = 0; kk < SG; kk += 4) {
-                vec4 lo[4], hi[4];
-                [[unroll]] for (uint j = 0; j < 4; ++j) {
+            [[unroll]] for (uint kk = 0; kk < SG; kk += FOLD) {
+                vec4 lo[FOLD], hi[FOLD];
+                [[unroll]] for (uint j = 0; j < FOLD; ++j) {
                     lo[j] = texelFetch(v4, int(vb + (kk + j) * cs4));
                     hi[j] = texelFetch(v4, int(vb + (kk + j) * cs4 + 1));
                 }
                 [[unroll]] for (uint i = 0; i < TM; ++i) {
-                    const float w0 = subgroupShuffle(wt[i], kk), w1 = subgroupShuffle(wt[i], kk + 1);
-                    const float w2 = subgroupShuffle(wt[i], kk + 2), w3 = subgroupShuffle(wt[i], kk + 3);
+                    float w[FOLD];
+                    [[unroll]] for (uint j = 0; j < FOLD; ++j) w[j] = subgroupShuffle(wt[i], kk + j);
                     [[unroll]] for (uint e = 0; e < VPL; ++e) {
                         const uint c = e & 3u;
-                        const float v0 = e < 4u ? lo[0][c] : hi[0][c], v1 = e < 4u ? lo[1][c] : hi[1][c];
-                        const float v2 = e < 4u ? lo[2][c] : hi[2][c], v3 = e < 4u ? lo[3][c] : hi[3][c];
-                        acc[i][e] = fma(w0, v0, fma(w1, v1, fma(w2, v2, fma(w3, v3, acc[i][e]))));
+                        float a = acc[i][e];
+                        [[unroll]] for (uint j = 0; j < FOLD; ++j) a = fma(w[j], e < 4u ? lo[j][c] : hi[j][c], a);
+                        acc[i][e] = a;
                     }
                 }
             }

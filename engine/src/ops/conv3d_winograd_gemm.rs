@@ -223,7 +223,7 @@ fn stages(
                 return Err(invalid!("winograd conv: needs subgroup shuffles, which the device lacks"));
             }
             let GemmTiling { wg, tm, .. } = tiling;
-            // The products fold 4 input channels a step over the subgroup's lanes.
+            // The products fold 4 or 8 input channels a step over the subgroup's lanes.
             if wg == 0 || wg % sg != 0 || tm == 0 || tm > 32 || sg % 4 != 0 {
                 return Err(invalid!("winograd gemm conv: bad tiling {tiling:?} for subgroup size {sg}"));
             }
