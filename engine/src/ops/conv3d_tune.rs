@@ -138,7 +138,9 @@ fn variants(
         }
         if let Some(tile) = winograd {
             let base = GemmTiling::for_shape(sg, cout);
-            let mut gemm_tms = vec![base.tm, (2 * base.tm).min(32)];
+            // The built-in channel tile and the other of 16 / 32 (or twice a narrow layer's).
+            let other = if base.tm > 16 { 16 } else { (2 * base.tm).min(32) };
+            let mut gemm_tms = vec![base.tm, other];
             gemm_tms.dedup();
             for tm in gemm_tms {
                 v.push((gemm_name(tile, tm), Choice::WinogradGemm(GemmTiling { tm, ..base })));
