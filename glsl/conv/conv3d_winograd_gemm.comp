@@ -5,9 +5,9 @@
 // and U the weights transformed at load (layout (points, C_out, C_in)). v and y are laid out as
 // winograd_layout.glsl says: the tiles of one (channel, point) lie in contiguous blocks of up
 // to 64, which a subgroup reads or writes whole. Register-tiled as
-// conv3d_row4's k1 variant: lane l owns 8 adjacent tiles (two vec4 loads per input channel)
-// and TM output channels; lane l loads the weights of input channel c0 + l, and subgroupShuffle
-// broadcasts them, so each broadcast weight feeds 8 multiply-adds, and FOLD input channels are
+// conv3d_row4's k1 variant: lane l owns VPL (8 or 16) adjacent tiles (VPL / 4 vec4 loads per
+// input channel) and TM output channels; lane l loads the weights of input channel c0 + l, and
+// subgroupShuffle broadcasts them, so each broadcast weight feeds VPL multiply-adds, and FOLD input channels are
 // folded into each accumulator update (the accumulators are spilled on CPU drivers). SG must be
 // a multiple of 4.
 #extension GL_GOOGLE_include_directive : require
@@ -20,6 +20,7 @@
 layout(constant_id = 0) const uint WG = 64;  // multiple of SG
 layout(constant_id = 1) const uint TM = 16;  // output channels a subgroup
 layout(constant_id = 2) const uint SG = 8;   // the device's subgroup size
+layout(constant_id = 3) const uint VPL = 8;  // tiles a lane: 8 or 16 (vec4 pairs or quads)
 layout(local_size_x_id = 0) in;
 
 layout(set = 0, binding = 0) uniform samplerBuffer v4;
@@ -33,7 +34,6 @@ layout(push_constant) uniform Shape {
     uint points; // transform-domain points: 64 (F(2)) or 216 (F(4))
 } s;
 
-#define VPL 8u
 // Input channels folded into one accumulator update: 8 (a quarter of the spilled accumulators'
 // loads and stores of folding 2, and 5-10 % faster than folding 4), or 4 on 4-lane subgroups.
 const uint FOLD = SG >= 8u ? 8u : 4u;
@@ -61,10 +61,9 @@ void main() {
         const uint vb = wino_index(c0, p, n0, s.points, s.np) / 4;
         if (c0 + SG <= s.cin) {
             [[unroll]] for (uint kk = 0; kk < SG; kk += FOLD) {
-                vec4 lo[FOLD], hi[FOLD];
+                vec4 vv[FOLD][VPL / 4];
                 [[unroll]] for (uint j = 0; j < FOLD; ++j) {
-                    lo[j] = texelFetch(v4, int(vb + (kk + j) * cs4));
-                    hi[j] = texelFetch(v4, int(vb + (kk + j) * cs4 + 1));
+                    [[unroll]] for (uint q = 0; q < VPL / 4; ++q) vv[j][q] = texelFetch(v4, int(vb + (kk + j) * cs4 + q));
                 }
                 [[unroll]] for (uint i = 0; i < TM; ++i) {
                     float w[FOLD];
@@ -72,15 +71,17 @@ void main() {
                     [[unroll]] for (uint e = 0; e < VPL; ++e) {
                         const uint c = e & 3u;
                         float a = acc[i][e];
-                        [[unroll]] for (uint j = 0; j < FOLD; ++j) a = fma(w[j], e < 4u ? lo[j][c] : hi[j][c], a);
+                        [[unroll]] for (uint j = 0; j < FOLD; ++j) a = fma(w[j], vv[j][e / 4u][c], a);
                         acc[i][e] = a;
                     }
                 }
             }
         } else {
             for (uint kk = 0; kk < s.cin - c0; ++kk) {
-                const vec4 p0 = texelFetch(v4, int(vb + kk * cs4)), p1 = texelFetch(v4, int(vb + kk * cs4 + 1));
-                const float va[VPL] = float[VPL](p0.x, p0.y, p0.z, p0.w, p1.x, p1.y, p1.z, p1.w);
+                vec4 pv[VPL / 4];
+                [[unroll]] for (uint q = 0; q < VPL / 4; ++q) pv[q] = texelFetch(v4, int(vb + kk * cs4 + q));
+                float va[VPL];
+                [[unroll]] for (uint e = 0; e < VPL; ++e) va[e] = pv[e / 4u][e % 4u];
                 [[unroll]] for (uint i = 0; i < TM; ++i) {
                     const float wa = subgroupShuffle(wt[i], kk);
                     [[unroll]] for (uint e = 0; e < VPL; ++e) acc[i][e] = fma(wa, va[e], acc[i][e]);
@@ -93,8 +94,8 @@ void main() {
         const uint co = co0 + i;
         if (co < s.cout) {
             const uint o4 = wino_index(co, p, n0, s.points, s.np) / 4;
-            y4.data[o4] = vec4(acc[i][0], acc[i][1], acc[i][2], acc[i][3]);
-            y4.data[o4 + 1] = vec4(acc[i][4], acc[i][5], acc[i][6], acc[i][7]);
+            [[unroll]] for (uint q = 0; q < VPL / 4; ++q)
+                y4.data[o4 + q] = vec4(acc[i][4 * q], acc[i][4 * q + 1], acc[i][4 * q + 2], acc[i][4 * q + 3]);
         }
     }
 }

@@ -166,7 +166,9 @@ fn winograd_matches_reference_on_odd_shapes() {
     // reuse across slabs and batch elements).
     // A 96 KiB budget: slabs of one or two z planes of tiles with a partial last slab (the
     // 36-tile F(4) case), and F(2) slabs of a plane of 80 tiles (two blocks, one partial).
-    let gemm: Vec<GemmTiling> = [(8 * sg, 16, 1 << 20), (sg, 3, 1), (2 * sg, 8, 96 << 10)]
+    // A 4 MiB budget: the 32^3 case's slabs hold 512 F(4) and 4096 F(2) tiles (16 tiles a lane
+    // in the products, as slabs of 4 subgroups' worth of such lanes take them).
+    let gemm: Vec<GemmTiling> = [(8 * sg, 16, 1 << 20), (sg, 3, 1), (2 * sg, 8, 96 << 10), (8 * sg, 32, 4 << 20)]
         .into_iter()
         .map(|(wg, tm, slab_bytes)| GemmTiling { wg, tm, slab_bytes })
         .collect();
@@ -189,6 +191,10 @@ fn winograd_matches_reference_on_odd_shapes() {
         (2, 3, 2, 4, 9, 10, 32, true, true),
         (1, 3, 0, 5, 9, 12, 30, false, true),
         (1, 2, 0, 3, 9, 10, 16, true, false),
+        // Slabs large enough for 16 tiles a product lane: F(2) 500 tiles (1 MiB), F(4) 512
+        // tiles and F(2) 4096 (4 MiB).
+        (1, 3, 2, 5, 10, 10, 40, true, true),
+        (2, 3, 0, 4, 32, 32, 32, true, false),
         // The input end: (x, self_cond), 1 + 1 channels -> 32.
         (2, 1, 1, 32, 5, 4, 6, true, false),
         // The output end: 32 -> 1.

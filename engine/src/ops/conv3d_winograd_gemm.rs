@@ -23,8 +23,9 @@ use crate::record::{Dispatch, Pod, Recorder};
 /// default.
 pub const SLAB_BYTES: usize = 32 << 20;
 
-/// Tiles a GEMM lane owns (`VPL` in the kernel).
+/// Tiles a GEMM lane owns (`VPL` in the kernel): 8, or `WIDE_LANE_TILES` on large slabs.
 const TILES_PER_LANE: usize = 8;
+const WIDE_LANE_TILES: usize = 16;
 
 /// Tiles of one block of the scratch layout (`WINO_BLOCK` in glsl/include/winograd_layout.glsl):
 /// a block holds one (channel, point)'s tiles contiguously, and a transform lane's values of all
@@ -345,7 +346,17 @@ fn stages(
                 )?;
             } else if let Products::Shuffle(GemmTiling { wg, tm, .. }) = products {
                 use slots::conv3d_winograd_gemm as s;
-                let lanes = np / TILES_PER_LANE;
+                // Slabs of at least 4 subgroups' worth of 16-tile lanes: 16 tiles a lane and half
+                // the channels (the same accumulators), so that each weight shuffle and
+                // accumulator update feeds 16 tiles (64^3 32->32 F(4) products 100 -> 80 ms);
+                // smaller slabs keep 8, so that their tiles fill the lanes (16^3 F(4) and 8^3
+                // F(2): 16 would be 1.4-1.5x slower).
+                let (vpl, tm) = if np / WIDE_LANE_TILES >= 4 * sg as usize {
+                    (WIDE_LANE_TILES, (tm / 2).max(1))
+                } else {
+                    (TILES_PER_LANE, tm)
+                };
+                let lanes = np / vpl;
                 // Slabs of fewer tiles than a workgroup covers get as many subgroups as they fill.
                 let wg = wg.min(sg * u32::try_from(div_up(lanes, sg as usize)).unwrap_or(u32::MAX));
                 let push =
@@ -359,6 +370,7 @@ fn stages(
                         .spec(s::WG, wg)
                         .spec(s::TM, tm)
                         .spec(s::SG, sg)
+                        .spec(s::VPL, u(vpl, "tiles a lane")?)
                         .push(&push)
                         .bind(s::V4, &scratch_v.view)
                         .bind(s::U1, &transformed.view)
