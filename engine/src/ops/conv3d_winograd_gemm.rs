@@ -3,8 +3,9 @@
 //! (`conv3d_winograd_input.comp`, `conv3d_winograd_f4_input.comp`) into a scratch buffer, 64 or
 //! 216 batched GEMMs
 //! (`conv3d_winograd_gemm.comp`: one per transform-domain point, (C_out, C_in) x (C_in, tiles),
-//! register-tiled so each broadcast weight feeds 8 multiply-adds a lane) into a second scratch
-//! buffer, and an output transform fused with the bias and the residual
+//! register-tiled so each broadcast weight feeds 8 or 16 multiply-adds a lane) into a second
+//! scratch buffer (both laid out as `glsl/include/winograd_layout.glsl` says), and an output
+//! transform fused with the bias and the residual
 //! (`conv3d_winograd_output.comp`). Same weights (`conv3d_winograd::transform_weights`) and the
 //! same fusions (skip concat, bias, residual) as the fused Winograd kernel. The volume is taken
 //! in slabs of whole z planes of tiles (and one batch element) so that each scratch buffer
