@@ -229,21 +229,11 @@ fn run() -> Result<()> {
                     }
                 }
                 if bench.filter.as_ref().is_none_or(|f| label.contains(f.as_str())) {
-                    winograd_error(
-                        &ctx,
-                        label,
-                        [b, c1, c2, cout, r],
-                        kernels[0],
-                        Variant::Gemm(GemmTiling::for_shape(sg, cout), WinogradTile::F2),
-                    )?;
-                    if f4 {
-                        winograd_error(
-                            &ctx,
-                            label,
-                            [b, c1, c2, cout, r],
-                            kernels[0],
-                            Variant::Gemm(GemmTiling::for_shape(sg, cout), WinogradTile::F4),
-                        )?;
+                    let tiles: &[WinogradTile] =
+                        if f4 { &[WinogradTile::F2, WinogradTile::F4] } else { &[WinogradTile::F2] };
+                    for &tile in tiles {
+                        let variant = Variant::Gemm(GemmTiling::for_shape(sg, cout), tile);
+                        winograd_error(&ctx, label, [b, c1, c2, cout, r], kernels[0], variant)?;
                     }
                 }
                 continue;
