@@ -55,6 +55,10 @@ layout(set = 0, binding = 3) readonly buffer Mask { uint data[]; } mask;
 layout(set = 0, binding = 4) writeonly buffer Dst { float data[]; } dst;
 
 const uint MW = (NK + 31) / 32;
+// Register block of the scores, queries x keys (2 x 4, 4 x 2 and 8 x 1 within noise of each
+// other on lavapipe; 4 x 4 spills).
+const uint SCORE_QB = 2;
+const uint SCORE_KB = 4;
 const float NEG_INF = -1.0 / 0.0;
 
 void main() {
@@ -76,13 +80,32 @@ void main() {
     }
     for (uint k0 = 0; k0 < NK; k0 += SG) {
         const uint key = min(k0 + lane, NK - 1);
+        // The scores in register blocks of SCORE_QB queries x SCORE_KB keys with the channels
+        // innermost: the block's accumulators stay in registers for all D channels, where all
+        // QPL * SG at once are spilled on CPU drivers (a load and a store per multiply-add;
+        // T = 4096, C = 128 on lavapipe: 212 -> 189-195 ms). The lane's key channels stay in
+        // registers and are shuffled per block (precomputing all D * SG broadcasts was no
+        // faster and costs D * SG registers a lane on GPUs).
+        float kc[D];
+        [[unroll]] for (uint c = 0; c < D; ++c) kc[c] = texelFetch(k, int(K_OFFSET + kb + key * K_TOK + c * K_CH)).x * SCALE_K;
         float s[QPL][SG];
-        [[unroll]] for (uint i = 0; i < QPL; ++i) [[unroll]] for (uint j = 0; j < SG; ++j) s[i][j] = 0.0;
-        [[unroll]] for (uint c = 0; c < D; ++c) {
-            const float kc = texelFetch(k, int(K_OFFSET + kb + key * K_TOK + c * K_CH)).x * SCALE_K;
-            [[unroll]] for (uint j = 0; j < SG; ++j) {
-                const float kj = subgroupShuffle(kc, j);
-                [[unroll]] for (uint i = 0; i < QPL; ++i) s[i][j] = fma(qr[i][c], kj, s[i][j]);
+        [[unroll]] for (uint i0 = 0; i0 < QPL; i0 += SCORE_QB) {
+            [[unroll]] for (uint j0 = 0; j0 < SG; j0 += SCORE_KB) {
+                float a[SCORE_QB][SCORE_KB];
+                [[unroll]] for (uint ii = 0; ii < SCORE_QB; ++ii) [[unroll]] for (uint jj = 0; jj < SCORE_KB; ++jj) a[ii][jj] = 0.0;
+                [[unroll]] for (uint c = 0; c < D; ++c) {
+                    float kj[SCORE_KB];
+                    [[unroll]] for (uint jj = 0; jj < SCORE_KB; ++jj) kj[jj] = subgroupShuffle(kc[c], min(j0 + jj, SG - 1));
+                    [[unroll]] for (uint ii = 0; ii < SCORE_QB; ++ii) {
+                        [[unroll]] for (uint jj = 0; jj < SCORE_KB; ++jj)
+                            a[ii][jj] = fma(qr[min(i0 + ii, QPL - 1)][c], kj[jj], a[ii][jj]);
+                    }
+                }
+                [[unroll]] for (uint ii = 0; ii < SCORE_QB; ++ii) {
+                    [[unroll]] for (uint jj = 0; jj < SCORE_KB; ++jj) {
+                        if (i0 + ii < QPL && j0 + jj < SG) s[i0 + ii][j0 + jj] = a[ii][jj];
+                    }
+                }
             }
         }
         float corr[QPL];
