@@ -6,7 +6,7 @@
 //! error of both against an f64 direct convolution on random inputs and weights (at 4096
 //! sampled outputs). `--winograd-gemm` times each stride-1 k3 conv with the direct kernel and
 //! the three-stage Winograd conv (`conv3d_winograd_gemm`, channel tiles `--gemm-tm` list,
-//! default 16; scratch slabs `--slab-kib` list; `--f4` also F(4x4x4, 3x3x3)), alternating for `--rounds N` rounds (default 3), and reports the error of the
+//! default 16; scratch slabs `--slab-kib` list; `--f4` also F(4x4x4, 3x3x3), `--f4-only` that alone), alternating for `--rounds N` rounds (default 3), and reports the error of the
 //! three-stage one against f64 as `--winograd` does. `--per-kernel` prints each row's GPU time
 //! per kernel (the stages of multi-dispatch ops).
 
@@ -131,7 +131,9 @@ fn run() -> Result<()> {
     let sweep = args.iter().any(|a| a == "--sweep");
     let winograd = args.iter().any(|a| a == "--winograd");
     let gemm = args.iter().any(|a| a == "--winograd-gemm");
-    let f4 = args.iter().any(|a| a == "--f4");
+    // `--f4-only`: time the F(4) three-stage conv alone (no direct or F(2) runs; for profiling).
+    let f4_only = args.iter().any(|a| a == "--f4-only");
+    let f4 = f4_only || args.iter().any(|a| a == "--f4");
     let value = |flag: &str| args.iter().position(|a| a == flag).and_then(|i| args.get(i + 1)).cloned();
     let rounds: usize = match value("--rounds") {
         Some(v) => v
@@ -203,10 +205,12 @@ fn run() -> Result<()> {
                 let u = bench.tensor(&transformed_shape(cout, c1 + c2), "transformed weight")?;
                 let u4 = bench.tensor(&transformed_shape_of(WinogradTile::F4, cout, c1 + c2), "F(4) weight")?;
                 for round in 0..rounds {
-                    bench.time(&format!("{label} b{b} [direct r{round}]"), |rec| {
-                        let input = ConvInput { x: &x, x2: x2.as_ref(), upsample: false };
-                        conv3d_fused(rec, geom, input, &w, Some(&bias), None, &out, kernels[0])
-                    })?;
+                    if !f4_only {
+                        bench.time(&format!("{label} b{b} [direct r{round}]"), |rec| {
+                            let input = ConvInput { x: &x, x2: x2.as_ref(), upsample: false };
+                            conv3d_fused(rec, geom, input, &w, Some(&bias), None, &out, kernels[0])
+                        })?;
+                    }
                     for (&tm, &kib) in gemm_tms.iter().flat_map(|tm| slab_kibs.iter().map(move |k| (tm, k))) {
                         let tiling = GemmTiling {
                             tm: tm.min(cout.next_power_of_two() as u32),
@@ -214,7 +218,7 @@ fn run() -> Result<()> {
                             ..GemmTiling::for_shape(sg, cout)
                         };
                         for (tile, u) in [(WinogradTile::F2, &u), (WinogradTile::F4, &u4)] {
-                            if tile == WinogradTile::F4 && !f4 {
+                            if (tile == WinogradTile::F4 && !f4) || (tile == WinogradTile::F2 && f4_only) {
                                 continue;
                             }
                             let t = if tile == WinogradTile::F4 { " f4" } else { "" };
