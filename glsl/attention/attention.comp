@@ -57,8 +57,8 @@ layout(set = 0, binding = 4) writeonly buffer Dst { float data[]; } dst;
 const uint MW = (NK + 31) / 32;
 // Register block of the scores, queries x keys (2 x 4, 4 x 2 and 8 x 1 within noise of each
 // other on lavapipe; 4 x 4 spills).
-const uint SCORE_QB = 2;
-const uint SCORE_KB = 4;
+const uint SCORE_QB = QPL < 2u ? QPL : 2u;
+const uint SCORE_KB = SG < 4u ? SG : 4u;
 const float NEG_INF = -1.0 / 0.0;
 
 void main() {
