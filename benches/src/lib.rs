@@ -7,6 +7,7 @@ use std::process::Command;
 use std::collections::BTreeMap;
 
 use lasvk_engine::sparse::CoarseCells;
+use lasvk_engine::tuning::{TuneMode, TuningConfig};
 use lasvk_engine::{CommandGraph, Context, DeviceSelector, EngineConfig, Result};
 use lasvk_graph::occupancy_unet::{OccupancyConfig, OccupancyWeights};
 use lasvk_graph::weights::Precision;
@@ -24,7 +25,13 @@ pub fn main_with(run: fn() -> Result<()>) {
 /// Context for a benchmark: `LAS_VK_DEVICE` picks the device; validation off (it costs time).
 pub fn context() -> Context {
     let device = env_var("DEVICE").map(|s| s.parse::<DeviceSelector>().unwrap());
-    let config = EngineConfig { validation: false, device, pipeline_cache: None, ..Default::default() };
+    // `LAS_VK_BENCH_TUNING=FILE`: tune every new (op, shape, precision) at its first use and
+    // keep the choices in FILE (reused by later runs), as `las-vk tune` does for a request.
+    let tuning = match env_var("BENCH_TUNING") {
+        Some(path) => TuningConfig { mode: Some(TuneMode::Tune), path: Some(path.into()) },
+        None => TuningConfig::default(),
+    };
+    let config = EngineConfig { validation: false, device, pipeline_cache: None, tuning };
     match Context::new(&config) {
         Ok(c) => c,
         Err(e) => {
