@@ -46,6 +46,11 @@ layout(constant_id = 18) const uint O_HEAD = 1;
 layout(constant_id = 19) const uint O_BATCH = 1;
 layout(constant_id = 20) const bool HAS_MASK = false;
 layout(constant_id = 22) const uint QPL = 1;  // queries per lane
+// Keys / values fetched 4 tokens a texel (token-contiguous layouts, K_TOK == 1, with the
+// offsets, strides and NK multiples of 4 and of SG): a fetch covers SG tokens x 4 channels, so
+// a block's keys and values take D / 4 fetches each instead of D (each a driver call and, for
+// one float a lane, a hardware gather on CPU drivers).
+layout(constant_id = 23) const bool TOKEN_VEC = false;
 layout(local_size_x_id = 0) in;
 
 layout(set = 0, binding = 0) readonly buffer Q { float data[]; } q;
@@ -53,6 +58,8 @@ layout(set = 0, binding = 1) uniform samplerBuffer k;
 layout(set = 0, binding = 2) uniform samplerBuffer v;
 layout(set = 0, binding = 3) readonly buffer Mask { uint data[]; } mask;
 layout(set = 0, binding = 4) writeonly buffer Dst { float data[]; } dst;
+layout(set = 0, binding = 5) uniform samplerBuffer k4; // k and v as vec4 texels (TOKEN_VEC)
+layout(set = 0, binding = 6) uniform samplerBuffer v4;
 
 const uint MW = (NK + 31) / 32;
 // Register block of the scores, queries x keys (2 x 4, 4 x 2 and 8 x 1 within noise of each
@@ -60,6 +67,11 @@ const uint MW = (NK + 31) / 32;
 const uint SCORE_QB = QPL < 2u ? QPL : 2u;
 const uint SCORE_KB = SG < 4u ? SG : 4u;
 const float NEG_INF = -1.0 / 0.0;
+// TOKEN_VEC: lanes a channel (each holds 4 of the block's SG tokens) and texels a lane.
+const uint LPC = SG / 4u;
+const uint D4 = (D + 3u) / 4u;
+// TOKEN_VEC: lane of token j's value of channel c, in component j % 4 of texel c / 4.
+#define TOKEN_LANE(c, j) (((c) % 4u) * LPC + (j) / 4u)
 
 void main() {
     const uint lane = gl_SubgroupInvocationID;
@@ -87,7 +99,15 @@ void main() {
         // registers and are shuffled per block (precomputing all D * SG broadcasts was no
         // faster and costs D * SG registers a lane on GPUs).
         float kc[D];
-        [[unroll]] for (uint c = 0; c < D; ++c) kc[c] = texelFetch(k, int(K_OFFSET + kb + key * K_TOK + c * K_CH)).x * SCALE_K;
+        vec4 kq[D4];
+        if (TOKEN_VEC) {
+            [[unroll]] for (uint c4 = 0; c4 < D4; ++c4) {
+                const uint c = min(4u * c4 + lane / LPC, D - 1u);
+                kq[c4] = texelFetch(k4, int((K_OFFSET + kb + c * K_CH + k0) / 4u + lane % LPC)) * SCALE_K;
+            }
+        } else {
+            [[unroll]] for (uint c = 0; c < D; ++c) kc[c] = texelFetch(k, int(K_OFFSET + kb + key * K_TOK + c * K_CH)).x * SCALE_K;
+        }
         float s[QPL][SG];
         [[unroll]] for (uint i0 = 0; i0 < QPL; i0 += SCORE_QB) {
             [[unroll]] for (uint j0 = 0; j0 < SG; j0 += SCORE_KB) {
@@ -95,7 +115,10 @@ void main() {
                 [[unroll]] for (uint ii = 0; ii < SCORE_QB; ++ii) [[unroll]] for (uint jj = 0; jj < SCORE_KB; ++jj) a[ii][jj] = 0.0;
                 [[unroll]] for (uint c = 0; c < D; ++c) {
                     float kj[SCORE_KB];
-                    [[unroll]] for (uint jj = 0; jj < SCORE_KB; ++jj) kj[jj] = subgroupShuffle(kc[c], min(j0 + jj, SG - 1));
+                    [[unroll]] for (uint jj = 0; jj < SCORE_KB; ++jj) {
+                        const uint j = min(j0 + jj, SG - 1);
+                        kj[jj] = TOKEN_VEC ? subgroupShuffle(kq[c / 4u][j % 4u], TOKEN_LANE(c, j)) : subgroupShuffle(kc[c], j);
+                    }
                     [[unroll]] for (uint ii = 0; ii < SCORE_QB; ++ii) {
                         [[unroll]] for (uint jj = 0; jj < SCORE_KB; ++jj)
                             a[ii][jj] = fma(qr[min(i0 + ii, QPL - 1)][c], kj[jj], a[ii][jj]);
@@ -136,12 +159,19 @@ void main() {
             }
             m[i] = mb;
         }
+        vec4 vq[D4];
+        if (TOKEN_VEC) {
+            [[unroll]] for (uint c4 = 0; c4 < D4; ++c4) {
+                const uint c = min(4u * c4 + lane / LPC, D - 1u);
+                vq[c4] = texelFetch(v4, int((V_OFFSET + kb + c * K_CH + k0) / 4u + lane % LPC));
+            }
+        }
         [[unroll]] for (uint c = 0; c < D; ++c) {
-            const float vc = texelFetch(v, int(V_OFFSET + kb + key * K_TOK + c * K_CH)).x;
+            const float vc = TOKEN_VEC ? 0.0 : texelFetch(v, int(V_OFFSET + kb + key * K_TOK + c * K_CH)).x;
             float a[QPL];
             [[unroll]] for (uint i = 0; i < QPL; ++i) a[i] = acc[i][c] * corr[i];
             [[unroll]] for (uint j = 0; j < SG; ++j) {
-                const float vj = subgroupShuffle(vc, j);
+                const float vj = TOKEN_VEC ? subgroupShuffle(vq[c / 4u][j % 4u], TOKEN_LANE(c, j)) : subgroupShuffle(vc, j);
                 [[unroll]] for (uint i = 0; i < QPL; ++i) a[i] = fma(s[i][j], vj, a[i]);
             }
             [[unroll]] for (uint i = 0; i < QPL; ++i) acc[i][c] = a[i];

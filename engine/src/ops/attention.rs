@@ -53,6 +53,13 @@ fn attention(rec: &mut Recorder, p: Problem<'_>, label: String) -> Result<()> {
         _ => 1,
     };
     let u = |v: usize, what: &str| spec_u32(v, what);
+    // Keys and values 4 tokens a texel where their rows are token-contiguous and every offset
+    // a block reads is a whole texel (attention.comp, TOKEN_VEC).
+    let kl = p.k.1;
+    let token_vec = kl.tok == 1
+        && sg % 4 == 0
+        && p.nk.is_multiple_of(sg as usize)
+        && [kl.ch, kl.head, kl.batch, kl.offset, p.v.1.offset].iter().all(|v| v.is_multiple_of(4));
     let s = |l: Layout| [l.tok, l.ch, l.head, l.batch];
     let (q, k, o) = (s(p.q.1), s(p.k.1), s(p.out.1));
     use slots::attention as a;
@@ -83,9 +90,12 @@ fn attention(rec: &mut Recorder, p: Problem<'_>, label: String) -> Result<()> {
             .spec(a::O_BATCH, u(o[3], "stride")?)
             .spec(a::HAS_MASK, u32::from(p.mask.is_some()))
             .spec(a::QPL, qpl)
+            .spec(a::TOKEN_VEC, u32::from(token_vec))
             .bind(a::Q, &p.q.0.view)
             .bind(a::K, &p.k.0.view)
             .bind(a::V, &p.v.0.view)
+            .bind(a::K4, &p.k.0.view)
+            .bind(a::V4, &p.v.0.view)
             .bind(a::MASK, &p.mask.unwrap_or(p.q.0).view)
             .bind(a::DST, &p.out.0.view)
             .groups(u(div_up(p.nq, (wg * qpl) as usize), "query groups")?, u(p.heads, "heads")?, u(p.b, "batch")?)
