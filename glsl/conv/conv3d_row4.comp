@@ -178,8 +178,22 @@ layout(set = 0, binding = 10) uniform samplerBuffer w4;
 const uint NWV = (RW * TM + SG - 1) / SG;
 #define WEIGHT_BY_CHANNEL(i, j, kk) subgroupShuffle(wt[j][i], (kk))
 #define WEIGHT_BY_TAP(i, j, kk) subgroupShuffle(wv[(RW * (i) + (j)) / SG], (RW * (i) + (j)) % SG)
+// By tap with rows of 4 weights as stored (WROW == 4): lane l loads the row of output channel
+// co0 + m * SG + l as one vec4, (TM + SG - 1) / SG fetches a channel instead of NWV one-float
+// fetches (hardware gathers on CPU drivers).
+const uint NWR = (TM + SG - 1) / SG;
+#define WEIGHT_BY_ROW(i, j, kk) subgroupShuffle(wr[(i) / SG][j], (i) % SG)
 #define ACCUMULATE4(BUF, NCH, WOFF) \
-    if (WEIGHTS_BY_TAP) { \
+    if (WEIGHTS_BY_TAP && WROW == 4u) { \
+        for (uint ch = 0; ch < (NCH); ++ch) { \
+            vec4 wr[NWR]; \
+            [[unroll]] for (uint m = 0; m < NWR; ++m) { \
+                const uint co = min(co0 + m * SG + lane, COUT - 1); \
+                wr[m] = texelFetch(w4, int((((wphase + co) * CIN + (WOFF) + ch) * WTAPS + tap0) / 4)); \
+            } \
+            LOAD4(BUF, (batch * (NCH) + ch) * PS4) STEP4(0, WEIGHT_BY_ROW) \
+        } \
+    } else if (WEIGHTS_BY_TAP) { \
         for (uint ch = 0; ch < (NCH); ++ch) { \
             float wv[NWV]; \
             [[unroll]] for (uint m = 0; m < NWV; ++m) { \
