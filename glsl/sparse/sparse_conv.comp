@@ -39,6 +39,8 @@ layout(constant_id = 9) const bool VEC4_W = false;  // COUT and TM multiples of 
 // One input channel (the input embedding): slices run over taps instead of channels, so a
 // slice of SG taps costs one weight load per lane instead of SG.
 layout(constant_id = 10) const bool FLAT_TAPS = false;
+// The output and the residual as vec4s (C_out and TM multiples of 4).
+layout(constant_id = 11) const bool VEC4_OUT = false;
 
 const uint EPILOGUE_BIAS = 1u, EPILOGUE_RESIDUAL = 2u, EPILOGUE_SAMPLE_ADD = 4u;
 // Rows visited in the order of `order` (engine/src/sparse/order.rs): subgroups then hold rows
@@ -79,6 +81,10 @@ layout(set = 0, binding = 9) readonly buffer Coords { uvec4 data[]; } coords;  /
 layout(set = 0, binding = 10) uniform isamplerBuffer map;
 layout(set = 0, binding = 11) writeonly buffer Dst { float data[]; } dst;
 layout(set = 0, binding = 12) uniform usamplerBuffer order;  // i-th row visited (HAS_ORDER)
+// The output and the residual as vec4s (VEC4_OUT): a row's 4 channels are one store and one
+// gather, not four per-lane store loops and four per-lane load loops (CPU drivers).
+layout(set = 0, binding = 13) writeonly buffer Dst4 { vec4 data[]; } dst4;
+layout(set = 0, binding = 14) uniform samplerBuffer residual4;
 
 uint row_at(uint i) { return HAS_ORDER ? texelFetch(order, int(i)).x : i; }
 
@@ -205,6 +211,28 @@ void main() {
         if (HAS_SKIP) {
             ACCUMULATE(skip1, skip4, CIN - CIN1, CIN1)
         }
+    }
+    if (VEC4_OUT) {
+        [[unroll]] for (uint j = 0; j < TJ; ++j) {
+            if (r0 + lane + SG * j < N) {
+                const uint r = row[j];
+                const uint b = HAS_SAMPLE_ADD ? coords.data[r].x : 0u;
+                [[unroll]] for (uint q = 0; q < TM / 4u; ++q) {
+                    const uint co = co0 + 4u * q;
+                    if (co < COUT) {
+                        vec4 v = vec4(acc[4u * q][j], acc[4u * q + 1u][j], acc[4u * q + 2u][j], acc[4u * q + 3u][j]);
+                        if (HAS_BIAS) v += vec4(bias.data[co], bias.data[co + 1u], bias.data[co + 2u], bias.data[co + 3u]);
+                        if (HAS_SAMPLE_ADD) {
+                            const uint a = b * shape.add_stride + shape.add_offset + co;
+                            v += vec4(sample_add.data[a], sample_add.data[a + 1u], sample_add.data[a + 2u], sample_add.data[a + 3u]);
+                        }
+                        if (HAS_RESIDUAL) v += texelFetch(residual4, int((r * COUT + co) / 4u));
+                        dst4.data[(r * COUT + co) / 4u] = v;
+                    }
+                }
+            }
+        }
+        return;
     }
     [[unroll]] for (uint j = 0; j < TJ; ++j) {
         if (r0 + lane + SG * j < N) {

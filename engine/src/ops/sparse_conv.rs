@@ -264,6 +264,7 @@ pub fn sparse_conv_tiled(
             .spec(s::VEC4_X, u32::from(vec4_x))
             .spec(s::VEC4_W, u32::from(vec4_w))
             .spec(s::FLAT_TAPS, u32::from(taps == TAPS && cin == 1))
+            .spec(s::VEC4_OUT, u32::from(cout % 4 == 0 && tm % 4 == 0))
             .push(&shape)
             .bind(s::X1, &input.x.view)
             .bind(s::X4, &input.x.view)
@@ -278,6 +279,8 @@ pub fn sparse_conv_tiled(
             .bind(s::MAP, conv.map.map_or(any, |t| &t.view))
             .bind(s::ORDER, conv.order.map_or(any, |t| &t.view))
             .bind(s::DST, &out.view)
+            .bind(s::DST4, &out.view)
+            .bind(s::RESIDUAL4, conv.residual.map_or(any, |t| &t.view))
             .groups(u(div_up(n, rows_per_group), "row groups")?, u(div_up(cout, tm as usize), "channel groups")?, 1)
             .label(format!(
                 "sparse_conv {}{cin}->{cout} n={n}{}{}{}",
