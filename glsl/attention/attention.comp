@@ -51,6 +51,10 @@ layout(constant_id = 22) const uint QPL = 1;  // queries per lane
 // a block's keys and values take D / 4 fetches each instead of D (each a driver call and, for
 // one float a lane, a hardware gather on CPU drivers).
 layout(constant_id = 23) const bool TOKEN_VEC = false;
+// Keys / values fetched 4 channels a texel (channel-contiguous layouts, K_CH == 1, with D, the
+// offsets and the other strides multiples of 4): each lane fetches its own key's D channels
+// as D / 4 texels.
+layout(constant_id = 24) const bool CHANNEL_VEC = false;
 layout(local_size_x_id = 0) in;
 
 layout(set = 0, binding = 0) readonly buffer Q { float data[]; } q;
@@ -104,6 +108,13 @@ void main() {
             [[unroll]] for (uint c4 = 0; c4 < D4; ++c4) {
                 const uint c = min(4u * c4 + lane / LPC, D - 1u);
                 kq[c4] = texelFetch(k4, int((K_OFFSET + kb + c * K_CH + k0) / 4u + lane % LPC)) * SCALE_K;
+            }
+        } else if (CHANNEL_VEC) {
+            [[unroll]] for (uint c4 = 0; c4 < D4; ++c4) {
+                const vec4 t = texelFetch(k4, int((K_OFFSET + kb + key * K_TOK) / 4u + c4)) * SCALE_K;
+                [[unroll]] for (uint e = 0; e < 4u; ++e) {
+                    if (4u * c4 + e < D) kc[4u * c4 + e] = t[e];
+                }
             }
         } else {
             [[unroll]] for (uint c = 0; c < D; ++c) kc[c] = texelFetch(k, int(K_OFFSET + kb + key * K_TOK + c * K_CH)).x * SCALE_K;
@@ -165,9 +176,12 @@ void main() {
                 const uint c = min(4u * c4 + lane / LPC, D - 1u);
                 vq[c4] = texelFetch(v4, int((V_OFFSET + kb + c * K_CH + k0) / 4u + lane % LPC));
             }
+        } else if (CHANNEL_VEC) {
+            [[unroll]] for (uint c4 = 0; c4 < D4; ++c4) vq[c4] = texelFetch(v4, int((V_OFFSET + kb + key * K_TOK) / 4u + c4));
         }
         [[unroll]] for (uint c = 0; c < D; ++c) {
-            const float vc = TOKEN_VEC ? 0.0 : texelFetch(v, int(V_OFFSET + kb + key * K_TOK + c * K_CH)).x;
+            const float vc = TOKEN_VEC ? 0.0
+                : CHANNEL_VEC ? vq[c / 4u][c % 4u] : texelFetch(v, int(V_OFFSET + kb + key * K_TOK + c * K_CH)).x;
             float a[QPL];
             [[unroll]] for (uint i = 0; i < QPL; ++i) a[i] = acc[i][c] * corr[i];
             [[unroll]] for (uint j = 0; j < SG; ++j) {

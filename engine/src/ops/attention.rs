@@ -60,6 +60,11 @@ fn attention(rec: &mut Recorder, p: Problem<'_>, label: String) -> Result<()> {
         && sg % 4 == 0
         && p.nk.is_multiple_of(sg as usize)
         && [kl.ch, kl.head, kl.batch, kl.offset, p.v.1.offset].iter().all(|v| v.is_multiple_of(4));
+    // Or 4 channels a texel where they are contiguous (CHANNEL_VEC).
+    let channel_vec = !token_vec
+        && kl.ch == 1
+        && p.d.is_multiple_of(4)
+        && [kl.tok, kl.head, kl.batch, kl.offset, p.v.1.offset].iter().all(|v| v.is_multiple_of(4));
     let s = |l: Layout| [l.tok, l.ch, l.head, l.batch];
     let (q, k, o) = (s(p.q.1), s(p.k.1), s(p.out.1));
     use slots::attention as a;
@@ -91,6 +96,7 @@ fn attention(rec: &mut Recorder, p: Problem<'_>, label: String) -> Result<()> {
             .spec(a::HAS_MASK, u32::from(p.mask.is_some()))
             .spec(a::QPL, qpl)
             .spec(a::TOKEN_VEC, u32::from(token_vec))
+            .spec(a::CHANNEL_VEC, u32::from(channel_vec))
             .bind(a::Q, &p.q.0.view)
             .bind(a::K, &p.k.0.view)
             .bind(a::V, &p.v.0.view)
