@@ -56,15 +56,12 @@ fn attention(rec: &mut Recorder, p: Problem<'_>, label: String) -> Result<()> {
     // Keys and values 4 tokens a texel where their rows are token-contiguous and every offset
     // a block reads is a whole texel (attention.comp, TOKEN_VEC).
     let kl = p.k.1;
-    let token_vec = kl.tok == 1
-        && sg % 4 == 0
-        && p.nk.is_multiple_of(sg as usize)
-        && [kl.ch, kl.head, kl.batch, kl.offset, p.v.1.offset].iter().all(|v| v.is_multiple_of(4));
+    let whole_texels = |other_stride: usize| {
+        [other_stride, kl.head, kl.batch, kl.offset, p.v.1.offset].iter().all(|v| v.is_multiple_of(4))
+    };
+    let token_vec = kl.tok == 1 && sg % 4 == 0 && p.nk.is_multiple_of(sg as usize) && whole_texels(kl.ch);
     // Or 4 channels a texel where they are contiguous (CHANNEL_VEC).
-    let channel_vec = !token_vec
-        && kl.ch == 1
-        && p.d.is_multiple_of(4)
-        && [kl.tok, kl.head, kl.batch, kl.offset, p.v.1.offset].iter().all(|v| v.is_multiple_of(4));
+    let channel_vec = !token_vec && kl.ch == 1 && p.d.is_multiple_of(4) && whole_texels(kl.tok);
     let s = |l: Layout| [l.tok, l.ch, l.head, l.batch];
     let (q, k, o) = (s(p.q.1), s(p.k.1), s(p.out.1));
     use slots::attention as a;
